@@ -1,0 +1,135 @@
+"""The paper's quadrotor model, eqs (15)-(21), corrected (docs/model.md, errata E7-E13).
+
+Paper frame throughout: world z UP, body FLU, "+" layout, rotor 1 front, 2 right, 3 back, 4 left;
+rotors 1 and 3 spin CW seen from above, 2 and 4 CCW. Euler ZYX; the paper's small-angle assumption
+eta_dot ~ (p, q, r) is kept, so x2, x4, x6 are both Euler rates and body rates.
+
+Every function here is pure and works unchanged on Python floats (one vehicle) and on numpy arrays
+of shape (N,) per state component (N vehicles at once): states are sequences of 12 components,
+rotor speeds sequences of 4, coefficients floats or (N,) arrays. Pass trig=numpy for arrays.
+
+State x (the paper's x1..x12, 0-based here):
+    0 phi [rad]   1 phi_dot [rad/s]   2 theta [rad]  3 theta_dot [rad/s]  4 psi [rad]  5 psi_dot [rad/s]
+    6 z [m, up]   7 z_dot [m/s]       8 x [m]        9 x_dot [m/s]       10 y [m]     11 y_dot [m/s]
+Input w: rotor speeds w1..w4 [rad/s].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from .params import Airframe
+
+PHI, P, THETA, Q, PSI, R, Z, VZ, X, VX, Y, VY = range(12)
+N_STATE = 12
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    """The constants of eq (21), derived once from an Airframe. Fields are floats or (N,) arrays."""
+
+    a1: Any   # (Iy - Iz)/Ix            [-]
+    a2: Any   # -Jr/Ix                  [s] times Omega -> rad/s^2 per rad/s
+    a3: Any   # (Iz - Ix)/Iy            [-]
+    a4: Any   # +Jr/Iy                  (E7/E11: opposite sign to a2 is correct)
+    a5: Any   # (Ix - Iy)/Iz            [-]
+    b1: Any   # 1/Ix  [1/(kg m^2)]      (E12: U2 is a torque, so not l/Ix)
+    b2: Any   # 1/Iy
+    b3: Any   # 1/Iz
+    mass_kg: Any
+    gravity_m_s2: Any
+    thrust_coeff_N_s2: Any    # b
+    drag_coeff_N_m_s2: Any    # d
+    arm_length_m: Any         # l
+    rotor_inertia_kg_m2: Any  # Jr
+    linear_drag_N_s_m: Any    # translational drag (0 = paper)
+    omega_max_rad_s: Any
+
+
+def coefficients(af: Airframe) -> Coefficients:
+    ix, iy, iz, jr = af.ixx_kg_m2, af.iyy_kg_m2, af.izz_kg_m2, af.rotor_inertia_kg_m2
+    return Coefficients(
+        a1=(iy - iz) / ix, a2=-jr / ix, a3=(iz - ix) / iy, a4=jr / iy, a5=(ix - iy) / iz,   # eq (21)
+        b1=1.0 / ix, b2=1.0 / iy, b3=1.0 / iz,                                                # eq (18), E12
+        mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2, thrust_coeff_N_s2=af.thrust_coeff_N_s2,
+        drag_coeff_N_m_s2=af.drag_coeff_N_m_s2, arm_length_m=af.arm_length_m, rotor_inertia_kg_m2=jr,
+        linear_drag_N_s_m=af.linear_drag_N_s_m, omega_max_rad_s=af.omega_max_rad_s)
+
+
+def rotor_inputs(w, c: Coefficients):
+    """Rotor speeds [rad/s] -> (U1 [N], U2 [N m], U3 [N m], U4 [N m], Omega [rad/s]).
+
+    eq (19): U1 = b(w1^2 + w2^2 + w3^2 + w4^2)
+    eq (20): U2 = b l (w4^2 - w2^2), U3 = b l (w3^2 - w1^2), U4 = d (w1^2 + w3^2 - w2^2 - w4^2)
+    Omega, errata E9: the rotor momentum about +z_body is Jr*(w2 + w4 - w1 - w3) for the spin directions
+    that make U4's sign right, so Omega = w2 + w4 - w1 - w3 (the paper prints the opposite sign).
+    """
+    w1, w2, w3, w4 = w
+    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    b, bl = c.thrust_coeff_N_s2, c.thrust_coeff_N_s2 * c.arm_length_m
+    return (b * (s1 + s2 + s3 + s4), bl * (s4 - s2), bl * (s3 - s1),
+            c.drag_coeff_N_m_s2 * (s1 + s3 - s2 - s4), w2 + w4 - w1 - w3)
+
+
+def derivative(t, x, u, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
+    """State derivative f(t, x, u) of eq (21), corrected; returns a tuple of 12 components.
+
+    u = (U1 [N], U2, U3, U4 [N m], Omega [rad/s]) as returned by rotor_inputs (errata E13: Omega is an
+    input, a function of the rotor speeds, not a state).
+    t is unused (the model is time-invariant) but kept for the f(t, x, u, params) convention.
+    wind: air velocity (x, y, z) [m/s] in the paper's world frame; acts only through linear_drag_N_s_m.
+    """
+    phi, p, th, q, psi, r, _z, vz, _x, vx, _y, vy = x
+    u1, u2, u3, u4, om = u
+    sphi, cphi = trig.sin(phi), trig.cos(phi)
+    sth, cth = trig.sin(th), trig.cos(th)
+    spsi, cpsi = trig.sin(psi), trig.cos(psi)
+    f_m = u1 / c.mass_kg                       # specific thrust [m/s^2]
+    kd = c.linear_drag_N_s_m / c.mass_kg       # drag per mass [1/s]
+    ux = cphi * sth * cpsi + sphi * spsi       # eq (21) u_x, = column 3 of R (eq 15), errata E3
+    uy = cphi * sth * spsi - sphi * cpsi       # eq (21) u_y
+    return (
+        p,                                                  # x1' = x2
+        q * r * c.a1 + c.a2 * q * om + c.b1 * u2,           # x2' eq (21) row 2 / (17) row 1, E8
+        q,                                                  # x3' = x4
+        p * r * c.a3 + c.a4 * p * om + c.b2 * u3,           # x4' eq (21) row 4 corrected, E11
+        r,                                                  # x5' = x6
+        p * q * c.a5 + c.b3 * u4,                           # x6' eq (21) row 6
+        vz,                                                 # x7' = x8
+        cphi * cth * f_m - c.gravity_m_s2 - kd * (vz - wind[2]),   # x8' eq (21) row 8 / (15)
+        vx,                                                 # x9' = x10
+        ux * f_m - kd * (vx - wind[0]),                     # x10' eq (21) row 10
+        vy,                                                 # x11' = x12
+        uy * f_m - kd * (vy - wind[1]),                     # x12' eq (21) row 12
+    )
+
+
+def rk4_step(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math):
+    """One classical Runge-Kutta step of length h [s] with the rotor speeds w held (zero-order hold).
+
+    Returns the new state as a list (floats or arrays, as given)."""
+    f = derivative
+    u = rotor_inputs(w, c)          # constant over the step: eqs (19)-(20) once, not four times
+    k1 = f(t, x, u, c, wind, trig)
+    hh = 0.5 * h
+    k2 = f(t + hh, [a + hh * b for a, b in zip(x, k1)], u, c, wind, trig)
+    k3 = f(t + hh, [a + hh * b for a, b in zip(x, k2)], u, c, wind, trig)
+    k4 = f(t + h, [a + h * b for a, b in zip(x, k3)], u, c, wind, trig)
+    h6 = h / 6.0
+    return [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+
+
+def hover_state(z_m: float = 0.0, x_m: float = 0.0, y_m: float = 0.0, psi_rad: float = 0.0) -> list:
+    """A state at rest at the given position (paper frame)."""
+    s = [0.0] * N_STATE
+    s[Z], s[X], s[Y], s[PSI] = z_m, x_m, y_m, psi_rad
+    return s
+
+
+def mechanical_energy_J(x, c: Coefficients, af: Airframe):
+    """Kinetic (translational + rotational, eq 2 with E1/E2) plus potential energy [J]."""
+    m = c.mass_kg
+    trans = 0.5 * m * (x[VX] ** 2 + x[VY] ** 2 + x[VZ] ** 2)
+    rot = 0.5 * (af.ixx_kg_m2 * x[P] ** 2 + af.iyy_kg_m2 * x[Q] ** 2 + af.izz_kg_m2 * x[R] ** 2)
+    return trans + rot + m * c.gravity_m_s2 * x[Z]

@@ -1,0 +1,35 @@
+"""The few elementwise operations the shared equations need, for floats (SCALAR) and arrays (numpy).
+
+Model, controller and mixer are written once against this small namespace, so the single-vehicle path
+runs on plain Python floats (fast for one vehicle) and the batch path on numpy arrays (fast for many),
+with the same lines of code (issue 6: "one implementation that works on arrays").
+"""
+import math
+
+import numpy as np
+
+
+def _sign(v):
+    return (v > 0.0) - (v < 0.0)
+
+
+def _clip(v, lo, hi):
+    return lo if v < lo else hi if v > hi else v
+
+
+class SCALAR:
+    sin, cos, tan, sqrt, asin, atan2, tanh, fabs = (math.sin, math.cos, math.tan, math.sqrt, math.asin,
+                                                   math.atan2, math.tanh, math.fabs)
+    minimum, maximum = min, max
+    sign = staticmethod(_sign)
+    clip = staticmethod(_clip)
+
+    @staticmethod
+    def where(cond, a, b):
+        return a if cond else b
+
+
+class ARRAY:
+    sin, cos, tan, sqrt, asin, atan2, tanh, fabs = (np.sin, np.cos, np.tan, np.sqrt, np.arcsin, np.arctan2,
+                                                   np.tanh, np.abs)
+    minimum, maximum, sign, clip, where = np.minimum, np.maximum, np.sign, np.clip, np.where

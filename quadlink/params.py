@@ -1,0 +1,202 @@
+"""Airframe and gain parameters: explicit, validated, with the unit in every name.
+
+One dataclass per file kind. The TOML key of a field is the field name itself (no copied field lists),
+so a bad file is reported by the exact key the user wrote, e.g.
+
+    quadlink: airframe file 'x.toml': mass_kg must be a finite number > 0, got -1.0
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+
+
+class ParamError(ValueError):
+    """A parameter file or value is invalid; the message is one line and names the field."""
+
+
+def _positive(name, v):
+    return None if v > 0 else f"{name} must be a finite number > 0, got {v!r}"
+
+
+def _non_negative(name, v):
+    return None if v >= 0 else f"{name} must be a finite number >= 0, got {v!r}"
+
+
+def _spec(section: str, check=_positive, kind=float):
+    return field(metadata={"section": section, "check": check, "kind": kind})
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """Physical parameters of the paper's quadrotor model (paper frame: world z up, body FLU, '+' layout)."""
+
+    mass_kg: float = _spec("airframe")                    # m
+    arm_length_m: float = _spec("airframe")               # l
+    ixx_kg_m2: float = _spec("airframe")                  # Ix
+    iyy_kg_m2: float = _spec("airframe")                  # Iy
+    izz_kg_m2: float = _spec("airframe")                  # Iz
+    rotor_inertia_kg_m2: float = _spec("airframe", _non_negative)  # Jr
+    thrust_coeff_N_s2: float = _spec("airframe")          # b  [N/(rad/s)^2]
+    drag_coeff_N_m_s2: float = _spec("airframe")          # d  [N m/(rad/s)^2]
+    gravity_m_s2: float = _spec("airframe")               # g
+    omega_max_rad_s: float = _spec("airframe")            # rotor speed limit
+    motor_tau_s: float = _spec("airframe", _non_negative)  # first-order motor lag, 0 = ideal
+    linear_drag_N_s_m: float = _spec("airframe", _non_negative)  # translational drag, 0 = paper
+    name: str = field(default="unnamed", metadata={"section": "airframe", "kind": str})
+
+    def __post_init__(self):
+        _validate(self, "airframe")
+        if self.omega_max_rad_s <= self.omega_hover_rad_s:
+            raise ParamError(
+                f"omega_max_rad_s must exceed the hover rotor speed {self.omega_hover_rad_s:.1f} rad/s "
+                f"(sqrt(m g / 4 b)), got {self.omega_max_rad_s!r}")
+
+    # --- derived quantities (never stored, so they can't drift from the inputs) ---
+    @property
+    def weight_N(self) -> float:
+        return self.mass_kg * self.gravity_m_s2
+
+    @property
+    def omega_hover_rad_s(self) -> float:
+        return math.sqrt(self.weight_N / (4.0 * self.thrust_coeff_N_s2))
+
+    @property
+    def thrust_max_N(self) -> float:
+        """Collective thrust with every rotor at omega_max: 4 b w_max^2 (eq 19)."""
+        return 4.0 * self.thrust_coeff_N_s2 * self.omega_max_rad_s ** 2
+
+    @property
+    def thrust_to_weight(self) -> float:
+        return self.thrust_max_N / self.weight_N
+
+    @property
+    def hover_throttle(self) -> float:
+        """Normalized thrust at hover if thrust is linear in the command (PX4 MPC_THR_HOVER analogue)."""
+        return self.weight_N / self.thrust_max_N
+
+    @property
+    def torque_max_roll_N_m(self) -> float:
+        """Roll/pitch torque with one rotor at w_max and its opposite at 0: b l w_max^2 (eq 20)."""
+        return self.thrust_coeff_N_s2 * self.arm_length_m * self.omega_max_rad_s ** 2
+
+    @property
+    def torque_max_yaw_N_m(self) -> float:
+        """Yaw torque with one diagonal pair at w_max, the other at 0: 2 d w_max^2 (eq 20)."""
+        return 2.0 * self.drag_coeff_N_m_s2 * self.omega_max_rad_s ** 2
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Controller gains (paper Sec. IV where given). See gains/paper.toml for the meaning of each."""
+
+    alpha_roll_1_s: float = _spec("attitude")        # alpha1
+    alpha_pitch_1_s: float = _spec("attitude")       # alpha2
+    alpha_yaw_1_s: float = _spec("attitude")         # alpha3
+    k_switch_roll_rad_s2: float = _spec("attitude", _non_negative)   # k1
+    k_linear_roll_1_s: float = _spec("attitude", _non_negative)      # k2
+    k_switch_pitch_rad_s2: float = _spec("attitude", _non_negative)  # k3
+    k_linear_pitch_1_s: float = _spec("attitude", _non_negative)     # k4
+    k_switch_yaw_rad_s2: float = _spec("attitude", _non_negative)    # k5
+    k_linear_yaw_1_s: float = _spec("attitude", _non_negative)       # k6
+    alpha_z_1_s: float = _spec("altitude")           # alpha7
+    k_switch_z_m_s2: float = _spec("altitude", _non_negative)        # k7
+    k_linear_z_1_s: float = _spec("altitude", _non_negative)         # k8
+    alpha_xy_1_s: float = _spec("position")
+    k_switch_xy_m_s2: float = _spec("position", _non_negative)
+    k_linear_xy_1_s: float = _spec("position", _non_negative)
+    tilt_max_deg: float = _spec("position", lambda n, v: None if 0 < v < 90 else
+                                f"{n} must be in (0, 90) degrees (eq 41 is singular at 90, errata E22), got {v!r}")
+    speed_max_xy_m_s: float = _spec("reference")
+    accel_max_xy_m_s2: float = _spec("reference")
+    speed_max_z_m_s: float = _spec("reference")
+    accel_max_z_m_s2: float = _spec("reference")
+    attitude_filter_wn_rad_s: float = _spec("reference")
+    attitude_filter_zeta: float = _spec("reference")
+    boundary_layer: float = _spec("switching")
+    function: str = field(default="sign", metadata={"section": "switching", "kind": str,
+                                                     "choices": ("sign", "sat", "tanh")})
+
+    def __post_init__(self):
+        _validate(self, "gains")
+
+    def replace(self, **changes) -> "Gains":
+        return dataclasses.replace(self, **changes)
+
+
+def _validate(obj, what: str) -> None:
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        kind = f.metadata.get("kind", float)
+        if kind is str:
+            if not isinstance(v, str):
+                raise ParamError(f"{what} field {f.name} must be a string, got {v!r}")
+            choices = f.metadata.get("choices")
+            if choices and v not in choices:
+                raise ParamError(f"{what} field {f.name} must be one of {', '.join(choices)}, got {v!r}")
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParamError(f"{what} field {f.name} must be a finite number, got {v!r}")
+        msg = f.metadata["check"](f.name, v)
+        if msg:
+            raise ParamError(f"{what} field {msg}")
+
+
+def _from_toml(cls, path: str | Path | None, default_name: str, package_dir: str, what: str):
+    if path is None:
+        text = resources.files("quadlink").joinpath(package_dir, default_name).read_text()
+        label = f"{package_dir}/{default_name}"
+    else:
+        label = str(path)
+        try:
+            text = Path(path).read_text()
+        except OSError as e:
+            raise ParamError(f"{what} file '{label}': cannot read ({e.strerror})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParamError(f"{what} file '{label}': not valid TOML ({e})") from None
+    return from_mapping(cls, doc, f"{what} file '{label}'")
+
+
+def from_mapping(cls, doc: dict, label: str):
+    """Build cls from {section: {field: value}}; unknown or missing keys are named in the error."""
+    known = {f.name: f for f in fields(cls)}
+    kwargs = {}
+    for section, table in doc.items():
+        if not isinstance(table, dict):
+            raise ParamError(f"{label}: top-level key '{section}' must be a [section] table")
+        for key, value in table.items():
+            f = known.get(key)
+            if f is None or f.metadata.get("section") != section:
+                raise ParamError(f"{label}: unknown field [{section}] {key}")
+            kwargs[key] = float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+    missing = [n for n, f in known.items() if n not in kwargs and f.default is dataclasses.MISSING]
+    if missing:
+        raise ParamError(f"{label}: missing field [{known[missing[0]].metadata['section']}] {missing[0]}")
+    try:
+        return cls(**kwargs)
+    except ParamError as e:
+        raise ParamError(f"{label}: {e}") from None
+
+
+def to_mapping(obj) -> dict:
+    """Inverse of from_mapping: {section: {field: value}}."""
+    out: dict = {}
+    for f in fields(obj):
+        out.setdefault(f.metadata["section"], {})[f.name] = getattr(obj, f.name)
+    return out
+
+
+def load_airframe(path: str | Path | None = None) -> Airframe:
+    """Load an airframe TOML file (default: the bundled OS4)."""
+    return _from_toml(Airframe, path, "os4.toml", "airframes", "airframe")
+
+
+def load_gains(path: str | Path | None = None) -> Gains:
+    """Load a gains TOML file (default: the paper's gains plus our documented choices)."""
+    return _from_toml(Gains, path, "paper.toml", "gains", "gains")
