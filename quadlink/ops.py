@@ -33,3 +33,11 @@ class ARRAY:
     sin, cos, tan, sqrt, asin, atan2, tanh, fabs = (np.sin, np.cos, np.tan, np.sqrt, np.arcsin, np.arctan2,
                                                    np.tanh, np.abs)
     minimum, maximum, sign, clip, where = np.minimum, np.maximum, np.sign, np.clip, np.where
+
+
+def wrap_angle(e, ops=SCALAR):
+    """Angle wrapped to [-pi, pi] (floats or arrays)."""
+    two_pi = 2.0 * math.pi
+    if ops is SCALAR:
+        return e - two_pi * round(e / two_pi)
+    return e - two_pi * np.round(e / two_pi)

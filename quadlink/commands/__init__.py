@@ -1,0 +1,1 @@
+"""One module per quadlink subcommand (see quadlink/cli.py)."""

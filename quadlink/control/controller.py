@@ -1,0 +1,201 @@
+"""The full cascade: step shaper -> altitude SMC (U1) + position loop -> (phi_d, theta_d) -> command
+filter -> attitude SMC (U2, U3, U4). Paper frame (z up, NWU, FLU). One tick = 1/rate_hz seconds.
+
+    ctl = SMCController(airframe, gains, rate_hz=250.0)
+    ctl.reset(state, target_xyz=(10, 10, 10), yaw_rad=0.0)
+    U1, U2, U3, U4 = ctl.update(state, omega_rel_rad_s)        # full position control (actuator output)
+
+Partial entry points for the other output modes and for the simulated autopilot's onboard loops:
+    ctl.update_position(state)             -> (phi_d, theta_d, psi_d, U1)   position/altitude only ("attitude")
+    ctl.update_attitude(state, om, phi_d, theta_d, psi_d, U1)  -> U1..U4     attitude SMC for a given target
+    ctl.update_rates(state, om, p_d, q_d, r_d, U1)             -> U1..U4     second backstepping step only
+After update()/update_position(), ctl.rate_command holds the first backstepping step's body rates (eq 25
+corrected) for the "rates" output, ctl.attitude_ref the filtered attitude target.
+
+Everything also runs on arrays (ops=ARRAY, coefficient/gain fields as (N,) arrays) for batch simulation.
+"""
+from __future__ import annotations
+
+import math
+
+from ..model import PHI, PSI, THETA, Coefficients, coefficients
+from ..ops import SCALAR, wrap_angle
+from ..params import Airframe, Gains
+from . import smc
+from .reference import CommandFilter, StepShaper
+
+REFERENCES = ("shaped", "step")
+
+
+class SMCController:
+    def __init__(self, airframe: Airframe, gains: Gains, rate_hz: float = 250.0, *, as_printed: bool = False,
+                 reference: str | None = None, ops=SCALAR, coeffs: Coefficients | None = None):
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a finite number > 0, got {rate_hz!r}")
+        reference = reference or ("step" if as_printed else "shaped")
+        if reference not in REFERENCES:
+            raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
+        self.airframe, self.gains, self.ops = airframe, gains, ops
+        self.c = coeffs if coeffs is not None else coefficients(airframe)
+        self.dt = 1.0 / rate_hz
+        self.as_printed, self.reference = as_printed, reference
+        g = gains
+        self.switch_kind, self.phi = g.function, g.boundary_layer
+        shaped = reference == "shaped"
+        self.shape_x = StepShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped)
+        self.shape_y = StepShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped)
+        self.shape_z = StepShaper(g.speed_max_z_m_s, g.accel_max_z_m_s2, self.dt, ops, shaped)
+        wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
+        self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
+        self.filt_theta = CommandFilter(wn, zeta, self.dt, ops=ops)
+        self.filt_psi = CommandFilter(wn, zeta, self.dt, wrap=True, ops=ops)
+        self.tan_tilt = math.tan(math.radians(g.tilt_max_deg)) if ops is SCALAR else ops.tan(
+            g.tilt_max_deg * (math.pi / 180.0))
+        self.cos_min = 0.1                      # floor on cos(phi)cos(theta) in eq (41) (errata E22)
+        self.target = (0.0, 0.0, 0.0)
+        self.yaw_target = 0.0
+        # internals of the last tick, for logging (paper's names; E21: we index s by the state it acts on)
+        self.e = (0.0,) * 6          # z1, z3, z5, z7, e_x, e_y
+        self.s = (0.0,) * 6          # s2, s4, s6, s8, s_x, s_y
+        self.sw = (0.0,) * 6
+        self.attitude_ref = (0.0, 0.0, 0.0)     # filtered phi_d, theta_d, psi_d [rad]
+        self.attitude_cmd = (0.0, 0.0, 0.0)     # unfiltered (position-loop output) [rad]
+        self.rate_command = (0.0, 0.0, 0.0)     # eq (25) virtual controls p_d, q_d, r_d [rad/s]
+        self.position_ref = (0.0,) * 9          # (x, x_dot, x_ddot, y, ..., z, ...)
+        self.u = (0.0,) * 4
+
+    # ----------------------------------------------------------------------------------------------
+    def reset(self, state, target_xyz=None, yaw_rad=None):
+        """Start from `state` (paper frame): references at the current pose, filters at rest."""
+        self.shape_x.reset(state[8], state[9])
+        self.shape_y.reset(state[10], state[11])
+        self.shape_z.reset(state[6], state[7])
+        self.filt_phi.reset(state[PHI])
+        self.filt_theta.reset(state[THETA])
+        self.filt_psi.reset(state[PSI])
+        self.set_target(*(target_xyz if target_xyz is not None else (state[8], state[10], state[6])),
+                        yaw_rad=state[PSI] if yaw_rad is None else yaw_rad)
+
+    def set_target(self, x, y, z, yaw_rad=0.0):
+        self.target = (x, y, z)
+        self.yaw_target = yaw_rad
+
+    def _sw(self, s):
+        return smc.switch(s, self.switch_kind, self.phi, self.ops)
+
+    # ----------------------------------------------------------------------------------------------
+    def update_position(self, state):
+        """Altitude SMC (eqs 36-41) and our position loop; returns (phi_d, theta_d, psi_d, U1 [N])."""
+        ops, g, c = self.ops, self.gains, self.c
+        tx, ty, tz = self.target
+        rx, vxr, axr = self.shape_x.step(tx)
+        ry, vyr, ayr = self.shape_y.step(ty)
+        rz, vzr, azr = self.shape_z.step(tz)
+        self.position_ref = (rx, vxr, axr, ry, vyr, ayr, rz, vzr, azr)
+        phi, th, psi = state[0], state[2], state[4]
+        # altitude, eqs (36)-(41)
+        a7, k7, k8 = g.alpha_z_1_s, g.k_switch_z_m_s2, g.k_linear_z_1_s
+        e7 = rz - state[6]                                               # eq (36)
+        if self.as_printed:
+            s8 = smc.surface_as_printed_altitude(e7, state[7], vzr, a7)  # eq (38) as printed
+            sw8 = self._sw(s8)
+            az = smc.accel_as_printed_altitude(e7, s8, a7, k7, k8, sw8)  # eq (41) as printed
+        else:
+            s8 = smc.surface(e7, state[7], vzr, a7)                      # eq (38), E18
+            sw8 = self._sw(s8)
+            az = smc.accel_command(e7, s8, azr, a7, k7, k8, sw8)         # eq (41), E19
+        # position loop [ours]: the same backstepping-SMC law on x and y (docs/control.md)
+        axy, kxy, kxyl = g.alpha_xy_1_s, g.k_switch_xy_m_s2, g.k_linear_xy_1_s
+        ex, ey = rx - state[8], ry - state[10]
+        sx, sy = smc.surface(ex, state[9], vxr, axy), smc.surface(ey, state[11], vyr, axy)
+        swx, swy = self._sw(sx), self._sw(sy)
+        ax = smc.accel_command(ex, sx, axr, axy, kxy, kxyl, swx)
+        ay = smc.accel_command(ey, sy, ayr, axy, kxy, kxyl, swy)
+        # exact thrust-direction inversion with tilt and thrust limits
+        gz = c.gravity_m_s2
+        f_max = self.airframe_thrust_max() / c.mass_kg
+        fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
+        cpsi, spsi = ops.cos(psi), ops.sin(psi)
+        axb, ayb = cpsi * ax + spsi * ay, -spsi * ax + cpsi * ay  # heading frame
+        ah = ops.sqrt(axb * axb + ayb * ayb)
+        ah_lim = ops.minimum(fz * self.tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
+        scale = ops.where(ah > ah_lim, ah_lim / ops.maximum(ah, 1e-12), 1.0)
+        axb, ayb = axb * scale, ayb * scale
+        fnorm = ops.sqrt(axb * axb + ayb * ayb + fz * fz)
+        phi_c = ops.asin(ops.clip(-ayb / fnorm, -1.0, 1.0))     # from (15): n' = (c_phi s_th, -s_phi, c_phi c_th)
+        th_c = ops.atan2(axb, fz)
+        cc = ops.maximum(ops.cos(phi) * ops.cos(th), self.cos_min)
+        u1 = ops.clip(c.mass_kg * (gz + az) / cc, 0.0, self.airframe_thrust_max())   # eq (41)
+        self.attitude_cmd = (phi_c, th_c, self.yaw_target)
+        self.e = (self.e[0], self.e[1], self.e[2], e7, ex, ey)
+        self.s = (self.s[0], self.s[1], self.s[2], s8, sx, sy)
+        self.sw = (self.sw[0], self.sw[1], self.sw[2], sw8, swx, swy)
+        return phi_c, th_c, self.yaw_target, u1
+
+    def airframe_thrust_max(self):
+        c = self.c
+        return 4.0 * c.thrust_coeff_N_s2 * c.omega_max_rad_s * c.omega_max_rad_s
+
+    def update_attitude(self, state, omega_rel, phi_d, theta_d, psi_d, u1):
+        """Attitude SMC (eqs 22-35, corrected) for a commanded attitude; returns (U1, U2, U3, U4)."""
+        ops, g, c = self.ops, self.gains, self.c
+        pr, pdr, pddr = self.filt_phi.step(phi_d)
+        tr, tdr, tddr = self.filt_theta.step(theta_d)
+        yr, ydr, yddr = self.filt_psi.step(psi_d)
+        self.attitude_ref = (pr, tr, yr)
+        p, q, r = state[1], state[3], state[5]
+        a1, a2, a3, a4, a5 = c.a1, c.a2, c.a3, c.a4, c.a5
+        al1, al2, al3 = g.alpha_roll_1_s, g.alpha_pitch_1_s, g.alpha_yaw_1_s
+        z1 = pr - state[0]                                   # eq (22)
+        z3 = tr - state[2]                                   # eq (31)
+        z5 = wrap_angle(yr - state[4], ops)                  # eq (33)
+        s2 = smc.surface(z1, p, pdr, al1)                    # eq (27), E15
+        s4 = smc.surface(z3, q, tdr, al2)                    # eq (32)
+        s6 = smc.surface(z5, r, ydr, al3)                    # eq (34)
+        sw2, sw4, sw6 = self._sw(s2), self._sw(s4), self._sw(s6)
+        if self.as_printed:                                  # eqs (30), (35) as printed (E17)
+            v2 = smc.accel_as_printed_attitude(z1, s2, al1, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s, sw2)
+            v4 = smc.accel_as_printed_attitude(z3, s4, al2, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s, sw4)
+            v6 = smc.accel_as_printed_attitude(z5, s6, al3, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s, sw6)
+        else:                                                # eqs (30), (35) corrected (E16, E17)
+            v2 = smc.accel_command(z1, s2, pddr, al1, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s, sw2)
+            v4 = smc.accel_command(z3, s4, tddr, al2, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s, sw4)
+            v6 = smc.accel_command(z5, s6, yddr, al3, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s, sw6)
+        u2 = (v2 - a1 * q * r - a2 * q * omega_rel) / c.b1   # eq (30)
+        u3 = (v4 - a3 * p * r - a4 * p * omega_rel) / c.b2   # eq (35), U3
+        u4 = (v6 - a5 * p * q) / c.b3                        # eq (35), U4
+        self.rate_command = (pdr + al1 * z1, tdr + al2 * z3, ydr + al3 * z5)   # eq (25), E15
+        self.e = (z1, z3, z5) + self.e[3:]
+        self.s = (s2, s4, s6) + self.s[3:]
+        self.sw = (sw2, sw4, sw6) + self.sw[3:]
+        self.u = (u1, u2, u3, u4)
+        return self.u
+
+    def update_rates(self, state, omega_rel, p_d, q_d, r_d, u1):
+        """Second backstepping step only (z = 0): track body rates; returns (U1, U2, U3, U4).
+
+        s = rate - rate_d, and the corrected law with e = 0 gives accel = -(alpha + k_lin) s - k_sw sw(s)."""
+        g, c = self.gains, self.c
+        p, q, r = state[1], state[3], state[5]
+        s2, s4, s6 = p - p_d, q - q_d, r - r_d
+        sw2, sw4, sw6 = self._sw(s2), self._sw(s4), self._sw(s6)
+        v2 = smc.accel_command(0.0, s2, 0.0, g.alpha_roll_1_s, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s, sw2)
+        v4 = smc.accel_command(0.0, s4, 0.0, g.alpha_pitch_1_s, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s, sw4)
+        v6 = smc.accel_command(0.0, s6, 0.0, g.alpha_yaw_1_s, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s, sw6)
+        u2 = (v2 - c.a1 * q * r - c.a2 * q * omega_rel) / c.b1
+        u3 = (v4 - c.a3 * p * r - c.a4 * p * omega_rel) / c.b2
+        u4 = (v6 - c.a5 * p * q) / c.b3
+        self.s = (s2, s4, s6) + self.s[3:]
+        self.sw = (sw2, sw4, sw6) + self.sw[3:]
+        self.u = (u1, u2, u3, u4)
+        return self.u
+
+    def update(self, state, omega_rel):
+        """One full tick: position/altitude then attitude; returns (U1 [N], U2, U3, U4 [N m])."""
+        phi_d, th_d, psi_d, u1 = self.update_position(state)
+        return self.update_attitude(state, omega_rel, phi_d, th_d, psi_d, u1)
+
+    def lyapunov(self):
+        """(V_roll, V_pitch, V_yaw, V_z) = (e^2 + s^2)/2 per axis, eqs (28), (39), for the last tick."""
+        e, s = self.e, self.s
+        return tuple(smc.lyapunov(e[i], s[i]) for i in range(4))
