@@ -1,0 +1,465 @@
+"""MavConnection: one MAVLink 2 link over a raw socket, parsed with MAVLink.parse_buffer.
+
+Why not mavutil: its recv loop is about half as fast as raw `socket.recv` + `MAVLink.parse_buffer`, and
+byte-wise `parse_char` is ~7x slower still (reference §7.2-7.3, ../shared/reference/mavlink-protocol.md).
+
+Dialect: `pymavlink.dialects.v20.ardupilotmega`. It is `common` plus the ArduPilot messages, so traffic from
+ArduPilot tools (MAVProxy sends ArduPilot-only messages) decodes instead of being counted as unknown, and it is
+the dialect MAVProxy itself loads; the parser and the common messages are the same code either way.
+MAVLINK20=1 is set before pymavlink is imported (reference §6: otherwise pymavlink talks MAVLink 1).
+
+Semantics
+- udpin  binds HOST:PORT; `send` goes to every peer that has sent us at least one *valid* MAVLink packet
+         (pymavlink's udpin replies to any sender; we do not let a sender of garbage become a peer). At most
+         `max_peers` peers, the least recently heard one is dropped first.
+- udpout sends to HOST:PORT from an ephemeral port (bound to 127.0.0.1 when HOST is loopback, so nothing
+         listens on other interfaces); replies are read on the same socket.
+- tcp    client; connects at construction (retrying until connect_timeout_s).
+- tcpin  server; accepts any number of clients, sends to all, one parser per client.
+- Each UDP datagram is parsed on its own: a packet cut short at the end of a datagram is counted as
+  truncated and discarded, it never poisons the next datagram.
+- No pymavlink exception escapes `poll`: bad prefixes, wrong lengths, CRC failures, bad signatures are
+  counted in `stats` (robust parsing; anything else raised by the parser is caught and counted too).
+
+Signing (reference §5): `setup_signing(key32, link_id, sign_outgoing, allow_unsigned)`. Unlike pymavlink's
+own `check_signature`, the signature is verified *before* the per-stream timestamp is advanced, so a forged or
+bit-flipped signature block (the CRC does not cover it) cannot push the stream timestamp into the future and
+lock the real sender out.
+"""
+from __future__ import annotations
+
+import errno
+import hashlib
+import os
+import select
+import socket
+import time
+from dataclasses import dataclass, fields
+from typing import Callable
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from .endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
+from .signing import KEY_LEN, signing_timestamp_now  # noqa: E402
+from .tlog import TlogWriter  # noqa: E402
+
+_LOOPBACK = ("127.0.0.1", "localhost")
+_MAX_DATAGRAMS_PER_POLL = 2048
+_RECV_BUF = 65536
+
+
+@dataclass
+class LinkStats:
+    rx_datagrams: int = 0
+    rx_packets: int = 0          # valid messages returned by poll
+    rx_bad: int = 0              # all rejected input below, summed
+    rx_parse_errors: int = 0     # bad prefix / length / header / payload
+    rx_crc_errors: int = 0
+    rx_sig_rejected: int = 0     # unsigned or badly signed while signing is on
+    rx_truncated: int = 0        # datagram ended inside a packet
+    rx_unknown: int = 0          # valid header, message id not in the dialect
+    tx_packets: int = 0
+    tx_errors: int = 0           # send failed (no route, buffer full, peer gone)
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+class _MAVLink(mavlink.MAVLink):
+    """pymavlink's MAVLink with the signature checked before the replay timestamp is updated."""
+
+    def check_signature(self, msgbuf, srcSystem, srcComponent):  # noqa: N803 (pymavlink's names)
+        sg = self.signing
+        h = hashlib.sha256(sg.secret_key)
+        h.update(msgbuf[:-6])
+        if h.digest()[:6] != msgbuf[-6:]:
+            return False
+        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+        timestamp = tlow + (thigh << 32)
+        key = (msgbuf[-13], srcSystem, srcComponent)
+        last = sg.stream_timestamps.get(key)
+        if last is not None:
+            if timestamp <= last:
+                return False
+        elif timestamp + 6_000_000 < sg.timestamp:     # new stream more than 1 min behind us
+            return False
+        sg.stream_timestamps[key] = timestamp
+        if timestamp > sg.timestamp:
+            sg.timestamp = timestamp
+        return True
+
+
+def _new_mav(src_system: int, src_component: int, writer) -> _MAVLink:
+    m = _MAVLink(writer, src_system, src_component)
+    m.robust_parsing = True
+    return m
+
+
+def _reset_parser(m) -> None:
+    m.buf = bytearray()
+    m.buf_index = 0
+    m.expected_length = mavlink.HEADER_LEN_V1 + 2
+    m.have_prefix_error = False
+
+
+class MavConnection:
+    """A MAVLink 2 link: `send(msg)`, `poll(timeout_s) -> [msg]`, `fileno()`, `close()`.
+
+    `mav` is the pymavlink MAVLink object used to pack (so `conn.mav.heartbeat_send(...)` works and goes
+    through this link, signed if signing is on). `source_system`/`source_component` set its ids.
+    `tlog`: a path; every packet sent and every valid packet received is logged (see tlog.py), stamped by
+    `tlog_clock_us` (default wall clock).
+    """
+
+    def __init__(self, url: str | Endpoint, source_system: int = 1, source_component: int = 1, *,
+                 tlog=None, tlog_clock_us: Callable[[], int] | None = None, max_peers: int = 16,
+                 connect_timeout_s: float = 5.0, rcvbuf_bytes: int = 1 << 22):
+        self.endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
+        self.stats = LinkStats()
+        self.mav = _new_mav(source_system, source_component, self)
+        self.max_peers = max_peers
+        self._peers: dict = {}               # addr -> last time heard (udpin)
+        self._dest = None                    # udpout destination
+        self._clients: dict = {}             # tcpin: socket -> parser
+        self._sock: socket.socket | None = None
+        self._listen: socket.socket | None = None
+        self._rbuf = bytearray(_RECV_BUF)
+        self._rview = memoryview(self._rbuf)
+        self._tlog = TlogWriter(tlog, tlog_clock_us) if tlog else None
+        self._closed = False
+        ep = self.endpoint
+        try:
+            if ep.kind in ("udpin", "udpout"):
+                self._open_udp(ep, rcvbuf_bytes)
+            elif ep.kind == "tcpin":
+                self._open_tcpin(ep)
+            else:
+                self._open_tcp(ep, connect_timeout_s)
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ setup
+    def _open_udp(self, ep: Endpoint, rcvbuf_bytes: int) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock = s
+        try:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
+        except OSError:
+            pass
+        if ep.kind == "udpin":
+            self._bind(s, ep.host, ep.port)
+        else:
+            try:
+                addr = socket.gethostbyname(ep.host)
+            except OSError as e:
+                raise LinkError(f"{ep}: cannot resolve host {ep.host!r} ({e})") from None
+            self._dest = (addr, ep.port)
+            self._bind(s, "127.0.0.1" if addr.startswith("127.") else "0.0.0.0", 0)
+        s.setblocking(False)
+
+    def _bind(self, s: socket.socket, host: str, port: int) -> None:
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                raise LinkError(f"{self.endpoint}: port {port} is already in use on {host}") from None
+            if e.errno == errno.EADDRNOTAVAIL:
+                raise LinkError(f"{self.endpoint}: {host} is not an address of this machine") from None
+            raise LinkError(f"{self.endpoint}: cannot bind {host}:{port} ({e.strerror})") from None
+
+    def _open_tcpin(self, ep: Endpoint) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._listen = s
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._bind(s, ep.host, ep.port)
+        s.listen(8)
+        s.setblocking(False)
+
+    def _open_tcp(self, ep: Endpoint, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.settimeout(max(0.1, deadline - time.monotonic()))
+            try:
+                s.connect((ep.host, ep.port))
+                break
+            except OSError as e:
+                s.close()
+                if time.monotonic() >= deadline:
+                    raise LinkError(f"{ep}: cannot connect ({e.strerror or e})") from None
+                time.sleep(0.1)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        s.settimeout(1.0)      # sends may block up to 1 s; receives are gated by select
+        self._sock = s
+        self._clients[s] = self.mav
+
+    # ------------------------------------------------------------------ ids
+    @property
+    def source_system(self) -> int:
+        return self.mav.srcSystem
+
+    @source_system.setter
+    def source_system(self, v: int) -> None:
+        self.mav.srcSystem = int(v)
+
+    @property
+    def source_component(self) -> int:
+        return self.mav.srcComponent
+
+    @source_component.setter
+    def source_component(self, v: int) -> None:
+        self.mav.srcComponent = int(v)
+
+    # aliases in pymavlink spelling
+    srcSystem = source_system
+    srcComponent = source_component
+
+    @property
+    def local_address(self) -> tuple:
+        s = self._listen or self._sock
+        return s.getsockname()
+
+    @property
+    def peers(self) -> list:
+        """Addresses `send` goes to."""
+        if self.endpoint.kind == "udpin":
+            return list(self._peers)
+        if self.endpoint.kind == "udpout":
+            return [self._dest]
+        return [c.getpeername() for c in self._clients]
+
+    # ------------------------------------------------------------------ signing
+    def setup_signing(self, key: bytes, link_id: int = 0, sign_outgoing: bool = True,
+                      allow_unsigned: Callable[[int], bool] | None = None,
+                      initial_timestamp: int | None = None) -> None:
+        """Enable MAVLink 2 signing (reference §5). key: 32 bytes. allow_unsigned(msg_id) -> bool decides
+        whether an unsigned (or badly signed) packet is still accepted; None rejects all of them."""
+        if not isinstance(key, (bytes, bytearray)) or len(key) != KEY_LEN:
+            raise LinkError(f"signing key must be {KEY_LEN} bytes")
+        if not 0 <= int(link_id) <= 255:
+            raise LinkError(f"signing link_id must be in 0..255, got {link_id!r}")
+        sg = self.mav.signing
+        sg.secret_key = bytes(key)
+        sg.link_id = int(link_id)
+        sg.sign_outgoing = bool(sign_outgoing)
+        sg.timestamp = signing_timestamp_now() if initial_timestamp is None else int(initial_timestamp)
+        sg.allow_unsigned_callback = (None if allow_unsigned is None
+                                      else (lambda _mav, msg_id: bool(allow_unsigned(msg_id))))
+        for parser in self._clients.values():
+            parser.signing = sg
+
+    def disable_signing(self) -> None:
+        sg = self.mav.signing
+        sg.secret_key = None
+        sg.sign_outgoing = False
+        sg.allow_unsigned_callback = None
+
+    @property
+    def signing_enabled(self) -> bool:
+        return self.mav.signing.secret_key is not None
+
+    # ------------------------------------------------------------------ send
+    def send(self, msg) -> None:
+        """Pack msg (seq, ids, signature) and send it to the peer(s). Never raises on a network error."""
+        self.mav.send(msg)
+
+    def write(self, buf) -> None:
+        """File-like sink used by `mav.send`: sends one packed packet. Counts failures instead of raising."""
+        if self._closed:
+            return
+        if self._tlog is not None:
+            self._tlog.write(buf)
+        kind = self.endpoint.kind
+        st = self.stats
+        if kind == "udpout":
+            targets = (self._dest,)
+        elif kind == "udpin":
+            targets = self._peers
+        else:
+            for c in list(self._clients):
+                try:
+                    c.sendall(buf)
+                    st.tx_packets += 1
+                except OSError:
+                    st.tx_errors += 1
+                    self._drop_client(c)
+            return
+        sendto = self._sock.sendto
+        for addr in targets:
+            try:
+                sendto(buf, addr)
+                st.tx_packets += 1
+            except OSError:
+                st.tx_errors += 1
+
+    # ------------------------------------------------------------------ receive
+    def fileno(self) -> int:
+        s = self._listen if self._listen is not None else self._sock
+        return s.fileno() if s is not None else -1
+
+    def poll(self, timeout_s: float = 0.0) -> list:
+        """Wait up to timeout_s for input, then return every valid message that has arrived (maybe [])."""
+        if self._closed:
+            return []
+        if self.endpoint.kind in ("udpin", "udpout"):
+            if timeout_s > 0.0:
+                r, _, _ = select.select((self._sock,), (), (), timeout_s)
+                if not r:
+                    return []
+            return self._poll_udp()
+        return self._poll_tcp(timeout_s)
+
+    def _poll_udp(self) -> list:
+        out: list = []
+        recv = self._sock.recvfrom_into
+        view = self._rview
+        st = self.stats
+        mav = self.mav
+        peers = self._peers
+        for _ in range(_MAX_DATAGRAMS_PER_POLL):
+            try:
+                n, addr = recv(self._rbuf)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                st.tx_errors += 1     # e.g. ICMP port unreachable reported on a later recv
+                continue
+            st.rx_datagrams += 1
+            if self._parse(mav, view[:n], out, addr, datagram=True):
+                if addr not in peers and len(peers) >= self.max_peers:
+                    oldest = min(peers, key=peers.get)
+                    del peers[oldest]
+                peers[addr] = time.monotonic()
+        return out
+
+    def _poll_tcp(self, timeout_s: float) -> list:
+        out: list = []
+        socks = list(self._clients)
+        if self._listen is not None:
+            socks.append(self._listen)
+        if not socks:
+            if timeout_s > 0:
+                time.sleep(timeout_s)
+            return out
+        r, _, _ = select.select(socks, (), (), max(0.0, timeout_s))
+        for s in r:
+            if s is self._listen:
+                self._accept()
+                continue
+            try:
+                n = s.recv_into(self._rbuf)
+            except (BlockingIOError, InterruptedError, socket.timeout):
+                continue
+            except OSError:
+                n = 0
+            if n == 0:
+                self._drop_client(s)
+                continue
+            self.stats.rx_datagrams += 1
+            self._parse(self._clients[s], self._rview[:n], out, None, datagram=False)
+        return out
+
+    def _accept(self) -> None:
+        try:
+            c, _addr = self._listen.accept()
+        except OSError:
+            return
+        c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        c.settimeout(1.0)
+        parser = _new_mav(self.mav.srcSystem, self.mav.srcComponent, None)
+        parser.signing = self.mav.signing
+        self._clients[c] = parser
+
+    def _drop_client(self, c) -> None:
+        self._clients.pop(c, None)
+        try:
+            c.close()
+        except OSError:
+            pass
+        if c is self._sock:
+            self._sock = None
+
+    def _parse(self, parser, data, out: list, addr, datagram: bool) -> bool:
+        """Parse data, append valid messages to out, count the rest; True if any message was valid."""
+        st = self.stats
+        good = False
+        try:
+            msgs = parser.parse_buffer(data)
+        except Exception:          # robust parsing should prevent this; never let one escape
+            msgs = None
+            st.rx_parse_errors += 1
+            st.rx_bad += 1
+            _reset_parser(parser)
+        if msgs:
+            tlog = self._tlog
+            for m in msgs:
+                mid = m._header.msgId
+                if mid >= 0:
+                    good = True
+                    st.rx_packets += 1
+                    m._addr = addr
+                    if tlog is not None:
+                        tlog.write(m._msgbuf)
+                    out.append(m)
+                    continue
+                st.rx_bad += 1
+                if mid == mavlink.MAVLINK_MSG_ID_UNKNOWN:
+                    st.rx_unknown += 1
+                    continue
+                reason = m.reason
+                if reason == "Invalid signature":
+                    st.rx_sig_rejected += 1
+                elif reason.startswith("invalid MAVLink CRC"):
+                    st.rx_crc_errors += 1
+                else:
+                    st.rx_parse_errors += 1
+        if datagram and parser.buf_len() > 0:
+            st.rx_truncated += 1
+            st.rx_bad += 1
+            _reset_parser(parser)
+        return good
+
+    def wait_message(self, types, timeout_s: float, condition: Callable | None = None):
+        """Poll until a message whose type is in `types` (str or set) arrives; others are discarded.
+        Returns the message or None on timeout. A convenience for scripts and tests, not the hot path."""
+        if isinstance(types, str):
+            types = {types}
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            for m in self.poll(min(left, 0.05)):
+                if m.get_type() in types and (condition is None or condition(m)):
+                    return m
+
+    # ------------------------------------------------------------------ close
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for c in list(self._clients):
+            self._drop_client(c)
+        for s in (self._sock, self._listen):
+            if s is not None:
+                try:
+                    s.close()
+                except OSError:
+                    pass
+        if self._tlog is not None:
+            self._tlog.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
