@@ -9,7 +9,8 @@ Facts (reference §1.2, §2, §4.1):
 - AUTOPILOT_VERSION.flight_sw_version = major<<24 | minor<<16 | patch<<8 | type.
 - SET_ACTUATOR_CONTROL_TARGET: dropped by PX4 >= 1.14 (PX4-#20837, MAVSDK-#2578); never handled by ArduPilot
   Copter. Capability bit 1024 (MAV_PROTOCOL_CAPABILITY_SET_ACTUATOR_TARGET, now RESERVED3) is how a vehicle
-  says it accepts it; we require that bit and refuse PX4 >= 1.14 even if it is set.
+  says it accepts it; we require that bit and refuse PX4 >= 1.14 even if it is set. The bundled sim_vehicle
+  (AUTOPILOT_VERSION vendor_id 0x1209, product_id 0x5156) accepts it in both personalities.
 """
 from __future__ import annotations
 
@@ -21,6 +22,9 @@ PX4, ARDUPILOT = "px4", "ardupilot"
 AUTOPILOT_IDS = {mavlink.MAV_AUTOPILOT_PX4: PX4, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: ARDUPILOT}
 CAP_SET_ACTUATOR_TARGET = 1024
 CAP_SET_ATTITUDE_TARGET = mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET      # 64
+# The bundled sim_vehicle identifies itself in AUTOPILOT_VERSION with the pid.codes open-source vendor id and
+# its own product id (sim_vehicle/telemetry.py); it acts on SET_ACTUATOR_CONTROL_TARGET in both personalities.
+SIM_VENDOR_ID, SIM_PRODUCT_ID = 0x1209, 0x5156
 
 # PX4 (px4_custom_mode.h)
 PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
@@ -72,11 +76,14 @@ class Vehicle:
     mav_type: int
     version: tuple | None = None   # (major, minor, patch) from AUTOPILOT_VERSION, None if it never came
     capabilities: int | None = None
+    bundled_sim: bool = False      # AUTOPILOT_VERSION says: quadlink's own sim_vehicle
 
     @property
     def label(self) -> str:
         v = ".".join(map(str, self.version)) if self.version else "version unknown"
         name = "PX4" if self.autopilot == PX4 else "ArduPilot"
+        if self.bundled_sim:
+            name = f"sim_vehicle as {name}"
         return f"{name} ({v}), system {self.system} component {self.component}"
 
     def offboard_mode(self, gps: bool = True) -> tuple:
@@ -99,6 +106,8 @@ class Vehicle:
 
     def actuator_refusal(self) -> str | None:
         """None if SET_ACTUATOR_CONTROL_TARGET will be acted on, else the reason to refuse the actuator output."""
+        if self.bundled_sim:
+            return None
         if self.autopilot == PX4 and self.version is not None and self.version[:2] >= (1, 14):
             return (f"--output actuator needs SET_ACTUATOR_CONTROL_TARGET, which PX4 >= 1.14 drops silently "
                     f"(this vehicle runs PX4 {'.'.join(map(str, self.version))}; PX4-Autopilot PR #20837). "

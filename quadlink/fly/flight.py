@@ -113,6 +113,8 @@ class Flight:
         self.start_xyz = None
         self.target_abs = None
         self.arrived_t = None
+        self._pending_step = None
+        self._mode_cmd_wall = 0.0
         self.next_tick_t = -1.0
         self.dt = 1.0 / cfg.rate_hz
         self.last_msg = None
@@ -201,6 +203,11 @@ class Flight:
         ctl = self.ctl
         out = self.cfg.output
         enc = self.encoder
+        if self._pending_step is not None:
+            ctl.reset(st, self._pending_step, self.cfg.yaw_rad)
+            self._pending_step = None
+            self.step_t0 = t
+            self.next_tick_t = -1.0
         if t + 1e-9 >= self.next_tick_t:
             self.next_tick_t = (self.next_tick_t + self.dt) if self.next_tick_t >= 0 and \
                 t - self.next_tick_t < self.dt else t + self.dt
@@ -355,6 +362,8 @@ class Flight:
         if tel.version is not None:
             v.version = detect.version_tuple(tel.version.flight_sw_version)
             v.capabilities = tel.version.capabilities
+            v.bundled_sim = (tel.version.vendor_id, tel.version.product_id) == (detect.SIM_VENDOR_ID,
+                                                                                detect.SIM_PRODUCT_ID)
         self.say(f"vehicle: {v.label}; mode {detect.mode_name(v.autopilot, hb.custom_mode)}, "
                  f"{'armed' if hb.armed else 'disarmed'}")
         if cfg.output == "actuator":
@@ -403,13 +412,12 @@ class Flight:
         self._mode_cmd_wall = self.clock()
         self.set_mode(mode, what=f"set mode {detect.mode_name(v.autopilot, self._custom(mode))}")
         self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")
-        # 8. the step
-        st = tel.state
-        self.ctl.reset(st, tgt, cfg.yaw_rad)
-        self.step_t0 = tel.t_s
-        self.next_tick_t = -1.0
+        # 8. the step: the controller restarts at the state of the next sample, which is also t = 0 of the
+        # step response (as in quadlink.sim: reset and first update on the same state)
         self.goto("step", f"to {tuple(round(a, 3) for a in tgt)} (paper frame; NED "
                           f"{(round(tgt[0], 3), round(-tgt[1], 3), round(-tgt[2], 3))})")
+        self._pending_step = tgt
+        self._spin(lambda: self.step_t0 is not None, 5.0, "start the step")
         self._spin(self._arrived, cfg.step_timeout_s, "reach the target", vehicle_time=True)
         self.goto("hold", f"within {cfg.arrive_tol_m:g} m after {tel.t_s - self.step_t0:.2f} s; hold "
                           f"{cfg.hold_s:g} s")

@@ -35,7 +35,7 @@ def step_window(res: FlightResult):
 def axis_metrics(t, y, y0, target):
     """Step metrics of one axis via quadlink.metrics (shared with `quadlink simulate`)."""
     from .. import metrics
-    return metrics.step_metrics(t, y, y0, target)
+    return metrics.step_metrics(t, y, target, y0)
 
 
 def flown_metrics(res: FlightResult) -> dict:
