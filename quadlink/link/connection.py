@@ -109,7 +109,7 @@ class MavConnection:
 
     `mav` is the pymavlink MAVLink object used to pack (so `conn.mav.heartbeat_send(...)` works and goes
     through this link, signed if signing is on). `source_system`/`source_component` set its ids.
-    `tlog`: a path; every packet sent and every valid packet received is logged (see tlog.py), stamped by
+    `tlog`: a path or a shared TlogWriter (then not closed here); every packet sent and every valid packet received is logged (see tlog.py), stamped by
     `tlog_clock_us` (default wall clock).
     """
 
@@ -127,7 +127,8 @@ class MavConnection:
         self._listen: socket.socket | None = None
         self._rbuf = bytearray(_RECV_BUF)
         self._rview = memoryview(self._rbuf)
-        self._tlog = TlogWriter(tlog, tlog_clock_us) if tlog else None
+        self._own_tlog = bool(tlog) and not isinstance(tlog, TlogWriter)
+        self._tlog = tlog if isinstance(tlog, TlogWriter) else (TlogWriter(tlog, tlog_clock_us) if tlog else None)
         self._closed = False
         ep = self.endpoint
         try:
@@ -449,7 +450,7 @@ class MavConnection:
                     s.close()
                 except OSError:
                     pass
-        if self._tlog is not None:
+        if self._tlog is not None and self._own_tlog:
             self._tlog.close()
 
     def __enter__(self):

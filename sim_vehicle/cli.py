@@ -1,0 +1,144 @@
+"""`sim-vehicle`: a simulated quadrotor (the paper's model + SMC) that answers over MAVLink like PX4 or ArduPilot.
+
+Exit codes: 0 clean shutdown (SIGINT/SIGTERM), 2 bad argument / port in use / unreadable file (one line on stderr).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+
+from quadlink.link import LinkError, parse_endpoint, parse_signing_key
+from quadlink.params import ParamError, load_airframe, load_gains
+
+from .vehicle import DEFAULT_OUTS, Config, Vehicle
+
+
+class ArgError(Exception):
+    pass
+
+
+def _home(text: str):
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ArgError(f"--home must be LAT,LON,ALT (degrees, degrees, metres AMSL), got {text!r}") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) or abs(lat) > 89 or abs(lon) > 180:
+        raise ArgError(f"--home must have |LAT| <= 89, |LON| <= 180 and a finite ALT, got {text!r}")
+    return lat, lon, alt
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):          # one line, exit 2 (argparse prints the whole usage otherwise)
+        self.exit(2, f"sim-vehicle: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="sim-vehicle", description=__doc__.splitlines()[0])
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4", help="personality (default px4)")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id 1..254 (component is always 1)")
+    p.add_argument("--out", action="append", metavar="URL",
+                   help="link (repeatable; replaces the defaults %s). udpin:/udpout:/tcp:/tcpin: or "
+                        "udpin:// udpout:// tcpout:// tcpin://" % " ".join(DEFAULT_OUTS))
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated time / wall time (0 = as fast as possible)")
+    p.add_argument("--lockstep", action="store_true", help="advance time only per offboard setpoint (see docs)")
+    p.add_argument("--lockstep-timeout", type=float, default=1.0, metavar="S",
+                   help="lockstep: free-run after this many wall seconds without setpoints (default 1)")
+    p.add_argument("--airframe", metavar="FILE", help="airframe TOML (default: the bundled OS4)")
+    p.add_argument("--gains", metavar="FILE", help="controller gains TOML (default: the paper's)")
+    p.add_argument("--home", default="47.397742,8.545594,488.0", metavar="LAT,LON,ALT")
+    p.add_argument("--rate-hz", type=float, default=250.0, help="onboard control rate and lockstep step (Hz)")
+    p.add_argument("--tlog", metavar="FILE", help="write every packet (both directions) as a .tlog")
+    p.add_argument("--log", metavar="FILE", help="CSV state log, one row per control period")
+    p.add_argument("--signing-key", metavar="HEX|@FILE", help="MAVLink 2 signing key (64 hex chars or @FILE)")
+    p.add_argument("--signing-link-id", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of gusts and sensor noise")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a parameter at start (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no log lines on stderr")
+    return p
+
+
+def make_config(args) -> Config:
+    if not 1 <= args.sysid <= 254:
+        raise ArgError(f"--sysid must be in 1..254, got {args.sysid}")
+    if not (math.isfinite(args.speedup) and args.speedup >= 0):
+        raise ArgError(f"--speedup must be a finite number >= 0, got {args.speedup}")
+    if not (math.isfinite(args.rate_hz) and 1 <= args.rate_hz <= 1000):
+        raise ArgError(f"--rate-hz must be in 1..1000, got {args.rate_hz}")
+    if not 0 <= args.signing_link_id <= 255:
+        raise ArgError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
+    outs = tuple(args.out) if args.out else DEFAULT_OUTS
+    for u in outs:
+        parse_endpoint(u)                      # LinkError names the bad value
+    key = parse_signing_key(args.signing_key) if args.signing_key else None
+    return Config(autopilot=args.autopilot, sysid=args.sysid, outs=outs, speedup=args.speedup,
+                  lockstep=args.lockstep, airframe=load_airframe(args.airframe), gains=load_gains(args.gains),
+                  home=_home(args.home), rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
+                  signing_link_id=args.signing_link_id, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
+                  quiet=args.quiet)
+
+
+def _apply_params(v: Vehicle, items) -> None:
+    from .params import ParamError as PErr
+    from quadlink.link import mavlink as ml
+    for item in items or ():
+        name, sep, val = item.partition("=")
+        if not sep:
+            raise ArgError(f"--param must be NAME=VALUE, got {item!r}")
+        p = v.params.by_name.get(name)
+        if p is None:
+            raise ArgError(f"--param: unknown parameter {name!r} for {v.pers.name}")
+        try:
+            value = float(val)
+        except ValueError:
+            raise ArgError(f"--param {name}: value must be a number, got {val!r}") from None
+        try:
+            v.params.set_from_wire(name, value, ml.MAV_PARAM_TYPE_REAL32)
+        except PErr as e:
+            raise ArgError(f"--param {e}") from None
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = make_config(args)
+        v = Vehicle(cfg)
+    except (ArgError, LinkError, ParamError, ValueError) as e:
+        print(f"sim-vehicle: {e}", file=sys.stderr)
+        return 2
+    try:
+        _apply_params(v, args.param)
+    except ArgError as e:
+        v.close()
+        print(f"sim-vehicle: {e}", file=sys.stderr)
+        return 2
+
+    def _stop(signum, frame):
+        v.stop_requested = True
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    links = ", ".join(f"{ln.endpoint} (local {ln.local_address[0]}:{ln.local_address[1]})" for ln in v.links)
+    scope = "loopback only" if all(ln.local_address[0].startswith("127.") for ln in v.links) else \
+        "NOT loopback-only: reachable from the network"
+    if not cfg.quiet:
+        print(f"sim-vehicle: {v.pers.name} quadrotor, system {cfg.sysid} component 1, "
+              f"{'lockstep' if cfg.lockstep else f'speed-up {cfg.speedup:g}'}, control {cfg.rate_hz:g} Hz, "
+              f"physics {cfg.physics_hz:g} Hz; links: {links}; {scope}"
+              f"{'; signing on' if cfg.signing_key else ''}", file=sys.stderr, flush=True)
+    try:
+        if cfg.lockstep:
+            from .lockstep import Lockstep
+            Lockstep(v, cfg.lockstep_timeout_s).run()
+        else:
+            v.run_realtime()
+    finally:
+        if not cfg.quiet:
+            print(f"sim-vehicle: stopped: {v.summary()}", file=sys.stderr, flush=True)
+        v.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,228 @@
+"""COMMAND_LONG / COMMAND_INT (one handler per MAV_CMD) and the SET_MODE message.
+
+Every command addressed to us gets exactly one COMMAND_ACK, sent from (sysid, 1) with target fields = the
+requester (reference §4.2, ML-DOC command.md). Retries (MAVSDK re-sends with confirmation+1 after 0.5 s) are
+idempotent: the handlers look at the vehicle state, so asking to arm an armed vehicle, or to enter the mode it
+is in, is ACCEPTED again. Unused params may be NaN (MAVSDK sends them so): handlers only read what they use.
+Unknown commands -> MAV_RESULT_UNSUPPORTED. Commands for another system, or for a component other than 0/1,
+are not acted on and not acknowledged (counted, logged); commands carrying our own sysid+compid as sender are
+ignored (PX4-RX: loops).
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.link import mavlink as ml
+
+ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = (ml.MAV_RESULT_ACCEPTED, ml.MAV_RESULT_TEMPORARILY_REJECTED,
+                                                       ml.MAV_RESULT_DENIED, ml.MAV_RESULT_UNSUPPORTED,
+                                                       ml.MAV_RESULT_FAILED)
+FORCE_MAGIC = 21196
+REQUESTABLE = {ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "AUTOPILOT_VERSION"}
+AP_ARMABLE = ("IDLE", "ALT_HOLD", "HOLD", "POSHOLD", "GUIDED", "GUIDED_NOGPS", "BRAKE")
+
+
+class Commands:
+    def __init__(self, vehicle):
+        self.v = vehicle
+        C = ml
+        self.handlers = {
+            C.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
+            C.MAV_CMD_DO_SET_MODE: self.do_set_mode,
+            C.MAV_CMD_NAV_TAKEOFF: self.takeoff,
+            C.MAV_CMD_NAV_LAND: self.land,
+            C.MAV_CMD_NAV_RETURN_TO_LAUNCH: self.rtl,
+            C.MAV_CMD_NAV_LOITER_UNLIM: self.loiter,
+            C.MAV_CMD_REQUEST_MESSAGE: self.request_message,
+            C.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
+            C.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
+            C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self.request_capabilities,
+            C.MAV_CMD_GET_HOME_POSITION: self.get_home_position,
+        }
+
+    # ------------------------------------------------------------------ dispatch
+    def handle(self, link, m, is_int: bool) -> None:
+        v = self.v
+        if not v.addressed_to_me(m, "command"):
+            return
+        if is_int:
+            p = (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y), m.z)
+        else:
+            p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+        h = self.handlers.get(m.command)
+        after = None
+        if h is None:
+            result, reason = UNSUPPORTED, f"command {m.command} not supported"
+        else:
+            try:
+                r = h(link, p, m)
+            except Exception as e:          # a handler bug must not take the vehicle down
+                v.log(f"command {m.command} handler error: {type(e).__name__}: {e}")
+                r = (FAILED, "internal error")
+            result, reason = r[0], r[1]
+            after = r[2] if len(r) > 2 else None
+        if result not in (ACCEPTED,):
+            v.log(f"COMMAND {m.command} from {m.get_srcSystem()}/{m.get_srcComponent()}: result {result} ({reason})")
+        link.send(ml.MAVLink_command_ack_message(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
+        if after is not None:
+            after()
+
+    # ------------------------------------------------------------------ commands
+    def arm_disarm(self, link, p, m):
+        v, fc = self.v, self.v.fc
+        force = _near(p[1], FORCE_MAGIC)
+        if p[0] == 1.0:
+            if fc.armed:
+                return ACCEPTED, "already armed"
+            if not v.physics.landed and not force:
+                return DENIED, "not landed"
+            if not force:
+                ok, why = self._arm_checks()
+                if not ok:
+                    v.statustext(4, f"Arming denied: {why}")
+                    return DENIED, why
+            fc.arm(v.t_us)
+            return ACCEPTED, ""
+        if p[0] == 0.0:
+            if not fc.armed:
+                return ACCEPTED, "already disarmed"
+            if not v.physics.landed and not force:
+                v.statustext(4, "Disarming denied: not landed")
+                return DENIED, "in air"
+            fc.disarm("commanded" + (" (forced)" if force else ""))
+            return ACCEPTED, ""
+        return DENIED, f"param1 must be 0 or 1, got {p[0]!r}"
+
+    def _arm_checks(self):
+        v, fc = self.v, self.v.fc
+        if not v.prearm_ok():
+            return False, "pre-arm checks failed"
+        if v.pers.name == "px4":
+            if fc.mode in ("LAND", "RTL"):
+                fc.set_mode("HOLD", "arming")
+            if fc.mode == "OFFBOARD" and not fc.offboard_stream_ok(v.t_us):
+                return False, "no offboard setpoints"
+            return True, ""
+        if fc.mode not in AP_ARMABLE:
+            return False, "Mode not armable"
+        return True, ""
+
+    def _set_mode(self, mode):
+        v, fc = self.v, self.v.fc
+        if mode is None:
+            return DENIED, "unknown or unsupported mode"
+        if mode == fc.mode:
+            return ACCEPTED, "already in mode"
+        if mode == "OFFBOARD" and not fc.offboard_stream_ok(v.t_us):
+            v.statustext(4, "Switching to Offboard denied: no setpoint stream")
+            return TEMP_REJECTED, "no offboard setpoint stream"
+        if mode == "TAKEOFF":
+            if not fc.armed:
+                return DENIED, "takeoff needs an armed vehicle"
+            fc.takeoff_alt = v.params["takeoff_alt"]
+        fc.set_mode(mode, "commanded")
+        return ACCEPTED, ""
+
+    def do_set_mode(self, link, p, m):
+        if not all(math.isfinite(x) for x in (p[0], p[1])):
+            return DENIED, "mode params not finite"
+        sub = p[2] if math.isfinite(p[2]) else 0.0
+        return self._set_mode(self.v.pers.decode_mode(int(p[0]), p[1], sub))
+
+    def takeoff(self, link, p, m):
+        v, fc = self.v, self.v.fc
+        if not fc.armed:
+            return DENIED, "not armed"
+        if v.pers.name == "px4":
+            rel = p[6] - v.home[2] if math.isfinite(p[6]) else math.nan
+            alt = rel if math.isfinite(rel) and rel >= 0.5 else v.params["takeoff_alt"]
+            mode_after = "TAKEOFF"
+        else:
+            if fc.mode != "GUIDED" and fc.mode != "TAKEOFF":
+                return FAILED, "takeoff only in GUIDED"
+            if not math.isfinite(p[6]) or p[6] < 0.5:
+                return DENIED, "takeoff altitude (param7) must be >= 0.5 m"
+            alt = p[6]
+            mode_after = "TAKEOFF"
+        if alt > 500:
+            return DENIED, "takeoff altitude above 500 m"
+        if fc.mode == "TAKEOFF" and abs(fc.takeoff_alt - alt) < 1e-3:
+            return ACCEPTED, "already taking off"
+        fc.takeoff_alt = alt
+        if fc.mode == "TAKEOFF":
+            fc._active = None
+        else:
+            fc.set_mode(mode_after, "takeoff")
+        v.statustext(6, f"Takeoff to {alt:.1f} m")
+        return ACCEPTED, ""
+
+    def land(self, link, p, m):
+        return self._set_mode("LAND")
+
+    def rtl(self, link, p, m):
+        return self._set_mode("RTL")
+
+    def loiter(self, link, p, m):
+        return self._set_mode("HOLD")
+
+    def request_message(self, link, p, m):
+        if not math.isfinite(p[0]):
+            return DENIED, "message id not finite"
+        return self._send_once(link, int(p[0]))
+
+    def _send_once(self, link, msg_id):
+        v = self.v
+        name = REQUESTABLE.get(msg_id) or v.stream_name(msg_id)
+        if name is None:
+            return DENIED, f"message {msg_id} cannot be requested"
+        msg = v.telemetry.build(name)
+        return ACCEPTED, "", (lambda: link.send(msg))
+
+    def request_capabilities(self, link, p, m):
+        return self._send_once(link, ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+
+    def get_home_position(self, link, p, m):
+        return self._send_once(link, ml.MAVLINK_MSG_ID_HOME_POSITION)
+
+    def set_message_interval(self, link, p, m):
+        v = self.v
+        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+            return DENIED, "params not finite"
+        name = v.stream_name(int(p[0]))
+        if name is None:
+            return DENIED, f"message {int(p[0])} cannot be streamed"
+        iv = int(p[1])
+        if iv < -1:
+            return DENIED, "interval must be -1, 0 or > 0 us"
+        if 0 < iv < 1000:
+            iv = 1000              # at most 1 kHz (the physics rate)
+        v.streams_for(link).set_interval(name, iv, v.t_us)
+        return ACCEPTED, ""
+
+    def get_message_interval(self, link, p, m):
+        v = self.v
+        if not math.isfinite(p[0]):
+            return DENIED, "message id not finite"
+        mid = int(p[0])
+        name = v.stream_name(mid)
+        iv = v.streams_for(link).get_interval(name) if name else 0
+        return ACCEPTED, "", (lambda: link.send(ml.MAVLink_message_interval_message(mid, iv)))
+
+    # ------------------------------------------------------------------ SET_MODE message
+    def handle_set_mode(self, link, m) -> None:
+        v = self.v
+        if m.target_system != v.sysid:
+            v.count_ignored("SET_MODE for another system")
+            return
+        result, reason = self._set_mode(v.pers.decode_mode(m.base_mode, m.custom_mode & 0xFFFF if v.pers.name != "px4"
+                                                           else (m.custom_mode >> 16) & 0xFF,
+                                                           (m.custom_mode >> 24) & 0xFF))
+        if result != ACCEPTED:
+            v.log(f"SET_MODE {m.custom_mode}: result {result} ({reason})")
+        # ArduPilot acknowledges SET_MODE with COMMAND_ACK(command = 11) (AP-GCS); harmless for PX4 clients
+        link.send(ml.MAVLink_command_ack_message(ml.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, m.get_srcSystem(),
+                                                 m.get_srcComponent()))
+
+
+def _near(v, target):
+    return math.isfinite(v) and abs(v - target) < 0.5

@@ -1,0 +1,295 @@
+"""Onboard flight modes and failsafes. All control goes through the paper's SMC (quadlink.control) + mixer.
+
+One `tick(t_us)` per control period (1/rate_hz) turns the current mode and setpoint into rotor speeds:
+
+    mode              what the SMC is asked to do
+    disarmed          rotors stopped
+    armed, landed     rotors at idle (no takeoff requested); auto-disarm after disarm_prflt (COM_DISARM_PRFLT /
+                      DISARM_DELAY) if it never left the ground, or disarm_land (COM_DISARM_LAND) after a landing
+    TAKEOFF           climb to the takeoff altitude above the arming point; then PX4 -> HOLD, ArduPilot -> GUIDED
+    HOLD-like         hold the position where the mode was entered (HOLD, POSCTL, ALTCTL, ALT_HOLD, POSHOLD,
+                      BRAKE, IDLE in the air: there is no pilot input, so every manual mode holds)
+    LAND              descend at land_speed above the entry point; touchdown -> rotors idle -> disarm
+    RTL               climb to rtl_alt (if lower), fly home, then land
+    OFFBOARD/GUIDED   follow the last valid setpoint (position, velocity [integrated into a moving position
+                      target], attitude+thrust, attitude+climb rate, body rates+thrust, actuator controls)
+Failsafes (sim time):
+    PX4 OFFBOARD: no valid setpoint for COM_OF_LOSS_T -> COM_OBL_RC_ACT (0,1,2,5 HOLD; 3 RTL; 4 LAND; 6,7 disarm)
+    ArduPilot GUIDED(_NOGPS): attitude/rate/actuator/velocity target older than GUID_TIMEOUT -> level
+    (roll = pitch = 0, yaw kept) and hold altitude; position targets never time out (AP-GUIDED).
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.control.controller import SMCController
+from quadlink.mixer import mix
+
+HOLD_LIKE = ("HOLD", "POSHOLD", "BRAKE", "ALT_HOLD", "POSCTL", "ALTCTL", "IDLE")
+OFFBOARD_MODES = ("OFFBOARD", "GUIDED", "GUIDED_NOGPS")
+IDLE_FRACTION = 0.2          # armed-idle rotor speed as a fraction of the hover speed
+
+
+class FlightControl:
+    def __init__(self, vehicle):
+        self.v = vehicle                        # sim_vehicle.vehicle.Vehicle (physics, params, events)
+        self.rate_hz = vehicle.rate_hz
+        self.dt = 1.0 / self.rate_hz
+        self.mode = vehicle.pers.boot_mode
+        self.armed = False
+        self.failsafe = False
+        self.setpoint = None                    # last valid Setpoint
+        self.setpoint_t_us = -10**12            # time of the last valid setpoint
+        self.controller_id = None               # (sysid, compid) streaming setpoints
+        self.arm_t_us = 0
+        self.left_ground = False
+        self.touchdown_t_us = None
+        self.takeoff_alt = 2.5
+        self.rtl_phase = None
+        self.guided_timed_out = False
+        self._active = None                     # what the SMC is currently tracking (for resets)
+        self._target = [0.0, 0.0, 0.0]
+        self._yaw = 0.0
+        self.rebuild()
+
+    def rebuild(self):
+        """(Re)create the SMC from the current airframe/gains (after a PARAM_SET) and restart it in place."""
+        v = self.v
+        self.ctl = SMCController(v.params.airframe, v.params.gains, rate_hz=self.rate_hz)
+        self.c = v.physics.c
+        self._active = None
+
+    # ------------------------------------------------------------------ transitions
+    def set_mode(self, mode: str, reason: str = "") -> None:
+        if mode == self.mode:
+            return
+        self.mode = mode
+        self._active = None
+        self.rtl_phase = "climb" if mode == "RTL" else None
+        self.guided_timed_out = False
+        self.v.on_mode_change(reason)
+
+    def arm(self, t_us: int) -> None:
+        self.armed = True
+        self.arm_t_us = t_us
+        self.left_ground = False
+        self.touchdown_t_us = None
+        self._active = None
+        self.v.on_arm_change("armed")
+
+    def disarm(self, reason: str) -> None:
+        if not self.armed:
+            return
+        self.armed = False
+        self._active = None
+        if self.mode == "TAKEOFF":
+            self.mode = "HOLD" if self.v.pers.name == "px4" else "GUIDED"
+        self.v.on_arm_change(f"disarmed ({reason})" if reason else "disarmed")
+
+    def offboard_stream_ok(self, t_us: int) -> bool:
+        loss = max(self.v.params["of_loss_t"], 0.05)
+        return self.setpoint is not None and t_us - self.setpoint_t_us <= loss * 1e6
+
+    def accept_setpoint(self, sp, t_us: int) -> None:
+        sp.t_us = t_us
+        self.setpoint = sp
+        self.setpoint_t_us = t_us
+        self.controller_id = sp.source
+        self.guided_timed_out = False
+
+    # ------------------------------------------------------------------ control tick
+    def tick(self, t_us: int):
+        """One control period: mode logic, failsafes, SMC, mixer -> rotor speed command [rad/s] x4."""
+        v, ph = self.v, self.v.physics
+        x = ph.x
+        self._failsafes(t_us)
+        if not self.armed:
+            self.left_ground = False
+            return (0.0, 0.0, 0.0, 0.0)
+        if not ph.on_ground:
+            self.left_ground = True
+            self.touchdown_t_us = None
+        idle = IDLE_FRACTION * v.params.airframe.omega_hover_rad_s
+        mode = self.mode
+        # landed logic
+        if ph.landed and self._wants_ground(mode):
+            if self.left_ground or mode in ("LAND", "RTL"):
+                if self.touchdown_t_us is None:
+                    self.touchdown_t_us = t_us
+                    v.statustext(6, "Landing detected")
+                delay = v.params["disarm_land"] if v.pers.name == "px4" else 0.5
+                if (t_us - self.touchdown_t_us) >= delay * 1e6:
+                    self.disarm("landed")
+                    return (0.0,) * 4
+            else:
+                dp = v.params["disarm_prflt"]
+                if dp > 0 and (t_us - self.arm_t_us) >= dp * 1e6:
+                    self.disarm("no takeoff within %g s" % dp)
+                    return (0.0,) * 4
+            self._active = None
+            return (idle,) * 4
+        u = self._control(mode, x, t_us)
+        return mix(u[0], u[1], u[2], u[3], self.c)
+
+    def _wants_ground(self, mode) -> bool:
+        """True if the mode, with the vehicle landed, keeps it on the ground (no takeoff requested)."""
+        if mode in ("LAND",) or mode in HOLD_LIKE:
+            return True
+        if mode == "RTL":
+            return self.rtl_phase == "land" or not self.left_ground
+        if mode == "TAKEOFF":
+            return False
+        if mode in OFFBOARD_MODES:
+            sp = self.setpoint
+            if sp is None or self.guided_timed_out:
+                return True
+            if sp.kind == "position":
+                return sp.pos[2] <= 0.05
+            if sp.kind == "velocity":
+                return sp.vel[2] <= 0.0
+            if sp.climb_rate is not None:
+                return sp.climb_rate <= 0.0
+            thrust = sp.thrust_N if sp.thrust_N is not None else sp.u[0]
+            return thrust <= self.c.mass_kg * self.c.gravity_m_s2
+        return True
+
+    def _start(self, key, x, target, yaw):
+        """Restart the SMC's references at the current state when what it tracks changes."""
+        if self._active != key:
+            self._active = key
+            self.ctl.reset(x, target_xyz=target, yaw_rad=yaw)
+            self._target = list(target)
+            self._yaw = yaw
+        else:
+            self.ctl.set_target(target[0], target[1], target[2], yaw)
+
+    def _hold_here(self, key, x):
+        if self._active != key:
+            self._start(key, x, (x[8], x[10], x[6]), x[4])
+        else:
+            self.ctl.set_target(*self._target, self._yaw)
+
+    def _control(self, mode, x, t_us):
+        ctl, om = self.ctl, self.v.physics.omega_rel
+        v = self.v
+        if mode == "TAKEOFF":
+            if self._active != "takeoff":
+                self._start("takeoff", x, (x[8], x[10], self.takeoff_alt), x[4])
+            if abs(x[6] - self.takeoff_alt) < 0.15 and abs(x[7]) < 0.25:
+                v.statustext(6, "Takeoff complete")
+                self.set_mode("HOLD" if v.pers.name == "px4" else "GUIDED", "takeoff complete")
+                self._start("hold", x, (x[8], x[10], self.takeoff_alt), x[4])
+            return ctl.update(x, om)
+        if mode == "LAND":
+            if self._active != "land":
+                self._start("land", x, (x[8], x[10], x[6]), x[4])
+            self._descend(x)
+            return ctl.update(x, om)
+        if mode == "RTL":
+            return self._rtl(x, om)
+        if mode in OFFBOARD_MODES:
+            return self._offboard(x, om, t_us)
+        self._hold_here("hold", x)
+        return ctl.update(x, om)
+
+    def _descend(self, x):
+        tz = max(self._target[2] - self.v.params["land_speed"] * self.dt, -1.0)
+        if tz > x[6] + 1.0:      # don't let the target run away above a vehicle that sinks faster
+            tz = x[6] + 1.0
+        self._target[2] = tz
+        self.ctl.set_target(self._target[0], self._target[1], tz, self._yaw)
+
+    def _rtl(self, x, om):
+        alt = max(self.v.params["rtl_alt"], 1.0)
+        if self.rtl_phase == "climb":
+            if self._active != "rtl_climb":
+                self._start("rtl_climb", x, (x[8], x[10], max(x[6], alt)), x[4])
+            if abs(x[6] - self._target[2]) < 0.3:
+                self.rtl_phase = "return"
+        if self.rtl_phase == "return":
+            if self._active != "rtl_return":
+                self._start("rtl_return", x, (0.0, 0.0, max(x[6], alt)), x[4])
+            if math.hypot(x[8], x[10]) < 0.3 and math.hypot(x[9], x[11]) < 0.3:
+                self.rtl_phase = "land"
+                self.v.statustext(6, "RTL: landing at home")
+        if self.rtl_phase == "land":
+            if self._active != "rtl_land":
+                self._start("rtl_land", x, (0.0, 0.0, x[6]), x[4])
+            self._descend(x)
+        return self.ctl.update(x, om)
+
+    def _offboard(self, x, om, t_us):
+        ctl, sp = self.ctl, self.setpoint
+        if sp is None:
+            self._hold_here("hold", x)
+            return ctl.update(x, om)
+        if self.guided_timed_out:                    # ArduPilot GUID_TIMEOUT: level, hold altitude
+            if self._active != "level":
+                self._start("level", x, (x[8], x[10], x[6]), x[4])
+            _phi, _th, _psi, u1 = ctl.update_position(x)
+            return ctl.update_attitude(x, om, 0.0, 0.0, self._yaw, u1)
+        kind = sp.kind
+        if kind == "position":
+            yaw = self._yaw_from(sp, x)
+            self._start("pos", x, sp.pos, yaw)
+            return ctl.update(x, om)
+        if kind == "velocity":
+            if self._active != "vel":
+                self._start("vel", x, (x[8], x[10], x[6]), x[4])
+            dt = self.dt
+            t = self._target
+            t[0] += sp.vel[0] * dt
+            t[1] += sp.vel[1] * dt
+            t[2] += sp.vel[2] * dt
+            # keep the carrot within 2 m of the vehicle so a blocked climb (ground) cannot wind up
+            for i, k in ((0, 8), (1, 10), (2, 6)):
+                t[i] = min(max(t[i], x[k] - 2.0), x[k] + 2.0)
+            self._yaw = self._yaw_from(sp, x)
+            ctl.set_target(t[0], t[1], t[2], self._yaw)
+            return ctl.update(x, om)
+        if kind == "actuator":
+            self._active = None
+            return sp.u
+        if sp.climb_rate is not None:                # ArduPilot: thrust as climb rate
+            if self._active != "climb":
+                self._start("climb", x, (x[8], x[10], x[6]), x[4])
+            self._target[2] = min(max(self._target[2] + sp.climb_rate * self.dt, x[6] - 2.0), x[6] + 2.0)
+            ctl.set_target(x[8], x[10], self._target[2], x[4])
+            _phi, _th, _psi, u1 = ctl.update_position(x)
+        else:
+            u1 = sp.thrust_N
+            if self._active not in ("att", "rates"):
+                ctl.reset(x)
+            self._active = "att" if kind == "attitude" else "rates"
+        if kind == "attitude":
+            return ctl.update_attitude(x, om, sp.att[0], sp.att[1], sp.att[2], u1)
+        return ctl.update_rates(x, om, sp.rates[0], sp.rates[1], sp.rates[2], u1)
+
+    def _yaw_from(self, sp, x):
+        if sp.yaw is not None:
+            return sp.yaw
+        if sp.yaw_rate is not None:
+            self._yaw = self._yaw + sp.yaw_rate * self.dt
+            return self._yaw
+        return self._yaw if self._active else x[4]
+
+    # ------------------------------------------------------------------ failsafes
+    def _failsafes(self, t_us):
+        v = self.v
+        if self.mode == "OFFBOARD" and self.armed and not self.offboard_stream_ok(t_us):
+            act = int(v.params["obl_act"])
+            self.failsafe = True
+            v.statustext(4, f"Failsafe: offboard setpoints lost for > {v.params['of_loss_t']:g} s")
+            if act in (6, 7):
+                self.disarm("offboard loss")
+                self.set_mode("HOLD", "offboard loss")
+            else:
+                self.set_mode({3: "RTL", 4: "LAND"}.get(act, "HOLD"), "offboard loss")
+        elif self.mode in ("GUIDED", "GUIDED_NOGPS") and self.setpoint is not None and not self.guided_timed_out:
+            sp = self.setpoint
+            if sp.kind != "position" and t_us - self.setpoint_t_us > v.params["guid_timeout"] * 1e6:
+                self.guided_timed_out = True
+                self._active = None
+                v.statustext(4, f"Guided: target timed out after {v.params['guid_timeout']:g} s, holding altitude")
+        if self.failsafe and (not self.armed or self.mode == "OFFBOARD"):
+            self.failsafe = False

@@ -1,0 +1,210 @@
+"""The parameter table: every setting the vehicle really uses, with PX4 / ArduPilot names and units.
+
+Each entry has an internal key (SI units), the name each personality shows (None = not shown there), a
+per-personality scale (ArduPilot keeps some values in cm or cm/s), the MAVLink type, limits and what it changes.
+Airframe (SIM_*) and controller-gain (SMC_*) entries are the fields of quadlink.params.Airframe / Gains; setting
+one rebuilds the model coefficients or the SMC controller (validated by quadlink.params; rejected if invalid).
+PARAM_SET of a read-only or invalid value is answered with PARAM_VALUE carrying the unchanged value (the
+MAVLink parameter protocol's way of refusing, ML-DOC parameter.md) plus a STATUSTEXT with the reason.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from quadlink.link import mavlink as ml
+from quadlink.params import Airframe, Gains
+
+REAL = ml.MAV_PARAM_TYPE_REAL32
+INT = ml.MAV_PARAM_TYPE_INT32
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    key: str
+    px4: str | None
+    ap: str | None
+    kind: int            # REAL or INT
+    default: float
+    lo: float
+    hi: float
+    unit: str
+    doc: str
+    ap_scale: float = 1.0     # shown value = SI value * ap_scale on ArduPilot (cm, cm/s)
+    readonly: bool = False
+    group: str = "vehicle"    # vehicle | airframe | gains
+
+
+def _d(key, px4, ap, kind, default, lo, hi, unit, doc, **kw):
+    return ParamDef(key, px4, ap, kind, default, lo, hi, unit, doc, **kw)
+
+
+VEHICLE_PARAMS = [
+    _d("of_loss_t", "COM_OF_LOSS_T", None, REAL, 1.0, 0.0, 60.0, "s",
+       "offboard setpoint-stream loss timeout; then COM_OBL_RC_ACT (PX4-PARAMS)"),
+    _d("obl_act", "COM_OBL_RC_ACT", None, INT, 0, 0, 7, "",
+       "offboard-loss action: 0 position,1 altitude,2 stabilized,5 hold (all: HOLD), 3 return, 4 land, 6/7 disarm"),
+    _d("disarm_prflt", "COM_DISARM_PRFLT", "DISARM_DELAY", REAL, 10.0, 0.0, 127.0, "s",
+       "auto-disarm when armed on the ground without taking off (0 = never)"),
+    _d("disarm_land", "COM_DISARM_LAND", None, REAL, 2.0, 0.0, 20.0, "s", "disarm this long after touchdown"),
+    _d("takeoff_alt", "MIS_TAKEOFF_ALT", None, REAL, 2.5, 0.5, 100.0, "m",
+       "takeoff altitude when MAV_CMD_NAV_TAKEOFF gives none (NaN param7)"),
+    _d("rtl_alt", "RTL_RETURN_ALT", "RTL_ALT", REAL, 15.0, 1.0, 300.0, "m",
+       "return altitude above home (RTL climbs to it if lower)", ap_scale=100.0),
+    _d("land_speed", "MPC_LAND_SPEED", "LAND_SPEED", REAL, 0.7, 0.2, 5.0, "m/s",
+       "descent speed in LAND / final RTL", ap_scale=100.0),
+    _d("guid_timeout", None, "GUID_TIMEOUT", REAL, 3.0, 0.1, 5.0, "s",
+       "GUIDED attitude/rate/actuator target timeout: then level and hold altitude (AP-PARAMS)"),
+    _d("guid_options", None, "GUID_OPTIONS", INT, 0, 0, 255, "",
+       "bit 3 (8): SET_ATTITUDE_TARGET thrust is thrust, else climb rate (AP-PARAMS)"),
+    _d("speed_up", None, "WPNAV_SPEED_UP", REAL, 2.5, 0.1, 10.0, "m/s",
+       "climb rate at thrust 1.0 in climb-rate mode", ap_scale=100.0),
+    _d("speed_dn", None, "WPNAV_SPEED_DN", REAL, 1.5, 0.1, 5.0, "m/s",
+       "descent rate at thrust 0.0 in climb-rate mode", ap_scale=100.0),
+    _d("thr_hover", "MPC_THR_HOVER", "MOT_THST_HOVER", REAL, 0.5, 0.0, 1.0, "",
+       "hover throttle = weight / thrust_max of the airframe (read-only: change SIM_MASS or SIM_WMAX)",
+       readonly=True),
+    _d("sysid", "MAV_SYS_ID", "SYSID_THISMAV", INT, 1, 1, 254, "", "this vehicle's MAVLink system id"),
+    _d("wind_n", "SIM_WIND_N", "SIM_WIND_N", REAL, 0.0, -50.0, 50.0, "m/s", "mean wind towards north"),
+    _d("wind_e", "SIM_WIND_E", "SIM_WIND_E", REAL, 0.0, -50.0, 50.0, "m/s", "mean wind towards east"),
+    _d("wind_d", "SIM_WIND_D", "SIM_WIND_D", REAL, 0.0, -20.0, 20.0, "m/s", "mean wind downwards"),
+    _d("gust", "SIM_GUST", "SIM_GUST", REAL, 0.0, 0.0, 20.0, "m/s", "gust standard deviation per axis"),
+    _d("noise", "SIM_NOISE", "SIM_NOISE", REAL, 0.0, 0.0, 10.0, "", "sensor noise scale (0 = off)"),
+    _d("batt_mah", "SIM_BATT_MAH", "SIM_BATT_MAH", REAL, 8000.0, 100.0, 1e6, "mAh", "battery capacity"),
+]
+
+_AF_NAMES = {"mass_kg": "SIM_MASS", "arm_length_m": "SIM_ARM", "ixx_kg_m2": "SIM_IXX", "iyy_kg_m2": "SIM_IYY",
+             "izz_kg_m2": "SIM_IZZ", "rotor_inertia_kg_m2": "SIM_JR", "thrust_coeff_N_s2": "SIM_KT",
+             "drag_coeff_N_m_s2": "SIM_KD", "gravity_m_s2": "SIM_GRAV", "omega_max_rad_s": "SIM_WMAX",
+             "motor_tau_s": "SIM_MOT_TAU", "linear_drag_N_s_m": "SIM_DRAG"}
+_GAIN_NAMES = {"alpha_roll_1_s": "SMC_ALPHA_ROLL", "alpha_pitch_1_s": "SMC_ALPHA_PITCH",
+               "alpha_yaw_1_s": "SMC_ALPHA_YAW", "k_switch_roll_rad_s2": "SMC_KSW_ROLL",
+               "k_linear_roll_1_s": "SMC_KLIN_ROLL", "k_switch_pitch_rad_s2": "SMC_KSW_PITCH",
+               "k_linear_pitch_1_s": "SMC_KLIN_PITCH", "k_switch_yaw_rad_s2": "SMC_KSW_YAW",
+               "k_linear_yaw_1_s": "SMC_KLIN_YAW", "alpha_z_1_s": "SMC_ALPHA_Z", "k_switch_z_m_s2": "SMC_KSW_Z",
+               "k_linear_z_1_s": "SMC_KLIN_Z", "alpha_xy_1_s": "SMC_ALPHA_XY", "k_switch_xy_m_s2": "SMC_KSW_XY",
+               "k_linear_xy_1_s": "SMC_KLIN_XY", "tilt_max_deg": "SMC_TILT_MAX", "speed_max_xy_m_s": "SMC_VXY_MAX",
+               "accel_max_xy_m_s2": "SMC_AXY_MAX", "speed_max_z_m_s": "SMC_VZ_MAX",
+               "accel_max_z_m_s2": "SMC_AZ_MAX", "attitude_filter_wn_rad_s": "SMC_ATT_WN",
+               "attitude_filter_zeta": "SMC_ATT_ZETA", "boundary_layer": "SMC_BLAYER", "function": "SMC_SWITCH"}
+SWITCH_FUNCS = ("sign", "sat", "tanh")
+
+
+def _model_defs(cls, names, group):
+    out = []
+    for f in fields(cls):
+        if f.name not in names:
+            continue
+        n = names[f.name]
+        if f.name == "function":
+            out.append(_d("gains.function", n, n, INT, 0, 0, 2, "", "switching function 0 sign, 1 sat, 2 tanh",
+                          group=group))
+            continue
+        if f.name == "name":
+            continue
+        out.append(_d(f"{group}.{f.name}", n, n, REAL, 0.0, -math.inf, math.inf, f.name.rsplit("_", 1)[-1],
+                      f"{cls.__name__}.{f.name} (validated by quadlink.params)", group=group))
+    return out
+
+
+ALL_PARAMS = VEHICLE_PARAMS + _model_defs(Airframe, _AF_NAMES, "airframe") + _model_defs(Gains, _GAIN_NAMES, "gains")
+assert all(len(n) <= 16 for p in ALL_PARAMS for n in (p.px4, p.ap) if n), "MAVLink param ids are at most 16 chars"
+
+
+class ParamError(ValueError):
+    pass
+
+
+class ParamTable:
+    """Values (SI) by key, plus the personality's view: names, order, encodings."""
+
+    def __init__(self, personality, airframe: Airframe, gains: Gains, on_change=None):
+        self.pers = personality
+        self.values = {p.key: float(p.default) for p in VEHICLE_PARAMS}
+        self.airframe, self.gains = airframe, gains
+        self.on_change = on_change          # callable(key, table) after a successful set; may raise ValueError
+        attr = "px4" if personality.name == "px4" else "ap"
+        self.defs = sorted((p for p in ALL_PARAMS if getattr(p, attr)), key=lambda p: getattr(p, attr))
+        self._attr = attr
+        self.by_name = {getattr(p, attr): p for p in self.defs}
+        self.index = {getattr(p, attr): i for i, p in enumerate(self.defs)}
+        self._refresh_derived()
+
+    def __getitem__(self, key):
+        return self.values[key]
+
+    def name(self, p: ParamDef) -> str:
+        return getattr(p, self._attr)
+
+    def _scale(self, p: ParamDef) -> float:
+        return p.ap_scale if self._attr == "ap" else 1.0
+
+    def _refresh_derived(self):
+        self.values["thr_hover"] = self.airframe.hover_throttle
+
+    def si_value(self, p: ParamDef) -> float:
+        if p.group == "airframe":
+            return float(getattr(self.airframe, p.key.split(".", 1)[1]))
+        if p.group == "gains":
+            f = p.key.split(".", 1)[1]
+            v = getattr(self.gains, f)
+            return float(SWITCH_FUNCS.index(v)) if f == "function" else float(v)
+        return self.values[p.key]
+
+    def wire(self, p: ParamDef):
+        """(param_value float as sent, param_type) for PARAM_VALUE."""
+        v = self.si_value(p) * self._scale(p)
+        if p.kind == INT:
+            return self.pers.encode_int(int(round(v))), INT
+        return float(v), REAL
+
+    def set_from_wire(self, name: str, value: float, ptype: int) -> ParamDef:
+        """Apply PARAM_SET; raise ParamError(reason) if refused (the caller echoes the old value)."""
+        p = self.by_name.get(name)
+        if p is None:
+            raise ParamError(f"unknown parameter {name!r}")
+        if p.readonly:
+            raise ParamError(f"{name} is read-only")
+        if ptype in (ml.MAV_PARAM_TYPE_REAL32, ml.MAV_PARAM_TYPE_REAL64):
+            raw = float(value)
+        else:
+            raw = float(self.pers.decode_int(value))
+        if not math.isfinite(raw):
+            raise ParamError(f"{name}: value must be finite")
+        si = raw / self._scale(p)
+        if p.kind == INT:
+            si = float(int(round(si)))
+        if not p.lo <= si <= p.hi:
+            raise ParamError(f"{name}: {raw:g} out of range [{p.lo * self._scale(p):g}, {p.hi * self._scale(p):g}]")
+        self._apply(p, si)
+        return p
+
+    def set_si(self, key: str, si: float) -> None:
+        p = next(d for d in ALL_PARAMS if d.key == key)
+        self._apply(p, si)
+
+    def _apply(self, p: ParamDef, si: float) -> None:
+        old_af, old_g, old_v = self.airframe, self.gains, dict(self.values)
+        try:
+            if p.group == "airframe":
+                self.airframe = _replace(self.airframe, p.key.split(".", 1)[1], si)
+            elif p.group == "gains":
+                f = p.key.split(".", 1)[1]
+                val = SWITCH_FUNCS[int(si)] if f == "function" else si
+                self.gains = _replace(self.gains, f, val)
+            else:
+                self.values[p.key] = si
+            self._refresh_derived()
+            if self.on_change:
+                self.on_change(p.key, self)
+        except (ValueError, IndexError) as e:
+            self.airframe, self.gains, self.values = old_af, old_g, old_v
+            raise ParamError(f"{self.name(p)}: {e}") from None
+
+
+def _replace(obj, field_name, value):
+    import dataclasses
+    try:
+        return dataclasses.replace(obj, **{field_name: value})
+    except ValueError as e:
+        raise ValueError(str(e).split(": ")[-1]) from None

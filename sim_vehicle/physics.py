@@ -1,0 +1,139 @@
+"""Vehicle physics: quadlink.model.rk4_step at a fixed step (1 kHz) plus what a flying vehicle needs.
+
+The equations live in quadlink.model (eqs 15-21, corrected); this module only adds, around each step:
+- first-order motor lag  w' = (w_cmd - w) / tau  (exact discretisation; tau = 0 is ideal motors);
+- wind: constant NED wind plus seeded gusts (first-order filtered noise), passed to the model, which applies
+  it through the airframe's linear_drag_N_s_m (0 in the paper: then wind has no effect; set SIM_DRAG);
+- ground contact at z = 0 (home altitude): no sinking (z clamped), no bouncing (vertical speed into the
+  ground removed); while the thrust cannot lift the vehicle it sits level and still (friction);
+- landed detection: in contact and still for `landed_after_s`;
+- specific force (what an IMU measures) from the velocity change over the step, for HIGHRES_IMU;
+- optional sensor noise, applied to measurements only, never to the true state (seeded, off by default).
+Paper frame throughout (world NWU z up, body FLU); telemetry converts through quadlink.frames.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+
+from quadlink.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_step
+from quadlink.params import Airframe
+
+FORCE_EPS = 1e-6
+
+
+class Physics:
+    def __init__(self, airframe: Airframe, step_s: float = 0.001, seed: int = 0):
+        self.step_s = step_s
+        self.rng = random.Random(seed)
+        self.noise_rng = random.Random(seed + 1)
+        self.wind_ned = (0.0, 0.0, 0.0)     # mean wind [m/s] NED
+        self.gust_std = 0.0                 # gust standard deviation [m/s] per axis
+        self.gust_tau_s = 2.0
+        self._gust = [0.0, 0.0, 0.0]        # paper frame
+        self.noise = 0.0                    # 0 = off, 1 = nominal sensor noise
+        self.landed_after_s = 0.3
+        self.x = hover_state()
+        self.w = [0.0] * 4                  # actual rotor speeds [rad/s]
+        self.w_cmd = [0.0] * 4
+        self.t = 0.0
+        self.on_ground = True
+        self.landed = True
+        self._still_s = self.landed_after_s
+        self.accel_paper = (0.0, 0.0, 0.0)  # last step's world acceleration [m/s^2]
+        self.set_airframe(airframe)
+
+    def set_airframe(self, af: Airframe, drag_N_s_m: float | None = None) -> None:
+        self.airframe = af
+        c = coefficients(af)
+        if drag_N_s_m is not None:
+            c = dataclasses.replace(c, linear_drag_N_s_m=drag_N_s_m)
+        self.c = c
+        self.motor_tau_s = af.motor_tau_s
+        self._lag = 1.0 - math.exp(-self.step_s / af.motor_tau_s) if af.motor_tau_s > 0 else 1.0
+
+    def set_rotor_command(self, w) -> None:
+        wm = self.c.omega_max_rad_s
+        self.w_cmd = [0.0 if not (v == v) else (0.0 if v < 0.0 else wm if v > wm else float(v)) for v in w]
+
+    @property
+    def omega_rel(self) -> float:
+        w = self.w
+        return w[1] + w[3] - w[0] - w[2]        # errata E9, as in quadlink.model.rotor_inputs
+
+    @property
+    def thrust_N(self) -> float:
+        b = self.c.thrust_coeff_N_s2
+        return b * sum(v * v for v in self.w)
+
+    def _wind_paper(self):
+        n, e, d = self.wind_ned
+        base = (n, -e, -d)                     # NED -> NWU (quadlink.frames mapping A)
+        if self.gust_std > 0.0:
+            a = self.step_s / self.gust_tau_s
+            k = self.gust_std * math.sqrt(2.0 * a)
+            g = self._gust
+            for i in range(3):
+                g[i] += -a * g[i] + k * self.rng.gauss(0.0, 1.0)
+            return (base[0] + g[0], base[1] + g[1], base[2] + g[2])
+        return base
+
+    def step(self) -> None:
+        """Advance one physics step."""
+        h = self.step_s
+        if self._lag < 1.0:
+            lag = self._lag
+            self.w = [a + lag * (b - a) for a, b in zip(self.w, self.w_cmd)]
+        else:
+            self.w = list(self.w_cmd)
+        x0 = self.x
+        vx0, vy0, vz0 = x0[VX], x0[VY], x0[VZ]
+        wind = self._wind_paper() if (self.gust_std > 0.0 or self.wind_ned != (0.0, 0.0, 0.0)) else (0.0, 0.0, 0.0)
+        x = rk4_step(self.t, x0, self.w, self.c, h, wind)
+        self.t += h
+        # ground contact
+        if x[Z] <= 0.0:
+            x[Z] = 0.0
+            if x[VZ] < 0.0:
+                x[VZ] = 0.0
+            c = self.c
+            lift = self.thrust_N * math.cos(x[PHI]) * math.cos(x[THETA])
+            if lift <= c.mass_kg * c.gravity_m_s2 + FORCE_EPS:
+                # sits on the ground: level, still, heading kept
+                x[VX] = x[VY] = x[VZ] = 0.0
+                x[PHI] = x[THETA] = 0.0
+                x[P] = x[Q] = x[R] = 0.0
+            self.on_ground = True
+        else:
+            self.on_ground = False
+        if self.on_ground and abs(x[VZ]) < 0.05 and abs(x[VX]) < 0.2 and abs(x[VY]) < 0.2:
+            self._still_s += h
+        else:
+            self._still_s = 0.0
+        self.landed = self._still_s >= self.landed_after_s
+        self.accel_paper = ((x[VX] - vx0) / h, (x[VY] - vy0) / h, (x[VZ] - vz0) / h)
+        self.x = x
+
+    # ------------------------------------------------------------------ measurements
+    def specific_force_body_flu(self):
+        """Accelerometer reading in the body frame FLU [m/s^2]: R^T (a - g_vec), g_vec = (0, 0, -g)."""
+        ax, ay, az = self.accel_paper
+        az += self.c.gravity_m_s2
+        x = self.x
+        sphi, cphi = math.sin(x[PHI]), math.cos(x[PHI])
+        sth, cth = math.sin(x[THETA]), math.cos(x[THETA])
+        sps, cps = math.sin(x[PSI]), math.cos(x[PSI])
+        # R = Rz(psi) Ry(theta) Rx(phi); body = R^T world
+        r00, r01, r02 = cps * cth, cps * sth * sphi - sps * cphi, cps * sth * cphi + sps * sphi
+        r10, r11, r12 = sps * cth, sps * sth * sphi + cps * cphi, sps * sth * cphi - cps * sphi
+        r20, r21, r22 = -sth, cth * sphi, cth * cphi
+        return (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az)
+
+    def noisy(self, value: float, std: float) -> float:
+        if self.noise <= 0.0:
+            return value
+        return value + self.noise * std * self.noise_rng.gauss(0.0, 1.0)
+
+    def position(self):
+        return self.x[X], self.x[Y], self.x[Z]

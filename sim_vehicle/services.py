@@ -1,0 +1,137 @@
+"""Microservices other than commands: parameters, mission (minimum), TIMESYNC, REQUEST_DATA_STREAM.
+
+- Parameters (ML-DOC parameter.md, reference §4.2): PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE with
+  param_count/param_index; PARAM_REQUEST_READ by name or index; PARAM_SET -> apply, echo PARAM_VALUE on every
+  link (refused: echo the unchanged value + STATUSTEXT). INT32 values use the personality's encoding.
+- Mission (ML-DOC mission.md): MISSION_REQUEST_LIST -> MISSION_COUNT(0) for any mission_type; an upload
+  (MISSION_COUNT > 0, or items) is refused with MISSION_ACK(MAV_MISSION_UNSUPPORTED); clearing
+  (MISSION_CLEAR_ALL, or MISSION_COUNT 0) -> MISSION_ACK(ACCEPTED); item requests -> MISSION_ACK(INVALID_SEQUENCE).
+- TIMESYNC (ML-DOC timesync.md): a request (tc1 = 0) is answered with tc1 = our simulated time [ns], ts1 echoed.
+- REQUEST_DATA_STREAM (ArduPilot only, AP-REQ): sets the interval of every message of the stream group on
+  the link it came from; rate 0 or start_stop 0 stops the group.
+"""
+from __future__ import annotations
+
+from quadlink.link import mavlink as ml
+
+from .params import ParamError
+from .telemetry import AP_STREAMS
+
+
+class Services:
+    def __init__(self, vehicle):
+        self.v = vehicle
+
+    # ------------------------------------------------------------------ parameters
+    def _value_msg(self, p):
+        t = self.v.params
+        value, ptype = t.wire(p)
+        name = t.name(p)
+        return ml.MAVLink_param_value_message(name.encode(), value, ptype, len(t.defs), t.index[name])
+
+    def param_request_list(self, link, m):
+        if not self.v.addressed_to_me(m, "param"):
+            return
+        for p in self.v.params.defs:
+            link.send(self._value_msg(p))
+
+    def param_request_read(self, link, m):
+        if not self.v.addressed_to_me(m, "param"):
+            return
+        t = self.v.params
+        if m.param_index >= 0:
+            if m.param_index >= len(t.defs):
+                self.v.count_ignored(f"PARAM_REQUEST_READ index {m.param_index} out of range")
+                return
+            p = t.defs[m.param_index]
+        else:
+            p = t.by_name.get(_name(m.param_id))
+            if p is None:
+                self.v.count_ignored(f"PARAM_REQUEST_READ unknown {_name(m.param_id)!r}")
+                return
+        link.send(self._value_msg(p))
+
+    def param_set(self, link, m):
+        v = self.v
+        if not v.addressed_to_me(m, "param"):
+            return
+        name = _name(m.param_id)
+        t = v.params
+        try:
+            p = t.set_from_wire(name, m.param_value, m.param_type)
+            v.log(f"param {name} set")
+        except ParamError as e:
+            v.statustext(4, f"Param not set: {e}"[:50])
+            v.log(f"PARAM_SET refused: {e}")
+            p = t.by_name.get(name)
+            if p is None:
+                return
+        msg = self._value_msg(p)
+        for ln in v.links:
+            ln.send(msg)
+
+    # ------------------------------------------------------------------ mission
+    def mission_request_list(self, link, m):
+        if not self.v.addressed_to_me(m, "mission"):
+            return
+        link.send(ml.MAVLink_mission_count_message(m.get_srcSystem(), m.get_srcComponent(), 0,
+                                                   getattr(m, "mission_type", 0)))
+
+    def mission_count(self, link, m):
+        if not self.v.addressed_to_me(m, "mission"):
+            return
+        mt = getattr(m, "mission_type", 0)
+        if m.count == 0:
+            result = ml.MAV_MISSION_ACCEPTED
+        else:
+            result = ml.MAV_MISSION_UNSUPPORTED
+            self.v.statustext(4, "Mission upload not supported by sim_vehicle")
+        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(), result, mt))
+
+    def mission_clear_all(self, link, m):
+        if not self.v.addressed_to_me(m, "mission"):
+            return
+        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(), ml.MAV_MISSION_ACCEPTED,
+                                                 getattr(m, "mission_type", 0)))
+
+    def mission_item(self, link, m):
+        if not self.v.addressed_to_me(m, "mission"):
+            return
+        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(),
+                                                 ml.MAV_MISSION_UNSUPPORTED, getattr(m, "mission_type", 0)))
+
+    def mission_request(self, link, m):
+        if not self.v.addressed_to_me(m, "mission"):
+            return
+        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(),
+                                                 ml.MAV_MISSION_INVALID_SEQUENCE, getattr(m, "mission_type", 0)))
+
+    def mission_ack(self, link, m):
+        pass                      # end of a (zero-item) download: nothing to do
+
+    # ------------------------------------------------------------------ timesync / streams
+    def timesync(self, link, m):
+        if m.tc1 == 0:
+            link.send(ml.MAVLink_timesync_message(self.v.t_us * 1000, m.ts1))
+
+    def request_data_stream(self, link, m):
+        v = self.v
+        if v.pers.name != "ardupilot":
+            v.count_ignored("REQUEST_DATA_STREAM (PX4 does not implement it)")
+            return
+        if not v.addressed_to_me(m, "stream"):
+            return
+        groups = list(AP_STREAMS) if m.req_stream_id == ml.MAV_DATA_STREAM_ALL else [m.req_stream_id]
+        streams = v.streams_for(link)
+        for g in groups:
+            for name in AP_STREAMS.get(g, ()):
+                if m.start_stop == 0 or m.req_message_rate == 0:
+                    streams.set_interval(name, -1, v.t_us)
+                else:
+                    streams.set_interval(name, max(1000, int(1e6 / m.req_message_rate)), v.t_us)
+
+
+def _name(pid) -> str:
+    if isinstance(pid, bytes):
+        pid = pid.decode("ascii", "replace")
+    return pid.rstrip("\x00")

@@ -1,0 +1,223 @@
+"""Telemetry: one builder per message (state -> MAVLink, through quadlink.frames), and per-link streams.
+
+All timestamps are simulated time. Default rates (Hz) follow PX4 SITL's GCS link (PX4-RCMAV: 50 Hz attitude and
+position) and MAVSDK's needs (reference §4.2: SYS_STATUS health bits, HOME_POSITION, EXTENDED_SYS_STATE).
+Rates are per link and changed by MAV_CMD_SET_MESSAGE_INTERVAL (both personalities) or, for ArduPilot,
+REQUEST_DATA_STREAM (AP-REQ stream groups below). Interval semantics (ML-XML): -1 off, 0 default, >0 us.
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.frames import euler_to_quat, flip_euler, flip_vec
+from quadlink.link import mavlink as ml
+from quadlink.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
+
+EARTH_R_M = 6_378_137.0
+DEFAULT_HZ = {
+    "HEARTBEAT": 1.0, "ATTITUDE": 50.0, "ATTITUDE_QUATERNION": 50.0, "LOCAL_POSITION_NED": 50.0,
+    "GLOBAL_POSITION_INT": 10.0, "ODOMETRY": 30.0, "HIGHRES_IMU": 50.0, "SYS_STATUS": 2.0,
+    "EXTENDED_SYS_STATE": 2.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": 5.0, "BATTERY_STATUS": 1.0,
+    "VFR_HUD": 4.0, "SERVO_OUTPUT_RAW": 10.0, "ACTUATOR_OUTPUT_STATUS": 10.0,
+}
+# ArduPilot REQUEST_DATA_STREAM groups (AP-REQ)
+AP_STREAMS = {
+    ml.MAV_DATA_STREAM_RAW_SENSORS: ("HIGHRES_IMU",),
+    ml.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE"),
+    ml.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
+    ml.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    ml.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "ATTITUDE_QUATERNION"),
+    ml.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+    ml.MAV_DATA_STREAM_EXTRA3: ("BATTERY_STATUS", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS", "HOME_POSITION"),
+}
+SENSORS = (ml.MAV_SYS_STATUS_SENSOR_3D_GYRO | ml.MAV_SYS_STATUS_SENSOR_3D_ACCEL | ml.MAV_SYS_STATUS_SENSOR_3D_MAG
+           | ml.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | ml.MAV_SYS_STATUS_SENSOR_GPS
+           | ml.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | ml.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | ml.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | ml.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+           | ml.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | ml.MAV_SYS_STATUS_AHRS | ml.MAV_SYS_STATUS_SENSOR_BATTERY)
+NAN = float("nan")
+
+
+class Telemetry:
+    """Builds messages from the vehicle's state. `build(name)` -> message object or None."""
+
+    def __init__(self, vehicle):
+        self.v = vehicle
+        self.builders = {n: getattr(self, "_" + n.lower()) for n in DEFAULT_HZ}
+        self.builders["AUTOPILOT_VERSION"] = self._autopilot_version
+
+    def build(self, name: str):
+        b = self.builders.get(name)
+        return b() if b else None
+
+    # -- helpers
+    def _ned(self):
+        x = self.v.physics.x
+        return flip_vec((x[X], x[Y], x[Z])), flip_vec((x[VX], x[VY], x[VZ]))
+
+    def _euler(self):
+        x = self.v.physics.x
+        return flip_euler(x[PHI], x[THETA], x[PSI]), flip_vec((x[P], x[Q], x[R]))
+
+    def _ms(self):
+        return (self.v.t_us // 1000) & 0xFFFFFFFF
+
+    def _latlon(self):
+        (n, e, d), _ = self._ned()
+        lat0, lon0, alt0 = self.v.home
+        lat = lat0 + math.degrees(n / EARTH_R_M)
+        lon = lon0 + math.degrees(e / (EARTH_R_M * math.cos(math.radians(lat0))))
+        return int(round(lat * 1e7)), int(round(lon * 1e7)), alt0 - d
+
+    # -- builders
+    def _heartbeat(self):
+        v, fc = self.v, self.v.fc
+        return ml.MAVLink_heartbeat_message(
+            ml.MAV_TYPE_QUADROTOR, v.pers.autopilot, v.pers.base_mode(fc.mode, fc.armed),
+            v.pers.custom_mode(fc.mode), v.pers.system_status(fc.armed, v.physics.landed, fc.failsafe), 3)
+
+    def _attitude(self):
+        (r, p, y), (pr, qr, rr) = self._euler()
+        ph = self.v.physics
+        return ml.MAVLink_attitude_message(self._ms(), ph.noisy(r, 0.002), ph.noisy(p, 0.002), ph.noisy(y, 0.004),
+                                           ph.noisy(pr, 0.01), ph.noisy(qr, 0.01), ph.noisy(rr, 0.01))
+
+    def _attitude_quaternion(self):
+        (r, p, y), (pr, qr, rr) = self._euler()
+        q = euler_to_quat(r, p, y)
+        return ml.MAVLink_attitude_quaternion_message(self._ms(), q[0], q[1], q[2], q[3], pr, qr, rr, (0, 0, 0, 0))
+
+    def _local_position_ned(self):
+        (n, e, d), (vn, ve, vd) = self._ned()
+        ph = self.v.physics
+        return ml.MAVLink_local_position_ned_message(self._ms(), ph.noisy(n, 0.02), ph.noisy(e, 0.02),
+                                                     ph.noisy(d, 0.02), ph.noisy(vn, 0.02), ph.noisy(ve, 0.02),
+                                                     ph.noisy(vd, 0.02))
+
+    def _global_position_int(self):
+        lat, lon, alt = self._latlon()
+        (_, _, d), (vn, ve, vd) = self._ned()
+        (_, _, yaw), _ = self._euler()
+        hdg = int(round(math.degrees(yaw) * 100)) % 36000
+        return ml.MAVLink_global_position_int_message(self._ms(), lat, lon, int(alt * 1000), int(-d * 1000),
+                                                      _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg)
+
+    def _odometry(self):
+        (n, e, d), (vn, ve, vd) = self._ned()
+        (r, p, y), (pr, qr, rr) = self._euler()
+        q = euler_to_quat(r, p, y)
+        # velocity in the child frame BODY_FRD: R^T v (R from q, body->NED)
+        cy, sy, cp, sp_, cr, sr = math.cos(y), math.sin(y), math.cos(p), math.sin(p), math.cos(r), math.sin(r)
+        bx = cp * cy * vn + cp * sy * ve - sp_ * vd
+        by = (sr * sp_ * cy - cr * sy) * vn + (sr * sp_ * sy + cr * cy) * ve + sr * cp * vd
+        bz = (cr * sp_ * cy + sr * sy) * vn + (cr * sp_ * sy - sr * cy) * ve + cr * cp * vd
+        cov = [NAN] + [0.0] * 20
+        return ml.MAVLink_odometry_message(self.v.t_us, ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_BODY_FRD, n, e, d, q,
+                                           bx, by, bz, pr, qr, rr, cov, cov, 0, ml.MAV_ESTIMATOR_TYPE_NAIVE, 100)
+
+    def _highres_imu(self):
+        ph = self.v.physics
+        f = flip_vec(ph.specific_force_body_flu())
+        _, (pr, qr, rr) = self._euler()
+        alt = self.v.home[2] + ph.x[Z]
+        press = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return ml.MAVLink_highres_imu_message(
+            self.v.t_us, ph.noisy(f[0], 0.05), ph.noisy(f[1], 0.05), ph.noisy(f[2], 0.05),
+            ph.noisy(pr, 0.005), ph.noisy(qr, 0.005), ph.noisy(rr, 0.005), 0.21, 0.0, 0.42,
+            ph.noisy(press, 0.01), 0.0, alt, 25.0, 0x1FFF, 0)
+
+    def _sys_status(self):
+        v = self.v
+        health = SENSORS
+        if v.prearm_ok():
+            health |= ml.MAV_SYS_STATUS_PREARM_CHECK
+        b = v.battery
+        st = v.link_stats_total()
+        return ml.MAVLink_sys_status_message(
+            SENSORS, SENSORS, health, int(v.load_permille), int(b.voltage_v * 1000), int(b.current_a * 100),
+            int(b.remaining_pct), 0, min(st, 65535), min(v.rejected_setpoints, 65535),
+            min(v.ignored_messages, 65535), 0, 0)
+
+    def _extended_sys_state(self):
+        return ml.MAVLink_extended_sys_state_message(ml.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
+
+    def _home_position(self):
+        lat0, lon0, alt0 = self.v.home
+        return ml.MAVLink_home_position_message(int(round(lat0 * 1e7)), int(round(lon0 * 1e7)), int(alt0 * 1000),
+                                                0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self.v.t_us)
+
+    def _gps_raw_int(self):
+        lat, lon, alt = self._latlon()
+        _, (vn, ve, _vd) = self._ned()
+        gs = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if gs > 0.2 else 65535
+        return ml.MAVLink_gps_raw_int_message(self.v.t_us, ml.GPS_FIX_TYPE_3D_FIX, lat, lon, int(alt * 1000),
+                                              80, 120, int(gs * 100), cog, 14)
+
+    def _battery_status(self):
+        b = self.v.battery
+        cell = int(b.voltage_v * 1000 / 4)
+        volts = [cell] * 4 + [65535] * 6
+        return ml.MAVLink_battery_status_message(0, ml.MAV_BATTERY_FUNCTION_ALL, ml.MAV_BATTERY_TYPE_LIPO, 2500,
+                                                 volts, int(b.current_a * 100), int(b.consumed_mah),
+                                                 int(b.consumed_mah * 3.6 * 14.8 / 100), int(b.remaining_pct))
+
+    def _vfr_hud(self):
+        (_, _, d), (vn, ve, vd) = self._ned()
+        (_, _, yaw), _ = self._euler()
+        ph = self.v.physics
+        thr = int(round(100 * ph.thrust_N / ph.airframe.thrust_max_N))
+        gs = math.hypot(vn, ve)
+        return ml.MAVLink_vfr_hud_message(gs, gs, int(round(math.degrees(yaw))) % 360, thr,
+                                          self.v.home[2] - d, -vd)
+
+    def _servo_output_raw(self):
+        ph = self.v.physics
+        wm = ph.c.omega_max_rad_s
+        pwm = [int(1000 + 1000 * w / wm) if self.v.fc.armed else 900 for w in ph.w]
+        return ml.MAVLink_servo_output_raw_message(self.v.t_us & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0)
+
+    def _actuator_output_status(self):
+        w = self.v.physics.w
+        return ml.MAVLink_actuator_output_status_message(self.v.t_us, 4, list(w) + [0.0] * 28)
+
+    def _autopilot_version(self):
+        v = self.v
+        return ml.MAVLink_autopilot_version_message(
+            v.pers.caps, v.pers.flight_sw_version(), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209, 0x5156,
+            0x5155414400000000 | v.sysid, [0] * 18)
+
+
+def _i16(v):
+    v = int(round(v))
+    return -32768 if v < -32768 else 32767 if v > 32767 else v
+
+
+class Streams:
+    """Per-link message intervals in simulated microseconds, and what is due."""
+
+    def __init__(self):
+        self.interval_us = {n: int(1e6 / hz) for n, hz in DEFAULT_HZ.items()}
+        self.next_us = {n: 0 for n in DEFAULT_HZ}
+
+    def set_interval(self, name: str, interval_us: int, now_us: int) -> None:
+        """interval_us: -1 off, 0 default, > 0 interval."""
+        if interval_us == 0:
+            interval_us = int(1e6 / DEFAULT_HZ[name]) if name in DEFAULT_HZ else -1
+        self.interval_us[name] = interval_us
+        self.next_us[name] = now_us
+
+    def get_interval(self, name: str) -> int:
+        return self.interval_us.get(name, -1)
+
+    def due(self, now_us: int, skip=()):
+        out = []
+        nxt = self.next_us
+        for name, iv in self.interval_us.items():
+            if iv <= 0 or name in skip:
+                continue
+            if now_us >= nxt.get(name, 0):
+                out.append(name)
+                n = nxt.get(name, 0) + iv
+                nxt[name] = n if n > now_us else now_us + iv
+        return out

@@ -1,0 +1,362 @@
+"""The vehicle: links, message dispatch (one handler per message type), the control/physics step, real-time loop.
+
+Time: physics steps of `step_us` (1000 us = 1 kHz); the onboard control period is `period_steps` physics steps
+(round(physics_hz / rate_hz)); `t_us` (simulated time) is the only clock any MAVLink timestamp uses.
+Loops: real time (`--speedup F`, F = 0 as fast as possible) here, lockstep in sim_vehicle.lockstep.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+from quadlink.link import MavConnection, TlogWriter
+from quadlink.link import mavlink as ml
+from quadlink.params import Airframe, Gains
+
+from . import setpoints as spm
+from .commands import Commands
+from .modes import OFFBOARD_MODES, FlightControl
+from .params import ParamTable
+from .personality import personality
+from .physics import Physics
+from .services import Services
+from .telemetry import DEFAULT_HZ, Streams, Telemetry
+
+DEFAULT_OUTS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
+RADIO_STATUS_ID = ml.MAVLINK_MSG_ID_RADIO_STATUS
+
+
+@dataclass
+class Config:
+    autopilot: str = "px4"
+    sysid: int = 1
+    outs: tuple = DEFAULT_OUTS
+    speedup: float = 1.0
+    lockstep: bool = False
+    airframe: Airframe | None = None
+    gains: Gains | None = None
+    home: tuple = (47.397742, 8.545594, 488.0)      # PX4 SITL's default home (Zurich)
+    rate_hz: float = 250.0
+    physics_hz: float = 1000.0
+    tlog: str | None = None
+    log: str | None = None
+    signing_key: bytes | None = None
+    signing_link_id: int = 0
+    seed: int = 0
+    lockstep_timeout_s: float = 1.0
+    quiet: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+class Battery:
+    """4S LiPo, linear discharge 16.8 V -> 13.2 V, current ~ idle + k * (thrust/weight)^1.5."""
+
+    def __init__(self, capacity_mah: float):
+        self.capacity_mah = capacity_mah
+        self.consumed_mah = 0.0
+        self.current_a = 0.0
+        self.voltage_v = 16.8
+
+    def update(self, thrust_N: float, weight_N: float, armed: bool, dt_s: float):
+        self.current_a = (0.4 + 12.0 * (thrust_N / weight_N) ** 1.5) if armed else 0.4
+        self.consumed_mah += self.current_a * dt_s / 3.6
+        frac = min(self.consumed_mah / self.capacity_mah, 1.0)
+        self.voltage_v = 16.8 - 3.6 * frac - 0.01 * self.current_a
+
+    @property
+    def remaining_pct(self) -> float:
+        return max(0.0, 100.0 * (1.0 - self.consumed_mah / self.capacity_mah))
+
+
+class Vehicle:
+    def __init__(self, cfg: Config):
+        from quadlink.params import load_airframe, load_gains
+        self.cfg = cfg
+        self.pers = personality(cfg.autopilot)
+        self.sysid = cfg.sysid
+        self.rate_hz = cfg.rate_hz
+        self.step_us = int(round(1e6 / cfg.physics_hz))
+        self.period_steps = max(1, int(round(cfg.physics_hz / cfg.rate_hz)))
+        self.period_us = self.period_steps * self.step_us
+        self.home = cfg.home
+        self.t_us = 0
+        af = cfg.airframe or load_airframe()
+        self.params = ParamTable(self.pers, af, cfg.gains or load_gains(), on_change=self._param_changed)
+        self.params.values["sysid"] = float(cfg.sysid)
+        self.physics = Physics(af, self.step_us * 1e-6, cfg.seed)
+        self.battery = Battery(self.params["batt_mah"])
+        self.fc = FlightControl(self)
+        self.telemetry = Telemetry(self)
+        self.commands = Commands(self)
+        self.services = Services(self)
+        self.rejected_setpoints = 0
+        self.ignored_messages = 0
+        self.handler_errors = 0
+        self.load_permille = 0
+        self._log_times: dict = {}
+        self._pending_heartbeat = False
+        self.stop_requested = False
+        self._tlog = TlogWriter(cfg.tlog, lambda: self.t_us) if cfg.tlog else None
+        self._csv = open(cfg.log, "w") if cfg.log else None
+        if self._csv:
+            self._csv.write("t_us,mode,armed," + ",".join(f"x{i}" for i in range(12)) + ",w1,w2,w3,w4\n")
+        self.links: list = []
+        try:
+            for url in cfg.outs:
+                self.links.append(MavConnection(url, cfg.sysid, 1, tlog=self._tlog))
+        except Exception:
+            self.close()
+            raise
+        if cfg.signing_key is not None:
+            for ln in self.links:
+                ln.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
+                                 allow_unsigned=lambda mid: mid == RADIO_STATUS_ID)
+        self._streams = {id(ln): Streams() for ln in self.links}
+        self._name_by_id = {getattr(ml, "MAVLINK_MSG_ID_" + n): n for n in DEFAULT_HZ}
+        c, s = self.commands, self.services
+        self.handlers = {
+            "COMMAND_LONG": lambda ln, m: c.handle(ln, m, False),
+            "COMMAND_INT": lambda ln, m: c.handle(ln, m, True),
+            "SET_MODE": c.handle_set_mode,
+            "PARAM_REQUEST_LIST": s.param_request_list, "PARAM_REQUEST_READ": s.param_request_read,
+            "PARAM_SET": s.param_set,
+            "MISSION_REQUEST_LIST": s.mission_request_list, "MISSION_COUNT": s.mission_count,
+            "MISSION_CLEAR_ALL": s.mission_clear_all, "MISSION_ITEM_INT": s.mission_item,
+            "MISSION_ITEM": s.mission_item, "MISSION_REQUEST_INT": s.mission_request,
+            "MISSION_REQUEST": s.mission_request, "MISSION_ACK": s.mission_ack,
+            "TIMESYNC": s.timesync, "REQUEST_DATA_STREAM": s.request_data_stream,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint, "SET_ATTITUDE_TARGET": self._on_setpoint,
+            "SET_ACTUATOR_CONTROL_TARGET": self._on_setpoint,
+        }
+        self.on_setpoint_message = None        # lockstep hook: called after each setpoint message for us
+
+    # ------------------------------------------------------------------ helpers used by handlers
+    def log(self, text: str, key: str | None = None) -> None:
+        """A log line on stderr, at most one per second per key (so hostile input cannot flood it)."""
+        if self.cfg.quiet:
+            return
+        k = key or text[:24]
+        now = time.monotonic()
+        if now - self._log_times.get(k, -10.0) < 1.0:
+            return
+        self._log_times[k] = now
+        print(f"sim_vehicle: [{self.t_us / 1e6:9.3f}] {text}", file=sys.stderr, flush=True)
+
+    def statustext(self, severity: int, text: str) -> None:
+        msg = ml.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
+        for ln in self.links:
+            ln.send(msg)
+        self.log(text, key="st:" + text)
+
+    def count_ignored(self, what: str) -> None:
+        self.ignored_messages += 1
+        self.log(f"ignored: {what} (total {self.ignored_messages})", key="ign:" + what[:16])
+
+    def addressed_to_me(self, m, what: str) -> bool:
+        ts, tc = getattr(m, "target_system", 0), getattr(m, "target_component", 0)
+        if m.get_srcSystem() == self.sysid and m.get_srcComponent() == 1:
+            self.count_ignored(f"{what} from our own system/component id")
+            return False
+        if ts not in (0, self.sysid):
+            self.count_ignored(f"{m.get_type()} for system {ts}")
+            return False
+        if tc not in (0, 1):
+            self.count_ignored(f"{m.get_type()} for component {tc}")
+            return False
+        return True
+
+    def stream_name(self, msg_id: int):
+        return self._name_by_id.get(msg_id)
+
+    def streams_for(self, link) -> Streams:
+        return self._streams[id(link)]
+
+    def prearm_ok(self) -> bool:
+        return self.battery.remaining_pct > 10.0
+
+    def landed_state(self) -> int:
+        fc, ph = self.fc, self.physics
+        if ph.landed and not (fc.armed and fc.mode == "TAKEOFF"):
+            return ml.MAV_LANDED_STATE_ON_GROUND
+        if fc.mode == "TAKEOFF":
+            return ml.MAV_LANDED_STATE_TAKEOFF
+        if fc.mode == "LAND" or (fc.mode == "RTL" and fc.rtl_phase == "land"):
+            return ml.MAV_LANDED_STATE_LANDING
+        return ml.MAV_LANDED_STATE_IN_AIR
+
+    def link_stats_total(self) -> int:
+        return sum(ln.stats.rx_bad for ln in self.links)
+
+    def on_mode_change(self, reason: str) -> None:
+        self._pending_heartbeat = True
+        self.statustext(6, f"Mode {self.pers.mode_label(self.fc.mode)}" + (f" ({reason})" if reason else ""))
+
+    def on_arm_change(self, what: str) -> None:
+        self._pending_heartbeat = True
+        self.statustext(6, what.capitalize())
+
+    def _param_changed(self, key: str, table: ParamTable) -> None:
+        if key.startswith(("airframe.", "gains.")) or key in ("wind_n", "wind_e", "wind_d", "gust", "noise"):
+            ph = self.physics
+            if key.startswith("airframe."):
+                ph.set_airframe(table.airframe)
+            ph.wind_ned = (table["wind_n"], table["wind_e"], table["wind_d"])
+            ph.gust_std = table["gust"]
+            ph.noise = table["noise"]
+            self.fc.rebuild()
+        elif key == "sysid":
+            self.sysid = int(table["sysid"])
+            for ln in self.links:
+                ln.source_system = self.sysid
+            self._pending_heartbeat = True
+        elif key == "batt_mah":
+            self.battery.capacity_mah = table["batt_mah"]
+
+    # ------------------------------------------------------------------ setpoints
+    def _on_setpoint(self, link, m) -> None:
+        if not self.addressed_to_me(m, "setpoint"):
+            return
+        try:
+            self._apply_setpoint(m)
+        finally:
+            if self.on_setpoint_message is not None:
+                self.on_setpoint_message()
+
+    def _apply_setpoint(self, m) -> None:
+        fc, p, ap = self.fc, self.params, self.pers.name == "ardupilot"
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        if ap and fc.mode not in ("GUIDED", "GUIDED_NOGPS", "TAKEOFF"):
+            self.count_ignored(f"{m.get_type()} outside GUIDED")
+            return
+        if (fc.armed and fc.mode in OFFBOARD_MODES and fc.controller_id not in (None, src)
+                and fc.offboard_stream_ok(self.t_us)):
+            self.count_ignored(f"setpoint from {src[0]}/{src[1]}: {fc.controller_id} is in control")
+            return
+        t = m.get_type()
+        try:
+            if t == "SET_POSITION_TARGET_LOCAL_NED":
+                if ap and fc.mode == "GUIDED_NOGPS":
+                    raise spm.Rejected("GUIDED_NOGPS accepts only SET_ATTITUDE_TARGET")
+                sp = spm.position_target(m, self.physics.x, ap)
+            elif t == "SET_ATTITUDE_TARGET":
+                sp = spm.attitude_target(m, p.airframe, ap, bool(int(p["guid_options"]) & 8), p["speed_up"],
+                                         p["speed_dn"])
+            else:
+                sp = spm.actuator_target(m, p.airframe)
+        except spm.Rejected as e:
+            self.rejected_setpoints += 1
+            self.log(f"setpoint rejected ({t}): {e} [total {self.rejected_setpoints}]", key="rej:" + str(e)[:20])
+            return
+        sp.source = src
+        fc.accept_setpoint(sp, self.t_us)
+        if ap and fc.mode == "TAKEOFF":
+            fc.set_mode("GUIDED", "new target")
+
+    # ------------------------------------------------------------------ dispatch and time
+    def dispatch(self, link, m) -> None:
+        h = self.handlers.get(m._type)
+        if h is None:
+            return                     # heartbeats and everything we don't serve
+        try:
+            h(link, m)
+        except Exception as e:         # never let one message take the vehicle down
+            self.handler_errors += 1
+            self.log(f"{m._type} handler error: {type(e).__name__}: {e} [total {self.handler_errors}]",
+                     key="err:" + m._type)
+
+    def poll_links(self, timeout_s: float) -> None:
+        import select
+        if timeout_s > 0:
+            try:
+                select.select(self.links, (), (), timeout_s)
+            except (OSError, ValueError):
+                time.sleep(timeout_s)
+        for ln in self.links:
+            for m in ln.poll(0.0):
+                self.dispatch(ln, m)
+                if self.stop_requested:
+                    return
+
+    def advance_period(self) -> None:
+        """One control tick, then `period_steps` physics steps; t_us advances by period_us."""
+        fc, ph = self.fc, self.physics
+        ph.set_rotor_command(fc.tick(self.t_us))
+        self.battery.update(ph.thrust_N, ph.airframe.weight_N, fc.armed, self.period_us * 1e-6)
+        if self._csv:
+            x, w = ph.x, ph.w
+            self._csv.write(f"{self.t_us},{fc.mode},{int(fc.armed)}," + ",".join(repr(v) for v in x) + ","
+                            + ",".join(repr(v) for v in w) + "\n")
+        step = ph.step
+        for _ in range(self.period_steps):
+            step()
+        self.t_us += self.period_us
+
+    def send_heartbeat(self) -> None:
+        hb = self.telemetry.build("HEARTBEAT")
+        for ln in self.links:
+            ln.send(hb)
+        self._pending_heartbeat = False
+
+    def send_due(self, always=(), skip_due=()) -> None:
+        """Send each link's due streams, then the `always` messages (in order)."""
+        if self._pending_heartbeat:
+            self.send_heartbeat()
+        built: dict = {}
+        t = self.t_us
+        build = self.telemetry.build
+        for ln in self.links:
+            for name in self._streams[id(ln)].due(t, skip_due):
+                msg = built.get(name) or built.setdefault(name, build(name))
+                ln.send(msg)
+            for name in always:
+                msg = built.get(name) or built.setdefault(name, build(name))
+                ln.send(msg)
+
+    def run_realtime(self) -> None:
+        speedup = self.cfg.speedup
+        period_wall = self.period_us * 1e-6 / speedup if speedup > 0 else 0.0
+        next_tick = time.monotonic()
+        last_hb_wall = 0.0
+        cpu0, wall0 = time.process_time(), time.monotonic()
+        while not self.stop_requested:
+            now = time.monotonic()
+            n = 0
+            while (period_wall == 0.0 or now >= next_tick) and n < 50:
+                self.advance_period()
+                self.send_due()
+                next_tick += period_wall
+                n += 1
+                if period_wall == 0.0 and n >= 10:
+                    break
+            if n >= 50:
+                next_tick = now            # cannot keep up: let simulated time slip rather than burst
+            if now - last_hb_wall >= 1.0:  # at least 1 Hz wall clock, whatever the speed-up
+                if speedup < 1.0:
+                    self.send_heartbeat()
+                last_hb_wall = now
+                cpu1 = time.process_time()
+                self.load_permille = min(1000, int(1000 * (cpu1 - cpu0) / max(now - wall0, 1e-6)))
+                cpu0, wall0 = cpu1, now
+            self.poll_links(max(0.0, next_tick - time.monotonic()) if period_wall else 0.0)
+
+    def close(self) -> None:
+        for ln in self.links:
+            ln.close()
+        if self._tlog:
+            self._tlog.close()
+        if self._csv:
+            self._csv.close()
+            self._csv = None
+
+    def summary(self) -> str:
+        st = [ln.stats for ln in self.links]
+        return (f"t={self.t_us / 1e6:.3f} s, rx {sum(s.rx_packets for s in st)} ok / {sum(s.rx_bad for s in st)} bad "
+                f"(crc {sum(s.rx_crc_errors for s in st)}, signature {sum(s.rx_sig_rejected for s in st)}), "
+                f"setpoints rejected {self.rejected_setpoints}, ignored {self.ignored_messages}, "
+                f"handler errors {self.handler_errors}")
+
+
+def _finite(*v):
+    return all(math.isfinite(x) for x in v)
