@@ -108,9 +108,83 @@ def derivative(t, x, u, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
 def rk4_step(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math):
     """One classical Runge-Kutta step of length h [s] with the rotor speeds w held (zero-order hold).
 
-    Returns the new state as a list (floats or arrays, as given)."""
+    Returns the new state as a list (floats or arrays, as given). Same arithmetic as the textbook RK4 over
+    derivative() (rk4_step_reference; tests/test_model.py checks they agree) but unrolled for speed."""
+    return rk4_steps(t, x, w, c, h, 1, wind, trig)
+
+
+def rk4_steps(t, x, w, c: Coefficients, h, n: int, wind=(0.0, 0.0, 0.0), trig=math):
+    """n RK4 steps of length h with the rotor speeds w held (zero-order hold between controller ticks).
+
+    Unrolled for speed (issue 2: >= 50x real time in pure Python): the four stages only need the angles,
+    rates and velocities, because the angle/position rows of eq (21) are x_(2i-1)' = x_(2i); eqs (19)-(20)
+    and every coefficient are evaluated once for all n steps. Rows, as in derivative():
+        p'  = q (r a1 + a2 Omega) + b1 U2         eq (21) row 2, (17) row 1 with E8, E12
+        q'  = p (r a3 + a4 Omega) + b2 U3         eq (21) row 4 corrected (E11)
+        r'  = p q a5 + b3 U4                      eq (21) row 6
+        vz' = cphi cth U1/m - g                   eq (21) row 8, (15)
+        vx' = (cphi sth cpsi + sphi spsi) U1/m    eq (21) row 10 (u_x = R e3, E3)
+        vy' = (cphi sth spsi - sphi cpsi) U1/m    eq (21) row 12
+    minus the optional linear drag kd (v - wind)."""
+    w1, w2, w3, w4 = w
+    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    b = c.thrust_coeff_N_s2
+    bl = b * c.arm_length_m
+    om = w2 + w4 - w1 - w3          # Omega, errata E9 (as in rotor_inputs)
+    sin, cos = trig.sin, trig.cos
+    a1, a3, a5 = c.a1, c.a3, c.a5
+    a2om, a4om = c.a2 * om, c.a4 * om
+    t2, t4, t6 = c.b1 * bl * (s4 - s2), c.b2 * bl * (s3 - s1), c.b3 * c.drag_coeff_N_m_s2 * (s1 + s3 - s2 - s4)
+    f_m = b * (s1 + s2 + s3 + s4) / c.mass_kg
+    g = c.gravity_m_s2
+    kd = c.linear_drag_N_s_m / c.mass_kg
+    wx, wy, wz = wind
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(n):
+        phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x
+        # stage 1
+        sphi, cphi = sin(phi), cos(phi); sth, cth = sin(th), cos(th); spsi, cpsi = sin(psi), cos(psi)
+        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+        dp1 = q * (r * a1 + a2om) + t2; dq1 = p * (r * a3 + a4om) + t4; dr1 = p * q * a5 + t6
+        az1 = cf * cth - g - kd * (vz - wz); ax1 = cfs * cpsi + sf * spsi - kd * (vx - wx); ay1 = cfs * spsi - sf * cpsi - kd * (vy - wy)
+        p2 = p + hh * dp1; q2 = q + hh * dq1; r2 = r + hh * dr1; vz2 = vz + hh * az1; vx2 = vx + hh * ax1; vy2 = vy + hh * ay1
+        # stage 2
+        a = phi + hh * p; sphi, cphi = sin(a), cos(a)
+        a = th + hh * q; sth, cth = sin(a), cos(a)
+        a = psi + hh * r; spsi, cpsi = sin(a), cos(a)
+        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+        dp2 = q2 * (r2 * a1 + a2om) + t2; dq2 = p2 * (r2 * a3 + a4om) + t4; dr2 = p2 * q2 * a5 + t6
+        az2 = cf * cth - g - kd * (vz2 - wz); ax2 = cfs * cpsi + sf * spsi - kd * (vx2 - wx); ay2 = cfs * spsi - sf * cpsi - kd * (vy2 - wy)
+        p3 = p + hh * dp2; q3 = q + hh * dq2; r3 = r + hh * dr2; vz3 = vz + hh * az2; vx3 = vx + hh * ax2; vy3 = vy + hh * ay2
+        # stage 3
+        a = phi + hh * p2; sphi, cphi = sin(a), cos(a)
+        a = th + hh * q2; sth, cth = sin(a), cos(a)
+        a = psi + hh * r2; spsi, cpsi = sin(a), cos(a)
+        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+        dp3 = q3 * (r3 * a1 + a2om) + t2; dq3 = p3 * (r3 * a3 + a4om) + t4; dr3 = p3 * q3 * a5 + t6
+        az3 = cf * cth - g - kd * (vz3 - wz); ax3 = cfs * cpsi + sf * spsi - kd * (vx3 - wx); ay3 = cfs * spsi - sf * cpsi - kd * (vy3 - wy)
+        p4 = p + h * dp3; q4 = q + h * dq3; r4 = r + h * dr3; vz4 = vz + h * az3; vx4 = vx + h * ax3; vy4 = vy + h * ay3
+        # stage 4
+        a = phi + h * p3; sphi, cphi = sin(a), cos(a)
+        a = th + h * q3; sth, cth = sin(a), cos(a)
+        a = psi + h * r3; spsi, cpsi = sin(a), cos(a)
+        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+        dp4 = q4 * (r4 * a1 + a2om) + t2; dq4 = p4 * (r4 * a3 + a4om) + t4; dr4 = p4 * q4 * a5 + t6
+        az4 = cf * cth - g - kd * (vz4 - wz); ax4 = cfs * cpsi + sf * spsi - kd * (vx4 - wx); ay4 = cfs * spsi - sf * cpsi - kd * (vy4 - wy)
+        x = [phi + h6 * (p + 2.0 * (p2 + p3) + p4), p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+             th + h6 * (q + 2.0 * (q2 + q3) + q4), q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+             psi + h6 * (r + 2.0 * (r2 + r3) + r4), r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
+             z + h6 * (vz + 2.0 * (vz2 + vz3) + vz4), vz + h6 * (az1 + 2.0 * (az2 + az3) + az4),
+             xx + h6 * (vx + 2.0 * (vx2 + vx3) + vx4), vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+             y + h6 * (vy + 2.0 * (vy2 + vy3) + vy4), vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4)]
+    return x
+
+
+def rk4_step_reference(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math):
+    """Textbook RK4 over derivative(): the slow, obviously-correct version rk4_step is tested against."""
     f = derivative
-    u = rotor_inputs(w, c)          # constant over the step: eqs (19)-(20) once, not four times
+    u = rotor_inputs(w, c)
     k1 = f(t, x, u, c, wind, trig)
     hh = 0.5 * h
     k2 = f(t + hh, [a + hh * b for a, b in zip(x, k1)], u, c, wind, trig)

@@ -12,8 +12,11 @@ import numpy as np
 
 from .control.controller import SMCController
 from .mixer import mix
-from .model import coefficients, hover_state, rk4_step, rotor_inputs
+from .model import coefficients, hover_state, rk4_step, rk4_steps
 from .params import Airframe, Gains
+
+DIVERGENCE_FACTOR = 3.0      # position error > 3x the initial distance ...
+DIVERGENCE_MARGIN_M = 10.0   # ... plus 10 m counts as diverged
 
 LOG_COLUMNS = ("t", "phi", "p", "theta", "q", "psi", "r", "z", "vz", "x", "vx", "y", "vy",
                "U1", "U2", "U3", "U4", "w1", "w2", "w3", "w4",
@@ -35,48 +38,72 @@ class SimResult:
 
 
 def simulate(airframe: Airframe, gains: Gains, target=(10.0, 10.0, 10.0), duration_s: float = 20.0, *,
-             yaw_rad: float = 0.0, rate_hz: float = 250.0, physics_hz: float = 1000.0, as_printed: bool = False,
-             reference: str | None = None, mixer_mode: str = "attitude_priority", x0=None) -> SimResult:
-    """Fly from rest (default: the origin) to `target` (paper frame, m) and log every control tick."""
+             yaw_rad: float = 0.0, rate_hz: float = 250.0, physics_hz: float = 1000.0, as_printed=False,
+             reference: str | None = None, mixer_mode: str = "attitude_priority", x0=None,
+             stop_on_divergence: bool = True) -> SimResult:
+    """Fly from rest (default: the origin) to `target` (paper frame, m) and log every control tick.
+
+    The run is flagged `diverged` (and, with stop_on_divergence, stopped) when the state stops being
+    finite, the vehicle tumbles past the paper's own attitude bound |phi|, |theta| <= pi/2 (eq 1, where
+    the Euler model and eq 41 break down), or the position error grows beyond DIVERGENCE_FACTOR times the
+    initial distance plus DIVERGENCE_MARGIN_M. notes[] then holds a one-line reason with the time."""
+    for name, v in (("duration_s", duration_s), ("rate_hz", rate_hz), ("physics_hz", physics_hz)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
     n_sub = int(round(physics_hz / rate_hz))
     if n_sub < 1 or abs(n_sub * rate_hz - physics_hz) > 1e-6 * physics_hz:
         raise ValueError(f"physics_hz ({physics_hz}) must be an integer multiple of rate_hz ({rate_hz})")
     c = coefficients(airframe)
-    ctl = SMCController(airframe, gains, rate_hz, as_printed=as_printed, reference=reference)
+    ctl = SMCController(airframe, gains, rate_hz, as_printed=as_printed, reference=reference, coeffs=c)
     x = list(x0) if x0 is not None else hover_state()
     ctl.reset(x, target, yaw_rad)
+    tx, ty, tz = (float(v) for v in target)
+    d0 = math.sqrt((tx - x[8]) ** 2 + (ty - x[10]) ** 2 + (tz - x[6]) ** 2)
+    err_max2 = (DIVERGENCE_FACTOR * d0 + DIVERGENCE_MARGIN_M) ** 2
     h = 1.0 / physics_hz
     n = int(round(duration_s * rate_hz)) + 1
-    log = np.full((n, len(LOG_COLUMNS)), np.nan)
+    rows = []
+    append = rows.append
     w = [airframe.omega_hover_rad_s] * 4           # rotor speeds [rad/s] (actual)
     lag = airframe.motor_tau_s
     alpha = 1.0 - math.exp(-h / lag) if lag > 0 else 1.0
+    b, bl, dq = c.thrust_coeff_N_s2, c.thrust_coeff_N_s2 * c.arm_length_m, c.drag_coeff_N_m_s2
+    update, half_pi = ctl.update, 0.5 * math.pi
+    notes = []
+    dt_tick = n_sub * h
     t = 0.0
-    diverged = False
     for i in range(n):
+        t = i * dt_tick
         om = w[1] + w[3] - w[0] - w[2]            # Omega (errata E9) from the measured rotor speeds
-        u = ctl.update(x, om)
+        u = update(x, om)
         wc = mix(u[0], u[1], u[2], u[3], c, mixer_mode)
-        row = log[i]
-        row[0] = t
-        row[1:13] = x
-        row[13:17] = rotor_inputs(wc, c)[:4]      # what the rotors can actually deliver
-        row[17:21] = wc
-        row[21:27] = ctl.s
-        row[27:33] = ctl.e
-        row[33:36] = ctl.attitude_ref
+        w1, w2, w3, w4 = wc
+        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
         pr = ctl.position_ref
-        row[36], row[37], row[38] = pr[0], pr[3], pr[6]
-        if not all(math.isfinite(v) and abs(v) < 1e6 for v in x):
-            diverged = True
+        # what the rotors actually deliver (eqs 19-20 of the saturated speeds), not what was asked for
+        append((t, *x, b * (s1 + s2 + s3 + s4), bl * (s4 - s2), bl * (s3 - s1), dq * (s1 + s3 - s2 - s4),
+                w1, w2, w3, w4, *ctl.s, *ctl.e, *ctl.attitude_ref, pr[0], pr[3], pr[6]))
+        ex, ey, ez = x[8] - tx, x[10] - ty, x[6] - tz
+        if not (abs(x[0]) <= half_pi and abs(x[2]) <= half_pi and ex * ex + ey * ey + ez * ez <= err_max2
+                and math.isfinite(sum(x))):
+            why = ("state not finite" if not math.isfinite(sum(x)) else
+                   "tumbled: |roll| or |pitch| > 90 deg (eq 1 bound)" if abs(x[0]) > half_pi or abs(x[2]) > half_pi
+                   else f"position error {math.sqrt(ex * ex + ey * ey + ez * ez):.1f} m > "
+                        f"{DIVERGENCE_FACTOR:g} x initial distance + {DIVERGENCE_MARGIN_M:g} m")
+            notes.append(f"diverged at t={t:.2f} s: {why}")
+            if stop_on_divergence:
+                break
+            err_max2 = math.inf
+            half_pi = math.inf
+        if i == n - 1:
             break
-        for _ in range(n_sub):
-            if alpha < 1.0:
-                w = [a + alpha * (b - a) for a, b in zip(w, wc)]
-            else:
-                w = wc
-            x = rk4_step(t, x, w, c, h)
-            t += h
-    res = SimResult(log=log[: i + 1], target=tuple(target), rate_hz=rate_hz, physics_hz=physics_hz,
-                    diverged=diverged)
-    return res
+        if alpha < 1.0:
+            for _ in range(n_sub):
+                w = [a + alpha * (bb - a) for a, bb in zip(w, wc)]
+                x = rk4_step(t, x, w, c, h)
+        else:
+            w = wc
+            x = rk4_steps(t, x, w, c, h, n_sub)
+    log = np.array(rows, dtype=float).reshape(len(rows), len(LOG_COLUMNS))
+    return SimResult(log=log, target=(tx, ty, tz), rate_hz=rate_hz, physics_hz=physics_hz,
+                     diverged=bool(notes), notes=notes)

@@ -22,7 +22,12 @@ from ..model import PHI, PSI, THETA, Coefficients, coefficients
 from ..ops import SCALAR, wrap_angle
 from ..params import Airframe, Gains
 from . import smc
-from .reference import CommandFilter, StepShaper
+from .reference import CommandFilter, PlanarShaper, StepShaper
+
+# Fraction of the tilt/thrust envelope the *reference* may use; the rest is left to the feedback terms
+# (docs/control.md, "Reference").
+REFERENCE_ENVELOPE_FRACTION = 0.8
+AS_PRINTED = (False, True, "altitude", "attitude")
 
 REFERENCES = ("shaped", "step")
 
@@ -38,12 +43,17 @@ class SMCController:
         self.airframe, self.gains, self.ops = airframe, gains, ops
         self.c = coeffs if coeffs is not None else coefficients(airframe)
         self.dt = 1.0 / rate_hz
+        if as_printed not in AS_PRINTED:
+            raise ValueError(f"as_printed must be one of {AS_PRINTED}, got {as_printed!r}")
         self.as_printed, self.reference = as_printed, reference
+        # which of the paper's printed laws to use: eq (38)/(41) for altitude, (30)/(35) for attitude
+        self.printed_altitude = as_printed in (True, "altitude")
+        self.printed_attitude = as_printed in (True, "attitude")
         g = gains
         self.switch_kind, self.phi = g.function, g.boundary_layer
+        self._switch = smc.switch_function(g.function, g.boundary_layer, ops)
         shaped = reference == "shaped"
-        self.shape_x = StepShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped)
-        self.shape_y = StepShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped)
+        self.shape_xy = PlanarShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped)
         self.shape_z = StepShaper(g.speed_max_z_m_s, g.accel_max_z_m_s2, self.dt, ops, shaped)
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
         self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
@@ -51,6 +61,10 @@ class SMCController:
         self.filt_psi = CommandFilter(wn, zeta, self.dt, wrap=True, ops=ops)
         self.tan_tilt = math.tan(math.radians(g.tilt_max_deg)) if ops is SCALAR else ops.tan(
             g.tilt_max_deg * (math.pi / 180.0))
+        self.f_max = self.airframe_thrust_max() / self.c.mass_kg   # max specific thrust [m/s^2]
+        # worst case over a vertical move: braking a climb at the full vertical reference acceleration
+        gz, az_max = self.c.gravity_m_s2, g.accel_max_z_m_s2
+        self.budget_worst = ops.minimum(self._envelope(gz - az_max), self._envelope(gz + az_max))
         self.cos_min = 0.1                      # floor on cos(phi)cos(theta) in eq (41) (errata E22)
         self.target = (0.0, 0.0, 0.0)
         self.yaw_target = 0.0
@@ -67,8 +81,7 @@ class SMCController:
     # ----------------------------------------------------------------------------------------------
     def reset(self, state, target_xyz=None, yaw_rad=None):
         """Start from `state` (paper frame): references at the current pose, filters at rest."""
-        self.shape_x.reset(state[8], state[9])
-        self.shape_y.reset(state[10], state[11])
+        self.shape_xy.reset(state[8], state[10], state[9], state[11])
         self.shape_z.reset(state[6], state[7])
         self.filt_phi.reset(state[PHI])
         self.filt_theta.reset(state[THETA])
@@ -81,56 +94,73 @@ class SMCController:
         self.yaw_target = yaw_rad
 
     def _sw(self, s):
-        return smc.switch(s, self.switch_kind, self.phi, self.ops)
+        return self._switch(s)
 
     # ----------------------------------------------------------------------------------------------
     def update_position(self, state):
         """Altitude SMC (eqs 36-41) and our position loop; returns (phi_d, theta_d, psi_d, U1 [N])."""
         ops, g, c = self.ops, self.gains, self.c
         tx, ty, tz = self.target
-        rx, vxr, axr = self.shape_x.step(tx)
-        ry, vyr, ayr = self.shape_y.step(ty)
+        gz = c.gravity_m_s2
+        f_max = self.f_max
+        tan_tilt = self.tan_tilt
+        # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
         rz, vzr, azr = self.shape_z.step(tz)
+        shz = self.shape_z
+        # budget from the *unsmoothed* vertical acceleration: x/y and z references are smoothed by the same
+        # moving average, which preserves |a_h| <= c (g + a_z) (docs/control.md, "Reference")
+        fz_r = gz + shz.a
+        budget = self._envelope(fz_r)
+        # while z still moves, the horizontal braking curve may only count on the worst-case budget
+        z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
+        a_brake = ops.where(z_moving, self.budget_worst, budget)
+        rx, vxr, axr, ry, vyr, ayr = self.shape_xy.step(tx, ty, budget, a_brake)
         self.position_ref = (rx, vxr, axr, ry, vyr, ayr, rz, vzr, azr)
         phi, th, psi = state[0], state[2], state[4]
+        sw = self._switch
         # altitude, eqs (36)-(41)
         a7, k7, k8 = g.alpha_z_1_s, g.k_switch_z_m_s2, g.k_linear_z_1_s
         e7 = rz - state[6]                                               # eq (36)
-        if self.as_printed:
+        if self.printed_altitude:
             s8 = smc.surface_as_printed_altitude(e7, state[7], vzr, a7)  # eq (38) as printed
-            sw8 = self._sw(s8)
+            sw8 = sw(s8)
             az = smc.accel_as_printed_altitude(e7, s8, a7, k7, k8, sw8)  # eq (41) as printed
         else:
             s8 = smc.surface(e7, state[7], vzr, a7)                      # eq (38), E18
-            sw8 = self._sw(s8)
+            sw8 = sw(s8)
             az = smc.accel_command(e7, s8, azr, a7, k7, k8, sw8)         # eq (41), E19
         # position loop [ours]: the same backstepping-SMC law on x and y (docs/control.md)
         axy, kxy, kxyl = g.alpha_xy_1_s, g.k_switch_xy_m_s2, g.k_linear_xy_1_s
         ex, ey = rx - state[8], ry - state[10]
         sx, sy = smc.surface(ex, state[9], vxr, axy), smc.surface(ey, state[11], vyr, axy)
-        swx, swy = self._sw(sx), self._sw(sy)
+        swx, swy = sw(sx), sw(sy)
         ax = smc.accel_command(ex, sx, axr, axy, kxy, kxyl, swx)
         ay = smc.accel_command(ey, sy, ayr, axy, kxy, kxyl, swy)
         # exact thrust-direction inversion with tilt and thrust limits
-        gz = c.gravity_m_s2
-        f_max = self.airframe_thrust_max() / c.mass_kg
         fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
         cpsi, spsi = ops.cos(psi), ops.sin(psi)
         axb, ayb = cpsi * ax + spsi * ay, -spsi * ax + cpsi * ay  # heading frame
         ah = ops.sqrt(axb * axb + ayb * ayb)
-        ah_lim = ops.minimum(fz * self.tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
+        ah_lim = ops.minimum(fz * tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
         scale = ops.where(ah > ah_lim, ah_lim / ops.maximum(ah, 1e-12), 1.0)
         axb, ayb = axb * scale, ayb * scale
         fnorm = ops.sqrt(axb * axb + ayb * ayb + fz * fz)
         phi_c = ops.asin(ops.clip(-ayb / fnorm, -1.0, 1.0))     # from (15): n' = (c_phi s_th, -s_phi, c_phi c_th)
         th_c = ops.atan2(axb, fz)
         cc = ops.maximum(ops.cos(phi) * ops.cos(th), self.cos_min)
-        u1 = ops.clip(c.mass_kg * (gz + az) / cc, 0.0, self.airframe_thrust_max())   # eq (41)
+        u1 = ops.clip(c.mass_kg * (gz + az) / cc, 0.0, f_max * c.mass_kg)   # eq (41)
         self.attitude_cmd = (phi_c, th_c, self.yaw_target)
-        self.e = (self.e[0], self.e[1], self.e[2], e7, ex, ey)
-        self.s = (self.s[0], self.s[1], self.s[2], s8, sx, sy)
-        self.sw = (self.sw[0], self.sw[1], self.sw[2], sw8, swx, swy)
+        e, s_, w_ = self.e, self.s, self.sw
+        self.e = (e[0], e[1], e[2], e7, ex, ey)
+        self.s = (s_[0], s_[1], s_[2], s8, sx, sy)
+        self.sw = (w_[0], w_[1], w_[2], sw8, swx, swy)
         return phi_c, th_c, self.yaw_target, u1
+
+    def _envelope(self, fz):
+        """Horizontal specific force the reference may use at vertical specific force fz [m/s^2]."""
+        ops, f_max = self.ops, self.f_max
+        return REFERENCE_ENVELOPE_FRACTION * ops.minimum(
+            ops.maximum(fz, 0.0) * self.tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
 
     def airframe_thrust_max(self):
         c = self.c
@@ -152,8 +182,9 @@ class SMCController:
         s2 = smc.surface(z1, p, pdr, al1)                    # eq (27), E15
         s4 = smc.surface(z3, q, tdr, al2)                    # eq (32)
         s6 = smc.surface(z5, r, ydr, al3)                    # eq (34)
-        sw2, sw4, sw6 = self._sw(s2), self._sw(s4), self._sw(s6)
-        if self.as_printed:                                  # eqs (30), (35) as printed (E17)
+        sw = self._switch
+        sw2, sw4, sw6 = sw(s2), sw(s4), sw(s6)
+        if self.printed_attitude:                            # eqs (30), (35) as printed (E17)
             v2 = smc.accel_as_printed_attitude(z1, s2, al1, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s, sw2)
             v4 = smc.accel_as_printed_attitude(z3, s4, al2, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s, sw4)
             v6 = smc.accel_as_printed_attitude(z5, s6, al3, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s, sw6)

@@ -1,54 +1,157 @@
-"""Reference generation [ours]: the step shaper for x_d, y_d, z_d and the attitude command filter.
+"""Reference generation [ours]: the step shapers for (x_d, y_d) and z_d and the attitude command filter.
 
 The paper feeds a raw step to laws that need the reference's first and second derivatives, and its
 altitude surface asks for z_dot = alpha7 * 10 m = 30 m/s at t = 0 -- far beyond what a T/W = 2 vehicle
 can do, so the real loop saturates (errata T1). We therefore
 
-* shape the step with a velocity- and acceleration-limited generator (`StepShaper`) whose limits sit
-  inside the vehicle's thrust and tilt envelope, and feed its (r, r_dot, r_ddot) to the laws
-  (x_7d_dot and x_7d_ddot are exactly the terms E15/E19 restore);
-* pass the position loop's (phi_d, theta_d) through a critically damped second-order command filter
+* shape the step with velocity- and acceleration-limited generators whose limits sit inside the
+  vehicle's thrust and tilt envelope, and feed their (r, r_dot, r_ddot) to the laws (x_7d_dot and
+  x_7d_ddot are exactly the terms E15/E19 restore):
+    - `StepShaper`   one axis (z): |r_dot| <= v_max, |r_ddot| <= a_max;
+    - `PlanarShaper` x and y together: |(r_dot_x, r_dot_y)| <= v_max, |(r_ddot_x, r_ddot_y)| <= a_lim(t),
+      so a diagonal move is a straight line (X and Y identical, as the symmetric model demands) and the
+      horizontal acceleration *vector* -- i.e. the tilt -- is what is limited, not each axis separately;
+      the controller lowers a_lim(t) while the vertical reference brakes (less thrust -> less tilt room);
+* pass the position loop's (phi_d, theta_d, psi_d) through a critically damped second-order command filter
   (`CommandFilter`, command-filtered backstepping, Farrell et al. 2009) that supplies x_1d_dot and
   x_1d_ddot for (30)/(35) without differentiating a noisy signal.
 
-`reference="step"` bypasses the shaper (the paper's raw step). Both classes work on floats and arrays.
+Both shapers are "square-root controllers" (as in ArduPilot): the commanded velocity follows the braking
+curve v = sqrt(2 a (|e| - l/2)) far from the target and v = k |e| within l = a/k^2 of it (the two meet with
+equal value and slope), evaluated at the position predicted one velocity time constant ahead, which
+removes the overshoot the velocity lag would otherwise cause (docs/control.md, "Reference").
+
+`shaped=False` bypasses a shaper (the paper's raw step). Everything works on floats and arrays (ops).
 """
 from __future__ import annotations
 
 from ..ops import SCALAR, wrap_angle
+
+SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
+SMOOTHING_WINDOW_S = 0.3  # moving-average window on the shaped reference: bounds jerk, hence tilt rate
+
+
+class MovingAverage:
+    """Running mean of (r, v) over the last n ticks, and its derivative (v_newest - v_oldest)/(n dt).
+
+    Averaging a trajectory whose |r_dot| <= v_max, |r_ddot| <= a_max keeps both bounds, never moves past
+    the extremes of r (so adds no overshoot), keeps the final value, and bounds the jerk by 2 a_max/T:
+    the acceleration of the averaged reference changes over T = n dt instead of in one tick. The price is
+    a delay of T/2. Works on floats and arrays (ring buffer of the values as given)."""
+
+    def __init__(self, n: int, dt: float):
+        self.n, self.dt = max(int(n), 1), dt
+        self.reset(0.0, 0.0)
+
+    def reset(self, r, v):
+        n = self.n
+        self.buf_r, self.buf_v = [r] * n, [v] * n
+        self.sum_r, self.sum_v = r * n, v * n
+        self.i = 0
+
+    def step(self, r, v):
+        i, n = self.i, self.n
+        old_r, old_v = self.buf_r[i], self.buf_v[i]
+        self.buf_r[i], self.buf_v[i] = r, v
+        self.i = i + 1 if i + 1 < n else 0
+        self.sum_r = self.sum_r + (r - old_r)
+        self.sum_v = self.sum_v + (v - old_v)
+        inv = 1.0 / n
+        return self.sum_r * inv, self.sum_v * inv, (v - old_v) * (inv / self.dt)
 
 
 class StepShaper:
     """Per-axis reference (r [m], r_dot [m/s], r_ddot [m/s^2]) that moves toward a target with |r_dot| <= v_max,
     |r_ddot| <= a_max, stopping on the bang-bang braking curve (a 'sqrt controller', as in ArduPilot)."""
 
-    def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True):
+    def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S):
         self.v_max, self.a_max, self.dt, self.ops, self.shaped = v_max, a_max, dt, ops, shaped
-        self.k = 2.0 * a_max / v_max          # linear-region gain [1/s]: the curve meets v_max smoothly
+        self.smooth = MovingAverage(round(smooth_s / dt), dt) if shaped and smooth_s > 0 else None
         self.tau = max(2.0 * dt, 0.02)        # velocity-tracking time constant [s]
+        # linear-region gain [1/s]: at least the value where the curve meets v_max/2, and k*tau <= 0.25
+        # so the discrete velocity loop stays well damped
+        self.k = min(max(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
         self.r = self.v = self.a = 0.0
 
     def reset(self, r, v=0.0):
         self.r, self.v, self.a = r, v * (1.0 if self.shaped else 0.0), 0.0 * v
+        if self.smooth is not None:
+            self.smooth.reset(self.r, self.v)
 
     def step(self, target):
         """Advance one tick toward target; returns (r, r_dot, r_ddot) valid for this tick."""
         if not self.shaped:
             self.r, self.v, self.a = target + 0.0 * self.r, 0.0 * self.r, 0.0 * self.r
             return self.r, self.v, self.a
-        ops, a_max, k = self.ops, self.a_max, self.k
-        e = target - self.r
+        ops, a_max, k, tau = self.ops, self.a_max, self.k, self.tau
+        v = self.v
+        e = target - self.r - v * tau                      # look-ahead by the velocity lag
         ae = ops.fabs(e)
         lin = a_max / (k * k)
         v_sqrt = ops.sqrt(2.0 * a_max * ops.maximum(ae - 0.5 * lin, 0.0))
         v_des = ops.where(ae <= lin, k * ae, v_sqrt)
         v_des = ops.sign(e) * ops.minimum(v_des, self.v_max)
-        a = ops.clip((v_des - self.v) / self.tau, -a_max, a_max)
+        a = ops.clip((v_des - v) / tau, -a_max, a_max)
         dt = self.dt
-        self.r = self.r + self.v * dt + 0.5 * a * dt * dt
-        self.v = self.v + a * dt
+        r = self.r
+        self.r = r + v * dt + 0.5 * a * dt * dt
+        self.v = v + a * dt
         self.a = a
-        return self.r, self.v, a
+        if self.smooth is not None:
+            return self.smooth.step(r, v)
+        return r, v, a
+
+
+class PlanarShaper:
+    """Horizontal reference for x and y together: the StepShaper's law applied to the error *vector*, with
+    the speed and acceleration limits on the vector norms. Returns (rx, vx, ax, ry, vy, ay)."""
+
+    def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S):
+        self.v_max, self.a_max, self.dt, self.ops, self.shaped = v_max, a_max, dt, ops, shaped
+        n = round(smooth_s / dt)
+        self.smooth_x = MovingAverage(n, dt) if shaped and smooth_s > 0 else None
+        self.smooth_y = MovingAverage(n, dt) if shaped and smooth_s > 0 else None
+        self.tau = max(2.0 * dt, 0.02)
+        self.k = min(max(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
+        self.rx = self.ry = self.vx = self.vy = self.ax = self.ay = 0.0
+
+    def reset(self, rx, ry, vx=0.0, vy=0.0):
+        keep = 1.0 if self.shaped else 0.0
+        self.rx, self.ry, self.vx, self.vy = rx, ry, vx * keep, vy * keep
+        self.ax = self.ay = 0.0 * vx
+        if self.smooth_x is not None:
+            self.smooth_x.reset(self.rx, self.vx)
+            self.smooth_y.reset(self.ry, self.vy)
+
+    def step(self, tx, ty, a_lim=None, a_brake=None):
+        """Advance one tick toward (tx, ty). a_lim [m/s^2] is this tick's acceleration budget and a_brake
+        the deceleration the braking curve may count on for the rest of the move (both capped at a_max);
+        a_brake <= the smallest future a_lim keeps the reference from overshooting."""
+        if not self.shaped:
+            z = 0.0 * self.rx
+            self.rx, self.ry, self.vx, self.vy, self.ax, self.ay = tx + z, ty + z, z, z, z, z
+            return self.rx, z, z, self.ry, z, z
+        ops, a_max, k, tau, dt = self.ops, self.a_max, self.k, self.tau, self.dt
+        rx, ry, vx, vy = self.rx, self.ry, self.vx, self.vy
+        ex, ey = tx - rx - vx * tau, ty - ry - vy * tau      # look-ahead by the velocity lag
+        d = ops.sqrt(ex * ex + ey * ey)
+        ab = a_max if a_brake is None else ops.minimum(a_brake, a_max)
+        lin = ab / (k * k)
+        v_sqrt = ops.sqrt(2.0 * ab * ops.maximum(d - 0.5 * lin, 0.0))
+        speed = ops.minimum(ops.where(d <= lin, k * d, v_sqrt), self.v_max)
+        inv_d = speed / ops.maximum(d, 1e-9)
+        ax, ay = (ex * inv_d - vx) / tau, (ey * inv_d - vy) / tau
+        an = ops.sqrt(ax * ax + ay * ay)
+        lim = a_max if a_lim is None else ops.minimum(a_lim, a_max)
+        sc = ops.where(an > lim, lim / ops.maximum(an, 1e-12), 1.0)
+        ax, ay = ax * sc, ay * sc
+        hdt2 = 0.5 * dt * dt
+        self.rx, self.ry = rx + vx * dt + ax * hdt2, ry + vy * dt + ay * hdt2
+        self.vx, self.vy = vx + ax * dt, vy + ay * dt
+        self.ax, self.ay = ax, ay
+        if self.smooth_x is not None:
+            return self.smooth_x.step(rx, vx) + self.smooth_y.step(ry, vy)
+        return rx, vx, ax, ry, vy, ay
 
 
 class CommandFilter:
@@ -65,10 +168,9 @@ class CommandFilter:
         e = command - self.r
         if self.wrap:   # shortest way round for yaw
             e = wrap_angle(e, self.ops)
-        a = self.wn2 * e - self.c2 * self.v
         r, v = self.r, self.v
+        a = self.wn2 * e - self.c2 * v
         # semi-implicit Euler: stable for wn*dt < 2 (25 rad/s at 250 Hz: 0.1)
         self.v = v + a * self.dt
         self.r = r + self.v * self.dt
         return r, v, a
-

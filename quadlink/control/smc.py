@@ -37,6 +37,21 @@ def switch(s, kind: str, width, ops=SCALAR):
     raise ValueError(f"switching function must be one of {', '.join(SWITCH_FUNCTIONS)}, got {kind!r}")
 
 
+def switch_function(kind: str, width, ops=SCALAR):
+    """The switching function as a one-argument callable (cheaper per tick than switch(); same values)."""
+    if kind not in SWITCH_FUNCTIONS:
+        raise ValueError(f"switching function must be one of {', '.join(SWITCH_FUNCTIONS)}, got {kind!r}")
+    if ops is SCALAR:
+        if kind == "sign":
+            return lambda s: (s > 0.0) - (s < 0.0)
+        if kind == "sat":
+            inv = 1.0 / width
+            return lambda s: -1.0 if s * inv < -1.0 else 1.0 if s * inv > 1.0 else s * inv
+        tanh, inv = ops.tanh, 1.0 / width
+        return lambda s: tanh(s * inv)
+    return lambda s: switch(s, kind, width, ops)
+
+
 def surface(e, rate, ref_rate, alpha):
     """Sliding variable s = rate - ref_rate - alpha*e: eqs (27), (32), (34), (38) corrected (E15, E18)."""
     return rate - ref_rate - alpha * e
