@@ -213,6 +213,9 @@ class Flight:
                 t - self.next_tick_t < self.dt else t + self.dt
             t_ms = tel.att_ms
             if out == "actuator":
+                if tel.rotor_ms == t_ms:               # bundled sim: measured rotor speeds of this frame
+                    ro = tel.rotor
+                    self.omega = ro[1] + ro[3] - ro[0] - ro[2]
                 u = ctl.update(st, self.omega)
                 w = mix(u[0], u[1], u[2], u[3], self.coeffs)
                 self.omega = w[1] + w[3] - w[0] - w[2]
@@ -364,6 +367,7 @@ class Flight:
             v.capabilities = tel.version.capabilities
             v.bundled_sim = (tel.version.vendor_id, tel.version.product_id) == (detect.SIM_VENDOR_ID,
                                                                                 detect.SIM_PRODUCT_ID)
+            tel.rotor_speeds = v.bundled_sim
         self.say(f"vehicle: {v.label}; mode {detect.mode_name(v.autopilot, hb.custom_mode)}, "
                  f"{'armed' if hb.armed else 'disarmed'}")
         if cfg.output == "actuator":
@@ -401,6 +405,7 @@ class Flight:
         self.ctl.set_target(*self.start_xyz, yaw_rad=st[PSI])
         self.streaming = True
         self.goto("stream", "setpoints streaming (hold at start) before any mode change")
+        self._on_sample()          # answer the sample we already have (a lockstep vehicle waits for it)
         t_s0 = tel.t_s
         self._spin(lambda: tel.t_s - t_s0 >= 1.0, 30.0, "stream setpoints for 1 s")
         # 7. arm, then the offboard mode

@@ -97,7 +97,10 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
 
 def _plots(t, rows, res, out: Path) -> None:
     """The same plots as `simulate` (quadlink.plots), from the flown telemetry."""
-    from .. import plots
+    try:
+        from .. import plots
+    except ImportError:          # quadlink.plots not available: the report still has metrics and internals
+        return
     cols = {name: rows[:, i] for i, name in enumerate(LOG_COLUMNS)}
     cols["t"] = t
     for i, ax in enumerate(AXES):

@@ -29,6 +29,7 @@ MSG_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 MSG_EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 MSG_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
 MSG_AUTOPILOT_VERSION = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MSG_ACTUATOR_OUTPUT_STATUS = mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS
 
 LANDED_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
 
@@ -77,6 +78,11 @@ class Telemetry:
         self.rx_wall = 0.0                           # arrival time of the message that completed a sample
         self.time_resets = 0
         self.statustexts: list = []
+        # bundled sim_vehicle only: ACTUATOR_OUTPUT_STATUS carries the rotor speeds [rad/s] of each lockstep
+        # frame (docs/sim_vehicle.md); on real autopilots it carries normalized/PWM outputs, so it is unused
+        self.rotor_speeds = False
+        self.rotor = (0.0, 0.0, 0.0, 0.0)
+        self.rotor_ms = -1
 
     # ------------------------------------------------------------------ input
     def handle(self, m, now: float) -> None:
@@ -106,6 +112,10 @@ class Telemetry:
             self.pos_ms = m.time_boot_ms
             self._pos = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
             self.last_pos_wall = now
+        elif mid == MSG_ACTUATOR_OUTPUT_STATUS:
+            if self.rotor_speeds and m.active >= 4:
+                self.rotor = m.actuator[:4]
+                self.rotor_ms = m.time_usec // 1000
         elif mid == MSG_HEARTBEAT:
             self.heartbeat = Heartbeat(m, now)
         elif mid == MSG_EXTENDED_SYS_STATE:
