@@ -1,0 +1,368 @@
+"""sim_vehicle in-process over real UDP on 127.0.0.1: the test drives simulated time itself (fast, deterministic).
+
+Harness: Vehicle with one udpin link on a free port; a pymavlink-based client (quadlink.link) as GCS/offboard.
+"""
+import math
+import struct
+
+import pytest
+
+from quadlink.link import MavConnection, mavlink as ml
+from sim_vehicle.vehicle import Config, Vehicle
+
+NAN = float("nan")
+
+
+class Harness:
+    def __init__(self, autopilot="px4", **cfg):
+        self.v = Vehicle(Config(autopilot=autopilot, outs=("udpin:127.0.0.1:0",), quiet=True, **cfg))
+        port = self.v.links[0].local_address[1]
+        self.c = MavConnection(f"udpout:127.0.0.1:{port}", 255, 190)
+        self.got = []
+        self.send(self.c.mav.heartbeat_encode(ml.MAV_TYPE_GCS, ml.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+
+    def send(self, msg):
+        self.c.send(msg)
+        self.pump(0.02)
+
+    def pump(self, wait=0.0):
+        self.v.poll_links(wait)
+        self.got += self.c.poll(0.005)
+
+    def run(self, seconds, stream=None):
+        """Advance simulated time; `stream()` (if given) returns a setpoint to send each 50 ms (20 Hz)."""
+        v = self.v
+        n = int(round(seconds * 1e6 / v.period_us))
+        every = max(1, int(50_000 / v.period_us))
+        for i in range(n):
+            if stream is not None and i % every == 0:
+                self.c.send(stream())
+            v.advance_period()
+            v.send_due()
+            if i % every == 0:
+                self.pump()
+        self.pump()
+
+    def take(self, type_, cond=None):
+        self.pump(0.01)
+        out = [m for m in self.got if m.get_type() == type_ and (cond is None or cond(m))]
+        self.got = [m for m in self.got if m not in out]
+        return out
+
+    def cmd(self, command, *p, target=1):
+        p = list(p) + [0.0] * (7 - len(p))
+        self.send(self.c.mav.command_long_encode(target, 1, command, 0, *p))
+        acks = self.take("COMMAND_ACK", lambda m: m.command == command)
+        return acks[-1].result if acks else None
+
+    def heartbeat(self):
+        self.v.send_due()              # a pending (mode/arm change) heartbeat goes out with the next telemetry
+        hb = self.take("HEARTBEAT")
+        return hb[-1] if hb else None
+
+    def close(self):
+        self.c.close()
+        self.v.close()
+
+
+@pytest.fixture
+def px4():
+    h = Harness("px4")
+    yield h
+    h.close()
+
+
+@pytest.fixture
+def ap():
+    h = Harness("ardupilot")
+    yield h
+    h.close()
+
+
+def pos_sp(h, n, e, d, yaw=0.0, mask=0x09F8):
+    return h.c.mav.set_position_target_local_ned_encode(0, 1, 1, ml.MAV_FRAME_LOCAL_NED, mask, n, e, d,
+                                                        0, 0, 0, 0, 0, 0, yaw, 0)
+
+
+def att_sp(h, q=(1, 0, 0, 0), thrust=0.5, mask=7):
+    return h.c.mav.set_attitude_target_encode(0, 1, 1, mask, q, 0, 0, 0, thrust)
+
+
+def z_up(h):
+    return h.v.physics.x[6]
+
+
+# ---------------------------------------------------------------- identity
+def test_heartbeat_identity_px4_and_ardupilot(px4, ap):
+    px4.run(1.1)
+    hb = px4.take("HEARTBEAT")[-1]
+    assert (hb.type, hb.autopilot, hb.get_srcComponent()) == (ml.MAV_TYPE_QUADROTOR, ml.MAV_AUTOPILOT_PX4, 1)
+    assert hb.custom_mode == (4 << 16) | (3 << 24)            # AUTO.LOITER (hold)
+    assert hb.base_mode & ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not hb.base_mode & 128
+    assert hb.system_status == ml.MAV_STATE_STANDBY
+    ap.run(1.1)
+    hb = ap.take("HEARTBEAT")[-1]
+    assert hb.autopilot == ml.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0       # STABILIZE
+
+
+def test_autopilot_version_and_request_message(px4):
+    assert px4.cmd(ml.MAV_CMD_REQUEST_MESSAGE, ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION, NAN, NAN, NAN, NAN, NAN, NAN) == 0
+    av = px4.take("AUTOPILOT_VERSION")[-1]
+    assert av.capabilities & ml.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    assert av.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MAVLINK2 and not av.capabilities & ml.MAV_PROTOCOL_CAPABILITY_FTP
+    assert av.flight_sw_version >> 24 == 1
+    assert px4.cmd(ml.MAV_CMD_REQUEST_MESSAGE, ml.MAVLINK_MSG_ID_HOME_POSITION) == 0
+    assert px4.take("HOME_POSITION")
+    assert px4.cmd(ml.MAV_CMD_REQUEST_MESSAGE, 99999) == ml.MAV_RESULT_DENIED
+
+
+def test_commands_acked_unknown_and_foreign(px4):
+    assert px4.cmd(31337) == ml.MAV_RESULT_UNSUPPORTED
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=7) is None     # another system: not acted on
+    assert not px4.v.fc.armed and px4.v.ignored_messages >= 1
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1, NAN, NAN, NAN, NAN, NAN, NAN) == 0
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0                # retry: idempotent
+    assert px4.v.fc.armed
+    hb = px4.heartbeat()                                                   # sent at once, not after 1 s
+    assert hb.base_mode & ml.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == ml.MAV_STATE_ACTIVE
+
+
+def test_message_interval(px4):
+    assert px4.cmd(ml.MAV_CMD_SET_MESSAGE_INTERVAL, ml.MAVLINK_MSG_ID_ATTITUDE, 100_000) == 0
+    px4.take("ATTITUDE")
+    px4.run(1.0)
+    n = len(px4.take("ATTITUDE"))
+    assert 9 <= n <= 11
+    assert px4.cmd(ml.MAV_CMD_SET_MESSAGE_INTERVAL, ml.MAVLINK_MSG_ID_ATTITUDE, -1) == 0
+    px4.run(0.5)
+    assert px4.take("ATTITUDE") == []
+    assert px4.cmd(ml.MAV_CMD_GET_MESSAGE_INTERVAL, ml.MAVLINK_MSG_ID_ATTITUDE) == 0
+    assert px4.take("MESSAGE_INTERVAL")[-1].interval_us == -1
+
+
+def test_ardupilot_request_data_stream(ap):
+    ap.send(ap.c.mav.request_data_stream_encode(1, 1, ml.MAV_DATA_STREAM_ALL, 0, 0))
+    ap.take("ATTITUDE")
+    ap.run(0.5)
+    assert ap.take("ATTITUDE") == []
+    ap.send(ap.c.mav.request_data_stream_encode(1, 1, ml.MAV_DATA_STREAM_EXTRA1, 4, 1))
+    ap.run(1.0)
+    assert 3 <= len(ap.take("ATTITUDE")) <= 5
+
+
+# ---------------------------------------------------------------- parameters
+def test_param_encodings_px4_bytewise_ap_ccast(px4, ap):
+    px4.send(px4.c.mav.param_request_read_encode(1, 1, b"COM_OBL_RC_ACT", -1))
+    pv = px4.take("PARAM_VALUE")[-1]
+    assert pv.param_type == ml.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 0
+    px4.send(px4.c.mav.param_set_encode(1, 1, b"COM_OBL_RC_ACT", struct.unpack("<f", struct.pack("<i", 4))[0],
+                                        ml.MAV_PARAM_TYPE_INT32))
+    assert px4.v.params["obl_act"] == 4
+    ap.send(ap.c.mav.param_set_encode(1, 1, b"GUID_OPTIONS", 8.0, ml.MAV_PARAM_TYPE_INT32))
+    pv = ap.take("PARAM_VALUE")[-1]
+    assert pv.param_value == 8.0 and ap.v.params["guid_options"] == 8
+    ap.send(ap.c.mav.param_set_encode(1, 1, b"RTL_ALT", 2000.0, ml.MAV_PARAM_TYPE_REAL32))   # cm on ArduPilot
+    assert ap.v.params["rtl_alt"] == pytest.approx(20.0)
+
+
+def test_param_list_complete_and_refusals(px4):
+    px4.send(px4.c.mav.param_request_list_encode(1, 1))
+    px4.pump(0.05)
+    pvs = px4.take("PARAM_VALUE")
+    count = pvs[0].param_count
+    assert count == len(pvs) >= 40 and sorted(p.param_index for p in pvs) == list(range(count))
+    names = {p.param_id for p in pvs}
+    assert {"COM_OF_LOSS_T", "COM_OBL_RC_ACT", "MPC_THR_HOVER", "COM_DISARM_PRFLT", "SIM_MASS", "SMC_ALPHA_Z"} <= names
+    hover = next(p for p in pvs if p.param_id == "MPC_THR_HOVER").param_value
+    assert hover == pytest.approx(px4.v.params.airframe.hover_throttle, rel=1e-6)
+    for name, val in ((b"MPC_THR_HOVER", 0.3), (b"COM_OF_LOSS_T", 100.0), (b"SIM_MASS", -1.0)):
+        before = px4.v.params.wire(px4.v.params.by_name[name.decode()])[0]
+        px4.send(px4.c.mav.param_set_encode(1, 1, name, val, ml.MAV_PARAM_TYPE_REAL32))
+        echo = px4.take("PARAM_VALUE")[-1]
+        assert echo.param_id == name.decode() and echo.param_value == pytest.approx(before)
+    assert px4.take("STATUSTEXT")
+
+
+def test_param_set_changes_behaviour_takeoff_alt_and_mass(px4):
+    px4.send(px4.c.mav.param_set_encode(1, 1, b"MIS_TAKEOFF_ALT", 4.0, ml.MAV_PARAM_TYPE_REAL32))
+    px4.send(px4.c.mav.param_set_encode(1, 1, b"SIM_MASS", 0.8, ml.MAV_PARAM_TYPE_REAL32))
+    hover = px4.take("PARAM_VALUE")
+    assert px4.v.physics.c.mass_kg == pytest.approx(0.8)
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert px4.cmd(ml.MAV_CMD_NAV_TAKEOFF, NAN, 0, 0, NAN, NAN, NAN, NAN) == 0
+    px4.run(6.0)
+    assert z_up(px4) == pytest.approx(4.0, abs=0.2) and hover
+
+
+# ---------------------------------------------------------------- flight
+def test_px4_takeoff_hold_land_autodisarm(px4):
+    assert px4.cmd(ml.MAV_CMD_NAV_TAKEOFF) == ml.MAV_RESULT_DENIED          # not armed
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert px4.cmd(ml.MAV_CMD_NAV_TAKEOFF, NAN, 0, 0, NAN, NAN, NAN, px4.v.home[2] + 3.0) == 0
+    px4.run(5.0)
+    assert z_up(px4) == pytest.approx(3.0, abs=0.15) and px4.v.fc.mode == "HOLD"
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 0) == ml.MAV_RESULT_DENIED   # in the air
+    ext = px4.take("EXTENDED_SYS_STATE")[-1]
+    assert ext.landed_state == ml.MAV_LANDED_STATE_IN_AIR
+    assert px4.cmd(ml.MAV_CMD_NAV_LAND) == 0
+    px4.run(10.0)
+    assert z_up(px4) == 0.0 and not px4.v.fc.armed
+    assert px4.take("EXTENDED_SYS_STATE")[-1].landed_state == ml.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_auto_disarm_without_takeoff(px4):
+    px4.send(px4.c.mav.param_set_encode(1, 1, b"COM_DISARM_PRFLT", 2.0, ml.MAV_PARAM_TYPE_REAL32))
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    px4.run(1.5)
+    assert px4.v.fc.armed
+    px4.run(1.0)
+    assert not px4.v.fc.armed
+
+
+def test_px4_offboard_refused_without_stream_then_flies_and_fails_safe(px4):
+    assert px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0) == ml.MAV_RESULT_TEMPORARILY_REJECTED
+    stream = lambda: pos_sp(px4, 1.0, 2.0, -3.0)      # noqa: E731
+    px4.run(0.2, stream)
+    assert px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
+    hb = px4.heartbeat()
+    assert hb.custom_mode == 6 << 16
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    px4.run(6.0, stream)
+    x = px4.v.physics.x
+    assert (x[8], -x[10], x[6]) == pytest.approx((1.0, 2.0, 3.0), abs=0.1)     # NED (1, 2, -3)
+    # invalid setpoints: rejected and counted, last valid kept
+    for bad in (pos_sp(px4, NAN, 0, -3), att_sp(px4, q=(0.9, 0, 0, 0)), att_sp(px4, thrust=1.5),
+                pos_sp(px4, 0, 0, -3, mask=0x0C3F)):
+        px4.send(bad)
+    assert px4.v.rejected_setpoints == 4 and px4.v.fc.setpoint.pos == pytest.approx((1.0, -2.0, 3.0))
+    # stream stops: after COM_OF_LOSS_T (1 s) -> COM_OBL_RC_ACT 0 -> hold
+    px4.run(0.8)
+    assert px4.v.fc.mode == "OFFBOARD"
+    px4.run(0.5)
+    assert px4.v.fc.mode == "HOLD" and px4.v.fc.armed
+    assert px4.heartbeat().custom_mode == (4 << 16) | (3 << 24)
+    assert z_up(px4) == pytest.approx(3.0, abs=0.2)
+
+
+def test_px4_offboard_loss_action_land(px4):
+    px4.v.params.set_si("obl_act", 4)
+    stream = lambda: pos_sp(px4, 0, 0, -2.0)          # noqa: E731
+    px4.run(0.2, stream)
+    assert px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
+    assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    px4.run(4.0, stream)
+    px4.run(1.5)
+    assert px4.v.fc.mode == "LAND"
+    px4.run(8.0)
+    assert z_up(px4) == 0.0 and not px4.v.fc.armed
+
+
+def test_second_sender_cannot_take_over(px4):
+    stream = lambda: pos_sp(px4, 0, 0, -2.0)          # noqa: E731
+    px4.run(0.2, stream)
+    px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    px4.run(3.0, stream)
+    intruder = MavConnection(f"udpout:127.0.0.1:{px4.v.links[0].local_address[1]}", 66, 1)
+    try:
+        intruder.send(intruder.mav.set_position_target_local_ned_encode(0, 1, 1, 1, 0x09F8, 0, 0, -20,
+                                                                        0, 0, 0, 0, 0, 0, 0, 0))
+        px4.run(2.0, stream)
+    finally:
+        intruder.close()
+    assert z_up(px4) == pytest.approx(2.0, abs=0.1) and px4.v.fc.setpoint.source == (255, 190)
+
+
+def test_attitude_and_rates_and_actuator_setpoints_px4(px4):
+    hover = px4.v.params.airframe.hover_throttle
+    stream = lambda: att_sp(px4, thrust=hover + 0.1)   # noqa: E731
+    px4.run(0.2, stream)
+    px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    px4.run(1.0, stream)
+    assert z_up(px4) > 0.5 and abs(px4.v.physics.x[0]) < 0.01      # level climb
+    px4.run(0.5, lambda: att_sp(px4, q=(1, 0, 0, 0), thrust=hover, mask=128))  # rates (0) + hover thrust
+    assert abs(px4.v.physics.x[1]) < 0.05
+    vz0 = px4.v.physics.x[7]
+    px4.run(0.5, lambda: px4.c.mav.set_actuator_control_target_encode(0, 0, 1, 1, [0, 0, 0, hover, 0, 0, 0, 0]))
+    assert px4.v.fc.setpoint.kind == "actuator" and abs(px4.v.physics.x[7] - vz0) < 0.1   # hover thrust: no accel
+    px4.run(0.5, lambda: px4.c.mav.set_actuator_control_target_encode(0, 0, 1, 1, [0, 0, 0, 1.0, 0, 0, 0, 0]))
+    assert px4.v.physics.x[7] - vz0 > 2.0                                                  # full thrust: climbs
+
+
+def test_ardupilot_guided_takeoff_climb_rate_and_timeout(ap):
+    ap.send(ap.c.mav.set_mode_encode(1, 1, 4))
+    assert ap.take("COMMAND_ACK", lambda m: m.command == 11)[-1].result == 0
+    assert ap.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert ap.cmd(ml.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == 0
+    ap.run(5.0)
+    assert z_up(ap) == pytest.approx(5.0, abs=0.15) and ap.heartbeat().custom_mode == 4
+    # thrust as climb rate (GUID_OPTIONS = 0): 0.5 holds, 1.0 climbs at WPNAV_SPEED_UP
+    ap.run(1.0, lambda: att_sp(ap, thrust=0.5))
+    assert z_up(ap) == pytest.approx(5.0, abs=0.2)
+    ap.run(2.0, lambda: att_sp(ap, thrust=1.0))
+    assert z_up(ap) > 8.0
+    # partial body rates are refused
+    n = ap.v.rejected_setpoints
+    ap.send(att_sp(ap, mask=128 | 4))
+    assert ap.v.rejected_setpoints == n + 1
+    # GUID_TIMEOUT: target times out -> level, hold altitude
+    ap.run(0.5, lambda: att_sp(ap, q=(math.cos(0.1), math.sin(0.1), 0, 0), thrust=0.5))
+    assert ap.v.physics.x[0] == pytest.approx(0.2, abs=0.05)
+    ap.run(4.0)
+    assert ap.v.fc.guided_timed_out and abs(ap.v.physics.x[0]) < 0.02
+
+
+def test_ardupilot_refuses_setpoints_outside_guided_and_arming_in_land(ap):
+    ap.send(att_sp(ap))
+    assert ap.v.fc.setpoint is None and ap.v.ignored_messages >= 1
+    ap.send(ap.c.mav.set_mode_encode(1, 1, 9))                           # LAND
+    assert ap.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ml.MAV_RESULT_DENIED
+    assert ap.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196) == 0          # forced
+
+
+def test_rtl_returns_home_and_lands(px4):
+    px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    stream = lambda: pos_sp(px4, 4.0, -3.0, -2.0)      # noqa: E731
+    px4.run(0.2, stream)
+    px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    px4.run(5.0, stream)
+    assert px4.cmd(ml.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
+    px4.run(30.0)
+    x = px4.v.physics.x
+    assert abs(x[8]) < 0.4 and abs(x[10]) < 0.4 and x[6] == 0.0 and not px4.v.fc.armed
+
+
+# ---------------------------------------------------------------- mission, timesync, bad input
+def test_mission_minimum_and_timesync(px4):
+    for mt in (0, 1, 2):
+        px4.send(px4.c.mav.mission_request_list_encode(1, 1, mt))
+        mc = px4.take("MISSION_COUNT")[-1]
+        assert mc.count == 0 and mc.mission_type == mt
+    px4.send(px4.c.mav.mission_count_encode(1, 1, 3, 0))
+    assert px4.take("MISSION_ACK")[-1].type == ml.MAV_MISSION_UNSUPPORTED
+    px4.send(px4.c.mav.mission_clear_all_encode(1, 1, 0))
+    assert px4.take("MISSION_ACK")[-1].type == ml.MAV_MISSION_ACCEPTED
+    px4.run(0.5)
+    px4.send(px4.c.mav.timesync_encode(0, 123456))
+    ts = px4.take("TIMESYNC")[-1]
+    assert ts.ts1 == 123456 and ts.tc1 == px4.v.t_us * 1000
+
+
+def test_garbage_and_nan_commands_do_not_crash(px4):
+    import random
+    import socket
+    rng = random.Random(3)
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    addr = px4.v.links[0].local_address
+    for i in range(500):
+        raw.sendto(bytes(rng.getrandbits(8) for _ in range(rng.randrange(1, 200))), addr)
+    for cmd in (400, 176, 22, 511, 512, 510, 20, 21):
+        px4.c.send(px4.c.mav.command_long_encode(1, 1, cmd, 0, *([NAN] * 7)))
+    px4.c.send(px4.c.mav.param_set_encode(1, 1, b"COM_OF_LOSS_T", NAN, ml.MAV_PARAM_TYPE_REAL32))
+    raw.close()
+    for _ in range(20):
+        px4.pump(0.01)
+    assert px4.v.handler_errors == 0 and px4.v.links[0].stats.rx_bad > 100
+    assert len(px4.take("COMMAND_ACK")) == 8 and px4.v.params["of_loss_t"] == 1.0
