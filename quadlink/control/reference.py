@@ -70,7 +70,7 @@ class StepShaper:
         self.tau = max(2.0 * dt, 0.02)        # velocity-tracking time constant [s]
         # linear-region gain [1/s]: at least the value where the curve meets v_max/2, and k*tau <= 0.25
         # so the discrete velocity loop stays well damped
-        self.k = min(max(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
+        self.k = ops.minimum(ops.maximum(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
         self.r = self.v = self.a = 0.0
 
     def reset(self, r, v=0.0):
@@ -112,7 +112,7 @@ class PlanarShaper:
         self.smooth_x = MovingAverage(n, dt) if shaped and smooth_s > 0 else None
         self.smooth_y = MovingAverage(n, dt) if shaped and smooth_s > 0 else None
         self.tau = max(2.0 * dt, 0.02)
-        self.k = min(max(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
+        self.k = ops.minimum(ops.maximum(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
         self.rx = self.ry = self.vx = self.vy = self.ax = self.ay = 0.0
 
     def reset(self, rx, ry, vx=0.0, vy=0.0):

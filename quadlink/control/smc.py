@@ -44,11 +44,11 @@ def switch_function(kind: str, width, ops=SCALAR):
     if ops is SCALAR:
         if kind == "sign":
             return lambda s: (s > 0.0) - (s < 0.0)
+        # s / width exactly as switch() computes it, so the float and array paths agree to the last bit
         if kind == "sat":
-            inv = 1.0 / width
-            return lambda s: -1.0 if s * inv < -1.0 else 1.0 if s * inv > 1.0 else s * inv
-        tanh, inv = ops.tanh, 1.0 / width
-        return lambda s: tanh(s * inv)
+            return lambda s: -1.0 if s / width < -1.0 else 1.0 if s / width > 1.0 else s / width
+        tanh = ops.tanh
+        return lambda s: tanh(s / width)
     return lambda s: switch(s, kind, width, ops)
 
 
