@@ -1,0 +1,59 @@
+"""MAVSDK (4.x native binding) against sim_vehicle over real UDP: connect, health, arm, offboard, climb, move,
+land, disarm. Issue 3; reference §4.3 for MAVSDK's behaviour. Generous timeouts, no speed assertions."""
+import sys
+import time
+
+import pytest
+
+from conftest import PYTHON, free_udp_port
+
+mavsdk = pytest.importorskip("mavsdk", reason="mavsdk not installed (pip install mavsdk, in the [test] extra)")
+
+
+def wait_until(pred, timeout_s, what):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def test_mavsdk_offboard_flight(proc):
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = free_udp_port()
+    p = proc([PYTHON, "-m", "sim_vehicle", "--quiet", "--speedup", "2", "--out", f"udpout:127.0.0.1:{port}"])
+    drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        drone.add_any_connection(f"udpin://0.0.0.0:{port}")
+        system = drone.first_autopilot(20.0)
+        assert system is not None, "MAVSDK saw no autopilot"
+        assert system.has_autopilot() and system.is_connected()
+        from mavsdk import Autopilot
+        assert system.autopilot_type() == Autopilot.PX4
+        tel, act, ofb = Telemetry(system), Action(system), Offboard(system)
+        h = wait_until(lambda: (lambda h: h if h.is_local_position_ok and h.is_armable and h.is_home_position_ok
+                                else None)(tel.health()), 20, "healthy local position, home and armable")
+        assert h.is_global_position_ok
+        act.arm()
+        wait_until(tel.armed, 10, "armed")
+        ofb.set_position_ned(PositionNedYaw(0.0, 0.0, -5.0, 0.0))
+        ofb.start()
+        wait_until(lambda: tel.position_velocity_ned().position.down_m < -4.7, 30, "climb to 5 m")
+        ofb.set_position_ned(PositionNedYaw(4.0, -3.0, -5.0, 90.0))
+        wait_until(lambda: (lambda q: abs(q.north_m - 4) < 0.25 and abs(q.east_m + 3) < 0.25)(
+            tel.position_velocity_ned().position), 30, "move to N 4, E -3")
+        wait_until(lambda: abs(tel.attitude_euler().yaw_deg - 90.0) < 3.0, 10, "yaw 90 deg")
+        assert ofb.is_active()
+        act.land()
+        wait_until(lambda: not tel.armed(), 60, "land and auto-disarm")
+        assert not tel.in_air()
+        assert tel.position_velocity_ned().position.down_m > -0.05
+    finally:
+        drone.destroy()
+    assert p.poll() is None, "sim_vehicle died"
