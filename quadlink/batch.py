@@ -35,7 +35,7 @@ from .control.controller import SMCController
 from .mixer import mix
 from .model import coefficients, hover_state, rotor_inputs
 from .ops import ARRAY
-from .sim import LOG_COLUMNS
+from .sim import DIVERGENCE_FACTOR, DIVERGENCE_MARGIN_M, LOG_COLUMNS
 
 AXES = ("x", "y", "z")
 _AXIS_INDEX = {"x": 8, "y": 10, "z": 6}        # state index of each position axis (paper frame)
@@ -230,7 +230,7 @@ class BatchResult:
     overshoot_pct: dict              # axis -> (N,) [%]
     settling_s: dict                 # axis -> (N,) [s], NaN where it never settles (2 % band)
     final_error_m: np.ndarray        # (N, 3): x, y, z target minus position at the end
-    diverged: np.ndarray             # (N,) bool: non-finite or |state| > 1e6 at some check
+    diverged: np.ndarray             # (N,) bool: as quadlink.sim judges it (not finite, tumbled, far off)
     converged: np.ndarray            # (N,) bool: not diverged and every moving axis settled, in band at the end
     sign_flips_per_s: np.ndarray     # (N, 6): s2, s4, s6, s8, s_x, s_y sign changes per second
     dudt_rms: np.ndarray             # (N, 4): RMS of dU1/dt [N/s], dU2..4/dt [N m/s]
@@ -318,6 +318,9 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
     chatter = ChatterStream(n, dt)
     log = np.full((n_ticks, len(LOG_COLUMNS), n), np.nan) if record else None
     diverged = np.zeros(n, dtype=bool)
+    half_pi = 0.5 * math.pi
+    d0 = np.sqrt(sum((tgt[k] - x[j]) ** 2 for k, j in enumerate((8, 10, 6))))
+    err_max2 = (DIVERGENCE_FACTOR * d0 + DIVERGENCE_MARGIN_M) ** 2
     cos_tilt_min = np.ones(n)
     t = 0.0
     with np.errstate(all="ignore"):
@@ -342,9 +345,13 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
                 row[33:36] = ctl.attitude_ref
                 pr = ctl.position_ref
                 row[36], row[37], row[38] = pr[0], pr[3], pr[6]
+            # divergence, as quadlink.sim judges it: not finite, tumbled past |phi|,|theta| = 90 deg (eq 1),
+            # or further from the target than DIVERGENCE_FACTOR x the initial distance + DIVERGENCE_MARGIN_M
+            ex, ey, ez = x[8] - tgt[0], x[10] - tgt[1], x[6] - tgt[2]
+            ok_now = (np.abs(x[0]) <= half_pi) & (np.abs(x[2]) <= half_pi) & (ex * ex + ey * ey + ez * ez <= err_max2)
             if i % 25 == 0 or i == n_ticks - 1:
-                mag = sum(np.abs(v) for v in x)
-                diverged |= ~(mag < 1e6)
+                ok_now &= np.isfinite(sum(x))
+            diverged |= ~ok_now
             if i == n_ticks - 1:
                 break
             wa = [np.minimum(v, w_lim) for v in wc] if clip_plant else wc

@@ -10,7 +10,8 @@ from a full log; tests/test_batch_metrics.py checks the two agree):
 * peak overshoot: 100 * max(0, max y - 1) [%];
 * settling time: the time of the last entry into the band |y - 1| <= band (2 %), linearly interpolated,
   if the response stays in the band to the end; NaN if the last sample is outside the band;
-* chattering: sign changes per second of each sliding variable (s2, s4, s6, s8, s_x, s_y) and the RMS of
+* chattering: sign changes per second of each sliding variable (s2, s4, s6, s8, s_x, s_y; exact zeros
+  skipped) and the RMS of
   dU/dt of the delivered inputs U1..U4 (finite differences at the control rate).
 """
 from __future__ import annotations
@@ -29,7 +30,6 @@ class StepStream:
         self.moving = np.abs(d) > 0.0
         self.inv_d = np.where(self.moving, 1.0 / np.where(self.moving, d, 1.0), 0.0)
         self.band, self.dt = band, dt
-        self.lo, self.hi = 1.0 - band, 1.0 + band
         self.t10 = np.full(self.n, np.nan)
         self.t90 = np.full(self.n, np.nan)
         self.ymax = np.full(self.n, -np.inf)
@@ -44,10 +44,10 @@ class StepStream:
             if self.y_prev is None:
                 store[hit] = tk
             else:
-                yp = self.y_prev[hit]
-                yc = y[hit]
-                frac = np.where(yc > yp, (yc - level) / np.where(yc > yp, yc - yp, 1.0), 0.0)
-                store[hit] = tk - self.dt * np.clip(frac, 0.0, 1.0)
+                u0, u1 = self.y_prev[hit], y[hit]
+                den = u1 - u0
+                f = np.where(den != 0.0, (level - u0) / np.where(den != 0.0, den, 1.0), 0.0)
+                store[hit] = (tk - self.dt) + f * self.dt
             done = not np.isnan(store).any()
         return done
 
@@ -59,17 +59,16 @@ class StepStream:
         if not self.done90:
             self.done90 = self._cross(tk, y, 0.9, self.t90, False)
         np.maximum(self.ymax, y, out=self.ymax)
-        inside = (y >= self.lo) & (y <= self.hi)
+        inside = np.abs(y - 1.0) <= self.band
         if self.inside_prev is None:
             self.settle[inside] = tk
         else:
             enter = inside & ~self.inside_prev
-            if enter.any():
-                yp, yc = self.y_prev[enter], y[enter]
-                level = np.where(yp < self.lo, self.lo, self.hi)
-                den = yc - yp
-                frac = np.where(den != 0.0, (yc - level) / np.where(den != 0.0, den, 1.0), 0.0)
-                self.settle[enter] = tk - self.dt * np.clip(frac, 0.0, 1.0)
+            if enter.any():      # entry interpolated exactly as quadlink.metrics.step_metrics does it
+                e0, e1 = np.abs(self.y_prev[enter] - 1.0), np.abs(y[enter] - 1.0)
+                den = e0 - e1
+                f = np.where(den != 0.0, (e0 - self.band) / np.where(den != 0.0, den, 1.0), 1.0)
+                self.settle[enter] = (tk - self.dt) + f * self.dt
             self.settle[~inside] = np.nan
         self.inside_prev = inside
         self.y_prev = y
@@ -90,32 +89,23 @@ class ChatterStream:
         self.n, self.dt = n, dt
         self.flips = np.zeros((6, n))
         self.dudt2 = np.zeros((4, n))
-        self.s_prev = None
+        self.last_sign = np.zeros((6, n))       # last non-zero sign of each sliding variable (0: none yet)
         self.u_prev = None
 
     def update(self, s, u) -> None:
-        if self.s_prev is not None:
-            for k in range(6):
-                self.flips[k] += (s[k] * self.s_prev[k]) < 0.0
+        last = self.last_sign
+        for k in range(6):
+            sg = np.sign(s[k])
+            self.flips[k] += (sg * last[k]) < 0.0          # a change of sign, exact zeros skipped
+            last[k] = sg + last[k] * (sg == 0.0)
+        if self.u_prev is not None:
             inv = 1.0 / self.dt
             for k in range(4):
                 du = (u[k] - self.u_prev[k]) * inv
                 self.dudt2[k] += du * du
-        self.s_prev = s
         self.u_prev = u[:4]
 
     def result(self, n_samples: int):
         """(sign flips per second (N, 6), RMS dU/dt (N, 4)) over n_samples samples."""
         span = max(n_samples - 1, 1)
         return (self.flips.T / (span * self.dt)), np.sqrt(self.dudt2.T / span)
-
-
-def step_metrics_from_log(t, p, target, band: float = 0.02) -> dict:
-    """The same definitions on a full log of one vehicle (t, p: 1-D arrays), for cross-checks."""
-    t = np.asarray(t, dtype=float)
-    p = np.asarray(p, dtype=float)
-    s = StepStream(np.array([p[0]]), np.array([float(target)]), band, float(t[1] - t[0]))
-    for i in range(len(p)):
-        s.update(i, np.array([p[i]]))
-    r = s.result()
-    return {k: (float(v[0]) if k != "moving" else bool(v[0])) for k, v in r.items()}

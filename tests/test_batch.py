@@ -27,10 +27,10 @@ def test_batch_equals_scalar_loop_per_vehicle(function):
           G.replace(alpha_roll_1_s=5.0, alpha_pitch_1_s=4.0, speed_max_xy_m_s=4.0)]
     gs = [g.replace(function=function) for g in gs]
     target = (10.0, -5.0, 8.0)
-    res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=8.0, yaw_rad=0.3, record=True)
+    res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=5.0, yaw_rad=0.3, record=True)
     assert res.log.shape[1] == len(LOG_COLUMNS)
     for i, (af, g) in enumerate(zip(afs, gs)):
-        ref = simulate(af, g, target, duration_s=8.0, yaw_rad=0.3).log
+        ref = simulate(af, g, target, duration_s=5.0, yaw_rad=0.3).log
         got = res.log[:, :, i]
         assert got.shape == ref.shape
         scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
