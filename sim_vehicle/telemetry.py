@@ -131,6 +131,8 @@ class Telemetry:
         health = SENSORS
         if v.prearm_ok():
             health |= ml.MAV_SYS_STATUS_PREARM_CHECK
+        if v.pers.name == "ardupilot":      # ArduPilot reports the fence healthy (not breached) even when absent
+            health |= ml.MAV_SYS_STATUS_GEOFENCE
         b = v.battery
         st = v.link_stats_total()
         return ml.MAVLink_sys_status_message(

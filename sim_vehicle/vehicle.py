@@ -191,7 +191,10 @@ class Vehicle:
 
     def on_mode_change(self, reason: str) -> None:
         self._pending_heartbeat = True
-        self.statustext(6, f"Mode {self.pers.mode_label(self.fc.mode)}" + (f" ({reason})" if reason else ""))
+        cm = self.pers.custom_mode(self.fc.mode)
+        if cm != getattr(self, "_reported_mode", None):      # ArduPilot's takeoff is inside GUIDED: no news
+            self._reported_mode = cm
+            self.statustext(6, f"Mode {self.pers.mode_label(self.fc.mode)}" + (f" ({reason})" if reason else ""))
 
     def on_arm_change(self, what: str) -> None:
         self._pending_heartbeat = True
