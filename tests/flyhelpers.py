@@ -1,0 +1,135 @@
+"""Helpers for the `quadlink fly` / `quadlink demo` tests: a bundled vehicle and a controller as two real
+processes talking MAVLink over loopback UDP on free ports. Every process is stopped by the `proc` fixture
+(tests/conftest.py) or by the caller's finally.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from conftest import PYTHON, free_udp_port, start_process, stop_process
+
+FLY_TIMEOUT_S = 120.0
+
+
+class LineReader:
+    """Collects a pipe's lines in a thread, with the wall time each arrived."""
+
+    def __init__(self, stream):
+        self.lines: list = []
+        self._cv = threading.Condition()
+        self._t = threading.Thread(target=self._run, args=(stream,), daemon=True)
+        self._t.start()
+
+    def _run(self, stream):
+        for raw in iter(stream.readline, b""):
+            with self._cv:
+                self.lines.append((time.monotonic(), raw.decode(errors="replace").rstrip("\n")))
+                self._cv.notify_all()
+        with self._cv:
+            self._cv.notify_all()
+
+    def wait_for(self, text: str, timeout_s: float):
+        """Wall time of the first line containing text, or None after timeout_s."""
+        deadline = time.monotonic() + timeout_s
+        with self._cv:
+            while True:
+                for t, line in self.lines:
+                    if text in line:
+                        return t
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._t.is_alive():
+                    return None
+                self._cv.wait(min(left, 0.05))
+
+    def text(self) -> str:
+        self._t.join(5)
+        return "\n".join(line for _, line in self.lines)
+
+
+def vehicle_argv(autopilot: str, ports, *, lockstep=True, csv_log=None, extra=()):
+    argv = [PYTHON, "-m", "sim_vehicle", "--autopilot", autopilot, "--quiet"]
+    for p in ports:
+        argv += ["--out", f"udpout:127.0.0.1:{p}"]
+    if lockstep:
+        argv.append("--lockstep")
+    if csv_log:
+        argv += ["--log", str(csv_log)]
+    return argv + list(extra)
+
+
+def fly_argv(port: int, output: str, out_dir=None, *extra):
+    argv = [PYTHON, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--target", "10", "10", "10",
+            "--output", output, "--hold", "2"]
+    if out_dir:
+        argv += ["--out", str(out_dir)]
+    return argv + list(extra)
+
+
+class Flight:
+    """A vehicle + a `quadlink fly` process. Use as a context manager; both are stopped on exit."""
+
+    def __init__(self, tmp: Path, autopilot: str, output: str, *, fly_extra=(), vehicle_extra=(), monitor=False,
+                 lockstep=True):
+        self.tmp = Path(tmp)
+        self.port = free_udp_port()
+        self.monitor_port = free_udp_port() if monitor else None
+        self.out_dir = self.tmp / f"fly_{autopilot}_{output}"
+        self.vehicle_csv = self.tmp / f"vehicle_{autopilot}_{output}.csv"
+        ports = [self.port] + ([self.monitor_port] if monitor else [])
+        self.vargv = vehicle_argv(autopilot, ports, lockstep=lockstep, csv_log=self.vehicle_csv, extra=vehicle_extra)
+        self.fargv = fly_argv(self.port, output, self.out_dir, *fly_extra)
+        self.vehicle = self.fly = None
+        self.monitor_conn = None
+
+    def __enter__(self):
+        if self.monitor_port:
+            from quadlink.link import MavConnection
+            self.monitor_conn = MavConnection(f"udpin:127.0.0.1:{self.monitor_port}", 250, 190)
+        # the controller binds its udpin port first, then the vehicle starts sending to it
+        self.fly = start_process(self.fargv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        self.out = LineReader(self.fly.stdout)
+        self.err = LineReader(self.fly.stderr)
+        time.sleep(0.3)
+        self.vehicle = start_process(self.vargv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        self.verr = LineReader(self.vehicle.stderr)
+        return self
+
+    def wait(self, timeout_s: float = FLY_TIMEOUT_S) -> int:
+        try:
+            return self.fly.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            stop_process(self.fly)
+            raise AssertionError(f"quadlink fly did not finish within {timeout_s} s:\n{self.err.text()}")
+
+    def __exit__(self, *exc):
+        for p in (self.fly, self.vehicle):
+            if p is not None:
+                stop_process(p)
+        if self.monitor_conn is not None:
+            self.monitor_conn.close()
+        return False
+
+    def metrics(self) -> dict:
+        return json.loads((self.out_dir / "metrics.json").read_text())
+
+    def vehicle_rows(self) -> list:
+        """The vehicle's own CSV state log: (t_us, mode, armed, 12 states, 4 rotor speeds) per period."""
+        with open(self.vehicle_csv) as f:
+            return [r for r in csv.reader(f) if r and r[0].lstrip("-").isdigit()]
+
+
+def offline_metrics(duration_s: float = 20.0) -> dict:
+    from quadlink import metrics
+    from quadlink.params import load_airframe, load_gains
+    from quadlink.sim import simulate
+    return metrics.sim_metrics(simulate(load_airframe(), load_gains(), (10.0, 10.0, 10.0), duration_s))
+
+
+def python() -> str:
+    return sys.executable

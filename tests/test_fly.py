@@ -1,0 +1,117 @@
+"""`quadlink fly` against the bundled vehicle: two real processes over loopback UDP, lockstep.
+
+Each output (attitude, rates, actuator) x each personality (px4, ardupilot) flies the paper's [10, 10, 10]
+step, reaches it within 0.1 m and lands; the vehicle's own state log is the witness (not the controller's
+opinion). In actuator mode the flown Table I metrics match offline `simulate` within 2 %.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flyhelpers import Flight, offline_metrics
+
+COMBOS = [(ap, out) for ap in ("px4", "ardupilot") for out in ("attitude", "rates", "actuator")]
+TARGET = (10.0, 10.0, 10.0)
+
+
+def _extra(ap, out):
+    return ("--param", "GUID_OPTIONS=8") if ap == "ardupilot" and out != "actuator" else ()
+
+
+@pytest.fixture(scope="module")
+def offline():
+    return offline_metrics(20.0)
+
+
+@pytest.mark.parametrize("autopilot,output", COMBOS)
+def test_flies_step_and_lands(tmp_path, autopilot, output, offline):
+    fly_extra = ("--min-step-s", "20", *_extra(autopilot, output))
+    with Flight(tmp_path, autopilot, output, fly_extra=fly_extra) as f:
+        rc = f.wait()
+        err = f.err.text()
+        assert rc == 0, f"exit {rc}\n{err}"
+    assert "flight complete" in f.out.text()
+    # transitions in order, one log line each
+    order = ["wait_heartbeat -> detect", "-> configure", "-> wait_telemetry", "-> preflight", "-> stream",
+             "stream -> arm", "arm -> offboard", "offboard -> step", "step -> hold", "hold -> land",
+             "land -> wait_landed", "-> done"]
+    pos = [err.find(s) for s in order]
+    assert all(p >= 0 for p in pos) and pos == sorted(pos), err
+    # the vehicle's own log: reached the target within 0.1 m, and ended landed and disarmed
+    rows = f.vehicle_rows()
+    xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])   # paper x, y, z
+    err_m = np.linalg.norm(xs - np.array(TARGET), axis=1)
+    assert err_m.min() <= 0.1, f"closest approach {err_m.min():.3f} m"
+    assert float(rows[-1][3 + 6]) < 0.05 and rows[-1][2] == "0", rows[-1]
+    modes = {r[1] for r in rows}
+    assert "LAND" in modes and ({"OFFBOARD"} if autopilot == "px4" else {"GUIDED"}) <= modes
+    # report: the simulate schema, paper frame, from the flown telemetry
+    m = f.metrics()
+    for ax in "xyz":
+        assert set(m[ax]) >= {"rise_time_s", "overshoot_pct", "settling_time_s"}
+        assert m[ax]["settling_time_s"] is not None and m[ax]["settling_time_s"] < 20.0
+        assert abs(m["final_offset"][ax] - 10.0) <= 0.1
+    assert m["output"] == output and m["autopilot"] == autopilot
+    assert (f.out_dir / "internals.npz").exists() and (f.out_dir / "internals.csv").exists()
+    if output == "actuator":
+        _assert_matches_offline(m, offline)
+
+
+def _assert_matches_offline(flown, offline):
+    """Same model, same controller: within 2 % of offline simulate. Overshoot is ~0.003 % of the step here
+    (a fraction of a millimetre), so it is compared on the 2 %-of-value scale with a 0.05 percentage-point
+    (5 mm) floor; the times are compared at 2 % of their value."""
+    for ax in "xyz":
+        for key in ("rise_time_s", "settling_time_s", "overshoot_pct"):
+            a, b = offline[ax][key], flown[ax][key]
+            assert a is not None and b is not None, (ax, key, a, b)
+            tol = 0.02 * abs(a) + (0.05 if key == "overshoot_pct" else 0.0)
+            assert abs(b - a) <= tol, f"{ax} {key}: flown {b:.4f} vs simulate {a:.4f} (tol {tol:.4f})"
+
+
+def test_tlog_is_readable_by_pymavlink(tmp_path):
+    """--log writes both directions in the .tlog format pymavlink's mavlogdump/MAVExplorer read."""
+    tlog = tmp_path / "flight.tlog"
+    with Flight(tmp_path, "px4", "actuator", fly_extra=("--log", str(tlog), "--hold", "0.5")) as f:
+        assert f.wait() == 0, f.err.text()
+    from pymavlink import mavutil
+    mlog = mavutil.mavlink_connection(str(tlog))
+    seen: dict = {}
+    while True:
+        m = mlog.recv_match()
+        if m is None:
+            break
+        seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
+    assert seen.get("SET_ACTUATOR_CONTROL_TARGET", 0) > 1000          # sent
+    assert seen.get("ATTITUDE", 0) > 1000 and seen.get("LOCAL_POSITION_NED", 0) > 1000    # received
+    assert seen.get("COMMAND_LONG", 0) >= 3 and seen.get("COMMAND_ACK", 0) >= 3
+
+
+def test_ardupilot_climb_rate_thrust_is_refused(tmp_path):
+    """GUID_OPTIONS bit 3 clear: SET_ATTITUDE_TARGET.thrust would be a climb rate -> refuse, name the parameter."""
+    with Flight(tmp_path, "ardupilot", "attitude") as f:
+        rc = f.wait()
+    assert rc == 2
+    assert "GUID_OPTIONS" in f.err.text() and "8" in f.err.text()
+    assert "-> arm" not in f.err.text() and "-> stream" not in f.err.text()     # refused before arming
+
+
+def test_target_above_ceiling_is_refused_before_arming(tmp_path):
+    with Flight(tmp_path, "px4", "attitude", fly_extra=("--ceiling", "5")) as f:
+        rc = f.wait()
+    assert rc == 2 and "ceiling" in f.err.text(), f.err.text()
+    assert "-> arm" not in f.err.text()
+
+
+def test_ned_frame_target(tmp_path):
+    """--frame ned: NED (2, 0, -3) is paper (2, 0, 3)."""
+    with Flight(tmp_path, "px4", "attitude", fly_extra=("--frame", "ned", "--target", "2", "0", "-3",
+                                                        "--hold", "0.5")) as f:
+        assert f.wait() == 0, f.err.text()
+    rows = f.vehicle_rows()
+    xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
+    assert np.linalg.norm(xs - np.array([2.0, 0.0, 3.0]), axis=1).min() <= 0.1
+    assert math.isclose(f.metrics()["target"][2], 3.0)
