@@ -1,0 +1,115 @@
+"""Faults mid-flight, with real processes and real signals:
+
+- kill -9 the vehicle  -> `quadlink fly` notices the stale telemetry (limit 0.5 s), exits non-zero with the reason;
+- kill -9 the controller -> the vehicle's offboard-loss failsafe (PX4 COM_OF_LOSS_T, default 1 s, then
+  COM_OBL_RC_ACT = 0 -> Hold) acts within COM_OF_LOSS_T of the last setpoint, seen on a second (monitor) link;
+- Ctrl-C (SIGINT) the controller -> it lands, disarms, exits 130.
+Lockstep: after the controller dies the vehicle free-runs in real time (docs/sim_vehicle.md, step 4), so the
+failsafe timing is measured on the vehicle's clock (time_boot_ms), never on our wall clock.
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import threading
+import time
+
+from flyhelpers import Flight
+
+
+def _kill9(p):
+    try:
+        os.killpg(p.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+def test_vehicle_killed_mid_flight_controller_exits_with_reason(tmp_path):
+    with Flight(tmp_path, "px4", "attitude", fly_extra=("--min-step-s", "20")) as f:
+        assert f.err.wait_for("offboard -> step", 60) is not None, f.err.text()
+        time.sleep(0.2)                               # well inside the 20 s step (lockstep: a few s of sim time)
+        _kill9(f.vehicle)
+        t_kill = time.monotonic()
+        rc = f.wait(60)
+        t_abort = f.err.wait_for("ABORT", 1)
+        err = f.err.text()
+    assert rc == 1, err
+    m = re.search(r"telemetry stale: no ATTITUDE/LOCAL_POSITION_NED for ([0-9.]+) s \(limit 0.5 s\)", err)
+    assert m, err
+    # noticed at the first loop pass after the 0.5 s limit (the loop wakes at least every 50 ms)
+    assert 0.5 <= float(m.group(1)) <= 0.75, m.group(0)
+    assert t_abort is not None and t_abort - t_kill < 10.0           # generous: a loaded CI machine
+    assert "step -> hold" not in err                                   # it really was mid-flight
+
+
+class Monitor:
+    """Drains a second link of the vehicle in a thread: (arrival order) ATTITUDE times, STATUSTEXTs, modes."""
+
+    def __init__(self, conn):
+        self.conn = conn
+        self.events: list = []              # (wall, kind, value)
+        self.stop = False
+        self.t = threading.Thread(target=self._run, daemon=True)
+        self.t.start()
+
+    def _run(self):
+        while not self.stop:
+            for m in self.conn.poll(0.05):
+                ty = m.get_type()
+                now = time.monotonic()
+                if ty == "ATTITUDE":
+                    self.events.append((now, "t", m.time_boot_ms / 1000.0))
+                elif ty == "STATUSTEXT":
+                    self.events.append((now, "text", m.text))
+                elif ty == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    self.events.append((now, "mode", m.custom_mode))
+
+    def close(self):
+        self.stop = True
+        self.t.join(2)
+
+
+def test_controller_killed_mid_flight_vehicle_failsafe_within_com_of_loss_t(tmp_path):
+    com_of_loss_t = 1.0                                   # the vehicle's default (PX4-PARAMS)
+    with Flight(tmp_path, "px4", "attitude", monitor=True, fly_extra=("--hold", "30")) as f:
+        mon = Monitor(f.monitor_conn)
+        try:
+            assert f.err.wait_for("step -> hold", 60) is not None, f.err.text()
+            time.sleep(0.2)
+            _kill9(f.fly)
+            t_kill = time.monotonic()
+            # lockstep timeout (1 s wall) + COM_OF_LOSS_T (1 s of vehicle time in real time) + margin
+            deadline = t_kill + 15.0
+            while time.monotonic() < deadline and not any(k == "text" and "Failsafe" in v
+                                                          for _, k, v in list(mon.events)):
+                time.sleep(0.05)
+            time.sleep(0.5)
+        finally:
+            mon.close()
+    ev = mon.events
+    i_fs = next((i for i, (_, k, v) in enumerate(ev) if k == "text" and "Failsafe" in v), None)
+    assert i_fs is not None, "no failsafe STATUSTEXT from the vehicle"
+    times = [(w, v) for w, k, v in ev if k == "t"]
+    # the last setpoint's frame: the vehicle's clock stops when the controller dies (lockstep), then free-runs
+    before_kill = [v for w, v in times if w <= t_kill + 0.05]
+    t_last = max(before_kill)
+    t_fs = max(v for _, k, v in ev[:i_fs] if k == "t")                # vehicle time the failsafe fired at
+    assert t_fs > t_last
+    assert t_fs - t_last <= com_of_loss_t + 0.02, (t_last, t_fs)
+    # and it acted: COM_OBL_RC_ACT = 0 -> Hold (PX4 AUTO.LOITER = main 4, sub 3)
+    modes_after = [v for _, k, v in ev[i_fs:] if k == "mode"]
+    assert modes_after and modes_after[-1] == (4 << 16) | (3 << 24), modes_after
+
+
+def test_ctrl_c_lands_then_exits(tmp_path):
+    with Flight(tmp_path, "ardupilot", "rates", fly_extra=("--param", "GUID_OPTIONS=8", "--min-step-s", "20")) as f:
+        assert f.err.wait_for("offboard -> step", 60) is not None, f.err.text()
+        time.sleep(0.3)
+        f.fly.send_signal(signal.SIGINT)
+        rc = f.wait(90)
+        err = f.err.text()
+    assert rc == 130, err
+    assert "interrupted (Ctrl-C)" in err and "landed after Ctrl-C" in err, err
+    last = f.vehicle_rows()[-1]
+    assert float(last[3 + 6]) < 0.05 and last[2] == "0", last         # on the ground, disarmed
