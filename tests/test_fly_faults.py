@@ -94,9 +94,15 @@ def test_controller_killed_mid_flight_vehicle_failsafe_within_com_of_loss_t(tmp_
     # the last setpoint's frame: the vehicle's clock stops when the controller dies (lockstep), then free-runs
     before_kill = [v for w, v in times if w <= t_kill + 0.05]
     t_last = max(before_kill)
-    t_fs = max(v for _, k, v in ev[:i_fs] if k == "t")                # vehicle time the failsafe fired at
-    assert t_fs > t_last
-    assert t_fs - t_last <= com_of_loss_t + 0.02, (t_last, t_fs)
+    # the failsafe fired between the vehicle times of the ATTITUDEs around its STATUSTEXT (the monitor link
+    # gets the default 50 Hz ATTITUDE stream, so the bracket is <= 20 ms wide)
+    t_lo = max(v for _, k, v in ev[:i_fs] if k == "t")
+    t_hi = min(v for _, k, v in ev[i_fs:] if k == "t")
+    period, bracket = 0.004, 0.02
+    assert t_hi - t_lo <= bracket + 1e-6
+    # acts within COM_OF_LOSS_T of the last setpoint (one control period granularity) -- and not before
+    assert t_hi - t_last <= com_of_loss_t + period + bracket, (t_last, t_lo, t_hi)
+    assert t_lo - t_last >= com_of_loss_t - period - bracket, (t_last, t_lo, t_hi)
     # and it acted: COM_OBL_RC_ACT = 0 -> Hold (PX4 AUTO.LOITER = main 4, sub 3)
     modes_after = [v for _, k, v in ev[i_fs:] if k == "mode"]
     assert modes_after and modes_after[-1] == (4 << 16) | (3 << 24), modes_after
