@@ -63,13 +63,14 @@ class StepStream:
         if self.inside_prev is None:
             self.settle[inside] = tk
         else:
-            enter = inside & ~self.inside_prev
+            enter = inside > self.inside_prev
             if enter.any():      # entry interpolated exactly as quadlink.metrics.step_metrics does it
                 e0, e1 = np.abs(self.y_prev[enter] - 1.0), np.abs(y[enter] - 1.0)
                 den = e0 - e1
                 f = np.where(den != 0.0, (e0 - self.band) / np.where(den != 0.0, den, 1.0), 1.0)
                 self.settle[enter] = (tk - self.dt) + f * self.dt
-            self.settle[~inside] = np.nan
+            # a later exit needs no bookkeeping: the next entry overwrites, and result() drops vehicles
+            # that end outside the band
         self.inside_prev = inside
         self.y_prev = y
 
@@ -77,6 +78,8 @@ class StepStream:
         rise = self.t90 - self.t10
         over = 100.0 * np.maximum(self.ymax - 1.0, 0.0)
         settle = self.settle.copy()
+        if self.inside_prev is not None:
+            settle[~self.inside_prev] = np.nan
         for a in (rise, over, settle):
             a[~self.moving] = np.nan
         return {"rise_s": rise, "overshoot_pct": over, "settling_s": settle, "moving": self.moving.copy()}
@@ -87,25 +90,31 @@ class ChatterStream:
 
     def __init__(self, n: int, dt: float):
         self.n, self.dt = n, dt
-        self.flips = np.zeros((6, n))
+        self.flips = np.zeros((6, n), dtype=np.int64)
         self.dudt2 = np.zeros((4, n))
-        self.last_sign = np.zeros((6, n))       # last non-zero sign of each sliding variable (0: none yet)
+        self.last_pos = np.zeros((6, n), dtype=bool)   # last non-zero sign was + ...
+        self.seen = np.zeros((6, n), dtype=bool)       # ... and there was one (exact zeros are skipped)
         self.u_prev = None
+        self._du = np.empty(n)
 
     def update(self, s, u) -> None:
-        last = self.last_sign
+        lp, seen = self.last_pos, self.seen
         for k in range(6):
-            sg = np.sign(s[k])
-            self.flips[k] += (sg * last[k]) < 0.0          # a change of sign, exact zeros skipped
-            last[k] = sg + last[k] * (sg == 0.0)
+            pos, neg = s[k] > 0.0, s[k] < 0.0
+            if np.ndim(pos) == 0:
+                pos, neg = np.full(self.n, pos), np.full(self.n, neg)
+            self.flips[k] += seen[k] & ((pos & ~lp[k]) | (neg & lp[k]))
+            lp[k] = pos | (lp[k] & ~neg)
+            seen[k] |= pos | neg
         if self.u_prev is not None:
-            inv = 1.0 / self.dt
+            du = self._du
             for k in range(4):
-                du = (u[k] - self.u_prev[k]) * inv
-                self.dudt2[k] += du * du
+                np.subtract(u[k], self.u_prev[k], out=du)
+                du *= du
+                self.dudt2[k] += du
         self.u_prev = u[:4]
 
     def result(self, n_samples: int):
         """(sign flips per second (N, 6), RMS dU/dt (N, 4)) over n_samples samples."""
         span = max(n_samples - 1, 1)
-        return (self.flips.T / (span * self.dt)), np.sqrt(self.dudt2.T / span)
+        return (self.flips.T / (span * self.dt)), np.sqrt(self.dudt2.T / span) / self.dt
