@@ -6,7 +6,8 @@ Definitions (docs/control.md, "Metrics"), for a step from y0 = y(0) to the targe
   overshoot_pct    100 * max(0, peak excursion beyond y_f in the step's direction) / |step|.
   settling_time_s  the time after which |y - y_f| stays <= 2 % |step| until the end of the record
                    (interpolated entry into the band); null when the record ends outside the band
-                   ("never settles") or when the run diverged.
+                   ("never settles").
+  A run flagged as diverged gets null for all three.
   peak_time_s, final_error  for context.
 Chattering: sign flips per second of each sliding variable (a sign change between consecutive controller
 ticks; exact zeros skipped) and the RMS of dU_i/dt (finite differences at the controller rate).
@@ -54,6 +55,8 @@ def step_metrics(t, y, target, y0=None, band=BAND, diverged: bool = False) -> di
     step = float(target) - y0
     out = {"rise_time_s": None, "overshoot_pct": None, "settling_time_s": None, "peak_time_s": None,
            "final_error": float(y[-1] - target) if math.isfinite(y[-1]) else None, "step": step}
+    if diverged:                              # a run that diverged has no step response to speak of
+        return out
     if step == 0.0 or not np.all(np.isfinite(y)):
         if step == 0.0:
             out["overshoot_pct"] = 0.0

@@ -125,8 +125,9 @@ class PlanarShaper:
 
     def step(self, tx, ty, a_lim=None, a_brake=None):
         """Advance one tick toward (tx, ty). a_lim [m/s^2] is this tick's acceleration budget and a_brake
-        the deceleration the braking curve may count on for the rest of the move (both capped at a_max);
-        a_brake <= the smallest future a_lim keeps the reference from overshooting."""
+        the deceleration the braking curve may count on for the rest of the move (both capped at a_max;
+        a_brake defaults to a_lim). a_brake <= the smallest future a_lim keeps the reference from
+        overshooting."""
         if not self.shaped:
             z = 0.0 * self.rx
             self.rx, self.ry, self.vx, self.vy, self.ax, self.ay = tx + z, ty + z, z, z, z, z
@@ -135,6 +136,8 @@ class PlanarShaper:
         rx, ry, vx, vy = self.rx, self.ry, self.vx, self.vy
         ex, ey = tx - rx - vx * tau, ty - ry - vy * tau      # look-ahead by the velocity lag
         d = ops.sqrt(ex * ex + ey * ey)
+        if a_brake is None:
+            a_brake = a_lim
         ab = a_max if a_brake is None else ops.minimum(a_brake, a_max)
         lin = ab / (k * k)
         v_sqrt = ops.sqrt(2.0 * ab * ops.maximum(d - 0.5 * lin, 0.0))
