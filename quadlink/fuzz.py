@@ -2,7 +2,7 @@
 
     python -m quadlink.fuzz --target udp 127.0.0.1:14540 --count 100000 --seed 1 [--rate 5000]
         [--target-system 1 --target-component 1] [--role vehicle|controller|both]
-        [--signed-target] [--takeover] [--signing-key HEX|@FILE] [--categories a,b,...]
+        [--signed-target] [--takeover] [--spoof-controller] [--signing-key HEX|@FILE] [--categories a,b,...]
 
 Every MAVLink frame is built with pymavlink's encoders and packer (the link layer's dialect module,
 `quadlink.link.mavlink`, MAVLink 2; MAVLink 1 frames with pymavlink's v1.0 dialect) and only then mutated;
@@ -44,6 +44,8 @@ or sent by one, must not be acted on, "signature" = must be refused by a receive
 The safe pool is bad_setpoint + bad_command + bad_param + bad_telemetry + other_target + other_source: none of it
 would be obeyed by a correct receiver that does not enforce signing. Only when asked:
 
+  --spoof-controller              half of bad_setpoint/bad_command/bad_param carry the controller's source ids
+                                  (invalid content still: a receiver must validate, not just filter by sender)
   takeover (--takeover)           valid setpoints to the target from senders that are not the controller
                                   (source ids given by --controller SYS:COMP are avoided)
   unsigned_valid (--signed-target)  the harmful content of other_target/other_source addressed to the target
@@ -131,12 +133,13 @@ class Fuzzer:
 
     def __init__(self, seed: int = 0, *, target_system: int = 1, target_component: int = 1, role: str = "both",
                  controller=(255, 190), kinds=None, takeover: bool = False, signed_target: bool = False,
-                 signing_key: bytes | None = None):
+                 signing_key: bytes | None = None, spoof_controller: bool = False):
         if role not in ROLE_CONTENT:
             raise ValueError(f"role must be one of {sorted(ROLE_CONTENT)}")
         self.rng = random.Random(seed)
         self.ts, self.tc = int(target_system), int(target_component)
         self.controller = tuple(controller)
+        self.spoof_controller = bool(spoof_controller)
         self.content = ROLE_CONTENT[role]
         if kinds is None:
             kinds = list(FRAMING) + list(self.content)
@@ -463,14 +466,21 @@ class Fuzzer:
             return self._pack(m1, src, self.mav1)
         return self._pack(msg, src)
 
+    def _src(self):
+        """Source ids of invalid-content frames: random, or half of them the controller's own (spoofed), so a
+        receiver that only listens to its controller still has to validate them."""
+        if self.spoof_controller and self.rng.random() < 0.5:
+            return self.controller
+        return None
+
     def _dg_bad_setpoint(self):
-        return self._pack(self._bad_setpoint())
+        return self._pack(self._bad_setpoint(), self._src())
 
     def _dg_bad_command(self):
-        return self._pack(self._bad_command())
+        return self._pack(self._bad_command(), self._src())
 
     def _dg_bad_param(self):
-        return self._pack(self._bad_param())
+        return self._pack(self._bad_param(), self._src())
 
     def _dg_bad_telemetry(self):
         return self._pack(self._bad_telemetry(), (self.ts, self.tc))
@@ -639,6 +649,8 @@ def main(argv=None) -> int:
     p.add_argument("--role", choices=sorted(ROLE_CONTENT), default="both")
     p.add_argument("--takeover", action="store_true", help="add valid setpoints from non-controller senders")
     p.add_argument("--signed-target", action="store_true", help="add unsigned / wrong-key valid harmful frames")
+    p.add_argument("--spoof-controller", action="store_true",
+                   help="send half of the invalid setpoints/commands/params with the controller's source ids")
     p.add_argument("--signing-key", default=None, help="64 hex or @FILE: adds stale_signed (never printed)")
     p.add_argument("--categories", default=None, help=f"comma list from: {', '.join(ALL_KINDS)}")
     args = p.parse_args(argv)
@@ -651,7 +663,7 @@ def main(argv=None) -> int:
             key = parse_signing_key(args.signing_key)
         fz = Fuzzer(args.seed, target_system=args.target_system, target_component=args.target_component,
                     role=args.role, controller=(int(csys), int(ccomp)), takeover=args.takeover,
-                    signed_target=args.signed_target, signing_key=key,
+                    signed_target=args.signed_target, signing_key=key, spoof_controller=args.spoof_controller,
                     kinds=args.categories.split(",") if args.categories else None)
         if args.count < 0:
             raise ValueError("--count must be >= 0")

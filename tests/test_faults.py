@@ -192,3 +192,111 @@ def start_pair(tmp, procs, *, veh_args=(), fly_args=(), gcs=True, via=None):
     procs.append(veh)
     veh.wait_started()
     return fly, veh, g
+
+
+def wait_text(proc, pattern, timeout_s):
+    """Poll the process log every 5 ms; return the wall time the pattern first appeared."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if re.search(pattern, proc.text()):
+            return time.monotonic()
+        time.sleep(0.005)
+    raise AssertionError(f"no {pattern!r} within {timeout_s} s:\n{proc.text()[-3000:]}")
+
+
+HOVER = (0.0, 0.0, 3.0)
+
+
+# ---------------------------------------------------------------------- kill -9
+def test_vehicle_killed_controller_fails_safe_within_its_timeout(tmp_path, procs):
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *HOVER, "--hold", "30", "--no-land"])
+    fly.wait_for(r"step -> hold", 30.0)
+    t_kill = time.monotonic()
+    veh.kill9()
+    t_notice = wait_text(fly, r"ABORT: telemetry stale", 5.0)
+    rc = fly.wait(10.0)
+    t_exit = time.monotonic()
+    notice, exit_s = t_notice - t_kill, t_exit - t_kill
+    print(f"vehicle kill -9: fly noticed after {notice:.3f} s, exited {rc} after {exit_s:.3f} s")
+    assert rc != 0 and "telemetry stale" in fly.text()
+    assert notice <= 0.5 + 0.15, notice            # --stale-s 0.5 (default) + the log poll
+    assert exit_s <= notice + 2.5, exit_s          # one best-effort land request, then exit
+
+
+def test_controller_killed_vehicle_fails_safe_within_com_of_loss_t(tmp_path, procs):
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *HOVER, "--hold", "30", "--no-land"])
+    fly.wait_for(r"step -> hold", 30.0)
+    gcs.pump(1.0)
+    assert gcs.custom_mode == PX4_OFFBOARD and gcs.armed
+    z_hold = gcs.pos[2]
+    t_kill = time.monotonic()
+    os.kill(fly.p.pid, signal.SIGKILL)
+    assert gcs.pump(3.0, until=lambda: gcs.custom_mode != PX4_OFFBOARD)
+    t_fs = gcs.heartbeats[-1][0]
+    dt = t_fs - t_kill
+    main, sub = (gcs.custom_mode >> 16) & 0xFF, (gcs.custom_mode >> 24) & 0xFF
+    zs = []
+    gcs.pump(2.0, until=lambda: zs.append(gcs.pos[2]) and False)
+    drop = max(z - z_hold for z in zs)             # NED: down is +
+    print(f"controller kill -9: vehicle left OFFBOARD after {dt:.3f} s for main {main} sub {sub}; "
+          f"largest drop in the next 2 s {drop:.3f} m; armed {gcs.armed}")
+    assert 0.9 <= dt <= 1.0 + 0.25, dt             # COM_OF_LOSS_T = 1.0 s (PX4 default)
+    assert (main, sub) == (4, 3) and gcs.armed     # COM_OBL_RC_ACT 0 -> hold position (AUTO.LOITER)
+    assert "offboard setpoints lost" in veh.text()
+    assert drop < 1.0, drop
+
+
+# ---------------------------------------------------------------------- hostile input during a flight
+FUZZ_COUNT = int(os.environ.get("QUADLINK_FUZZ_COUNT", "6000"))
+FUZZ_RATE = 2500
+
+
+def fuzz_proc(tmp, name, port, *args):
+    f = open(tmp / f"{name}.log", "wb")
+    p = start_process([PYTHON, "-m", "quadlink.fuzz", "--target", "udp", f"127.0.0.1:{port}",
+                       "--count", str(FUZZ_COUNT), "--rate", str(FUZZ_RATE), *args],
+                      stdout=f, stderr=subprocess.STDOUT)
+    f.close()
+    return p
+
+
+def fuzz_report(tmp, name) -> dict:
+    text = (tmp / f"{name}.log").read_text()
+    return json.loads(text.split("fuzz: report ", 1)[1])
+
+
+def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
+    """CI-sized fuzz: FUZZ_COUNT hostile datagrams at each endpoint while the vehicle flies to its target."""
+    target = (2.0, -2.0, 3.0)
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "3", "--no-land"])
+    fly.wait_for(r"arm -> offboard", 30.0)
+    fly_port = int(re.search(r"udpin:127\.0\.0\.1:(\d+)", fly.text()).group(1))
+    fz_v = fuzz_proc(tmp_path, "fuzz_vehicle", veh.local_ports[0], "--seed", "11", "--role", "vehicle",
+                     "--controller", "245:191", "--takeover", "--spoof-controller")
+    fz_c = fuzz_proc(tmp_path, "fuzz_fly", fly_port, "--seed", "12", "--role", "controller")
+    try:
+        rc = fly.wait(60.0)
+        assert fz_v.wait(60) == 0 and fz_c.wait(60) == 0
+    finally:
+        stop_process(fz_v)
+        stop_process(fz_c)
+    rep_v, rep_c = fuzz_report(tmp_path, "fuzz_vehicle"), fuzz_report(tmp_path, "fuzz_fly")
+    text = fly.text()
+    assert rc == 0 and "step -> hold" in text and "hold -> done" in text, text[-3000:]
+    veh.stop()
+    s = veh.summary()
+    link = fly.metrics()["link"]
+    print(f"fuzz during flight: vehicle {rep_v['sent']} sent in {rep_v['duration_s']:.1f} s -> {s}; "
+          f"fly {rep_c['sent']} sent -> rx_bad {link['rx_bad']} of {link['rx_datagrams']} datagrams, telemetry "
+          f"rejected {link['telemetry_rejected']} {link['telemetry_rejected_reasons']}, handler errors "
+          f"{link['handler_errors']}")
+    assert rep_v["sent"] == FUZZ_COUNT and rep_c["sent"] == FUZZ_COUNT
+    assert s["handler_errors"] == 0
+    framing_v = rep_v["by_expect"].get("parse", 0)
+    assert s["rx_bad"] >= framing_v, (s, rep_v["by_expect"])
+    assert s["setpoints_rejected"] >= 0.3 * rep_v["by_kind"]["bad_setpoint"], (s, rep_v["by_kind"])
+    assert s["ignored"] >= 0.5 * (rep_v["by_kind"]["other_target"] + rep_v["by_kind"]["takeover"]), s
+    assert link["rx_bad"] >= rep_c["by_expect"].get("parse", 0)
+    assert link["telemetry_rejected"] >= 0.2 * rep_c["by_kind"]["bad_telemetry"], link
+    assert link["handler_errors"] == 0
+    assert "Traceback" not in veh.text() and "Traceback" not in text

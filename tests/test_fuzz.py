@@ -206,3 +206,26 @@ def test_cli_bad_target_is_one_line_error():
     r = subprocess.run([PYTHON, "-m", "quadlink.fuzz", "--target", "tcp", "127.0.0.1:1"],
                        capture_output=True, text=True, cwd=REPO, timeout=30)
     assert r.returncode == 2 and "udp HOST:PORT" in r.stderr and r.stderr.strip().count("\n") == 0
+
+
+def test_oversize_datagrams_are_dropped_unparsed_and_cheap(rx):
+    """One 64 KiB datagram of junk used to cost ~10-25 ms of parsing; now it is dropped (rx_oversize)."""
+    from quadlink.link.connection import MAX_DATAGRAM_BYTES
+    fz = Fuzzer(10, kinds=["oversize_datagram"], role="vehicle")
+    dgs = [d for d in fz.datagrams(60) if len(d.data) > MAX_DATAGRAM_BYTES][:40]
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for d in dgs:
+            s.sendto(d.data, rx.local_address)
+        hb = rx.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        s.sendto(hb.pack(rx.mav), rx.local_address)
+        t0 = time.perf_counter()
+        got = []
+        while rx.stats.rx_datagrams < len(dgs) + 1 and time.perf_counter() - t0 < 2:
+            got += rx.poll(0.05)
+        parse_s = time.perf_counter() - t0
+    finally:
+        s.close()
+    assert rx.stats.rx_oversize == len(dgs) >= 30
+    assert [m.get_type() for m in got] == ["HEARTBEAT"]
+    assert parse_s < 0.2, parse_s

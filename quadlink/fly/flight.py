@@ -85,8 +85,19 @@ class FlightResult:
     t_step_s: float | None      # vehicle time of the step start
     start_xyz: tuple | None     # paper frame
     target_xyz: tuple | None    # absolute paper-frame target
-    transitions: list
+    transitions: list           # (vehicle t [s], from, to, why, wall monotonic [s])
     stats: dict
+
+    def wall_between(self, a: str, b: str):
+        """Wall seconds from entering phase a to entering phase b (None if either is missing)."""
+        ta = next((w for _, _, to, _, w in self.transitions if to == a), None)
+        tb = next((w for _, _, to, _, w in self.transitions if to == b), None)
+        return None if ta is None or tb is None else tb - ta
+
+    def vehicle_between(self, a: str, b: str):
+        ta = next((t for t, _, to, _, _ in self.transitions if to == a), None)
+        tb = next((t for t, _, to, _, _ in self.transitions if to == b), None)
+        return None if ta is None or tb is None else tb - ta
 
 
 class Flight:
@@ -125,6 +136,7 @@ class Flight:
         self.n_setpoints = 0
         self.check_stale = False
         self.intr = None
+        self.handler_errors = 0
         self.tick_hook = None              # bench: called with (rx_wall, tx_wall) after each setpoint send
 
     # ------------------------------------------------------------------ logging
@@ -141,7 +153,7 @@ class Flight:
     def goto(self, phase: str, why: str = "") -> None:
         old = self.phase
         self.phase = phase
-        self.transitions.append((self.tel.t_s, old, phase, why))
+        self.transitions.append((self.tel.t_s, old, phase, why, self.clock()))
         self.say(f"{old} -> {phase}" + (f": {why}" if why else ""))
 
     # ------------------------------------------------------------------ event loop
@@ -172,12 +184,17 @@ class Flight:
         if msgs:
             cmds, params = self.cmds, self.params
             for m in msgs:
-                tel.handle(m, now)
-                mid = m._header.msgId
-                if cmds is not None and mid == 77:
-                    cmds.handle(m, now)
-                elif params is not None and mid == 22:
-                    params.handle(m, now)
+                try:
+                    tel.handle(m, now)
+                    mid = m._header.msgId
+                    if cmds is not None and mid == 77:
+                        cmds.handle(m, now)
+                    elif params is not None and mid == 22:
+                        params.handle(m, now)
+                except Exception as e:      # noqa: BLE001 - one bad message must not end the flight
+                    self.handler_errors += 1
+                    if self.handler_errors <= 3:
+                        self.say(f"warning: {m.get_type()} handler error {type(e).__name__}: {e}")
         if tel.take_sample(now):
             self._on_sample()
         if self.cmds is not None:
@@ -310,7 +327,8 @@ class Flight:
             np.zeros((0, NCOL))
         stats = dict(self.conn.stats.as_dict()) if self.conn is not None else {}
         stats.update(ticks=self.n_ticks, setpoints=self.n_setpoints, samples=self.tel.n_samples,
-                     paired_telemetry=self.tel.paired)
+                     paired_telemetry=self.tel.paired, telemetry_rejected=self.tel.rejected,
+                     telemetry_rejected_reasons=dict(self.tel.rejected_reasons), handler_errors=self.handler_errors)
         return FlightResult(code, reason, self.vehicle, log, self.step_t0, self.start_xyz, self.target_abs,
                             self.transitions, stats)
 

@@ -17,6 +17,7 @@ message last *arrived*.
 """
 from __future__ import annotations
 
+import math
 import time
 
 from ..frames import paper_state_from_ned
@@ -77,6 +78,8 @@ class Telemetry:
         self.last_rx_wall = 0.0
         self.rx_wall = 0.0                           # arrival time of the message that completed a sample
         self.time_resets = 0
+        self.rejected = 0                            # ATTITUDE / LOCAL_POSITION_NED refused (not finite/implausible)
+        self.rejected_reasons: dict = {}
         self.statustexts: list = []
         # bundled sim_vehicle only: ACTUATOR_OUTPUT_STATUS carries the rotor speeds [rad/s] of each lockstep
         # frame (docs/sim_vehicle.md); on real autopilots it carries normalized/PWM outputs, so it is unused
@@ -97,6 +100,10 @@ class Telemetry:
             return
         self.last_rx_wall = now
         if mid == MSG_ATTITUDE:
+            why = _bad_attitude(m)
+            if why:
+                self._reject(why)
+                return
             t = m.time_boot_ms
             if t == self.att_ms:
                 return                                   # duplicate (e.g. two routes)
@@ -109,6 +116,10 @@ class Telemetry:
                 self._att_new_wall = now
             self._att_new = True
         elif mid == MSG_LOCAL_POSITION_NED:
+            why = _bad_position(m)
+            if why:
+                self._reject(why)
+                return
             self.pos_ms = m.time_boot_ms
             self._pos = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
             self.last_pos_wall = now
@@ -126,8 +137,14 @@ class Telemetry:
             text = m.text if isinstance(m.text, str) else bytes(m.text).decode("ascii", "replace")
             text = text.rstrip("\x00")
             self.statustexts.append((m.severity, text))
+            if len(self.statustexts) > 200:              # bounded: a hostile sender can make the vehicle talk
+                del self.statustexts[:100]
             if self.on_text:
                 self.on_text(m.severity, text)
+
+    def _reject(self, why: str) -> None:
+        self.rejected += 1
+        self.rejected_reasons[why] = self.rejected_reasons.get(why, 0) + 1
 
     def take_sample(self, now: float) -> bool:
         """True (once) when a new complete sample is in `state`/`t_s`; see the module docstring."""
@@ -169,3 +186,32 @@ class Telemetry:
     @property
     def landed_name(self) -> str:
         return LANDED_NAMES.get(self.landed_state, "UNKNOWN") if self.landed_state is not None else "UNKNOWN"
+
+
+# Plausibility limits for telemetry from the vehicle (docs/reliability.md): a message outside them is refused
+# whole (its timestamp too), counted in `Telemetry.rejected`, and the previous sample stays in use; if only
+# refused messages arrive the staleness limit ends the flight. (Added for issue 5: hostile/bad input.)
+MAX_ABS_ANGLE_RAD = 2 * math.pi
+MAX_ABS_RATE_RAD_S = 50.0
+MAX_ABS_POS_M = 1.0e6
+MAX_ABS_VEL_M_S = 1.0e3
+
+
+def _bad_attitude(m):
+    a = (m.roll, m.pitch, m.yaw)
+    r = (m.rollspeed, m.pitchspeed, m.yawspeed)
+    if not all(math.isfinite(v) for v in a + r):
+        return "ATTITUDE not finite"
+    if max(abs(v) for v in a) > MAX_ABS_ANGLE_RAD or max(abs(v) for v in r) > MAX_ABS_RATE_RAD_S:
+        return "ATTITUDE out of range"
+    return None
+
+
+def _bad_position(m):
+    p = (m.x, m.y, m.z)
+    v = (m.vx, m.vy, m.vz)
+    if not all(math.isfinite(x) for x in p + v):
+        return "LOCAL_POSITION_NED not finite"
+    if max(abs(x) for x in p) > MAX_ABS_POS_M or max(abs(x) for x in v) > MAX_ABS_VEL_M_S:
+        return "LOCAL_POSITION_NED out of range"
+    return None

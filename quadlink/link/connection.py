@@ -48,6 +48,11 @@ from .tlog import TlogWriter  # noqa: E402
 _LOOPBACK = ("127.0.0.1", "localhost")
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
+# A UDP datagram longer than this is dropped unparsed (counted as rx_oversize). The longest MAVLink 2 frame is
+# 280 bytes; senders that pack several frames per datagram stay far below this (PX4 fills ~MTU-sized buffers).
+# Without the cap one 64 KiB datagram of junk costs ~10-25 ms of pure-Python parsing, so a few hundred per
+# second stall a 250 Hz loop (measured with quadlink.fuzz: docs/reliability.md).
+MAX_DATAGRAM_BYTES = 8192
 
 
 @dataclass
@@ -60,6 +65,7 @@ class LinkStats:
     rx_sig_rejected: int = 0     # unsigned or badly signed while signing is on
     rx_truncated: int = 0        # datagram ended inside a packet
     rx_unknown: int = 0          # valid header, message id not in the dialect
+    rx_oversize: int = 0         # UDP datagram longer than MAX_DATAGRAM_BYTES, dropped unparsed
     tx_packets: int = 0
     tx_errors: int = 0           # send failed (no route, buffer full, peer gone)
 
@@ -329,6 +335,10 @@ class MavConnection:
                 st.tx_errors += 1     # e.g. ICMP port unreachable reported on a later recv
                 continue
             st.rx_datagrams += 1
+            if n > MAX_DATAGRAM_BYTES:
+                st.rx_oversize += 1
+                st.rx_bad += 1
+                continue
             if self._parse(mav, view[:n], out, addr, datagram=True):
                 if addr not in peers and len(peers) >= self.max_peers:
                     oldest = min(peers, key=peers.get)
