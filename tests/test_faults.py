@@ -300,3 +300,31 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     assert link["telemetry_rejected"] >= 0.2 * rep_c["by_kind"]["bad_telemetry"], link
     assert link["handler_errors"] == 0
     assert "Traceback" not in veh.text() and "Traceback" not in text
+
+
+# ---------------------------------------------------------------------- impaired link
+def test_paper_step_converges_through_20pct_loss_and_20ms_delay(tmp_path, procs):
+    from quadlink.impair import Relay
+    relays = []
+
+    def via(fly_port):
+        r = Relay(("127.0.0.1", fly_port), loss_pct=20.0, delay_ms=20.0, seed=5).start()
+        relays.append(r)
+        return r.listen_address[1]
+
+    try:
+        fly, veh, gcs = start_pair(tmp_path, procs, via=via,
+                                   fly_args=["--target", "10", "10", "10", "--hold", "2", "--no-land"])
+        rc = fly.wait(60.0)
+    finally:
+        stats = [r.stop() for r in relays]
+    text = fly.text()
+    st = stats[0]
+    m = fly.metrics()
+    print(f"20 %/20 ms: fly exit {rc}; relay up {st['up']} down {st['down']}; settling "
+          f"{[m[a]['settling_time_s'] for a in 'xyz']}")
+    assert rc == 0 and "step -> hold" in text, text[-3000:]
+    for d in ("up", "down"):
+        frac = st[d]["dropped"] / st[d]["received"]
+        assert abs(frac - 0.20) < 0.03, (d, st[d])            # the link really was that bad
+    assert all(m[a]["settling_time_s"] is not None and m[a]["settling_time_s"] < 10.0 for a in "xyz"), m
