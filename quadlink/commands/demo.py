@@ -134,8 +134,11 @@ def run(args) -> int:
     (out / "table1.json").write_text(json.dumps({"paper": metrics.PAPER_TABLE_I,
                                                  "simulate": {ax: offline[ax] for ax in "xyz"},
                                                  "flown": flown}, indent=2) + "\n")
-    dur = doc.get("duration_s", 0.0)
-    print(f"\nflight: {dur:.1f} s of vehicle time in {wall:.1f} s wall ({dur / wall:.1f}x real time incl. "
-          f"setup); final offset {', '.join(f'{k} {v:.3f}' for k, v in doc['final_offset'].items())} m")
+    sim_s, wall_s = res.vehicle_between("step", "land"), res.wall_between("step", "land")
+    rtf = f" = {sim_s / wall_s:.1f}x real time" if sim_s and wall_s else ""
+    print(f"\nstep + hold: {sim_s:.2f} s of vehicle time in {wall_s:.2f} s wall{rtf}; whole run incl. start, "
+          f"landing and report {wall:.1f} s wall")
+    print(f"final offset from start: {', '.join(f'{k} {v:.3f}' for k, v in doc['final_offset'].items())} m "
+          f"(target 10, 10, 10)")
     print(f"report: {out}/metrics.json, table1.txt, internals.npz, internals.csv, flight.tlog, plots")
     return 0

@@ -91,19 +91,25 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
     header = ",".join(LOG_COLUMNS)
     np.savetxt(out / "internals.csv", res.log, delimiter=",", header=header, comments="", fmt="%.9g")
     if rows.shape[0]:
-        _plots(t, rows, res, out)
+        _plots(t, rows, res, out, output)
     return doc
 
 
-def _plots(t, rows, res, out: Path) -> None:
-    """The same plots as `simulate` (quadlink.plots), from the flown telemetry."""
+def _plots(t, rows, res, out: Path, output: str = "") -> None:
+    """The same figures as `simulate` (quadlink.plots.write_figures), from the flown telemetry (positions
+    relative to the start). U1..U4 / rotor speeds are the controller's (what the vehicle applied in
+    actuator mode; in attitude/rates mode the vehicle's own attitude loop produced its torques)."""
     try:
         from .. import plots
     except ImportError:          # quadlink.plots not available: the report still has metrics and internals
         return
-    cols = {name: rows[:, i] for i, name in enumerate(LOG_COLUMNS)}
-    cols["t"] = t
-    for i, ax in enumerate(AXES):
-        cols[ax] = cols[ax] - res.start_xyz[i]
-    target = tuple(np.subtract(res.target_xyz, res.start_xyz))
-    plots.plot_all(cols, target, out, title="flown over MAVLink")
+    c = {name: rows[:, i] for i, name in enumerate(LOG_COLUMNS)}
+    s = res.start_xyz
+    pos = np.column_stack([c["x"] - s[0], c["y"] - s[1], c["z"] - s[2]])
+    ref = np.column_stack([c["xr"] - s[0], c["yr"] - s[1], c["zr"] - s[2]])
+    plots.write_figures(out, t, pos, np.column_stack([c["phi"], c["theta"], c["psi"]]),
+                        np.column_stack([c["U1"], c["U2"], c["U3"], c["U4"]]),
+                        np.column_stack([c["w1"], c["w2"], c["w3"], c["w4"]]),
+                        target=tuple(np.subtract(res.target_xyz, s)), position_reference=ref,
+                        euler_reference=np.column_stack([c["phi_ref"], c["theta_ref"], c["psi_ref"]]),
+                        title_suffix=f"(flown over MAVLink{', ' + output if output else ''})")

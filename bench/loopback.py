@@ -1,0 +1,137 @@
+"""Loopback benchmark of `quadlink fly` against the bundled vehicle over real UDP (two processes).
+
+1. Lockstep: wall time of the demo's 20 s step (paper [10, 10, 10], actuator output unless --output) as a
+   real-time factor = 20 s / wall seconds between entering `step` and leaving `hold` (target >= 50x).
+2. Real time at 250 Hz (vehicle at speed-up 1): latency from a telemetry datagram's receipt (the one that
+   completes a sample) to the setpoint's send, and loop jitter = |interval between setpoint sends - 4 ms|;
+   p50 / p99 (target p99 < 1 ms).
+Figures are printed, never asserted.
+
+    .venv/bin/python bench/loopback.py [--output actuator|attitude|rates] [--autopilot px4|ardupilot]
+                                       [--realtime-s 10] [--skip-realtime]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from quadlink.fly.flight import Flight, FlyConfig  # noqa: E402
+from quadlink.link import MavConnection  # noqa: E402
+
+
+def free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def start_vehicle(autopilot, port, lockstep, rate_hz):
+    argv = [sys.executable, "-m", "sim_vehicle", "--autopilot", autopilot, "--out", f"udpout:127.0.0.1:{port}",
+            "--rate-hz", f"{rate_hz:g}", "--quiet"]
+    if lockstep:
+        argv.append("--lockstep")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True)
+
+
+def stop(p):
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None):
+    port = free_port()
+    params = (("GUID_OPTIONS", 8.0),) if autopilot == "ardupilot" and output != "actuator" else ()
+    cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", output=output, autopilot=autopilot, rate_hz=rate_hz,
+                    hold_s=0.0, min_step_s=record_s, land=False, set_params=params, quiet=True)
+    f = Flight(cfg)
+    f.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component)
+    f._own_conn = True
+    f.tick_hook = hook
+    veh = start_vehicle(autopilot, port, lockstep, rate_hz)
+    try:
+        res = f.run()
+    finally:
+        stop(veh)
+    if res.code != 0:
+        raise SystemExit(f"flight failed: {res.reason}")
+    return res
+
+
+def pct(a, q):
+    return float(np.percentile(np.asarray(a), q)) if len(a) else float("nan")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--output", default="actuator", choices=("attitude", "rates", "actuator"))
+    ap.add_argument("--autopilot", default="px4", choices=("px4", "ardupilot"))
+    ap.add_argument("--rate-hz", type=float, default=250.0)
+    ap.add_argument("--runs", type=int, default=3, help="lockstep runs (best and median printed)")
+    ap.add_argument("--realtime-s", type=float, default=10.0, help="real-time flight length (vehicle s)")
+    ap.add_argument("--skip-realtime", action="store_true")
+    args = ap.parse_args(argv)
+    print(f"loopback bench: {args.autopilot} personality, {args.output} output, {args.rate_hz:g} Hz, "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+
+    # 1. lockstep real-time factor of the 20 s step
+    rtfs, lat_all = [], []
+    for i in range(args.runs):
+        lat = []
+        res = fly(args.autopilot, args.output, True, args.rate_hz, 20.0,
+                  hook=lambda rx, tx: lat.append(tx - rx))
+        sim_s = res.vehicle_between("step", "done") or res.vehicle_between("step", "hold")
+        wall_s = res.wall_between("step", "done")
+        rtfs.append(sim_s / wall_s)
+        lat_all.extend(lat)
+        print(f"  lockstep run {i + 1}: {sim_s:.2f} s of vehicle time in {wall_s:.3f} s wall = "
+              f"{sim_s / wall_s:.1f}x real time ({res.stats['ticks']} ticks, "
+              f"{wall_s / max(res.stats['ticks'], 1) * 1e6:.0f} us per lockstep round trip)")
+    print(f"LOCKSTEP real-time factor (20 s step): best {max(rtfs):.1f}x, median {float(np.median(rtfs)):.1f}x "
+          f"(target >= 50x)")
+    print(f"  controller share per step (telemetry receipt -> setpoint send): p50 {pct(lat_all, 50) * 1e6:.0f} us, "
+          f"p99 {pct(lat_all, 99) * 1e6:.0f} us")
+
+    # 2. real time at rate_hz: latency and jitter
+    if not args.skip_realtime:
+        rx_l, tx_l = [], []
+        res = fly(args.autopilot, args.output, False, args.rate_hz, args.realtime_s,
+                  hook=lambda rx, tx: (rx_l.append(rx), tx_l.append(tx)))
+        t0 = res.t_step_s
+        log = res.log
+        keep = log[:, 0] >= t0               # the step + hold (steady streaming), not the setup
+        rx = np.asarray(rx_l)[-int(keep.sum()):]
+        tx = np.asarray(tx_l)[-int(keep.sum()):]
+        lat = (tx - rx) * 1e6
+        period = 1e6 / args.rate_hz
+        jit = np.abs(np.diff(tx) * 1e6 - period)
+        print(f"REALTIME {args.rate_hz:g} Hz, {len(tx)} ticks over {res.vehicle_between('step', 'done'):.1f} s:")
+        print(f"  latency telemetry receipt -> setpoint send: p50 {pct(lat, 50):.0f} us, p99 {pct(lat, 99):.0f} us, "
+              f"max {lat.max():.0f} us")
+        print(f"  loop jitter |send interval - {period:.0f} us|: p50 {pct(jit, 50):.0f} us, p99 {pct(jit, 99):.0f} us "
+              f"(target p99 < 1000 us); missed ticks (interval > 1.5 periods): "
+              f"{int(np.count_nonzero(np.diff(tx) * 1e6 > 1.5 * period))}")
+        print("  (jitter includes the vehicle's own real-time scheduling: the setpoint is sent when its telemetry "
+              "arrives)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
