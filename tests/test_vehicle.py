@@ -366,3 +366,59 @@ def test_garbage_and_nan_commands_do_not_crash(px4):
         px4.pump(0.01)
     assert px4.v.handler_errors == 0 and px4.v.links[0].stats.rx_bad > 100
     assert len(px4.take("COMMAND_ACK")) == 8 and px4.v.params["of_loss_t"] == 1.0
+
+
+# ---------------------------------------------------------------- telemetry frames, physics options, signing
+def test_telemetry_in_ned_frd(px4):
+    stream = lambda: pos_sp(px4, 3.0, -2.0, -4.0, yaw=math.pi / 2)     # noqa: E731  (NED, yaw east)
+    px4.run(0.2, stream)
+    px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0)
+    px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    px4.run(8.0, stream)
+    lp = px4.take("LOCAL_POSITION_NED")[-1]
+    assert (lp.x, lp.y, lp.z) == pytest.approx((3.0, -2.0, -4.0), abs=0.1)
+    att = px4.take("ATTITUDE")[-1]
+    assert att.yaw == pytest.approx(math.pi / 2, abs=0.03)
+    q = px4.take("ATTITUDE_QUATERNION")[-1]
+    assert (q.q1, q.q4) == pytest.approx((math.cos(math.pi / 4), math.sin(math.pi / 4)), abs=0.02)
+    g = px4.take("GLOBAL_POSITION_INT")[-1]
+    assert g.relative_alt == pytest.approx(4000, abs=100) and g.lat > 473977420 and g.hdg == pytest.approx(9000, abs=200)
+    imu = px4.take("HIGHRES_IMU")[-25:]          # the sign() SMC chatters: average the specific force
+    assert sum(m.zacc for m in imu) / len(imu) == pytest.approx(-9.81, abs=0.3)
+    assert abs(sum(m.xacc for m in imu) / len(imu)) < 0.3
+    od = px4.take("ODOMETRY")[-1]
+    assert (od.x, od.y, od.z) == pytest.approx((3.0, -2.0, -4.0), abs=0.1)
+    acts = px4.take("ACTUATOR_OUTPUT_STATUS")[-10:]
+    mean = [sum(a.actuator[i] for a in acts) / len(acts) for i in range(4)]
+    assert acts[-1].active == 4 and all(abs(w - px4.v.params.airframe.omega_hover_rad_s) < 15 for w in mean)
+
+
+def test_wind_and_noise_params(px4):
+    for name, val in ((b"SIM_DRAG", 0.3), (b"SIM_WIND_N", 5.0), (b"SIM_NOISE", 1.0)):
+        px4.send(px4.c.mav.param_set_encode(1, 1, name, val, ml.MAV_PARAM_TYPE_REAL32))
+    px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    px4.cmd(ml.MAV_CMD_NAV_TAKEOFF, NAN, 0, 0, NAN, NAN, NAN, NAN)
+    px4.run(8.0)
+    x = px4.v.physics.x
+    # holding against a north wind: tilted into it (paper theta < 0 = nose up = thrust toward -x); the SMC has
+    # no integral action, so it settles downwind of the target (north, x > 0) with a bounded offset
+    assert x[2] < -0.02 and 0.0 < x[8] < 3.0
+    att = px4.take("ATTITUDE")[-10:]
+    assert len({round(a.roll, 6) for a in att}) > 5       # noisy measurements
+
+
+def test_signing_unsigned_arm_refused_signed_accepted():
+    key = bytes(range(1, 33))
+    h = Harness("px4", signing_key=key, signing_link_id=3)
+    try:
+        assert h.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None           # unsigned: dropped, not acted on
+        assert not h.v.fc.armed and h.v.links[0].stats.rx_sig_rejected >= 1
+        h.c.setup_signing(bytes(32), 1)                                     # wrong key
+        assert h.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) is None and not h.v.fc.armed
+        h.c.setup_signing(key, 1)
+        h.send(h.c.mav.heartbeat_encode(6, 8, 0, 0, 0))                     # become a peer with a signed packet
+        assert h.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0 and h.v.fc.armed
+        h.run(0.1)
+        assert all(m._signed for m in h.got if m.get_type() == "ATTITUDE")
+    finally:
+        h.close()

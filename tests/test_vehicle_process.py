@@ -136,3 +136,19 @@ def test_realtime_run_keeps_its_rate():
     finally:
         stop_process(p)
         obs.close()
+
+
+def test_tcp_server_link():
+    from conftest import free_tcp_port
+    port = free_tcp_port()
+    p = start_process(SIM + ["--quiet", "--out", f"tcpin:127.0.0.1:{port}"])
+    try:
+        c = MavConnection(f"tcp:127.0.0.1:{port}", 255, 190, connect_timeout_s=20)
+        try:
+            assert c.wait_message("HEARTBEAT", 10) is not None
+            c.send(c.mav.command_long_encode(1, 1, ml.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0))
+            assert c.wait_message("AUTOPILOT_VERSION", 10) is not None
+        finally:
+            c.close()
+    finally:
+        stop_process(p)
