@@ -1,6 +1,5 @@
 """MAVSDK (4.x native binding) against sim_vehicle over real UDP: connect, health, arm, offboard, climb, move,
 land, disarm. Issue 3; reference §4.3 for MAVSDK's behaviour. Generous timeouts, no speed assertions."""
-import sys
 import time
 
 import pytest

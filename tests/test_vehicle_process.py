@@ -1,5 +1,4 @@
 """sim-vehicle as a process: CLI errors, clean shutdown, lockstep determinism, real-time rate (real UDP)."""
-import math
 import signal
 import socket
 import subprocess

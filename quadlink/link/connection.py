@@ -29,85 +29,20 @@ lock the real sender out.
 from __future__ import annotations
 
 import errno
-import hashlib
 import os
 import select
 import socket
 import time
-from dataclasses import dataclass, fields
 from typing import Callable
 
-os.environ.setdefault("MAVLINK20", "1")
 os.environ["MAVLINK20"] = "1"
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
-
 from .endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
 from .signing import KEY_LEN, signing_timestamp_now  # noqa: E402
+from .parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_into  # noqa: E402,F401
 from .tlog import TlogWriter  # noqa: E402
 
-_LOOPBACK = ("127.0.0.1", "localhost")
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
-# A UDP datagram longer than this is dropped unparsed (counted as rx_oversize). The longest MAVLink 2 frame is
-# 280 bytes; senders that pack several frames per datagram stay far below this (PX4 fills ~MTU-sized buffers).
-# Without the cap one 64 KiB datagram of junk costs ~10-25 ms of pure-Python parsing, so a few hundred per
-# second stall a 250 Hz loop (measured with quadlink.fuzz: docs/reliability.md).
-MAX_DATAGRAM_BYTES = 8192
-
-
-@dataclass
-class LinkStats:
-    rx_datagrams: int = 0
-    rx_packets: int = 0          # valid messages returned by poll
-    rx_bad: int = 0              # all rejected input below, summed
-    rx_parse_errors: int = 0     # bad prefix / length / header / payload
-    rx_crc_errors: int = 0
-    rx_sig_rejected: int = 0     # unsigned or badly signed while signing is on
-    rx_truncated: int = 0        # datagram ended inside a packet
-    rx_unknown: int = 0          # valid header, message id not in the dialect
-    rx_oversize: int = 0         # UDP datagram longer than MAX_DATAGRAM_BYTES, dropped unparsed
-    tx_packets: int = 0
-    tx_errors: int = 0           # send failed (no route, buffer full, peer gone)
-
-    def as_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-
-class _MAVLink(mavlink.MAVLink):
-    """pymavlink's MAVLink with the signature checked before the replay timestamp is updated."""
-
-    def check_signature(self, msgbuf, srcSystem, srcComponent):  # noqa: N803 (pymavlink's names)
-        sg = self.signing
-        h = hashlib.sha256(sg.secret_key)
-        h.update(msgbuf[:-6])
-        if h.digest()[:6] != msgbuf[-6:]:
-            return False
-        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
-        timestamp = tlow + (thigh << 32)
-        key = (msgbuf[-13], srcSystem, srcComponent)
-        last = sg.stream_timestamps.get(key)
-        if last is not None:
-            if timestamp <= last:
-                return False
-        elif timestamp + 6_000_000 < sg.timestamp:     # new stream more than 1 min behind us
-            return False
-        sg.stream_timestamps[key] = timestamp
-        if timestamp > sg.timestamp:
-            sg.timestamp = timestamp
-        return True
-
-
-def _new_mav(src_system: int, src_component: int, writer) -> _MAVLink:
-    m = _MAVLink(writer, src_system, src_component)
-    m.robust_parsing = True
-    return m
-
-
-def _reset_parser(m) -> None:
-    m.buf = bytearray()
-    m.buf_index = 0
-    m.expected_length = mavlink.HEADER_LEN_V1 + 2
-    m.have_prefix_error = False
 
 
 class MavConnection:
@@ -124,7 +59,7 @@ class MavConnection:
                  connect_timeout_s: float = 5.0, rcvbuf_bytes: int = 1 << 22):
         self.endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
         self.stats = LinkStats()
-        self.mav = _new_mav(source_system, source_component, self)
+        self.mav = new_parser(source_system, source_component, self)
         self.max_peers = max_peers
         self._peers: dict = {}               # addr -> last time heard (udpin)
         self._dest = None                    # udpout destination
@@ -380,7 +315,7 @@ class MavConnection:
             return
         c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         c.settimeout(1.0)
-        parser = _new_mav(self.mav.srcSystem, self.mav.srcComponent, None)
+        parser = new_parser(self.mav.srcSystem, self.mav.srcComponent, None)
         parser.signing = self.mav.signing
         self._clients[c] = parser
 
@@ -394,44 +329,7 @@ class MavConnection:
             self._sock = None
 
     def _parse(self, parser, data, out: list, addr, datagram: bool) -> bool:
-        """Parse data, append valid messages to out, count the rest; True if any message was valid."""
-        st = self.stats
-        good = False
-        try:
-            msgs = parser.parse_buffer(data)
-        except Exception:          # robust parsing should prevent this; never let one escape
-            msgs = None
-            st.rx_parse_errors += 1
-            st.rx_bad += 1
-            _reset_parser(parser)
-        if msgs:
-            tlog = self._tlog
-            for m in msgs:
-                mid = m._header.msgId
-                if mid >= 0:
-                    good = True
-                    st.rx_packets += 1
-                    m._addr = addr
-                    if tlog is not None:
-                        tlog.write(m._msgbuf)
-                    out.append(m)
-                    continue
-                st.rx_bad += 1
-                if mid == mavlink.MAVLINK_MSG_ID_UNKNOWN:
-                    st.rx_unknown += 1
-                    continue
-                reason = m.reason
-                if reason == "Invalid signature":
-                    st.rx_sig_rejected += 1
-                elif reason.startswith("invalid MAVLink CRC"):
-                    st.rx_crc_errors += 1
-                else:
-                    st.rx_parse_errors += 1
-        if datagram and parser.buf_len() > 0:
-            st.rx_truncated += 1
-            st.rx_bad += 1
-            _reset_parser(parser)
-        return good
+        return parse_into(parser, data, out, self.stats, self._tlog, addr, datagram)
 
     def wait_message(self, types, timeout_s: float, condition: Callable | None = None):
         """Poll until a message whose type is in `types` (str or set) arrives; others are discarded.

@@ -1,0 +1,119 @@
+"""Receive side of quadlink.link: pymavlink's parser made safe for hostile datagrams, and the link counters.
+
+- `SafeMAVLink`: pymavlink's MAVLink (robust parsing on) whose signature check verifies the SHA-256 signature
+  *before* advancing the per-stream replay timestamp. pymavlink's own `check_signature` stores the timestamp
+  first, so one forged or bit-flipped signature block (the CRC does not cover it) with a far-future timestamp
+  would make every later genuine packet of that stream look like a replay.
+- `parse_into`: parse one datagram / stream chunk, append valid messages, classify and count the rest. Nothing
+  raised by the parser escapes.
+MAVLINK20=1 is set before pymavlink is imported (reference §6: otherwise pymavlink talks MAVLink 1).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, fields
+
+os.environ.setdefault("MAVLINK20", "1")
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+# A UDP datagram longer than this is dropped unparsed (counted as rx_oversize). The longest MAVLink 2 frame is
+# 280 bytes; senders that pack several frames per datagram stay far below this (PX4 fills ~MTU-sized buffers).
+# Without the cap one 64 KiB datagram of junk costs ~10-25 ms of pure-Python parsing, so a few hundred per
+# second stall a 250 Hz loop (measured with quadlink.fuzz: docs/reliability.md).
+MAX_DATAGRAM_BYTES = 8192
+
+
+@dataclass
+class LinkStats:
+    rx_datagrams: int = 0
+    rx_packets: int = 0          # valid messages returned by poll
+    rx_bad: int = 0              # all rejected input below, summed
+    rx_parse_errors: int = 0     # bad prefix / length / header / payload
+    rx_crc_errors: int = 0
+    rx_sig_rejected: int = 0     # unsigned or badly signed while signing is on
+    rx_truncated: int = 0        # datagram ended inside a packet
+    rx_unknown: int = 0          # valid header, message id not in the dialect
+    rx_oversize: int = 0         # UDP datagram longer than MAX_DATAGRAM_BYTES, dropped unparsed
+    tx_packets: int = 0
+    tx_errors: int = 0           # send failed (no route, buffer full, peer gone)
+
+    def as_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+class SafeMAVLink(mavlink.MAVLink):
+    """pymavlink's MAVLink with the signature checked before the replay timestamp is updated."""
+
+    def check_signature(self, msgbuf, srcSystem, srcComponent):  # noqa: N803 (pymavlink's names)
+        sg = self.signing
+        h = hashlib.sha256(sg.secret_key)
+        h.update(msgbuf[:-6])
+        if h.digest()[:6] != msgbuf[-6:]:
+            return False
+        tlow, thigh = self.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+        timestamp = tlow + (thigh << 32)
+        key = (msgbuf[-13], srcSystem, srcComponent)
+        last = sg.stream_timestamps.get(key)
+        if last is not None:
+            if timestamp <= last:
+                return False
+        elif timestamp + 6_000_000 < sg.timestamp:     # new stream more than 1 min behind us
+            return False
+        sg.stream_timestamps[key] = timestamp
+        if timestamp > sg.timestamp:
+            sg.timestamp = timestamp
+        return True
+
+
+def new_parser(src_system: int, src_component: int, writer) -> SafeMAVLink:
+    m = SafeMAVLink(writer, src_system, src_component)
+    m.robust_parsing = True
+    return m
+
+
+def reset_parser(m) -> None:
+    m.buf = bytearray()
+    m.buf_index = 0
+    m.expected_length = mavlink.HEADER_LEN_V1 + 2
+    m.have_prefix_error = False
+
+
+def parse_into(parser, data, out: list, st: LinkStats, tlog, addr, datagram: bool) -> bool:
+    """Parse data, append valid messages to out, count the rest; True if any message was valid."""
+    good = False
+    try:
+        msgs = parser.parse_buffer(data)
+    except Exception:          # robust parsing should prevent this; never let one escape
+        msgs = None
+        st.rx_parse_errors += 1
+        st.rx_bad += 1
+        reset_parser(parser)
+    if msgs:
+        for m in msgs:
+            mid = m._header.msgId
+            if mid >= 0:
+                good = True
+                st.rx_packets += 1
+                m._addr = addr
+                if tlog is not None:
+                    tlog.write(m._msgbuf)
+                out.append(m)
+                continue
+            st.rx_bad += 1
+            if mid == mavlink.MAVLINK_MSG_ID_UNKNOWN:
+                st.rx_unknown += 1
+                continue
+            reason = m.reason
+            if reason == "Invalid signature":
+                st.rx_sig_rejected += 1
+            elif reason.startswith("invalid MAVLink CRC"):
+                st.rx_crc_errors += 1
+            else:
+                st.rx_parse_errors += 1
+    if datagram and parser.buf_len() > 0:
+        st.rx_truncated += 1
+        st.rx_bad += 1
+        reset_parser(parser)
+    return good
