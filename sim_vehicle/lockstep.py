@@ -10,7 +10,8 @@ Protocol (also in docs/sim_vehicle.md):
  3. Each such setpoint message is first handled (accepted or rejected, in any mode - in onboard modes such as
     TAKEOFF/LAND it is only a clock tick), then the vehicle runs one control period (1/--rate-hz, i.e.
     round(1000 / rate_hz) physics steps at 1 kHz) and goes to 1 with t + period.
-    Commands, parameter requests, heartbeats etc. are handled at the current t and never advance time.
+    Commands, parameter requests, heartbeats etc. are handled at the current t and never advance time; nor
+    does a setpoint dropped because another sender is in control (the takeover rule, docs/sim_vehicle.md).
  4. No deadlock: before the first setpoint, time stays at 0 and the vehicle re-sends HEARTBEAT + frame every
     second of wall time (so a controller can find it). Once setpoints have started, if none arrives for
     --lockstep-timeout seconds of wall time (default 1 s: the controller died or paused), the vehicle free-runs

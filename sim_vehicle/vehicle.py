@@ -221,22 +221,25 @@ class Vehicle:
     def _on_setpoint(self, link, m) -> None:
         if not self.addressed_to_me(m, "setpoint"):
             return
+        tick = True
         try:
-            self._apply_setpoint(m)
+            tick = self._apply_setpoint(m)
         finally:
-            if self.on_setpoint_message is not None:
+            if tick and self.on_setpoint_message is not None:
                 self.on_setpoint_message()
 
-    def _apply_setpoint(self, m) -> None:
+    def _apply_setpoint(self, m) -> bool:
+        """Handle one setpoint; False only if it was dropped because another sender is in control (such a
+        setpoint does not advance the lockstep clock either)."""
         fc, p, ap = self.fc, self.params, self.pers.name == "ardupilot"
         src = (m.get_srcSystem(), m.get_srcComponent())
-        if ap and fc.mode not in ("GUIDED", "GUIDED_NOGPS", "TAKEOFF"):
-            self.count_ignored(f"{m.get_type()} outside GUIDED")
-            return
         if (fc.armed and fc.mode in OFFBOARD_MODES and fc.controller_id not in (None, src)
                 and fc.offboard_stream_ok(self.t_us)):
             self.count_ignored(f"setpoint from {src[0]}/{src[1]}: {fc.controller_id} is in control")
-            return
+            return False
+        if ap and fc.mode not in ("GUIDED", "GUIDED_NOGPS", "TAKEOFF"):
+            self.count_ignored(f"{m.get_type()} outside GUIDED")
+            return True
         t = m.get_type()
         try:
             if t == "SET_POSITION_TARGET_LOCAL_NED":
@@ -251,11 +254,12 @@ class Vehicle:
         except spm.Rejected as e:
             self.rejected_setpoints += 1
             self.log(f"setpoint rejected ({t}): {e} [total {self.rejected_setpoints}]", key="rej:" + str(e)[:20])
-            return
+            return True
         sp.source = src
         fc.accept_setpoint(sp, self.t_us)
         if ap and fc.mode == "TAKEOFF":
             fc.set_mode("GUIDED", "new target")
+        return True
 
     # ------------------------------------------------------------------ dispatch and time
     def dispatch(self, link, m) -> None:
