@@ -33,6 +33,7 @@ class Commands:
             C.MAV_CMD_NAV_LAND: self.land,
             C.MAV_CMD_NAV_RETURN_TO_LAUNCH: self.rtl,
             C.MAV_CMD_NAV_LOITER_UNLIM: self.loiter,
+            C.MAV_CMD_DO_REPOSITION: self.reposition,
             C.MAV_CMD_REQUEST_MESSAGE: self.request_message,
             C.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
             C.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
@@ -164,6 +165,52 @@ class Commands:
 
     def loiter(self, link, p, m):
         return self._set_mode("HOLD")
+
+    def reposition(self, link, p, m):
+        """MAV_CMD_DO_REPOSITION (MAVSDK goto_location, QGC 'go to'): fly to lat/lon/alt and hold there.
+        PX4 -> AUTO.LOITER at the point; ArduPilot -> a GUIDED position target. NaN keeps that coordinate.
+        COMMAND_INT: frame GLOBAL(_INT) = altitude AMSL, GLOBAL_RELATIVE_ALT(_INT) = above home; COMMAND_LONG:
+        param5/6 degrees, param7 AMSL."""
+        v, fc = self.v, self.v.fc
+        if not fc.armed or v.physics.landed:
+            return DENIED, "reposition needs an armed vehicle in the air"
+        x = v.physics.x
+        lat0, lon0, alt0 = v.home
+        is_int = m.get_type() == "COMMAND_INT"
+        frame = m.frame if is_int else ml.MAV_FRAME_GLOBAL
+        if frame not in (ml.MAV_FRAME_GLOBAL, ml.MAV_FRAME_GLOBAL_INT, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                         ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return DENIED, f"frame {frame} not supported"
+        lat = p[4] / 1e7 if is_int else p[4]
+        lon = p[5] / 1e7 if is_int else p[5]
+        if is_int and (m.x == 0 and m.y == 0):          # INT32 'unset' convention
+            lat = lon = math.nan
+        if (math.isfinite(lat) and abs(lat - lat0) > 0.5) or (math.isfinite(lon) and abs(lon - lon0) > 0.5):
+            return DENIED, "target too far from home"
+        r = 6_378_137.0
+        n = math.radians(lat - lat0) * r if math.isfinite(lat) else x[8]
+        e = math.radians(lon - lon0) * r * math.cos(math.radians(lat0)) if math.isfinite(lon) else -x[10]
+        rel = p[6] if frame in (ml.MAV_FRAME_GLOBAL_RELATIVE_ALT, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) else \
+            p[6] - alt0
+        up = rel if math.isfinite(rel) else x[6]
+        if not 0.0 <= up <= 500.0:
+            return DENIED, "altitude outside 0..500 m above home"
+        yaw = -math.radians(p[3]) if math.isfinite(p[3]) else None        # NED yaw deg -> paper psi
+        target = (n, -e, up)                                              # NED -> paper (quadlink.frames)
+        if v.pers.name == "px4":
+            fc.reposition = (target, yaw)
+            if fc.mode != "HOLD":
+                fc.set_mode("HOLD", "reposition")
+            fc._active = None
+        else:
+            if fc.mode not in ("GUIDED", "TAKEOFF"):
+                return DENIED, "reposition only in GUIDED"
+            from .setpoints import Setpoint
+            sp = Setpoint("position", source=(m.get_srcSystem(), m.get_srcComponent()), pos=target, yaw=yaw)
+            fc.accept_setpoint(sp, v.t_us)
+            if fc.mode == "TAKEOFF":
+                fc.set_mode("GUIDED", "reposition")
+        return ACCEPTED, ""
 
     def request_message(self, link, p, m):
         if not math.isfinite(p[0]):

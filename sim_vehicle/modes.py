@@ -47,6 +47,7 @@ class FlightControl:
         self.takeoff_alt = 2.5
         self.rtl_phase = None
         self.guided_timed_out = False
+        self.reposition = None                  # ((x, y, z) paper, yaw or None): next hold target
         self._active = None                     # what the SMC is currently tracking (for resets)
         self._target = [0.0, 0.0, 0.0]
         self._yaw = 0.0
@@ -164,7 +165,12 @@ class FlightControl:
             self.ctl.set_target(target[0], target[1], target[2], yaw)
 
     def _hold_here(self, key, x):
-        if self._active != key:
+        if self.reposition is not None:              # MAV_CMD_DO_REPOSITION: hold there instead
+            tgt, yaw = self.reposition
+            self.reposition = None
+            self._active = None
+            self._start(key, x, tgt, x[4] if yaw is None else yaw)
+        elif self._active != key:
             self._start(key, x, (x[8], x[10], x[6]), x[4])
         else:
             self.ctl.set_target(*self._target, self._yaw)

@@ -56,3 +56,41 @@ def test_mavsdk_offboard_flight(proc):
     finally:
         drone.destroy()
     assert p.poll() is None, "sim_vehicle died"
+
+
+def test_mavsdk_action_takeoff_goto_rtl(proc):
+    """MAVSDK's Action plugin: takeoff (MIS_TAKEOFF_ALT via set_takeoff_altitude), goto_location
+    (MAV_CMD_DO_REPOSITION), return_to_launch, auto-disarm, and arming again afterwards."""
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port = free_udp_port()
+    p = proc([PYTHON, "-m", "sim_vehicle", "--quiet", "--speedup", "3", "--out", f"udpout:127.0.0.1:{port}",
+              "--param", "RTL_RETURN_ALT=8"])
+    drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        drone.add_any_connection(f"udpin://0.0.0.0:{port}")
+        system = drone.first_autopilot(20.0)
+        assert system is not None
+        tel, act = Telemetry(system), Action(system)
+        wait_until(lambda: tel.health().is_armable and tel.health().is_home_position_ok, 20, "armable")
+        home = tel.home()
+        act.set_takeoff_altitude(4.0)
+        assert act.get_takeoff_altitude() == pytest.approx(4.0)
+        act.arm()
+        act.takeoff()
+        wait_until(lambda: tel.position().relative_altitude_m > 3.8, 30, "takeoff to 4 m")
+        lat, lon = home.latitude_deg + 5.0 / 111_320.0, home.longitude_deg      # ~5 m north
+        act.goto_location(lat, lon, home.absolute_altitude_m + 6.0, 0.0)
+        wait_until(lambda: (lambda q: abs(q.north_m - 5.0) < 0.3 and abs(q.down_m + 6.0) < 0.3)(
+            tel.position_velocity_ned().position), 30, "goto 5 m north at 6 m")
+        act.return_to_launch()
+        wait_until(lambda: not tel.armed(), 90, "RTL, land, disarm")
+        pos = tel.position_velocity_ned().position
+        assert abs(pos.north_m) < 0.5 and abs(pos.east_m) < 0.5 and pos.down_m > -0.05
+        act.arm()                                  # MAVSDK switches RTL -> Hold first; then arming works again
+        wait_until(tel.armed, 10, "armed again")
+    finally:
+        drone.destroy()
+    assert p.poll() is None, "sim_vehicle died"

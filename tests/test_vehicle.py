@@ -422,3 +422,21 @@ def test_signing_unsigned_arm_refused_signed_accepted():
         assert all(m._signed for m in h.got if m.get_type() == "ATTITUDE")
     finally:
         h.close()
+
+
+def test_do_reposition_command_int_both(px4, ap):
+    for h, mode_cmd in ((px4, None), (ap, 4)):
+        if mode_cmd:
+            h.send(h.c.mav.set_mode_encode(1, 1, mode_cmd))
+        assert h.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert h.cmd(ml.MAV_CMD_DO_REPOSITION) == ml.MAV_RESULT_DENIED           # landed
+        h.cmd(ml.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, NAN, NAN, h.v.home[2] + 3 if h is px4 else 3.0)
+        h.run(3.0)
+        lat0, lon0, _ = h.v.home
+        lat = int((lat0 + math.degrees(-4.0 / 6_378_137.0)) * 1e7)               # 4 m south
+        h.send(h.c.mav.command_int_encode(1, 1, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, ml.MAV_CMD_DO_REPOSITION,
+                                          0, 0, -1, 1, 0, NAN, lat, int(lon0 * 1e7), 5.0))
+        assert h.take("COMMAND_ACK", lambda m: m.command == ml.MAV_CMD_DO_REPOSITION)[-1].result == 0
+        h.run(8.0)
+        x = h.v.physics.x
+        assert (x[8], x[10], x[6]) == pytest.approx((-4.0, 0.0, 5.0), abs=0.15)
