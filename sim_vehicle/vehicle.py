@@ -268,6 +268,8 @@ class Vehicle:
             return                     # heartbeats and everything we don't serve
         try:
             h(link, m)
+            if self._pending_heartbeat:  # a commanded mode/arm change: show it at once (after the ACK)
+                self.send_heartbeat()
         except Exception as e:         # never let one message take the vehicle down
             self.handler_errors += 1
             self.log(f"{m._type} handler error: {type(e).__name__}: {e} [total {self.handler_errors}]",

@@ -123,7 +123,7 @@ def test_commands_acked_unknown_and_foreign(px4):
     assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1, NAN, NAN, NAN, NAN, NAN, NAN) == 0
     assert px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0                # retry: idempotent
     assert px4.v.fc.armed
-    hb = px4.heartbeat()                                                   # sent at once, not after 1 s
+    hb = px4.take("HEARTBEAT")[-1]                                         # sent at once, right after the ACK
     assert hb.base_mode & ml.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == ml.MAV_STATE_ACTIVE
 
 
