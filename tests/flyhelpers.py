@@ -74,8 +74,15 @@ def fly_argv(port: int, output: str, out_dir=None, *extra):
 class Flight:
     """A vehicle + a `quadlink fly` process. Use as a context manager; both are stopped on exit."""
 
+    # faster landing than the defaults (0.7 m/s, 2 s disarm delay) keeps the suite short; the landing logic
+    # under test is the same
+    FAST_LAND = {"px4": ("--param", "MPC_LAND_SPEED=3", "--param", "COM_DISARM_LAND=0.5"),
+                 "ardupilot": ("--param", "LAND_SPEED=300")}
+
     def __init__(self, tmp: Path, autopilot: str, output: str, *, fly_extra=(), vehicle_extra=(), monitor=False,
-                 lockstep=True):
+                 lockstep=True, fast_land=True):
+        if fast_land:
+            vehicle_extra = tuple(vehicle_extra) + self.FAST_LAND[autopilot]
         self.tmp = Path(tmp)
         self.port = free_udp_port()
         self.monitor_port = free_udp_port() if monitor else None

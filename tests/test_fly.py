@@ -28,7 +28,11 @@ def offline():
 
 @pytest.mark.parametrize("autopilot,output", COMBOS)
 def test_flies_step_and_lands(tmp_path, autopilot, output, offline):
-    fly_extra = ("--min-step-s", "20", *_extra(autopilot, output))
+    # actuator: record the same 20 s as `simulate` for the Table I comparison; others: reach + 2 s hold
+    fly_extra = (("--min-step-s", "20") if output == "actuator" else ()) + _extra(autopilot, output)
+    tlog = tmp_path / "flight.tlog"
+    if (autopilot, output) == ("px4", "actuator"):
+        fly_extra += ("--log", str(tlog))
     with Flight(tmp_path, autopilot, output, fly_extra=fly_extra) as f:
         rc = f.wait()
         err = f.err.text()
@@ -52,12 +56,14 @@ def test_flies_step_and_lands(tmp_path, autopilot, output, offline):
     m = f.metrics()
     for ax in "xyz":
         assert set(m[ax]) >= {"rise_time_s", "overshoot_pct", "settling_time_s"}
-        assert m[ax]["settling_time_s"] is not None and m[ax]["settling_time_s"] < 20.0
+        assert m[ax]["settling_time_s"] is not None and m[ax]["settling_time_s"] < m["duration_s"]
         assert abs(m["final_offset"][ax] - 10.0) <= 0.1
     assert m["output"] == output and m["autopilot"] == autopilot
     assert (f.out_dir / "internals.npz").exists() and (f.out_dir / "internals.csv").exists()
     if output == "actuator":
         _assert_matches_offline(m, offline)
+    if tlog.exists():
+        _assert_tlog_readable(tlog)
 
 
 def _assert_matches_offline(flown, offline):
@@ -72,11 +78,8 @@ def _assert_matches_offline(flown, offline):
             assert abs(b - a) <= tol, f"{ax} {key}: flown {b:.4f} vs simulate {a:.4f} (tol {tol:.4f})"
 
 
-def test_tlog_is_readable_by_pymavlink(tmp_path):
+def _assert_tlog_readable(tlog):
     """--log writes both directions in the .tlog format pymavlink's mavlogdump/MAVExplorer read."""
-    tlog = tmp_path / "flight.tlog"
-    with Flight(tmp_path, "px4", "actuator", fly_extra=("--log", str(tlog), "--hold", "0.5")) as f:
-        assert f.wait() == 0, f.err.text()
     from pymavlink import mavutil
     mlog = mavutil.mavlink_connection(str(tlog))
     seen: dict = {}

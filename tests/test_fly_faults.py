@@ -119,3 +119,18 @@ def test_ctrl_c_lands_then_exits(tmp_path):
     assert "interrupted (Ctrl-C)" in err and "landed after Ctrl-C" in err, err
     last = f.vehicle_rows()[-1]
     assert float(last[3 + 6]) < 0.05 and last[2] == "0", last         # on the ground, disarmed
+
+
+def test_mode_change_by_another_client_ends_the_flight_without_fighting(tmp_path):
+    """A GCS (here: a second client on the vehicle's other link) switches the vehicle to Hold mid-flight:
+    quadlink must notice from the HEARTBEAT, stop, and exit non-zero naming the new mode; no land request."""
+    with Flight(tmp_path, "px4", "attitude", monitor=True, fly_extra=("--min-step-s", "20")) as f:
+        gcs = f.monitor_conn
+        assert gcs.wait_message("HEARTBEAT", 30) is not None          # the vehicle is now a peer of this link
+        assert f.err.wait_for("offboard -> step", 60) is not None, f.err.text()
+        gcs.send(gcs.mav.command_long_encode(1, 1, 176, 0, 1, 4, 3, 0, 0, 0, 0))   # DO_SET_MODE AUTO.LOITER
+        rc = f.wait(60)
+        err = f.err.text()
+    assert rc == 1, err
+    assert "left OFFBOARD (now AUTO.LOITER)" in err, err
+    assert "-> land" not in err

@@ -126,6 +126,8 @@ class Flight:
         self.arrived_t = None
         self._pending_step = None
         self._mode_cmd_wall = 0.0
+        self.in_control = False            # armed + in our offboard mode, confirmed by HEARTBEAT
+        self.offboard = None
         self.next_tick_t = -1.0
         self.dt = 1.0 / cfg.rate_hz
         self.last_msg = None
@@ -209,6 +211,18 @@ class Flight:
         if self.intr is not None and self.intr.requested and self.phase in ("stream", "arm", "offboard", "step",
                                                                              "hold"):
             raise FlightAbort("interrupted (Ctrl-C)", code=130)
+        if self.in_control:
+            hb = tel.heartbeat
+            if hb.wall > self._mode_cmd_wall:
+                v = self.vehicle
+                if not v.in_mode(hb.custom_mode, self.offboard):
+                    self.in_control = False
+                    raise FlightAbort(f"the vehicle left {detect.mode_name(v.autopilot, self._custom(self.offboard))}"
+                                      f" (now {detect.mode_name(v.autopilot, hb.custom_mode)}): a pilot, GCS or "
+                                      f"failsafe took over; not fighting it", land=False)
+                if not hb.armed:
+                    self.in_control = False
+                    raise FlightAbort("the vehicle disarmed in flight", land=False)
 
     # ------------------------------------------------------------------ control tick
     def _on_sample(self) -> None:
@@ -336,6 +350,7 @@ class Flight:
         """After an abort: stop commanding; land (or hold) if we had taken control, then exit."""
         self.streaming = False
         self.check_stale = False
+        self.in_control = False
         had_control = self.phase in ("offboard", "step", "hold", "arm")
         self.goto("abort", str(e))
         if self.vehicle is None or self.cmds is None or not had_control:
@@ -435,6 +450,8 @@ class Flight:
         self._mode_cmd_wall = self.clock()
         self.set_mode(mode, what=f"set mode {detect.mode_name(v.autopilot, self._custom(mode))}")
         self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")
+        self.offboard = mode
+        self.in_control = True             # from now on leaving the mode or disarming ends the flight
         # 8. the step: the controller restarts at the state of the next sample, which is also t = 0 of the
         # step response (as in quadlink.sim: reset and first update on the same state)
         self.goto("step", f"to {tuple(round(a, 3) for a in tgt)} (paper frame; NED "
@@ -472,6 +489,7 @@ class Flight:
 
     def _land_sequence(self) -> None:
         tel = self.tel
+        self.in_control = False
         self.goto("land")
         self._request_land()
         self.goto("wait_landed")
