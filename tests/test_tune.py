@@ -1,0 +1,85 @@
+"""quadlink tune: the search machinery and the gains file it writes."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from quadlink import bangbang, cli, metrics
+from quadlink.batch_montecarlo import Scenario
+from quadlink.params import load_airframe, load_gains
+from quadlink.sim import simulate
+from quadlink.tuning import SPACE, TuneSet, evaluate_chunk, gains_of, gains_toml, score, theta_of
+
+AF, G = load_airframe(), load_gains()
+
+
+def test_gains_toml_round_trips_exactly(tmp_path):
+    g = gains_of(G.replace(function="sat"), theta_of(G) + 0.123456789)
+    p = tmp_path / "g.toml"
+    p.write_text(gains_toml(g, "header line\nsecond"))
+    assert load_gains(p) == g
+
+
+def test_theta_round_trip_and_box():
+    back = gains_of(G, theta_of(G))
+    for name, flds, lo, hi in SPACE:
+        for f in flds:
+            want = min(max(getattr(G, f), lo), hi)            # inside the box: unchanged; outside: its edge
+            assert getattr(back, f) == pytest.approx(want, rel=1e-12), f
+    big = gains_of(G, theta_of(G) + 100.0)
+    for name, flds, lo, hi in SPACE:
+        assert all(getattr(big, f) == pytest.approx(hi) for f in flds)
+
+
+def test_score_ranks_infeasible_after_feasible_and_uses_each_vehicles_bound():
+    bounds = np.array([[2.0, 2.0, 1.0], [2.0, 2.0, 2.0]])
+    ev = {"settling": np.array([[[3.0, 3.0, 1.5], [3.0, 3.0, 3.8]],       # worst ratio 1.9 (vehicle 1, z)
+                                [[2.2, 2.2, 1.1], [2.2, 2.2, 2.2]],       # better, but overshoot 2 %
+                                [[2.2, 2.2, 1.1], [np.nan, 2.2, 2.2]]]),  # a vehicle never settles
+          "overshoot": np.array([[[0.5] * 3] * 2, [[0.5, 2.0, 0.5], [0.5] * 3], [[0.5] * 3] * 2]),
+          "converged": np.array([[True, True], [True, True], [True, False]])}
+    s, feas, worst, nom = score(ev, bounds, 1.0)
+    assert feas.tolist() == [True, False, False]
+    assert s[0] == pytest.approx(1.9) and s[1] > 1000 and s[2] > 1000
+    np.testing.assert_allclose(nom[0], [1.5, 1.5, 1.5])
+
+
+def test_candidates_in_one_batch_fly_as_if_alone():
+    """Per-vehicle gains are really per vehicle: two candidates in one batch == each candidate alone."""
+    sc = Scenario(AF, G.replace(function="sat"), vary=(("mass", 0.2),), duration_s=2.5, seed=1, hold_s=0.0)
+    ts = TuneSet(sc, 2)
+    th = np.stack([theta_of(G), theta_of(G) + np.linspace(-0.3, 0.3, len(SPACE))])
+    both = evaluate_chunk((ts, th, 2.5))
+    for k in range(2):
+        alone = evaluate_chunk((ts, th[k:k + 1], 2.5))
+        for key in ("settling", "overshoot", "rise"):
+            np.testing.assert_array_equal(both[key][k], alone[key][0], err_msg=key)
+    assert not np.allclose(both["rise"][0], both["rise"][1])
+
+
+def test_cli_writes_gains_that_simulate_reproduces(tmp_path, capsys):
+    out = tmp_path / "t"
+    code = cli.main(["tune", "--runs", "2", "--population", "4", "--generations", "1", "--duration", "3",
+                     "--validate-runs", "0", "--executor", "serial", "--out", str(out), "--quiet"])
+    assert code == 0
+    tuned = load_gains(out / "gains.toml")
+    rep = json.loads((out / "tune.json").read_text())
+    # the reported nominal ratios are what simulate + bangbang give for the written file
+    m = metrics.sim_metrics(simulate(AF, tuned, (10.0, 10.0, 10.0), 20.0))
+    b = bangbang.bounds(AF, tuned.tilt_max_deg, (10.0, 10.0, 10.0))
+    for a in "xyz":
+        st = m[a]["settling_time_s"]
+        want = None if st is None else st / b[a]["settling_time_s"]
+        got = rep["nominal"]["ratio"][a]["tuned"]
+        assert (got is None and want is None) or got == pytest.approx(want, rel=1e-9)
+    text = capsys.readouterr().out
+    assert "bang-bang" in text and "chattering" in text and "tuned" in text
+
+
+def test_tune_rejects_bad_arguments(capsys):
+    for argv, needle in ((["--objective", "speed"], "speed"), (["--max-overshoot", "-1"], "-1"),
+                         (["--switch", "relay"], "relay"), (["--runs", "x"], "'x'")):
+        assert cli.main(["tune"] + argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err
