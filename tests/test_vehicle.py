@@ -440,3 +440,32 @@ def test_do_reposition_command_int_both(px4, ap):
         h.run(8.0)
         x = h.v.physics.x
         assert (x[8], x[10], x[6]) == pytest.approx((-4.0, 0.0, 5.0), abs=0.15)
+
+
+def test_ardupilot_guided_nogps_and_thrust_mode(ap):
+    ap.send(ap.c.mav.set_mode_encode(1, 1, 20))                         # GUIDED_NOGPS
+    assert ap.heartbeat().custom_mode == 20
+    n = ap.v.rejected_setpoints
+    ap.send(pos_sp(ap, 0, 0, -3))
+    assert ap.v.rejected_setpoints == n + 1                              # position targets refused there
+    ap.send(ap.c.mav.param_set_encode(1, 1, b"GUID_OPTIONS", 8.0, ml.MAV_PARAM_TYPE_INT32))
+    hover = ap.v.params.airframe.hover_throttle
+    assert ap.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    ap.run(1.0, lambda: att_sp(ap, thrust=hover + 0.15))                 # thrust as thrust: accelerates up
+    vz1 = ap.v.physics.x[7]
+    ap.run(0.5, lambda: att_sp(ap, thrust=hover + 0.15))
+    assert ap.v.physics.x[7] > vz1 + 0.5 > 0.5
+    b = ap.take("BATTERY_STATUS")[-1]
+    assert b.current_consumed > 0 and b.current_battery > 100 and b.voltages[0] < 4200
+
+
+def test_servo_and_status_while_flying(px4):
+    px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    px4.cmd(ml.MAV_CMD_NAV_TAKEOFF)
+    px4.run(3.0)
+    so = px4.take("SERVO_OUTPUT_RAW")[-1]
+    assert all(1500 < v < 1900 for v in (so.servo1_raw, so.servo2_raw, so.servo3_raw, so.servo4_raw))
+    ss = px4.take("SYS_STATUS")[-1]
+    assert ss.onboard_control_sensors_health & ml.MAV_SYS_STATUS_PREARM_CHECK and ss.battery_remaining < 100
+    vfr = px4.take("VFR_HUD")[-1]
+    assert 40 < vfr.throttle < 60 and vfr.alt == pytest.approx(px4.v.home[2] + 2.5, abs=0.3)

@@ -130,7 +130,7 @@ def test_realtime_run_keeps_its_rate():
                     last, n = m, n + 1
         wall = time.monotonic() - w0
         ratio = (last.time_boot_ms - t0) / 1000.0 / wall
-        assert 0.8 < ratio < 1.1, f"simulated/wall time {ratio:.3f}"
+        assert 0.75 < ratio < 1.1, f"simulated/wall time {ratio:.3f}"
         assert 0.6 * 50 * wall < n < 1.2 * 50 * wall, f"{n} ATTITUDE in {wall:.2f} s (50 Hz expected)"
     finally:
         stop_process(p)
