@@ -62,7 +62,9 @@ def fly_lockstep(tmp_path, tag, frames=750):
     port = free_udp_port()
     ctl = MavConnection(f"udpin:127.0.0.1:{port}", 255, 190)
     log = tmp_path / f"{tag}.csv"
-    p = start_process(SIM + ["--lockstep", "--quiet", "--out", f"udpout:127.0.0.1:{port}", "--log", str(log)])
+    tlog = tmp_path / f"{tag}.tlog"
+    p = start_process(SIM + ["--lockstep", "--quiet", "--out", f"udpout:127.0.0.1:{port}", "--log", str(log),
+                             "--tlog", str(tlog)])
     seen_t, answered = [], 0
     try:
         deadline = time.monotonic() + 60
@@ -81,19 +83,22 @@ def fly_lockstep(tmp_path, tag, frames=750):
                                                                       0, 0, 0, 0, 0, 0, 0, 0))
                 answered += 1
         final = (m.x, m.z) if answered else None
+        # the frame answering our last setpoint: then both runs have handled exactly `frames` setpoints
+        assert ctl.wait_message("LOCAL_POSITION_NED", 10, lambda m: m.time_boot_ms == 4 * frames) is not None
     finally:
         stop_process(p)
         ctl.close()
     assert answered == frames, f"only {answered} frames answered"
-    return log.read_text(), seen_t, final
+    return log.read_text() + "\n" + tlog.read_bytes().hex(), seen_t, final
 
 
 def test_lockstep_two_runs_identical(tmp_path):
     log1, t1, f1 = fly_lockstep(tmp_path, "a")
     log2, t2, f2 = fly_lockstep(tmp_path, "b")
     assert t1 == list(range(0, 4 * len(t1), 4))            # one 4 ms period (250 Hz) per setpoint, no gaps
-    assert t1 == t2 and log1 == log2 and len(log1.splitlines()) > 700
-    rows = [r.split(",") for r in log1.splitlines()[1:]]
+    assert t1 == t2 and len(log1.splitlines()) > 700
+    assert log1 == log2                                   # state log and the whole .tlog, byte for byte
+    rows = [r.split(",") for r in log1.splitlines()[1:-1]]
     assert rows[60][1] == "OFFBOARD" and rows[60][2] == "1"
     assert f1[1] < -2.5 and f1[0] > 0.2                     # climbed toward 3 m and started moving north
 
