@@ -56,6 +56,16 @@ def add_arguments(p) -> None:
     p.add_argument("--airframe", metavar="TOML", help="airframe file (default: the bundled OS4)")
     p.add_argument("--gains", metavar="TOML", help="gains file (default: the paper's)")
     p.add_argument("--source-system", type=int, default=245, help="our MAVLink system id (default 245)")
+    p.add_argument("--signing-key", metavar="HEX|@FILE",
+                   help="MAVLink 2 signing key (64 hex characters, or @FILE): sign everything we send")
+    p.add_argument("--signing-link-id", type=int, default=0, help="signing link id 0..255 (default 0)")
+    p.add_argument("--require-signing", action="store_true",
+                   help="refuse unsigned or badly signed telemetry (needs --signing-key)")
+    p.add_argument("--resume", action="store_true",
+                   help="take over a vehicle that is already flying (e.g. after a controller restart): no arming, "
+                        "the controller starts from the current state; --target is relative to where it is")
+    p.add_argument("--max-rtt-ms", type=float, default=250.0,
+                   help="abort (land) when the TIMESYNC round trip exceeds this (default 250, 0 = off)")
     p.add_argument("--min-step-s", type=float, default=0.0, help=argparse_suppress())
     p.add_argument("--quiet", action="store_true")
 
@@ -82,7 +92,19 @@ def config_from_args(args):
     for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s)):
         if not (math.isfinite(v) and v >= 0) or (name != "--hold" and v == 0):
             raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-    return FlyConfig(connect=args.connect, target=target, yaw_rad=yaw, output=args.output,
+    key = None
+    if args.signing_key:
+        from ..link import parse_signing_key
+        key = parse_signing_key(args.signing_key)        # LinkError (a ValueError) never contains the key
+    if args.require_signing and key is None:
+        raise ValueError("--require-signing needs --signing-key")
+    if not 0 <= args.signing_link_id <= 255:
+        raise ValueError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
+    if not (math.isfinite(args.max_rtt_ms) and args.max_rtt_ms >= 0):
+        raise ValueError(f"--max-rtt-ms must be a finite number >= 0, got {args.max_rtt_ms!r}")
+    return FlyConfig(signing_key=key, signing_link_id=args.signing_link_id, require_signing=args.require_signing,
+                     resume=args.resume, max_rtt_s=args.max_rtt_ms / 1000.0,
+                     connect=args.connect, target=target, yaw_rad=yaw, output=args.output,
                      autopilot=args.autopilot, rate_hz=args.rate_hz, hold_s=args.hold, land=not args.no_land,
                      log=args.log, out=args.out, stale_s=args.stale_s,
                      fence=Fence(box_m=args.fence_box, ceiling_m=args.ceiling),

@@ -28,6 +28,7 @@ from ..model import PSI, X, Y, Z, coefficients
 from ..params import Airframe, Gains, load_airframe, load_gains
 from . import detect
 from .commands import CommandClient
+from .linkguard import LinkGuard
 from .offboard import SetpointEncoder
 from .params import ParamClient
 from .safety import Fence, FlightAbort, Interrupt, prearm_refusal
@@ -74,6 +75,12 @@ class FlyConfig:
     airframe: Airframe | None = None
     gains: Gains | None = None
     quiet: bool = False
+    # reliability (issue 5, docs/reliability.md)
+    signing_key: bytes | None = None          # MAVLink 2 signing: sign everything we send; never logged
+    signing_link_id: int = 0
+    require_signing: bool = False             # refuse unsigned / badly signed input (needs signing_key)
+    resume: bool = False                      # take over a vehicle that is already flying (controller restart)
+    max_rtt_s: float = 0.25                   # link guard round-trip limit (linkguard.py); 0 = off
 
 
 @dataclass
@@ -139,6 +146,7 @@ class Flight:
         self.check_stale = False
         self.intr = None
         self.handler_errors = 0
+        self.guard: LinkGuard | None = None
         self.tick_hook = None              # bench: called with (rx_wall, tx_wall) after each setpoint send
 
     # ------------------------------------------------------------------ logging
@@ -193,6 +201,8 @@ class Flight:
                         cmds.handle(m, now)
                     elif params is not None and mid == 22:
                         params.handle(m, now)
+                    elif mid == 111 and self.guard is not None:
+                        self.guard.handle(m, now)
                 except Exception as e:      # noqa: BLE001 - one bad message must not end the flight
                     self.handler_errors += 1
                     if self.handler_errors <= 3:
@@ -203,6 +213,15 @@ class Flight:
             self.cmds.service(now)
         if self.params is not None:
             self.params.service(now)
+        g = self.guard
+        if g is not None and self.phase != "abort":
+            g.service(now)
+            if self.phase in ("stream", "arm", "offboard", "step", "hold"):
+                why = g.link_problem()
+                if why is None and self.phase in ("step", "hold") and self.target_abs is not None:
+                    why = g.divergence(tel.state, self.start_xyz, self.target_abs)
+                if why:
+                    raise FlightAbort(why)
         if self.check_stale:
             age = tel.age_s(now)
             if age > self.cfg.stale_s:
@@ -318,6 +337,11 @@ class Flight:
         try:
             if self.conn is None:
                 self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log)
+            if cfg.signing_key is not None:
+                self.conn.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
+                                        allow_unsigned=None if cfg.require_signing else (lambda _mid: True))
+                self.say(f"signing: on (link id {cfg.signing_link_id}); unsigned input "
+                         f"{'refused' if cfg.require_signing else 'accepted'}")
             with Interrupt() as self.intr:
                 try:
                     self._fly()
@@ -343,6 +367,8 @@ class Flight:
         stats.update(ticks=self.n_ticks, setpoints=self.n_setpoints, samples=self.tel.n_samples,
                      paired_telemetry=self.tel.paired, telemetry_rejected=self.tel.rejected,
                      telemetry_rejected_reasons=dict(self.tel.rejected_reasons), handler_errors=self.handler_errors)
+        if self.guard is not None:
+            stats.update(self.guard.as_dict())
         return FlightResult(code, reason, self.vehicle, log, self.step_t0, self.start_xyz, self.target_abs,
                             self.transitions, stats)
 
@@ -387,6 +413,8 @@ class Flight:
         self.vehicle = v
         self.cmds = CommandClient(self.conn, v.system, v.component)
         self.params = ParamClient(self.conn, v.system, v.component, bytewise=(v.autopilot == detect.PX4))
+        self.guard = LinkGuard(self.conn, v.system, v.component, max_rtt_s=cfg.max_rtt_s or float("inf"),
+                               say=self.say)
         # 2. what is it: AUTOPILOT_VERSION (version, capabilities)
         c = self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
                          what="request AUTOPILOT_VERSION", timeout_s=3.0, fatal=False)
@@ -430,9 +458,19 @@ class Flight:
         why = cfg.fence.check(self.start_xyz, tgt)
         if why:
             raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
-        why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
-        if why:
-            raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
+        if cfg.resume:
+            # --resume (docs/reliability.md): a restarted controller takes over a vehicle in flight. Never
+            # arms; streams from the current state (the SMC restarts there: no step in commanded thrust), then
+            # asks for the offboard mode unless the vehicle is still in it; the target is relative to here.
+            if not tel.armed or tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+                raise FlightAbort("--resume: the vehicle is not flying (armed, in the air); fly without --resume",
+                                  code=2, land=False)
+            self.say(f"resume: taking over in {detect.mode_name(v.autopilot, tel.heartbeat.custom_mode)} at "
+                     f"{tuple(round(a, 3) for a in self.start_xyz)} (paper frame)")
+        else:
+            why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
+            if why:
+                raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
         # 6. stream setpoints (hold where we are) for >= 1 s of vehicle time before asking for the mode
         self.ctl.reset(st, self.start_xyz, st[PSI] if cfg.yaw_rad is None else cfg.yaw_rad)
         self.ctl.set_target(*self.start_xyz, yaw_rad=st[PSI])
@@ -442,14 +480,16 @@ class Flight:
         t_s0 = tel.t_s
         self._spin(lambda: tel.t_s - t_s0 >= 1.0, 30.0, "stream setpoints for 1 s")
         # 7. arm, then the offboard mode
-        self.goto("arm")
-        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
-        self._spin(lambda: tel.armed, 3.0, "wait for the armed HEARTBEAT")
+        if not cfg.resume:
+            self.goto("arm")
+            self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+            self._spin(lambda: tel.armed, 3.0, "wait for the armed HEARTBEAT")
         mode = v.offboard_mode(cfg.gps)
         self.goto("offboard", f"request {detect.mode_name(v.autopilot, self._custom(mode))}")
         self._mode_cmd_wall = self.clock()
-        self.set_mode(mode, what=f"set mode {detect.mode_name(v.autopilot, self._custom(mode))}")
-        self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")
+        if not (cfg.resume and v.in_mode(tel.heartbeat.custom_mode, mode)):
+            self.set_mode(mode, what=f"set mode {detect.mode_name(v.autopilot, self._custom(mode))}")
+            self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")
         self.offboard = mode
         self.in_control = True             # from now on leaving the mode or disarming ends the flight
         # 8. the step: the controller restarts at the state of the next sample, which is also t = 0 of the

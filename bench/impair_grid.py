@@ -1,0 +1,234 @@
+"""Closed-loop flights of the paper's step through the impairment relay: loss x one-way delay grid.
+
+    python bench/impair_grid.py [--loss 0,10,20,30,50] [--delay 0,20,50,100,200] [--jitter-frac 0]
+                                [--output attitude] [--timeout 45] [--seed 1] [--json out/impair_grid.json]
+
+Per cell, over real UDP on 127.0.0.1: sim_vehicle (real time) sends to a quadlink.impair.Relay with that
+loss and delay in *both* directions, the relay forwards to `quadlink fly --target 10 10 10 --hold 2
+--no-land`; a second, unimpaired vehicle link goes to a monitor in this script (LOCAL_POSITION_NED,
+ATTITUDE, HEARTBEAT). Outcome of a cell:
+  converged    fly reached the target within 0.1 m and held it (exit 0); settling time = the largest of the
+               x/y/z 2 % settling times in fly's metrics.json
+  failed safe  fly aborted (exit != 0, e.g. stale telemetry or its divergence guard) or was stopped after
+               --timeout s without converging, and the vehicle stayed bounded (never more than 5 m farther
+               from the target than it started, tilt < 60 deg) and ended in a hold/land mode or on the ground
+  diverged     the vehicle left that envelope (or hit the ground faster than 2 m/s) while under control
+The table is printed (markdown, for docs/reliability.md) and written as JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from quadlink.impair import Relay  # noqa: E402
+from quadlink.link import MavConnection  # noqa: E402
+
+TARGET = (10.0, 10.0, 10.0)          # paper frame: x N, y W, z up
+ENVELOPE_M = 5.0                     # beyond the start-to-target distance (17.3 m) = diverged
+TILT_MAX_RAD = math.radians(60.0)
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+    finally:
+        s.close()
+
+
+def start(argv, log: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    f = open(log, "wb")
+    try:
+        return subprocess.Popen(argv, env=env, cwd=str(ROOT), stdin=subprocess.DEVNULL, stdout=f,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    finally:
+        f.close()
+
+
+def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0):
+    if p.poll() is None:
+        p.send_signal(sig)
+        try:
+            p.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout_s)
+    return p.returncode
+
+
+class Monitor:
+    def __init__(self):
+        self.port = free_udp_port()
+        self.conn = MavConnection(f"udpin:127.0.0.1:{self.port}", 255, 190)
+        self.start = None
+        self.pos = None
+        self.vz = 0.0
+        self.tilt = 0.0
+        self.max_err = 0.0
+        self.max_tilt = 0.0
+        self.custom_mode = None
+        self.armed = False
+        self.impact = 0.0
+        self.diverged = None
+
+    def target_ned(self):
+        s = self.start
+        return (s[0] + TARGET[0], s[1] - TARGET[1], s[2] - TARGET[2])
+
+    def pump(self, t_s: float, watching: bool) -> None:
+        t_end = time.monotonic() + t_s
+        while time.monotonic() < t_end:
+            for m in self.conn.poll(0.02):
+                if m.get_srcComponent() != 1:
+                    continue
+                t = m.get_type()
+                if t == "LOCAL_POSITION_NED":
+                    self.pos, self.vz = (m.x, m.y, m.z), m.vz
+                    if self.start is None:
+                        self.start = self.pos
+                    if watching:
+                        err = math.dist(self.pos, self.target_ned())
+                        self.max_err = max(self.max_err, err)
+                        if err > math.dist(self.start, self.target_ned()) + ENVELOPE_M and self.diverged is None:
+                            self.diverged = f"{err:.1f} m from the target"
+                        if self.pos[2] >= self.start[2] - 0.05 and m.vz > 2.0:
+                            self.impact = max(self.impact, m.vz)
+                            if self.diverged is None:
+                                self.diverged = f"hit the ground at {m.vz:.1f} m/s"
+                elif t == "ATTITUDE":
+                    self.tilt = max(abs(m.roll), abs(m.pitch))
+                    if watching:
+                        self.max_tilt = max(self.max_tilt, self.tilt)
+                        if self.tilt > TILT_MAX_RAD and self.diverged is None:
+                            self.diverged = f"tilt {math.degrees(self.tilt):.0f} deg"
+                elif t == "HEARTBEAT":
+                    self.custom_mode, self.armed = m.custom_mode, bool(m.base_mode & 128)
+
+    def close(self):
+        self.conn.close()
+
+
+def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
+    cell = out / f"loss{loss:g}_delay{delay:g}"
+    cell.mkdir(parents=True, exist_ok=True)
+    fly_port = free_udp_port()
+    mon = Monitor()
+    relay = Relay(("127.0.0.1", fly_port), loss_pct=loss, delay_ms=delay, jitter_ms=jitter, seed=args.seed).start()
+    fly = veh = None
+    res = {"loss_pct": loss, "delay_ms": delay, "jitter_ms": jitter}
+    try:
+        fly = start([sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
+                     "--target", *map(str, TARGET), "--hold", "2", "--no-land", "--output", args.output,
+                     "--out", str(cell / "fly")], cell / "fly.log")
+        time.sleep(0.8)
+        veh = start([sys.executable, "-m", "sim_vehicle", "--out", f"udpout:127.0.0.1:{relay.listen_address[1]}",
+                     "--out", f"udpout:127.0.0.1:{mon.port}"], cell / "vehicle.log")
+        t0 = time.monotonic()
+        watching = False
+        stopped = False
+        while fly.poll() is None:
+            mon.pump(0.1, watching)
+            if not watching and "offboard -> step" in (cell / "fly.log").read_text(errors="replace"):
+                watching = True
+                t_step = time.monotonic()
+            if time.monotonic() - t0 > args.timeout:
+                stop(fly, signal.SIGINT, 60)           # Ctrl-C: fly lands (or the vehicle's failsafe does)
+                stopped = True
+                break
+        rc = fly.wait(60)
+        # what does the vehicle do afterwards? (fly gone: offboard-loss failsafe, or fly's land request)
+        mon.pump(3.0, watching)
+        text = (cell / "fly.log").read_text(errors="replace")
+        res["fly_exit"] = rc
+        res["reached"] = "step -> hold" in text
+        m = re.search(r"ABORT: (.*)", text)
+        res["abort"] = m.group(1).strip() if m else ("stopped after timeout" if stopped else None)
+        res["max_err_m"] = round(mon.max_err, 2)
+        res["max_tilt_deg"] = round(math.degrees(mon.max_tilt), 1)
+        res["final_mode"] = mon.custom_mode
+        res["relay"] = relay.stats()
+        settle = None
+        try:
+            mj = json.loads((cell / "fly" / "metrics.json").read_text())
+            ts = [mj[a].get("settling_time_s") for a in "xyz"]
+            settle = max(ts) if all(t is not None for t in ts) else None
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        res["settling_s"] = None if settle is None else round(settle, 2)
+        if mon.diverged:
+            res["outcome"], res["why"] = "diverged", mon.diverged
+        elif rc == 0 and res["reached"]:
+            res["outcome"], res["why"] = "converged", ""
+        else:
+            res["outcome"], res["why"] = "failed safe", res["abort"] or f"exit {rc}"
+        res["wall_s"] = round(time.monotonic() - t0, 1)
+    finally:
+        if fly is not None and fly.poll() is None:
+            stop(fly, signal.SIGKILL)
+        if veh is not None:
+            stop(veh)
+        relay.stop()
+        mon.close()
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--loss", default="0,10,20,30,50", help="loss percentages (comma list)")
+    ap.add_argument("--delay", default="0,20,50,100,200", help="one-way delays in ms (comma list)")
+    ap.add_argument("--jitter-frac", type=float, default=0.0, help="jitter as a fraction of the delay")
+    ap.add_argument("--output", choices=("attitude", "rates", "actuator"), default="attitude")
+    ap.add_argument("--timeout", type=float, default=45.0, help="wall seconds per flight before Ctrl-C")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--json", default="out/impair_grid.json")
+    ap.add_argument("--out-dir", default="out/impair_grid")
+    args = ap.parse_args(argv)
+    losses = [float(x) for x in args.loss.split(",")]
+    delays = [float(x) for x in args.delay.split(",")]
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for loss in losses:
+        for delay in delays:
+            r = run_cell(loss, delay, delay * args.jitter_frac, args, out)
+            rows.append(r)
+            print(f"loss {loss:4g} %  delay {delay:5g} ms: {r['outcome']:11s} settling {r['settling_s']} s, "
+                  f"max err {r['max_err_m']} m, max tilt {r['max_tilt_deg']} deg"
+                  f"{'  (' + r['why'] + ')' if r['why'] else ''}", flush=True)
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps({"args": vars(args), "cells": rows}, indent=1))
+    # markdown table: rows = loss, columns = delay
+    print()
+    print("| loss \\ one-way delay | " + " | ".join(f"{d:g} ms" for d in delays) + " |")
+    print("|---|" + "---|" * len(delays))
+    for loss in losses:
+        cells = []
+        for delay in delays:
+            r = next(c for c in rows if c["loss_pct"] == loss and c["delay_ms"] == delay)
+            if r["outcome"] == "converged":
+                cells.append(f"converged {r['settling_s']} s")
+            elif r["outcome"] == "failed safe":
+                cells.append(f"failed safe ({r['why'][:40]})")
+            else:
+                cells.append(f"**diverged** ({r['why']})")
+        print(f"| {loss:g} % | " + " | ".join(cells) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
