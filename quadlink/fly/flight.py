@@ -305,10 +305,16 @@ class Flight:
 
     # ------------------------------------------------------------------ commands
     def command(self, cmd: int, *params: float, what: str, timeout_s: float = 5.0, fatal: bool = True):
+        n_text = len(self.tel.statustexts)
         c = self.cmds.send(cmd, *params, now=self.clock())
         self._spin(lambda: c.done, timeout_s, what)
         if not c.accepted and fatal:
-            raise FlightAbort(f"{what} failed: {c.describe()}")
+            if not c.timed_out:          # give the vehicle's STATUSTEXT explaining a denial a moment to arrive
+                t_end = self.clock() + 0.2
+                self._spin(lambda: self.clock() >= t_end, 1.0, what)
+            texts = [t for _, t in self.tel.statustexts[n_text:]]
+            why = f" (vehicle says: {'; '.join(texts)})" if texts else ""
+            raise FlightAbort(f"{what} failed: {c.describe()}{why}")
         return c
 
     def set_mode(self, mode: tuple, what: str, fatal: bool = True):
