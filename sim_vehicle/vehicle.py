@@ -105,7 +105,7 @@ class Vehicle:
         self.links: list = []
         try:
             for url in cfg.outs:
-                self.links.append(MavConnection(url, cfg.sysid, 1, tlog=self._tlog))
+                self.links.append(MavConnection(url, cfg.sysid, 1, tlog=self._tlog, tlog_rx=False))
         except Exception:
             self.close()
             raise
@@ -282,8 +282,11 @@ class Vehicle:
                 select.select(self.links, (), (), timeout_s)
             except (OSError, ValueError):
                 time.sleep(timeout_s)
+        tlog = self._tlog
         for ln in self.links:
             for m in ln.poll(0.0):
+                if tlog is not None:
+                    ln.log_rx(m)         # logged as handled, so lockstep logs don't depend on batching
                 self.dispatch(ln, m)
                 if self.stop_requested:
                     return

@@ -50,13 +50,15 @@ class MavConnection:
 
     `mav` is the pymavlink MAVLink object used to pack (so `conn.mav.heartbeat_send(...)` works and goes
     through this link, signed if signing is on). `source_system`/`source_component` set its ids.
-    `tlog`: a path or a shared TlogWriter (then not closed here); every packet sent and every valid packet received is logged (see tlog.py), stamped by
-    `tlog_clock_us` (default wall clock).
+    `tlog`: a path or a shared TlogWriter (then not closed here); every packet sent and every valid packet
+    received is logged (see tlog.py), stamped by `tlog_clock_us` (default wall clock). With `tlog_rx=False`
+    received packets are not logged by `poll`; the owner logs each one when it handles it (`log_rx(msg)`), which
+    keeps the log's interleaving independent of how datagrams happened to be batched (lockstep determinism).
     """
 
     def __init__(self, url: str | Endpoint, source_system: int = 1, source_component: int = 1, *,
                  tlog=None, tlog_clock_us: Callable[[], int] | None = None, max_peers: int = 16,
-                 connect_timeout_s: float = 5.0, rcvbuf_bytes: int = 1 << 22):
+                 connect_timeout_s: float = 5.0, rcvbuf_bytes: int = 1 << 22, tlog_rx: bool = True):
         self.endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
         self.stats = LinkStats()
         self.mav = new_parser(source_system, source_component, self)
@@ -70,6 +72,7 @@ class MavConnection:
         self._rview = memoryview(self._rbuf)
         self._own_tlog = bool(tlog) and not isinstance(tlog, TlogWriter)
         self._tlog = tlog if isinstance(tlog, TlogWriter) else (TlogWriter(tlog, tlog_clock_us) if tlog else None)
+        self._tlog_rx = self._tlog if tlog_rx else None
         self._closed = False
         ep = self.endpoint
         try:
@@ -329,7 +332,12 @@ class MavConnection:
             self._sock = None
 
     def _parse(self, parser, data, out: list, addr, datagram: bool) -> bool:
-        return parse_into(parser, data, out, self.stats, self._tlog, addr, datagram)
+        return parse_into(parser, data, out, self.stats, self._tlog_rx, addr, datagram)
+
+    def log_rx(self, msg) -> None:
+        """Log a received message now (for `tlog_rx=False`)."""
+        if self._tlog is not None:
+            self._tlog.write(msg.get_msgbuf())
 
     def wait_message(self, types, timeout_s: float, condition: Callable | None = None):
         """Poll until a message whose type is in `types` (str or set) arrives; others are discarded.
