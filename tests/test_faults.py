@@ -71,12 +71,12 @@ class VehicleProc:
 class FlyProc:
     """`quadlink fly` as a child process (stdout+stderr to a file, --out report dir)."""
 
-    def __init__(self, tmp: Path, port: int, *args, name="fly", connect=None):
+    def __init__(self, tmp: Path, port: int, *args, name="fly", connect=None, report=True):
         self.out_dir = tmp / name
         self.log_path = tmp / f"{name}.log"
         self._f = open(self.log_path, "wb")
         argv = [PYTHON, "-m", "quadlink", "fly", "--connect", connect or f"udpin:127.0.0.1:{port}",
-                "--out", str(self.out_dir), *map(str, args)]
+                *(["--out", str(self.out_dir)] if report else []), *map(str, args)]
         self.p = start_process(argv, stdout=self._f, stderr=subprocess.STDOUT)
 
     def text(self) -> str:
@@ -175,14 +175,16 @@ def procs():
             pass
 
 
-def start_pair(tmp, procs, *, veh_args=(), fly_args=(), gcs=True, via=None):
-    """fly (udpin) first, then the vehicle sending to it (or to `via`, e.g. a relay), plus a GCS listener."""
+def start_pair(tmp, procs, *, veh_args=(), fly_args=(), gcs=True, via=None, report=True):
+    """fly (udpin) first, then the vehicle sending to it (or to `via`, e.g. a relay), plus a GCS listener.
+    report=False: no --out (the report's plots cost seconds of CPU after the flight)."""
     port = free_udp_port()
     g = None
     if gcs:
         g = Gcs()
         procs.append(g)
-    fly = FlyProc(tmp, port, *fly_args)
+    fly = FlyProc(tmp, port, *fly_args, report=report)
+    fly.port = port
     procs.append(fly)
     time.sleep(0.6)            # fly binds its port before the vehicle starts sending
     outs = ["--out", f"udpout:127.0.0.1:{via(port) if via else port}"]
@@ -209,7 +211,8 @@ HOVER = (0.0, 0.0, 3.0)
 
 # ---------------------------------------------------------------------- kill -9
 def test_vehicle_killed_controller_fails_safe_within_its_timeout(tmp_path, procs):
-    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *HOVER, "--hold", "30", "--no-land"])
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *HOVER, "--hold", "30", "--no-land"],
+                               report=False)
     fly.wait_for(r"step -> hold", 30.0)
     t_kill = time.monotonic()
     veh.kill9()
@@ -224,7 +227,8 @@ def test_vehicle_killed_controller_fails_safe_within_its_timeout(tmp_path, procs
 
 
 def test_controller_killed_vehicle_fails_safe_within_com_of_loss_t(tmp_path, procs):
-    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *HOVER, "--hold", "30", "--no-land"])
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *HOVER, "--hold", "30", "--no-land"],
+                               report=False)
     fly.wait_for(r"step -> hold", 30.0)
     gcs.pump(1.0)
     assert gcs.custom_mode == PX4_OFFBOARD and gcs.armed

@@ -85,7 +85,8 @@ def test_commands_params_and_modes_for_others_are_not_acted_on_broadcasts_are(tm
 
 def test_second_sender_cannot_take_over_a_flight_in_progress(tmp_path, procs):
     target = (0.0, 0.0, 3.0)
-    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "2", "--no-land"])
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "2", "--no-land"],
+                               report=False)
     fly.wait_for(r"offboard -> step", 20.0)
     # the intruder: valid setpoints to the vehicle (and to its component broadcast) from system 200
     intruder = MavConnection(f"udpout:127.0.0.1:{veh.local_ports[0]}", 200, 1)
