@@ -8,7 +8,9 @@ The equations live in quadlink.model (eqs 15-21, corrected); this module only ad
   ground removed); while the thrust cannot lift the vehicle it sits level and still (friction);
 - landed detection: in contact and still for `landed_after_s`;
 - specific force (what an IMU measures) from the velocity change over the step, for HIGHRES_IMU;
-- optional sensor noise, applied to measurements only, never to the true state (seeded, off by default).
+- optional sensor noise, applied to measurements only, never to the true state (seeded, off by default);
+- a crash guard: body rates beyond 200 rad/s, positions beyond 100 km or NaN put the vehicle back on the
+  ground (at rest, rotors stopped) and set `crashed`, so no input can make the simulation produce NaN.
 Paper frame throughout (world NWU z up, body FLU); telemetry converts through quadlink.frames.
 """
 from __future__ import annotations
@@ -21,6 +23,8 @@ from quadlink.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coeffi
 from quadlink.params import Airframe
 
 FORCE_EPS = 1e-6
+MAX_RATE = 200.0            # rad/s: beyond this the vehicle is considered destroyed
+MAX_POS = 100_000.0         # m
 
 
 class Physics:
@@ -42,7 +46,18 @@ class Physics:
         self.landed = True
         self._still_s = self.landed_after_s
         self.accel_paper = (0.0, 0.0, 0.0)  # last step's world acceleration [m/s^2]
+        self.crashed = False                # set by step() when the state left the model's domain
         self.set_airframe(airframe)
+
+    def reset_on_ground(self, x_m: float, y_m: float, psi_rad: float) -> None:
+        """Put the vehicle at rest on the ground (rotors stopped) at (x, y), heading psi."""
+        ok = all(math.isfinite(v) and abs(v) < MAX_POS for v in (x_m, y_m, psi_rad))
+        self.x = hover_state(0.0, x_m if ok else 0.0, y_m if ok else 0.0, psi_rad if ok else 0.0)
+        self.w = [0.0] * 4
+        self.w_cmd = [0.0] * 4
+        self.on_ground = self.landed = True
+        self._still_s = self.landed_after_s
+        self.accel_paper = (0.0, 0.0, 0.0)
 
     def set_airframe(self, af: Airframe, drag_N_s_m: float | None = None) -> None:
         self.airframe = af
@@ -92,6 +107,17 @@ class Physics:
         wind = self._wind_paper() if (self.gust_std > 0.0 or self.wind_ned != (0.0, 0.0, 0.0)) else (0.0, 0.0, 0.0)
         x = rk4_step(self.t, x0, self.w, self.c, h, wind)
         self.t += h
+        if not (abs(x[P]) < MAX_RATE and abs(x[Q]) < MAX_RATE and abs(x[R]) < MAX_RATE
+                and abs(x[Z]) < MAX_POS and abs(x[X]) < MAX_POS and abs(x[Y]) < MAX_POS):
+            # tumbling out of any sense (also catches NaN: comparisons are False): the model is outside its
+            # validity; the vehicle reports a crash and is put back on the ground where it was
+            self.crashed = True
+            self.reset_on_ground(x0[X], x0[Y], x0[PSI])
+            return
+        for i in (PHI, THETA, PSI):     # keep Euler angles in (-pi, pi]; the model uses them via sin/cos only
+            a = x[i]
+            if a > math.pi or a <= -math.pi:
+                x[i] = math.atan2(math.sin(a), math.cos(a))
         # ground contact
         if x[Z] <= 0.0:
             x[Z] = 0.0

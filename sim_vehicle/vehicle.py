@@ -94,6 +94,7 @@ class Vehicle:
         self.rejected_setpoints = 0
         self.ignored_messages = 0
         self.handler_errors = 0
+        self.crashes = 0
         self.load_permille = 0
         self._log_times: dict = {}
         self._pending_heartbeat = False
@@ -304,6 +305,11 @@ class Vehicle:
         for _ in range(self.period_steps):
             step()
         self.t_us += self.period_us
+        if ph.crashed:
+            ph.crashed = False
+            self.crashes += 1
+            fc.disarm("crash")
+            self.statustext(2, "Crash: vehicle out of control, reset on the ground")
 
     def send_heartbeat(self) -> None:
         hb = self.telemetry.build("HEARTBEAT")

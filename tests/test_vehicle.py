@@ -469,3 +469,28 @@ def test_servo_and_status_while_flying(px4):
     assert ss.onboard_control_sensors_health & ml.MAV_SYS_STATUS_PREARM_CHECK and ss.battery_remaining < 100
     vfr = px4.take("VFR_HUD")[-1]
     assert 40 < vfr.throttle < 60 and vfr.alt == pytest.approx(px4.v.home[2] + 2.5, abs=0.3)
+
+
+def test_state_outside_the_model_crashes_cleanly(px4):
+    """Guard against a state that leaves the model's domain (e.g. a tumbling vehicle): crash, reset, no NaN."""
+    px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    px4.cmd(ml.MAV_CMD_NAV_TAKEOFF)
+    px4.run(2.0)
+    px4.v.physics.x[1] = 5e3                          # roll rate far beyond anything physical
+    px4.v.physics.x[0] = 7.0                          # and an unwrapped angle
+    px4.run(0.5)
+    x = px4.v.physics.x
+    assert px4.v.crashes == 1 and not px4.v.fc.armed and all(math.isfinite(v) for v in x) and x[6] == 0.0
+    assert any("Crash" in m.text for m in px4.take("STATUSTEXT"))
+
+
+def test_physics_wraps_euler_angles_in_the_air():
+    from quadlink.params import load_airframe
+    from sim_vehicle.physics import Physics
+    af = load_airframe()
+    ph = Physics(af)
+    ph.x[6], ph.x[0], ph.x[4] = 10.0, 7.0, -4.0
+    ph.set_rotor_command([af.omega_hover_rad_s] * 4)
+    ph.step()
+    assert ph.x[0] == pytest.approx(7.0 - 2 * math.pi, abs=1e-3) and ph.x[4] == pytest.approx(2 * math.pi - 4.0, abs=1e-3)
+    assert not ph.crashed and not ph.on_ground
