@@ -124,7 +124,7 @@ def main(argv=None) -> int:
         "NOT loopback-only: reachable from the network"
     if not cfg.quiet:
         print(f"sim-vehicle: {v.pers.name} quadrotor, system {cfg.sysid} component 1, "
-              f"{'lockstep' if cfg.lockstep else f'speed-up {cfg.speedup:g}'}, control {cfg.rate_hz:g} Hz, "
+              f"{'lockstep' if cfg.lockstep else f'speed-up {cfg.speedup:g}'}, control {v.rate_hz:g} Hz, "
               f"physics {cfg.physics_hz:g} Hz; links: {links}; {scope}"
               f"{'; signing on' if cfg.signing_key else ''}", file=sys.stderr, flush=True)
     try:

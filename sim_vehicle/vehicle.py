@@ -76,10 +76,10 @@ class Vehicle:
         self.cfg = cfg
         self.pers = personality(cfg.autopilot)
         self.sysid = cfg.sysid
-        self.rate_hz = cfg.rate_hz
         self.step_us = int(round(1e6 / cfg.physics_hz))
         self.period_steps = max(1, int(round(cfg.physics_hz / cfg.rate_hz)))
         self.period_us = self.period_steps * self.step_us
+        self.rate_hz = 1e6 / self.period_us          # the rate actually run: a whole number of physics steps
         self.home = cfg.home
         self.t_us = 0
         af = cfg.airframe or load_airframe()
@@ -373,7 +373,7 @@ class Vehicle:
         return (f"t={self.t_us / 1e6:.3f} s, rx {sum(s.rx_packets for s in st)} ok / {sum(s.rx_bad for s in st)} bad "
                 f"(crc {sum(s.rx_crc_errors for s in st)}, signature {sum(s.rx_sig_rejected for s in st)}), "
                 f"setpoints rejected {self.rejected_setpoints}, ignored {self.ignored_messages}, "
-                f"handler errors {self.handler_errors}")
+                f"handler errors {self.handler_errors}, crashes {self.crashes}")
 
 
 def _finite(*v):
