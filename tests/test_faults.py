@@ -332,3 +332,64 @@ def test_paper_step_converges_through_20pct_loss_and_20ms_delay(tmp_path, procs)
         frac = st[d]["dropped"] / st[d]["received"]
         assert abs(frac - 0.20) < 0.03, (d, st[d])            # the link really was that bad
     assert all(m[a]["settling_time_s"] is not None and m[a]["settling_time_s"] < 10.0 for a in "xyz"), m
+
+
+# ---------------------------------------------------------------------- restart of the controller
+# Documented bound (docs/reliability.md): the commanded normalized thrust (SET_ATTITUDE_TARGET.thrust, hover
+# ~0.50 on the bundled vehicle) changes by at most this much between consecutive setpoints across a restart.
+THRUST_STEP_BOUND = 0.15
+
+
+def setpoint_thrusts(tlog: Path):
+    """[(vehicle time s, thrust)] of every SET_ATTITUDE_TARGET the vehicle received (its --tlog)."""
+    from pymavlink import mavutil
+    m = mavutil.mavlink_connection(str(tlog), dialect="ardupilotmega")
+    out = []
+    while True:
+        msg = m.recv_match(type="SET_ATTITUDE_TARGET")
+        if msg is None:
+            return out
+        if msg.get_srcSystem() == 245:
+            out.append((msg._timestamp, msg.thrust))
+
+
+def test_restarted_controller_takes_over_without_a_thrust_jump(tmp_path, procs):
+    tlog = tmp_path / "vehicle.tlog"
+    fly, veh, gcs = start_pair(tmp_path, procs, veh_args=["--tlog", tlog], report=False,
+                               fly_args=["--target", *HOVER, "--hold", "60", "--no-land"])
+    fly.wait_for(r"step -> hold", 30.0)
+    gcs.pump(1.0)
+    hover = gcs.pos
+    os.kill(fly.p.pid, signal.SIGKILL)
+    fly.p.wait(5)
+    t_kill = time.monotonic()
+    fly2 = FlyProc(tmp_path, fly.port, "--resume", "--target", 0, 0, 0, "--hold", 3, "--no-land", name="fly2",
+                   report=False)
+    procs.append(fly2)
+    devs = []
+    rc = None
+    while time.monotonic() - t_kill < 30:
+        gcs.pump(0.05)
+        devs.append(math.dist(gcs.pos, hover))
+        if fly2.p.poll() is not None:
+            rc = fly2.p.returncode
+            break
+    text = fly2.text()
+    assert rc == 0, text[-3000:]
+    assert "resume: taking over" in text and "offboard -> step" in text and "-> arm" not in text
+    veh.stop()
+    sp = setpoint_thrusts(tlog)
+    gaps = [(b[0] - a[0], i) for i, (a, b) in enumerate(zip(sp, sp[1:]))]
+    gap, i = max(gaps)                       # the restart: the one long silence in the setpoint stream
+    a_last, b = sp[i][1], [th for t, th in sp[i + 1:] if t - sp[i + 1][0] <= 2.0]
+    steps_b = [abs(y - x) for x, y in zip(b, b[1:])]
+    steady_a = max(abs(y[1] - x[1]) for x, y in zip(sp[i - 250:i], sp[i - 249:i + 1]))
+    print(f"restart: {gap:.2f} s without setpoints; thrust: first controller's last {a_last:.4f}, second's first "
+          f"{b[0]:.4f} (step {abs(b[0] - a_last):.4f}), largest step in the second's first 2 s {max(steps_b):.4f}, "
+          f"first controller's steady hover steps <= {steady_a:.4f}; largest position deviation {max(devs):.3f} m")
+    # B comes back before COM_OF_LOSS_T (1 s: the vehicle never left OFFBOARD, B simply continues the stream)
+    # or after it (the vehicle held by itself in AUTO.LOITER; B streams 1 s, then asks for OFFBOARD again)
+    assert 0.2 <= gap < 5.0, gap
+    assert (gap > 1.0) == ("offboard setpoints lost" in veh.text()), (gap, veh.text())
+    assert abs(b[0] - a_last) <= THRUST_STEP_BOUND and max(steps_b) <= THRUST_STEP_BOUND
+    assert max(devs) < 1.0, max(devs)
