@@ -52,10 +52,10 @@ class LineReader:
         return "\n".join(line for _, line in self.lines)
 
 
-def vehicle_argv(autopilot: str, ports, *, lockstep=True, csv_log=None, extra=()):
+def vehicle_argv(autopilot: str, ports, *, lockstep=True, csv_log=None, extra=(), links=None):
     argv = [PYTHON, "-m", "sim_vehicle", "--autopilot", autopilot, "--quiet"]
-    for p in ports:
-        argv += ["--out", f"udpout:127.0.0.1:{p}"]
+    for url in links or [f"udpout:127.0.0.1:{p}" for p in ports]:
+        argv += ["--out", url]
     if lockstep:
         argv.append("--lockstep")
     if csv_log:
@@ -63,8 +63,9 @@ def vehicle_argv(autopilot: str, ports, *, lockstep=True, csv_log=None, extra=()
     return argv + list(extra)
 
 
-def fly_argv(port: int, output: str, out_dir=None, *extra):
-    argv = [PYTHON, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--target", "10", "10", "10",
+def fly_argv(port: int, output: str, out_dir=None, *extra, connect=None):
+    argv = [PYTHON, "-m", "quadlink", "fly", "--connect", connect or f"udpin:127.0.0.1:{port}",
+            "--target", "10", "10", "10",
             "--output", output, "--hold", "2"]
     if out_dir:
         argv += ["--out", str(out_dir)]
@@ -80,7 +81,9 @@ class Flight:
                  "ardupilot": ("--param", "LAND_SPEED=300")}
 
     def __init__(self, tmp: Path, autopilot: str, output: str, *, fly_extra=(), vehicle_extra=(), monitor=False,
-                 lockstep=True, fast_land=True):
+                 lockstep=True, fast_land=True, link: str = "udp"):
+        """link: udp (vehicle udpout -> our udpin, the PX4 SITL arrangement), udpout (vehicle listens, we send
+        first) or tcp (vehicle tcpin server, we connect)."""
         if fast_land:
             vehicle_extra = tuple(vehicle_extra) + self.FAST_LAND[autopilot]
         self.tmp = Path(tmp)
@@ -89,8 +92,18 @@ class Flight:
         self.out_dir = self.tmp / f"fly_{autopilot}_{output}"
         self.vehicle_csv = self.tmp / f"vehicle_{autopilot}_{output}.csv"
         ports = [self.port] + ([self.monitor_port] if monitor else [])
-        self.vargv = vehicle_argv(autopilot, ports, lockstep=lockstep, csv_log=self.vehicle_csv, extra=vehicle_extra)
-        self.fargv = fly_argv(self.port, output, self.out_dir, *fly_extra)
+        links = connect = None
+        if link != "udp":
+            vkind, ckind = {"udpout": ("udpin", "udpout"), "tcp": ("tcpin", "tcp")}[link]
+            if link == "tcp":
+                from conftest import free_tcp_port
+                self.port = free_tcp_port()
+            links = [f"{vkind}:127.0.0.1:{self.port}"] + [f"udpout:127.0.0.1:{p}" for p in ports[1:]]
+            connect = f"{ckind}:127.0.0.1:{self.port}"
+        self.link = link
+        self.vargv = vehicle_argv(autopilot, ports, lockstep=lockstep, csv_log=self.vehicle_csv, extra=vehicle_extra,
+                                  links=links)
+        self.fargv = fly_argv(self.port, output, self.out_dir, *fly_extra, connect=connect)
         self.vehicle = self.fly = None
         self.monitor_conn = None
 
@@ -98,13 +111,21 @@ class Flight:
         if self.monitor_port:
             from quadlink.link import MavConnection
             self.monitor_conn = MavConnection(f"udpin:127.0.0.1:{self.monitor_port}", 250, 190)
-        # the controller binds its udpin port first, then the vehicle starts sending to it
-        self.fly = start_process(self.fargv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        self.out = LineReader(self.fly.stdout)
-        self.err = LineReader(self.fly.stderr)
-        time.sleep(0.3)
-        self.vehicle = start_process(self.vargv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        self.verr = LineReader(self.vehicle.stderr)
+        # udp: the controller binds its udpin port first, then the vehicle starts sending to it;
+        # udpout/tcp: the vehicle listens first, then the controller connects / sends
+        def start_fly():
+            self.fly = start_process(self.fargv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            self.out = LineReader(self.fly.stdout)
+            self.err = LineReader(self.fly.stderr)
+
+        def start_vehicle():
+            self.vehicle = start_process(self.vargv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            self.verr = LineReader(self.vehicle.stderr)
+
+        first, second = (start_fly, start_vehicle) if self.link == "udp" else (start_vehicle, start_fly)
+        first()
+        time.sleep(0.3 if self.link == "udp" else 1.0)
+        second()
         return self
 
     def wait(self, timeout_s: float = FLY_TIMEOUT_S) -> int:

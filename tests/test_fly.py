@@ -118,3 +118,18 @@ def test_ned_frame_target(tmp_path):
     xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
     assert np.linalg.norm(xs - np.array([2.0, 0.0, 3.0]), axis=1).min() <= 0.1
     assert math.isclose(f.metrics()["target"][2], 3.0)
+
+
+# tcp (a TCP client to the vehicle's tcpin server, ArduPilot SITL's tcp:5760 arrangement) also flies, but the
+# lockstep vehicle only notices TCP data at its 20 ms select timeout (it selects on the listening socket), so
+# that flight takes ~40 s of wall time and is left out of CI; see the fly report.
+@pytest.mark.parametrize("link", ["udpout"])
+def test_other_link_kinds(tmp_path, link):
+    """quadlink sends first (its 1 Hz HEARTBEAT), so it also works where the vehicle listens: udpout to a
+    vehicle's udpin port."""
+    with Flight(tmp_path, "px4", "rates", link=link, fly_extra=("--target", "1", "-1", "2", "--hold", "0.5")) as f:
+        assert f.wait() == 0, f.err.text()
+    rows = f.vehicle_rows()
+    xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
+    assert np.linalg.norm(xs - np.array([1.0, -1.0, 2.0]), axis=1).min() <= 0.1
+    assert rows[-1][2] == "0"

@@ -134,6 +134,9 @@ class Flight:
         self._pending_step = None
         self._mode_cmd_wall = 0.0
         self.in_control = False            # armed + in our offboard mode, confirmed by HEARTBEAT
+        self._next_heartbeat = 0.0
+        self._stale_from = 0.0
+        self._hb_msg = None
         self.offboard = None
         self.next_tick_t = -1.0
         self.dt = 1.0 / cfg.rate_hz
@@ -191,6 +194,8 @@ class Flight:
         tel = self.tel
         msgs = self.conn.poll(wait_s)
         now = self.clock()
+        if now >= self._next_heartbeat:
+            self._send_heartbeat(now)
         if msgs:
             cmds, params = self.cmds, self.params
             for m in msgs:
@@ -223,7 +228,7 @@ class Flight:
                 if why:
                     raise FlightAbort(why)
         if self.check_stale:
-            age = tel.age_s(now)
+            age = min(tel.age_s(now), now - self._stale_from)
             if age > self.cfg.stale_s:
                 raise FlightAbort(f"telemetry stale: no ATTITUDE/LOCAL_POSITION_NED for {age:.2f} s "
                                   f"(limit {self.cfg.stale_s:g} s) -- vehicle or link lost")
@@ -242,6 +247,13 @@ class Flight:
                 if not hb.armed:
                     self.in_control = False
                     raise FlightAbort("the vehicle disarmed in flight", land=False)
+
+    def _send_heartbeat(self, now: float) -> None:
+        """Our own 1 Hz HEARTBEAT (ML-DOC heartbeat.md: every component sends one). It also tells a vehicle on
+        the other end of a udpout/tcp link where we are before it has heard anything else from us. Wall clock:
+        it never advances a lockstep vehicle (only setpoints do)."""
+        self._next_heartbeat = now + 1.0
+        self.conn.send(self._hb_msg)
 
     # ------------------------------------------------------------------ control tick
     def _on_sample(self) -> None:
@@ -343,6 +355,9 @@ class Flight:
         try:
             if self.conn is None:
                 self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log)
+            self._hb_msg = self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                          mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                          mavlink.MAV_STATE_ACTIVE)
             if cfg.signing_key is not None:
                 self.conn.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
                                         allow_unsigned=None if cfg.require_signing else (lambda _mid: True))
@@ -452,6 +467,9 @@ class Flight:
         self.goto("wait_telemetry")
         self._spin(lambda: tel.n_samples > 0 and tel.landed_state is not None or tel.n_samples > 50, 10.0,
                    "wait for ATTITUDE + LOCAL_POSITION_NED telemetry")
+        # staleness counts from now at the earliest: a lockstep vehicle that has not been answered yet only
+        # re-sends its frame once a second, so the frame we hold may already be older than the limit
+        self._stale_from = self.clock()
         self.check_stale = True
         self.say(f"telemetry: {'paired' if tel.paired else 'unpaired'} attitude/position, "
                  f"landed_state {tel.landed_name}")

@@ -66,6 +66,7 @@ class Telemetry:
         self.n_samples = 0
         self.paired = True
         self._unpaired_run = 0
+        self._paired_run = 0
         self._att = (0.0,) * 6
         self._pos = (0.0,) * 6
         self.att_ms = -1
@@ -153,10 +154,13 @@ class Telemetry:
         if self.pos_ms == self.att_ms:
             self._unpaired_run = 0
             if not self.paired:
-                self.paired = True
+                self._paired_run += 1          # back to waiting only after a run of matches, not one coincidence
+                if self._paired_run >= self.UNPAIRED_LIMIT:
+                    self.paired = True
         elif self.paired and self.pos_ms < self.att_ms and now - self._att_new_wall < self.PAIR_WAIT_S:
             return False                                 # its position twin is probably in flight
         else:
+            self._paired_run = 0
             self._unpaired_run += 1
             if self._unpaired_run >= self.UNPAIRED_LIMIT:
                 self.paired = False
