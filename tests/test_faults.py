@@ -393,3 +393,42 @@ def test_restarted_controller_takes_over_without_a_thrust_jump(tmp_path, procs):
     assert (gap > 1.0) == ("offboard setpoints lost" in veh.text()), (gap, veh.text())
     assert abs(b[0] - a_last) <= THRUST_STEP_BOUND and max(steps_b) <= THRUST_STEP_BOUND
     assert max(devs) < 1.0, max(devs)
+
+
+def test_link_too_slow_mid_flight_fails_safe(tmp_path, procs):
+    """The round trip grows to 400 ms in the hold: fly's link guard aborts and the vehicle lands or holds."""
+    from quadlink.impair import Relay
+    relays = []
+
+    def via(fly_port):
+        r = Relay(("127.0.0.1", fly_port), seed=3).start()
+        relays.append(r)
+        return r.listen_address[1]
+
+    try:
+        fly, veh, gcs = start_pair(tmp_path, procs, via=via, report=False,
+                                   fly_args=["--target", *HOVER, "--hold", "30", "--no-land"])
+        fly.wait_for(r"step -> hold", 30.0)
+        gcs.pump(0.5)
+        hover = gcs.pos
+        relays[0].set_impairment(delay_ms=200.0)
+        t_slow = time.monotonic()
+        t_abort = wait_text(fly, r"ABORT: link too slow", 10.0)
+        devs = []
+        assert gcs.pump(8.0, until=lambda: devs.append(math.dist(gcs.pos, hover)) or
+                        gcs.custom_mode not in (PX4_OFFBOARD, None))
+        t_safe = gcs.heartbeats[-1][0]
+        hdev = []                                   # afterwards: horizontal only (LAND descends)
+        gcs.pump(2.0, until=lambda: hdev.append(math.dist(gcs.pos[:2], hover[:2])) and False)
+        rc = fly.wait(15.0)
+    finally:
+        for r in relays:
+            r.stop()
+    main, sub = (gcs.custom_mode >> 16) & 0xFF, (gcs.custom_mode >> 24) & 0xFF
+    print(f"slow link: fly aborted {t_abort - t_slow:.2f} s after the delay rose to 200 ms each way, vehicle in "
+          f"main {main} sub {sub} {t_safe - t_abort:.2f} s after that; max deviation {max(devs):.3f} m until "
+          f"then, {max(hdev):.3f} m horizontally in the next 2 s; exit {rc}")
+    assert rc != 0 and "link too slow" in fly.text()
+    assert t_abort - t_slow < 4.0
+    assert (main, sub) in ((4, 6), (4, 3))          # AUTO.LAND (fly's request) or AUTO.LOITER (offboard loss)
+    assert max(devs) < 1.5 and max(hdev) < 1.0, (max(devs), max(hdev))

@@ -145,3 +145,60 @@ def test_bad_key_is_one_line_error_without_the_value(bad):
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "64 hex" in r.stderr
     assert bad[:16] not in r.stderr
+
+
+# ---------------------------------------------------------------------- quadlink fly with signing
+def test_signed_flight_end_to_end(tmp_path):
+    from test_faults import start_pair
+    procs = []
+    try:
+        fly, veh, gcs = start_pair(tmp_path, procs, report=True,
+                                   veh_args=["--signing-key", KEY_HEX],
+                                   fly_args=["--target", "0", "0", "2", "--hold", "0.5", "--no-land",
+                                             "--signing-key", KEY_HEX, "--signing-link-id", "5",
+                                             "--require-signing"])
+        rc = fly.wait(40)
+        text = fly.text()
+        assert rc == 0 and "step -> hold" in text, text[-3000:]
+        veh.stop()
+        s = veh.summary()
+        assert s["signature"] == 0 and s["rx_ok"] > 500, s      # every packet fly sent was correctly signed
+        link = fly.metrics()["link"]
+        assert link["rx_sig_rejected"] == 0 and link["rx_packets"] > 500, link
+        assert KEY_HEX not in text and KEY_HEX not in veh.text()
+    finally:
+        for p in reversed(procs):
+            p.stop() if hasattr(p, "stop") else p.close()
+
+
+def test_require_signing_refuses_an_unsigned_vehicle(tmp_path):
+    """In-process Flight (short heartbeat timeout) against a real, unsigned sim_vehicle process."""
+    from conftest import free_udp_port
+    from quadlink.fly.flight import Flight, FlyConfig
+    port = free_udp_port()
+    cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", signing_key=KEY, require_signing=True,
+                    heartbeat_timeout_s=2.5, quiet=True)
+    fl = Flight(cfg)
+    fl.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component)
+    fl._own_conn = True
+    veh = VehicleProc(tmp_path, "--out", f"udpout:127.0.0.1:{port}")
+    try:
+        veh.wait_started()
+        res = fl.run()
+    finally:
+        veh.stop()
+    assert res.code != 0 and "HEARTBEAT" in res.reason, res.reason
+    assert res.stats["rx_sig_rejected"] > 20 and res.stats["rx_packets"] == 0, res.stats
+    assert fl.vehicle is None                       # never even picked a vehicle to fly
+
+
+def test_fly_bad_key_is_one_line_error_without_the_value():
+    import subprocess
+    bad = KEY_HEX[:40] + "xyz"
+    r = subprocess.run([PYTHON, "-m", "quadlink", "fly", "--signing-key", bad], capture_output=True, text=True,
+                       cwd=REPO, timeout=30)
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "64 hex" in r.stderr, r.stderr
+    assert bad[:16] not in r.stderr
+    r = subprocess.run([PYTHON, "-m", "quadlink", "fly", "--require-signing"], capture_output=True, text=True,
+                       cwd=REPO, timeout=30)
+    assert r.returncode == 2 and "--require-signing needs --signing-key" in r.stderr

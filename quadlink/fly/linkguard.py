@@ -27,7 +27,7 @@ MSG_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC
 
 class LinkGuard:
     def __init__(self, conn, target_system: int, target_component: int = 1, *, max_rtt_s: float = 0.25,
-                 probe_s: float = 0.5, window: int = 5, margin_m: float = 5.0, max_tilt_rad: float = math.radians(60),
+                 probe_s: float = 0.25, window: int = 5, margin_m: float = 5.0, max_tilt_rad: float = math.radians(60),
                  say=None):
         self.conn = conn
         self.target = (target_system, target_component)
