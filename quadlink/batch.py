@@ -256,7 +256,7 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
                    yaw_rad: float = 0.0, rate_hz: float = 250.0, physics_hz: float = 1000.0,
                    as_printed=False, reference: str | None = None, mixer_mode: str = "attitude_priority",
                    wind: Wind | None = None, x0=None, band: float = 0.02, hold_s: float = 0.0,
-                   record: bool = False) -> BatchResult:
+                   record: bool = False, trig=None) -> BatchResult:
     """Fly N vehicles from rest to `target` at once; the same schedule as quadlink.sim.simulate.
 
     plant   Airframe or Stacked(Airframe): the vehicles being flown.
@@ -267,6 +267,7 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
     wind    Wind, acting through plant.linear_drag_N_s_m.
     band    settling band as a fraction of the step (0.02 = 2 %); hold_s: a vehicle converges only if
             it settled at least hold_s before the end.
+    trig    sin/cos namespace for the physics (default numpy).
     """
     t_wall = time.perf_counter()
     n = _n_of(plant, gains, model if isinstance(model, Stacked) else None)
@@ -312,6 +313,7 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
     w_lim = plant.omega_max_rad_s
     wind_step = wind.start(dt) if wind is not None else (lambda: (0.0, 0.0, 0.0))
     steps = getattr(_model, "rk4_steps", None)
+    trig = trig if trig is not None else np
 
     n_ticks = int(round(duration_s * rate_hz)) + 1
     streams = {a: StepStream(x[_AXIS_INDEX[a]], tgt["xyz".index(a)], band, dt) for a in AXES}
@@ -358,12 +360,12 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
             wnd = wind_step()
             if not lag and steps is not None:
                 w = wa
-                x = steps(t, x, w, pc, h, n_sub, wnd, trig=np)
+                x = steps(t, x, w, pc, h, n_sub, wnd, trig=trig)
                 t += n_sub * h
             else:
                 for _ in range(n_sub):
                     w = [a + alpha * (b - a) for a, b in zip(w, wa)] if lag else wa
-                    x = _model.rk4_step(t, x, w, pc, h, wnd, trig=np)
+                    x = _model.rk4_step(t, x, w, pc, h, wnd, trig=trig)
                     t += h
 
     rise, over, settle = {}, {}, {}

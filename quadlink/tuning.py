@@ -7,7 +7,7 @@ function stay as given (the tilt limit defines the bang-bang bound itself).
 
 Objective ("settling"): for every vehicle m of the Monte Carlo set and axis a, r_ma = settling / the
 bang-bang settling bound of *that* vehicle (quadlink.bangbang, its own mass and thrust); the score is
-max_(m,a) r_ma. A candidate is feasible if every vehicle converges (2 % band, held to the end) and every
+max_(m,a) r_ma. ("nominal-settling": max_a r_0a, vehicle 0 only; the rest of the set only constrains.) A candidate is feasible if every vehicle converges (2 % band, held to the end) and every
 overshoot is <= max_overshoot_pct; infeasible candidates rank after all feasible ones, by violation.
 Vehicle 0 of the set is the nominal airframe in calm air (T/W ~ 2, the issue's reference case); the
 others are Monte Carlo draws (mass, inertia, wind, ...) with the controller believing the nominal model.
@@ -123,10 +123,19 @@ def evaluate_chunk(item) -> dict:
             "vehicle_steps": res.vehicle_steps}
 
 
-def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float) -> tuple:
-    """(score (P,), feasible (P,), worst ratio (P,), nominal ratios (P, 3)) -- see the module docstring."""
+OBJECTIVES = ("settling", "nominal-settling")
+
+
+def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling") -> tuple:
+    """(score (P,), feasible (P,), objective value (P,), nominal ratios (P, 3)) -- see the module docstring.
+
+    objective "settling": worst settling/bound over every vehicle and axis of the set;
+    "nominal-settling": worst axis of vehicle 0 (nominal, calm) only -- the set then only constrains."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     ratio = ev["settling"] / bounds[None, :, :]
-    worst = np.where(np.isfinite(ratio), ratio, np.inf).max(axis=(1, 2))
+    r = ratio if objective == "settling" else ratio[:, :1, :]
+    worst = np.where(np.isfinite(r), r, np.inf).max(axis=(1, 2))
     n_fail = (~ev["converged"]).sum(axis=1)
     excess = np.nan_to_num(np.maximum(ev["overshoot"] - max_overshoot_pct, 0.0), nan=100.0).sum(axis=(1, 2))
     feasible = (n_fail == 0) & (excess == 0)
@@ -150,7 +159,7 @@ def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float) -> 
 
 def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generations: int = 15,
         max_overshoot_pct: float = 1.0, duration_s: float = 8.0, seed: int = 0, sigma0: float = 0.6,
-        elite_frac: float = 0.25, on_generation=None) -> dict:
+        elite_frac: float = 0.25, on_generation=None, objective: str = "settling") -> dict:
     """Cross-entropy search from `start`; returns the best candidate with its per-vehicle results."""
     rng = np.random.default_rng([seed, 0x7E5E])
     bounds = tset.bounds()
@@ -166,7 +175,7 @@ def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generati
         cand = np.clip(cand, LO, HI)
         ev = evaluate(executor, tset, cand, duration_s)
         steps += ev["vehicle_steps"]
-        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct)
+        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective)
         order = np.argsort(s, kind="stable")
         i0 = int(order[0])
         if s[i0] < best["score"]:

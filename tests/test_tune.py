@@ -43,6 +43,11 @@ def test_score_ranks_infeasible_after_feasible_and_uses_each_vehicles_bound():
     assert feas.tolist() == [True, False, False]
     assert s[0] == pytest.approx(1.9) and s[1] > 1000 and s[2] > 1000
     np.testing.assert_allclose(nom[0], [1.5, 1.5, 1.5])
+    # nominal-settling: only vehicle 0 counts for the objective, the others still constrain
+    s2, feas2, worst2, _ = score(ev, bounds, 1.0, "nominal-settling")
+    assert feas2.tolist() == feas.tolist() and worst2[0] == pytest.approx(1.5)
+    with pytest.raises(ValueError, match="objective"):
+        score(ev, bounds, 1.0, "speed")
 
 
 def test_candidates_in_one_batch_fly_as_if_alone():

@@ -30,16 +30,16 @@ from ..cli import CliError
 from ..executor import SPEC_HELP, ExecutorError, make_executor
 from ..params import load_airframe, load_gains
 from ..sim import simulate
-from ..tuning import SPACE, TuneSet, cem, gains_of, gains_toml
+from ..tuning import OBJECTIVES, SPACE, TuneSet, cem, gains_of, gains_toml
 from .montecarlo import parse_float, parse_int, parse_vary, parse_wind, run_sweep
 
-OBJECTIVES = ("settling",)
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("tune", help="tune the gains toward the bang-bang bound over a Monte Carlo set",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--objective", default="settling", metavar="NAME", help="settling (default; the only one)")
+    p.add_argument("--objective", default="settling", metavar="NAME",
+                   help="settling (worst settling/bound over the set, default) | nominal-settling (vehicle 0 only)")
     p.add_argument("--max-overshoot", default="1", metavar="PCT", help="overshoot bound [%%] (default 1)")
     p.add_argument("--runs", default="8", metavar="N", help="vehicles in the tuning set (default 8)")
     p.add_argument("--population", default="32", metavar="P", help="candidates per generation (default 32)")
@@ -49,7 +49,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--wind", default="3,1", metavar="MEAN,GUST", help="wind of the tuning set (default 3,1)")
     p.add_argument("--drag", default=None, metavar="N_S_M", help="linear drag for the wind (default as montecarlo)")
     p.add_argument("--switch", default="sat", metavar="FN", help="switching function sat|tanh|sign (default sat)")
-    p.add_argument("--gains", default=None, metavar="FILE", help="starting/reference gains (default: paper)")
+    p.add_argument("--gains", default=None, metavar="FILE", help="reference gains compared against (default: paper)")
+    p.add_argument("--start", default=None, metavar="FILE", help="starting point of the search (default: --gains)")
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe (default: OS4)")
     p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"))
     p.add_argument("--duration", default="8", metavar="S", help="simulated seconds per candidate run (default 8)")
@@ -119,7 +120,7 @@ def run(args) -> int:
         raise CliError(f"--duration {args.duration!r}: must be > 1 s (a run converges only if settled 1 s before the end)")
     af = load_airframe(args.airframe)
     paper = load_gains(args.gains)
-    start = paper.replace(function=args.switch)
+    start = (load_gains(args.start) if args.start else paper).replace(function=args.switch)
     mean, gust = parse_wind(args.wind)
     sc = Scenario(airframe=af, gains=start, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
                   drag_N_s_m=None if args.drag is None else parse_float("--drag", args.drag, 0.0),
@@ -142,7 +143,7 @@ def run(args) -> int:
         print(f"tune: {pop} candidates x {m} vehicles x {gens} generations on {executor.describe()}", file=sys.stderr)
         tset = TuneSet(sc, m)
         best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
-                   duration_s=duration, seed=seed, on_generation=show)
+                   duration_s=duration, seed=seed, on_generation=show, objective=args.objective)
         tuned = gains_of(start, best["theta"])
         t_search = time.perf_counter() - t0
         vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
@@ -182,7 +183,7 @@ def run(args) -> int:
                 f"{a.upper()} settling/bound p50 {_fmt(v[a]['ratio_p50'])} max {_fmt(v[a]['ratio_max'])}, "
                 f"overshoot max {_fmt(v[a]['overshoot_max_pct'])} %" for a in AXES))
     out.mkdir(parents=True, exist_ok=True)
-    header = (f"Tuned by `quadlink tune` (objective settling, max overshoot {max_os:g} %, {m} vehicles, "
+    header = (f"Tuned by `quadlink tune` (objective {args.objective}, max overshoot {max_os:g} %, {m} vehicles, "
               f"vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s, seed {seed}).\n"
               f"Nominal settling / bang-bang bound: " + ", ".join(
                   f"{a} {_fmt(ratios[a]['tuned'])}" for a in AXES) + "\n"
