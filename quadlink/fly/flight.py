@@ -46,6 +46,10 @@ NCOL = len(LOG_COLUMNS)
 PHASES = ("wait_heartbeat", "detect", "configure", "wait_telemetry", "preflight", "stream", "arm", "offboard",
           "step", "hold", "land", "wait_landed", "disarm", "done", "abort")
 PHASE_CODE = {p: i for i, p in enumerate(PHASES)}
+# The per-tick log (report internals) is kept at the full rate for the step and the first LOG_FULL_HOLD_S of
+# the hold (and at least min_step_s from the step start), then at 1 row/s: a 30-minute hold would otherwise
+# keep 45 doubles x 250 Hz = 90 kB/s in memory (measured by bench/soak.py, docs/reliability.md).
+LOG_FULL_HOLD_S = 30.0
 
 
 @dataclass
@@ -144,6 +148,7 @@ class Flight:
         self.u = (self.airframe.weight_N, 0.0, 0.0, 0.0)
         self.omega = 0.0
         self.buf = array.array("d")
+        self._last_log_t = -1.0
         self.n_ticks = 0
         self.n_setpoints = 0
         self.check_stale = False
@@ -301,6 +306,15 @@ class Flight:
             pr = ctl.position_ref
             ar = ctl.attitude_ref
             lat = (tx - tel.rx_wall) * 1e6
+            if self.tick_hook is not None:
+                self.tick_hook(tel.rx_wall, tx)
+            if self.phase == "hold" and self.arrived_t is not None and \
+                    t - max(self.arrived_t + LOG_FULL_HOLD_S, self.step_t0 + self.cfg.min_step_s) > 0:
+                # long holds (soak): one row per second after the first LOG_FULL_HOLD_S, so memory stays flat
+                if t - self._last_log_t < 1.0:
+                    self.n_setpoints += 1
+                    return
+            self._last_log_t = t
             self.buf.append(t)
             self.buf.extend(st)
             self.buf.extend(u)
@@ -309,8 +323,6 @@ class Flight:
             self.buf.extend(ctl.e)
             self.buf.extend(ar)
             self.buf.extend((pr[0], pr[3], pr[6], pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase], lat))
-            if self.tick_hook is not None:
-                self.tick_hook(tel.rx_wall, tx)
         else:
             self.conn.send(self.last_msg)              # one setpoint per sample (lockstep), same content
         self.n_setpoints += 1
@@ -526,6 +538,7 @@ class Flight:
         self.goto("hold", f"within {cfg.arrive_tol_m:g} m after {tel.t_s - self.step_t0:.2f} s; hold "
                           f"{cfg.hold_s:g} s")
         t_arr = tel.t_s
+        self.arrived_t = t_arr
         t_end = max(t_arr + cfg.hold_s, self.step_t0 + cfg.min_step_s)
         self._spin(lambda: tel.t_s >= t_end, (t_end - tel.t_s) + 30.0, "hold", vehicle_time=True)
         if not cfg.land:
