@@ -10,6 +10,7 @@ prints the figures with a per-part breakdown (physics / controller / mixer per t
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 import time
@@ -43,11 +44,12 @@ def main(argv=None) -> int:
         return 2
     af, g = load_airframe(), load_gains()
     simulate(af, g, (10.0, 10.0, 10.0), 1.0, rate_hz=a.rate_hz, physics_hz=a.physics_hz)   # warm-up
-    best = float("inf")
+    best = best_cpu = float("inf")
     for _ in range(a.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = simulate(af, g, (10.0, 10.0, 10.0), a.duration, rate_hz=a.rate_hz, physics_hz=a.physics_hz)
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
     sim_s = float(res.col("t")[-1])
     ticks = len(res.log)
     # breakdown of one controller tick
@@ -66,6 +68,9 @@ def main(argv=None) -> int:
           f"physics {a.physics_hz:g} Hz (RK4), controller {a.rate_hz:g} Hz, {sim_s:g} s simulated, best of {a.repeat}")
     print(f"per tick: {per_tick:.1f} us total = physics {us_phys:.1f} ({n_sub} RK4 steps) + controller {us_ctl:.1f}"
           f" + mixer {us_mix:.1f} + loop/logging {max(per_tick - us_phys - us_ctl - us_mix, 0.0):.1f}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"CPU seconds per simulated second: {best_cpu / sim_s:.4f} ({sim_s / best_cpu:.1f}x); "
+          f"1-min load average {load:.2f} on {os.cpu_count()} CPUs (other load slows the wall figure)")
     print(f"wall seconds per simulated second: {best / sim_s:.4f}")
     print(f"real-time factor: {sim_s / best:.1f}x (issue 2 target: >= 50x)")
     return 0

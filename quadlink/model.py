@@ -141,6 +141,47 @@ def rk4_steps(t, x, w, c: Coefficients, h, n: int, wind=(0.0, 0.0, 0.0), trig=ma
     wx, wy, wz = wind
     hh = 0.5 * h
     h6 = h / 6.0
+    if type(kd) is float and kd == 0.0:
+        # no translational drag (the paper): the same arithmetic without the -kd (v - wind) terms, which
+        # would only subtract exact zeros (so results are bit-identical to the general path below)
+        for _ in range(n):
+            phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x
+            # stage 1
+            sphi, cphi = sin(phi), cos(phi); sth, cth = sin(th), cos(th); spsi, cpsi = sin(psi), cos(psi)
+            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+            dp1 = q * (r * a1 + a2om) + t2; dq1 = p * (r * a3 + a4om) + t4; dr1 = p * q * a5 + t6
+            az1 = cf * cth - g; ax1 = cfs * cpsi + sf * spsi; ay1 = cfs * spsi - sf * cpsi
+            p2 = p + hh * dp1; q2 = q + hh * dq1; r2 = r + hh * dr1; vz2 = vz + hh * az1; vx2 = vx + hh * ax1; vy2 = vy + hh * ay1
+            # stage 2
+            a = phi + hh * p; sphi, cphi = sin(a), cos(a)
+            a = th + hh * q; sth, cth = sin(a), cos(a)
+            a = psi + hh * r; spsi, cpsi = sin(a), cos(a)
+            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+            dp2 = q2 * (r2 * a1 + a2om) + t2; dq2 = p2 * (r2 * a3 + a4om) + t4; dr2 = p2 * q2 * a5 + t6
+            az2 = cf * cth - g; ax2 = cfs * cpsi + sf * spsi; ay2 = cfs * spsi - sf * cpsi
+            p3 = p + hh * dp2; q3 = q + hh * dq2; r3 = r + hh * dr2; vz3 = vz + hh * az2; vx3 = vx + hh * ax2; vy3 = vy + hh * ay2
+            # stage 3
+            a = phi + hh * p2; sphi, cphi = sin(a), cos(a)
+            a = th + hh * q2; sth, cth = sin(a), cos(a)
+            a = psi + hh * r2; spsi, cpsi = sin(a), cos(a)
+            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+            dp3 = q3 * (r3 * a1 + a2om) + t2; dq3 = p3 * (r3 * a3 + a4om) + t4; dr3 = p3 * q3 * a5 + t6
+            az3 = cf * cth - g; ax3 = cfs * cpsi + sf * spsi; ay3 = cfs * spsi - sf * cpsi
+            p4 = p + h * dp3; q4 = q + h * dq3; r4 = r + h * dr3; vz4 = vz + h * az3; vx4 = vx + h * ax3; vy4 = vy + h * ay3
+            # stage 4
+            a = phi + h * p3; sphi, cphi = sin(a), cos(a)
+            a = th + h * q3; sth, cth = sin(a), cos(a)
+            a = psi + h * r3; spsi, cpsi = sin(a), cos(a)
+            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
+            dp4 = q4 * (r4 * a1 + a2om) + t2; dq4 = p4 * (r4 * a3 + a4om) + t4; dr4 = p4 * q4 * a5 + t6
+            az4 = cf * cth - g; ax4 = cfs * cpsi + sf * spsi; ay4 = cfs * spsi - sf * cpsi
+            x = [phi + h6 * (p + 2.0 * (p2 + p3) + p4), p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+                 th + h6 * (q + 2.0 * (q2 + q3) + q4), q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+                 psi + h6 * (r + 2.0 * (r2 + r3) + r4), r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
+                 z + h6 * (vz + 2.0 * (vz2 + vz3) + vz4), vz + h6 * (az1 + 2.0 * (az2 + az3) + az4),
+                 xx + h6 * (vx + 2.0 * (vx2 + vx3) + vx4), vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+                 y + h6 * (vy + 2.0 * (vy2 + vy3) + vy4), vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4)]
+        return x
     for _ in range(n):
         phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x
         # stage 1

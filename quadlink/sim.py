@@ -62,12 +62,12 @@ def simulate(airframe: Airframe, gains: Gains, target=(10.0, 10.0, 10.0), durati
     err_max2 = (DIVERGENCE_FACTOR * d0 + DIVERGENCE_MARGIN_M) ** 2
     h = 1.0 / physics_hz
     n = int(round(duration_s * rate_hz)) + 1
-    rows = []
-    append = rows.append
+    # the log: one reference per tick and per group, turned into columns by numpy at the end (cheaper than
+    # building a 39-float row every tick)
+    log_x, log_w, log_s, log_e, log_att, log_pr = [], [], [], [], [], []
     w = [airframe.omega_hover_rad_s] * 4           # rotor speeds [rad/s] (actual)
     lag = airframe.motor_tau_s
     alpha = 1.0 - math.exp(-h / lag) if lag > 0 else 1.0
-    b, bl, dq = c.thrust_coeff_N_s2, c.thrust_coeff_N_s2 * c.arm_length_m, c.drag_coeff_N_m_s2
     update, half_pi = ctl.update, 0.5 * math.pi
     notes = []
     dt_tick = n_sub * h
@@ -77,15 +77,15 @@ def simulate(airframe: Airframe, gains: Gains, target=(10.0, 10.0, 10.0), durati
         om = w[1] + w[3] - w[0] - w[2]            # Omega (errata E9) from the measured rotor speeds
         u = update(x, om)
         wc = mix(u[0], u[1], u[2], u[3], c, mixer_mode)
-        w1, w2, w3, w4 = wc
-        s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
-        pr = ctl.position_ref
-        # what the rotors actually deliver (eqs 19-20 of the saturated speeds), not what was asked for
-        append((t, *x, b * (s1 + s2 + s3 + s4), bl * (s4 - s2), bl * (s3 - s1), dq * (s1 + s3 - s2 - s4),
-                w1, w2, w3, w4, *ctl.s, *ctl.e, *ctl.attitude_ref, pr[0], pr[3], pr[6]))
+        log_x.append(x)                           # x is never modified in place (rk4 returns new lists)
+        log_w.append(wc)
+        log_s.append(ctl.s)
+        log_e.append(ctl.e)
+        log_att.append(ctl.attitude_ref)
+        log_pr.append(ctl.position_ref)
         ex, ey, ez = x[8] - tx, x[10] - ty, x[6] - tz
-        if not (abs(x[0]) <= half_pi and abs(x[2]) <= half_pi and ex * ex + ey * ey + ez * ez <= err_max2
-                and math.isfinite(sum(x))):
+        # (a NaN anywhere reaches the angles or the position within one step and fails these comparisons)
+        if not (abs(x[0]) <= half_pi and abs(x[2]) <= half_pi and ex * ex + ey * ey + ez * ez <= err_max2):
             why = ("state not finite" if not math.isfinite(sum(x)) else
                    "tumbled: |roll| or |pitch| > 90 deg (eq 1 bound)" if abs(x[0]) > half_pi or abs(x[2]) > half_pi
                    else f"position error {math.sqrt(ex * ex + ey * ey + ez * ez):.1f} m > "
@@ -104,6 +104,17 @@ def simulate(airframe: Airframe, gains: Gains, target=(10.0, 10.0, 10.0), durati
         else:
             w = wc
             x = rk4_steps(t, x, w, c, h, n_sub)
-    log = np.array(rows, dtype=float).reshape(len(rows), len(LOG_COLUMNS))
+    m = len(log_x)
+    wl = np.array(log_w, dtype=float).reshape(m, 4)
+    sq = wl * wl
+    bl = c.thrust_coeff_N_s2 * c.arm_length_m
+    # what the rotors actually deliver (eqs 19-20 of the saturated speeds), not what was asked for
+    u_log = np.column_stack([c.thrust_coeff_N_s2 * sq.sum(axis=1), bl * (sq[:, 3] - sq[:, 1]),
+                             bl * (sq[:, 2] - sq[:, 0]), c.drag_coeff_N_m_s2 * (sq[:, 0] + sq[:, 2] - sq[:, 1] - sq[:, 3])])
+    pr = np.array(log_pr, dtype=float).reshape(m, 9)
+    log = np.column_stack([np.arange(m) * dt_tick, np.array(log_x, dtype=float).reshape(m, 12), u_log, wl,
+                           np.array(log_s, dtype=float).reshape(m, 6), np.array(log_e, dtype=float).reshape(m, 6),
+                           np.array(log_att, dtype=float).reshape(m, 3), pr[:, 0], pr[:, 3], pr[:, 6]])
+    assert log.shape[1] == len(LOG_COLUMNS)
     return SimResult(log=log, target=(tx, ty, tz), rate_hz=rate_hz, physics_hz=physics_hz,
                      diverged=bool(notes), notes=notes)

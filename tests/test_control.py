@@ -230,3 +230,25 @@ def test_moving_average_is_the_mean_of_the_window():
         r, vm, a = ma.step(v, v)
     assert r == pytest.approx(np.mean(seq[-4:]))
     assert a == pytest.approx((6.0 - 2.0) / (4 * 0.1))
+
+
+def test_float_fast_paths_of_the_shapers_are_bit_identical_to_the_ops_path():
+    """The shapers' float paths skip the ops namespace for speed; they must give exactly the ops results
+    (the batch engine compares batch vs. scalar runs to 1e-9, through sign() switching)."""
+    from quadlink.ops import SCALAR
+
+    class Generic(SCALAR):        # same functions, but not `SCALAR` itself: forces the generic code path
+        pass
+
+    rng = np.random.default_rng(3)
+    for shaped_cls in (StepShaper, PlanarShaper):
+        fast, slow = shaped_cls(6.0, 5.0, 1 / 250), shaped_cls(6.0, 5.0, 1 / 250, ops=Generic)
+        for sh in (fast, slow):
+            sh.reset(*([0.3, -0.2] if shaped_cls is PlanarShaper else [0.3]))
+        for i in range(1500):
+            tgt = (float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20))) if i % 300 == 0 else tgt
+            if shaped_cls is StepShaper:
+                assert fast.step(tgt[0]) == slow.step(tgt[0])
+            else:
+                lim, brake = float(rng.uniform(0.5, 8.0)), float(rng.uniform(0.5, 8.0))
+                assert fast.step(*tgt, lim, brake) == slow.step(*tgt, lim, brake)

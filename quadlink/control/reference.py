@@ -25,6 +25,8 @@ removes the overshoot the velocity lag would otherwise cause (docs/control.md, "
 """
 from __future__ import annotations
 
+from math import sqrt
+
 from ..ops import SCALAR, wrap_angle
 
 SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
@@ -83,6 +85,8 @@ class StepShaper:
         if not self.shaped:
             self.r, self.v, self.a = target + 0.0 * self.r, 0.0 * self.r, 0.0 * self.r
             return self.r, self.v, self.a
+        if self.ops is SCALAR:
+            return self._step_float(target)
         ops, a_max, k, tau = self.ops, self.a_max, self.k, self.tau
         v = self.v
         e = target - self.r - v * tau                      # look-ahead by the velocity lag
@@ -94,6 +98,29 @@ class StepShaper:
         a = ops.clip((v_des - v) / tau, -a_max, a_max)
         dt = self.dt
         r = self.r
+        self.r = r + v * dt + 0.5 * a * dt * dt
+        self.v = v + a * dt
+        self.a = a
+        if self.smooth is not None:
+            return self.smooth.step(r, v)
+        return r, v, a
+
+    def _step_float(self, target):
+        """step() for one vehicle on floats: the same operations in the same order (bit-identical results,
+        tests/test_control.py), without the ops-namespace calls."""
+        a_max, k, tau, v = self.a_max, self.k, self.tau, self.v
+        r = self.r
+        e = target - r - v * tau
+        ae = e if e >= 0.0 else -e
+        lin = a_max / (k * k)
+        v_des = k * ae if ae <= lin else sqrt(2.0 * a_max * (ae - 0.5 * lin))
+        v_max = self.v_max
+        if v_des > v_max:
+            v_des = v_max
+        v_des = v_des if e > 0.0 else -v_des if e < 0.0 else 0.0
+        a = (v_des - v) / tau
+        a = -a_max if a < -a_max else a_max if a > a_max else a
+        dt = self.dt
         self.r = r + v * dt + 0.5 * a * dt * dt
         self.v = v + a * dt
         self.a = a
@@ -132,12 +159,14 @@ class PlanarShaper:
             z = 0.0 * self.rx
             self.rx, self.ry, self.vx, self.vy, self.ax, self.ay = tx + z, ty + z, z, z, z, z
             return self.rx, z, z, self.ry, z, z
+        if a_brake is None:
+            a_brake = a_lim
+        if self.ops is SCALAR:
+            return self._step_float(tx, ty, a_lim, a_brake)
         ops, a_max, k, tau, dt = self.ops, self.a_max, self.k, self.tau, self.dt
         rx, ry, vx, vy = self.rx, self.ry, self.vx, self.vy
         ex, ey = tx - rx - vx * tau, ty - ry - vy * tau      # look-ahead by the velocity lag
         d = ops.sqrt(ex * ex + ey * ey)
-        if a_brake is None:
-            a_brake = a_lim
         ab = a_max if a_brake is None else ops.minimum(a_brake, a_max)
         lin = ab / (k * k)
         v_sqrt = ops.sqrt(2.0 * ab * ops.maximum(d - 0.5 * lin, 0.0))
@@ -148,6 +177,32 @@ class PlanarShaper:
         lim = a_max if a_lim is None else ops.minimum(a_lim, a_max)
         sc = ops.where(an > lim, lim / ops.maximum(an, 1e-12), 1.0)
         ax, ay = ax * sc, ay * sc
+        hdt2 = 0.5 * dt * dt
+        self.rx, self.ry = rx + vx * dt + ax * hdt2, ry + vy * dt + ay * hdt2
+        self.vx, self.vy = vx + ax * dt, vy + ay * dt
+        self.ax, self.ay = ax, ay
+        if self.smooth_x is not None:
+            return self.smooth_x.step(rx, vx) + self.smooth_y.step(ry, vy)
+        return rx, vx, ax, ry, vy, ay
+
+    def _step_float(self, tx, ty, a_lim, a_brake):
+        """step() on floats: same operations, same order, bit-identical, no ops-namespace calls."""
+        a_max, k, tau, dt = self.a_max, self.k, self.tau, self.dt
+        rx, ry, vx, vy = self.rx, self.ry, self.vx, self.vy
+        ex, ey = tx - rx - vx * tau, ty - ry - vy * tau
+        d = sqrt(ex * ex + ey * ey)
+        ab = a_max if a_brake is None or a_brake >= a_max else a_brake
+        lin = ab / (k * k)
+        speed = k * d if d <= lin else sqrt(2.0 * ab * (d - 0.5 * lin))
+        if speed > self.v_max:
+            speed = self.v_max
+        inv_d = speed / (d if d > 1e-9 else 1e-9)
+        ax, ay = (ex * inv_d - vx) / tau, (ey * inv_d - vy) / tau
+        an = sqrt(ax * ax + ay * ay)
+        lim = a_max if a_lim is None or a_lim >= a_max else a_lim
+        if an > lim:
+            sc = lim / (an if an > 1e-12 else 1e-12)
+            ax, ay = ax * sc, ay * sc
         hdt2 = 0.5 * dt * dt
         self.rx, self.ry = rx + vx * dt + ax * hdt2, ry + vy * dt + ay * hdt2
         self.vx, self.vy = vx + ax * dt, vy + ay * dt
