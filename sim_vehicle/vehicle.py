@@ -6,10 +6,9 @@ Loops: real time (`--speedup F`, F = 0 as fast as possible) here, lockstep in si
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from quadlink.link import MavConnection, TlogWriter
 from quadlink.link import mavlink as ml
@@ -47,7 +46,6 @@ class Config:
     seed: int = 0
     lockstep_timeout_s: float = 1.0
     quiet: bool = False
-    extra: dict = field(default_factory=dict)
 
 
 class Battery:
@@ -374,7 +372,3 @@ class Vehicle:
                 f"(crc {sum(s.rx_crc_errors for s in st)}, signature {sum(s.rx_sig_rejected for s in st)}), "
                 f"setpoints rejected {self.rejected_setpoints}, ignored {self.ignored_messages}, "
                 f"handler errors {self.handler_errors}, crashes {self.crashes}")
-
-
-def _finite(*v):
-    return all(math.isfinite(x) for x in v)
