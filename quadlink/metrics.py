@@ -174,7 +174,8 @@ def format_table(rows: Mapping[str, Mapping[str, Mapping]], title: str | None = 
 def format_table_markdown(rows: Mapping[str, Mapping[str, Mapping]]) -> str:
     """The same table as GitHub markdown (for README / docs)."""
     sources = list(rows)
-    head = "| axis | " + " | ".join(f"{label.split(' [')[0]} {s}" for _, label, _ in _COLS for s in sources) + " |"
+    head = "| axis | " + " | ".join((label.replace("peak ", "") + " " + s) if i == 0 else s
+                                    for _, label, _ in _COLS for i, s in enumerate(sources)) + " |"
     sep = "|---|" + "---:|" * (len(sources) * len(_COLS))
     lines = [head, sep]
     for ax in "xyz":

@@ -252,3 +252,14 @@ def test_float_fast_paths_of_the_shapers_are_bit_identical_to_the_ops_path():
             else:
                 lim, brake = float(rng.uniform(0.5, 8.0)), float(rng.uniform(0.5, 8.0))
                 assert fast.step(*tgt, lim, brake) == slow.step(*tgt, lim, brake)
+
+
+@pytest.mark.parametrize("target", [(1.0, 1.0, 1.0), (-5.0, 3.0, -4.0)])
+def test_short_and_mixed_sign_steps_do_not_overshoot(target):
+    """The failure mode the reference design removes (docs/control.md §4): a short diagonal step whose
+    horizontal braking coincides with the vertical braking overshot by ~300 % before the tilt budget,
+    the moving average and the worst-case braking curve."""
+    m = sim_metrics(simulate(AF, G, target, 6.0))
+    for ax, d in zip("xyz", target):
+        assert m[ax]["overshoot_pct"] < 2.0, (ax, m[ax])
+        assert m[ax]["settling_time_s"] is not None and m[ax]["settling_time_s"] < 4.0
