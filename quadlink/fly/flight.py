@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import array
 import math
+import select
 import sys
 import time
 from dataclasses import dataclass, field
@@ -140,6 +141,7 @@ class Flight:
         self.in_control = False            # armed + in our offboard mode, confirmed by HEARTBEAT
         self._next_heartbeat = 0.0
         self._stale_from = 0.0
+        self._select_fd = None
         self._hb_msg = None
         self.offboard = None
         self.next_tick_t = -1.0
@@ -197,8 +199,19 @@ class Flight:
 
     def _iterate(self, wait_s: float) -> None:
         tel = self.tel
-        msgs = self.conn.poll(wait_s)
-        now = self.clock()
+        conn = self.conn
+        if self._select_fd is not None:
+            # wait here, then stamp the arrival *before* parsing, so the latency figures include the parse
+            try:
+                r, _, _ = select.select(self._select_fd, (), (), wait_s)
+            except (OSError, ValueError):              # TCP peer gone (fileno -1): staleness will end it
+                time.sleep(wait_s)
+                r = ()
+            now = self.clock()
+            msgs = conn.poll(0.0) if r else ()
+        else:
+            msgs = conn.poll(wait_s)
+            now = self.clock()
         if now >= self._next_heartbeat:
             self._send_heartbeat(now)
         if msgs:
@@ -367,6 +380,8 @@ class Flight:
         try:
             if self.conn is None:
                 self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log)
+            # tcpin accepts several clients (fileno is the listening socket): let the link layer wait there
+            self._select_fd = None if self.conn.endpoint.kind == "tcpin" else (self.conn.fileno(),)
             self._hb_msg = self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                                                           mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                           mavlink.MAV_STATE_ACTIVE)
