@@ -128,8 +128,10 @@ def main(argv=None) -> int:
         print(f"  loop jitter |send interval - {period:.0f} us|: p50 {pct(jit, 50):.0f} us, p99 {pct(jit, 99):.0f} us "
               f"(target p99 < 1000 us); missed ticks (interval > 1.5 periods): "
               f"{int(np.count_nonzero(np.diff(tx) * 1e6 > 1.5 * period))}")
-        print("  (jitter includes the vehicle's own real-time scheduling: the setpoint is sent when its telemetry "
-              "arrives)")
+        jrx = np.abs(np.diff(rx) * 1e6 - period)
+        print(f"  of which the vehicle + network: |telemetry arrival interval - {period:.0f} us|: p50 "
+              f"{pct(jrx, 50):.0f} us, p99 {pct(jrx, 99):.0f} us (the loop is telemetry-driven: a setpoint "
+              f"goes out when its sample arrives)")
     return 0
 
 

@@ -109,7 +109,8 @@ def run(args) -> int:
     flight = Flight(cfg)
     # bind our udpin port before the vehicle starts sending to it
     from ..link import MavConnection
-    flight.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log)
+    flight.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
+                                tlog_clock_us=flight.tlog_clock_us)
     flight._own_conn = True
     veh = start_vehicle(argv, out / "sim_vehicle.log")
     wall0 = time.monotonic()

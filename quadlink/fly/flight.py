@@ -142,6 +142,7 @@ class Flight:
         self._next_heartbeat = 0.0
         self._stale_from = 0.0
         self._select_fd = None
+        self._tlog_anchor = None
         self._hb_msg = None
         self.offboard = None
         self.next_tick_t = -1.0
@@ -266,6 +267,16 @@ class Flight:
                     self.in_control = False
                     raise FlightAbort("the vehicle disarmed in flight", land=False)
 
+    def tlog_clock_us(self) -> int:
+        """.tlog timestamps on the vehicle's clock (anchored at our start time), so a lockstep flight replays in
+        MAVExplorer with its real durations; before the first telemetry sample, the wall clock."""
+        tel = self.tel
+        if tel.n_samples == 0:
+            return int(time.time() * 1e6)
+        if self._tlog_anchor is None:
+            self._tlog_anchor = time.time() - tel.t_s
+        return int((self._tlog_anchor + tel.t_s) * 1e6)
+
     def _send_heartbeat(self, now: float) -> None:
         """Our own 1 Hz HEARTBEAT (ML-DOC heartbeat.md: every component sends one). It also tells a vehicle on
         the other end of a udpout/tcp link where we are before it has heard anything else from us. Wall clock:
@@ -379,7 +390,8 @@ class Flight:
         code, reason = 0, "ok"
         try:
             if self.conn is None:
-                self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log)
+                self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
+                                          tlog_clock_us=self.tlog_clock_us)
             # tcpin accepts several clients (fileno is the listening socket): let the link layer wait there
             self._select_fd = None if self.conn.endpoint.kind == "tcpin" else (self.conn.fileno(),)
             self._hb_msg = self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
