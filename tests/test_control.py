@@ -263,3 +263,26 @@ def test_short_and_mixed_sign_steps_do_not_overshoot(target):
     for ax, d in zip("xyz", target):
         assert m[ax]["overshoot_pct"] < 2.0, (ax, m[ax])
         assert m[ax]["settling_time_s"] is not None and m[ax]["settling_time_s"] < 4.0
+
+
+@pytest.mark.parametrize("function", ["sign", "sat"])
+def test_altitude_lyapunov_function_decreases_in_the_full_cascade(function):
+    """V8 = (z7^2 + s8^2)/2 (eq 39, corrected surface) along the full closed loop (update(): altitude, position
+    and attitude laws, mixer, RK4 plant) after a kick off a hovering reference."""
+    g = G.replace(function=function)
+    ctl = SMCController(AF, g, 250.0)
+    x = hover_state(z_m=10.0)
+    ctl.reset(x, (0.0, 0.0, 10.0), 0.0)          # references at rest at 10 m
+    x[6], x[7] = 10.6, -0.8                      # kick: 0.6 m high, sinking at 0.8 m/s
+    w, vs = [AF.omega_hover_rad_s] * 4, []
+    for _ in range(int(4.0 * 250)):
+        u = ctl.update(x, w[1] + w[3] - w[0] - w[2])
+        vs.append(ctl.lyapunov()[3])
+        w = mix(*u, C)
+        x = rk4_steps(0.0, x, w, C, 1e-3, 4)
+    v = np.array(vs)
+    floor = (1.0 / 250) ** 2 if function == "sign" else 0.0    # k7 = 1 m/s^2, one tick of chattering
+    dv = np.diff(v)
+    assert np.all(dv[v[:-1] > 1e-3 * v[0]] < 0)
+    assert np.all(dv <= floor + 1e-12)
+    assert v[-1] < 1e-4 * v[0] and abs(x[6] - 10.0) < 1e-3

@@ -110,10 +110,14 @@ class SMCController:
         # budget from the *unsmoothed* vertical acceleration: x/y and z references are smoothed by the same
         # moving average, which preserves |a_h| <= c (g + a_z) (docs/control.md, "Reference")
         fz_r = gz + shz.a
-        budget = self._envelope(fz_r)
         # while z still moves, the horizontal braking curve may only count on the worst-case budget
-        z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
-        a_brake = ops.where(z_moving, self.budget_worst, budget)
+        if ops is SCALAR:                        # same values as the ops path below, fewer calls
+            budget = self._envelope_float(fz_r)
+            a_brake = self.budget_worst if (abs(shz.v) > 1e-3 or abs(tz - shz.r) > 1e-3) else budget
+        else:
+            budget = self._envelope(fz_r)
+            z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
+            a_brake = ops.where(z_moving, self.budget_worst, budget)
         rx, vxr, axr, ry, vyr, ayr = self.shape_xy.step(tx, ty, budget, a_brake)
         self.position_ref = (rx, vxr, axr, ry, vyr, ayr, rz, vzr, azr)
         phi, th, psi = state[0], state[2], state[4]
@@ -161,6 +165,13 @@ class SMCController:
         ops, f_max = self.ops, self.f_max
         return REFERENCE_ENVELOPE_FRACTION * ops.minimum(
             ops.maximum(fz, 0.0) * self.tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
+
+    def _envelope_float(self, fz):
+        f_max = self.f_max
+        a = (fz if fz > 0.0 else 0.0) * self.tan_tilt
+        q = f_max * f_max - fz * fz
+        b = math.sqrt(q if q > 0.0 else 0.0)
+        return REFERENCE_ENVELOPE_FRACTION * (a if a <= b else b)
 
     def airframe_thrust_max(self):
         c = self.c
