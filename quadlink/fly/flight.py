@@ -462,8 +462,18 @@ class Flight:
         self.say(f"connecting {cfg.connect}; output {cfg.output}, target {tuple(cfg.target)} (paper frame, "
                  f"relative to start), rate {cfg.rate_hz:g} Hz")
         # 1. heartbeat from an autopilot (component 1)
-        self._spin(lambda: tel.heartbeat is not None, cfg.heartbeat_timeout_s,
-                   f"wait for an autopilot HEARTBEAT on {cfg.connect}")
+        try:
+            self._spin(lambda: tel.heartbeat is not None, cfg.heartbeat_timeout_s,
+                       f"wait for an autopilot HEARTBEAT on {cfg.connect}")
+        except FlightAbort as e:
+            st = self.conn.stats
+            extra = ""
+            if st.rx_sig_rejected:
+                extra = (f"; {st.rx_sig_rejected} packets were dropped for a missing or wrong signature "
+                         f"(check --signing-key)")
+            elif st.rx_bad:
+                extra = f"; {st.rx_bad} undecodable packets"
+            raise FlightAbort(f"{e}{extra}", code=1, land=False) from None
         hb = tel.heartbeat
         self.goto("detect", f"HEARTBEAT from system {tel.target_system} component 1 (autopilot={hb.autopilot})")
         try:
