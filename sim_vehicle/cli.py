@@ -53,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", metavar="FILE", help="CSV state log, one row per control period")
     p.add_argument("--signing-key", metavar="HEX|@FILE", help="MAVLink 2 signing key (64 hex chars or @FILE)")
     p.add_argument("--signing-link-id", type=int, default=0)
+    p.add_argument("--controller", metavar="SYS:COMP",
+                   help="the configured offboard controller: only its setpoints and OFFBOARD requests are used "
+                        "(default: whoever streams first keeps control while armed; docs/reliability.md)")
     p.add_argument("--seed", type=int, default=0, help="seed of gusts and sensor noise")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a parameter at start (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no log lines on stderr")
@@ -72,10 +75,16 @@ def make_config(args) -> Config:
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
     key = parse_signing_key(args.signing_key) if args.signing_key else None
+    controller = None
+    if args.controller:
+        sys_s, sep, comp_s = args.controller.partition(":")
+        if not (sep and sys_s.isdigit() and comp_s.isdigit() and 1 <= int(sys_s) <= 255 and 0 <= int(comp_s) <= 255):
+            raise ArgError(f"--controller must be SYS:COMP (1..255:0..255), got {args.controller!r}")
+        controller = (int(sys_s), int(comp_s))
     return Config(autopilot=args.autopilot, sysid=args.sysid, outs=outs, speedup=args.speedup,
                   lockstep=args.lockstep, airframe=load_airframe(args.airframe), gains=load_gains(args.gains),
                   home=_home(args.home), rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
-                  signing_link_id=args.signing_link_id, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
+                  signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet)
 
 

@@ -108,7 +108,7 @@ class Commands:
             return False, "Mode not armable"
         return True, ""
 
-    def _set_mode(self, mode):
+    def _set_mode(self, mode, src=None):
         v, fc = self.v, self.v.fc
         if mode is None:
             return DENIED, "unknown or unsupported mode"
@@ -117,6 +117,10 @@ class Commands:
         if mode == "OFFBOARD" and not fc.offboard_stream_ok(v.t_us):
             v.statustext(4, "Switching to Offboard denied: no setpoint stream")
             return TEMP_REJECTED, "no offboard setpoint stream"
+        if mode == "OFFBOARD" and src is not None and src != fc.controller_id and src != v.cfg.controller:
+            # takeover rule: whoever asks for OFFBOARD must be the one streaming (docs/reliability.md)
+            v.statustext(4, "Switching to Offboard denied: setpoints come from another sender")
+            return TEMP_REJECTED, f"setpoints are streamed by {fc.controller_id}, not by the requester"
         if mode == "TAKEOFF":
             if not fc.armed:
                 return DENIED, "takeoff needs an armed vehicle"
@@ -128,7 +132,7 @@ class Commands:
         if not all(math.isfinite(x) for x in (p[0], p[1])):
             return DENIED, "mode params not finite"
         sub = p[2] if math.isfinite(p[2]) else 0.0
-        return self._set_mode(self.v.pers.decode_mode(int(p[0]), p[1], sub))
+        return self._set_mode(self.v.pers.decode_mode(int(p[0]), p[1], sub), (m.get_srcSystem(), m.get_srcComponent()))
 
     def takeoff(self, link, p, m):
         v, fc = self.v, self.v.fc
@@ -263,7 +267,8 @@ class Commands:
             return
         result, reason = self._set_mode(v.pers.decode_mode(m.base_mode, m.custom_mode & 0xFFFF if v.pers.name != "px4"
                                                            else (m.custom_mode >> 16) & 0xFF,
-                                                           (m.custom_mode >> 24) & 0xFF))
+                                                           (m.custom_mode >> 24) & 0xFF),
+                                        (m.get_srcSystem(), m.get_srcComponent()))
         if result != ACCEPTED:
             v.log(f"SET_MODE {m.custom_mode}: result {result} ({reason})")
         # ArduPilot acknowledges SET_MODE with COMMAND_ACK(command = 11) (AP-GCS); harmless for PX4 clients

@@ -43,6 +43,7 @@ class Config:
     log: str | None = None
     signing_key: bytes | None = None
     signing_link_id: int = 0
+    controller: tuple | None = None              # (sysid, compid): the only sender whose setpoints are used
     seed: int = 0
     lockstep_timeout_s: float = 1.0
     quiet: bool = False
@@ -232,7 +233,14 @@ class Vehicle:
         setpoint does not advance the lockstep clock either)."""
         fc, p, ap = self.fc, self.params, self.pers.name == "ardupilot"
         src = (m.get_srcSystem(), m.get_srcComponent())
-        if (fc.armed and fc.mode in OFFBOARD_MODES and fc.controller_id not in (None, src)
+        # Takeover rule (docs/reliability.md): with --controller only that sender steers. Otherwise, while armed
+        # (in any mode, not only OFFBOARD: an intruder streaming between ARM and the OFFBOARD switch must not
+        # become the controller), the sender of the live stream keeps control until its stream has been lost
+        # for COM_OF_LOSS_T.
+        if self.cfg.controller is not None and src != self.cfg.controller:
+            self.count_ignored(f"setpoint from {src[0]}/{src[1]}: not the configured controller")
+            return False
+        if (fc.armed and fc.controller_id not in (None, src) and src != self.cfg.controller
                 and fc.offboard_stream_ok(self.t_us)):
             self.count_ignored(f"setpoint from {src[0]}/{src[1]}: {fc.controller_id} is in control")
             return False

@@ -15,7 +15,7 @@ import pytest
 from conftest import free_udp_port
 from quadlink.fuzz import _q_from_euler
 from quadlink.link import MavConnection, mavlink
-from test_faults import Gcs, VehicleProc, ned_target, procs, start_pair  # noqa: F401 (fixture)
+from test_faults import PX4_OFFBOARD, Gcs, VehicleProc, ned_target, procs, start_pair  # noqa: F401 (fixture)
 
 
 def arm(conn, ts, tc, value=1.0):
@@ -111,3 +111,65 @@ def test_second_sender_cannot_take_over_a_flight_in_progress(tmp_path, procs):
     veh.stop()
     s = veh.summary()
     assert sent > 100 and s["ignored"] >= sent * 0.9, (sent, s)
+
+
+def _intrude(intruder, gcs, until, period_s=0.005):
+    """Stream valid setpoints (57 deg roll, full thrust; a position 40 m away) until until() is true."""
+    q = _q_from_euler(1.0, 0.0, 0.0)
+    n = 0
+    t_end = time.monotonic() + 30.0
+    while not until() and time.monotonic() < t_end:
+        intruder.send(intruder.mav.set_attitude_target_encode(0, 1, 1, 7, q, 0, 0, 0, 1.0))
+        intruder.send(intruder.mav.set_position_target_local_ned_encode(0, 1, 1, 1, 0x0DF8, 40.0, 0.0, -20.0,
+                                                                        0, 0, 0, 0, 0, 0, 0, 0))
+        n += 2
+        gcs.pump(period_s)
+    return n
+
+
+def test_intruder_between_arm_and_offboard_is_locked_out(tmp_path, procs):
+    """Found by bench/fuzz_full.py: setpoints from another sender after ARM but before the OFFBOARD switch used
+    to make that sender the controller. Now the stream holder keeps control while armed."""
+    fly, veh, gcs = start_pair(tmp_path, procs, report=False,
+                               fly_args=["--target", 0, 0, 2, "--hold", 1, "--no-land"])
+    fly.wait_for(r"stream -> arm", 20.0)
+    intruder = MavConnection(f"udpout:127.0.0.1:{veh.local_ports[0]}", 200, 1)
+    try:
+        gcs.pump(3.0, until=lambda: gcs.armed)
+        n = _intrude(intruder, gcs, lambda: fly.p.poll() is not None)
+    finally:
+        intruder.close()
+    assert fly.wait(10) == 0, fly.text()[-3000:]
+    assert "step -> hold" in fly.text()
+    veh.stop()
+    assert veh.summary()["ignored"] >= n * 0.9, (n, veh.summary())
+
+
+def test_configured_controller_is_the_only_one_that_steers(tmp_path, procs):
+    """sim_vehicle --controller 245:191: an intruder streaming from the start never gets control, and cannot
+    switch the vehicle to OFFBOARD for itself."""
+    port = free_udp_port()
+    gcs = Gcs()
+    procs.append(gcs)
+    veh = VehicleProc(tmp_path, "--controller", "245:191", "--out", f"udpin:127.0.0.1:{port}",
+                      "--out", f"udpout:127.0.0.1:{gcs.port}")
+    procs.append(veh)
+    veh.wait_started()
+    intruder = MavConnection(f"udpout:127.0.0.1:{port}", 200, 1)
+    try:
+        assert gcs.pump(5.0, until=lambda: bool(gcs.heartbeats))
+        for _ in range(60):                       # 0.6 s of intruder stream, then arm + OFFBOARD for itself
+            intruder.send(intruder.mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.6))
+            gcs.pump(0.01)
+        arm(intruder, 1, 1)
+        intruder.send(intruder.mav.command_long_encode(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
+        for _ in range(60):
+            intruder.send(intruder.mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.6))
+            gcs.pump(0.01)
+        res = {m.command: m.result for m in acks(intruder, 0.5)}
+        assert res.get(mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED, res
+        assert gcs.custom_mode != PX4_OFFBOARD and gcs.pos[2] > -0.05     # still on the ground
+    finally:
+        intruder.close()
+    veh.stop()
+    assert "not the configured controller" in veh.text()
