@@ -85,6 +85,8 @@ class Monitor:
         self.armed = False
         self.impact = 0.0
         self.diverged = None
+        self.phase = "under quadlink"       # or "after quadlink" (the vehicle's own failsafe flies)
+        self.trace = []                     # (wall s, err m) every ~0.1 s
 
     def target_ned(self):
         s = self.start
@@ -104,18 +106,20 @@ class Monitor:
                     if watching:
                         err = math.dist(self.pos, self.target_ned())
                         self.max_err = max(self.max_err, err)
+                        if not self.trace or time.monotonic() - self.trace[-1][0] >= 0.1:
+                            self.trace.append((time.monotonic(), round(err, 3), self.phase))
                         if err > math.dist(self.start, self.target_ned()) + ENVELOPE_M and self.diverged is None:
-                            self.diverged = f"{err:.1f} m from the target"
+                            self.diverged = f"{err:.1f} m from the target ({self.phase})"
                         if self.pos[2] >= self.start[2] - 0.05 and m.vz > 2.0:
                             self.impact = max(self.impact, m.vz)
                             if self.diverged is None:
-                                self.diverged = f"hit the ground at {m.vz:.1f} m/s"
+                                self.diverged = f"hit the ground at {m.vz:.1f} m/s ({self.phase})"
                 elif t == "ATTITUDE":
                     self.tilt = max(abs(m.roll), abs(m.pitch))
                     if watching:
                         self.max_tilt = max(self.max_tilt, self.tilt)
                         if self.tilt > TILT_MAX_RAD and self.diverged is None:
-                            self.diverged = f"tilt {math.degrees(self.tilt):.0f} deg"
+                            self.diverged = f"tilt {math.degrees(self.tilt):.0f} deg ({self.phase})"
                 elif t == "HEARTBEAT":
                     self.custom_mode, self.armed = m.custom_mode, bool(m.base_mode & 128)
 
@@ -143,21 +147,31 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
         stopped = False
         while fly.poll() is None:
             mon.pump(0.1, watching)
-            if not watching and "offboard -> step" in (cell / "fly.log").read_text(errors="replace"):
+            ftxt = (cell / "fly.log").read_text(errors="replace")
+            if not watching and "offboard -> step" in ftxt:
                 watching = True
-                t_step = time.monotonic()
+            if "hold -> done" in ftxt or "-> abort" in ftxt:
+                mon.phase = "after quadlink"         # it stopped streaming (report writing may follow)
             if time.monotonic() - t0 > args.timeout:
                 stop(fly, signal.SIGINT, 60)           # Ctrl-C: fly lands (or the vehicle's failsafe does)
                 stopped = True
                 break
         rc = fly.wait(60)
         # what does the vehicle do afterwards? (fly gone: offboard-loss failsafe, or fly's land request)
+        mon.phase = "after quadlink"
         mon.pump(3.0, watching)
+        (cell / "trace.json").write_text(json.dumps(mon.trace))
         text = (cell / "fly.log").read_text(errors="replace")
         res["fly_exit"] = rc
         res["reached"] = "step -> hold" in text
-        m = re.search(r"ABORT: (.*)", text)
+        m = re.search(r"ABORT: (.*)", text) or re.search(r"FAILED: (.*)", text)
         res["abort"] = m.group(1).strip() if m else ("stopped after timeout" if stopped else None)
+        m = re.search(r"within [\d.]+ m after ([\d.]+) s", text)
+        res["reached_s"] = float(m.group(1)) if m else None
+        res["max_err_after_m"] = max((e for _t, e, ph in mon.trace if ph == "after quadlink"), default=None)
+        if "Traceback" in text or "Error:" in text:
+            res["outcome"], res["why"] = "error", text.strip().splitlines()[-1][:120]
+            return res
         res["max_err_m"] = round(mon.max_err, 2)
         res["max_tilt_deg"] = round(math.degrees(mon.max_tilt), 1)
         res["final_mode"] = mon.custom_mode
@@ -170,7 +184,10 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
         except (OSError, ValueError, KeyError, TypeError):
             pass
         res["settling_s"] = None if settle is None else round(settle, 2)
-        if mon.diverged:
+        # after a normal --no-land completion the vehicle's own offboard-loss failsafe flies (the last setpoint
+        # is held for COM_OF_LOSS_T, then AUTO.LOITER): reported (max_err_after_m), not counted as divergence
+        normal_end = rc == 0 and res["reached"]
+        if mon.diverged and not (normal_end and "after quadlink" in mon.diverged):
             res["outcome"], res["why"] = "diverged", mon.diverged
         elif rc == 0 and res["reached"]:
             res["outcome"], res["why"] = "converged", ""
@@ -207,8 +224,9 @@ def main(argv=None) -> int:
         for delay in delays:
             r = run_cell(loss, delay, delay * args.jitter_frac, args, out)
             rows.append(r)
-            print(f"loss {loss:4g} %  delay {delay:5g} ms: {r['outcome']:11s} settling {r['settling_s']} s, "
-                  f"max err {r['max_err_m']} m, max tilt {r['max_tilt_deg']} deg"
+            print(f"loss {loss:4g} %  delay {delay:5g} ms: {r['outcome']:11s} reached {r.get('reached_s')} s, "
+                  f"settling {r.get('settling_s')} s, "
+                  f"max err {r.get('max_err_m')} m (after quadlink {r.get('max_err_after_m')}), max tilt {r.get('max_tilt_deg')} deg"
                   f"{'  (' + r['why'] + ')' if r['why'] else ''}", flush=True)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps({"args": vars(args), "cells": rows}, indent=1))
@@ -221,7 +239,10 @@ def main(argv=None) -> int:
         for delay in delays:
             r = next(c for c in rows if c["loss_pct"] == loss and c["delay_ms"] == delay)
             if r["outcome"] == "converged":
-                cells.append(f"converged {r['settling_s']} s")
+                st = f"settled {r['settling_s']} s" if r["settling_s"] is not None else "2 % band not held"
+                cells.append(f"converged: within 0.1 m at {r['reached_s']} s, {st}")
+            elif r["outcome"] == "error":
+                cells.append(f"error ({r['why'][:40]})")
             elif r["outcome"] == "failed safe":
                 cells.append(f"failed safe ({r['why'][:40]})")
             else:
