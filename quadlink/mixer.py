@@ -7,8 +7,11 @@ exactly:
     W3 = U1/4b + U3/2bl + U4/4d      W4 = U1/4b + U2/2bl - U4/4d
 Modes:
   "clip"               each W_i clipped to [0, w_max^2] on its own (torques distort when thrust saturates);
-  "attitude_priority"  the collective part is moved so the torque part fits in [0, w_max^2]; if even the
-                       torque spread does not fit, the torques are scaled down together (direction kept).
+  "attitude_priority"  priorities roll/pitch > thrust > yaw (as PX4's mixer): the roll/pitch differential is
+                       kept (scaled down together, direction kept, only if even it does not fit), the collective
+                       is moved as little as needed to make room for it, and the yaw differential gets what
+                       room is left at that collective. Yaw authority is the cheapest to give up: its torque
+                       is small (d/bl ~ 0.1 of roll/pitch per unit W) and a yaw error does not move the vehicle.
 Works on floats (ops=SCALAR) and arrays (ops=ARRAY).
 """
 from .model import Coefficients
@@ -25,13 +28,28 @@ def mix(u1, u2, u3, u4, c: Coefficients, mode: str = "attitude_priority", ops=SC
     yaw = u4 / d4
     d1, d2, d3, d4_ = -u3 / bl2 + yaw, -u2 / bl2 - yaw, u3 / bl2 + yaw, u2 / bl2 - yaw
     if mode == "attitude_priority":
-        hi, lo = ops.maximum, ops.minimum
-        dmax = hi(hi(d1, d2), hi(d3, d4_))
-        dmin = lo(lo(d1, d2), lo(d3, d4_))
-        spread = dmax - dmin
-        scale = ops.where(spread > wmax2, wmax2 / ops.maximum(spread, 1e-300), 1.0)
-        d1, d2, d3, d4_, dmax, dmin = d1 * scale, d2 * scale, d3 * scale, d4_ * scale, dmax * scale, dmin * scale
-        base = ops.clip(base, -dmin, wmax2 - dmax)
+        hi, lo, cl = ops.maximum, ops.minimum, ops.clip
+        a, bb = u3 / bl2, u2 / bl2                       # roll/pitch halves: W1 -= a, W3 += a, W2 -= bb, W4 += bb
+        fa, fb = ops.fabs(a), ops.fabs(bb)
+        half = hi(fa, fb)                                # the roll/pitch spread is 2 * half
+        # 1. roll/pitch first: scaled down together (direction kept) only if even they do not fit
+        sc = ops.where(2.0 * half > wmax2, wmax2 / hi(2.0 * half, 1e-300), 1.0)
+        a, bb, fa, fb = a * sc, bb * sc, fa * sc, fb * sc
+        # the rotor pair that yaw raises (1, 3 for yaw > 0) has half-width gp, the pair it lowers gn
+        pos = yaw >= 0.0
+        gp, gn = ops.where(pos, fa, fb), ops.where(pos, fb, fa)
+        ay = ops.fabs(yaw)
+        # 2. thrust next: the collectives for which some yaw Y in [0, |yaw|] fits,
+        #    base + Y in [gp, M - gp] and base - Y in [gn, M - gn], form [lo_b, hi_b]
+        y_lo = cl(0.5 * (gp - gn), 0.0, ay)
+        y_hi = cl(0.5 * (gn - gp), 0.0, ay)
+        lo_b = hi(gp - y_lo, gn + y_lo)
+        hi_b = lo(wmax2 - gp - y_hi, wmax2 - gn + y_hi)
+        base = cl(base, lo_b, hi_b)
+        # 3. yaw last: the largest |Y| <= |yaw| that fits at that collective
+        ay = hi(lo(lo(wmax2 - gp - base, base - gn), ay), 0.0)
+        yaw = ops.where(pos, ay, -ay)
+        d1, d2, d3, d4_ = -a + yaw, -bb - yaw, a + yaw, bb - yaw
     elif mode != "clip":
         raise ValueError(f"mixer mode must be one of {', '.join(MODES)}, got {mode!r}")
     cl = ops.clip

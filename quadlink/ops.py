@@ -10,7 +10,7 @@ import numpy as np
 
 
 def _sign(v):
-    return (v > 0.0) - (v < 0.0)
+    return 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0 * v    # float, also for numpy scalars
 
 
 def _clip(v, lo, hi):

@@ -286,3 +286,16 @@ def test_altitude_lyapunov_function_decreases_in_the_full_cascade(function):
     assert np.all(dv[v[:-1] > 1e-3 * v[0]] < 0)
     assert np.all(dv <= floor + 1e-12)
     assert v[-1] < 1e-4 * v[0] and abs(x[6] - 10.0) < 1e-3
+
+
+def test_yaw_target_is_reached_while_the_position_loop_works_in_the_heading_frame():
+    """psi_d = 1.2 rad: the inversion rotates the horizontal demand into the heading frame, so the step is
+    still flown straight, without overshoot, and the heading settles on psi_d (shortest way, wrapped)."""
+    res = simulate(AF, G, (5.0, -3.0, 4.0), 6.0, yaw_rad=1.2)
+    m = sim_metrics(res)
+    assert abs(res.col("psi")[-1] - 1.2) < 1e-3
+    for ax in "xyz":
+        assert m[ax]["overshoot_pct"] < 2.0 and m[ax]["settling_time_s"] < 4.0, (ax, m[ax])
+    res = simulate(AF, G, (0.0, 0.0, 1.0), 4.0, yaw_rad=3.0, x0=hover_state(psi_rad=-3.0))
+    assert abs(res.col("psi")[-1] - 3.0) < 1e-3 or abs(res.col("psi")[-1] + 2 * math.pi - 3.0) < 1e-3
+    assert np.abs(np.diff(res.col("psi"))).max() < 0.05           # went the short way (0.28 rad), no spin

@@ -51,22 +51,32 @@ def test_clip_mode_saturates_each_rotor_to_the_envelope():
     assert abs(u[1]) < 0.6 * 0.3
 
 
-def test_attitude_priority_keeps_the_torques_when_thrust_saturates():
+def test_attitude_priority_keeps_roll_and_pitch_when_thrust_saturates():
+    """Priorities roll/pitch > thrust > yaw: at a saturated collective the roll/pitch torques are delivered
+    exactly, the thrust is the closest feasible, and yaw gets the room that is left."""
     u2, u3, u4 = 0.3, -0.2, 0.005
     for u1 in (0.98 * TMAX, 1.5 * TMAX, 0.01):          # collective too high and too low
         w = mix(u1, u2, u3, u4, C, "attitude_priority")
         assert all(0.0 <= v <= WMAX + 1e-9 for v in w)
         got = rotor_inputs(w, C)
-        assert got[1:4] == pytest.approx((u2, u3, u4), rel=1e-9), u1
+        assert got[1:3] == pytest.approx((u2, u3), rel=1e-9), u1
         assert got[0] <= TMAX + 1e-9
+        assert 0.0 <= got[3] <= u4 + 1e-15                 # yaw reduced (never reversed), possibly to 0
+    # with room, yaw is delivered in full and thrust untouched
+    got = rotor_inputs(mix(0.5 * TMAX, u2, u3, u4, C, "attitude_priority"), C)
+    assert got[:4] == pytest.approx((0.5 * TMAX, u2, u3, u4), rel=1e-9)
 
 
-def test_attitude_priority_scales_an_infeasible_torque_keeping_its_direction():
-    u2, u3 = 2.0, 1.0                                    # far beyond b l w_max^2 = 0.74 N m
-    w = mix(0.5 * TMAX, u2, u3, 0.0, C, "attitude_priority")
-    got = rotor_inputs(w, C)
-    assert got[1] / got[2] == pytest.approx(u2 / u3, rel=1e-9)
-    assert got[1] < u2 and max(w) == pytest.approx(WMAX) and min(w) == pytest.approx(0.0, abs=1e-6)
+def test_attitude_priority_gives_up_yaw_before_thrust_and_roll_pitch():
+    """A yaw demand beyond what fits at hover (the whole 0.154 N m) is cut back; thrust and roll/pitch stay."""
+    u1, u2, u3, u4 = AF.weight_N, 0.1, -0.05, 0.2
+    got = rotor_inputs(mix(u1, u2, u3, u4, C, "attitude_priority"), C)
+    assert got[:3] == pytest.approx((u1, u2, u3), rel=1e-9)
+    assert 0.0 < got[3] < u4
+    w = mix(u1, u2, u3, u4, C, "attitude_priority")
+    assert max(w) == pytest.approx(WMAX) or min(w) == pytest.approx(0.0, abs=1e-6)   # used all the room
+    got = rotor_inputs(mix(u1, u2, u3, -u4, C, "attitude_priority"), C)
+    assert got[3] == pytest.approx(-rotor_inputs(mix(u1, u2, u3, u4, C), C)[3], rel=0.2) and got[3] < 0
 
 
 def test_array_path_equals_float_path():

@@ -43,7 +43,7 @@ def switch_function(kind: str, width, ops=SCALAR):
         raise ValueError(f"switching function must be one of {', '.join(SWITCH_FUNCTIONS)}, got {kind!r}")
     if ops is SCALAR:
         if kind == "sign":
-            return lambda s: (s > 0.0) - (s < 0.0)
+            return lambda s: 1.0 if s > 0.0 else -1.0 if s < 0.0 else 0.0 * s
         # s / width exactly as switch() computes it, so the float and array paths agree to the last bit
         if kind == "sat":
             return lambda s: -1.0 if s / width < -1.0 else 1.0 if s / width > 1.0 else s / width
