@@ -18,7 +18,6 @@ mean and shrink the spread toward them -- with each generation's population x se
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -78,9 +77,9 @@ class TuneSet:
     def plants(self):
         sc = self.scenario
         plant, wind, _ = sample(sc, 0, self.m - 1) if self.m > 1 else (None, None, None)
-        af = sc.airframe
-        nominal = dataclasses.replace(af, linear_drag_N_s_m=sc.drag)
-        rows = [nominal] + ([plant.row(i) for i in range(self.m - 1)] if plant is not None else [])
+        # vehicle 0: the nominal airframe exactly as given (calm air, its own drag), the case the
+        # bang-bang bound and `quadlink simulate` describe
+        rows = [sc.airframe] + ([plant.row(i) for i in range(self.m - 1)] if plant is not None else [])
         return rows, wind
 
     def bounds(self) -> np.ndarray:

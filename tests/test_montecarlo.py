@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from quadlink import cli
-from quadlink.batch_montecarlo import Scenario, merge, run_chunk, sample
+from quadlink.batch_montecarlo import Scenario, run_chunk, sample
 from quadlink.params import load_airframe, load_gains
 
 AF, G = load_airframe(), load_gains()

@@ -1,6 +1,5 @@
 """quadlink tune: the search machinery and the gains file it writes."""
 import json
-import math
 
 import numpy as np
 import pytest
