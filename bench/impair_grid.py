@@ -7,8 +7,10 @@ Per cell, over real UDP on 127.0.0.1: sim_vehicle (real time) sends to a quadlin
 loss and delay in *both* directions, the relay forwards to `quadlink fly --target 10 10 10 --hold 2
 --no-land`; a second, unimpaired vehicle link goes to a monitor in this script (LOCAL_POSITION_NED,
 ATTITUDE, HEARTBEAT). Outcome of a cell:
-  converged    fly reached the target within 0.1 m and held it (exit 0); settling time = the largest of the
-               x/y/z 2 % settling times in fly's metrics.json
+  converged    fly reached the target within 0.1 m (exit 0) and the monitor saw the error inside --band
+               (0.2 m = 2 % of the step) for the last 2 s of the hold; settling time = when the error last left the
+               band, from the step start (monitor, 3-D)
+  oscillating  reached, but the error during the last 2 s of the hold left the band (bounded: no divergence)
   failed safe  fly aborted (exit != 0, e.g. stale telemetry or its divergence guard) or was stopped after
                --timeout s without converging, and the vehicle stayed bounded (never more than 5 m farther
                from the target than it started, tilt < 60 deg) and ended in a hold/land mode or on the ground
@@ -137,7 +139,7 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
     res = {"loss_pct": loss, "delay_ms": delay, "jitter_ms": jitter}
     try:
         fly = start([sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
-                     "--target", *map(str, TARGET), "--hold", "2", "--no-land", "--output", args.output,
+                     "--target", *map(str, TARGET), "--hold", str(args.hold), "--no-land", "--output", args.output,
                      "--out", str(cell / "fly")], cell / "fly.log")
         time.sleep(0.8)
         veh = start([sys.executable, "-m", "sim_vehicle", "--out", f"udpout:127.0.0.1:{relay.listen_address[1]}",
@@ -187,10 +189,22 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
         # after a normal --no-land completion the vehicle's own offboard-loss failsafe flies (the last setpoint
         # is held for COM_OF_LOSS_T, then AUTO.LOITER): reported (max_err_after_m), not counted as divergence
         normal_end = rc == 0 and res["reached"]
+        # settling from the monitor (3-D error, unimpaired link): last time the error left the band while
+        # quadlink was flying, relative to the step start; the last 2 s of the hold must be inside the band
+        under = [(t, e) for t, e, ph in mon.trace if ph == "under quadlink"]
+        res["hold_err_m"] = None
+        if under:
+            t_end = under[-1][0]
+            last = [e for t, e in under if t >= t_end - 2.0]
+            res["hold_err_m"] = round(max(last), 3)
+            out_of_band = [t for t, e in under if e > args.band]
+            res["settle_monitor_s"] = round((out_of_band[-1] if out_of_band else under[0][0]) - under[0][0], 2)
         if mon.diverged and not (normal_end and "after quadlink" in mon.diverged):
             res["outcome"], res["why"] = "diverged", mon.diverged
-        elif rc == 0 and res["reached"]:
+        elif normal_end and res["hold_err_m"] is not None and res["hold_err_m"] <= args.band:
             res["outcome"], res["why"] = "converged", ""
+        elif normal_end:
+            res["outcome"], res["why"] = "oscillating", f"hold error up to {res['hold_err_m']} m (bounded)"
         else:
             res["outcome"], res["why"] = "failed safe", res["abort"] or f"exit {rc}"
         res["wall_s"] = round(time.monotonic() - t0, 1)
@@ -204,13 +218,21 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
     return res
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
+    signal.signal(signal.SIGTERM, _terminate)     # so the children are stopped (finally blocks) on SIGTERM
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--loss", default="0,10,20,30,50", help="loss percentages (comma list)")
     ap.add_argument("--delay", default="0,20,50,100,200", help="one-way delays in ms (comma list)")
     ap.add_argument("--jitter-frac", type=float, default=0.0, help="jitter as a fraction of the delay")
     ap.add_argument("--output", choices=("attitude", "rates", "actuator"), default="attitude")
     ap.add_argument("--timeout", type=float, default=45.0, help="wall seconds per flight before Ctrl-C")
+    ap.add_argument("--hold", type=float, default=5.0, help="hold at the target [s] (default 5)")
+    ap.add_argument("--band", type=float, default=0.2, help="settling band [m] (2 %% of the 10 m step)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", default="out/impair_grid.json")
     ap.add_argument("--out-dir", default="out/impair_grid")
@@ -225,7 +247,8 @@ def main(argv=None) -> int:
             r = run_cell(loss, delay, delay * args.jitter_frac, args, out)
             rows.append(r)
             print(f"loss {loss:4g} %  delay {delay:5g} ms: {r['outcome']:11s} reached {r.get('reached_s')} s, "
-                  f"settling {r.get('settling_s')} s, "
+                  f"settling {r.get('settle_monitor_s')} s (fly metrics {r.get('settling_s')}), hold err "
+                  f"{r.get('hold_err_m')} m, "
                   f"max err {r.get('max_err_m')} m (after quadlink {r.get('max_err_after_m')}), max tilt {r.get('max_tilt_deg')} deg"
                   f"{'  (' + r['why'] + ')' if r['why'] else ''}", flush=True)
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -239,8 +262,9 @@ def main(argv=None) -> int:
         for delay in delays:
             r = next(c for c in rows if c["loss_pct"] == loss and c["delay_ms"] == delay)
             if r["outcome"] == "converged":
-                st = f"settled {r['settling_s']} s" if r["settling_s"] is not None else "2 % band not held"
-                cells.append(f"converged: within 0.1 m at {r['reached_s']} s, {st}")
+                cells.append(f"converged, settles {r['settle_monitor_s']} s")
+            elif r["outcome"] == "oscillating":
+                cells.append(f"oscillating ±{r['hold_err_m']} m")
             elif r["outcome"] == "error":
                 cells.append(f"error ({r['why'][:40]})")
             elif r["outcome"] == "failed safe":
