@@ -133,7 +133,7 @@ def test_key_never_echoed(tmp_path, form):
     finally:
         veh.stop()
     text = veh.text()
-    assert "signing on" in text
+    assert "signing on" in text and "loopback only" in text
     assert KEY_HEX.lower() not in text.lower() and KEY_HEX[:16].lower() not in text.lower()
 
 
