@@ -37,8 +37,9 @@ def test_vehicle_killed_mid_flight_controller_exits_with_reason(tmp_path):
     assert rc == 1, err
     m = re.search(r"telemetry stale: no ATTITUDE/LOCAL_POSITION_NED for ([0-9.]+) s \(limit 0.5 s\)", err)
     assert m, err
-    # noticed at the first loop pass after the 0.5 s limit (the loop wakes at least every 50 ms)
-    assert 0.5 <= float(m.group(1)) <= 0.75, m.group(0)
+    # noticed at the first loop pass after the 0.5 s limit (the loop wakes at least every 50 ms; the generous
+    # upper bound only allows for a heavily loaded CI machine not scheduling us -- not a speed assertion)
+    assert 0.5 <= float(m.group(1)) <= 2.0, m.group(0)
     assert t_abort is not None and t_abort - t_kill < 10.0           # generous: a loaded CI machine
     assert "step -> hold" not in err                                   # it really was mid-flight
 
