@@ -75,9 +75,13 @@ def test_as_printed_run_reports_the_divergence_and_writes_nulls(tmp_path, capsys
     (["--reference", "ramp"], "'ramp'"),
     (["--rate-hz", "300"], "'1000'"),                       # physics 1000 Hz not a multiple of 300
     (["--mixer", "fancy"], "'fancy'"),
+    (["--target", "1", "2"], "--target"),
 ])
 def test_bad_arguments_give_one_line_naming_the_value(tmp_path, capsys, argv, needle):
-    rc = main(["simulate", "--out", str(tmp_path), "--no-plots", "--duration", "0.1"] + argv)
+    try:
+        rc = main(["simulate", "--out", str(tmp_path), "--no-plots", "--duration", "0.1"] + argv)
+    except SystemExit as e:            # argparse-level errors exit from the parser
+        rc = e.code
     err = capsys.readouterr().err.strip()
     assert rc != 0
     assert len(err.splitlines()) == 1 and needle in err, err

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -49,6 +50,11 @@ def add_parser(subparsers):
     p.add_argument("--out", metavar="DIR", default="out/simulate", help="output directory (default out/simulate)")
     p.add_argument("--no-plots", action="store_true", help="write metrics.json only")
     p.set_defaults(run=run)
+
+    def one_line_error(message):       # argparse's own errors (e.g. two values for --target) in one line too
+        print(f"quadlink simulate: {message} (see quadlink simulate --help)", file=sys.stderr)
+        sys.exit(2)
+    p.error = one_line_error
     return p
 
 
