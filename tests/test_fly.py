@@ -7,6 +7,7 @@ opinion). In actuator mode the flown Table I metrics match offline `simulate` wi
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -133,3 +134,18 @@ def test_other_link_kinds(tmp_path, link):
     xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
     assert np.linalg.norm(xs - np.array([1.0, -1.0, 2.0]), axis=1).min() <= 0.1
     assert rows[-1][2] == "0"
+
+
+def test_free_running_vehicle_at_speedup(tmp_path):
+    """Not lockstep: the vehicle runs on its own clock at 4x wall speed. All phase timing uses the vehicle's
+    time_boot_ms, so the 1 s hold is 1 s of vehicle time and the flight is the same as in lockstep."""
+    with Flight(tmp_path, "ardupilot", "attitude", lockstep=False, vehicle_extra=("--speedup", "4"),
+                fly_extra=("--param", "GUID_OPTIONS=8", "--target", "2", "2", "3", "--hold", "1")) as f:
+        assert f.wait() == 0, f.err.text()
+    rows = f.vehicle_rows()
+    xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
+    assert np.linalg.norm(xs - np.array([2.0, 2.0, 3.0]), axis=1).min() <= 0.1, f.err.text()
+    assert rows[-1][2] == "0" and float(rows[-1][3 + 6]) < 0.05
+    m = re.search(r"t=\s*([0-9.]+)s step -> hold.*\n.*t=\s*([0-9.]+)s hold -> land", f.err.text())
+    # (a wall-clock hold would be 4 s of vehicle time here; 0.1 s allows for telemetry batching under load)
+    assert m and abs(float(m.group(2)) - float(m.group(1)) - 1.0) <= 0.1, f.err.text()
