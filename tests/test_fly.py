@@ -146,6 +146,7 @@ def test_free_running_vehicle_at_speedup(tmp_path):
     xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
     assert np.linalg.norm(xs - np.array([2.0, 2.0, 3.0]), axis=1).min() <= 0.1, f.err.text()
     assert rows[-1][2] == "0" and float(rows[-1][3 + 6]) < 0.05
-    m = re.search(r"t=\s*([0-9.]+)s step -> hold.*\n.*t=\s*([0-9.]+)s hold -> land", f.err.text())
+    a = re.search(r"t=\s*([0-9.]+)s step -> hold", f.err.text())
+    b = re.search(r"t=\s*([0-9.]+)s hold -> land", f.err.text())
     # (a wall-clock hold would be 4 s of vehicle time here; 0.1 s allows for telemetry batching under load)
-    assert m and abs(float(m.group(2)) - float(m.group(1)) - 1.0) <= 0.1, f.err.text()
+    assert a and b and abs(float(b.group(1)) - float(a.group(1)) - 1.0) <= 0.1, f.err.text()
