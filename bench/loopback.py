@@ -56,7 +56,17 @@ def stop(p):
             p.wait()
 
 
-def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None):
+def proc_cpu_s(pid) -> float:
+    """utime + stime of a process [s] (Linux /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
     port = free_port()
     params = (("GUID_OPTIONS", 8.0),) if autopilot == "ardupilot" and output != "actuator" else ()
     cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", output=output, autopilot=autopilot, rate_hz=rate_hz,
@@ -64,10 +74,22 @@ def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None):
     f = Flight(cfg)
     f.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component)
     f._own_conn = True
-    f.tick_hook = hook
     veh = start_vehicle(autopilot, port, lockstep, rate_hz)
+    marks = {}
+
+    def _hook(rx, tx):
+        if "t0" not in marks and f.phase == "step":
+            marks["t0"] = (time.process_time(), proc_cpu_s(veh.pid))
+        if hook is not None:
+            hook(rx, tx)
+
+    f.tick_hook = _hook
     try:
         res = f.run()
+        if cpu is not None and "t0" in marks:
+            c0, v0 = marks["t0"]
+            cpu["controller_s"] = time.process_time() - c0
+            cpu["vehicle_s"] = proc_cpu_s(veh.pid) - v0
     finally:
         stop(veh)
     if res.code != 0:
@@ -95,8 +117,9 @@ def main(argv=None) -> int:
     rtfs, lat_all = [], []
     for i in range(args.runs):
         lat = []
+        cpu = {}
         res = fly(args.autopilot, args.output, True, args.rate_hz, 20.0,
-                  hook=lambda rx, tx: lat.append(tx - rx))
+                  hook=lambda rx, tx: lat.append(tx - rx), cpu=cpu)
         sim_s = res.vehicle_between("step", "done") or res.vehicle_between("step", "hold")
         wall_s = res.wall_between("step", "done")
         rtfs.append(sim_s / wall_s)
@@ -104,6 +127,11 @@ def main(argv=None) -> int:
         print(f"  lockstep run {i + 1}: {sim_s:.2f} s of vehicle time in {wall_s:.3f} s wall = "
               f"{sim_s / wall_s:.1f}x real time ({res.stats['ticks']} ticks, "
               f"{wall_s / max(res.stats['ticks'], 1) * 1e6:.0f} us per lockstep round trip)")
+        if cpu:
+            n = max(res.stats["ticks"], 1)
+            cc, vc = cpu["controller_s"], cpu["vehicle_s"]
+            print(f"    CPU per step: controller {cc / n * 1e6:.0f} us, vehicle {vc / n * 1e6:.0f} us -> "
+                  f"bound on an idle machine (CPU only, serial lockstep): {20.0 / (cc + vc):.1f}x")
     print(f"LOCKSTEP real-time factor (20 s step): best {max(rtfs):.1f}x, median {float(np.median(rtfs)):.1f}x "
           f"(target >= 50x)")
     print(f"  controller share per step (telemetry receipt -> setpoint send): p50 {pct(lat_all, 50) * 1e6:.0f} us, "
