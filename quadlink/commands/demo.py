@@ -24,8 +24,9 @@ RECORD_S = 20.0          # the paper's Fig. 3/4 horizon, and `quadlink simulate`
 
 
 def add_parser(subparsers) -> None:
+    import argparse
     p = subparsers.add_parser("demo", help="fly the paper's step against the bundled vehicle over UDP",
-                              description=__doc__)
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="out/demo", metavar="DIR", help="report directory (default out/demo)")
     p.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
     p.add_argument("--output", choices=OUTPUTS, default="actuator",

@@ -67,6 +67,8 @@ def add_arguments(p) -> None:
     p.add_argument("--max-rtt-ms", type=float, default=250.0,
                    help="abort (land) when the TIMESYNC round trip exceeds this (default 250, 0 = off)")
     p.add_argument("--min-step-s", type=float, default=0.0, help=argparse_suppress())
+    p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S",
+                   help="give up if no autopilot HEARTBEAT arrives within S seconds (default 15)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -76,7 +78,9 @@ def argparse_suppress():
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("fly", help="fly a MAVLink vehicle with the SMC (offboard)", description=__doc__)
+    import argparse
+    p = subparsers.add_parser("fly", help="fly a MAVLink vehicle with the SMC (offboard)", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p)
     p.set_defaults(run=run)
 
@@ -104,7 +108,7 @@ def config_from_args(args):
         raise ValueError(f"--max-rtt-ms must be a finite number >= 0, got {args.max_rtt_ms!r}")
     return FlyConfig(signing_key=key, signing_link_id=args.signing_link_id, require_signing=args.require_signing,
                      resume=args.resume, max_rtt_s=args.max_rtt_ms / 1000.0,
-                     connect=args.connect, target=target, yaw_rad=yaw, output=args.output,
+                     heartbeat_timeout_s=args.heartbeat_timeout, connect=args.connect, target=target, yaw_rad=yaw, output=args.output,
                      autopilot=args.autopilot, rate_hz=args.rate_hz, hold_s=args.hold, land=not args.no_land,
                      log=args.log, out=args.out, stale_s=args.stale_s,
                      fence=Fence(box_m=args.fence_box, ceiling_m=args.ceiling),
