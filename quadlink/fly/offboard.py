@@ -11,6 +11,13 @@
 Frames: quadlink.frames does every sign flip: Euler (phi, theta, psi) -> NED (phi, -theta, -psi) -> quaternion
 rotating LOCAL_NED into BODY_FRD (ML-XML SET_ATTITUDE_TARGET.q); body rates (p, q, r) -> (p, -q, -r).
 
+Which attitude: the *filtered* reference `SMCController.attitude_ref` (the paper cascade's own command
+filter, 25 rad/s critically damped), not the raw position-loop output. The raw output carries the position
+SMC's sign-function chatter (k_switch_xy, up to the 125 Hz Nyquist rate of a 250 Hz loop); the filter
+attenuates it ~1000x before it reaches a real autopilot's attitude loop, at the cost of ~0.08 s of lag
+(the bundled vehicle's onboard SMC filters once more; flown x/y rise times stay within ~7 % of `simulate`).
+The rates output sends eq (25)'s body rates, which are built on the same filtered reference.
+
 Thrust (reference §1.1, §2, frames.md "U1 -> normalized thrust"): `thrust = clip(U1 / T_max, 0, 1)` with
 T_max = m g / hover_throttle, hover_throttle read from the vehicle (PX4 MPC_THR_HOVER, ArduPilot
 MOT_THST_HOVER). This assumes the autopilot's thrust setpoint is linear in force (PX4 THR_MDL_FAC = 1, or the
