@@ -150,3 +150,16 @@ def test_free_running_vehicle_at_speedup(tmp_path):
     b = re.search(r"t=\s*([0-9.]+)s hold -> land", f.err.text())
     # (a wall-clock hold would be 4 s of vehicle time here; 0.1 s allows for telemetry batching under load)
     assert a and b and abs(float(b.group(1)) - float(a.group(1)) - 1.0) <= 0.1, f.err.text()
+
+
+def test_ardupilot_guided_nogps(tmp_path):
+    """--nogps: ArduPilot's GUIDED_NOGPS (20), which accepts only SET_ATTITUDE_TARGET (reference §2)."""
+    with Flight(tmp_path, "ardupilot", "attitude",
+                fly_extra=("--nogps", "--param", "GUID_OPTIONS=8", "--target", "1", "1", "2", "--hold", "0.5")) as f:
+        assert f.wait() == 0, f.err.text()
+    assert "request GUIDED_NOGPS" in f.err.text()
+    rows = f.vehicle_rows()
+    assert "GUIDED_NOGPS" in {r[1] for r in rows}
+    xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
+    assert np.linalg.norm(xs - np.array([1.0, 1.0, 2.0]), axis=1).min() <= 0.1
+    assert rows[-1][2] == "0"

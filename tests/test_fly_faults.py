@@ -9,6 +9,7 @@ failsafe timing is measured on the vehicle's clock (time_boot_ms), never on our 
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -135,3 +136,33 @@ def test_mode_change_by_another_client_ends_the_flight_without_fighting(tmp_path
     assert rc == 1, err
     assert "left OFFBOARD (now AUTO.LOITER)" in err, err
     assert "-> land" not in err
+
+
+def test_refuses_to_take_over_a_vehicle_already_flying(tmp_path, proc):
+    """Another client arms the vehicle and takes off; quadlink (without --resume) must refuse before sending a
+    single command that changes anything: never arm / take over a vehicle that is in the air."""
+    import subprocess
+
+    from conftest import free_udp_port
+    from flyhelpers import LineReader, fly_argv, vehicle_argv
+    from quadlink.link import MavConnection
+    fly_port, gcs_port = free_udp_port(), free_udp_port()
+    gcs = MavConnection(f"udpin:127.0.0.1:{gcs_port}", 250, 190)
+    try:
+        proc(vehicle_argv("px4", [fly_port, gcs_port], lockstep=False, extra=("--speedup", "4")),
+             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert gcs.wait_message("HEARTBEAT", 30) is not None
+        gcs.send(gcs.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))             # arm
+        assert gcs.wait_message("COMMAND_ACK", 5, lambda m: m.command == 400 and m.result == 0) is not None
+        gcs.send(gcs.mav.command_long_encode(1, 1, 22, 0, 0, 0, 0, math.nan, math.nan, math.nan, 5.0))  # takeoff
+        assert gcs.wait_message("COMMAND_ACK", 5, lambda m: m.command == 22 and m.result == 0) is not None
+        assert gcs.wait_message("EXTENDED_SYS_STATE", 20, lambda m: m.landed_state == 2) is not None  # IN_AIR
+        fly = proc(fly_argv(fly_port, "attitude", tmp_path / "out"), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        err = LineReader(fly.stderr)
+        rc = fly.wait(60)
+        text = err.text()
+    finally:
+        gcs.close()
+    assert rc == 2, text
+    assert "refused before arming" in text and "already armed" in text, text
+    assert "-> arm" not in text and "-> stream" not in text
