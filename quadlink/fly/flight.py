@@ -47,9 +47,10 @@ NCOL = len(LOG_COLUMNS)
 PHASES = ("wait_heartbeat", "detect", "configure", "wait_telemetry", "preflight", "stream", "arm", "offboard",
           "step", "hold", "land", "wait_landed", "disarm", "done", "abort")
 PHASE_CODE = {p: i for i, p in enumerate(PHASES)}
-# The per-tick log (report internals) is kept at the full rate for the step and the first LOG_FULL_HOLD_S of
-# the hold (and at least min_step_s from the step start), then at 1 row/s: a 30-minute hold would otherwise
-# keep 45 doubles x 250 Hz = 90 kB/s in memory (measured by bench/soak.py, docs/reliability.md).
+# The per-tick log (report internals) covers the step and the first LOG_FULL_HOLD_S of the hold (and at least
+# min_step_s from the step start); later hold ticks are not logged: a 30-minute hold would otherwise keep
+# 45 doubles x 250 Hz = 90 kB/s in memory (found by bench/soak.py; 1 row/s still grew ~20 KiB/min plus
+# array reallocation steps of MBs; docs/reliability.md).
 LOG_FULL_HOLD_S = 30.0
 
 
@@ -151,7 +152,6 @@ class Flight:
         self.u = (self.airframe.weight_N, 0.0, 0.0, 0.0)
         self.omega = 0.0
         self.buf = array.array("d")
-        self._last_log_t = -1.0
         self.n_ticks = 0
         self.n_setpoints = 0
         self.check_stale = False
@@ -334,11 +334,9 @@ class Flight:
                 self.tick_hook(tel.rx_wall, tx)
             if self.phase == "hold" and self.arrived_t is not None and \
                     t - max(self.arrived_t + LOG_FULL_HOLD_S, self.step_t0 + self.cfg.min_step_s) > 0:
-                # long holds (soak): one row per second after the first LOG_FULL_HOLD_S, so memory stays flat
-                if t - self._last_log_t < 1.0:
-                    self.n_setpoints += 1
-                    return
-            self._last_log_t = t
+                # long holds (soak): no rows after the first LOG_FULL_HOLD_S of the hold, so memory stays flat
+                self.n_setpoints += 1
+                return
             self.buf.append(t)
             self.buf.extend(st)
             self.buf.extend(u)
