@@ -63,7 +63,8 @@ class Commands:
             result, reason = r[0], r[1]
             after = r[2] if len(r) > 2 else None
         if result not in (ACCEPTED,):
-            v.log(f"COMMAND {m.command} from {m.get_srcSystem()}/{m.get_srcComponent()}: result {result} ({reason})")
+            v.log(f"COMMAND {m.command} from {m.get_srcSystem()}/{m.get_srcComponent()}: result {result} ({reason})",
+                  key=f"cmd:{result}:{reason[:12]}")
         link.send(ml.MAVLink_command_ack_message(m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
         if after is not None:
             after()
@@ -80,7 +81,7 @@ class Commands:
             if not force:
                 ok, why = self._arm_checks()
                 if not ok:
-                    v.statustext(4, f"Arming denied: {why}")
+                    v.statustext(4, f"Arming denied: {why}", refusal=True)
                     return DENIED, why
             fc.arm(v.t_us)
             return ACCEPTED, ""
@@ -88,7 +89,7 @@ class Commands:
             if not fc.armed:
                 return ACCEPTED, "already disarmed"
             if not v.physics.landed and not force:
-                v.statustext(4, "Disarming denied: not landed")
+                v.statustext(4, "Disarming denied: not landed", refusal=True)
                 return DENIED, "in air"
             fc.disarm("commanded" + (" (forced)" if force else ""))
             return ACCEPTED, ""
@@ -115,11 +116,11 @@ class Commands:
         if mode == fc.mode:
             return ACCEPTED, "already in mode"
         if mode == "OFFBOARD" and not fc.offboard_stream_ok(v.t_us):
-            v.statustext(4, "Switching to Offboard denied: no setpoint stream")
+            v.statustext(4, "Switching to Offboard denied: no setpoint stream", refusal=True)
             return TEMP_REJECTED, "no offboard setpoint stream"
         if mode == "OFFBOARD" and src is not None and src != fc.controller_id and src != v.cfg.controller:
             # takeover rule: whoever asks for OFFBOARD must be the one streaming (docs/reliability.md)
-            v.statustext(4, "Switching to Offboard denied: setpoints come from another sender")
+            v.statustext(4, "Switching to Offboard denied: setpoints come from another sender", refusal=True)
             return TEMP_REJECTED, f"setpoints are streamed by {fc.controller_id}, not by the requester"
         if mode == "TAKEOFF":
             if not fc.armed:

@@ -61,7 +61,7 @@ class Services:
             p = t.set_from_wire(name, m.param_value, m.param_type)
             v.log(f"param {name} set")
         except ParamError as e:
-            v.statustext(4, f"Param not set: {e}"[:50])
+            v.statustext(4, f"Param not set: {e}"[:50], refusal=True)
             v.log(f"PARAM_SET refused: {e}")
             p = t.by_name.get(name)
             if p is None:
@@ -85,7 +85,7 @@ class Services:
             result = ml.MAV_MISSION_ACCEPTED
         else:
             result = ml.MAV_MISSION_UNSUPPORTED
-            self.v.statustext(4, "Mission upload not supported by sim_vehicle")
+            self.v.statustext(4, "Mission upload not supported by sim_vehicle", refusal=True)
         link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(), result, mt))
 
     def mission_clear_all(self, link, m):

@@ -6,6 +6,7 @@ Loops: real time (`--speedup F`, F = 0 as fast as possible) here, lockstep in si
 """
 from __future__ import annotations
 
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from quadlink.params import Airframe, Gains
 
 from . import setpoints as spm
 from .commands import Commands
-from .modes import OFFBOARD_MODES, FlightControl
+from .modes import FlightControl
 from .params import ParamTable
 from .personality import personality
 from .physics import Physics
@@ -24,7 +25,11 @@ from .services import Services
 from .telemetry import DEFAULT_HZ, Streams, Telemetry
 
 DEFAULT_OUTS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
+LOG_LINES_PER_S = 20          # stderr budget (hostile input must not turn into a log flood)
+POLL_BUDGET_S = 0.002         # at most this long handling input before physics/telemetry get their turn
+POLL_CHUNK = 32               # datagrams per link per round
 RADIO_STATUS_ID = ml.MAVLINK_MSG_ID_RADIO_STATUS
+_DIGITS = re.compile(r"[-+]?[\d.]+(?:e[-+]?\d+)?")
 
 
 @dataclass
@@ -96,8 +101,11 @@ class Vehicle:
         self.crashes = 0
         self.load_permille = 0
         self._log_times: dict = {}
+        self._log_window = [0.0, 0, 0]         # window start, lines printed, lines suppressed
+        self._st_times: dict = {}
         self._pending_heartbeat = False
         self.stop_requested = False
+        self._rx_seen: dict = {}
         self._tlog = TlogWriter(cfg.tlog, lambda: self.t_us) if cfg.tlog else None
         self._csv = open(cfg.log, "w") if cfg.log else None
         if self._csv:
@@ -137,14 +145,35 @@ class Vehicle:
         """A log line on stderr, at most one per second per key (so hostile input cannot flood it)."""
         if self.cfg.quiet:
             return
-        k = key or text[:24]
+        k = key or _DIGITS.sub("#", text[:60])      # same message with other numbers: same key
         now = time.monotonic()
         if now - self._log_times.get(k, -10.0) < 1.0:
             return
+        if now - self._log_window[0] >= 1.0:           # at most LOG_LINES_PER_S lines a second in all
+            if self._log_window[2]:
+                print(f"sim_vehicle: [{self.t_us / 1e6:9.3f}] ({self._log_window[2]} log lines suppressed)",
+                      file=sys.stderr, flush=True)
+            self._log_window = [now, 0, 0]
+        if self._log_window[1] >= LOG_LINES_PER_S:
+            self._log_window[2] += 1
+            return
+        self._log_window[1] += 1
+        if len(self._log_times) > 4096:
+            self._log_times.clear()
         self._log_times[k] = now
         print(f"sim_vehicle: [{self.t_us / 1e6:9.3f}] {text}", file=sys.stderr, flush=True)
 
-    def statustext(self, severity: int, text: str) -> None:
+    def statustext(self, severity: int, text: str, refusal: bool = False) -> None:
+        """STATUSTEXT on every link. refusal=True (answers to requests a peer can repeat at will): at most one a
+        second per message, so hostile input cannot turn into a STATUSTEXT flood on the other links."""
+        if refusal:
+            k = "st:" + _DIGITS.sub("#", text)
+            now = time.monotonic()
+            if now - self._st_times.get(k, -10.0) < 1.0:
+                return
+            if len(self._st_times) > 1024:
+                self._st_times.clear()
+            self._st_times[k] = now
         msg = ml.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
         for ln in self.links:
             ln.send(msg)
@@ -152,7 +181,7 @@ class Vehicle:
 
     def count_ignored(self, what: str) -> None:
         self.ignored_messages += 1
-        self.log(f"ignored: {what} (total {self.ignored_messages})", key="ign:" + what[:16])
+        self.log(f"ignored: {what} (total {self.ignored_messages})", key="ign:" + _DIGITS.sub("#", what[:40]))
 
     def addressed_to_me(self, m, what: str) -> bool:
         ts, tc = getattr(m, "target_system", 0), getattr(m, "target_component", 0)
@@ -289,14 +318,26 @@ class Vehicle:
                 select.select(self.links, (), (), timeout_s)
             except (OSError, ValueError):
                 time.sleep(timeout_s)
+        # Handle what has arrived, but for at most POLL_BUDGET_S of CPU: under a flood the rest stays queued in
+        # the sockets (the kernel drops the excess) and physics, control and telemetry keep their schedule.
         tlog = self._tlog
-        for ln in self.links:
-            for m in ln.poll(0.0):
-                if tlog is not None:
-                    ln.log_rx(m)         # logged as handled, so lockstep logs don't depend on batching
-                self.dispatch(ln, m)
-                if self.stop_requested:
-                    return
+        deadline = time.monotonic() + POLL_BUDGET_S
+        busy = True
+        while busy:
+            busy = False
+            for ln in self.links:
+                msgs = ln.poll(0.0, POLL_CHUNK)
+                if ln.stats.rx_datagrams != self._rx_seen.get(id(ln)):
+                    self._rx_seen[id(ln)] = ln.stats.rx_datagrams
+                    busy = True
+                for m in msgs:
+                    if tlog is not None:
+                        ln.log_rx(m)     # logged as handled, so lockstep logs don't depend on batching
+                    self.dispatch(ln, m)
+                    if self.stop_requested:
+                        return
+            if time.monotonic() >= deadline:
+                return
 
     def advance_period(self) -> None:
         """One control tick, then `period_steps` physics steps; t_us advances by period_us."""

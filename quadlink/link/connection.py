@@ -38,7 +38,7 @@ from typing import Callable
 os.environ["MAVLINK20"] = "1"
 from .endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
 from .signing import KEY_LEN, signing_timestamp_now  # noqa: E402
-from .parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_into  # noqa: E402,F401
+from .parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
 from .tlog import TlogWriter  # noqa: E402
 
 _MAX_DATAGRAMS_PER_POLL = 2048
@@ -245,8 +245,9 @@ class MavConnection:
         s = self._listen if self._listen is not None else self._sock
         return s.fileno() if s is not None else -1
 
-    def poll(self, timeout_s: float = 0.0) -> list:
-        """Wait up to timeout_s for input, then return every valid message that has arrived (maybe [])."""
+    def poll(self, timeout_s: float = 0.0, max_datagrams: int = _MAX_DATAGRAMS_PER_POLL) -> list:
+        """Wait up to timeout_s for input, then return the valid messages of at most `max_datagrams` datagrams
+        (UDP; the rest stay queued in the socket for the next call), maybe []."""
         if self._closed:
             return []
         if self.endpoint.kind in ("udpin", "udpout"):
@@ -254,17 +255,17 @@ class MavConnection:
                 r, _, _ = select.select((self._sock,), (), (), timeout_s)
                 if not r:
                     return []
-            return self._poll_udp()
+            return self._poll_udp(max_datagrams)
         return self._poll_tcp(timeout_s)
 
-    def _poll_udp(self) -> list:
+    def _poll_udp(self, max_datagrams: int) -> list:
         out: list = []
         recv = self._sock.recvfrom_into
         view = self._rview
         st = self.stats
         mav = self.mav
         peers = self._peers
-        for _ in range(_MAX_DATAGRAMS_PER_POLL):
+        for _ in range(max_datagrams):
             try:
                 n, addr = recv(self._rbuf)
             except (BlockingIOError, InterruptedError):
@@ -332,6 +333,8 @@ class MavConnection:
             self._sock = None
 
     def _parse(self, parser, data, out: list, addr, datagram: bool) -> bool:
+        if datagram:
+            return parse_datagram(parser, data, out, self.stats, self._tlog_rx, addr)
         return parse_into(parser, data, out, self.stats, self._tlog_rx, addr, datagram)
 
     def log_rx(self, msg) -> None:

@@ -117,3 +117,79 @@ def parse_into(parser, data, out: list, st: LinkStats, tlog, addr, datagram: boo
         st.rx_bad += 1
         reset_parser(parser)
     return good
+
+
+_V1, _V2 = mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2
+_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+_MSG_MAP = mavlink.mavlink_map
+
+
+def _count_error(st: LinkStats, reason: str) -> None:
+    st.rx_bad += 1
+    if reason == "Invalid signature":
+        st.rx_sig_rejected += 1
+    elif reason.startswith("invalid MAVLink CRC"):
+        st.rx_crc_errors += 1
+    else:
+        st.rx_parse_errors += 1
+
+
+def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
+    """Parse one UDP datagram (any number of whole packets). Same results and counters as `parse_into`, but
+    framed here: junk is skipped with bytes.find (C speed) instead of pymavlink's byte-at-a-time resync loop,
+    and each frame goes straight to `parser.decode` (CRC, signature, payload). A frame that fails is skipped
+    whole, as pymavlink's robust parser does. True if any message was valid."""
+    buf = bytes(data)
+    n = len(buf)
+    i = 0
+    good = False
+    find = buf.find
+    while i < n:
+        j2, j1 = find(b"\xfd", i), find(b"\xfe", i)
+        j = j2 if j1 < 0 or (0 <= j2 < j1) else j1
+        if j < 0:
+            st.rx_bad += 1
+            st.rx_parse_errors += 1              # junk without a start marker (pymavlink: "Bad prefix")
+            return good
+        if j > i:
+            st.rx_bad += 1
+            st.rx_parse_errors += 1
+        if buf[j] == _V2:
+            if n - j < 3:
+                break
+            flags = buf[j + 2]
+            total = mavlink.HEADER_LEN_V2 + buf[j + 1] + 2 + (mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if flags & _SIGNED else 0)
+        else:
+            if n - j < 2:
+                break
+            flags = 0
+            total = mavlink.HEADER_LEN_V1 + buf[j + 1] + 2
+        if j + total > n:
+            break                                 # truncated: counted below
+        i = j + total
+        if flags & ~_SIGNED:
+            _count_error(st, "invalid incompat_flags")
+            continue
+        try:
+            m = parser.decode(bytearray(buf[j:i]))
+        except mavlink.MAVError as e:
+            _count_error(st, e.message)
+            continue
+        except Exception:                         # never let one escape
+            _count_error(st, "decode error")
+            continue
+        if m._header.msgId < 0:                   # MAVLink_unknown: valid header, id not in the dialect
+            st.rx_bad += 1
+            st.rx_unknown += 1
+            continue
+        good = True
+        st.rx_packets += 1
+        m._addr = addr
+        if tlog is not None:
+            tlog.write(m._msgbuf)
+        out.append(m)
+    else:
+        return good
+    st.rx_truncated += 1                          # the datagram ended inside a packet
+    st.rx_bad += 1
+    return good
