@@ -284,3 +284,43 @@ def test_tlog_is_readable_by_pymavlink(tmp_path, pair):
     assert types == ["SYSTEM_TIME"] * 5 + ["ATTITUDE"], types
     assert [m.time_boot_ms for m in msgs[:5]] == list(range(5)) and msgs[5].time_boot_ms == 77
     assert msgs[0]._timestamp == pytest.approx(1.0) and msgs[5]._timestamp == pytest.approx(1.005)
+
+
+def test_fast_datagram_framing_matches_pymavlink_robust_parser():
+    """parse_datagram (bytes.find framing) must accept and count exactly what pymavlink's robust parser does."""
+    import random
+    from quadlink.link.parser import LinkStats, new_parser, parse_datagram, parse_into
+    rng = random.Random(7)
+    tx = new_parser(9, 1, None)
+    good = [tx.heartbeat_encode(2, 12, 0, 0, 3).pack(tx), tx.attitude_encode(1, 0.1, 0.2, 0.3, 0, 0, 0).pack(tx),
+            tx.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(tx),
+            tx.statustext_encode(6, b"hello", 0, 0).pack(tx)]
+    v1 = b"\xfe\x09\x00\x01\x01\x00" + bytes(9) + b"\x00\x00"           # MAVLink 1 frame with a bad CRC
+    dgs = []
+    for i in range(3000):
+        k = i % 7
+        if k == 0:
+            d = bytes(rng.getrandbits(8) for _ in range(rng.randrange(1, 400)))
+        elif k == 1:
+            d = bytearray(rng.choice(good))
+            d[rng.randrange(len(d))] ^= 1 << rng.randrange(8)
+        elif k == 2:
+            g = rng.choice(good)
+            d = g[:rng.randrange(1, len(g))]
+        elif k == 3:
+            d = b"".join(rng.choice(good) for _ in range(rng.randrange(1, 5)))
+        elif k == 4:
+            d = bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 20))) + rng.choice(good) + v1
+        elif k == 5:
+            d = rng.choice(good) + bytes([0xFD, rng.randrange(256), rng.randrange(256)])
+        else:
+            d = b"\xfd" + bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 60)))
+        dgs.append(bytes(d))
+    sa, sb, oa, ob = LinkStats(), LinkStats(), [], []
+    pa, pb = new_parser(1, 1, None), new_parser(1, 1, None)
+    for d in dgs:
+        parse_datagram(pa, memoryview(d), oa, sa, None, None)
+        parse_into(pb, memoryview(d), ob, sb, None, None, True)
+    assert [bytes(m.get_msgbuf()) for m in oa] == [bytes(m.get_msgbuf()) for m in ob] and len(oa) > 800
+    assert sa.as_dict() == sb.as_dict()                                  # every counter, not only the total
+    assert sa.rx_crc_errors > 300 and sa.rx_truncated > 300 and sa.rx_parse_errors > 300
