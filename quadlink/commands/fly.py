@@ -64,8 +64,9 @@ def add_arguments(p) -> None:
     p.add_argument("--resume", action="store_true",
                    help="take over a vehicle that is already flying (e.g. after a controller restart): no arming, "
                         "the controller starts from the current state; --target is relative to where it is")
-    p.add_argument("--max-rtt-ms", type=float, default=250.0,
-                   help="abort (land) when the TIMESYNC round trip exceeds this (default 250, 0 = off)")
+    p.add_argument("--max-rtt-ms", type=float, default=150.0,
+                   help="abort (land) when the TIMESYNC round trip exceeds this (default 150, 0 = off; "
+                        "docs/reliability.md has the measured loss x delay grid)")
     p.add_argument("--min-step-s", type=float, default=0.0, help=argparse_suppress())
     p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S",
                    help="give up if no autopilot HEARTBEAT arrives within S seconds (default 15)")

@@ -86,7 +86,7 @@ class FlyConfig:
     signing_link_id: int = 0
     require_signing: bool = False             # refuse unsigned / badly signed input (needs signing_key)
     resume: bool = False                      # take over a vehicle that is already flying (controller restart)
-    max_rtt_s: float = 0.25                   # link guard round-trip limit (linkguard.py); 0 = off
+    max_rtt_s: float = 0.15                   # link guard round-trip limit (linkguard.py); 0 = off
 
 
 @dataclass

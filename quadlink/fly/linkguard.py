@@ -9,8 +9,9 @@ offboard-loss failsafe (COM_OF_LOSS_T / GUID_TIMEOUT) holds it.
   bundled sim_vehicle answer with ts1 mirrored (ML-DOC timesync.md, reference §4.2), so now - ts1 is the round
   trip through every queue on the way (radio, router, relay). The median of the last `window` replies above
   `max_rtt_s` aborts. A vehicle that never answers leaves the check off (said once in the log).
-  Default 0.25 s: the position loop still converged at 100 ms each way (0.2 s round trip) and did not at
-  150-200 ms each way (grid in docs/reliability.md).
+  Default 0.15 s: the position loop converged up to 50 ms each way (0.1 s round trip, any loss up to 30 %),
+  oscillated +-1.0-1.5 m at 100 ms each way, and without the guard diverged at 300 ms each way (grid in
+  docs/reliability.md).
 - Envelope (while flying the step or holding): farther from the target than the start was plus `margin_m`,
   or tilted beyond `max_tilt_rad`, is divergence, not a transient: abort.
 """
@@ -26,7 +27,7 @@ MSG_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC
 
 
 class LinkGuard:
-    def __init__(self, conn, target_system: int, target_component: int = 1, *, max_rtt_s: float = 0.25,
+    def __init__(self, conn, target_system: int, target_component: int = 1, *, max_rtt_s: float = 0.15,
                  probe_s: float = 0.25, window: int = 5, margin_m: float = 5.0, max_tilt_rad: float = math.radians(60),
                  say=None):
         self.conn = conn
