@@ -139,7 +139,7 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
     res = {"loss_pct": loss, "delay_ms": delay, "jitter_ms": jitter}
     try:
         fly = start([sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
-                     "--target", *map(str, TARGET), "--hold", str(args.hold), "--no-land", "--output", args.output,
+                     "--target", *map(str, TARGET), "--hold", str(args.hold), "--no-land", *(["--max-rtt-ms", f"{args.max_rtt_ms:g}"] if args.max_rtt_ms is not None else []), "--output", args.output,
                      "--out", str(cell / "fly")], cell / "fly.log")
         time.sleep(0.8)
         veh = start([sys.executable, "-m", "sim_vehicle", "--out", f"udpout:127.0.0.1:{relay.listen_address[1]}",
@@ -232,6 +232,7 @@ def main(argv=None) -> int:
     ap.add_argument("--output", choices=("attitude", "rates", "actuator"), default="attitude")
     ap.add_argument("--timeout", type=float, default=45.0, help="wall seconds per flight before Ctrl-C")
     ap.add_argument("--hold", type=float, default=5.0, help="hold at the target [s] (default 5)")
+    ap.add_argument("--max-rtt-ms", type=float, default=None, help="pass --max-rtt-ms to quadlink fly")
     ap.add_argument("--band", type=float, default=0.2, help="settling band [m] (2 %% of the 10 m step)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", default="out/impair_grid.json")
