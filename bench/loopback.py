@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -27,14 +26,6 @@ sys.path.insert(0, str(ROOT))
 
 from quadlink.fly.flight import Flight, FlyConfig  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
-
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def start_vehicle(autopilot, port, lockstep, rate_hz):
@@ -67,12 +58,12 @@ def proc_cpu_s(pid) -> float:
 
 
 def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
-    port = free_port()
+    conn = MavConnection("udpin:127.0.0.1:0", 245, 191)       # port 0: a free port, no race
+    port = conn.local_address[1]
     params = (("GUID_OPTIONS", 8.0),) if autopilot == "ardupilot" and output != "actuator" else ()
     cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", output=output, autopilot=autopilot, rate_hz=rate_hz,
                     hold_s=0.0, min_step_s=record_s, land=False, set_params=params, quiet=True)
-    f = Flight(cfg)
-    f.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component)
+    f = Flight(cfg, conn=conn)
     f._own_conn = True
     veh = start_vehicle(autopilot, port, lockstep, rate_hz)
     marks = {}

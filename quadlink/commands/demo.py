@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -35,15 +34,6 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rate-hz", type=float, default=250.0)
     p.add_argument("--quiet", action="store_true", help="no per-transition log lines")
     p.set_defaults(run=run)
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-    finally:
-        s.close()
 
 
 def vehicle_argv(autopilot: str, controller_port: int, *, lockstep: bool, rate_hz: float = 250.0,
@@ -96,10 +86,20 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     airframe, gains = load_airframe(), load_gains()
-    port = free_udp_port()
     lockstep = not args.realtime
-    argv = vehicle_argv(args.autopilot, port, lockstep=lockstep, rate_hz=args.rate_hz)
     params = (("GUID_OPTIONS", 8.0),) if args.autopilot == "ardupilot" and args.output != "actuator" else ()
+    # bind our udpin port first (port 0: the kernel picks a free one, no race), then start the vehicle
+    # sending to it
+    from ..link import MavConnection
+    holder: dict = {}
+
+    def tlog_clock_us():                 # the flight's vehicle clock once the flight exists (Flight.tlog_clock_us)
+        f = holder.get("flight")
+        return f.tlog_clock_us() if f is not None else int(time.time() * 1e6)
+
+    conn = MavConnection("udpin:127.0.0.1:0", 245, 191, tlog=str(out / "flight.tlog"), tlog_clock_us=tlog_clock_us)
+    port = conn.local_address[1]
+    argv = vehicle_argv(args.autopilot, port, lockstep=lockstep, rate_hz=args.rate_hz)
     cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", target=PAPER_STEP, output=args.output,
                     autopilot=args.autopilot, rate_hz=args.rate_hz, hold_s=2.0, min_step_s=RECORD_S,
                     log=str(out / "flight.tlog"), out=str(out), set_params=params, airframe=airframe,
@@ -107,12 +107,9 @@ def run(args) -> int:
     print(f"demo: sim-vehicle ({args.autopilot}, {'lockstep' if lockstep else 'real time'}) -> udp 127.0.0.1:"
           f"{port} <- quadlink fly --output {args.output}")
     print(f"demo: the paper's step {list(PAPER_STEP)} (paper frame) = NED (10, -10, -10)")
-    flight = Flight(cfg)
-    # bind our udpin port before the vehicle starts sending to it
-    from ..link import MavConnection
-    flight.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
-                                tlog_clock_us=flight.tlog_clock_us)
+    flight = Flight(cfg, conn=conn)
     flight._own_conn = True
+    holder["flight"] = flight
     veh = start_vehicle(argv, out / "sim_vehicle.log")
     wall0 = time.monotonic()
     try:
