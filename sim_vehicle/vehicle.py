@@ -16,6 +16,7 @@ from quadlink.link import mavlink as ml
 from quadlink.params import Airframe, Gains
 
 from . import setpoints as spm
+from .battery import Battery
 from .commands import Commands
 from .modes import FlightControl
 from .params import ParamTable
@@ -52,26 +53,6 @@ class Config:
     seed: int = 0
     lockstep_timeout_s: float = 1.0
     quiet: bool = False
-
-
-class Battery:
-    """4S LiPo, linear discharge 16.8 V -> 13.2 V, current ~ idle + k * (thrust/weight)^1.5."""
-
-    def __init__(self, capacity_mah: float):
-        self.capacity_mah = capacity_mah
-        self.consumed_mah = 0.0
-        self.current_a = 0.0
-        self.voltage_v = 16.8
-
-    def update(self, thrust_N: float, weight_N: float, armed: bool, dt_s: float):
-        self.current_a = (0.4 + 12.0 * (thrust_N / weight_N) ** 1.5) if armed else 0.4
-        self.consumed_mah += self.current_a * dt_s / 3.6
-        frac = min(self.consumed_mah / self.capacity_mah, 1.0)
-        self.voltage_v = 16.8 - 3.6 * frac - 0.01 * self.current_a
-
-    @property
-    def remaining_pct(self) -> float:
-        return max(0.0, 100.0 * (1.0 - self.consumed_mah / self.capacity_mah))
 
 
 class Vehicle:
@@ -380,31 +361,8 @@ class Vehicle:
                 ln.send(msg)
 
     def run_realtime(self) -> None:
-        speedup = self.cfg.speedup
-        period_wall = self.period_us * 1e-6 / speedup if speedup > 0 else 0.0
-        next_tick = time.monotonic()
-        last_hb_wall = 0.0
-        cpu0, wall0 = time.process_time(), time.monotonic()
-        while not self.stop_requested:
-            now = time.monotonic()
-            n = 0
-            while (period_wall == 0.0 or now >= next_tick) and n < 50:
-                self.advance_period()
-                self.send_due()
-                next_tick += period_wall
-                n += 1
-                if period_wall == 0.0 and n >= 10:
-                    break
-            if n >= 50:
-                next_tick = now            # cannot keep up: let simulated time slip rather than burst
-            if now - last_hb_wall >= 1.0:  # at least 1 Hz wall clock, whatever the speed-up
-                if speedup < 1.0:
-                    self.send_heartbeat()
-                last_hb_wall = now
-                cpu1 = time.process_time()
-                self.load_permille = min(1000, int(1000 * (cpu1 - cpu0) / max(now - wall0, 1e-6)))
-                cpu0, wall0 = cpu1, now
-            self.poll_links(max(0.0, next_tick - time.monotonic()) if period_wall else 0.0)
+        from .realtime import run_realtime
+        run_realtime(self)
 
     def close(self) -> None:
         for ln in self.links:
