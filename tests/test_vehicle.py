@@ -494,3 +494,27 @@ def test_physics_wraps_euler_angles_in_the_air():
     ph.step()
     assert ph.x[0] == pytest.approx(7.0 - 2 * math.pi, abs=1e-3) and ph.x[4] == pytest.approx(2 * math.pi - 4.0, abs=1e-3)
     assert not ph.crashed and not ph.on_ground
+
+
+def test_motor_lag_and_seeded_gusts():
+    import dataclasses
+    from quadlink.params import load_airframe
+    from sim_vehicle.physics import Physics
+    af = dataclasses.replace(load_airframe(), motor_tau_s=0.05, linear_drag_N_s_m=0.3)
+    ph = Physics(af)
+    ph.set_rotor_command([300.0] * 4)
+    for _ in range(50):                                     # one time constant
+        ph.step()
+    assert ph.w[0] == pytest.approx(300.0 * (1 - math.exp(-1.0)), rel=0.01)
+    runs = []
+    for seed in (1, 1, 2):
+        ph = Physics(af, seed=seed)
+        ph.gust_std = 3.0
+        ph.x[6] = 10.0
+        ph.w = [af.omega_hover_rad_s] * 4
+        ph.set_rotor_command([af.omega_hover_rad_s] * 4)
+        for _ in range(2000):
+            ph.step()
+        runs.append((ph.x[8], ph.x[10], ph.x[6]))
+    assert runs[0] == runs[1] and runs[0] != runs[2]        # seeded: reproducible, seed matters
+    assert math.hypot(runs[0][0], runs[0][1]) > 0.05        # gusts push the vehicle through the drag
