@@ -163,3 +163,16 @@ def test_ardupilot_guided_nogps(tmp_path):
     xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])
     assert np.linalg.norm(xs - np.array([1.0, 1.0, 2.0]), axis=1).min() <= 0.1
     assert rows[-1][2] == "0"
+
+
+@pytest.mark.parametrize("output", ["attitude", "rates"])
+def test_yaw_target_crosses_the_frame_boundary(tmp_path, output):
+    """--frame ned --yaw 30 (30 deg clockwise from North, NED) is the paper's psi = -30 deg (CCW positive):
+    the heading goes through quadlink.frames on the way out and through the vehicle's frames on the way in."""
+    with Flight(tmp_path, "px4", output, fly_extra=("--frame", "ned", "--target", "0", "0", "-2", "--yaw", "30",
+                                                    "--hold", "3")) as f:
+        assert f.wait() == 0, f.err.text()
+    rows = f.vehicle_rows()
+    hold = [r for r in rows if r[1] == "OFFBOARD"]
+    psi = float(hold[-1][3 + 4])
+    assert abs(psi - math.radians(-30.0)) <= math.radians(1.0), math.degrees(psi)

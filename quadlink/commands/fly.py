@@ -33,7 +33,9 @@ def add_arguments(p) -> None:
                    help="target relative to the start position [m] (default: the paper's 10 10 10)")
     p.add_argument("--frame", choices=("paper", "ned"), default="paper",
                    help="frame of --target/--yaw: paper (x N, y W, z up) or ned (N, E, D); default paper")
-    p.add_argument("--yaw", type=float, default=0.0, metavar="DEG", help="target heading [deg] in --frame")
+    p.add_argument("--yaw", type=float, default=None, metavar="DEG",
+                   help="target heading [deg] in --frame (paper: CCW from North; ned: CW from North); "
+                        "default: keep the current heading")
     p.add_argument("--output", choices=OUTPUTS, default="attitude",
                    help="attitude (SET_ATTITUDE_TARGET q+thrust), rates (body rates+thrust) or actuator "
                         "(SET_ACTUATOR_CONTROL_TARGET U1..U4; bundled vehicle and PX4 <= 1.13 only)")
@@ -90,10 +92,10 @@ def config_from_args(args):
     from ..fly.flight import FlyConfig
     from ..params import load_airframe, load_gains
     target = tuple(args.target) if args.target is not None else (10.0, 10.0, 10.0)
-    yaw = math.radians(args.yaw)
+    yaw = None if args.yaw is None else math.radians(args.yaw)
     if args.frame == "ned":
         target = flip_vec(target)
-        yaw = -yaw
+        yaw = None if yaw is None else -yaw
     for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s)):
         if not (math.isfinite(v) and v >= 0) or (name != "--hold" and v == 0):
             raise ValueError(f"{name} must be a finite number > 0, got {v!r}")

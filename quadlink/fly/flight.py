@@ -58,7 +58,8 @@ LOG_FULL_HOLD_S = 30.0
 class FlyConfig:
     connect: str = "udpin:0.0.0.0:14540"
     target: tuple = (10.0, 10.0, 10.0)       # paper frame (x, y, z up) [m], relative to the start position
-    yaw_rad: float = 0.0                      # paper yaw (CCW from x)
+    yaw_rad: float | None = 0.0               # paper yaw (CCW from x, i.e. from North towards West); None = keep
+                                              # the heading the vehicle has at the step start
     output: str = "attitude"
     autopilot: str = "auto"
     rate_hz: float = 250.0
@@ -295,7 +296,7 @@ class Flight:
         out = self.cfg.output
         enc = self.encoder
         if self._pending_step is not None:
-            ctl.reset(st, self._pending_step, self.cfg.yaw_rad)
+            ctl.reset(st, self._pending_step, st[PSI] if self.cfg.yaw_rad is None else self.cfg.yaw_rad)
             self._pending_step = None
             self.step_t0 = t
             self.next_tick_t = -1.0
