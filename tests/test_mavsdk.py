@@ -33,8 +33,8 @@ def test_mavsdk_offboard_flight(proc):
         system = drone.first_autopilot(20.0)
         assert system is not None, "MAVSDK saw no autopilot"
         assert system.has_autopilot() and system.is_connected()
-        from mavsdk import Autopilot
-        assert system.autopilot_type() == Autopilot.PX4
+        from mavsdk import Autopilot, Vehicle
+        assert system.autopilot_type() == Autopilot.PX4 and system.vehicle_type() == Vehicle.MULTICOPTER
         tel, act, ofb = Telemetry(system), Action(system), Offboard(system)
         h = wait_until(lambda: (lambda h: h if h.is_local_position_ok and h.is_armable and h.is_home_position_ok
                                 else None)(tel.health()), 20, "healthy local position, home and armable")
