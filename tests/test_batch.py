@@ -69,7 +69,9 @@ MASS_RATIO = np.array([1.0, 0.7, 0.8, 1.2, 1.3, 1.0, 1.0, 1.0, 1.0, 1.0])
 DRAG = np.array([0.0, 0, 0, 0, 0, 0.2, 0.2, 0.2, 0.0, 0.0])
 WIND_X = np.array([0.0, 0, 0, 0, 0, 2.0, 3.0, 5.0, 0.0, 0.0])
 MOTOR_TAU = np.array([0.0, 0, 0, 0, 0, 0, 0, 0, 0.02, 0.05])
-G_SAT = G.replace(function="sat", boundary_layer=0.05)
+# explicit loop gains (the paper's pattern), so the predictions below do not depend on the defaults file
+G_SAT = G.replace(function="sat", boundary_layer=0.05, alpha_z_1_s=3.0, k_switch_z_m_s2=1.0, k_linear_z_1_s=2.0,
+                  alpha_xy_1_s=1.5, k_switch_xy_m_s2=0.2, k_linear_xy_1_s=2.0)
 
 
 @pytest.fixture(scope="module")

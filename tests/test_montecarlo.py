@@ -57,10 +57,11 @@ def test_sweep_convergence_follows_the_predicted_altitude_sag():
     """Paper gains, mass +-30 %, calm air: the nominal controller leaves a steady altitude error
     (|g (m/m0 - 1)| - k7) / (alpha7 k8) (tests/test_batch.py derives it). Runs whose predicted sag is
     clearly outside the 2 % band (0.2 m) never settle in z; runs clearly inside all do."""
-    sc = Scenario(AF, G, vary=(("mass", 0.3),), duration_s=6.0, seed=3, hold_s=0.5)
+    g = G.replace(alpha_z_1_s=3.0, k_switch_z_m_s2=1.0, k_linear_z_1_s=2.0)     # paper alpha7, k7, k8
+    sc = Scenario(AF, g, vary=(("mass", 0.3),), duration_s=6.0, seed=3, hold_s=0.5)
     r = run_chunk((sc, 0, 16))
     d = AF.gravity_m_s2 * np.abs(r["mass_kg"] / AF.mass_kg - 1.0)
-    sag = np.maximum(d - G.k_switch_z_m_s2, 0.0) / (G.alpha_z_1_s * G.k_linear_z_1_s)
+    sag = np.maximum(d - g.k_switch_z_m_s2, 0.0) / (g.alpha_z_1_s * g.k_linear_z_1_s)
     far, near = sag > 0.25, sag < 0.12
     assert far.sum() >= 3 and near.sum() >= 3
     assert np.all(np.isnan(r["z_settling_time_s"][far])) and not r["converged"][far].any()
