@@ -2,7 +2,8 @@
 
 - kill -9 the vehicle  -> `quadlink fly` notices the stale telemetry (limit 0.5 s), exits non-zero with the reason;
 - kill -9 the controller -> the vehicle's offboard-loss failsafe (PX4 COM_OF_LOSS_T, default 1 s, then
-  COM_OBL_RC_ACT = 0 -> Hold) acts within COM_OF_LOSS_T of the last setpoint, seen on a second (monitor) link;
+  COM_OBL_RC_ACT, set to 4 = Land by the flight) acts within COM_OF_LOSS_T of the last setpoint, seen on a
+  second (monitor) link;
 - Ctrl-C (SIGINT) the controller -> it lands, disarms, exits 130.
 Lockstep: after the controller dies the vehicle free-runs in real time (docs/sim_vehicle.md, step 4), so the
 failsafe timing is measured on the vehicle's clock (time_boot_ms), never on our wall clock.
@@ -74,7 +75,9 @@ class Monitor:
 
 def test_controller_killed_mid_flight_vehicle_failsafe_within_com_of_loss_t(tmp_path):
     com_of_loss_t = 1.0                                   # the vehicle's default (PX4-PARAMS)
-    with Flight(tmp_path, "px4", "attitude", monitor=True, fly_extra=("--hold", "30")) as f:
+    # COM_OBL_RC_ACT = 4 (Land) set by quadlink itself: a PX4 INT32 parameter, so PARAM_SET goes bytewise
+    with Flight(tmp_path, "px4", "attitude", monitor=True,
+                fly_extra=("--hold", "30", "--param", "COM_OBL_RC_ACT=4")) as f:
         mon = Monitor(f.monitor_conn)
         try:
             assert f.err.wait_for("step -> hold", 60) is not None, f.err.text()
@@ -105,9 +108,10 @@ def test_controller_killed_mid_flight_vehicle_failsafe_within_com_of_loss_t(tmp_
     # acts within COM_OF_LOSS_T of the last setpoint (one control period granularity) -- and not before
     assert t_hi - t_last <= com_of_loss_t + period + bracket, (t_last, t_lo, t_hi)
     assert t_lo - t_last >= com_of_loss_t - period - bracket, (t_last, t_lo, t_hi)
-    # and it acted: COM_OBL_RC_ACT = 0 -> Hold (PX4 AUTO.LOITER = main 4, sub 3)
+    # and it acted: COM_OBL_RC_ACT = 4 -> Land (PX4 AUTO.LAND = main 4, sub 6)
+    assert "parameter COM_OBL_RC_ACT = 4" in f.err.text()
     modes_after = [v for _, k, v in ev[i_fs:] if k == "mode"]
-    assert modes_after and modes_after[-1] == (4 << 16) | (3 << 24), modes_after
+    assert modes_after and modes_after[-1] == (4 << 16) | (6 << 24), modes_after
 
 
 def test_ctrl_c_lands_then_exits(tmp_path):

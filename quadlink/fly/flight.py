@@ -18,6 +18,7 @@ from __future__ import annotations
 import array
 import math
 import select
+import struct
 import sys
 import time
 from dataclasses import dataclass, field
@@ -621,23 +622,26 @@ class Flight:
         self.streaming = False
 
     def _set_param(self, name: str, value: float) -> None:
+        """PARAM_SET, confirmed by the echoed PARAM_VALUE (reference §4.2: no COMMAND_ACK for parameters); the
+        type is the one the vehicle reported, and INT32 goes bytewise on PX4, as a C cast on ArduPilot."""
         p = self.params
-        t = mavlink.MAV_PARAM_TYPE_REAL32
-        cur = self.read_param(name)
-        if cur is None:
+        r = p.read(name, self.clock())
+        self._spin(lambda: r.done, 3.0, f"read parameter {name}")
+        if r.timed_out:
             raise FlightAbort(f"--param {name}: the vehicle has no such parameter (no PARAM_VALUE)", code=2,
                               land=False)
-        r = p.pending.get(name)
-        ptype = mavlink.MAV_PARAM_TYPE_INT32 if isinstance(cur, int) else t
+        ptype = r.param_type
         wire = float(value)
-        if ptype == mavlink.MAV_PARAM_TYPE_INT32 and p.bytewise:
-            import struct
-            wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
-        del r
+        if ptype in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
+                     mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8):
+            if value != int(value):
+                raise FlightAbort(f"--param {name}={value:g}: {name} is an integer parameter", code=2, land=False)
+            if p.bytewise:
+                wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
         for _ in range(3):
+            p.values.pop(name, None)
             self.conn.send(self.conn.mav.param_set_encode(self.vehicle.system, self.vehicle.component,
                                                           name.encode("ascii"), wire, ptype))
-            p.values.pop(name, None)
             try:
                 self._spin(lambda: name in p.values, 1.0, f"PARAM_SET {name}")
                 break
