@@ -19,14 +19,17 @@ def wait_until(pred, timeout_s, what):
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
-def test_mavsdk_offboard_flight(proc):
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_mavsdk_offboard_flight(proc, autopilot):
+    """PX4: Offboard.start() = DO_SET_MODE main 6; ArduPilot: GUIDED (reference §4.3)."""
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.offboard import Offboard, PositionNedYaw
     from mavsdk.plugins.telemetry import Telemetry
 
     port = free_udp_port()
-    p = proc([PYTHON, "-m", "sim_vehicle", "--quiet", "--speedup", "2", "--out", f"udpout:127.0.0.1:{port}"])
+    p = proc([PYTHON, "-m", "sim_vehicle", "--quiet", "--autopilot", autopilot, "--speedup", "2",
+              "--out", f"udpout:127.0.0.1:{port}"])
     drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         drone.add_any_connection(f"udpin://0.0.0.0:{port}")
@@ -34,7 +37,8 @@ def test_mavsdk_offboard_flight(proc):
         assert system is not None, "MAVSDK saw no autopilot"
         assert system.has_autopilot() and system.is_connected()
         from mavsdk import Autopilot, Vehicle
-        assert system.autopilot_type() == Autopilot.PX4 and system.vehicle_type() == Vehicle.MULTICOPTER
+        assert system.autopilot_type() == (Autopilot.PX4 if autopilot == "px4" else Autopilot.ARDUPILOT)
+        assert system.vehicle_type() == Vehicle.MULTICOPTER
         tel, act, ofb = Telemetry(system), Action(system), Offboard(system)
         h = wait_until(lambda: (lambda h: h if h.is_local_position_ok and h.is_armable and h.is_home_position_ok
                                 else None)(tel.health()), 20, "healthy local position, home and armable")
@@ -51,7 +55,7 @@ def test_mavsdk_offboard_flight(proc):
         assert ofb.is_active()
         act.land()
         wait_until(lambda: not tel.armed(), 60, "land and auto-disarm")
-        assert not tel.in_air()
+        wait_until(lambda: not tel.in_air(), 10, "in_air false")
         assert tel.position_velocity_ned().position.down_m > -0.05
     finally:
         drone.destroy()
