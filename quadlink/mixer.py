@@ -14,6 +14,8 @@ Modes:
                        is small (d/bl ~ 0.1 of roll/pitch per unit W) and a yaw error does not move the vehicle.
 Works on floats (ops=SCALAR) and arrays (ops=ARRAY).
 """
+from math import sqrt
+
 from .model import Coefficients
 from .ops import SCALAR
 
@@ -22,6 +24,8 @@ MODES = ("attitude_priority", "clip")
 
 def mix(u1, u2, u3, u4, c: Coefficients, mode: str = "attitude_priority", ops=SCALAR):
     """Return rotor speeds (w1, w2, w3, w4) [rad/s] for thrust u1 [N] and torques u2..u4 [N m]."""
+    if ops is SCALAR and mode == "attitude_priority":
+        return _priority_float(u1, u2, u3, u4, c)
     b, bl2, d4 = c.thrust_coeff_N_s2, 2.0 * c.thrust_coeff_N_s2 * c.arm_length_m, 4.0 * c.drag_coeff_N_m_s2
     wmax2 = c.omega_max_rad_s * c.omega_max_rad_s
     base = u1 / (4.0 * b)
@@ -55,3 +59,35 @@ def mix(u1, u2, u3, u4, c: Coefficients, mode: str = "attitude_priority", ops=SC
     cl = ops.clip
     return (ops.sqrt(cl(base + d1, 0.0, wmax2)), ops.sqrt(cl(base + d2, 0.0, wmax2)),
             ops.sqrt(cl(base + d3, 0.0, wmax2)), ops.sqrt(cl(base + d4_, 0.0, wmax2)))
+
+
+def _priority_float(u1, u2, u3, u4, c: Coefficients):
+    """mix(..., "attitude_priority") on floats: the same operations in the same order as the ops path
+    above (bit-identical; tests/test_model_mixer.py), without the ops-namespace calls (one vehicle's hot loop)."""
+    b, bl2, d4 = c.thrust_coeff_N_s2, 2.0 * c.thrust_coeff_N_s2 * c.arm_length_m, 4.0 * c.drag_coeff_N_m_s2
+    wmax2 = c.omega_max_rad_s * c.omega_max_rad_s
+    base = u1 / (4.0 * b)
+    yaw = u4 / d4
+    a, bb = u3 / bl2, u2 / bl2
+    fa, fb = abs(a), abs(bb)
+    half = fa if fa >= fb else fb
+    if 2.0 * half > wmax2:
+        sc = wmax2 / max(2.0 * half, 1e-300)
+        a, bb, fa, fb = a * sc, bb * sc, fa * sc, fb * sc
+    pos = yaw >= 0.0
+    gp, gn = (fa, fb) if pos else (fb, fa)
+    ay = abs(yaw)
+    y_lo = 0.5 * (gp - gn)
+    y_lo = 0.0 if y_lo < 0.0 else ay if y_lo > ay else y_lo
+    y_hi = 0.5 * (gn - gp)
+    y_hi = 0.0 if y_hi < 0.0 else ay if y_hi > ay else y_hi
+    lo_b = max(gp - y_lo, gn + y_lo)
+    hi_b = min(wmax2 - gp - y_hi, wmax2 - gn + y_hi)
+    base = lo_b if base < lo_b else hi_b if base > hi_b else base
+    ay = max(min(min(wmax2 - gp - base, base - gn), ay), 0.0)
+    yaw = ay if pos else -ay
+    out = []
+    for d in (-a + yaw, -bb - yaw, a + yaw, bb - yaw):
+        v = base + d
+        out.append(sqrt(0.0 if v < 0.0 else wmax2 if v > wmax2 else v))
+    return tuple(out)

@@ -93,3 +93,17 @@ def test_array_path_equals_float_path():
 def test_unknown_mode_is_rejected_by_name():
     with pytest.raises(ValueError, match="bogus"):
         mix(1.0, 0.0, 0.0, 0.0, C, "bogus")
+
+
+def test_float_fast_path_is_bit_identical_to_the_ops_path():
+    from quadlink.ops import SCALAR
+
+    class Generic(SCALAR):          # not `SCALAR` itself: forces the generic (array-capable) code
+        pass
+
+    rng = random.Random(13)
+    for _ in range(5000):
+        u = (rng.uniform(-0.3, 1.4) * TMAX, rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-0.3, 0.3))
+        if rng.random() < 0.2:
+            u = (u[0], 0.0, u[2], 0.0)
+        assert mix(*u, C) == mix(*u, C, ops=Generic), u
