@@ -88,6 +88,21 @@ def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
     return res
 
 
+def calibration_us() -> float:
+    """pymavlink parse of one ATTITUDE datagram on this machine right now [us]. Reference §7.2 measured
+    5.9-6.5 us on this VM type when idle; the ratio scales every figure below (shared CI machines are busy)."""
+    from quadlink.link import mavlink
+    m = mavlink.MAVLink(None, 1, 1)
+    b = bytes(m.attitude_encode(1234, 0.1, 0.2, 0.3, 0.01, 0.02, 0.03).pack(m))
+    par = mavlink.MAVLink(None, 245, 191)
+    par.robust_parsing = True
+    n = 3000
+    t = time.perf_counter()
+    for _ in range(n):
+        par.parse_buffer(b)
+    return (time.perf_counter() - t) / n * 1e6
+
+
 def pct(a, q):
     return float(np.percentile(np.asarray(a), q)) if len(a) else float("nan")
 
@@ -103,6 +118,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     print(f"loopback bench: {args.autopilot} personality, {args.output} output, {args.rate_hz:g} Hz, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+    cal = calibration_us()
+    print(f"machine speed now: one ATTITUDE parse = {cal:.1f} us (reference §7.2, idle: ~6 us -> this run is "
+          f"~{cal / 6.2:.1f}x slower than an idle machine)")
 
     # 1. lockstep real-time factor of the 20 s step
     rtfs, lat_all = [], []
@@ -122,7 +140,7 @@ def main(argv=None) -> int:
             n = max(res.stats["ticks"], 1)
             cc, vc = cpu["controller_s"], cpu["vehicle_s"]
             print(f"    CPU per step: controller {cc / n * 1e6:.0f} us, vehicle {vc / n * 1e6:.0f} us -> "
-                  f"bound on an idle machine (CPU only, serial lockstep): {20.0 / (cc + vc):.1f}x")
+                  f"CPU-only bound on this machine now (serial lockstep): {20.0 / (cc + vc):.1f}x")
     print(f"LOCKSTEP real-time factor (20 s step): best {max(rtfs):.1f}x, median {float(np.median(rtfs)):.1f}x "
           f"(target >= 50x)")
     print(f"  controller share per step (telemetry receipt -> setpoint send): p50 {pct(lat_all, 50) * 1e6:.0f} us, "
