@@ -245,8 +245,10 @@ def test_float_fast_paths_of_the_shapers_are_bit_identical_to_the_ops_path():
         fast, slow = shaped_cls(6.0, 5.0, 1 / 250), shaped_cls(6.0, 5.0, 1 / 250, ops=Generic)
         for sh in (fast, slow):
             sh.reset(*([0.3, -0.2] if shaped_cls is PlanarShaper else [0.3]))
+        tgt = (0.0, 0.0)
         for i in range(1500):
-            tgt = (float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20))) if i % 300 == 0 else tgt
+            if i % 300 == 0:
+                tgt = (float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20)))
             if shaped_cls is StepShaper:
                 assert fast.step(tgt[0]) == slow.step(tgt[0])
             else:
