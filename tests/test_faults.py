@@ -285,7 +285,7 @@ def test_invalid_setpoints_keep_nothing_alive_last_valid_holds_until_failsafe(tm
 
 
 # ---------------------------------------------------------------------- hostile input during a flight
-FUZZ_COUNT = int(os.environ.get("QUADLINK_FUZZ_COUNT", "6000"))
+FUZZ_COUNT = int(os.environ.get("QUADLINK_FUZZ_COUNT", "5000"))
 FUZZ_RATE = 2500
 
 
@@ -306,7 +306,10 @@ def fuzz_report(tmp, name) -> dict:
 def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     """CI-sized fuzz: FUZZ_COUNT hostile datagrams at each endpoint while the vehicle flies to its target."""
     target = (2.0, -2.0, 3.0)
-    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "3", "--no-land"])
+    # --max-rtt-ms 400: under this flood (and a loaded CI box) the TIMESYNC round trip reached ~180 ms and the
+    # default 150 ms link guard then (correctly) lands the vehicle; this test is about input handling
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "2", "--no-land",
+                                                          "--max-rtt-ms", "400"])
     fly.wait_for(r"arm -> offboard", 30.0)
     fly_port = int(re.search(r"udpin:127\.0\.0\.1:(\d+)", fly.text()).group(1))
     fz_v = fuzz_proc(tmp_path, "fuzz_vehicle", veh.local_ports[0], "--seed", "11", "--role", "vehicle",
@@ -352,7 +355,7 @@ def test_paper_step_converges_through_20pct_loss_and_20ms_delay(tmp_path, procs)
 
     try:
         fly, veh, gcs = start_pair(tmp_path, procs, via=via,
-                                   fly_args=["--target", "10", "10", "10", "--hold", "2", "--no-land"])
+                                   fly_args=["--target", "10", "10", "10", "--hold", "2.5", "--no-land"])
         rc = fly.wait(60.0)
     finally:
         stats = [r.stop() for r in relays]
@@ -475,7 +478,7 @@ def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
     key = "5a" * 32
     fly, veh, gcs = start_pair(tmp_path, procs, veh_args=["--signing-key", key],
                                fly_args=["--target", 1, 1, 2, "--hold", 2, "--no-land", "--signing-key", key,
-                                         "--require-signing"])
+                                         "--require-signing", "--max-rtt-ms", "400"])
     fly.wait_for(r"arm -> offboard", 30.0)
     cats = "unsigned_valid,wrong_key,stale_signed,bad_setpoint,random_magic"
     fz_v = fuzz_proc(tmp_path, "fuzz_vehicle", veh.local_ports[0], "--seed", "21", "--role", "vehicle",

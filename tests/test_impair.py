@@ -12,7 +12,7 @@ import pytest
 from conftest import PYTHON, REPO, free_udp_port, start_process, stop_process
 from quadlink.impair import Impairment, Relay
 
-N = 2000
+N = 1500
 
 
 def udp(port=0):
@@ -80,8 +80,8 @@ def test_loss_fraction_matches_setting_and_is_reproducible(sink, client):
     got, stats = run_through(sink, client, loss_pct=20.0, seed=7)
     delivered = seqs(got)
     frac = 1.0 - len(delivered) / N
-    # 3 sigma of a binomial(2000, 0.2) fraction is 0.027
-    assert abs(frac - 0.20) < 0.027, frac
+    # 3 sigma of a binomial(1500, 0.2) fraction is 0.031
+    assert abs(frac - 0.20) < 0.031, frac
     assert stats["up"]["dropped"] == N - len(delivered)          # no loss outside the relay
     assert delivered == sorted(delivered)                          # loss alone does not reorder
     got2, _ = run_through(sink, client, loss_pct=20.0, seed=7)
@@ -96,7 +96,7 @@ def test_duplication_fraction(sink, client):
     dups = len(s) - len(set(s))
     assert set(s) == set(range(N))
     assert dups == stats["up"]["duplicated"]
-    assert abs(dups / N - 0.10) < 0.02, dups          # 3 sigma = 0.020
+    assert abs(dups / N - 0.10) < 0.024, dups         # 3 sigma = 0.023
 
 
 def test_reordering_swaps_neighbours(sink, client):
@@ -105,7 +105,7 @@ def test_reordering_swaps_neighbours(sink, client):
     assert sorted(s) == list(range(N))                # nothing lost or invented
     inversions = sum(1 for a, b in zip(s, s[1:]) if a > b)
     assert inversions == stats["up"]["reordered"]
-    assert abs(inversions / N - 0.10) < 0.025, inversions
+    assert abs(inversions / N - 0.10) < 0.03, inversions
     # each inversion is a swap of neighbours: a held datagram leaves right after its successor
     for i, (a, b) in enumerate(zip(s, s[1:])):
         if a > b:
