@@ -89,6 +89,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--target", nargs=3, type=float, default=(2.0, -2.0, 3.0), metavar=("X", "Y", "Z"))
     ap.add_argument("--max-hold-error", type=float, default=0.15, help="m (default 0.15)")
+    ap.add_argument("--max-rtt-ms", type=float, default=400.0,
+                    help="fly's link guard (default 400 here: the flood itself raises the TIMESYNC round trip to "
+                         "~160-180 ms, and the default 150 ms guard then lands the vehicle -- correctly, but this "
+                         "run is about input handling)")
     ap.add_argument("--json", default="out/fuzz_full.json")
     ap.add_argument("--out-dir", default="out/fuzz_full")
     args = ap.parse_args(argv)
@@ -105,6 +109,7 @@ def main(argv=None) -> int:
     try:
         procs["fly"] = start([sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
                               "--target", *map(str, args.target), "--hold", f"{hold_s:g}", "--no-land",
+                              "--max-rtt-ms", f"{args.max_rtt_ms:g}",
                               "--out", str(out / "fly")], out / "fly.log")
         time.sleep(0.8)
         procs["vehicle"] = start([sys.executable, "-m", "sim_vehicle", "--out", f"udpout:127.0.0.1:{fly_port}",
@@ -130,8 +135,11 @@ def main(argv=None) -> int:
                     pos = (msg.x, msg.y, msg.z)
                     if start_ned is None:
                         start_ned = pos
-            if not in_hold and "step -> hold" in (out / "fly.log").read_text(errors="replace"):
+            ftxt = (out / "fly.log").read_text(errors="replace")
+            if not in_hold and "step -> hold" in ftxt:
                 in_hold = True
+            if in_hold and ("hold -> " in ftxt):
+                in_hold = False                    # the hold ended (done, or an abort and its landing)
             if in_hold and pos is not None and start_ned is not None:
                 tx, ty, tz = args.target
                 tgt = (start_ned[0] + tx, start_ned[1] - ty, start_ned[2] - tz)
