@@ -87,6 +87,7 @@ class Flight:
         if fast_land:
             vehicle_extra = tuple(vehicle_extra) + self.FAST_LAND[autopilot]
         self.tmp = Path(tmp)
+        self.tmp.mkdir(parents=True, exist_ok=True)
         self.port = free_udp_port()
         self.monitor_port = free_udp_port() if monitor else None
         self.out_dir = self.tmp / f"fly_{autopilot}_{output}"

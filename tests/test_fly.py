@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from flyhelpers import Flight, offline_metrics
+from quadlink.fly.flight import LOG_COLUMNS
 
 COMBOS = [(ap, out) for ap in ("px4", "ardupilot") for out in ("attitude", "rates", "actuator")]
 TARGET = (10.0, 10.0, 10.0)
@@ -176,3 +177,22 @@ def test_yaw_target_crosses_the_frame_boundary(tmp_path, output):
     hold = [r for r in rows if r[1] == "OFFBOARD"]
     psi = float(hold[-1][3 + 4])
     assert abs(psi - math.radians(-30.0)) <= math.radians(1.0), math.degrees(psi)
+
+
+def test_lockstep_flights_are_deterministic(tmp_path):
+    """Against the lockstep vehicle the whole flight is a function of the frames: commands are answered before
+    the next frame (quadlink holds its setpoint until the ACK), so two runs give identical vehicle state logs
+    and identical controller internals, bit for bit."""
+    logs = []
+    for run in ("a", "b"):
+        with Flight(tmp_path / run, "px4", "attitude", fly_extra=("--target", "1", "1", "2", "--hold", "0.5")) as f:
+            assert f.wait() == 0, f.err.text()
+        internals = np.load(f.out_dir / "internals.npz")["log"]
+        # the vehicle's rows while quadlink flew it (after it exits, the vehicle free-runs on the wall clock)
+        t_end_us = round(internals[-1, 0] * 1e6)
+        rows = [line for line in f.vehicle_csv.read_text().splitlines()[1:] if int(line.split(",", 1)[0]) <= t_end_us]
+        logs.append((rows, internals))
+    (va, ia), (vb, ib) = logs
+    assert len(va) > 1000 and va == vb
+    cols = [i for i, c in enumerate(LOG_COLUMNS) if c != "latency_us"]      # wall-clock latency differs
+    assert ia.shape == ib.shape and np.array_equal(ia[:, cols], ib[:, cols])

@@ -140,12 +140,15 @@ class Flight:
         self.target_abs = None
         self.arrived_t = None
         self._pending_step = None
-        self._mode_cmd_wall = 0.0
+        self._mode_cmd_seq = 0             # heartbeats counted when the mode was requested
         self.in_control = False            # armed + in our offboard mode, confirmed by HEARTBEAT
         self._next_heartbeat = 0.0
         self._stale_from = 0.0
         self._select_fd = None
         self._tlog_anchor = None
+        self.deterministic = False         # set for the bundled sim_vehicle (see _spin)
+        self._backlog = None
+        self._backlog_now = 0.0
         self._hb_msg = None
         self.offboard = None
         self.next_tick_t = -1.0
@@ -186,10 +189,17 @@ class Flight:
         start_wall = clock()
         start_t = self.tel.t_s
         conn, tel = self.conn, self.tel
+        seen = None
         while True:
-            r = done()
-            if r:
-                return r
+            # Against the bundled vehicle, while streaming, the flight logic looks at the world only right after
+            # it has answered a frame. Every command then goes out right behind setpoint k and the lockstep vehicle
+            # handles it at t_k + one period, whatever the datagram batching: two runs are identical
+            # (docs/sim_vehicle.md "Determinism"). Elsewhere (real autopilots) conditions are checked every pass.
+            if not (self.deterministic and self.streaming) or tel.n_samples != seen:
+                seen = tel.n_samples
+                r = done()
+                if r:
+                    return r
             now = clock()
             if vehicle_time and start_t >= 0:
                 if tel.t_s - start_t > timeout_s:
@@ -198,12 +208,17 @@ class Flight:
                     raise FlightAbort(f"{what}: not done after {now - start_wall:.0f} s of wall time")
             elif now - start_wall > timeout_s:
                 raise FlightAbort(f"{what}: not done after {timeout_s:g} s")
-            self._iterate(0.002 if tel._att_new else 0.05)
+            self._iterate(0.0 if self._backlog else 0.002 if tel._att_new else 0.05)
 
     def _iterate(self, wait_s: float) -> None:
         tel = self.tel
         conn = self.conn
-        if self._select_fd is not None:
+        if self._backlog:
+            # messages that arrived behind a completed sample: handled on the next pass, after the flight
+            # logic has looked at that sample (see _spin), without waiting
+            msgs, now = self._backlog, self._backlog_now
+            self._backlog = None
+        elif self._select_fd is not None:
             # wait here, then stamp the arrival *before* parsing, so the latency figures include the parse
             try:
                 r, _, _ = select.select(self._select_fd, (), (), wait_s)
@@ -215,14 +230,15 @@ class Flight:
         else:
             msgs = conn.poll(wait_s)
             now = self.clock()
-        if now >= self._next_heartbeat:
-            self._send_heartbeat(now)
+        if self.clock() >= self._next_heartbeat:
+            self._send_heartbeat(self.clock())
+        sampled = False
         if msgs:
             cmds, params = self.cmds, self.params
-            for m in msgs:
+            for i, m in enumerate(msgs):
+                mid = m._header.msgId
                 try:
                     tel.handle(m, now)
-                    mid = m._header.msgId
                     if cmds is not None and mid == 77:
                         cmds.handle(m, now)
                     elif params is not None and mid == 22:
@@ -233,7 +249,15 @@ class Flight:
                     self.handler_errors += 1
                     if self.handler_errors <= 3:
                         self.say(f"warning: {m.get_type()} handler error {type(e).__name__}: {e}")
-        if tel.take_sample(now):
+                if (mid == 32 or mid == 30) and tel.take_sample(now):
+                    # a sample is complete: answer it now, and keep what came behind it for the next pass, so
+                    # the flight logic sees exactly what the vehicle sent up to this frame
+                    self._on_sample()
+                    sampled = True
+                    if i + 1 < len(msgs):
+                        self._backlog, self._backlog_now = msgs[i + 1:], now
+                    break
+        if not sampled and tel.take_sample(now):
             self._on_sample()
         if self.cmds is not None:
             self.cmds.service(now)
@@ -258,7 +282,7 @@ class Flight:
             raise FlightAbort("interrupted (Ctrl-C)", code=130)
         if self.in_control:
             hb = tel.heartbeat
-            if hb.wall > self._mode_cmd_wall:
+            if hb.seq > self._mode_cmd_seq:
                 v = self.vehicle
                 if not v.in_mode(hb.custom_mode, self.offboard):
                     self.in_control = False
@@ -382,7 +406,7 @@ class Flight:
     def _wait_heartbeat_mode(self, mode: tuple, timeout_s: float, what: str) -> None:
         v = self.vehicle
         self._spin(lambda: self.tel.heartbeat is not None and v.in_mode(self.tel.heartbeat.custom_mode, mode)
-                   and self.tel.heartbeat.wall > self._mode_cmd_wall, timeout_s, what)
+                   and self.tel.heartbeat.seq > self._mode_cmd_seq, timeout_s, what)
 
     # ------------------------------------------------------------------ the flight
     def run(self) -> FlightResult:
@@ -499,6 +523,11 @@ class Flight:
             v.bundled_sim = (tel.version.vendor_id, tel.version.product_id) == (detect.SIM_VENDOR_ID,
                                                                                 detect.SIM_PRODUCT_ID)
             tel.rotor_speeds = v.bundled_sim
+            self.deterministic = v.bundled_sim
+            if v.bundled_sim:
+                # its frame always ends with LOCAL_POSITION_NED (docs/sim_vehicle.md): wait for it even on a
+                # busy machine rather than answer with last frame's position (a lost one still times out)
+                tel.pair_wait_s = 0.05
         self.say(f"vehicle: {v.label}; mode {detect.mode_name(v.autopilot, hb.custom_mode)}, "
                  f"{'armed' if hb.armed else 'disarmed'}")
         if cfg.output == "actuator":
@@ -559,7 +588,7 @@ class Flight:
             self._spin(lambda: tel.armed, 3.0, "wait for the armed HEARTBEAT")
         mode = v.offboard_mode(cfg.gps)
         self.goto("offboard", f"request {detect.mode_name(v.autopilot, self._custom(mode))}")
-        self._mode_cmd_wall = self.clock()
+        self._mode_cmd_seq = tel.n_heartbeats     # only heartbeats handled after the request count
         if not (cfg.resume and v.in_mode(tel.heartbeat.custom_mode, mode)):
             self.set_mode(mode, what=f"set mode {detect.mode_name(v.autopilot, self._custom(mode))}")
             self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")

@@ -36,11 +36,12 @@ LANDED_NAMES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "L
 
 
 class Heartbeat:
-    __slots__ = ("type", "autopilot", "base_mode", "custom_mode", "system_status", "wall")
+    __slots__ = ("type", "autopilot", "base_mode", "custom_mode", "system_status", "wall", "seq")
 
-    def __init__(self, m, wall):
+    def __init__(self, m, wall, seq=0):
         self.type, self.autopilot, self.base_mode = m.type, m.autopilot, m.base_mode
         self.custom_mode, self.system_status, self.wall = m.custom_mode, m.system_status, wall
+        self.seq = seq                   # 1, 2, ... in the order handled (not wall time: see Flight._iterate)
 
     @property
     def armed(self) -> bool:
@@ -59,6 +60,8 @@ class Telemetry:
         self.target_system: int | None = None        # the autopilot we fly (sysid), chosen by heartbeat
         self.target_component = 1
         self.heartbeat: Heartbeat | None = None
+        self.n_heartbeats = 0
+        self.pair_wait_s = self.PAIR_WAIT_S
         self.version = None                          # AUTOPILOT_VERSION message, when received
         self.landed_state: int | None = None
         self.state = [0.0] * N_STATE                 # paper frame, updated in place
@@ -129,7 +132,8 @@ class Telemetry:
                 self.rotor = m.actuator[:4]
                 self.rotor_ms = m.time_usec // 1000
         elif mid == MSG_HEARTBEAT:
-            self.heartbeat = Heartbeat(m, now)
+            self.n_heartbeats += 1
+            self.heartbeat = Heartbeat(m, now, self.n_heartbeats)
         elif mid == MSG_EXTENDED_SYS_STATE:
             self.landed_state = m.landed_state
         elif mid == MSG_AUTOPILOT_VERSION:
@@ -157,7 +161,7 @@ class Telemetry:
                 self._paired_run += 1          # back to waiting only after a run of matches, not one coincidence
                 if self._paired_run >= self.UNPAIRED_LIMIT:
                     self.paired = True
-        elif self.paired and self.pos_ms < self.att_ms and now - self._att_new_wall < self.PAIR_WAIT_S:
+        elif self.paired and self.pos_ms < self.att_ms and now - self._att_new_wall < self.pair_wait_s:
             return False                                 # its position twin is probably in flight
         else:
             self._paired_run = 0
