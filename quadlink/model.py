@@ -72,6 +72,37 @@ def rotor_inputs(w, c: Coefficients):
             c.drag_coeff_N_m_s2 * (s1 + s3 - s2 - s4), w2 + w4 - w1 - w3)
 
 
+def _eq21(c: Coefficients, u, wind, trig):
+    """The dynamic rows of eq (21), corrected, for fixed inputs u = (U1, U2, U3, U4, Omega).
+
+    Returns accel(phi, p, theta, q, psi, r, vz, vx, vy) -> (p', q', r', vz', vx', vy'). This is the ONE place
+    the model's equations are written; derivative() and the RK4 integrators both call it.
+    """
+    u1, u2, u3, u4, om = u
+    a1, a3, a5 = c.a1, c.a3, c.a5
+    a2om, a4om = c.a2 * om, c.a4 * om                  # gyroscopic terms a2 x4 Omega, a4 x2 Omega (E8, E9)
+    t2, t4, t6 = c.b1 * u2, c.b2 * u3, c.b3 * u4       # b1 U2, b2 U3, b3 U4 (eq 18, E11, E12)
+    f_m = u1 / c.mass_kg                               # specific thrust U1/m [m/s^2]
+    g = c.gravity_m_s2
+    kd = c.linear_drag_N_s_m / c.mass_kg               # translational drag per mass [1/s] (0 = the paper)
+    wx, wy, wz = wind
+    sin, cos = trig.sin, trig.cos
+
+    def accel(phi, p, th, q, psi, r, vz, vx, vy):
+        sphi, cphi = sin(phi), cos(phi)
+        sth, cth = sin(th), cos(th)
+        spsi, cpsi = sin(psi), cos(psi)
+        cf = cphi * f_m
+        sf = sphi * f_m
+        return (q * (r * a1 + a2om) + t2,                          # x2'  row 2 = (17) row 1 (E8)
+                p * (r * a3 + a4om) + t4,                          # x4'  row 4 corrected (E11)
+                p * q * a5 + t6,                                   # x6'  row 6
+                cf * cth - g - kd * (vz - wz),                     # x8'  row 8 = (15) row 3
+                cf * sth * cpsi + sf * spsi - kd * (vx - wx),      # x10' row 10: u_x U1/m, u_x = (R e3)_x (E3)
+                cf * sth * spsi - sf * cpsi - kd * (vy - wy))      # x12' row 12: u_y U1/m
+    return accel
+
+
 def derivative(t, x, u, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
     """State derivative f(t, x, u) of eq (21), corrected; returns a tuple of 12 components.
 
@@ -81,138 +112,38 @@ def derivative(t, x, u, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
     wind: air velocity (x, y, z) [m/s] in the paper's world frame; acts only through linear_drag_N_s_m.
     """
     phi, p, th, q, psi, r, _z, vz, _x, vx, _y, vy = x
-    u1, u2, u3, u4, om = u
-    sphi, cphi = trig.sin(phi), trig.cos(phi)
-    sth, cth = trig.sin(th), trig.cos(th)
-    spsi, cpsi = trig.sin(psi), trig.cos(psi)
-    f_m = u1 / c.mass_kg                       # specific thrust [m/s^2]
-    kd = c.linear_drag_N_s_m / c.mass_kg       # drag per mass [1/s]
-    ux = cphi * sth * cpsi + sphi * spsi       # eq (21) u_x, = column 3 of R (eq 15), errata E3
-    uy = cphi * sth * spsi - sphi * cpsi       # eq (21) u_y
-    return (
-        p,                                                  # x1' = x2
-        q * r * c.a1 + c.a2 * q * om + c.b1 * u2,           # x2' eq (21) row 2 / (17) row 1, E8
-        q,                                                  # x3' = x4
-        p * r * c.a3 + c.a4 * p * om + c.b2 * u3,           # x4' eq (21) row 4 corrected, E11
-        r,                                                  # x5' = x6
-        p * q * c.a5 + c.b3 * u4,                           # x6' eq (21) row 6
-        vz,                                                 # x7' = x8
-        cphi * cth * f_m - c.gravity_m_s2 - kd * (vz - wind[2]),   # x8' eq (21) row 8 / (15)
-        vx,                                                 # x9' = x10
-        ux * f_m - kd * (vx - wind[0]),                     # x10' eq (21) row 10
-        vy,                                                 # x11' = x12
-        uy * f_m - kd * (vy - wind[1]),                     # x12' eq (21) row 12
-    )
+    dp, dq, dr, dvz, dvx, dvy = _eq21(c, u, wind, trig)(phi, p, th, q, psi, r, vz, vx, vy)
+    return (p, dp, q, dq, r, dr, vz, dvz, vx, dvx, vy, dvy)   # x1' = x2, x3' = x4, ... (eq 21 odd rows)
 
 
 def rk4_step(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math):
     """One classical Runge-Kutta step of length h [s] with the rotor speeds w held (zero-order hold).
 
-    Returns the new state as a list (floats or arrays, as given). Same arithmetic as the textbook RK4 over
-    derivative() (rk4_step_reference; tests/test_model.py checks they agree) but unrolled for speed."""
+    Returns the new state as a list (floats or arrays, as given)."""
     return rk4_steps(t, x, w, c, h, 1, wind, trig)
 
 
 def rk4_steps(t, x, w, c: Coefficients, h, n: int, wind=(0.0, 0.0, 0.0), trig=math):
-    """n RK4 steps of length h with the rotor speeds w held (zero-order hold between controller ticks).
+    """n classical RK4 steps of length h with the rotor speeds w held (zero-order hold between ticks).
 
-    Unrolled for speed (issue 2: >= 50x real time in pure Python): the four stages only need the angles,
-    rates and velocities, because the angle/position rows of eq (21) are x_(2i-1)' = x_(2i); eqs (19)-(20)
-    and every coefficient are evaluated once for all n steps. Rows, as in derivative():
-        p'  = q (r a1 + a2 Omega) + b1 U2         eq (21) row 2, (17) row 1 with E8, E12
-        q'  = p (r a3 + a4 Omega) + b2 U3         eq (21) row 4 corrected (E11)
-        r'  = p q a5 + b3 U4                      eq (21) row 6
-        vz' = cphi cth U1/m - g                   eq (21) row 8, (15)
-        vx' = (cphi sth cpsi + sphi spsi) U1/m    eq (21) row 10 (u_x = R e3, E3)
-        vy' = (cphi sth spsi - sphi cpsi) U1/m    eq (21) row 12
-    minus the optional linear drag kd (v - wind)."""
-    w1, w2, w3, w4 = w
-    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
-    b = c.thrust_coeff_N_s2
-    bl = b * c.arm_length_m
-    om = w2 + w4 - w1 - w3          # Omega, errata E9 (as in rotor_inputs)
-    sin, cos = trig.sin, trig.cos
-    a1, a3, a5 = c.a1, c.a3, c.a5
-    a2om, a4om = c.a2 * om, c.a4 * om
-    t2, t4, t6 = c.b1 * bl * (s4 - s2), c.b2 * bl * (s3 - s1), c.b3 * c.drag_coeff_N_m_s2 * (s1 + s3 - s2 - s4)
-    f_m = b * (s1 + s2 + s3 + s4) / c.mass_kg
-    g = c.gravity_m_s2
-    kd = c.linear_drag_N_s_m / c.mass_kg
-    wx, wy, wz = wind
+    Same arithmetic as the textbook RK4 over derivative() (rk4_step_reference; tests/test_model.py checks
+    they agree), arranged for speed: eqs (19)-(20) and the coefficients are evaluated once for all n steps,
+    and the stages carry only what they need, because the kinematic rows of eq (21) are x_(2i-1)' = x_(2i)."""
+    accel = _eq21(c, rotor_inputs(w, c), wind, trig)
     hh = 0.5 * h
     h6 = h / 6.0
-    if type(kd) is float and kd == 0.0:
-        # no translational drag (the paper): the same arithmetic without the -kd (v - wind) terms, which
-        # would only subtract exact zeros (so results are bit-identical to the general path below)
-        for _ in range(n):
-            phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x
-            # stage 1
-            sphi, cphi = sin(phi), cos(phi); sth, cth = sin(th), cos(th); spsi, cpsi = sin(psi), cos(psi)
-            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-            dp1 = q * (r * a1 + a2om) + t2; dq1 = p * (r * a3 + a4om) + t4; dr1 = p * q * a5 + t6
-            az1 = cf * cth - g; ax1 = cfs * cpsi + sf * spsi; ay1 = cfs * spsi - sf * cpsi
-            p2 = p + hh * dp1; q2 = q + hh * dq1; r2 = r + hh * dr1; vz2 = vz + hh * az1; vx2 = vx + hh * ax1; vy2 = vy + hh * ay1
-            # stage 2
-            a = phi + hh * p; sphi, cphi = sin(a), cos(a)
-            a = th + hh * q; sth, cth = sin(a), cos(a)
-            a = psi + hh * r; spsi, cpsi = sin(a), cos(a)
-            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-            dp2 = q2 * (r2 * a1 + a2om) + t2; dq2 = p2 * (r2 * a3 + a4om) + t4; dr2 = p2 * q2 * a5 + t6
-            az2 = cf * cth - g; ax2 = cfs * cpsi + sf * spsi; ay2 = cfs * spsi - sf * cpsi
-            p3 = p + hh * dp2; q3 = q + hh * dq2; r3 = r + hh * dr2; vz3 = vz + hh * az2; vx3 = vx + hh * ax2; vy3 = vy + hh * ay2
-            # stage 3
-            a = phi + hh * p2; sphi, cphi = sin(a), cos(a)
-            a = th + hh * q2; sth, cth = sin(a), cos(a)
-            a = psi + hh * r2; spsi, cpsi = sin(a), cos(a)
-            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-            dp3 = q3 * (r3 * a1 + a2om) + t2; dq3 = p3 * (r3 * a3 + a4om) + t4; dr3 = p3 * q3 * a5 + t6
-            az3 = cf * cth - g; ax3 = cfs * cpsi + sf * spsi; ay3 = cfs * spsi - sf * cpsi
-            p4 = p + h * dp3; q4 = q + h * dq3; r4 = r + h * dr3; vz4 = vz + h * az3; vx4 = vx + h * ax3; vy4 = vy + h * ay3
-            # stage 4
-            a = phi + h * p3; sphi, cphi = sin(a), cos(a)
-            a = th + h * q3; sth, cth = sin(a), cos(a)
-            a = psi + h * r3; spsi, cpsi = sin(a), cos(a)
-            cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-            dp4 = q4 * (r4 * a1 + a2om) + t2; dq4 = p4 * (r4 * a3 + a4om) + t4; dr4 = p4 * q4 * a5 + t6
-            az4 = cf * cth - g; ax4 = cfs * cpsi + sf * spsi; ay4 = cfs * spsi - sf * cpsi
-            x = [phi + h6 * (p + 2.0 * (p2 + p3) + p4), p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
-                 th + h6 * (q + 2.0 * (q2 + q3) + q4), q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
-                 psi + h6 * (r + 2.0 * (r2 + r3) + r4), r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
-                 z + h6 * (vz + 2.0 * (vz2 + vz3) + vz4), vz + h6 * (az1 + 2.0 * (az2 + az3) + az4),
-                 xx + h6 * (vx + 2.0 * (vx2 + vx3) + vx4), vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
-                 y + h6 * (vy + 2.0 * (vy2 + vy3) + vy4), vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4)]
-        return x
     for _ in range(n):
         phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x
-        # stage 1
-        sphi, cphi = sin(phi), cos(phi); sth, cth = sin(th), cos(th); spsi, cpsi = sin(psi), cos(psi)
-        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-        dp1 = q * (r * a1 + a2om) + t2; dq1 = p * (r * a3 + a4om) + t4; dr1 = p * q * a5 + t6
-        az1 = cf * cth - g - kd * (vz - wz); ax1 = cfs * cpsi + sf * spsi - kd * (vx - wx); ay1 = cfs * spsi - sf * cpsi - kd * (vy - wy)
-        p2 = p + hh * dp1; q2 = q + hh * dq1; r2 = r + hh * dr1; vz2 = vz + hh * az1; vx2 = vx + hh * ax1; vy2 = vy + hh * ay1
-        # stage 2
-        a = phi + hh * p; sphi, cphi = sin(a), cos(a)
-        a = th + hh * q; sth, cth = sin(a), cos(a)
-        a = psi + hh * r; spsi, cpsi = sin(a), cos(a)
-        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-        dp2 = q2 * (r2 * a1 + a2om) + t2; dq2 = p2 * (r2 * a3 + a4om) + t4; dr2 = p2 * q2 * a5 + t6
-        az2 = cf * cth - g - kd * (vz2 - wz); ax2 = cfs * cpsi + sf * spsi - kd * (vx2 - wx); ay2 = cfs * spsi - sf * cpsi - kd * (vy2 - wy)
-        p3 = p + hh * dp2; q3 = q + hh * dq2; r3 = r + hh * dr2; vz3 = vz + hh * az2; vx3 = vx + hh * ax2; vy3 = vy + hh * ay2
-        # stage 3
-        a = phi + hh * p2; sphi, cphi = sin(a), cos(a)
-        a = th + hh * q2; sth, cth = sin(a), cos(a)
-        a = psi + hh * r2; spsi, cpsi = sin(a), cos(a)
-        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-        dp3 = q3 * (r3 * a1 + a2om) + t2; dq3 = p3 * (r3 * a3 + a4om) + t4; dr3 = p3 * q3 * a5 + t6
-        az3 = cf * cth - g - kd * (vz3 - wz); ax3 = cfs * cpsi + sf * spsi - kd * (vx3 - wx); ay3 = cfs * spsi - sf * cpsi - kd * (vy3 - wy)
-        p4 = p + h * dp3; q4 = q + h * dq3; r4 = r + h * dr3; vz4 = vz + h * az3; vx4 = vx + h * ax3; vy4 = vy + h * ay3
-        # stage 4
-        a = phi + h * p3; sphi, cphi = sin(a), cos(a)
-        a = th + h * q3; sth, cth = sin(a), cos(a)
-        a = psi + h * r3; spsi, cpsi = sin(a), cos(a)
-        cf = cphi * f_m; cfs = cf * sth; sf = sphi * f_m
-        dp4 = q4 * (r4 * a1 + a2om) + t2; dq4 = p4 * (r4 * a3 + a4om) + t4; dr4 = p4 * q4 * a5 + t6
-        az4 = cf * cth - g - kd * (vz4 - wz); ax4 = cfs * cpsi + sf * spsi - kd * (vx4 - wx); ay4 = cfs * spsi - sf * cpsi - kd * (vy4 - wy)
+        dp1, dq1, dr1, az1, ax1, ay1 = accel(phi, p, th, q, psi, r, vz, vx, vy)
+        p2, q2, r2 = p + hh * dp1, q + hh * dq1, r + hh * dr1
+        vz2, vx2, vy2 = vz + hh * az1, vx + hh * ax1, vy + hh * ay1
+        dp2, dq2, dr2, az2, ax2, ay2 = accel(phi + hh * p, p2, th + hh * q, q2, psi + hh * r, r2, vz2, vx2, vy2)
+        p3, q3, r3 = p + hh * dp2, q + hh * dq2, r + hh * dr2
+        vz3, vx3, vy3 = vz + hh * az2, vx + hh * ax2, vy + hh * ay2
+        dp3, dq3, dr3, az3, ax3, ay3 = accel(phi + hh * p2, p3, th + hh * q2, q3, psi + hh * r2, r3, vz3, vx3, vy3)
+        p4, q4, r4 = p + h * dp3, q + h * dq3, r + h * dr3
+        vz4, vx4, vy4 = vz + h * az3, vx + h * ax3, vy + h * ay3
+        dp4, dq4, dr4, az4, ax4, ay4 = accel(phi + h * p3, p4, th + h * q3, q4, psi + h * r3, r4, vz4, vx4, vy4)
         x = [phi + h6 * (p + 2.0 * (p2 + p3) + p4), p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
              th + h6 * (q + 2.0 * (q2 + q3) + q4), q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
              psi + h6 * (r + 2.0 * (r2 + r3) + r4), r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
