@@ -22,11 +22,19 @@ class CliError(Exception):
     """A user error: printed as `quadlink: <message>` and exit code 2."""
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with a one-line error (`quadlink simulate: argument --duration: invalid float value: 'x'`)
+    instead of the usage block; `--help` still prints the full usage."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    parser = argparse.ArgumentParser(prog="quadlink", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"quadlink {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name, modname in SUBCOMMANDS.items():
         try:
             mod = importlib.import_module(modname)
