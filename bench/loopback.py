@@ -70,7 +70,7 @@ def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
 
     def _hook(rx, tx):
         if "t0" not in marks and f.phase == "step":
-            marks["t0"] = (time.process_time(), proc_cpu_s(veh.pid))
+            marks["t0"] = (time.process_time(), proc_cpu_s(veh.pid), os.times())
         if hook is not None:
             hook(rx, tx)
 
@@ -78,8 +78,10 @@ def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
     try:
         res = f.run()
         if cpu is not None and "t0" in marks:
-            c0, v0 = marks["t0"]
+            c0, v0, t0 = marks["t0"]
+            t1 = os.times()
             cpu["controller_s"] = time.process_time() - c0
+            cpu["controller_sys_s"] = t1.system - t0.system
             cpu["vehicle_s"] = proc_cpu_s(veh.pid) - v0
     finally:
         stop(veh)
@@ -139,7 +141,8 @@ def main(argv=None) -> int:
         if cpu:
             n = max(res.stats["ticks"], 1)
             cc, vc = cpu["controller_s"], cpu["vehicle_s"]
-            print(f"    CPU per step: controller {cc / n * 1e6:.0f} us, vehicle {vc / n * 1e6:.0f} us -> "
+            print(f"    CPU per step: controller {cc / n * 1e6:.0f} us (of which kernel "
+                  f"{cpu['controller_sys_s'] / n * 1e6:.0f} us), vehicle {vc / n * 1e6:.0f} us -> "
                   f"CPU-only bound on this machine now (serial lockstep): {20.0 / (cc + vc):.1f}x")
     print(f"LOCKSTEP real-time factor (20 s step): best {max(rtfs):.1f}x, median {float(np.median(rtfs)):.1f}x "
           f"(target >= 50x)")
