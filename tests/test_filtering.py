@@ -127,22 +127,41 @@ def _intrude(intruder, gcs, until, period_s=0.005):
     return n
 
 
-def test_intruder_between_arm_and_offboard_is_locked_out(tmp_path, procs):
-    """Found by bench/fuzz_full.py: setpoints from another sender after ARM but before the OFFBOARD switch used
-    to make that sender the controller. Now the stream holder keeps control while armed."""
+def test_intruder_streaming_before_offboard_never_gets_to_fly(tmp_path, procs):
+    """An intruder that streams valid setpoints (57 deg roll, full thrust) from before ARM on, faster than the
+    controller. The old rule locked the controller only in OFFBOARD, so whoever sent last before the switch
+    got the vehicle. Now the stream holder is locked in as soon as the vehicle is armed and OFFBOARD is granted
+    only to it: either the controller keeps control and flies to its target, or its OFFBOARD request is refused
+    and it stops before takeoff. The intruder never flies the vehicle (tilt and height watched from outside)."""
     fly, veh, gcs = start_pair(tmp_path, procs, report=False,
                                fly_args=["--target", 0, 0, 2, "--hold", 1, "--no-land"])
-    fly.wait_for(r"stream -> arm", 20.0)
+    fly.wait_for(r"preflight -> stream", 20.0)
     intruder = MavConnection(f"udpout:127.0.0.1:{veh.local_ports[0]}", 200, 1)
+    tilt, height = [], []
+    q = _q_from_euler(1.0, 0.0, 0.0)
     try:
-        gcs.pump(3.0, until=lambda: gcs.armed)
-        n = _intrude(intruder, gcs, lambda: fly.p.poll() is not None)
+        t_end = time.monotonic() + 20.0
+        while fly.p.poll() is None and time.monotonic() < t_end:
+            intruder.send(intruder.mav.set_attitude_target_encode(0, 1, 1, 7, q, 0, 0, 0, 1.0))
+            for m in gcs.conn.poll(0.002):
+                if m.get_type() == "ATTITUDE":
+                    tilt.append(max(abs(m.roll), abs(m.pitch)))
+                elif m.get_type() == "LOCAL_POSITION_NED":
+                    height.append(-m.z)
     finally:
         intruder.close()
-    assert fly.wait(10) == 0, fly.text()[-3000:]
-    assert "step -> hold" in fly.text()
+    rc = fly.wait(10)
+    text = fly.text()
+    print(f"intruder before OFFBOARD: fly exit {rc}; max tilt {math.degrees(max(tilt)):.1f} deg, max height "
+          f"{max(height):.2f} m; {'flew' if rc == 0 else 'refused: ' + text.strip().splitlines()[-1]}")
+    assert max(tilt) < math.radians(30), math.degrees(max(tilt))
+    if rc == 0:
+        assert "step -> hold" in text
+    else:
+        assert "OFFBOARD" in text and "TEMPORARILY_REJECTED" in text, text[-2000:]
+        assert max(height) < 0.3
     veh.stop()
-    assert veh.summary()["ignored"] >= n * 0.9, (n, veh.summary())
+    assert veh.summary()["ignored"] > 0
 
 
 def test_configured_controller_is_the_only_one_that_steers(tmp_path, procs):
