@@ -296,7 +296,7 @@ class Vehicle:
         import select
         if timeout_s > 0:
             try:
-                select.select(self.links, (), (), timeout_s)
+                select.select([s for ln in self.links for s in ln.wait_sockets()], (), (), timeout_s)
             except (OSError, ValueError):
                 time.sleep(timeout_s)
         # Handle what has arrived, but for at most POLL_BUDGET_S of CPU: under a flood the rest stays queued in

@@ -122,13 +122,12 @@ def test_ned_frame_target(tmp_path):
     assert math.isclose(f.metrics()["target"][2], 3.0)
 
 
-# tcp (a TCP client to the vehicle's tcpin server, ArduPilot SITL's tcp:5760 arrangement) also flies, but the
-# lockstep vehicle only notices TCP data at its 20 ms select timeout (it selects on the listening socket), so
-# that flight takes ~40 s of wall time and is left out of CI; see the fly report.
-@pytest.mark.parametrize("link", ["udpout"])
+# tcp: a TCP client to the vehicle's tcpin server (ArduPilot SITL's tcp:5760 arrangement). The lockstep vehicle
+# waits on every socket of the link (MavConnection.wait_sockets: listening socket + accepted clients).
+@pytest.mark.parametrize("link", ["udpout", "tcp"])
 def test_other_link_kinds(tmp_path, link):
     """quadlink sends first (its 1 Hz HEARTBEAT), so it also works where the vehicle listens: udpout to a
-    vehicle's udpin port."""
+    vehicle's udpin port, or tcp to its tcpin server."""
     with Flight(tmp_path, "px4", "rates", link=link, fly_extra=("--target", "1", "-1", "2", "--hold", "0.5")) as f:
         assert f.wait() == 0, f.err.text()
     rows = f.vehicle_rows()

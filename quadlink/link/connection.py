@@ -245,6 +245,15 @@ class MavConnection:
         s = self._listen if self._listen is not None else self._sock
         return s.fileno() if s is not None else -1
 
+    def wait_sockets(self) -> list:
+        """Every socket input can arrive on, for select(): the UDP socket, or a TCP server's listening
+        socket plus its accepted clients (fileno() alone would miss client data on a tcpin link)."""
+        if self._closed:
+            return []
+        socks = [s for s in (self._listen, self._sock) if s is not None]
+        socks.extend(self._clients)
+        return socks
+
     def poll(self, timeout_s: float = 0.0, max_datagrams: int = _MAX_DATAGRAMS_PER_POLL) -> list:
         """Wait up to timeout_s for input, then return the valid messages of at most `max_datagrams` datagrams
         (UDP; the rest stay queued in the socket for the next call), maybe []."""
