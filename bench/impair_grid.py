@@ -1,7 +1,8 @@
 """Closed-loop flights of the paper's step through the impairment relay: loss x one-way delay grid.
 
-    python bench/impair_grid.py [--loss 0,10,20,30,50] [--delay 0,20,50,100,200] [--jitter-frac 0]
-                                [--output attitude] [--timeout 45] [--seed 1] [--json out/impair_grid.json]
+    python bench/impair_grid.py [--loss 0,10,20,30,50] [--delay 0,20,50,100,150,200] [--jitter-frac 0]
+                                [--output attitude] [--hold 5] [--max-rtt-ms MS] [--timeout 45] [--seed 1]
+                                [--json out/impair_grid.json]
 
 Per cell, over real UDP on 127.0.0.1: sim_vehicle (real time) sends to a quadlink.impair.Relay with that
 loss and delay in *both* directions, the relay forwards to `quadlink fly --target 10 10 10 --hold 2
@@ -139,7 +140,9 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
     res = {"loss_pct": loss, "delay_ms": delay, "jitter_ms": jitter}
     try:
         fly = start([sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
-                     "--target", *map(str, TARGET), "--hold", str(args.hold), "--no-land", *(["--max-rtt-ms", f"{args.max_rtt_ms:g}"] if args.max_rtt_ms is not None else []), "--output", args.output,
+                     "--target", *map(str, TARGET), "--hold", str(args.hold), "--no-land",
+                     *(["--max-rtt-ms", f"{args.max_rtt_ms:g}"] if args.max_rtt_ms is not None else []),
+                     "--output", args.output,
                      "--out", str(cell / "fly")], cell / "fly.log")
         time.sleep(0.8)
         veh = start([sys.executable, "-m", "sim_vehicle", "--out", f"udpout:127.0.0.1:{relay.listen_address[1]}",
@@ -227,7 +230,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--loss", default="0,10,20,30,50", help="loss percentages (comma list)")
-    ap.add_argument("--delay", default="0,20,50,100,200", help="one-way delays in ms (comma list)")
+    ap.add_argument("--delay", default="0,20,50,75,100,150,200", help="one-way delays in ms (comma list)")
     ap.add_argument("--jitter-frac", type=float, default=0.0, help="jitter as a fraction of the delay")
     ap.add_argument("--output", choices=("attitude", "rates", "actuator"), default="attitude")
     ap.add_argument("--timeout", type=float, default=45.0, help="wall seconds per flight before Ctrl-C")
