@@ -27,8 +27,8 @@ def _non_negative(name, v):
     return None if v >= 0 else f"{name} must be a finite number >= 0, got {v!r}"
 
 
-def _spec(section: str, check=_positive, kind=float):
-    return field(metadata={"section": section, "check": check, "kind": kind})
+def _spec(section: str, check=_positive, kind=float, default=dataclasses.MISSING):
+    return field(default=default, metadata={"section": section, "check": check, "kind": kind})
 
 
 @dataclass(frozen=True)
@@ -120,6 +120,14 @@ class Gains:
     boundary_layer: float = _spec("switching")
     function: str = field(default="sign", metadata={"section": "switching", "kind": str,
                                                      "choices": ("sign", "sat", "tanh")})
+    # reference envelope [ours] (docs/control.md, "Reference"); the defaults are the values these had as
+    # module constants, so a gains file without them behaves exactly as before
+    envelope_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
+                                     f"{n} must be in (0, 1], got {v!r}", default=0.8)
+    accel_max_z_down_m_s2: float = _spec("reference", lambda n, v: None if v >= 0 else
+                                         f"{n} must be >= 0 (0 = same as accel_max_z_m_s2), got {v!r}",
+                                         default=0.0)
+    jerk_filter_s: float = _spec("reference", _non_negative, default=0.3)
 
     def __post_init__(self):
         _validate(self, "gains")

@@ -1,8 +1,10 @@
 """Gain tuning toward the time-optimal bound, on the batch engine (`quadlink tune`).
 
 Search space: the SMC gains of roll/pitch (tied: the airframe is symmetric), altitude and the position
-loop, the reference shaper's speed/acceleration limits, the attitude command filter and the boundary
-layer -- in log coordinates between the bounds of SPACE. Yaw gains, the tilt limit and the switching
+loop, the reference shaper's speed/acceleration limits (z up and down separately), the share of the
+tilt/thrust envelope the reference may use, its jerk filter (per-vehicle windows: quadlink.control.
+reference.MovingAverage), the attitude command filter and the boundary layer -- in log coordinates
+between the bounds of SPACE. Yaw gains, the tilt limit and the switching
 function stay as given (the tilt limit defines the bang-bang bound itself).
 
 Objective ("settling"): for every vehicle m of the Monte Carlo set and axis a, r_ma = settling / the
@@ -45,14 +47,26 @@ SPACE = (
     ("accel_max_z", ("accel_max_z_m_s2",), 2.0, 12.0),
     ("attitude_filter_wn", ("attitude_filter_wn_rad_s",), 8.0, 80.0),
     ("boundary_layer", ("boundary_layer",), 0.005, 1.0),
+    # the reference envelope (formerly constants of quadlink.control): the share of the tilt/thrust envelope
+    # the reference may use, the vertical reference's down limit (the bound brakes a climb at g), the
+    # jerk-limiting moving average
+    ("envelope_fraction", ("envelope_fraction",), 0.5, 1.0),
+    ("accel_max_z_down", ("accel_max_z_down_m_s2",), 2.0, 9.5),
+    ("jerk_filter", ("jerk_filter_s",), 0.02, 0.5),
 )
 LO = np.log([s[2] for s in SPACE])
 HI = np.log([s[3] for s in SPACE])
 
 
+def _value(g: Gains, name: str) -> float:
+    """The value a field acts with: accel_max_z_down_m_s2 = 0 means 'same as accel_max_z_m_s2'."""
+    v = getattr(g, name)
+    return g.accel_max_z_m_s2 if name == "accel_max_z_down_m_s2" and v == 0 else v
+
+
 def theta_of(g: Gains) -> np.ndarray:
     """Gains -> log-parameter vector (clipped into the search box)."""
-    return np.clip(np.log([getattr(g, s[1][0]) for s in SPACE]), LO, HI)
+    return np.clip(np.log([_value(g, s[1][0]) for s in SPACE]), LO, HI)
 
 
 def gains_of(base: Gains, theta) -> Gains:

@@ -8,7 +8,7 @@ from quadlink import bangbang, cli, metrics
 from quadlink.batch_montecarlo import Scenario
 from quadlink.params import load_airframe, load_gains
 from quadlink.sim import simulate
-from quadlink.tuning import SPACE, TuneSet, evaluate_chunk, gains_of, gains_toml, score, theta_of
+from quadlink.tuning import SPACE, TuneSet, _value, evaluate, evaluate_chunk, gains_of, gains_toml, score, theta_of
 
 AF, G = load_airframe(), load_gains()
 
@@ -24,7 +24,7 @@ def test_theta_round_trip_and_box():
     back = gains_of(G, theta_of(G))
     for name, flds, lo, hi in SPACE:
         for f in flds:
-            want = min(max(getattr(G, f), lo), hi)            # inside the box: unchanged; outside: its edge
+            want = min(max(_value(G, f), lo), hi)             # inside the box: unchanged; outside: its edge
             assert getattr(back, f) == pytest.approx(want, rel=1e-12), f
     big = gains_of(G, theta_of(G) + 100.0)
     for name, flds, lo, hi in SPACE:

@@ -1,4 +1,5 @@
-"""`quadlink tune`: search the SMC, position-loop and reference gains toward the time-optimal bound.
+"""`quadlink tune`: search the SMC, position-loop and reference gains (incl. the reference envelope:
+envelope_fraction, accel_max_z_down_m_s2, jerk_filter_s) toward the time-optimal bound.
 
     quadlink tune [--objective settling] [--max-overshoot 1] [--runs N] [--population P] [--generations G]
                   [--vary mass=0.3,inertia=0.3] [--wind 3,1] [--switch sat|tanh|sign] [--gains START]
@@ -30,7 +31,7 @@ from ..cli import CliError
 from ..executor import SPEC_HELP, ExecutorError, make_executor
 from ..params import load_airframe, load_gains
 from ..sim import simulate
-from ..tuning import OBJECTIVES, SPACE, TuneSet, cem, gains_of, gains_toml
+from ..tuning import OBJECTIVES, SPACE, TuneSet, _value, cem, gains_of, gains_toml
 from .montecarlo import parse_float, parse_int, parse_vary, parse_wind, run_sweep
 
 
@@ -172,7 +173,7 @@ def run(args) -> int:
     print(_chatter_table({f"paper ({paper.function})": m_paper, f"tuned ({tuned.function})": m_tuned}))
     print("gains                        paper        tuned")
     for name, flds, _, _ in SPACE:
-        print(f"  {flds[0]:<26} {getattr(paper, flds[0]):>9.4g}  {getattr(tuned, flds[0]):>11.4g}"
+        print(f"  {flds[0]:<26} {_value(paper, flds[0]):>9.4g}  {_value(tuned, flds[0]):>11.4g}"
               + ("" if len(flds) == 1 else f"   (also {', '.join(flds[1:])})"))
     print(f"  {'function':<26} {paper.function:>9}  {tuned.function:>11}")
     if validation:
@@ -202,8 +203,8 @@ def run(args) -> int:
                           "ratio": ratios, "chattering": {"paper": m_paper["chattering"],
                                                           "tuned": m_tuned["chattering"]}},
               "validation": validation,
-              "gains": {"paper": {n: getattr(paper, f[0]) for n, f, _, _ in SPACE},
-                        "tuned": {n: getattr(tuned, f[0]) for n, f, _, _ in SPACE}}}
+              "gains": {"paper": {n: _value(paper, f[0]) for n, f, _, _ in SPACE},
+                        "tuned": {n: _value(tuned, f[0]) for n, f, _, _ in SPACE}}}
     (out / "tune.json").write_text(json.dumps(report, indent=1, default=float))
     print(f"wrote {out / 'gains.toml'} and {out / 'tune.json'} ({time.perf_counter() - t0:.0f} s)")
     return 0

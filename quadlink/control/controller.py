@@ -24,9 +24,9 @@ from ..params import Airframe, Gains
 from . import smc
 from .reference import CommandFilter, PlanarShaper, StepShaper
 
-# Fraction of the tilt/thrust envelope the *reference* may use; the rest is left to the feedback terms
-# (docs/control.md, "Reference").
-REFERENCE_ENVELOPE_FRACTION = 0.8
+# The fraction of the tilt/thrust envelope the *reference* may use (the rest is left to the feedback terms),
+# the vertical reference's down limit and the jerk filter are gains: Gains.envelope_fraction,
+# accel_max_z_down_m_s2, jerk_filter_s (docs/control.md, "Reference").
 AS_PRINTED = (False, True, "altitude", "attitude")
 
 REFERENCES = ("shaped", "step")
@@ -53,8 +53,14 @@ class SMCController:
         self.switch_kind, self.phi = g.function, g.boundary_layer
         self._switch = smc.switch_function(g.function, g.boundary_layer, ops)
         shaped = reference == "shaped"
-        self.shape_xy = PlanarShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped)
-        self.shape_z = StepShaper(g.speed_max_z_m_s, g.accel_max_z_m_s2, self.dt, ops, shaped)
+        self.envelope_fraction = g.envelope_fraction
+        az_up = g.accel_max_z_m_s2
+        # accel_max_z_down_m_s2 = 0 means "same as accel_max_z_m_s2" (the symmetric limit, the default)
+        dn = g.accel_max_z_down_m_s2
+        az_dn = (dn if dn > 0 else az_up) if isinstance(dn, (int, float)) else ops.where(dn > 0, dn, az_up)
+        self.shape_xy = PlanarShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped,
+                                     g.jerk_filter_s)
+        self.shape_z = StepShaper(g.speed_max_z_m_s, az_up, self.dt, ops, shaped, g.jerk_filter_s, az_dn)
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
         self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
         self.filt_theta = CommandFilter(wn, zeta, self.dt, ops=ops)
@@ -63,8 +69,8 @@ class SMCController:
             g.tilt_max_deg * (math.pi / 180.0))
         self.f_max = self.airframe_thrust_max() / self.c.mass_kg   # max specific thrust [m/s^2]
         # worst case over a vertical move: braking a climb at the full vertical reference acceleration
-        gz, az_max = self.c.gravity_m_s2, g.accel_max_z_m_s2
-        self.budget_worst = ops.minimum(self._envelope(gz - az_max), self._envelope(gz + az_max))
+        gz = self.c.gravity_m_s2
+        self.budget_worst = ops.minimum(self._envelope(gz - az_dn), self._envelope(gz + az_up))
         self.cos_min = 0.1                      # floor on cos(phi)cos(theta) in eq (41) (errata E22)
         self.target = (0.0, 0.0, 0.0)
         self.yaw_target = 0.0
@@ -163,7 +169,7 @@ class SMCController:
     def _envelope(self, fz):
         """Horizontal specific force the reference may use at vertical specific force fz [m/s^2]."""
         ops, f_max = self.ops, self.f_max
-        return REFERENCE_ENVELOPE_FRACTION * ops.minimum(
+        return self.envelope_fraction * ops.minimum(
             ops.maximum(fz, 0.0) * self.tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
 
     def _envelope_float(self, fz):
@@ -171,7 +177,7 @@ class SMCController:
         a = (fz if fz > 0.0 else 0.0) * self.tan_tilt
         q = f_max * f_max - fz * fz
         b = math.sqrt(q if q > 0.0 else 0.0)
-        return REFERENCE_ENVELOPE_FRACTION * (a if a <= b else b)
+        return self.envelope_fraction * (a if a <= b else b)
 
     def airframe_thrust_max(self):
         c = self.c

@@ -27,10 +27,26 @@ from __future__ import annotations
 
 from math import sqrt
 
+import numpy as np
+
 from ..ops import SCALAR, wrap_angle
 
 SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
-SMOOTHING_WINDOW_S = 0.3  # moving-average window on the shaped reference: bounds jerk, hence tilt rate
+SMOOTHING_WINDOW_S = 0.3  # default moving-average window [s] (Gains.jerk_filter_s): bounds jerk, hence tilt rate
+
+
+def _window_ticks(smooth_s, dt):
+    """Moving-average length in ticks: an int, or an (N,) int array for per-vehicle windows."""
+    if isinstance(smooth_s, (int, float)):
+        return round(smooth_s / dt)
+    s = np.asarray(smooth_s, dtype=float)
+    if np.any(s > 0) and not np.all(s > 0):
+        raise ValueError("jerk_filter_s: a batch may not mix 0 (no filter) with windows > 0")
+    return np.round(s / dt).astype(int)
+
+
+def _on(shaped, smooth_s) -> bool:
+    return bool(shaped) and bool(np.all(np.asarray(smooth_s) > 0))
 
 
 class MovingAverage:
@@ -39,19 +55,36 @@ class MovingAverage:
     Averaging a trajectory whose |r_dot| <= v_max, |r_ddot| <= a_max keeps both bounds, never moves past
     the extremes of r (so adds no overshoot), keeps the final value, and bounds the jerk by 2 a_max/T:
     the acceleration of the averaged reference changes over T = n dt instead of in one tick. The price is
-    a delay of T/2. Works on floats and arrays (ring buffer of the values as given)."""
+    a delay of T/2. Works on floats and arrays (ring buffer of the values as given).
 
-    def __init__(self, n: int, dt: float):
-        self.n, self.dt = max(int(n), 1), dt
+    n may also be an (N,) integer array (per-vehicle windows, batch of vehicles with different
+    jerk_filter_s): the ring buffer is then max(n) long and vehicle k reads the value written n_k ticks
+    ago -- the same sums, in the same order, as a MovingAverage(n_k) of its own."""
+
+    def __init__(self, n, dt: float):
+        self.dt = dt
+        if isinstance(n, (int, float)):
+            self.n, self.per_vehicle = max(int(n), 1), False
+        else:
+            n = np.maximum(np.asarray(n, dtype=int), 1)
+            self.n, self.per_vehicle = n, True
+            self.n_buf, self.cols = int(n.max()), np.arange(n.size)
         self.reset(0.0, 0.0)
 
     def reset(self, r, v):
         n = self.n
-        self.buf_r, self.buf_v = [r] * n, [v] * n
+        if self.per_vehicle:
+            shape = (self.n_buf, self.n.size)
+            self.buf_r, self.buf_v = np.broadcast_to(r, shape).copy(), np.broadcast_to(v, shape).copy()
+            self.inv = 1.0 / n
+        else:
+            self.buf_r, self.buf_v = [r] * n, [v] * n
         self.sum_r, self.sum_v = r * n, v * n
         self.i = 0
 
     def step(self, r, v):
+        if self.per_vehicle:
+            return self._step_per_vehicle(r, v)
         i, n = self.i, self.n
         old_r, old_v = self.buf_r[i], self.buf_v[i]
         self.buf_r[i], self.buf_v[i] = r, v
@@ -61,18 +94,33 @@ class MovingAverage:
         inv = 1.0 / n
         return self.sum_r * inv, self.sum_v * inv, (v - old_v) * (inv / self.dt)
 
+    def _step_per_vehicle(self, r, v):
+        i, nb = self.i, self.n_buf
+        src = (i - self.n) % nb                  # where vehicle k's value of n_k ticks ago is
+        old_r, old_v = self.buf_r[src, self.cols], self.buf_v[src, self.cols]
+        self.buf_r[i], self.buf_v[i] = r, v
+        self.i = i + 1 if i + 1 < nb else 0
+        self.sum_r = self.sum_r + (r - old_r)
+        self.sum_v = self.sum_v + (v - old_v)
+        inv = self.inv
+        return self.sum_r * inv, self.sum_v * inv, (v - old_v) * (inv / self.dt)
+
 
 class StepShaper:
     """Per-axis reference (r [m], r_dot [m/s], r_ddot [m/s^2]) that moves toward a target with |r_dot| <= v_max,
     |r_ddot| <= a_max, stopping on the bang-bang braking curve (a 'sqrt controller', as in ArduPilot)."""
 
-    def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S):
-        self.v_max, self.a_max, self.dt, self.ops, self.shaped = v_max, a_max, dt, ops, shaped
-        self.smooth = MovingAverage(round(smooth_s / dt), dt) if shaped and smooth_s > 0 else None
+    def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S,
+                 a_max_neg=None):
+        # a_max limits r_ddot > 0 (z: up), a_max_neg r_ddot < 0 (z: down, i.e. braking a climb); default symmetric
+        a_neg = a_max if a_max_neg is None else a_max_neg
+        self.v_max, self.a_max, self.a_neg, self.dt, self.ops, self.shaped = v_max, a_max, a_neg, dt, ops, shaped
+        n = _window_ticks(smooth_s, dt)
+        self.smooth = MovingAverage(n, dt) if _on(shaped, smooth_s) else None
         self.tau = max(2.0 * dt, 0.02)        # velocity-tracking time constant [s]
         # linear-region gain [1/s]: at least the value where the curve meets v_max/2, and k*tau <= 0.25
         # so the discrete velocity loop stays well damped
-        self.k = ops.minimum(ops.maximum(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
+        self.k = ops.minimum(ops.maximum(2.0 * ops.maximum(a_max, a_neg) / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
         self.r = self.v = self.a = 0.0
 
     def reset(self, r, v=0.0):
@@ -87,15 +135,16 @@ class StepShaper:
             return self.r, self.v, self.a
         if self.ops is SCALAR:
             return self._step_float(target)
-        ops, a_max, k, tau = self.ops, self.a_max, self.k, self.tau
+        ops, a_max, a_neg, k, tau = self.ops, self.a_max, self.a_neg, self.k, self.tau
         v = self.v
         e = target - self.r - v * tau                      # look-ahead by the velocity lag
         ae = ops.fabs(e)
-        lin = a_max / (k * k)
-        v_sqrt = ops.sqrt(2.0 * a_max * ops.maximum(ae - 0.5 * lin, 0.0))
+        ab = ops.where(e >= 0.0, a_neg, a_max)             # braking acceleration toward this target
+        lin = ab / (k * k)
+        v_sqrt = ops.sqrt(2.0 * ab * ops.maximum(ae - 0.5 * lin, 0.0))
         v_des = ops.where(ae <= lin, k * ae, v_sqrt)
         v_des = ops.sign(e) * ops.minimum(v_des, self.v_max)
-        a = ops.clip((v_des - v) / tau, -a_max, a_max)
+        a = ops.clip((v_des - v) / tau, -a_neg, a_max)
         dt = self.dt
         r = self.r
         self.r = r + v * dt + 0.5 * a * dt * dt
@@ -108,18 +157,18 @@ class StepShaper:
     def _step_float(self, target):
         """step() for one vehicle on floats: the same operations in the same order (bit-identical results,
         tests/test_control.py), without the ops-namespace calls."""
-        a_max, k, tau, v = self.a_max, self.k, self.tau, self.v
+        a_max, a_neg, k, tau, v = self.a_max, self.a_neg, self.k, self.tau, self.v
         r = self.r
         e = target - r - v * tau
-        ae = e if e >= 0.0 else -e
-        lin = a_max / (k * k)
-        v_des = k * ae if ae <= lin else sqrt(2.0 * a_max * (ae - 0.5 * lin))
+        ae, ab = (e, a_neg) if e >= 0.0 else (-e, a_max)
+        lin = ab / (k * k)
+        v_des = k * ae if ae <= lin else sqrt(2.0 * ab * (ae - 0.5 * lin))
         v_max = self.v_max
         if v_des > v_max:
             v_des = v_max
         v_des = v_des if e > 0.0 else -v_des if e < 0.0 else 0.0
         a = (v_des - v) / tau
-        a = -a_max if a < -a_max else a_max if a > a_max else a
+        a = -a_neg if a < -a_neg else a_max if a > a_max else a
         dt = self.dt
         self.r = r + v * dt + 0.5 * a * dt * dt
         self.v = v + a * dt
@@ -135,9 +184,9 @@ class PlanarShaper:
 
     def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S):
         self.v_max, self.a_max, self.dt, self.ops, self.shaped = v_max, a_max, dt, ops, shaped
-        n = round(smooth_s / dt)
-        self.smooth_x = MovingAverage(n, dt) if shaped and smooth_s > 0 else None
-        self.smooth_y = MovingAverage(n, dt) if shaped and smooth_s > 0 else None
+        n = _window_ticks(smooth_s, dt)
+        self.smooth_x = MovingAverage(n, dt) if _on(shaped, smooth_s) else None
+        self.smooth_y = MovingAverage(n, dt) if _on(shaped, smooth_s) else None
         self.tau = max(2.0 * dt, 0.02)
         self.k = ops.minimum(ops.maximum(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
         self.rx = self.ry = self.vx = self.vy = self.ax = self.ay = 0.0
