@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import re
 import signal
 import socket
@@ -33,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from quadlink.link import MavConnection  # noqa: E402
+from quadlink import procs  # noqa: E402
 
 SUMMARY_RE = re.compile(r"rx (\d+) ok / (\d+) bad \(crc (\d+), signature (\d+)\), setpoints rejected (\d+), "
                         r"ignored (\d+), handler errors (\d+)")
@@ -48,25 +48,11 @@ def free_udp_port() -> int:
 
 
 def start(argv, log: Path) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    f = open(log, "wb")
-    try:
-        return subprocess.Popen(argv, env=env, cwd=str(ROOT), stdin=subprocess.DEVNULL, stdout=f,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-    finally:
-        f.close()
+    return procs.start(argv, log)
 
 
 def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0):
-    if p.poll() is None:
-        p.send_signal(sig)
-        try:
-            p.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout_s)
-    return p.returncode
+    return procs.stop(p, sig, timeout_s)
 
 
 def wait_log(path: Path, pattern: str, timeout_s: float, procs=()) -> re.Match:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ sys.path.insert(0, str(ROOT))
 
 from quadlink.fly.flight import Flight, FlyConfig  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
+from quadlink import procs  # noqa: E402
 
 
 def start_vehicle(autopilot, port, lockstep, rate_hz):
@@ -33,18 +33,11 @@ def start_vehicle(autopilot, port, lockstep, rate_hz):
             "--rate-hz", f"{rate_hz:g}", "--quiet"]
     if lockstep:
         argv.append("--lockstep")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, start_new_session=True)
+    return procs.start(argv)
 
 
 def stop(p):
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+    procs.stop(p, timeout_s=5.0)
 
 
 def proc_cpu_s(pid) -> float:

@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from quadlink.link import MavConnection  # noqa: E402
+from quadlink import procs  # noqa: E402
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -74,25 +75,11 @@ def slope_per_min(ts, ys) -> float:
 
 
 def start(argv, log: Path) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    f = open(log, "wb")
-    try:
-        return subprocess.Popen(argv, env=env, cwd=str(ROOT), stdin=subprocess.DEVNULL, stdout=f,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-    finally:
-        f.close()
+    return procs.start(argv, log)
 
 
-def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0) -> int | None:
-    if p.poll() is None:
-        p.send_signal(sig)
-        try:
-            p.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout_s)
-    return p.returncode
+def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0):
+    return procs.stop(p, sig, timeout_s)
 
 
 def main(argv=None) -> int:

@@ -6,8 +6,6 @@
 """
 from __future__ import annotations
 
-import os
-import signal
 import socket
 import subprocess
 import sys
@@ -15,6 +13,8 @@ import threading
 from pathlib import Path
 
 import pytest
+
+from quadlink import procs
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
@@ -48,34 +48,14 @@ def free_tcp_port() -> int:
 
 
 def start_process(argv, *, env=None, cwd=None, **kw) -> subprocess.Popen:
-    """Start a child in its own process group, output to files/pipes as given (default: DEVNULL stdin)."""
-    e = dict(os.environ)
-    e.setdefault("PYTHONPATH", str(REPO))
-    e["PYTHONUNBUFFERED"] = "1"
-    if env:
-        e.update(env)
-    kw.setdefault("stdin", subprocess.DEVNULL)
-    return subprocess.Popen(argv, env=e, cwd=cwd or str(REPO), start_new_session=True, **kw)
+    """Start a child in its own process group (quadlink.procs: dies with this test process if it is killed);
+    stdin DEVNULL, output as given in kw (default DEVNULL)."""
+    return procs.start(argv, env=env, cwd=cwd, **kw)
 
 
 def stop_process(p: subprocess.Popen, timeout_s: float = 5.0) -> int | None:
     """SIGTERM, wait, then SIGKILL the process group. Returns the exit code."""
-    if p.poll() is None:
-        try:
-            p.send_signal(signal.SIGTERM)
-            p.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                p.kill()
-            p.wait(timeout_s)
-    # children of the child (e.g. mavsdk_server-like helpers) are in the same session
-    try:
-        os.killpg(p.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
-    return p.returncode
+    return procs.stop(p, timeout_s=timeout_s)
 
 
 @pytest.fixture

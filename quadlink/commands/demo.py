@@ -10,13 +10,13 @@ The step is the paper's: [10, 10, 10] in the paper frame (x North, y West, z Up)
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 from ..fly.offboard import OUTPUTS
+from .. import procs
 
 PAPER_STEP = (10.0, 10.0, 10.0)
 RECORD_S = 20.0          # the paper's Fig. 3/4 horizon, and `quadlink simulate`'s default duration
@@ -48,27 +48,11 @@ def vehicle_argv(autopilot: str, controller_port: int, *, lockstep: bool, rate_h
 
 
 def start_vehicle(argv, log_path=None) -> subprocess.Popen:
-    env = dict(os.environ)
-    root = str(Path(__file__).resolve().parents[2])
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    env["PYTHONUNBUFFERED"] = "1"
-    out = open(log_path, "wb") if log_path else subprocess.DEVNULL
-    try:
-        return subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True)
-    finally:
-        if log_path:
-            out.close()
+    return procs.start(argv, log_path)
 
 
 def stop_vehicle(p: subprocess.Popen) -> None:
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(5)
+    procs.stop(p, timeout_s=5.0)
 
 
 def offline_metrics(airframe, gains, rate_hz: float) -> dict:
