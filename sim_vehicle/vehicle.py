@@ -30,6 +30,7 @@ LOG_LINES_PER_S = 20          # stderr budget (hostile input must not turn into 
 POLL_BUDGET_S = 0.002         # at most this long handling input before physics/telemetry get their turn
 POLL_CHUNK = 32               # datagrams per link per round
 RADIO_STATUS_ID = ml.MAVLINK_MSG_ID_RADIO_STATUS
+REFUSAL_TEXTS_PER_S = 5                 # refusal STATUSTEXTs per second, all kinds together
 _DIGITS = re.compile(r"[-+]?[\d.]+(?:e[-+]?\d+)?")
 
 
@@ -83,6 +84,7 @@ class Vehicle:
         self.load_permille = 0
         self._log_times: dict = {}
         self._log_window = [0.0, 0, 0]         # window start, lines printed, lines suppressed
+        self._st_second, self._st_count = -1, 0
         self._st_times: dict = {}
         self._pending_heartbeat = False
         self.stop_requested = False
@@ -146,12 +148,19 @@ class Vehicle:
 
     def statustext(self, severity: int, text: str, refusal: bool = False) -> None:
         """STATUSTEXT on every link. refusal=True (answers to requests a peer can repeat at will): at most one a
-        second per message, so hostile input cannot turn into a STATUSTEXT flood on the other links."""
+        second per message and at most REFUSAL_TEXTS_PER_S of them in all, so hostile input (e.g. PARAM_SETs
+        with ever-new names) cannot turn into a STATUSTEXT flood on the other links."""
         if refusal:
             k = "st:" + _DIGITS.sub("#", text)
             now = time.monotonic()
             if now - self._st_times.get(k, -10.0) < 1.0:
                 return
+            sec = int(now)
+            if sec != self._st_second:
+                self._st_second, self._st_count = sec, 0
+            if self._st_count >= REFUSAL_TEXTS_PER_S:
+                return
+            self._st_count += 1
             if len(self._st_times) > 1024:
                 self._st_times.clear()
             self._st_times[k] = now

@@ -184,6 +184,20 @@ def test_param_list_complete_and_refusals(px4):
     assert px4.take("STATUSTEXT")
 
 
+def test_refusal_statustexts_are_budgeted_across_kinds(px4):
+    """PARAM_SETs with ever-new unknown names are each refused (PARAM_VALUE echo or silence), but the STATUSTEXTs
+    they cause are capped per second in all, so a hostile sender cannot flood the ground-station link."""
+    from sim_vehicle.vehicle import REFUSAL_TEXTS_PER_S
+    px4.take("STATUSTEXT")
+    for i in range(40):
+        px4.c.send(px4.c.mav.param_set_encode(1, 1, f"NOPE_{chr(65 + i % 26)}{chr(65 + i // 26)}".encode(), 1.0,
+                                              ml.MAV_PARAM_TYPE_REAL32))
+    px4.pump(0.05)
+    texts = px4.take("STATUSTEXT")
+    assert 1 <= len(texts) <= min(2 * REFUSAL_TEXTS_PER_S, 20)   # (the 40 sends may straddle a second boundary)
+    assert all(t.text.startswith("Param not set") for t in texts)
+
+
 def test_param_set_changes_behaviour_takeoff_alt_and_mass(px4):
     px4.send(px4.c.mav.param_set_encode(1, 1, b"MIS_TAKEOFF_ALT", 4.0, ml.MAV_PARAM_TYPE_REAL32))
     px4.send(px4.c.mav.param_set_encode(1, 1, b"SIM_MASS", 0.8, ml.MAV_PARAM_TYPE_REAL32))
