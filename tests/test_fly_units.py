@@ -150,3 +150,31 @@ def test_command_client_retries_with_confirmation_over_udp():
     finally:
         silent.close()
         us.close()
+
+
+@pytest.mark.parametrize("output", ["attitude", "rates", "actuator"])
+def test_encoder_refuses_non_finite_setpoints_and_keeps_the_last_valid_message(output):
+    """A NaN/Inf from the controller never reaches the wire: the encoder raises FlightAbort (the flight then
+    lands), and the message object still holds the last valid setpoint."""
+    from quadlink.fly.offboard import SetpointEncoder
+    from quadlink.fly.safety import FlightAbort
+    from quadlink.link import MavConnection
+    from quadlink.params import load_airframe
+    af = load_airframe()
+    conn = MavConnection("udpin:127.0.0.1:0", 245, 191)
+    try:
+        enc = SetpointEncoder(output, conn.mav, 1, 1, af, af.thrust_max_N)
+        good = {"attitude": lambda: enc.attitude(10, 0.1, -0.05, 0.2, 6.0),
+                "rates": lambda: enc.rates(10, 0.1, -0.05, 0.2, 6.0),
+                "actuator": lambda: enc.actuator(10_000, (6.0, 0.01, -0.01, 0.001))}[output]
+        msg = good()
+        before = msg.pack(conn.mav)
+        for bad in (float("nan"), float("inf"), -float("inf")):
+            call = {"attitude": lambda: enc.attitude(20, bad, 0.0, 0.0, 6.0),
+                    "rates": lambda: enc.rates(20, 0.0, bad, 0.0, 6.0),
+                    "actuator": lambda: enc.actuator(20_000, (6.0, 0.0, bad, 0.0))}[output]
+            with pytest.raises(FlightAbort, match="non-finite"):
+                call()
+            assert msg.pack(conn.mav) == before                 # the last valid setpoint, byte for byte
+    finally:
+        conn.close()

@@ -27,9 +27,12 @@ The message objects are created once and refilled every tick (no per-tick alloca
 """
 from __future__ import annotations
 
+import math
+
 from .. import actuator
 from ..frames import euler_to_quat, flip_euler, flip_vec
 from ..link import mavlink
+from .safety import FlightAbort
 
 OUTPUTS = ("attitude", "rates", "actuator")
 TYPE_MASK_ATTITUDE = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -40,6 +43,13 @@ TYPE_MASK_RATES = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE              
 
 def _clip01(v):
     return 0.0 if v < 0.0 else 1.0 if v > 1.0 else v
+
+
+def _check_finite(what: str, *values) -> None:
+    """Never put NaN/Inf on the wire (the vehicle would reject it and fly the last setpoint until its failsafe):
+    end the flight instead, which lands the vehicle."""
+    if not all(math.isfinite(v) for v in values):
+        raise FlightAbort(f"controller produced a non-finite {what} setpoint {values!r}: not sent")
 
 
 class SetpointEncoder:
@@ -60,6 +70,7 @@ class SetpointEncoder:
                                                       [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0)
 
     def attitude(self, t_ms: int, phi: float, theta: float, psi: float, u1_N: float):
+        _check_finite("attitude", phi, theta, psi, u1_N)
         m = self.msg
         m.time_boot_ms = t_ms & 0xFFFFFFFF
         m.q = list(euler_to_quat(*flip_euler(phi, theta, psi)))
@@ -67,6 +78,7 @@ class SetpointEncoder:
         return m
 
     def rates(self, t_ms: int, p: float, q: float, r: float, u1_N: float):
+        _check_finite("rates", p, q, r, u1_N)
         m = self.msg
         m.time_boot_ms = t_ms & 0xFFFFFFFF
         m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate = flip_vec((p, q, r))
@@ -74,6 +86,7 @@ class SetpointEncoder:
         return m
 
     def actuator(self, t_us: int, u):
+        _check_finite("actuator", *u)
         m = self.msg
         m.time_usec = t_us
         c = actuator.normalize(u, self.airframe)
