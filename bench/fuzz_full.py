@@ -22,8 +22,6 @@ import json
 import math
 import re
 import signal
-import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -32,27 +30,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink import procs  # noqa: E402
+from quadlink.procs import free_udp_port, start, stop  # noqa: E402
 
 SUMMARY_RE = re.compile(r"rx (\d+) ok / (\d+) bad \(crc (\d+), signature (\d+)\), setpoints rejected (\d+), "
                         r"ignored (\d+), handler errors (\d+)")
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-    finally:
-        s.close()
-
-
-def start(argv, log: Path) -> subprocess.Popen:
-    return procs.start(argv, log)
-
-
-def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0):
-    return procs.stop(p, sig, timeout_s)
 
 
 def wait_log(path: Path, pattern: str, timeout_s: float, procs=()) -> re.Match:

@@ -25,8 +25,6 @@ import json
 import math
 import re
 import signal
-import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -36,28 +34,11 @@ sys.path.insert(0, str(ROOT))
 
 from quadlink.impair import Relay  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink import procs  # noqa: E402
+from quadlink.procs import free_udp_port, start, stop  # noqa: E402
 
 TARGET = (10.0, 10.0, 10.0)          # paper frame: x N, y W, z up
 ENVELOPE_M = 5.0                     # beyond the start-to-target distance (17.3 m) = diverged
 TILT_MAX_RAD = math.radians(60.0)
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-    finally:
-        s.close()
-
-
-def start(argv, log: Path) -> subprocess.Popen:
-    return procs.start(argv, log)
-
-
-def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0):
-    return procs.stop(p, sig, timeout_s)
 
 
 class Monitor:

@@ -20,7 +20,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -30,18 +29,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink import procs  # noqa: E402
+from quadlink.procs import free_udp_port, start, stop  # noqa: E402
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-    finally:
-        s.close()
 
 
 def rss_kib(pid: int) -> int | None:
@@ -72,14 +62,6 @@ def slope_per_min(ts, ys) -> float:
     mt, my = sum(ts) / n, sum(ys) / n
     den = sum((t - mt) ** 2 for t in ts)
     return 60.0 * sum((t - mt) * (y - my) for t, y in zip(ts, ys)) / den if den > 0 else 0.0
-
-
-def start(argv, log: Path) -> subprocess.Popen:
-    return procs.start(argv, log)
-
-
-def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s=10.0):
-    return procs.stop(p, sig, timeout_s)
 
 
 def main(argv=None) -> int:

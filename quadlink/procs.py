@@ -66,3 +66,14 @@ def stop(p: subprocess.Popen, sig=signal.SIGTERM, timeout_s: float = 10.0) -> in
             p.kill()
         p.wait(timeout_s)
     return p.returncode
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port that was free a moment ago (for a child that must bind it itself; prefer port 0 otherwise)."""
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+    finally:
+        s.close()
