@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from quadlink.fly.detect import SIM_PRODUCT_ID, SIM_VENDOR_ID
 from quadlink.frames import euler_to_quat, flip_euler, flip_vec
 from quadlink.link import mavlink as ml
 from quadlink.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
@@ -186,7 +187,7 @@ class Telemetry:
     def _autopilot_version(self):
         v = self.v
         return ml.MAVLink_autopilot_version_message(
-            v.pers.caps, v.pers.flight_sw_version(), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209, 0x5156,
+            v.pers.caps, v.pers.flight_sw_version(), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, SIM_VENDOR_ID, SIM_PRODUCT_ID,
             0x5155414400000000 | v.sysid, [0] * 18)
 
 
