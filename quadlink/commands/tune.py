@@ -3,7 +3,7 @@ envelope_fraction, accel_max_z_down_m_s2, jerk_filter_s) toward the time-optimal
 
     quadlink tune [--objective settling] [--max-overshoot 1] [--runs N] [--population P] [--generations G]
                   [--vary mass=0.3,inertia=0.3] [--wind 3,1] [--switch sat|tanh|sign] [--gains START]
-                  [--validate-runs V] [--executor SPEC] [--seed S] [--out DIR]
+                  [--validate-runs V] [--executor SPEC] [--seed S] [--sigma S] [--out DIR]
 
 Minimises the worst settling time / bang-bang bound over a Monte Carlo set of N vehicles (vehicle 0 is
 the nominal airframe in calm air, T/W ~ 2; the others are perturbed and in wind, flown by the nominal
@@ -57,6 +57,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--duration", default="8", metavar="S", help="simulated seconds per candidate run (default 8)")
     p.add_argument("--validate-runs", default="200", metavar="V",
                    help="fresh Monte Carlo runs to validate tuned and paper gains (default 200; 0 = skip)")
+    p.add_argument("--sigma", default="0.6", metavar="S",
+                   help="initial spread of the search in log units (default 0.6; ~0.2 to refine a good start)")
     p.add_argument("--seed", default="0", metavar="S")
     p.add_argument("--executor", default="local", metavar="SPEC", help=f"{SPEC_HELP} (default local)")
     p.add_argument("--out", default="out/tune", metavar="DIR")
@@ -116,6 +118,7 @@ def run(args) -> int:
     gens = parse_int("--generations", args.generations, 1)
     vruns = parse_int("--validate-runs", args.validate_runs, 0)
     seed = parse_int("--seed", args.seed, 0)
+    sigma0 = parse_float("--sigma", args.sigma, 0.0, strict=True)
     duration = parse_float("--duration", args.duration, 0.0, strict=True)
     if duration <= 1.0:
         raise CliError(f"--duration {args.duration!r}: must be > 1 s (a run converges only if settled 1 s before the end)")
@@ -144,7 +147,7 @@ def run(args) -> int:
         print(f"tune: {pop} candidates x {m} vehicles x {gens} generations on {executor.describe()}", file=sys.stderr)
         tset = TuneSet(sc, m)
         best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
-                   duration_s=duration, seed=seed, on_generation=show, objective=args.objective)
+                   duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0)
         tuned = gains_of(start, best["theta"])
         t_search = time.perf_counter() - t0
         vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
@@ -191,7 +194,7 @@ def run(args) -> int:
               f"Use: quadlink simulate --gains {out / 'gains.toml'}")
     (out / "gains.toml").write_text(gains_toml(tuned, header))
     report = {"objective": args.objective, "max_overshoot_pct": max_os, "tuning_set_vehicles": m,
-              "population": pop, "generations": gens, "seed": seed, "vary": dict(sc.vary),
+              "population": pop, "generations": gens, "seed": seed, "sigma0": sigma0, "vary": dict(sc.vary),
               "wind_mean_m_s": mean, "wind_gust_m_s": gust, "drag_N_s_m": sc.drag, "switch": args.switch,
               "search_wall_s": t_search, "vehicle_steps": best["vehicle_steps"],
               "best": {"score": best["score"], "feasible": best["feasible"], "worst_ratio": best["worst_ratio"],
