@@ -139,18 +139,24 @@ def evaluate_chunk(item) -> dict:
 OBJECTIVES = ("settling", "nominal-settling")
 
 
-def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling") -> tuple:
+def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
+          max_overshoot_set_pct: float | None = None) -> tuple:
     """(score (P,), feasible (P,), objective value (P,), nominal ratios (P, 3)) -- see the module docstring.
 
     objective "settling": worst settling/bound over every vehicle and axis of the set;
-    "nominal-settling": worst axis of vehicle 0 (nominal, calm) only -- the set then only constrains."""
+    "nominal-settling": worst axis of vehicle 0 (nominal, calm) only -- the set then only constrains.
+    max_overshoot_set_pct (default: max_overshoot_pct) bounds the overshoot of vehicles 1.. (perturbed, in
+    wind); vehicle 0 always has max_overshoot_pct."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     ratio = ev["settling"] / bounds[None, :, :]
     r = ratio if objective == "settling" else ratio[:, :1, :]
     worst = np.where(np.isfinite(r), r, np.inf).max(axis=(1, 2))
     n_fail = (~ev["converged"]).sum(axis=1)
-    excess = np.nan_to_num(np.maximum(ev["overshoot"] - max_overshoot_pct, 0.0), nan=100.0).sum(axis=(1, 2))
+    m = ev["overshoot"].shape[1]
+    lim = np.full((1, m, 1), max_overshoot_pct if max_overshoot_set_pct is None else max_overshoot_set_pct)
+    lim[0, 0, 0] = max_overshoot_pct
+    excess = np.nan_to_num(np.maximum(ev["overshoot"] - lim, 0.0), nan=100.0).sum(axis=(1, 2))
     feasible = (n_fail == 0) & (excess == 0)
     s = np.where(feasible, worst, 1000.0 + 10.0 * n_fail + excess)
     return s, feasible, worst, ratio[:, 0, :]
@@ -172,7 +178,8 @@ def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float) -> 
 
 def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generations: int = 15,
         max_overshoot_pct: float = 1.0, duration_s: float = 8.0, seed: int = 0, sigma0: float = 0.6,
-        elite_frac: float = 0.25, on_generation=None, objective: str = "settling") -> dict:
+        elite_frac: float = 0.25, on_generation=None, objective: str = "settling",
+        max_overshoot_set_pct: float | None = None) -> dict:
     """Cross-entropy search from `start`; returns the best candidate with its per-vehicle results."""
     rng = np.random.default_rng([seed, 0x7E5E])
     bounds = tset.bounds()
@@ -188,7 +195,7 @@ def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generati
         cand = np.clip(cand, LO, HI)
         ev = evaluate(executor, tset, cand, duration_s)
         steps += ev["vehicle_steps"]
-        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective)
+        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective, max_overshoot_set_pct)
         order = np.argsort(s, kind="stable")
         i0 = int(order[0])
         if s[i0] < best["score"]:

@@ -47,6 +47,11 @@ def test_score_ranks_infeasible_after_feasible_and_uses_each_vehicles_bound():
     assert feas2.tolist() == feas.tolist() and worst2[0] == pytest.approx(1.5)
     with pytest.raises(ValueError, match="objective"):
         score(ev, bounds, 1.0, "speed")
+    # a looser bound for the perturbed vehicles: candidate 1's 2 % is on vehicle 0, so it stays infeasible;
+    # with the 2 % moved to vehicle 1 it becomes feasible
+    assert score(ev, bounds, 1.0, "settling", 3.0)[1].tolist() == [True, False, False]
+    ev2 = dict(ev, overshoot=ev["overshoot"][:, ::-1, :].copy())
+    assert score(ev2, bounds, 1.0, "settling", 3.0)[1].tolist() == [True, True, False]
 
 
 def test_candidates_in_one_batch_fly_as_if_alone():
@@ -87,3 +92,15 @@ def test_tune_rejects_bad_arguments(capsys):
         assert cli.main(["tune"] + argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err
+
+
+def test_shipped_tuned_gains_reach_the_goal_on_the_nominal_step():
+    """quadlink/gains/tuned.toml (docs/batch.md): nominal settling <= 1.3x the bang-bang bound on every
+    axis, overshoot <= 1 % (the population figures are in the docs, not asserted here)."""
+    from importlib import resources
+    tuned = load_gains(resources.files("quadlink").joinpath("gains", "tuned.toml"))
+    m = metrics.sim_metrics(simulate(AF, tuned, (10.0, 10.0, 10.0), 10.0))
+    b = bangbang.bounds(AF, tuned.tilt_max_deg, (10.0, 10.0, 10.0))
+    for a in "xyz":
+        assert m[a]["settling_time_s"] / b[a]["settling_time_s"] <= 1.3, (a, m[a])
+        assert m[a]["overshoot_pct"] <= 1.0, (a, m[a])

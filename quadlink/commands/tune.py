@@ -1,7 +1,7 @@
 """`quadlink tune`: search the SMC, position-loop and reference gains (incl. the reference envelope:
 envelope_fraction, accel_max_z_down_m_s2, jerk_filter_s) toward the time-optimal bound.
 
-    quadlink tune [--objective settling] [--max-overshoot 1] [--runs N] [--population P] [--generations G]
+    quadlink tune [--objective settling] [--max-overshoot 1] [--max-overshoot-set PCT] [--runs N] [--population P] [--generations G]
                   [--vary mass=0.3,inertia=0.3] [--wind 3,1] [--switch sat|tanh|sign] [--gains START]
                   [--validate-runs V] [--executor SPEC] [--seed S] [--sigma S] [--out DIR]
 
@@ -42,6 +42,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--objective", default="settling", metavar="NAME",
                    help="settling (worst settling/bound over the set, default) | nominal-settling (vehicle 0 only)")
     p.add_argument("--max-overshoot", default="1", metavar="PCT", help="overshoot bound [%%] (default 1)")
+    p.add_argument("--max-overshoot-set", default=None, metavar="PCT",
+                   help="overshoot bound [%%] for the perturbed vehicles of the set (default: --max-overshoot)")
     p.add_argument("--runs", default="8", metavar="N", help="vehicles in the tuning set (default 8)")
     p.add_argument("--population", default="32", metavar="P", help="candidates per generation (default 32)")
     p.add_argument("--generations", default="20", metavar="G", help="generations (default 20)")
@@ -113,6 +115,8 @@ def run(args) -> int:
     if args.switch not in ("sat", "tanh", "sign"):
         raise CliError(f"--switch {args.switch!r}: must be sat, tanh or sign")
     max_os = parse_float("--max-overshoot", args.max_overshoot, 0.0)
+    max_os_set = None if args.max_overshoot_set is None else parse_float("--max-overshoot-set",
+                                                                          args.max_overshoot_set, 0.0)
     m = parse_int("--runs", args.runs, 1)
     pop = parse_int("--population", args.population, 4)
     gens = parse_int("--generations", args.generations, 1)
@@ -147,7 +151,8 @@ def run(args) -> int:
         print(f"tune: {pop} candidates x {m} vehicles x {gens} generations on {executor.describe()}", file=sys.stderr)
         tset = TuneSet(sc, m)
         best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
-                   duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0)
+                   duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0,
+                   max_overshoot_set_pct=max_os_set)
         tuned = gains_of(start, best["theta"])
         t_search = time.perf_counter() - t0
         vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
@@ -193,7 +198,7 @@ def run(args) -> int:
                   f"{a} {_fmt(ratios[a]['tuned'])}" for a in AXES) + "\n"
               f"Use: quadlink simulate --gains {out / 'gains.toml'}")
     (out / "gains.toml").write_text(gains_toml(tuned, header))
-    report = {"objective": args.objective, "max_overshoot_pct": max_os, "tuning_set_vehicles": m,
+    report = {"objective": args.objective, "max_overshoot_pct": max_os, "max_overshoot_set_pct": max_os_set, "tuning_set_vehicles": m,
               "population": pop, "generations": gens, "seed": seed, "sigma0": sigma0, "vary": dict(sc.vary),
               "wind_mean_m_s": mean, "wind_gust_m_s": gust, "drag_N_s_m": sc.drag, "switch": args.switch,
               "search_wall_s": t_search, "vehicle_steps": best["vehicle_steps"],
