@@ -205,21 +205,19 @@ MAX_ABS_POS_M = 1.0e6
 MAX_ABS_VEL_M_S = 1.0e3
 
 
-def _bad_attitude(m):
-    a = (m.roll, m.pitch, m.yaw)
-    r = (m.rollspeed, m.pitchspeed, m.yawspeed)
-    if not all(math.isfinite(v) for v in a + r):
-        return "ATTITUDE not finite"
-    if max(abs(v) for v in a) > MAX_ABS_ANGLE_RAD or max(abs(v) for v in r) > MAX_ABS_RATE_RAD_S:
-        return "ATTITUDE out of range"
+def _bad_sample(name, a, b, lim_a, lim_b):
+    """None if a (angles/positions) and b (rates/velocities) are finite and within their limits, else why not."""
+    if not all(math.isfinite(v) for v in a + b):
+        return f"{name} not finite"
+    if max(abs(v) for v in a) > lim_a or max(abs(v) for v in b) > lim_b:
+        return f"{name} out of range"
     return None
+
+
+def _bad_attitude(m):
+    return _bad_sample("ATTITUDE", (m.roll, m.pitch, m.yaw), (m.rollspeed, m.pitchspeed, m.yawspeed),
+                       MAX_ABS_ANGLE_RAD, MAX_ABS_RATE_RAD_S)
 
 
 def _bad_position(m):
-    p = (m.x, m.y, m.z)
-    v = (m.vx, m.vy, m.vz)
-    if not all(math.isfinite(x) for x in p + v):
-        return "LOCAL_POSITION_NED not finite"
-    if max(abs(x) for x in p) > MAX_ABS_POS_M or max(abs(x) for x in v) > MAX_ABS_VEL_M_S:
-        return "LOCAL_POSITION_NED out of range"
-    return None
+    return _bad_sample("LOCAL_POSITION_NED", (m.x, m.y, m.z), (m.vx, m.vy, m.vz), MAX_ABS_POS_M, MAX_ABS_VEL_M_S)
