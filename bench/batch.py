@@ -4,10 +4,10 @@
 
 A vehicle-step is one physics step (RK4 at 1 kHz) of one vehicle inside the full closed loop: the SMC
 cascade and the mixer at 250 Hz (every 4th step), the streaming step metrics and chattering figures, the
-divergence check -- exactly what `quadlink montecarlo` runs per vehicle (quadlink.batch.simulate_batch),
+divergence check -- exactly what `quadlink montecarlo` runs per vehicle (quadlink.sim.batch.simulate_batch),
 here the paper's [10, 10, 10] step with the nominal controller on the nominal OS4. One process, numpy
 single-threaded (elementwise numpy is single-threaded anyway; the BLAS thread variables are pinned to 1).
-Best of --repeat runs. Printed beside it: the offline single-vehicle loop (quadlink.sim.simulate) as a
+Best of --repeat runs. Printed beside it: the offline single-vehicle loop (quadlink.sim.closedloop.simulate) as a
 real-time factor and in the same unit. The last line is `vehicle-steps/s: <number>` for the largest N.
 """
 from __future__ import annotations
@@ -22,9 +22,9 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from quadlink.batch import Stacked, simulate_batch  # noqa: E402
-from quadlink.params import load_airframe, load_gains  # noqa: E402
-from quadlink.sim import simulate  # noqa: E402
+from quadlink.sim.batch import Stacked, simulate_batch  # noqa: E402
+from quadlink.core.params import load_airframe, load_gains  # noqa: E402
+from quadlink.sim.closedloop import simulate  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     best = min(_timed(lambda: simulate(af, g, duration_s=dur)) for _ in range(a.repeat))
     rtf = dur / best
     scalar_vs = dur * 1000.0 / best
-    print(f"offline single vehicle (quadlink.sim.simulate, 20 s, 1 kHz physics): {best:.3f} s wall, "
+    print(f"offline single vehicle (quadlink.sim.closedloop.simulate, 20 s, 1 kHz physics): {best:.3f} s wall, "
           f"real-time factor {rtf:,.0f}x, {scalar_vs:,.0f} vehicle-steps/s")
     print(f"{'N':>7} {'sim s':>6} {'wall s':>8} {'vehicle-steps/s':>16} {'ns/vehicle-step':>16} {'RTF/vehicle':>12}")
     last = None

@@ -4,7 +4,7 @@ the vehicle flies to its target and holds there.
     python bench/fuzz_full.py [--count 100000] [--rate 4000] [--seed 1] [--json out/fuzz_full.json]
 
 Over real UDP on 127.0.0.1: quadlink fly (udpin) <- sim_vehicle (real time, udpout) + a GCS-side monitor on
-a second vehicle link. Once fly has asked for OFFBOARD, two `python -m quadlink.fuzz` processes start:
+a second vehicle link. Once fly has asked for OFFBOARD, two `python -m testkit.fuzz` processes start:
   - at the vehicle's offboard-link socket: --role vehicle --takeover --spoof-controller (invalid setpoints,
     commands and parameter writes, half of them with the controller's own ids; valid setpoints from other
     senders; framing damage; commands/setpoints for other systems and components)
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink.procs import free_udp_port, start, stop  # noqa: E402
+from quadlink.cli.procs import free_udp_port, start, stop  # noqa: E402
 
 SUMMARY_RE = re.compile(r"rx (\d+) ok / (\d+) bad \(crc (\d+), signature (\d+)\), setpoints rejected (\d+), "
                         r"ignored (\d+), handler errors (\d+)")
@@ -86,11 +86,11 @@ def main(argv=None) -> int:
         wait_log(out / "fly.log", r"arm -> offboard", 30, procs.values())
         common = ["--count", str(args.count), "--rate", f"{args.rate:g}"]
         t_fuzz = time.monotonic()
-        procs["fuzz_vehicle"] = start([sys.executable, "-m", "quadlink.fuzz", "--target", "udp",
+        procs["fuzz_vehicle"] = start([sys.executable, "-m", "testkit.fuzz", "--target", "udp",
                                        f"127.0.0.1:{veh_port}", "--seed", str(args.seed), "--role", "vehicle",
                                        "--controller", "245:191", "--takeover", "--spoof-controller", *common],
                                       out / "fuzz_vehicle.log")
-        procs["fuzz_fly"] = start([sys.executable, "-m", "quadlink.fuzz", "--target", "udp", f"127.0.0.1:{fly_port}",
+        procs["fuzz_fly"] = start([sys.executable, "-m", "testkit.fuzz", "--target", "udp", f"127.0.0.1:{fly_port}",
                                    "--seed", str(args.seed + 1), "--role", "controller", *common],
                                   out / "fuzz_fly.log")
         print(f"fuzz_full: {args.count} datagrams at each endpoint (vehicle port {veh_port}, fly port {fly_port}) "

@@ -4,7 +4,7 @@
                                 [--output attitude] [--hold 5] [--max-rtt-ms MS] [--timeout 45] [--seed 1]
                                 [--json out/impair_grid.json]
 
-Per cell, over real UDP on 127.0.0.1: sim_vehicle (real time) sends to a quadlink.impair.Relay with that
+Per cell, over real UDP on 127.0.0.1: sim_vehicle (real time) sends to a testkit.impair.Relay with that
 loss and delay in *both* directions, the relay forwards to `quadlink fly --target 10 10 10 --hold 2
 --no-land`; a second, unimpaired vehicle link goes to a monitor in this script (LOCAL_POSITION_NED,
 ATTITUDE, HEARTBEAT). Outcome of a cell:
@@ -32,9 +32,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from quadlink.impair import Relay  # noqa: E402
+from testkit.impair import Relay  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink.procs import free_udp_port, start, stop  # noqa: E402
+from quadlink.cli.procs import free_udp_port, start, stop  # noqa: E402
 
 TARGET = (10.0, 10.0, 10.0)          # paper frame: x N, y W, z up
 ENVELOPE_M = 5.0                     # beyond the start-to-target distance (17.3 m) = diverged

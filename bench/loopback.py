@@ -23,9 +23,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from quadlink.fly.flight import Flight, FlyConfig  # noqa: E402
+from quadlink.offboard.flight import Flight, FlyConfig  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink import procs  # noqa: E402
+from quadlink.cli.main import procs  # noqa: E402
 
 
 def start_vehicle(autopilot, port, lockstep, rate_hz):

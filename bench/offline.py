@@ -2,7 +2,7 @@
 
     python bench/offline.py [--duration S] [--repeat K] [--rate-hz HZ] [--physics-hz HZ]
 
-Runs quadlink.sim.simulate (corrected model with RK4 at --physics-hz, default 1 kHz; SMC cascade + mixer
+Runs quadlink.sim.closedloop.simulate (corrected model with RK4 at --physics-hz, default 1 kHz; SMC cascade + mixer
 at --rate-hz, default 250 Hz; logging every tick) on the paper's [10, 10, 10] step, best of K runs, and
 prints the figures with a per-part breakdown (physics / controller / mixer per tick). Issue 2's target is
 >= 50x real time; this prints the figure and never asserts it (machines differ).
@@ -19,10 +19,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from quadlink.control.controller import SMCController  # noqa: E402
-from quadlink.mixer import mix  # noqa: E402
-from quadlink.model import coefficients, hover_state, rk4_steps  # noqa: E402
-from quadlink.params import load_airframe, load_gains  # noqa: E402
-from quadlink.sim import simulate  # noqa: E402
+from quadlink.core.mixer import mix  # noqa: E402
+from quadlink.core.model import coefficients, hover_state, rk4_steps  # noqa: E402
+from quadlink.core.params import load_airframe, load_gains  # noqa: E402
+from quadlink.sim.closedloop import simulate  # noqa: E402
 
 
 def _per_call_us(fn, n):

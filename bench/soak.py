@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink.procs import free_udp_port, start, stop  # noqa: E402
+from quadlink.cli.procs import free_udp_port, start, stop  # noqa: E402
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 

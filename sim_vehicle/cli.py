@@ -10,9 +10,9 @@ import signal
 import sys
 
 from quadlink.link import LinkError, parse_endpoint, parse_signing_key
-from quadlink.params import ParamError, load_airframe, load_gains
+from quadlink.core.params import ParamError, load_airframe, load_gains
 
-from .vehicle import DEFAULT_OUTS, Config, Vehicle
+from sim_vehicle.vehicle import DEFAULT_OUTS, Config, Vehicle
 
 
 class ArgError(Exception):
@@ -89,7 +89,7 @@ def make_config(args) -> Config:
 
 
 def _apply_params(v: Vehicle, items) -> None:
-    from .params import ParamError as PErr
+    from sim_vehicle.params import ParamError as PErr
     from quadlink.link import mavlink as ml
     for item in items or ():
         name, sep, val = item.partition("=")
@@ -138,7 +138,7 @@ def main(argv=None) -> int:
               f"{'; signing on' if cfg.signing_key else ''}", file=sys.stderr, flush=True)
     try:
         if cfg.lockstep:
-            from .lockstep import Lockstep
+            from sim_vehicle.lockstep import Lockstep
             Lockstep(v, cfg.lockstep_timeout_s).run()
         else:
             v.run_realtime()

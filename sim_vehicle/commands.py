@@ -201,7 +201,7 @@ class Commands:
         if not 0.0 <= up <= 500.0:
             return DENIED, "altitude outside 0..500 m above home"
         yaw = -math.radians(p[3]) if math.isfinite(p[3]) else None        # NED yaw deg -> paper psi
-        target = (n, -e, up)                                              # NED -> paper (quadlink.frames)
+        target = (n, -e, up)                                              # NED -> paper (quadlink.core.frames)
         if v.pers.name == "px4":
             fc.reposition = (target, yaw)
             if fc.mode != "HOLD":
@@ -210,7 +210,7 @@ class Commands:
         else:
             if fc.mode not in ("GUIDED", "TAKEOFF"):
                 return DENIED, "reposition only in GUIDED"
-            from .setpoints import Setpoint
+            from sim_vehicle.setpoints import Setpoint
             sp = Setpoint("position", source=(m.get_srcSystem(), m.get_srcComponent()), pos=target, yaw=yaw)
             fc.accept_setpoint(sp, v.t_us)
             if fc.mode == "TAKEOFF":

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 from quadlink.control.controller import SMCController
-from quadlink.mixer import mix
+from quadlink.core.mixer import mix
 
 HOLD_LIKE = ("HOLD", "POSHOLD", "BRAKE", "ALT_HOLD", "POSCTL", "ALTCTL", "IDLE")
 OFFBOARD_MODES = ("OFFBOARD", "GUIDED", "GUIDED_NOGPS")

@@ -2,8 +2,8 @@
 
 Each entry has an internal key (SI units), the name each personality shows (None = not shown there), a
 per-personality scale (ArduPilot keeps some values in cm or cm/s), the MAVLink type, limits and what it changes.
-Airframe (SIM_*) and controller-gain (SMC_*) entries are the fields of quadlink.params.Airframe / Gains; setting
-one rebuilds the model coefficients or the SMC controller (validated by quadlink.params; rejected if invalid).
+Airframe (SIM_*) and controller-gain (SMC_*) entries are the fields of quadlink.core.params.Airframe / Gains; setting
+one rebuilds the model coefficients or the SMC controller (validated by quadlink.core.params; rejected if invalid).
 PARAM_SET of a read-only or invalid value is answered with PARAM_VALUE carrying the unchanged value (the
 MAVLink parameter protocol's way of refusing, ML-DOC parameter.md) plus a STATUSTEXT with the reason.
 """
@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, fields
 
 from quadlink.link import mavlink as ml
-from quadlink.params import Airframe, Gains
+from quadlink.core.params import Airframe, Gains
 
 REAL = ml.MAV_PARAM_TYPE_REAL32
 INT = ml.MAV_PARAM_TYPE_INT32
@@ -103,7 +103,7 @@ def _model_defs(cls, names, group):
         if f.name == "name":
             continue
         out.append(_d(f"{group}.{f.name}", n, n, REAL, 0.0, -math.inf, math.inf, f.name.rsplit("_", 1)[-1],
-                      f"{cls.__name__}.{f.name} (validated by quadlink.params)", group=group))
+                      f"{cls.__name__}.{f.name} (validated by quadlink.core.params)", group=group))
     return out
 
 

@@ -1,6 +1,6 @@
-"""Vehicle physics: quadlink.model.rk4_step at a fixed step (1 kHz) plus what a flying vehicle needs.
+"""Vehicle physics: quadlink.core.model.rk4_step at a fixed step (1 kHz) plus what a flying vehicle needs.
 
-The equations live in quadlink.model (eqs 15-21, corrected); this module only adds, around each step:
+The equations live in quadlink.core.model (eqs 15-21, corrected); this module only adds, around each step:
 - first-order motor lag  w' = (w_cmd - w) / tau  (exact discretisation; tau = 0 is ideal motors);
 - wind: constant NED wind plus seeded gusts (first-order filtered noise), passed to the model, which applies
   it through the airframe's linear_drag_N_s_m (0 in the paper: then wind has no effect; set SIM_DRAG);
@@ -11,7 +11,7 @@ The equations live in quadlink.model (eqs 15-21, corrected); this module only ad
 - optional sensor noise, applied to measurements only, never to the true state (seeded, off by default);
 - a crash guard: body rates beyond 200 rad/s, positions beyond 100 km or NaN put the vehicle back on the
   ground (at rest, rotors stopped) and set `crashed`, so no input can make the simulation produce NaN.
-Paper frame throughout (world NWU z up, body FLU); telemetry converts through quadlink.frames.
+Paper frame throughout (world NWU z up, body FLU); telemetry converts through quadlink.core.frames.
 """
 from __future__ import annotations
 
@@ -19,8 +19,8 @@ import dataclasses
 import math
 import random
 
-from quadlink.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_step
-from quadlink.params import Airframe
+from quadlink.core.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_step
+from quadlink.core.params import Airframe
 
 FORCE_EPS = 1e-6
 MAX_RATE = 200.0            # rad/s: beyond this the vehicle is considered destroyed
@@ -75,7 +75,7 @@ class Physics:
     @property
     def omega_rel(self) -> float:
         w = self.w
-        return w[1] + w[3] - w[0] - w[2]        # errata E9, as in quadlink.model.rotor_inputs
+        return w[1] + w[3] - w[0] - w[2]        # errata E9, as in quadlink.core.model.rotor_inputs
 
     @property
     def thrust_N(self) -> float:
@@ -84,7 +84,7 @@ class Physics:
 
     def _wind_paper(self):
         n, e, d = self.wind_ned
-        base = (n, -e, -d)                     # NED -> NWU (quadlink.frames mapping A)
+        base = (n, -e, -d)                     # NED -> NWU (quadlink.core.frames mapping A)
         if self.gust_std > 0.0:
             a = self.step_s / self.gust_tau_s
             k = self.gust_std * math.sqrt(2.0 * a)

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from quadlink.link import mavlink as ml
 
-from .params import ParamError
-from .telemetry import AP_STREAMS
+from sim_vehicle.params import ParamError
+from sim_vehicle.telemetry import AP_STREAMS
 
 
 class Services:

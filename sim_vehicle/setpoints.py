@@ -1,4 +1,4 @@
-"""Offboard/guided setpoints: validate the MAVLink message, convert NED/FRD -> paper frame (quadlink.frames).
+"""Offboard/guided setpoints: validate the MAVLink message, convert NED/FRD -> paper frame (quadlink.core.frames).
 
 Each parser returns a Setpoint or raises Rejected(reason). Rules (../shared/reference/mavlink-protocol.md):
 - SET_POSITION_TARGET_LOCAL_NED (§1.1 PX4-OFB, §2 AP-GCS): frames LOCAL_NED (1) and BODY_NED (8); ArduPilot also
@@ -10,15 +10,15 @@ Each parser returns a Setpoint or raises Rejected(reason). Rules (../shared/refe
   (64) and THRUST_BODY_SET (32, absent from pymavlink 2.4.50's dialect) are refused. Thrust in [0, 1]
   (ArduPilot thrust mode: [-1, 1], negative clipped to 0). ArduPilot without GUID_OPTIONS bit 3: thrust is a
   climb rate, 0.5 hold, 1 = +WPNAV_SPEED_UP, 0 = -WPNAV_SPEED_DN (AP-PARAMS).
-- SET_ACTUATOR_CONTROL_TARGET group 0 (quadlink.actuator; not in PX4 >= 1.14, a sim_vehicle extension).
+- SET_ACTUATOR_CONTROL_TARGET group 0 (quadlink.core.actuator; not in PX4 >= 1.14, a sim_vehicle extension).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from quadlink import actuator
-from quadlink.frames import flip_quat, flip_vec, quat_to_euler
+from quadlink.core import actuator
+from quadlink.core.frames import flip_quat, flip_vec, quat_to_euler
 
 MAX_ABS_POS_M = 10_000.0
 MAX_ABS_VEL_M_S = 100.0

@@ -1,4 +1,4 @@
-"""Telemetry: one builder per message (state -> MAVLink, through quadlink.frames), and per-link streams.
+"""Telemetry: one builder per message (state -> MAVLink, through quadlink.core.frames), and per-link streams.
 
 All timestamps are simulated time. Default rates (Hz) follow PX4 SITL's GCS link (PX4-RCMAV: 50 Hz attitude and
 position) and MAVSDK's needs (reference §4.2: SYS_STATUS health bits, HOME_POSITION, EXTENDED_SYS_STATE).
@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import math
 
-from quadlink.fly.detect import SIM_PRODUCT_ID, SIM_VENDOR_ID
-from quadlink.frames import euler_to_quat, flip_euler, flip_vec
+from quadlink.offboard.detect import SIM_PRODUCT_ID, SIM_VENDOR_ID
+from quadlink.core.frames import euler_to_quat, flip_euler, flip_vec
 from quadlink.link import mavlink as ml
-from quadlink.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
+from quadlink.core.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
 
 EARTH_R_M = 6_378_137.0
 DEFAULT_HZ = {

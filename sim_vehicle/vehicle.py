@@ -13,17 +13,17 @@ from dataclasses import dataclass
 
 from quadlink.link import MavConnection, TlogWriter
 from quadlink.link import mavlink as ml
-from quadlink.params import Airframe, Gains
+from quadlink.core.params import Airframe, Gains
 
-from . import setpoints as spm
-from .battery import Battery
-from .commands import Commands
-from .modes import FlightControl
-from .params import ParamTable
-from .personality import personality
-from .physics import Physics
-from .services import Services
-from .telemetry import DEFAULT_HZ, Streams, Telemetry
+from sim_vehicle import setpoints as spm
+from sim_vehicle.battery import Battery
+from sim_vehicle.commands import Commands
+from sim_vehicle.modes import FlightControl
+from sim_vehicle.params import ParamTable
+from sim_vehicle.personality import personality
+from sim_vehicle.physics import Physics
+from sim_vehicle.services import Services
+from sim_vehicle.telemetry import DEFAULT_HZ, Streams, Telemetry
 
 DEFAULT_OUTS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 LOG_LINES_PER_S = 20          # stderr budget (hostile input must not turn into a log flood)
@@ -58,7 +58,7 @@ class Config:
 
 class Vehicle:
     def __init__(self, cfg: Config):
-        from quadlink.params import load_airframe, load_gains
+        from quadlink.core.params import load_airframe, load_gains
         self.cfg = cfg
         self.pers = personality(cfg.autopilot)
         self.sysid = cfg.sysid
@@ -370,7 +370,7 @@ class Vehicle:
                 ln.send(msg)
 
     def run_realtime(self) -> None:
-        from .realtime import run_realtime
+        from sim_vehicle.realtime import run_realtime
         run_realtime(self)
 
     def close(self) -> None:

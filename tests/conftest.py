@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from quadlink import procs
+from quadlink.cli import procs
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
@@ -48,7 +48,7 @@ def free_tcp_port() -> int:
 
 
 def start_process(argv, *, env=None, cwd=None, **kw) -> subprocess.Popen:
-    """Start a child in its own process group (quadlink.procs: dies with this test process if it is killed);
+    """Start a child in its own process group (quadlink.cli.procs: dies with this test process if it is killed);
     stdin DEVNULL, output as given in kw (default DEVNULL)."""
     return procs.start(argv, env=env, cwd=cwd, **kw)
 

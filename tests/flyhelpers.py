@@ -154,9 +154,9 @@ class Flight:
 
 
 def offline_metrics(duration_s: float = 20.0) -> dict:
-    from quadlink import metrics
-    from quadlink.params import load_airframe, load_gains
-    from quadlink.sim import simulate
+    from quadlink.analysis import metrics
+    from quadlink.core.params import load_airframe, load_gains
+    from quadlink.sim.closedloop import simulate
     return metrics.sim_metrics(simulate(load_airframe(), load_gains(), (10.0, 10.0, 10.0), duration_s))
 
 

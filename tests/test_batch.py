@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from quadlink.batch import Stacked, Wind, simulate_batch
-from quadlink.params import ParamError, load_airframe, load_gains
-from quadlink.sim import LOG_COLUMNS, simulate
+from quadlink.sim.batch import Stacked, Wind, simulate_batch
+from quadlink.core.params import ParamError, load_airframe, load_gains
+from quadlink.sim.closedloop import LOG_COLUMNS, simulate
 
 AF = load_airframe()
 G = load_gains()
@@ -20,7 +20,7 @@ def _af(**kw):
 @pytest.mark.parametrize("function", ["sign", "sat"])
 def test_batch_equals_scalar_loop_per_vehicle(function):
     """Four different vehicles with four different gain sets in one batch reproduce, column by column,
-    the scalar quadlink.sim.simulate log of each vehicle to 1e-9 (relative to the column's size)."""
+    the scalar quadlink.sim.closedloop.simulate log of each vehicle to 1e-9 (relative to the column's size)."""
     afs = [AF, _af(mass_kg=0.8), _af(ixx_kg_m2=9e-3, izz_kg_m2=1.5e-2, motor_tau_s=0.02),
            _af(omega_max_rad_s=300.0, rotor_inertia_kg_m2=8e-5)]
     gs = [G, G.replace(alpha_z_1_s=4.0, k_linear_z_1_s=3.0), G.replace(k_linear_xy_1_s=3.0),

@@ -1,15 +1,15 @@
-"""The batch engine's streaming metrics are quadlink.metrics' definitions, computed without a log."""
+"""The batch engine's streaming metrics are quadlink.analysis.metrics' definitions, computed without a log."""
 import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from quadlink import metrics
-from quadlink.batch import AXES, Stacked, simulate_batch
-from quadlink.batch_metrics import StepStream
-from quadlink.params import load_airframe, load_gains
-from quadlink.sim import simulate
+from quadlink.analysis import metrics
+from quadlink.sim.batch import AXES, Stacked, simulate_batch
+from quadlink.analysis.batch_metrics import StepStream
+from quadlink.core.params import load_airframe, load_gains
+from quadlink.sim.closedloop import simulate
 
 AF, G = load_airframe(), load_gains()
 
@@ -42,7 +42,7 @@ def test_underdamped_second_order_overshoot_and_never_settling_when_cut_short():
 
 @pytest.mark.parametrize("duration", [3.0, 9.0])
 def test_batch_metrics_equal_quadlink_metrics_on_the_scalar_log(duration):
-    """Same vehicles, same definitions: streaming batch metrics == quadlink.metrics.sim_metrics of the
+    """Same vehicles, same definitions: streaming batch metrics == quadlink.analysis.metrics.sim_metrics of the
     scalar run (rise, overshoot, settling incl. 'never' at 3 s, chattering, peak tilt)."""
     afs = [AF, dataclasses.replace(AF, mass_kg=0.8), dataclasses.replace(AF, iyy_kg_m2=9e-3)]
     gs = [G, G.replace(k_linear_z_1_s=4.0), G.replace(alpha_xy_1_s=2.0)]

@@ -5,16 +5,16 @@ import math
 import numpy as np
 import pytest
 
-from quadlink import bangbang
+from quadlink.analysis import bangbang
 from quadlink.control import smc
 from quadlink.control.controller import SMCController
 from quadlink.control.reference import MovingAverage, PlanarShaper, StepShaper
-from quadlink.metrics import PAPER_TABLE_I, sim_metrics, sign_flips_per_s
-from quadlink.mixer import mix
-from quadlink.model import PHI, P, PSI, THETA, coefficients, hover_state, rk4_steps
-from quadlink.ops import ARRAY
-from quadlink.params import load_airframe, load_gains
-from quadlink.sim import simulate
+from quadlink.analysis.metrics import PAPER_TABLE_I, sim_metrics, sign_flips_per_s
+from quadlink.core.mixer import mix
+from quadlink.core.model import PHI, P, PSI, THETA, coefficients, hover_state, rk4_steps
+from quadlink.core.ops import ARRAY
+from quadlink.core.params import load_airframe, load_gains
+from quadlink.sim.closedloop import simulate
 
 AF = load_airframe()
 G = load_gains()
@@ -235,7 +235,7 @@ def test_moving_average_is_the_mean_of_the_window():
 def test_float_fast_paths_of_the_shapers_are_bit_identical_to_the_ops_path():
     """The shapers' float paths skip the ops namespace for speed; they must give exactly the ops results
     (the batch engine compares batch vs. scalar runs to 1e-9, through sign() switching)."""
-    from quadlink.ops import SCALAR
+    from quadlink.core.ops import SCALAR
 
     class Generic(SCALAR):        # same functions, but not `SCALAR` itself: forces the generic code path
         pass

@@ -7,12 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from quadlink.batch import Stacked, simulate_batch
+from quadlink.sim.batch import Stacked, simulate_batch
 from quadlink.control.reference import MovingAverage, StepShaper
-from quadlink.metrics import sim_metrics
-from quadlink.ops import SCALAR
-from quadlink.params import ParamError, from_mapping, load_airframe, load_gains, to_mapping
-from quadlink.sim import simulate
+from quadlink.analysis.metrics import sim_metrics
+from quadlink.core.ops import SCALAR
+from quadlink.core.params import ParamError, from_mapping, load_airframe, load_gains, to_mapping
+from quadlink.sim.closedloop import simulate
 
 AF, G = load_airframe(), load_gains()
 

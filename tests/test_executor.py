@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from quadlink.batch_montecarlo import Scenario, merge, run_chunk
-from quadlink.executor import DaskExecutor, ExecutorError, LocalExecutor, SerialExecutor, make_executor
-from quadlink.params import load_airframe, load_gains
+from quadlink.studies.montecarlo import Scenario, merge, run_chunk
+from quadlink.studies.executor import DaskExecutor, ExecutorError, LocalExecutor, SerialExecutor, make_executor
+from quadlink.core.params import load_airframe, load_gains
 
 SC = Scenario(load_airframe(), load_gains(), vary=(("mass", 0.3), ("inertia", 0.3)), wind_mean_m_s=2.0,
               wind_gust_m_s=1.0, duration_s=1.0, seed=7, hold_s=0.0)

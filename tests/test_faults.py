@@ -291,7 +291,7 @@ FUZZ_RATE = 2500
 
 def fuzz_proc(tmp, name, port, *args):
     f = open(tmp / f"{name}.log", "wb")
-    p = start_process([PYTHON, "-m", "quadlink.fuzz", "--target", "udp", f"127.0.0.1:{port}",
+    p = start_process([PYTHON, "-m", "testkit.fuzz", "--target", "udp", f"127.0.0.1:{port}",
                        "--count", str(FUZZ_COUNT), "--rate", str(FUZZ_RATE), *args],
                       stdout=f, stderr=subprocess.STDOUT)
     f.close()
@@ -345,7 +345,7 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
 
 # ---------------------------------------------------------------------- impaired link
 def test_paper_step_converges_through_20pct_loss_and_20ms_delay(tmp_path, procs):
-    from quadlink.impair import Relay
+    from testkit.impair import Relay
     relays = []
 
     def via(fly_port):
@@ -434,7 +434,7 @@ def test_restarted_controller_takes_over_without_a_thrust_jump(tmp_path, procs):
 
 def test_link_too_slow_mid_flight_fails_safe(tmp_path, procs):
     """The round trip grows to 400 ms in the hold: fly's link guard aborts and the vehicle lands or holds."""
-    from quadlink.impair import Relay
+    from testkit.impair import Relay
     relays = []
 
     def via(fly_port):

@@ -13,7 +13,7 @@ import time
 import pytest
 
 from conftest import free_udp_port
-from quadlink.fuzz import _q_from_euler
+from testkit.fuzz import _q_from_euler
 from quadlink.link import MavConnection, mavlink
 from test_faults import PX4_OFFBOARD, Gcs, VehicleProc, ned_target, procs, start_pair  # noqa: F401 (fixture)
 

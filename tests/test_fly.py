@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from flyhelpers import Flight, offline_metrics
-from quadlink.fly.flight import LOG_COLUMNS
+from quadlink.offboard.flight import LOG_COLUMNS
 
 COMBOS = [(ap, out) for ap in ("px4", "ardupilot") for out in ("attitude", "rates", "actuator")]
 TARGET = (10.0, 10.0, 10.0)
@@ -168,7 +168,7 @@ def test_ardupilot_guided_nogps(tmp_path):
 @pytest.mark.parametrize("output", ["attitude", "rates"])
 def test_yaw_target_crosses_the_frame_boundary(tmp_path, output):
     """--frame ned --yaw 30 (30 deg clockwise from North, NED) is the paper's psi = -30 deg (CCW positive):
-    the heading goes through quadlink.frames on the way out and through the vehicle's frames on the way in."""
+    the heading goes through quadlink.core.frames on the way out and through the vehicle's frames on the way in."""
     with Flight(tmp_path, "px4", output, fly_extra=("--frame", "ned", "--target", "0", "0", "-2", "--yaw", "30",
                                                     "--hold", "3")) as f:
         assert f.wait() == 0, f.err.text()

@@ -1,4 +1,4 @@
-"""The pure pieces of quadlink.fly: output refusal rules, pre-arm rules, geofence, parameter decoding,
+"""The pure pieces of quadlink.offboard: output refusal rules, pre-arm rules, geofence, parameter decoding,
 telemetry pairing and frame conversion, and the command client's retries over a real UDP socket."""
 from __future__ import annotations
 
@@ -8,11 +8,11 @@ import time
 
 import pytest
 
-from quadlink.fly import detect
-from quadlink.fly.commands import CommandClient
-from quadlink.fly.params import decode_value
-from quadlink.fly.safety import Fence, prearm_refusal
-from quadlink.fly.telemetry import Heartbeat, Telemetry
+from quadlink.offboard import detect
+from quadlink.offboard.commands import CommandClient
+from quadlink.offboard.params import decode_value
+from quadlink.offboard.safety import Fence, prearm_refusal
+from quadlink.offboard.telemetry import Heartbeat, Telemetry
 from quadlink.link import MavConnection, mavlink
 
 MAV = mavlink.MAVLink(None, 1, 1)
@@ -156,10 +156,10 @@ def test_command_client_retries_with_confirmation_over_udp():
 def test_encoder_refuses_non_finite_setpoints_and_keeps_the_last_valid_message(output):
     """A NaN/Inf from the controller never reaches the wire: the encoder raises FlightAbort (the flight then
     lands), and the message object still holds the last valid setpoint."""
-    from quadlink.fly.offboard import SetpointEncoder
-    from quadlink.fly.safety import FlightAbort
+    from quadlink.offboard.offboard import SetpointEncoder
+    from quadlink.offboard.safety import FlightAbort
     from quadlink.link import MavConnection
-    from quadlink.params import load_airframe
+    from quadlink.core.params import load_airframe
     af = load_airframe()
     conn = MavConnection("udpin:127.0.0.1:0", 245, 191)
     try:

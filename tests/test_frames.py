@@ -1,12 +1,12 @@
-"""The one frame boundary (quadlink/frames.py): paper NWU/FLU <-> NED/FRD, checked against rotation matrices."""
+"""The one frame boundary (quadlink/core/frames.py): paper NWU/FLU <-> NED/FRD, checked against rotation matrices."""
 import math
 import random
 
 import numpy as np
 import pytest
 
-from quadlink import frames
-from quadlink.model import N_STATE, P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
+from quadlink.core import frames
+from quadlink.core.model import N_STATE, P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
 
 T = np.diag([1.0, -1.0, -1.0])
 

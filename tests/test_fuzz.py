@@ -1,4 +1,4 @@
-"""quadlink.fuzz: the generator makes what it says (checked by decoding with the link layer over real UDP),
+"""testkit.fuzz: the generator makes what it says (checked by decoding with the link layer over real UDP),
 is reproducible, and the sender keeps its rate bound."""
 import json
 import math
@@ -9,7 +9,7 @@ import time
 import pytest
 
 from conftest import PYTHON, REPO
-from quadlink.fuzz import FRAMING, SAFE, Fuzzer, send
+from testkit.fuzz import FRAMING, SAFE, Fuzzer, send
 from quadlink.link import MavConnection, mavlink
 
 TS, TC = 1, 1
@@ -190,7 +190,7 @@ def test_sender_rate_bound_and_delivery():
 
 
 def test_cli_reports_what_it_sent(rx):
-    r = subprocess.run([PYTHON, "-m", "quadlink.fuzz", "--target", "udp", f"127.0.0.1:{rx.local_address[1]}",
+    r = subprocess.run([PYTHON, "-m", "testkit.fuzz", "--target", "udp", f"127.0.0.1:{rx.local_address[1]}",
                         "--count", "300", "--seed", "9", "--rate", "3000", "--role", "vehicle"],
                        capture_output=True, text=True, cwd=REPO, timeout=60)
     assert r.returncode == 0, r.stderr
@@ -203,7 +203,7 @@ def test_cli_reports_what_it_sent(rx):
 
 
 def test_cli_bad_target_is_one_line_error():
-    r = subprocess.run([PYTHON, "-m", "quadlink.fuzz", "--target", "tcp", "127.0.0.1:1"],
+    r = subprocess.run([PYTHON, "-m", "testkit.fuzz", "--target", "tcp", "127.0.0.1:1"],
                        capture_output=True, text=True, cwd=REPO, timeout=30)
     assert r.returncode == 2 and "udp HOST:PORT" in r.stderr and r.stderr.strip().count("\n") == 0
 

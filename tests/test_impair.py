@@ -1,4 +1,4 @@
-"""quadlink.impair over real UDP sockets on 127.0.0.1: the statistics it produces are measured, not assumed."""
+"""testkit.impair over real UDP sockets on 127.0.0.1: the statistics it produces are measured, not assumed."""
 import json
 import socket
 import statistics
@@ -10,7 +10,7 @@ import time
 import pytest
 
 from conftest import PYTHON, REPO, free_udp_port, start_process, stop_process
-from quadlink.impair import Impairment, Relay
+from testkit.impair import Impairment, Relay
 
 N = 1500
 
@@ -208,7 +208,7 @@ def test_bad_settings_refused():
 
 def test_cli_relays_and_reports_counters_on_sigterm(sink, client):
     port = free_udp_port()
-    p = start_process([PYTHON, "-m", "quadlink.impair", "--listen", f"127.0.0.1:{port}",
+    p = start_process([PYTHON, "-m", "testkit.impair", "--listen", f"127.0.0.1:{port}",
                        "--forward", f"127.0.0.1:{sink.getsockname()[1]}", "--loss", "50", "--seed", "1"],
                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -228,7 +228,7 @@ def test_cli_relays_and_reports_counters_on_sigterm(sink, client):
 
 
 def test_cli_bad_argument_is_one_line_error():
-    r = subprocess.run([PYTHON, "-m", "quadlink.impair", "--listen", "nope", "--forward", "127.0.0.1:1"],
+    r = subprocess.run([PYTHON, "-m", "testkit.impair", "--listen", "nope", "--forward", "127.0.0.1:1"],
                        capture_output=True, text=True, cwd=REPO, timeout=30)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "HOST:PORT" in r.stderr

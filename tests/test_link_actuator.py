@@ -2,8 +2,8 @@ import math
 
 import pytest
 
-from quadlink.actuator import denormalize, normalize, normalized_to_thrust, thrust_to_normalized
-from quadlink.params import load_airframe
+from quadlink.core.actuator import denormalize, normalize, normalized_to_thrust, thrust_to_normalized
+from quadlink.core.params import load_airframe
 
 AF = load_airframe()
 
@@ -11,7 +11,7 @@ AF = load_airframe()
 def test_round_trip_and_frd_signs():
     u = (0.6 * AF.thrust_max_N, 0.3 * AF.torque_max_roll_N_m, -0.2 * AF.torque_max_roll_N_m, 0.1 * AF.torque_max_yaw_N_m)
     c = normalize(u, AF)
-    # FRD: roll = U2, pitch = -U3, yaw = -U4 (quadlink.frames)
+    # FRD: roll = U2, pitch = -U3, yaw = -U4 (quadlink.core.frames)
     assert c == pytest.approx((0.3, 0.2, -0.1, 0.6))
     assert denormalize(c, AF) == pytest.approx(u)
 

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from quadlink import bangbang
-from quadlink.metrics import (PAPER_TABLE_I, format_table, format_table_markdown, rms_rate, sign_flips_per_s,
+from quadlink.analysis import bangbang
+from quadlink.analysis.metrics import (PAPER_TABLE_I, format_table, format_table_markdown, rms_rate, sign_flips_per_s,
                               step_metrics)
-from quadlink.params import load_airframe
+from quadlink.core.params import load_airframe
 
 T = np.linspace(0.0, 20.0, 20001)
 

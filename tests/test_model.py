@@ -7,11 +7,11 @@ import random
 import numpy as np
 import pytest
 
-from quadlink import model
-from quadlink.model import (PHI, P, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, derivative,
+from quadlink.core import model
+from quadlink.core.model import (PHI, P, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, derivative,
                             hover_state, mechanical_energy_J, rk4_step, rk4_step_reference, rk4_steps,
                             rotor_inputs)
-from quadlink.params import load_airframe
+from quadlink.core.params import load_airframe
 
 AF = load_airframe()
 C = coefficients(AF)

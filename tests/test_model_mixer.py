@@ -4,10 +4,10 @@ import random
 import numpy as np
 import pytest
 
-from quadlink.mixer import mix
-from quadlink.model import coefficients, rotor_inputs
-from quadlink.ops import ARRAY
-from quadlink.params import load_airframe
+from quadlink.core.mixer import mix
+from quadlink.core.model import coefficients, rotor_inputs
+from quadlink.core.ops import ARRAY
+from quadlink.core.params import load_airframe
 
 AF = load_airframe()
 C = coefficients(AF)
@@ -96,7 +96,7 @@ def test_unknown_mode_is_rejected_by_name():
 
 
 def test_float_fast_path_is_bit_identical_to_the_ops_path():
-    from quadlink.ops import SCALAR
+    from quadlink.core.ops import SCALAR
 
     class Generic(SCALAR):          # not `SCALAR` itself: forces the generic (array-capable) code
         pass

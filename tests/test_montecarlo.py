@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from quadlink import cli
-from quadlink.batch_montecarlo import Scenario, run_chunk, sample
-from quadlink.params import load_airframe, load_gains
+from quadlink.studies.montecarlo import Scenario, run_chunk, sample
+from quadlink.core.params import load_airframe, load_gains
 
 AF, G = load_airframe(), load_gains()
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from quadlink.params import ParamError, load_airframe, load_gains, to_mapping
+from quadlink.core.params import ParamError, load_airframe, load_gains, to_mapping
 
 OS4 = Path(__file__).resolve().parents[1] / "quadlink" / "airframes" / "os4.toml"
 PAPER = Path(__file__).resolve().parents[1] / "quadlink" / "gains" / "paper.toml"
@@ -89,7 +89,7 @@ def test_unreadable_and_invalid_toml(tmp_path):
 
 
 def test_round_trip_through_mapping():
-    from quadlink.params import Airframe, from_mapping
+    from quadlink.core.params import Airframe, from_mapping
     af = load_airframe()
     assert from_mapping(Airframe, to_mapping(af), "x") == af
     assert math.isfinite(af.hover_throttle) and 0 < af.hover_throttle < 1

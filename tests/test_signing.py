@@ -174,7 +174,7 @@ def test_signed_flight_end_to_end(tmp_path):
 def test_require_signing_refuses_an_unsigned_vehicle(tmp_path):
     """In-process Flight (short heartbeat timeout) against a real, unsigned sim_vehicle process."""
     from conftest import free_udp_port
-    from quadlink.fly.flight import Flight, FlyConfig
+    from quadlink.offboard.flight import Flight, FlyConfig
     port = free_udp_port()
     cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", signing_key=KEY, require_signing=True,
                     heartbeat_timeout_s=2.5, quiet=True)

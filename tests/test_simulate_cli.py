@@ -8,7 +8,7 @@ import pytest
 
 from conftest import REPO
 from quadlink.cli import main
-from quadlink.metrics import PAPER_TABLE_I
+from quadlink.analysis.metrics import PAPER_TABLE_I
 
 PNG = b"\x89PNG\r\n\x1a\n"
 KEYS = ("rise_time_s", "overshoot_pct", "settling_time_s")

@@ -4,11 +4,13 @@ import json
 import numpy as np
 import pytest
 
-from quadlink import bangbang, cli, metrics
-from quadlink.batch_montecarlo import Scenario
-from quadlink.params import load_airframe, load_gains
-from quadlink.sim import simulate
-from quadlink.tuning import SPACE, TuneSet, _value, evaluate, evaluate_chunk, gains_of, gains_toml, score, theta_of
+from quadlink import cli
+from quadlink.analysis import bangbang
+from quadlink.analysis import metrics
+from quadlink.studies.montecarlo import Scenario
+from quadlink.core.params import load_airframe, load_gains
+from quadlink.sim.closedloop import simulate
+from quadlink.studies.tuning import SPACE, TuneSet, _value, evaluate, evaluate_chunk, gains_of, gains_toml, score, theta_of
 
 AF, G = load_airframe(), load_gains()
 

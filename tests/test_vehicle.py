@@ -499,7 +499,7 @@ def test_state_outside_the_model_crashes_cleanly(px4):
 
 
 def test_physics_wraps_euler_angles_in_the_air():
-    from quadlink.params import load_airframe
+    from quadlink.core.params import load_airframe
     from sim_vehicle.physics import Physics
     af = load_airframe()
     ph = Physics(af)
@@ -512,7 +512,7 @@ def test_physics_wraps_euler_angles_in_the_air():
 
 def test_motor_lag_and_seeded_gusts():
     import dataclasses
-    from quadlink.params import load_airframe
+    from quadlink.core.params import load_airframe
     from sim_vehicle.physics import Physics
     af = dataclasses.replace(load_airframe(), motor_tau_s=0.05, linear_drag_N_s_m=0.3)
     ph = Physics(af)

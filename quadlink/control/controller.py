@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 
-from ..model import PHI, PSI, THETA, Coefficients, coefficients
-from ..ops import SCALAR, wrap_angle
-from ..params import Airframe, Gains
-from . import smc
-from .reference import CommandFilter, PlanarShaper, StepShaper
+from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
+from quadlink.core.ops import SCALAR, wrap_angle
+from quadlink.core.params import Airframe, Gains
+from quadlink.control import smc
+from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper
 
 # The fraction of the tilt/thrust envelope the *reference* may use (the rest is left to the feedback terms),
 # the vertical reference's down limit and the jerk filter are gains: Gains.envelope_fraction,

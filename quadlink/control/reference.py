@@ -29,7 +29,7 @@ from math import sqrt
 
 import numpy as np
 
-from ..ops import SCALAR, wrap_angle
+from quadlink.core.ops import SCALAR, wrap_angle
 
 SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
 SMOOTHING_WINDOW_S = 0.3  # default moving-average window [s] (Gains.jerk_filter_s): bounds jerk, hence tilt rate

@@ -21,7 +21,7 @@ documentation and tests can show what they do.
 """
 from __future__ import annotations
 
-from ..ops import SCALAR
+from quadlink.core.ops import SCALAR
 
 SWITCH_FUNCTIONS = ("sign", "sat", "tanh")
 

@@ -7,10 +7,10 @@
 `mavlink` is the pymavlink dialect module used on the wire (ardupilotmega, MAVLink 2); import message
 constants from it rather than importing pymavlink yourself, so MAVLINK20 is set first.
 """
-from .connection import LinkStats, MavConnection, mavlink
-from .endpoint import Endpoint, LinkError, parse_endpoint
-from .signing import parse_signing_key, signing_timestamp_now
-from .tlog import TlogWriter
+from quadlink.link.connection import LinkStats, MavConnection, mavlink
+from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint
+from quadlink.link.signing import parse_signing_key, signing_timestamp_now
+from quadlink.link.tlog import TlogWriter
 
 __all__ = ["Endpoint", "LinkError", "LinkStats", "MavConnection", "TlogWriter", "mavlink", "parse_endpoint",
            "parse_signing_key", "signing_timestamp_now"]

@@ -36,10 +36,10 @@ import time
 from typing import Callable
 
 os.environ["MAVLINK20"] = "1"
-from .endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
-from .signing import KEY_LEN, signing_timestamp_now  # noqa: E402
-from .parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
-from .tlog import TlogWriter  # noqa: E402
+from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
+from quadlink.link.signing import KEY_LEN, signing_timestamp_now  # noqa: E402
+from quadlink.link.parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
+from quadlink.link.tlog import TlogWriter  # noqa: E402
 
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536

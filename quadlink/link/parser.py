@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 # A UDP datagram longer than this is dropped unparsed (counted as rx_oversize). The longest MAVLink 2 frame is
 # 280 bytes; senders that pack several frames per datagram stay far below this (PX4 fills ~MTU-sized buffers).
 # Without the cap one 64 KiB datagram of junk costs ~10-25 ms of pure-Python parsing, so a few hundred per
-# second stall a 250 Hz loop (measured with quadlink.fuzz: docs/reliability.md).
+# second stall a 250 Hz loop (measured with testkit.fuzz: docs/reliability.md).
 MAX_DATAGRAM_BYTES = 8192
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 
-from .endpoint import LinkError
+from quadlink.link.endpoint import LinkError
 
 SIGNING_EPOCH_UNIX_S = 1420070400      # 2015-01-01T00:00:00Z
 SIGNING_TICKS_PER_S = 100_000          # 10 us units

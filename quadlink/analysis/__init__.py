@@ -1,0 +1,1 @@
+"""Step metrics, the time-optimal (bang-bang) bound, plots."""

@@ -1,0 +1,149 @@
+"""`quadlink fly`: fly a PX4 / ArduPilot / bundled sim_vehicle with the paper's SMC over MAVLink.
+
+    quadlink fly --connect udpin:0.0.0.0:14540 --target 10 10 10 --output attitude --out out/fly
+
+URLs are pymavlink's (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT) or MAVSDK's
+(udpin://, udpout://, tcpout://, tcpin://); see quadlink/link/endpoint.py and docs/flying-real-vehicles.md.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from quadlink.core.frames import flip_vec
+from quadlink.offboard.offboard import OUTPUTS
+from quadlink.offboard.safety import Fence
+
+
+def _param_assignment(text: str):
+    name, sep, value = text.partition("=")
+    if not sep or not name or len(name) > 16:
+        raise ValueError(f"--param expects NAME=VALUE with NAME <= 16 characters, got {text!r}")
+    try:
+        v = float(value)
+    except ValueError:
+        raise ValueError(f"--param {name}: value {value!r} is not a number") from None
+    return name, v
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
+                   help="MAVLink endpoint (default udpin:0.0.0.0:14540, the PX4 SITL offboard port, like MAVSDK)")
+    p.add_argument("--target", nargs=3, type=float, metavar=("X", "Y", "Z"), default=None,
+                   help="target relative to the start position [m] (default: the paper's 10 10 10)")
+    p.add_argument("--frame", choices=("paper", "ned"), default="paper",
+                   help="frame of --target/--yaw: paper (x N, y W, z up) or ned (N, E, D); default paper")
+    p.add_argument("--yaw", type=float, default=None, metavar="DEG",
+                   help="target heading [deg] in --frame (paper: CCW from North; ned: CW from North); "
+                        "default: keep the current heading")
+    p.add_argument("--output", choices=OUTPUTS, default="attitude",
+                   help="attitude (SET_ATTITUDE_TARGET q+thrust), rates (body rates+thrust) or actuator "
+                        "(SET_ACTUATOR_CONTROL_TARGET U1..U4; bundled vehicle and PX4 <= 1.13 only)")
+    p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), default="auto")
+    p.add_argument("--rate-hz", type=float, default=250.0, help="controller and telemetry rate (default 250)")
+    p.add_argument("--hold", type=float, default=5.0, metavar="S", help="hold at the target for S s (default 5)")
+    p.add_argument("--no-land", action="store_true", help="stay at the target (the vehicle's failsafe acts later)")
+    p.add_argument("--log", metavar="FILE.tlog", help="write every MAVLink packet sent and received")
+    p.add_argument("--out", metavar="DIR", help="write metrics.json, internals.npz/.csv and plots")
+    p.add_argument("--stale-s", type=float, default=0.5, help="telemetry staleness limit (default 0.5 s)")
+    p.add_argument("--fence-box", type=float, default=50.0, metavar="M",
+                   help="refuse targets more than M m from the start horizontally (default 50)")
+    p.add_argument("--ceiling", type=float, default=30.0, metavar="M",
+                   help="refuse targets more than M m above the start (default 30)")
+    p.add_argument("--hover-throttle", type=float, default=None,
+                   help="override the hover throttle read from MPC_THR_HOVER / MOT_THST_HOVER")
+    p.add_argument("--param", action="append", default=[], type=_param_assignment, metavar="NAME=VALUE",
+                   help="PARAM_SET before arming, verified by its echo (e.g. GUID_OPTIONS=8); repeatable")
+    p.add_argument("--nogps", action="store_true", help="ArduPilot: fly in GUIDED_NOGPS instead of GUIDED")
+    p.add_argument("--airframe", metavar="TOML", help="airframe file (default: the bundled OS4)")
+    p.add_argument("--gains", metavar="TOML", help="gains file (default: the paper's)")
+    p.add_argument("--source-system", type=int, default=245, help="our MAVLink system id (default 245)")
+    p.add_argument("--signing-key", metavar="HEX|@FILE",
+                   help="MAVLink 2 signing key (64 hex characters, or @FILE): sign everything we send")
+    p.add_argument("--signing-link-id", type=int, default=0, help="signing link id 0..255 (default 0)")
+    p.add_argument("--require-signing", action="store_true",
+                   help="refuse unsigned or badly signed telemetry (needs --signing-key)")
+    p.add_argument("--resume", action="store_true",
+                   help="take over a vehicle that is already flying (e.g. after a controller restart): no arming, "
+                        "the controller starts from the current state; --target is relative to where it is")
+    p.add_argument("--max-rtt-ms", type=float, default=150.0,
+                   help="abort (land) when the TIMESYNC round trip exceeds this (default 150, 0 = off; "
+                        "docs/reliability.md has the measured loss x delay grid)")
+    p.add_argument("--min-step-s", type=float, default=0.0, help=argparse_suppress())
+    p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S",
+                   help="give up if no autopilot HEARTBEAT arrives within S seconds (default 15)")
+    p.add_argument("--quiet", action="store_true")
+
+
+def argparse_suppress():
+    import argparse
+    return argparse.SUPPRESS
+
+
+def add_parser(subparsers) -> None:
+    import argparse
+    p = subparsers.add_parser("fly", help="fly a MAVLink vehicle with the SMC (offboard)", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(run=run)
+
+
+def config_from_args(args):
+    from quadlink.offboard.flight import FlyConfig
+    from quadlink.core.params import load_airframe, load_gains
+    target = tuple(args.target) if args.target is not None else (10.0, 10.0, 10.0)
+    yaw = None if args.yaw is None else math.radians(args.yaw)
+    if args.frame == "ned":
+        target = flip_vec(target)
+        yaw = None if yaw is None else -yaw
+    for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s)):
+        if not (math.isfinite(v) and v >= 0) or (name != "--hold" and v == 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    key = None
+    if args.signing_key:
+        from quadlink.link import parse_signing_key
+        key = parse_signing_key(args.signing_key)        # LinkError (a ValueError) never contains the key
+    if args.require_signing and key is None:
+        raise ValueError("--require-signing needs --signing-key")
+    if not 0 <= args.signing_link_id <= 255:
+        raise ValueError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
+    if not (math.isfinite(args.max_rtt_ms) and args.max_rtt_ms >= 0):
+        raise ValueError(f"--max-rtt-ms must be a finite number >= 0, got {args.max_rtt_ms!r}")
+    return FlyConfig(signing_key=key, signing_link_id=args.signing_link_id, require_signing=args.require_signing,
+                     resume=args.resume, max_rtt_s=args.max_rtt_ms / 1000.0,
+                     heartbeat_timeout_s=args.heartbeat_timeout, connect=args.connect, target=target, yaw_rad=yaw, output=args.output,
+                     autopilot=args.autopilot, rate_hz=args.rate_hz, hold_s=args.hold, land=not args.no_land,
+                     log=args.log, out=args.out, stale_s=args.stale_s,
+                     fence=Fence(box_m=args.fence_box, ceiling_m=args.ceiling),
+                     hover_throttle=args.hover_throttle, set_params=tuple(args.param),
+                     min_step_s=args.min_step_s, source_system=args.source_system, gps=not args.nogps,
+                     airframe=load_airframe(args.airframe), gains=load_gains(args.gains), quiet=args.quiet)
+
+
+def run(args) -> int:
+    from quadlink.offboard.flight import Flight
+    cfg = config_from_args(args)
+    res = Flight(cfg).run()
+    return finish(res, cfg, out=sys.stdout)
+
+
+def finish(res, cfg, out=sys.stdout) -> int:
+    """Write the report (if --out) and print the outcome; returns the exit code."""
+    if cfg.out:
+        from quadlink.offboard.report import write_report
+        try:
+            doc = write_report(res, cfg.out, output=cfg.output, airframe_name=cfg.airframe.name)
+        except Exception as e:          # a report problem must not hide the flight's own outcome
+            print(f"quadlink fly: could not write the report to {cfg.out}: {e}", file=sys.stderr)
+        else:
+            if res.t_step_s is not None:
+                for ax in ("x", "y", "z"):
+                    m = doc.get(ax) or {}
+                    print(f"  {ax}: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                                                   for k, v in m.items()), file=out)
+            print(f"report: {cfg.out}/metrics.json, internals.npz, internals.csv", file=out)
+    if res.code == 0:
+        print(f"quadlink fly: {res.reason}", file=out)
+    else:
+        print(f"quadlink fly: FAILED: {res.reason}", file=sys.stderr)
+    return res.code

@@ -1,0 +1,205 @@
+"""`quadlink montecarlo`: robustness of the SMC over perturbed vehicles, on the batch engine.
+
+    quadlink montecarlo --runs N [--vary mass=0.2,inertia=0.3,omega_max=0.1,motor_tau=0.02]
+                        [--wind MEAN,GUST] [--drag N_S_M] [--seed S] [--gains FILE] [--airframe FILE]
+                        [--target X Y Z] [--duration S] [--executor serial|local|local:N|dask://HOST:PORT]
+                        [--out DIR]
+
+Every vehicle flies the step from rest with the controller tuned for (and believing) the nominal
+airframe; its own mass, inertias, rotor limit, motor lag and wind are drawn per run (docs/batch.md).
+Run i depends only on (seed, i), so results do not depend on the executor or the chunking.
+Writes DIR/summary.json (distributions, convergence rate, worst cases with their parameters),
+DIR/histograms.png and DIR/runs.npz (every run's parameters and metrics).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quadlink.analysis import bangbang
+from quadlink.sim.batch import AXES
+from quadlink.studies.montecarlo import (VARY_KEYS, Scenario, chunks, histograms, merge, run_chunk, summarize)
+from quadlink.cli.main import CliError
+from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
+from quadlink.core.params import load_airframe, load_gains, to_mapping
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("montecarlo", help="robustness Monte Carlo over perturbed vehicles (batch engine)",
+                              description=__doc__, formatter_class=_raw())
+    p.add_argument("--runs", default="1000", metavar="N", help="number of vehicles (default 1000)")
+    p.add_argument("--vary", default="", metavar="K=F,...",
+                   help=f"per-run variation, keys {', '.join(VARY_KEYS)}: fractions (+-F uniform) for mass, "
+                        "inertia, omega_max; seconds (U(0,F) added) for motor_tau. Default: none")
+    p.add_argument("--wind", default="", metavar="MEAN,GUST", help="mean wind and gust RMS [m/s] (default 0,0)")
+    p.add_argument("--drag", default=None, metavar="N_S_M",
+                   help="linear drag [N s/m] the wind acts through (default: the airframe's, or 0.15 with --wind "
+                        "when the airframe has none)")
+    p.add_argument("--seed", default="0", metavar="S", help="random seed (default 0)")
+    p.add_argument("--gains", default=None, metavar="FILE", help="gains TOML (default: bundled paper gains)")
+    p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe TOML (default: OS4)")
+    p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"),
+                   help="step target, paper frame [m] (default 10 10 10)")
+    p.add_argument("--duration", default="15", metavar="S", help="simulated seconds per run (default 15)")
+    p.add_argument("--hold", default="1", metavar="S",
+                   help="a run converges if it settled (2 %% band) at least S seconds before the end (default 1)")
+    p.add_argument("--executor", default="local", metavar="SPEC", help=f"{SPEC_HELP} (default local)")
+    p.add_argument("--out", default="out/montecarlo", metavar="DIR", help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def _raw():
+    import argparse
+    return argparse.RawDescriptionHelpFormatter
+
+
+# --- argument parsing: one-line errors naming the value ----------------------------------------------------
+def parse_int(name, text, lo=None):
+    try:
+        v = int(str(text), 10)
+    except ValueError:
+        raise CliError(f"{name} {text!r}: must be an integer" + (f" >= {lo}" if lo is not None else "")) from None
+    if lo is not None and v < lo:
+        raise CliError(f"{name} {text!r}: must be an integer >= {lo}")
+    return v
+
+
+def parse_float(name, text, lo=None, strict=False):
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise CliError(f"{name} {text!r}: must be a number") from None
+    if not math.isfinite(v) or (lo is not None and (v <= lo if strict else v < lo)):
+        raise CliError(f"{name} {text!r}: must be a finite number {'>' if strict else '>='} {lo}")
+    return v
+
+
+def parse_vary(text: str) -> tuple:
+    out = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, val = part.partition("=")
+        key = key.strip()
+        if not sep:
+            raise CliError(f"--vary {part!r}: expected KEY=VALUE, e.g. mass=0.2")
+        if key not in VARY_KEYS:
+            raise CliError(f"--vary {part!r}: unknown parameter {key!r} (choose from {', '.join(VARY_KEYS)})")
+        v = parse_float(f"--vary {key}=", val, 0.0)
+        if key != "motor_tau" and v >= 1.0:
+            raise CliError(f"--vary {part!r}: a fraction must be in [0, 1)")
+        out[key] = v
+    return tuple(out.items())
+
+
+def parse_wind(text: str) -> tuple:
+    if not text:
+        return 0.0, 0.0
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise CliError(f"--wind {text!r}: expected MEAN,GUST in m/s, e.g. 3,1")
+    return parse_float("--wind MEAN", parts[0], 0.0), parse_float("--wind GUST", parts[1], 0.0)
+
+
+def scenario_from_args(args) -> Scenario:
+    af = load_airframe(args.airframe)
+    gains = load_gains(args.gains)
+    mean, gust = parse_wind(args.wind)
+    drag = None if args.drag is None else parse_float("--drag", args.drag, 0.0)
+    sc = Scenario(airframe=af, gains=gains, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
+                  drag_N_s_m=drag, target=tuple(parse_float("--target", v) for v in args.target),
+                  duration_s=parse_float("--duration", args.duration, 0.0, strict=True),
+                  seed=parse_int("--seed", args.seed, 0), hold_s=parse_float("--hold", args.hold, 0.0))
+    if sc.hold_s >= sc.duration_s:
+        raise CliError(f"--hold {args.hold!r}: must be shorter than --duration {args.duration}")
+    if (mean or gust) and sc.drag == 0.0:
+        raise CliError(f"--wind {args.wind!r} has no effect with --drag 0 (wind acts through the linear drag)")
+    sc.check()
+    return sc
+
+
+def run_sweep(sc: Scenario, runs: int, executor, progress: bool = True, label: str = "montecarlo") -> dict:
+    """Run the sweep through the executor; returns the merged per-run arrays."""
+    items = [(sc, a, b) for a, b in chunks(runs, executor.workers)]
+    bar = Progress(runs, label, enabled=progress)
+    parts = []
+    for _, part in executor.imap_unordered(run_chunk, items):
+        parts.append(part)
+        bar.update(part["index"].size)
+    return merge(parts)
+
+
+def _fmt(v, f="{:.2f}"):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f.format(v)
+
+
+def report_text(summary: dict, bound: dict) -> str:
+    lines = [f"runs {summary['runs']}, converged {summary['converged']} "
+             f"({100 * summary['convergence_rate']:.1f} %), diverged {summary['diverged']}"]
+    lines.append("axis  metric             p5      p50     p95     max    (never)  bang-bang")
+    for a in AXES:
+        for m, label in (("rise_time_s", "rise [s]"), ("overshoot_pct", "overshoot [%]"),
+                         ("settling_time_s", "settling [s]")):
+            st = summary[a][m]
+            bb = bound[a].get(m)
+            lines.append(f"{a.upper():<5} {label:<15} " + " ".join(_fmt(st.get(k)).rjust(7) for k in
+                                                                    ("p5", "p50", "p95", "max"))
+                         + f"  {st['missing']:>7}  {_fmt(bb):>9}")
+    lines.append("worst settling per axis (run: settling, mass, T/W, wind):")
+    for a in AXES:
+        for rec in summary["worst_cases"][f"{a}_settling"][:3]:
+            p = rec["params"]
+            s = rec["metrics"][a]["settling_time_s"]
+            lines.append(f"  {a.upper()} run {rec['run']}: {_fmt(s)} s, m={p['mass_kg']:.3f} kg, "
+                         f"T/W={p['thrust_to_weight']:.2f}, wind=({p['wind_x_m_s']:.1f}, {p['wind_y_m_s']:.1f}) m/s"
+                         + ("" if rec["converged"] else "  NOT CONVERGED"))
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    runs = parse_int("--runs", args.runs, 1)
+    sc = scenario_from_args(args)
+    out = Path(args.out)
+    try:
+        executor = make_executor(args.executor)
+    except ExecutorError as e:
+        raise CliError(str(e)) from None
+    t0 = time.perf_counter()
+    with executor:
+        print(f"montecarlo: {runs} runs on {executor.describe()}, seed {sc.seed}", file=sys.stderr)
+        r = run_sweep(sc, runs, executor, progress=not args.no_progress)
+    wall = time.perf_counter() - t0
+    summary = summarize(r)
+    bound = bangbang.bounds(sc.airframe, sc.gains.tilt_max_deg, sc.target)
+    summary["bang_bang_nominal"] = {a: bound[a] for a in AXES}
+    summary["scenario"] = {"vary": dict(sc.vary), "wind_mean_m_s": sc.wind_mean_m_s,
+                           "wind_gust_m_s": sc.wind_gust_m_s, "drag_N_s_m": sc.drag, "seed": sc.seed,
+                           "target": list(sc.target), "duration_s": sc.duration_s, "hold_s": sc.hold_s,
+                           "rate_hz": sc.rate_hz, "physics_hz": sc.physics_hz,
+                           "airframe": to_mapping(sc.airframe), "gains": to_mapping(sc.gains),
+                           "gains_file": args.gains, "airframe_file": args.airframe}
+    summary["executor"] = executor.describe()
+    summary["wall_s"] = wall
+    summary["vehicle_steps"] = r["_vehicle_steps"]
+    summary["vehicle_steps_per_s_wall"] = r["_vehicle_steps"] / wall if wall > 0 else None
+    summary["vehicle_steps_per_s_per_worker"] = r["_vehicle_steps"] / r["_wall_s"] if r["_wall_s"] > 0 else None
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False, default=_json_default))
+    np.savez_compressed(out / "runs.npz", **{k: v for k, v in r.items() if not k.startswith("_")})
+    histograms(r, out / "histograms.png",
+               f"{runs} runs, vary {dict(sc.vary) or 'none'}, wind {sc.wind_mean_m_s:g},{sc.wind_gust_m_s:g} m/s, "
+               f"converged {100 * summary['convergence_rate']:.1f} %")
+    print(report_text(summary, bound))
+    print(f"{r['_vehicle_steps']:,} vehicle-steps in {wall:.1f} s wall "
+          f"({summary['vehicle_steps_per_s_wall']:,.0f}/s); wrote {out}/summary.json, histograms.png, runs.npz")
+    return 0
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")

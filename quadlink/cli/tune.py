@@ -1,0 +1,223 @@
+"""`quadlink tune`: search the SMC, position-loop and reference gains (incl. the reference envelope:
+envelope_fraction, accel_max_z_down_m_s2, jerk_filter_s) toward the time-optimal bound.
+
+    quadlink tune [--objective settling] [--max-overshoot 1] [--max-overshoot-set PCT] [--runs N] [--population P] [--generations G]
+                  [--vary mass=0.3,inertia=0.3] [--wind 3,1] [--switch sat|tanh|sign] [--gains START]
+                  [--validate-runs V] [--executor SPEC] [--seed S] [--sigma S] [--out DIR]
+
+Minimises the worst settling time / bang-bang bound over a Monte Carlo set of N vehicles (vehicle 0 is
+the nominal airframe in calm air, T/W ~ 2; the others are perturbed and in wind, flown by the nominal
+controller), subject to every vehicle converging and every overshoot <= --max-overshoot % (quadlink.studies.tuning).
+Then checks the result independently: the nominal step with the scalar loop (quadlink.sim.closedloop), printed as
+tuned vs paper gains vs the bang-bang bound per axis with chattering figures, and a fresh Monte Carlo
+validation set (another seed). Writes DIR/gains.toml (usable as `quadlink simulate --gains DIR/gains.toml`)
+and DIR/tune.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quadlink.analysis import bangbang
+from quadlink.analysis import metrics
+from quadlink.sim.batch import AXES
+from quadlink.studies.montecarlo import Scenario
+from quadlink.cli.main import CliError
+from quadlink.studies.executor import SPEC_HELP, ExecutorError, make_executor
+from quadlink.core.params import load_airframe, load_gains
+from quadlink.sim.closedloop import simulate
+from quadlink.studies.tuning import OBJECTIVES, SPACE, TuneSet, _value, cem, gains_of, gains_toml
+from quadlink.cli.montecarlo import parse_float, parse_int, parse_vary, parse_wind, run_sweep
+
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("tune", help="tune the gains toward the bang-bang bound over a Monte Carlo set",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--objective", default="settling", metavar="NAME",
+                   help="settling (worst settling/bound over the set, default) | nominal-settling (vehicle 0 only)")
+    p.add_argument("--max-overshoot", default="1", metavar="PCT", help="overshoot bound [%%] (default 1)")
+    p.add_argument("--max-overshoot-set", default=None, metavar="PCT",
+                   help="overshoot bound [%%] for the perturbed vehicles of the set (default: --max-overshoot)")
+    p.add_argument("--runs", default="8", metavar="N", help="vehicles in the tuning set (default 8)")
+    p.add_argument("--population", default="32", metavar="P", help="candidates per generation (default 32)")
+    p.add_argument("--generations", default="20", metavar="G", help="generations (default 20)")
+    p.add_argument("--vary", default="mass=0.3,inertia=0.3", metavar="K=F,...",
+                   help="variation of the tuning set (default mass=0.3,inertia=0.3; see montecarlo)")
+    p.add_argument("--wind", default="3,1", metavar="MEAN,GUST", help="wind of the tuning set (default 3,1)")
+    p.add_argument("--drag", default=None, metavar="N_S_M", help="linear drag for the wind (default as montecarlo)")
+    p.add_argument("--switch", default="sat", metavar="FN", help="switching function sat|tanh|sign (default sat)")
+    p.add_argument("--gains", default=None, metavar="FILE", help="reference gains compared against (default: paper)")
+    p.add_argument("--start", default=None, metavar="FILE", help="starting point of the search (default: --gains)")
+    p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe (default: OS4)")
+    p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"))
+    p.add_argument("--duration", default="8", metavar="S", help="simulated seconds per candidate run (default 8)")
+    p.add_argument("--validate-runs", default="200", metavar="V",
+                   help="fresh Monte Carlo runs to validate tuned and paper gains (default 200; 0 = skip)")
+    p.add_argument("--sigma", default="0.6", metavar="S",
+                   help="initial spread of the search in log units (default 0.6; ~0.2 to refine a good start)")
+    p.add_argument("--seed", default="0", metavar="S")
+    p.add_argument("--executor", default="local", metavar="SPEC", help=f"{SPEC_HELP} (default local)")
+    p.add_argument("--out", default="out/tune", metavar="DIR")
+    p.add_argument("--quiet", action="store_true", help="no per-generation lines")
+    p.set_defaults(run=run)
+
+
+def _num(v):
+    return None if v is None or not math.isfinite(float(v)) else float(v)
+
+
+def _validate(sc: Scenario, gains, runs: int, executor) -> dict:
+    import dataclasses
+    r = run_sweep(dataclasses.replace(sc, gains=gains), runs, executor, progress=False)
+    tilt = gains.tilt_max_deg
+    out = {"runs": runs, "convergence_rate": float(r["converged"].mean()), "diverged": int(r["diverged"].sum())}
+    for a in AXES:
+        s = r[f"{a}_settling_time_s"]
+        o = r[f"{a}_overshoot_pct"]
+        # each run's own bound (its mass and thrust)
+        bnd = np.array([bangbang.bounds(dataclasses.replace(sc.airframe, mass_kg=float(m), omega_max_rad_s=float(w)),
+                                        tilt, sc.target)[a]["settling_time_s"]
+                        for m, w in zip(r["mass_kg"], r["omega_max_rad_s"])])
+        ratio = s / bnd
+        fin = ratio[np.isfinite(ratio)]
+        out[a] = {"settling_p50_s": _num(np.nanmedian(s)) if np.isfinite(s).any() else None,
+                  "settling_max_s": _num(np.nanmax(s)) if np.isfinite(s).any() else None,
+                  "ratio_p50": _num(np.median(fin)) if fin.size else None,
+                  "ratio_p95": _num(np.percentile(fin, 95)) if fin.size else None,
+                  "ratio_max": _num(fin.max()) if fin.size else None,
+                  "overshoot_max_pct": _num(np.nanmax(o)) if np.isfinite(o).any() else None,
+                  "overshoot_p95_pct": _num(np.nanpercentile(o, 95)) if np.isfinite(o).any() else None,
+                  "never_settled": int((~np.isfinite(s)).sum())}
+    return out
+
+
+def _chatter_table(m_by: dict) -> str:
+    names = ("s2_roll", "s4_pitch", "s8_z", "s_x", "s_y")
+    lines = ["chattering (nominal step, 20 s)   " + " ".join(f"{n:>9}" for n in names)
+             + "  " + " ".join(f"{u:>10}" for u in ("dU1/dt", "dU2/dt", "dU3/dt", "dU4/dt"))]
+    lines.append("  [sign flips/s | RMS N/s, N m/s]")
+    for label, m in m_by.items():
+        ch = m["chattering"]
+        lines.append(f"  {label:<30}  " + " ".join(f"{ch['sign_flips_per_s'][n]:>9.1f}" for n in names) + "  "
+                     + " ".join(f"{ch['rms_dU_dt'][u]:>10.3f}" for u in ("U1", "U2", "U3", "U4")))
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    if args.objective not in OBJECTIVES:
+        raise CliError(f"--objective {args.objective!r}: must be one of {', '.join(OBJECTIVES)}")
+    if args.switch not in ("sat", "tanh", "sign"):
+        raise CliError(f"--switch {args.switch!r}: must be sat, tanh or sign")
+    max_os = parse_float("--max-overshoot", args.max_overshoot, 0.0)
+    max_os_set = None if args.max_overshoot_set is None else parse_float("--max-overshoot-set",
+                                                                          args.max_overshoot_set, 0.0)
+    m = parse_int("--runs", args.runs, 1)
+    pop = parse_int("--population", args.population, 4)
+    gens = parse_int("--generations", args.generations, 1)
+    vruns = parse_int("--validate-runs", args.validate_runs, 0)
+    seed = parse_int("--seed", args.seed, 0)
+    sigma0 = parse_float("--sigma", args.sigma, 0.0, strict=True)
+    duration = parse_float("--duration", args.duration, 0.0, strict=True)
+    if duration <= 1.0:
+        raise CliError(f"--duration {args.duration!r}: must be > 1 s (a run converges only if settled 1 s before the end)")
+    af = load_airframe(args.airframe)
+    paper = load_gains(args.gains)
+    start = (load_gains(args.start) if args.start else paper).replace(function=args.switch)
+    mean, gust = parse_wind(args.wind)
+    sc = Scenario(airframe=af, gains=start, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
+                  drag_N_s_m=None if args.drag is None else parse_float("--drag", args.drag, 0.0),
+                  target=tuple(parse_float("--target", v) for v in args.target), duration_s=duration, seed=seed)
+    sc.check()
+    try:
+        executor = make_executor(args.executor)
+    except ExecutorError as e:
+        raise CliError(str(e)) from None
+    out = Path(args.out)
+    t0 = time.perf_counter()
+
+    def show(rec):
+        if not args.quiet:
+            print(f"tune: generation {rec['generation'] + 1}/{gens}: best score {rec['best_score']:.3f} "
+                  f"(this generation {rec['gen_best']:.3f}, {rec['feasible']}/{rec['population']} feasible), "
+                  f"{time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+
+    with executor:
+        print(f"tune: {pop} candidates x {m} vehicles x {gens} generations on {executor.describe()}", file=sys.stderr)
+        tset = TuneSet(sc, m)
+        best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
+                   duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0,
+                   max_overshoot_set_pct=max_os_set)
+        tuned = gains_of(start, best["theta"])
+        t_search = time.perf_counter() - t0
+        vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
+                       drag_N_s_m=sc.drag_N_s_m, target=sc.target, duration_s=max(duration, 10.0),
+                       seed=seed + 1000)
+        validation = {}
+        if vruns:
+            validation = {"tuned": _validate(vsc, tuned, vruns, executor),
+                          "paper": _validate(vsc, paper, vruns, executor)}
+
+    # independent check on the nominal vehicle with the scalar loop
+    target = sc.target
+    bound = bangbang.bounds(af, paper.tilt_max_deg, target)
+    m_paper = metrics.sim_metrics(simulate(af, paper, target, 20.0))
+    m_tuned = metrics.sim_metrics(simulate(af, tuned, target, 20.0))
+    print(metrics.format_table({"paper": m_paper, "tuned": m_tuned, "bang-bang": bound},
+                               title=f"nominal step {list(target)} m, OS4 T/W {af.thrust_to_weight:.2f} "
+                                     "(quadlink.sim.closedloop, 20 s)"))
+    ratios = {}
+    for a in AXES:
+        b = bound[a]["settling_time_s"]
+        ratios[a] = {k: (None if mm[a]["settling_time_s"] is None or not b else mm[a]["settling_time_s"] / b)
+                     for k, mm in (("paper", m_paper), ("tuned", m_tuned))}
+    print("settling / bang-bang bound:  " + "   ".join(
+        f"{a.upper()} paper {_fmt(ratios[a]['paper'])}x tuned {_fmt(ratios[a]['tuned'])}x" for a in AXES))
+    print(_chatter_table({f"paper ({paper.function})": m_paper, f"tuned ({tuned.function})": m_tuned}))
+    print("gains                        paper        tuned")
+    for name, flds, _, _ in SPACE:
+        print(f"  {flds[0]:<26} {_value(paper, flds[0]):>9.4g}  {_value(tuned, flds[0]):>11.4g}"
+              + ("" if len(flds) == 1 else f"   (also {', '.join(flds[1:])})"))
+    print(f"  {'function':<26} {paper.function:>9}  {tuned.function:>11}")
+    if validation:
+        print(f"validation: {vruns} fresh runs (seed {vsc.seed}), vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s:")
+        for k in ("paper", "tuned"):
+            v = validation[k]
+            print(f"  {k:<6} converged {100 * v['convergence_rate']:.1f} %; " + "; ".join(
+                f"{a.upper()} settling/bound p50 {_fmt(v[a]['ratio_p50'])} max {_fmt(v[a]['ratio_max'])}, "
+                f"overshoot max {_fmt(v[a]['overshoot_max_pct'])} %" for a in AXES))
+    out.mkdir(parents=True, exist_ok=True)
+    header = (f"Tuned by `quadlink tune` (objective {args.objective}, max overshoot {max_os:g} %, {m} vehicles, "
+              f"vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s, seed {seed}).\n"
+              f"Nominal settling / bang-bang bound: " + ", ".join(
+                  f"{a} {_fmt(ratios[a]['tuned'])}" for a in AXES) + "\n"
+              f"Use: quadlink simulate --gains {out / 'gains.toml'}")
+    (out / "gains.toml").write_text(gains_toml(tuned, header))
+    report = {"objective": args.objective, "max_overshoot_pct": max_os, "max_overshoot_set_pct": max_os_set, "tuning_set_vehicles": m,
+              "population": pop, "generations": gens, "seed": seed, "sigma0": sigma0, "vary": dict(sc.vary),
+              "wind_mean_m_s": mean, "wind_gust_m_s": gust, "drag_N_s_m": sc.drag, "switch": args.switch,
+              "search_wall_s": t_search, "vehicle_steps": best["vehicle_steps"],
+              "best": {"score": best["score"], "feasible": best["feasible"], "worst_ratio": best["worst_ratio"],
+                       "generation": best["generation"],
+                       "set_converged": [bool(c) for c in best["converged"]],
+                       "set_overshoot_max_pct": _num(np.nanmax(best["overshoot"]))},
+              "history": best["history"], "bang_bang": {a: bound[a] for a in AXES},
+              "nominal": {"paper": {a: m_paper[a] for a in AXES}, "tuned": {a: m_tuned[a] for a in AXES},
+                          "ratio": ratios, "chattering": {"paper": m_paper["chattering"],
+                                                          "tuned": m_tuned["chattering"]}},
+              "validation": validation,
+              "gains": {"paper": {n: _value(paper, f[0]) for n, f, _, _ in SPACE},
+                        "tuned": {n: _value(tuned, f[0]) for n, f, _, _ in SPACE}}}
+    (out / "tune.json").write_text(json.dumps(report, indent=1, default=float))
+    print(f"wrote {out / 'gains.toml'} and {out / 'tune.json'} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def _fmt(v, f="{:.2f}"):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f.format(v)

@@ -1,1 +1,0 @@
-"""One module per quadlink subcommand (see quadlink/cli.py)."""

@@ -1,0 +1,1 @@
+"""Parameters, model, mixer, frames, state: the physics and conventions everything else shares."""

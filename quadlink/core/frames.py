@@ -1,0 +1,86 @@
+"""The one frame boundary: paper frame (world NWU z-up, body FLU) <-> MAVLink (world NED, body FRD).
+
+Mapping A of ../shared/reference/frames.md (docs/model.md, "Frames"): T = diag(1, -1, -1), a 180 deg
+rotation about x, takes NWU to NED and FLU to FRD, so
+    position / velocity / acceleration   (N, E, D) = (x, -y, -z)
+    Euler ZYX                            (roll, pitch, yaw)_NED = (phi, -theta, -psi)
+    quaternion (w, x, y, z)              (w, x, -y, -z)
+    body rates                           (p, -q, -r)
+    torques                              (U2, -U3, -U4)
+    body thrust                          (0, 0, +U1) FLU = (0, 0, -U1) FRD
+The map is an involution (its own inverse), so each helper below converts both ways.
+
+sim_vehicle converts its paper-frame state here on the way out (telemetry) and setpoints on the way in;
+quadlink converts telemetry on the way in and setpoints on the way out. Nothing else flips a sign.
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.core.model import N_STATE, P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
+
+
+def flip_vec(v):
+    """(a, b, c) -> (a, -b, -c): position, velocity, acceleration, body rates, torques, both ways."""
+    return (v[0], -v[1], -v[2])
+
+
+def flip_euler(roll, pitch, yaw):
+    """(phi, theta, psi) paper <-> (roll, pitch, yaw) NED; yaw wrapped to (-pi, pi]."""
+    return roll, -pitch, wrap_pi(-yaw)
+
+
+def flip_quat(q):
+    """(w, x, y, z) paper <-> NED/FRD."""
+    return (q[0], q[1], -q[2], -q[3])
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to (-pi, pi]."""
+    a = math.fmod(a + math.pi, 2.0 * math.pi)
+    if a <= 0.0:
+        a += 2.0 * math.pi
+    return a - math.pi
+
+
+def euler_to_quat(roll, pitch, yaw):
+    """ZYX Euler [rad] -> Hamilton quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll) (body->world)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
+
+
+def quat_to_euler(q):
+    """Hamilton quaternion (w, x, y, z) -> ZYX Euler (roll, pitch, yaw) [rad]."""
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    pitch = math.asin(-1.0 if s < -1.0 else 1.0 if s > 1.0 else s)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def ned_from_paper_state(x):
+    """Paper state (12) -> dict of NED/FRD quantities as MAVLink carries them (SI units, radians)."""
+    roll, pitch, yaw = flip_euler(x[PHI], x[THETA], x[PSI])
+    rates = flip_vec((x[P], x[Q], x[R]))
+    return {
+        "pos_ned_m": flip_vec((x[X], x[Y], x[Z])),
+        "vel_ned_m_s": flip_vec((x[VX], x[VY], x[VZ])),
+        "euler_ned_rad": (roll, pitch, yaw),
+        "rates_frd_rad_s": rates,
+    }
+
+
+def paper_state_from_ned(pos_ned_m, vel_ned_m_s, euler_ned_rad, rates_frd_rad_s, out=None):
+    """NED/FRD telemetry -> paper state (12); writes into `out` (a list of 12) when given."""
+    s = out if out is not None else [0.0] * N_STATE
+    s[X], s[Y], s[Z] = flip_vec(pos_ned_m)
+    s[VX], s[VY], s[VZ] = flip_vec(vel_ned_m_s)
+    s[PHI], s[THETA], s[PSI] = flip_euler(*euler_ned_rad)
+    s[P], s[Q], s[R] = flip_vec(rates_frd_rad_s)
+    return s

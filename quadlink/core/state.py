@@ -1,0 +1,103 @@
+"""The vehicle state as one type, for one vehicle (VehicleState) and for N at once (StateBatch).
+
+The model integrates a 12-number list in the paper's order (quadlink.core.model: PHI, P, THETA, Q, PSI, R,
+Z, VZ, X, VX, Y, VY) because that is fastest in pure Python; everything *outside* the integrator speaks this
+type, which names every quantity with its unit and says which frame it is in:
+
+    frame "paper"    world NWU (x North, y West, z up), body FLU, ZYX Euler (phi, theta, psi)
+    frame "mavlink"  world NED, body FRD, ZYX Euler (roll, pitch, yaw) as MAVLink sends them
+
+quadlink.core.frames converts between the two (`to_mavlink`, `to_paper`); it is the only place a sign flips.
+Euler rates are taken equal to the body rates (the paper's small-angle assumption, docs/model.md).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from quadlink.core.model import N_STATE, P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
+
+Frame = Literal["paper", "mavlink"]
+FRAMES = ("paper", "mavlink")
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """One vehicle at one instant. Vectors are (x, y, z) of `frame`; angles ZYX Euler."""
+    position_m: Vec3
+    velocity_m_s: Vec3
+    attitude_rad: Vec3          # (roll, pitch, yaw) = (phi, theta, psi) in the paper frame
+    rates_rad_s: Vec3           # body rates (p, q, r): FLU in the paper frame, FRD in the MAVLink frame
+    t_s: float = 0.0            # time of the sample on the clock of whoever measured it [s]
+    frame: Frame = "paper"
+
+    def __post_init__(self):
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be one of {', '.join(FRAMES)}, got {self.frame!r}")
+
+    # -- the model's 12-list (paper frame only) ---------------------------------------------------
+    @classmethod
+    def from_model(cls, x, t_s: float = 0.0) -> VehicleState:
+        """From the model's state list (paper frame, quadlink.core.model order)."""
+        return cls((x[X], x[Y], x[Z]), (x[VX], x[VY], x[VZ]), (x[PHI], x[THETA], x[PSI]),
+                   (x[P], x[Q], x[R]), t_s, "paper")
+
+    def to_model(self) -> list:
+        """The model's state list; only a paper-frame state has one (convert with frames.to_paper first)."""
+        if self.frame != "paper":
+            raise ValueError("to_model() needs a paper-frame state: convert with quadlink.core.frames.to_paper")
+        x = [0.0] * N_STATE
+        (x[X], x[Y], x[Z]), (x[VX], x[VY], x[VZ]) = self.position_m, self.velocity_m_s
+        (x[PHI], x[THETA], x[PSI]), (x[P], x[Q], x[R]) = self.attitude_rad, self.rates_rad_s
+        return x
+
+    def is_finite(self) -> bool:
+        return bool(np.isfinite(self.position_m + self.velocity_m_s + self.attitude_rad + self.rates_rad_s
+                                + (self.t_s,)).all())
+
+
+@dataclass(frozen=True, slots=True)
+class StateBatch:
+    """N vehicles at one instant, struct of arrays: every field is an (N, 3) array (t_s: (N,) or scalar)."""
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    attitude_rad: np.ndarray
+    rates_rad_s: np.ndarray
+    t_s: np.ndarray | float = 0.0
+    frame: Frame = "paper"
+
+    def __post_init__(self):
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be one of {', '.join(FRAMES)}, got {self.frame!r}")
+        n = np.shape(self.position_m)[0]
+        for name in ("position_m", "velocity_m_s", "attitude_rad", "rates_rad_s"):
+            if np.shape(getattr(self, name)) != (n, 3):
+                raise ValueError(f"StateBatch.{name} must have shape ({n}, 3), got {np.shape(getattr(self, name))}")
+
+    def __len__(self) -> int:
+        return int(np.shape(self.position_m)[0])
+
+    @classmethod
+    def from_model(cls, x, t_s=0.0) -> StateBatch:
+        """From the batch engine's state: a sequence of 12 (N,) arrays in quadlink.core.model order."""
+        return cls(np.stack([x[X], x[Y], x[Z]], 1), np.stack([x[VX], x[VY], x[VZ]], 1),
+                   np.stack([x[PHI], x[THETA], x[PSI]], 1), np.stack([x[P], x[Q], x[R]], 1), t_s, "paper")
+
+    def to_model(self) -> list:
+        if self.frame != "paper":
+            raise ValueError("to_model() needs a paper-frame state: convert with quadlink.core.frames.to_paper")
+        x = [None] * N_STATE
+        x[X], x[Y], x[Z] = self.position_m.T
+        x[VX], x[VY], x[VZ] = self.velocity_m_s.T
+        x[PHI], x[THETA], x[PSI] = self.attitude_rad.T
+        x[P], x[Q], x[R] = self.rates_rad_s.T
+        return x
+
+    def vehicle(self, i: int) -> VehicleState:
+        t = self.t_s if np.ndim(self.t_s) == 0 else self.t_s[i]
+        return VehicleState(tuple(map(float, self.position_m[i])), tuple(map(float, self.velocity_m_s[i])),
+                            tuple(map(float, self.attitude_rad[i])), tuple(map(float, self.rates_rad_s[i])),
+                            float(t), self.frame)

@@ -1,0 +1,510 @@
+"""The flight: a state machine with one log line per transition, over one event loop.
+
+    wait_heartbeat -> detect -> configure (params, telemetry rates) -> wait_telemetry -> preflight
+    -> stream (>= 1 s of vehicle time before any mode request, reference §1.2) -> arm -> offboard
+    (PX4 OFFBOARD / ArduPilot GUIDED or GUIDED_NOGPS) -> step (fly to the target) -> hold -> land
+    -> wait_landed -> disarm -> done
+
+Event loop (`_spin`, in loop.py): poll the link (raw datagrams + parse_buffer in quadlink.link), feed telemetry,
+COMMAND_ACK and PARAM_VALUE handlers, and on every new telemetry sample run the controller and send exactly
+one setpoint (so a lockstep vehicle that waits for a setpoint per step always gets one). Commands never block
+the stream: they are retried from the loop (commands.py). Safety checks run every iteration.
+
+Time: phases are timed on the vehicle clock (telemetry time_boot_ms), network timeouts (ACK, staleness) on
+our monotonic clock. So lockstep flights take the same vehicle time as real-time ones.
+"""
+from __future__ import annotations
+
+import array
+import math
+import struct
+import sys
+import time
+from dataclasses import dataclass, field
+
+from quadlink.control.controller import SMCController
+from quadlink.link import LinkError, MavConnection, mavlink
+from quadlink.core.model import PSI, X, Y, Z, coefficients
+from quadlink.core.params import Airframe, Gains, load_airframe, load_gains
+from quadlink.offboard import detect
+from quadlink.offboard.commands import CommandClient
+from quadlink.offboard.linkguard import LinkGuard
+from quadlink.offboard.loop import LOG_COLUMNS, NCOL, PHASE_CODE, PHASES, EventLoop  # noqa: F401  (LOG_COLUMNS, PHASE_CODE re-exported)
+from quadlink.offboard.offboard import SetpointEncoder
+from quadlink.offboard.params import ParamClient
+from quadlink.offboard.safety import Fence, FlightAbort, Interrupt, prearm_refusal
+from quadlink.offboard.telemetry import Telemetry
+
+@dataclass
+class FlyConfig:
+    connect: str = "udpin:0.0.0.0:14540"
+    target: tuple = (10.0, 10.0, 10.0)       # paper frame (x, y, z up) [m], relative to the start position
+    yaw_rad: float | None = 0.0               # paper yaw (CCW from x, i.e. from North towards West); None = keep
+                                              # the heading the vehicle has at the step start
+    output: str = "attitude"
+    autopilot: str = "auto"
+    rate_hz: float = 250.0
+    hold_s: float = 5.0
+    land: bool = True
+    log: str | None = None
+    out: str | None = None
+    stale_s: float = 0.5
+    fence: Fence = field(default_factory=Fence)
+    hover_throttle: float | None = None       # override of MPC_THR_HOVER / MOT_THST_HOVER
+    set_params: tuple = ()                    # (name, value) PARAM_SETs before arming
+    min_step_s: float = 0.0                   # record at least this long from the step start (demo: 20 s)
+    arrive_tol_m: float = 0.1
+    step_timeout_s: float = 120.0             # vehicle time allowed to reach the target
+    heartbeat_timeout_s: float = 15.0         # wall
+    land_timeout_s: float = 120.0             # vehicle time
+    source_system: int = 245
+    source_component: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+    gps: bool = True                          # ArduPilot GUIDED (True) or GUIDED_NOGPS
+    airframe: Airframe | None = None
+    gains: Gains | None = None
+    quiet: bool = False
+    # reliability (issue 5, docs/reliability.md)
+    signing_key: bytes | None = None          # MAVLink 2 signing: sign everything we send; never logged
+    signing_link_id: int = 0
+    require_signing: bool = False             # refuse unsigned / badly signed input (needs signing_key)
+    resume: bool = False                      # take over a vehicle that is already flying (controller restart)
+    max_rtt_s: float = 0.15                   # link guard round-trip limit (linkguard.py); 0 = off
+
+
+@dataclass
+class FlightResult:
+    code: int
+    reason: str
+    vehicle: detect.Vehicle | None
+    log: object                 # numpy array (n, NCOL)
+    t_step_s: float | None      # vehicle time of the step start
+    start_xyz: tuple | None     # paper frame
+    target_xyz: tuple | None    # absolute paper-frame target
+    transitions: list           # (vehicle t [s], from, to, why, wall monotonic [s])
+    stats: dict
+
+    def wall_between(self, a: str, b: str):
+        """Wall seconds from entering phase a to entering phase b (None if either is missing)."""
+        ta = next((w for _, _, to, _, w in self.transitions if to == a), None)
+        tb = next((w for _, _, to, _, w in self.transitions if to == b), None)
+        return None if ta is None or tb is None else tb - ta
+
+    def vehicle_between(self, a: str, b: str):
+        ta = next((t for t, _, to, _, _ in self.transitions if to == a), None)
+        tb = next((t for t, _, to, _, _ in self.transitions if to == b), None)
+        return None if ta is None or tb is None else tb - ta
+
+
+class Flight(EventLoop):
+    """The state machine (phases, commands, landing) over EventLoop's tick (loop.py)."""
+
+    def __init__(self, cfg: FlyConfig, conn: MavConnection | None = None, out=None):
+        self.cfg = cfg
+        self.out = out or sys.stderr
+        self.airframe = cfg.airframe or load_airframe()
+        self.gains = cfg.gains or load_gains()
+        self.coeffs = coefficients(self.airframe)
+        self.clock = time.monotonic
+        self.conn = conn
+        self._own_conn = conn is None
+        self.tel = Telemetry(self.clock, on_text=self._on_text)
+        self.vehicle: detect.Vehicle | None = None
+        self.cmds: CommandClient | None = None
+        self.params: ParamClient | None = None
+        self.phase = "wait_heartbeat"
+        self.transitions: list = []
+        self.ctl = SMCController(self.airframe, self.gains, cfg.rate_hz)
+        self.encoder: SetpointEncoder | None = None
+        self.streaming = False
+        self.stream_start_t = None
+        self.step_t0 = None
+        self.start_xyz = None
+        self.target_abs = None
+        self.arrived_t = None
+        self._pending_step = None
+        self._mode_cmd_seq = 0             # heartbeats counted when the mode was requested
+        self.in_control = False            # armed + in our offboard mode, confirmed by HEARTBEAT
+        self._next_heartbeat = 0.0
+        self._stale_from = 0.0
+        self._select_fd = None
+        self._tlog_anchor = None
+        self.deterministic = False         # set for the bundled sim_vehicle (see _spin)
+        self._backlog = None
+        self._backlog_now = 0.0
+        self._hb_msg = None
+        self.offboard = None
+        self.next_tick_t = -1.0
+        self.dt = 1.0 / cfg.rate_hz
+        self.last_msg = None
+        self.u = (self.airframe.weight_N, 0.0, 0.0, 0.0)
+        self.omega = 0.0
+        self.buf = array.array("d")
+        self.n_ticks = 0
+        self.n_setpoints = 0
+        self.check_stale = False
+        self.intr = None
+        self.handler_errors = 0
+        self.guard: LinkGuard | None = None
+        self.tick_hook = None              # bench: called with (rx_wall, tx_wall) after each setpoint send
+
+    # ------------------------------------------------------------------ logging
+    def say(self, text: str) -> None:
+        if self.cfg.quiet:
+            return
+        t = self.tel.t_s
+        ts = f"t={t:8.3f}s" if t >= 0 else "t=   --   "
+        print(f"[fly] {ts} {text}", file=self.out, flush=True)
+
+    def _on_text(self, severity, text):
+        self.say(f"vehicle: {text}")
+
+    def goto(self, phase: str, why: str = "") -> None:
+        old = self.phase
+        self.phase = phase
+        self.transitions.append((self.tel.t_s, old, phase, why, self.clock()))
+        self.say(f"{old} -> {phase}" + (f": {why}" if why else ""))
+
+    # ------------------------------------------------------------------ commands
+    def command(self, cmd: int, *params: float, what: str, timeout_s: float = 5.0, fatal: bool = True):
+        n_text = len(self.tel.statustexts)
+        c = self.cmds.send(cmd, *params, now=self.clock())
+        self._spin(lambda: c.done, timeout_s, what)
+        if not c.accepted and fatal:
+            if not c.timed_out:          # give the vehicle's STATUSTEXT explaining a denial a moment to arrive
+                t_end = self.clock() + 0.2
+                self._spin(lambda: self.clock() >= t_end, 1.0, what)
+            texts = [t for _, t in self.tel.statustexts[n_text:]]
+            why = f" (vehicle says: {'; '.join(texts)})" if texts else ""
+            raise FlightAbort(f"{what} failed: {c.describe()}{why}")
+        return c
+
+    def set_mode(self, mode: tuple, what: str, fatal: bool = True):
+        v = self.vehicle
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.tel.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if v.autopilot == detect.PX4:
+            return self.command(mavlink.MAV_CMD_DO_SET_MODE, base, mode[0], mode[1], what=what, fatal=fatal)
+        return self.command(mavlink.MAV_CMD_DO_SET_MODE, base, mode[0], what=what, fatal=fatal)
+
+    def read_param(self, name: str, timeout_s: float = 3.0):
+        r = self.params.read(name, self.clock())
+        self._spin(lambda: r.done, timeout_s, f"read parameter {name}")
+        return None if r.timed_out else r.value
+
+    def _wait_heartbeat_mode(self, mode: tuple, timeout_s: float, what: str) -> None:
+        v = self.vehicle
+        self._spin(lambda: self.tel.heartbeat is not None and v.in_mode(self.tel.heartbeat.custom_mode, mode)
+                   and self.tel.heartbeat.seq > self._mode_cmd_seq, timeout_s, what)
+
+    # ------------------------------------------------------------------ the flight
+    def run(self) -> FlightResult:
+        cfg = self.cfg
+        code, reason = 0, "ok"
+        try:
+            if self.conn is None:
+                self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
+                                          tlog_clock_us=self.tlog_clock_us)
+            # tcpin accepts several clients (fileno is the listening socket): let the link layer wait there
+            self._select_fd = None if self.conn.endpoint.kind == "tcpin" else (self.conn.fileno(),)
+            self._hb_msg = self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                          mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                          mavlink.MAV_STATE_ACTIVE)
+            if cfg.signing_key is not None:
+                self.conn.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
+                                        allow_unsigned=None if cfg.require_signing else (lambda _mid: True))
+                self.say(f"signing: on (link id {cfg.signing_link_id}); unsigned input "
+                         f"{'refused' if cfg.require_signing else 'accepted'}")
+            with Interrupt() as self.intr:
+                try:
+                    self._fly()
+                    reason = "flight complete"
+                except FlightAbort as e:
+                    code, reason = e.code, str(e)
+                    self.say(f"ABORT: {reason}")
+                    self._emergency(e)
+                except KeyboardInterrupt:
+                    code, reason = 130, "interrupted twice (Ctrl-C): left the vehicle to its failsafe"
+                    self.say(reason)
+        except LinkError as e:
+            code, reason = 2, str(e)
+        finally:
+            if self._own_conn and self.conn is not None:
+                self.conn.close()
+        if code == 0:
+            self.goto("done", reason)
+        import numpy as np
+        log = np.frombuffer(self.buf, dtype=float).reshape(-1, NCOL).copy() if len(self.buf) else \
+            np.zeros((0, NCOL))
+        stats = dict(self.conn.stats.as_dict()) if self.conn is not None else {}
+        stats.update(ticks=self.n_ticks, setpoints=self.n_setpoints, samples=self.tel.n_samples,
+                     paired_telemetry=self.tel.paired, telemetry_rejected=self.tel.rejected,
+                     telemetry_rejected_reasons=dict(self.tel.rejected_reasons), handler_errors=self.handler_errors)
+        if self.guard is not None:
+            stats.update(self.guard.as_dict())
+        return FlightResult(code, reason, self.vehicle, log, self.step_t0, self.start_xyz, self.target_abs,
+                            self.transitions, stats)
+
+    def _emergency(self, e: FlightAbort) -> None:
+        """After an abort: stop commanding; land (or hold) if we had taken control, then exit."""
+        self.streaming = False
+        self.check_stale = False
+        self.in_control = False
+        had_control = self.phase in ("offboard", "step", "hold", "arm")
+        self.goto("abort", str(e))
+        if self.vehicle is None or self.cmds is None or not had_control:
+            return
+        if not e.land and "stale" not in str(e):
+            return
+        # The vehicle may be gone; one best-effort request without waiting long.
+        if e.code == 130:
+            try:
+                self.streaming = True      # keep the stream alive while landing (lockstep + PX4 offboard)
+                self._land_sequence()
+                self.say("landed after Ctrl-C")
+            except FlightAbort as e2:
+                self.say(f"landing after Ctrl-C failed: {e2}")
+            return
+        try:
+            self._request_land(fatal=False, timeout_s=1.0)
+        except FlightAbort:
+            pass
+
+    def _fly(self) -> None:
+        cfg, tel = self.cfg, self.tel
+        self.say(f"connecting {cfg.connect}; output {cfg.output}, target {tuple(cfg.target)} (paper frame, "
+                 f"relative to start), rate {cfg.rate_hz:g} Hz")
+        # 1. heartbeat from an autopilot (component 1)
+        try:
+            self._spin(lambda: tel.heartbeat is not None, cfg.heartbeat_timeout_s,
+                       f"wait for an autopilot HEARTBEAT on {cfg.connect}")
+        except FlightAbort as e:
+            st = self.conn.stats
+            extra = ""
+            if st.rx_sig_rejected:
+                extra = (f"; {st.rx_sig_rejected} packets were dropped for a missing or wrong signature "
+                         f"(check --signing-key)")
+            elif st.rx_bad:
+                extra = f"; {st.rx_bad} undecodable packets"
+            raise FlightAbort(f"{e}{extra}", code=1, land=False) from None
+        hb = tel.heartbeat
+        self.goto("detect", f"HEARTBEAT from system {tel.target_system} component 1 (autopilot={hb.autopilot})")
+        try:
+            v = detect.from_heartbeat(hb.autopilot, tel.target_system, 1, hb.type, cfg.autopilot)
+        except ValueError as e:
+            raise FlightAbort(str(e), code=2, land=False) from None
+        self.vehicle = v
+        self.cmds = CommandClient(self.conn, v.system, v.component)
+        self.params = ParamClient(self.conn, v.system, v.component, bytewise=(v.autopilot == detect.PX4))
+        self.guard = LinkGuard(self.conn, v.system, v.component, max_rtt_s=cfg.max_rtt_s or float("inf"),
+                               say=self.say)
+        # 2. what is it: AUTOPILOT_VERSION (version, capabilities)
+        c = self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                         what="request AUTOPILOT_VERSION", timeout_s=3.0, fatal=False)
+        if c.accepted:
+            try:
+                self._spin(lambda: tel.version is not None, 2.0, "wait for AUTOPILOT_VERSION")
+            except FlightAbort:
+                pass
+        if tel.version is not None:
+            v.version = detect.version_tuple(tel.version.flight_sw_version)
+            v.capabilities = tel.version.capabilities
+            v.bundled_sim = (tel.version.vendor_id, tel.version.product_id) == (detect.SIM_VENDOR_ID,
+                                                                                detect.SIM_PRODUCT_ID)
+            tel.rotor_speeds = v.bundled_sim
+            self.deterministic = v.bundled_sim
+            if v.bundled_sim:
+                # its frame always ends with LOCAL_POSITION_NED (docs/sim_vehicle.md): wait for it even on a
+                # busy machine rather than answer with last frame's position (a lost one still times out)
+                tel.pair_wait_s = 0.05
+        self.say(f"vehicle: {v.label}; mode {detect.mode_name(v.autopilot, hb.custom_mode)}, "
+                 f"{'armed' if hb.armed else 'disarmed'}")
+        if cfg.output == "actuator":
+            refusal = v.actuator_refusal()
+            if refusal:
+                raise FlightAbort(refusal, code=2, land=False)
+        # 3. configure: parameters, thrust scaling, telemetry rates
+        self.goto("configure")
+        for name, value in cfg.set_params:
+            self._set_param(name, value)
+        t_max = self._thrust_scaling()
+        self.encoder = SetpointEncoder(cfg.output, self.conn.mav, v.system, v.component, self.airframe, t_max)
+        self._request_telemetry()
+        # 4. fresh attitude + local position
+        self.goto("wait_telemetry")
+        self._spin(lambda: tel.n_samples > 0 and tel.landed_state is not None or tel.n_samples > 50, 10.0,
+                   "wait for ATTITUDE + LOCAL_POSITION_NED telemetry")
+        # staleness counts from now at the earliest: a lockstep vehicle that has not been answered yet only
+        # re-sends its frame once a second, so the frame we hold may already be older than the limit
+        self._stale_from = self.clock()
+        self.check_stale = True
+        self.say(f"telemetry: {'paired' if tel.paired else 'unpaired'} attitude/position, "
+                 f"landed_state {tel.landed_name}")
+        # 5. preflight: geofence, never arm in the air or in an unexpected mode
+        self.goto("preflight")
+        st = tel.state
+        self.start_xyz = (st[X], st[Y], st[Z])
+        tgt = tuple(self.start_xyz[i] + cfg.target[i] for i in range(3))
+        self.target_abs = tgt
+        why = cfg.fence.check(self.start_xyz, tgt)
+        if why:
+            raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
+        if cfg.resume:
+            # --resume (docs/reliability.md): a restarted controller takes over a vehicle in flight. Never
+            # arms; streams from the current state (the SMC restarts there: no step in commanded thrust), then
+            # asks for the offboard mode unless the vehicle is still in it; the target is relative to here.
+            if not tel.armed or tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
+                raise FlightAbort("--resume: the vehicle is not flying (armed, in the air); fly without --resume",
+                                  code=2, land=False)
+            self.say(f"resume: taking over in {detect.mode_name(v.autopilot, tel.heartbeat.custom_mode)} at "
+                     f"{tuple(round(a, 3) for a in self.start_xyz)} (paper frame)")
+        else:
+            why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
+            if why:
+                raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
+        # 6. stream setpoints (hold where we are) for >= 1 s of vehicle time before asking for the mode
+        self.ctl.reset(st, self.start_xyz, st[PSI] if cfg.yaw_rad is None else cfg.yaw_rad)
+        self.ctl.set_target(*self.start_xyz, yaw_rad=st[PSI])
+        self.streaming = True
+        self.goto("stream", "setpoints streaming (hold at start) before any mode change")
+        self._on_sample()          # answer the sample we already have (a lockstep vehicle waits for it)
+        t_s0 = tel.t_s
+        self._spin(lambda: tel.t_s - t_s0 >= 1.0, 30.0, "stream setpoints for 1 s")
+        # 7. arm, then the offboard mode
+        if not cfg.resume:
+            self.goto("arm")
+            self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+            self._spin(lambda: tel.armed, 3.0, "wait for the armed HEARTBEAT")
+        mode = v.offboard_mode(cfg.gps)
+        self.goto("offboard", f"request {detect.mode_name(v.autopilot, self._custom(mode))}")
+        self._mode_cmd_seq = tel.n_heartbeats     # only heartbeats handled after the request count
+        if not (cfg.resume and v.in_mode(tel.heartbeat.custom_mode, mode)):
+            self.set_mode(mode, what=f"set mode {detect.mode_name(v.autopilot, self._custom(mode))}")
+            self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")
+        self.offboard = mode
+        self.in_control = True             # from now on leaving the mode or disarming ends the flight
+        # 8. the step: the controller restarts at the state of the next sample, which is also t = 0 of the
+        # step response (as in quadlink.sim.closedloop: reset and first update on the same state)
+        self.goto("step", f"to {tuple(round(a, 3) for a in tgt)} (paper frame; NED "
+                          f"{(round(tgt[0], 3), round(-tgt[1], 3), round(-tgt[2], 3))})")
+        self._pending_step = tgt
+        self._spin(lambda: self.step_t0 is not None, 5.0, "start the step")
+        self._spin(self._arrived, cfg.step_timeout_s, "reach the target", vehicle_time=True)
+        self.goto("hold", f"within {cfg.arrive_tol_m:g} m after {tel.t_s - self.step_t0:.2f} s; hold "
+                          f"{cfg.hold_s:g} s")
+        t_arr = tel.t_s
+        self.arrived_t = t_arr
+        t_end = max(t_arr + cfg.hold_s, self.step_t0 + cfg.min_step_s)
+        self._spin(lambda: tel.t_s >= t_end, (t_end - tel.t_s) + 30.0, "hold", vehicle_time=True)
+        if not cfg.land:
+            self.say("--no-land: leaving the vehicle in offboard at the target; the offboard-loss failsafe "
+                     "takes over when we stop streaming")
+            return
+        self._land_sequence()
+
+    def _custom(self, mode):
+        if self.vehicle.autopilot == detect.PX4:
+            return (mode[0] << 16) | (mode[1] << 24)
+        return mode[0]
+
+    def _arrived(self) -> bool:
+        st, tgt = self.tel.state, self.target_abs
+        d = math.sqrt((st[X] - tgt[0]) ** 2 + (st[Y] - tgt[1]) ** 2 + (st[Z] - tgt[2]) ** 2)
+        return d <= self.cfg.arrive_tol_m
+
+    def _request_land(self, fatal=True, timeout_s=5.0):
+        v = self.vehicle
+        if v.autopilot == detect.PX4:
+            return self.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan,
+                                what="land (MAV_CMD_NAV_LAND)", fatal=fatal, timeout_s=timeout_s)
+        return self.set_mode((detect.AP_LAND, 0), what="set mode LAND", fatal=fatal)
+
+    def _land_sequence(self) -> None:
+        tel = self.tel
+        self.in_control = False
+        self.goto("land")
+        self._request_land()
+        self.goto("wait_landed")
+        self._spin(lambda: tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND or not tel.armed,
+                   self.cfg.land_timeout_s, "wait for landed", vehicle_time=True)
+        self.say(f"landed at z={tel.state[Z]:.2f} m (landed_state {tel.landed_name})")
+        if tel.armed:
+            self.goto("disarm")
+            c = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, what="disarm", fatal=False)
+            if c.accepted:
+                self._spin(lambda: not tel.armed, 5.0, "wait for the disarmed HEARTBEAT")
+            elif not tel.armed:
+                pass                                       # auto-disarmed meanwhile
+            else:
+                raise FlightAbort(f"disarm failed: {c.describe()}", land=False)
+        self.streaming = False
+
+    def _set_param(self, name: str, value: float) -> None:
+        """PARAM_SET, confirmed by the echoed PARAM_VALUE (reference §4.2: no COMMAND_ACK for parameters); the
+        type is the one the vehicle reported, and INT32 goes bytewise on PX4, as a C cast on ArduPilot."""
+        p = self.params
+        r = p.read(name, self.clock())
+        self._spin(lambda: r.done, 3.0, f"read parameter {name}")
+        if r.timed_out:
+            raise FlightAbort(f"--param {name}: the vehicle has no such parameter (no PARAM_VALUE)", code=2,
+                              land=False)
+        ptype = r.param_type
+        wire = float(value)
+        if ptype in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
+                     mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8):
+            if value != int(value):
+                raise FlightAbort(f"--param {name}={value:g}: {name} is an integer parameter", code=2, land=False)
+            if p.bytewise:
+                wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        for _ in range(3):
+            p.values.pop(name, None)
+            self.conn.send(self.conn.mav.param_set_encode(self.vehicle.system, self.vehicle.component,
+                                                          name.encode("ascii"), wire, ptype))
+            try:
+                self._spin(lambda: name in p.values, 1.0, f"PARAM_SET {name}")
+                break
+            except FlightAbort:
+                continue
+        got = p.values.get(name)
+        if got is None or abs(float(got) - float(value)) > 1e-6 * max(1.0, abs(float(value))):
+            raise FlightAbort(f"--param {name}={value:g}: the vehicle kept {got!r}", code=2, land=False)
+        self.say(f"parameter {name} = {got}")
+
+    def _thrust_scaling(self) -> float:
+        """T_max [N] such that thrust = U1 / T_max; see offboard.py and docs/flying-real-vehicles.md."""
+        cfg, v = self.cfg, self.vehicle
+        if cfg.output == "actuator":
+            return self.airframe.thrust_max_N
+        if v.autopilot == detect.ARDUPILOT:
+            opts = self.read_param("GUID_OPTIONS")
+            if opts is None:
+                raise FlightAbort("cannot read GUID_OPTIONS: refusing to guess what SET_ATTITUDE_TARGET.thrust "
+                                  "means on this ArduPilot", code=2, land=False)
+            if not int(opts) & 8:
+                raise FlightAbort(f"ArduPilot GUID_OPTIONS = {int(opts)}: bit 3 (value 8) is clear, so "
+                                  "SET_ATTITUDE_TARGET.thrust is a climb-rate command, not thrust. Set "
+                                  "GUID_OPTIONS to include 8 (e.g. `quadlink fly --param GUID_OPTIONS=8`, or "
+                                  "`param set GUID_OPTIONS 8` in MAVProxy) and retry", code=2, land=False)
+        name = "MPC_THR_HOVER" if v.autopilot == detect.PX4 else "MOT_THST_HOVER"
+        if cfg.hover_throttle is not None:
+            hover, src = cfg.hover_throttle, "--hover-throttle"
+        else:
+            hover, src = self.read_param(name), name
+            if hover is None:
+                raise FlightAbort(f"cannot read {name}: give the hover throttle with --hover-throttle",
+                                  code=2, land=False)
+        if not (0.05 <= float(hover) <= 0.95):
+            raise FlightAbort(f"hover throttle {src} = {hover!r} is outside 0.05..0.95", code=2, land=False)
+        t_max = self.airframe.weight_N / float(hover)
+        self.say(f"thrust scaling: {src} = {float(hover):.4f} -> thrust = U1 / {t_max:.3f} N")
+        return t_max
+
+    def _request_telemetry(self) -> None:
+        interval_us = 1e6 / self.cfg.rate_hz
+        for mid, us in ((mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
+                        (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, interval_us),
+                        (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2e5)):
+            c = self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, us, what=f"SET_MESSAGE_INTERVAL {mid}",
+                             fatal=False, timeout_s=3.0)
+            if not c.accepted:
+                self.say(f"warning: {c.describe()} (relying on the vehicle's default streams)")

@@ -1,0 +1,115 @@
+"""Flight report: metrics.json (the `quadlink simulate` schema), controller internals, plots.
+
+metrics.json: {"x": {"rise_time_s", "overshoot_pct", "settling_time_s"}, "y": ..., "z": ..., plus "source",
+"output", "autopilot", "target", ...}; keys x, y, z are the paper frame (z up), time from the step start on
+the vehicle clock. The step metrics come from quadlink.analysis.metrics (shared with `simulate`), so the three rows of
+"Table I three ways" are computed by one function.
+internals.npz / internals.csv: every controller tick (flight.LOG_COLUMNS): state, U1..U4, commanded rotor
+speeds, sliding variables s2..sy, errors, references, the setpoint sent, the phase, and the latency from the
+telemetry datagram's receipt to the setpoint's send.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from quadlink.offboard.flight import LOG_COLUMNS, PHASE_CODE, FlightResult
+
+AXES = ("x", "y", "z")
+
+
+def step_window(res: FlightResult):
+    """(t from step start, log rows) of the step + hold phases."""
+    log = res.log
+    if res.t_step_s is None or log.shape[0] == 0:
+        return np.zeros(0), log[:0]
+    ph = log[:, LOG_COLUMNS.index("phase")]
+    t = log[:, 0]
+    keep = (t >= res.t_step_s - 1e-9) & ((ph == PHASE_CODE["step"]) | (ph == PHASE_CODE["hold"]))
+    return t[keep] - res.t_step_s, log[keep]
+
+
+def axis_metrics(t, y, y0, target):
+    """Step metrics of one axis via quadlink.analysis.metrics (shared with `quadlink simulate`)."""
+    from quadlink.analysis import metrics
+    return metrics.step_metrics(t, y, target, y0)
+
+
+def flown_metrics(res: FlightResult) -> dict:
+    t, rows = step_window(res)
+    out = {}
+    for i, ax in enumerate(AXES):
+        col = rows[:, LOG_COLUMNS.index(ax)]
+        y0 = res.start_xyz[i]
+        tgt = res.target_xyz[i]
+        out[ax] = _clean(axis_metrics(t, col, y0, tgt))
+    return out
+
+
+def _clean(d):
+    if isinstance(d, dict):
+        return {k: _clean(v) for k, v in d.items()}
+    if isinstance(d, float) and not math.isfinite(d):
+        return None
+    if isinstance(d, (np.floating, np.integer)):
+        return _clean(d.item())
+    return d
+
+
+def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str = "", extra: dict | None = None):
+    """Write metrics.json, internals.npz, internals.csv and plots into out_dir; returns the metrics dict."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    m = flown_metrics(res) if res.t_step_s is not None else {}
+    t, rows = step_window(res)
+    final = {}
+    if rows.shape[0]:
+        for i, ax in enumerate(AXES):
+            final[ax] = float(rows[-1, LOG_COLUMNS.index(ax)] - res.start_xyz[i])
+    doc = dict(m)
+    doc.update({
+        "source": "flown",
+        "output": output,
+        "autopilot": res.vehicle.autopilot if res.vehicle else None,
+        "vehicle": res.vehicle.label if res.vehicle else None,
+        "airframe": airframe_name,
+        "target": list(np.subtract(res.target_xyz, res.start_xyz)) if res.target_xyz else None,
+        "final_offset": final,
+        "duration_s": float(t[-1]) if t.size else 0.0,
+        "exit_code": res.code,
+        "reason": res.reason,
+        "link": res.stats,
+    })
+    if extra:
+        doc.update(extra)
+    (out / "metrics.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")
+    np.savez_compressed(out / "internals.npz", log=res.log, columns=np.array(LOG_COLUMNS),
+                        t_step_s=np.nan if res.t_step_s is None else res.t_step_s)
+    header = ",".join(LOG_COLUMNS)
+    np.savetxt(out / "internals.csv", res.log, delimiter=",", header=header, comments="", fmt="%.9g")
+    if rows.shape[0]:
+        _plots(t, rows, res, out, output)
+    return doc
+
+
+def _plots(t, rows, res, out: Path, output: str = "") -> None:
+    """The same figures as `simulate` (quadlink.analysis.plots.write_figures), from the flown telemetry (positions
+    relative to the start). U1..U4 / rotor speeds are the controller's (what the vehicle applied in
+    actuator mode; in attitude/rates mode the vehicle's own attitude loop produced its torques)."""
+    try:
+        from quadlink.analysis import plots
+    except ImportError:          # quadlink.analysis.plots not available: the report still has metrics and internals
+        return
+    c = {name: rows[:, i] for i, name in enumerate(LOG_COLUMNS)}
+    s = res.start_xyz
+    pos = np.column_stack([c["x"] - s[0], c["y"] - s[1], c["z"] - s[2]])
+    ref = np.column_stack([c["xr"] - s[0], c["yr"] - s[1], c["zr"] - s[2]])
+    plots.write_figures(out, t, pos, np.column_stack([c["phi"], c["theta"], c["psi"]]),
+                        np.column_stack([c["U1"], c["U2"], c["U3"], c["U4"]]),
+                        np.column_stack([c["w1"], c["w2"], c["w3"], c["w4"]]),
+                        target=tuple(np.subtract(res.target_xyz, s)), position_reference=ref,
+                        euler_reference=np.column_stack([c["phi_ref"], c["theta_ref"], c["psi_ref"]]),
+                        title_suffix=f"(flown over MAVLink{', ' + output if output else ''})")

@@ -1,0 +1,1 @@
+"""Closed loops without networking: the single-vehicle driver and the batch engine."""

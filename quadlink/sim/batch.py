@@ -1,0 +1,405 @@
+"""Batch closed loop: N vehicles at once, one numpy array of shape (N,) per state component (issue 6).
+
+There is no batch copy of the equations. The model (quadlink.core.model.rk4_step / rk4_steps), the mixer
+(quadlink.core.mixer.mix) and the SMC cascade (quadlink.control.controller.SMCController) are the
+single-vehicle code itself, run on arrays: ops=ARRAY, trig=numpy, and parameter objects whose fields are
+(N,) arrays. This module only supplies
+
+* `Stacked`: a struct-of-arrays view of N Airframe or N Gains dataclasses. It has the same attribute names
+  as the dataclass, so the shared code reads `gains.alpha_z_1_s` and gets the (N,) array (or a plain
+  float when every vehicle has the same value -- numpy broadcasts it, and the loop is cheaper);
+* the loop itself (`simulate_batch`), the same tick/physics schedule as quadlink.sim.closedloop.simulate
+  (controller at rate_hz, rotor speeds held, RK4 at physics_hz, optional first-order motor lag), plus
+  what a robustness study needs and the scalar loop does not: the controller's *model* may differ from the
+  plant (nominal gains/airframe on a perturbed vehicle), the rotor-speed limit is the plant's, and a
+  per-vehicle wind acts through the linear drag;
+* streaming step metrics and chattering figures (quadlink.analysis.batch_metrics), so memory is O(N), not
+  O(N x samples); `record=True` also keeps the full log for small N (tests).
+
+    plant = Stacked.broadcast(load_airframe(), 1000, mass_kg=np.linspace(0.5, 0.8, 1000))
+    res = simulate_batch(plant, load_gains(), duration_s=10.0, model=load_airframe())
+    res.converged.mean(), res.settling_s["z"]
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields
+from typing import Sequence
+
+import numpy as np
+
+from quadlink.core import model as _model
+from quadlink.analysis.batch_metrics import ChatterStream, StepStream
+from quadlink.control.controller import SMCController
+from quadlink.core.mixer import mix
+from quadlink.core.model import coefficients, hover_state, rotor_inputs
+from quadlink.core.ops import ARRAY
+from quadlink.sim.closedloop import DIVERGENCE_FACTOR, DIVERGENCE_MARGIN_M, LOG_COLUMNS
+
+AXES = ("x", "y", "z")
+_AXIS_INDEX = {"x": 8, "y": 10, "z": 6}        # state index of each position axis (paper frame)
+
+
+# ------------------------------------------------------------------------------------------------------
+class Stacked:
+    """N instances of a params dataclass as one object with the same attribute names.
+
+    Numeric fields are (N,) float64 arrays, or a Python float when all N values are equal
+    (`compact=True`). String fields are a str when all agree, else a tuple of N strings (the shared code
+    then rejects it where it matters, e.g. one batch runs one switching function)."""
+
+    def __init__(self, cls, n: int, values: dict):
+        self.cls, self.n = cls, int(n)
+        self.names = tuple(values)
+        for k, v in values.items():
+            setattr(self, k, v)
+
+    # --- construction ---------------------------------------------------------------------------------
+    @classmethod
+    def of(cls_, items: Sequence, compact: bool = True) -> "Stacked":
+        items = list(items)
+        if not items:
+            raise ValueError("Stacked.of needs at least one item")
+        kind = type(items[0])
+        if any(type(it) is not kind for it in items):
+            raise ValueError(f"Stacked.of: all items must be {kind.__name__}")
+        vals = {f.name: [getattr(it, f.name) for it in items] for f in fields(kind)}
+        return cls_._build(kind, len(items), vals, compact)
+
+    @classmethod
+    def broadcast(cls_, item, n: int, compact: bool = True, **columns) -> "Stacked":
+        """n copies of `item` with some fields replaced by per-vehicle values, e.g. mass_kg=array.
+
+        Each replaced value is checked the way the dataclass checks it (via one validated instance per
+        distinct extreme), so a bad column is reported by its field name."""
+        names = {f.name for f in fields(item)}
+        for k in columns:
+            if k not in names:
+                raise ValueError(f"{type(item).__name__} has no field {k!r}")
+        vals = {}
+        for f in fields(item):
+            if f.name in columns:
+                v = columns[f.name]
+                vals[f.name] = list(v) if isinstance(v, (list, tuple)) and isinstance(getattr(item, f.name), str) \
+                    else np.broadcast_to(np.asarray(v, dtype=float), (n,))
+            else:
+                vals[f.name] = [getattr(item, f.name)] * n
+        st = cls_._build(type(item), n, vals, compact)
+        st._validate_extremes(item)
+        return st
+
+    @classmethod
+    def _build(cls_, kind, n, vals: dict, compact: bool) -> "Stacked":
+        out = {}
+        for name, v in vals.items():
+            if isinstance(v, np.ndarray) or not isinstance(v[0], str):
+                a = np.array(v, dtype=float).reshape(n)
+                if compact and n > 0 and np.all(a == a[0]):
+                    out[name] = float(a[0])
+                else:
+                    out[name] = a
+            else:
+                out[name] = v[0] if all(s == v[0] for s in v) else tuple(v)
+        return cls_(kind, n, out)
+
+    def _validate_extremes(self, template) -> None:
+        """Validate the per-vehicle columns by building the rows holding each column's min and max."""
+        for name in self.names:
+            v = getattr(self, name)
+            if isinstance(v, np.ndarray):
+                if not np.all(np.isfinite(v)):
+                    raise ValueError(f"{self.cls.__name__} field {name} must be finite for every vehicle")
+                for i in (int(np.argmin(v)), int(np.argmax(v))):
+                    self.row(i)
+
+    # --- access ---------------------------------------------------------------------------------------
+    def column(self, name: str) -> np.ndarray:
+        """Field `name` as an (N,) array whether or not it is stored compactly."""
+        v = getattr(self, name)
+        if isinstance(v, np.ndarray):
+            return v
+        if isinstance(v, tuple):
+            return np.array(v)
+        return np.full(self.n, v) if not isinstance(v, str) else np.array([v] * self.n)
+
+    def row(self, i: int):
+        """Vehicle i as a validated instance of the dataclass (raises ParamError if invalid)."""
+        kw = {}
+        for name in self.names:
+            v = getattr(self, name)
+            if isinstance(v, np.ndarray):
+                kw[name] = float(v[i])
+            elif isinstance(v, tuple):
+                kw[name] = v[i]
+            else:
+                kw[name] = v
+        return self.cls(**kw)
+
+    def take(self, idx) -> "Stacked":
+        idx = np.asarray(idx)
+        n = int(idx.size) if idx.dtype != bool else int(idx.sum())
+        vals = {}
+        for name in self.names:
+            v = getattr(self, name)
+            if isinstance(v, np.ndarray):
+                vals[name] = v[idx]
+            elif isinstance(v, tuple):
+                vals[name] = [v[i] for i in np.arange(self.n)[idx]]
+            else:
+                vals[name] = [v] * n
+        return Stacked._build(self.cls, n, vals, compact=True)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __repr__(self) -> str:
+        varying = [n for n in self.names if isinstance(getattr(self, n), (np.ndarray, tuple))]
+        return f"Stacked({self.cls.__name__} x {self.n}, per-vehicle: {', '.join(varying) or 'none'})"
+
+
+def _as_stacked(obj, n: int | None):
+    if isinstance(obj, Stacked):
+        return obj
+    return Stacked.broadcast(obj, n or 1)
+
+
+def _n_of(*objs) -> int:
+    ns = {o.n for o in objs if isinstance(o, Stacked) and o.n != 1}
+    if len(ns) > 1:
+        raise ValueError(f"inconsistent batch sizes {sorted(ns)}")
+    return ns.pop() if ns else 1
+
+
+# ------------------------------------------------------------------------------------------------------
+class Wind:
+    """Per-vehicle wind [m/s, paper frame]: a constant mean plus a sum-of-sines gust
+
+        w_a(t) = mean_a + sum_k amp_ak sin(phase_ak + 2 pi f_ak t)            a = x, y, z
+
+    All fields are arrays of shape (3, N) (mean) or (3, K, N). The gust is advanced by exact phasor
+    rotation once per control tick (cheap: no trig in the loop) and held over the tick. It acts on the
+    vehicle through the plant's linear_drag_N_s_m (quadlink.core.model), so it needs a non-zero drag."""
+
+    def __init__(self, mean, amp=None, freq_hz=None, phase=None):
+        self.mean = np.asarray(mean, dtype=float)
+        if self.mean.ndim == 1:
+            self.mean = self.mean[:, None]
+        self.n = self.mean.shape[1]
+        if amp is None:
+            self.amp = np.zeros((3, 0, self.n))
+            self.freq_hz = self.phase = self.amp
+        else:
+            self.amp, self.freq_hz, self.phase = (np.asarray(a, dtype=float) for a in (amp, freq_hz, phase))
+
+    def start(self, dt: float):
+        """Return a stepper; stepper() gives the wind (wx, wy, wz) for the next tick (first call: t = 0)."""
+        mean, amp = self.mean, self.amp
+        if amp.shape[1] == 0:
+            wx, wy, wz = (m if np.any(m != m[0]) else float(m[0]) for m in mean)
+
+            def const():
+                return wx, wy, wz
+            return const
+        c, s = np.cos(self.phase), np.sin(self.phase)
+        dth = 2.0 * math.pi * self.freq_hz * dt
+        cr, sr = np.cos(dth), np.sin(dth)
+        state = [c, s]
+
+        def step():
+            c, s = state
+            g = (amp * s).sum(axis=1) + mean
+            state[0], state[1] = c * cr - s * sr, s * cr + c * sr
+            return g[0], g[1], g[2]
+        return step
+
+    def at(self, t: float):
+        """Exact wind at time t [s] (for tests and plots)."""
+        g = (self.amp * np.sin(self.phase + 2.0 * math.pi * self.freq_hz * t)).sum(axis=1) + self.mean
+        return g[0], g[1], g[2]
+
+
+# ------------------------------------------------------------------------------------------------------
+@dataclass
+class BatchResult:
+    n: int
+    duration_s: float
+    rate_hz: float
+    physics_hz: float
+    rise_s: dict                     # axis -> (N,) [s], NaN where the 90 % level was never reached
+    overshoot_pct: dict              # axis -> (N,) [%]
+    settling_s: dict                 # axis -> (N,) [s], NaN where it never settles (2 % band)
+    final_error_m: np.ndarray        # (N, 3): x, y, z target minus position at the end
+    diverged: np.ndarray             # (N,) bool: as quadlink.sim.closedloop judges it (not finite, tumbled, far off)
+    converged: np.ndarray            # (N,) bool: not diverged and every moving axis settled, in band at the end
+    sign_flips_per_s: np.ndarray     # (N, 6): s2, s4, s6, s8, s_x, s_y sign changes per second
+    dudt_rms: np.ndarray             # (N, 4): RMS of dU1/dt [N/s], dU2..4/dt [N m/s]
+    max_tilt_deg: np.ndarray         # (N,) largest tilt reached
+    wall_s: float = 0.0
+    log: np.ndarray | None = None    # (n_ticks, len(LOG_COLUMNS), N) when record=True
+    notes: list = field(default_factory=list)
+
+    @property
+    def vehicle_steps(self) -> int:
+        """Physics steps x vehicles simulated (the benchmark's unit)."""
+        return int(round(self.duration_s * self.physics_hz)) * self.n
+
+    def metrics(self, i: int) -> dict:
+        """Vehicle i in the metrics.json layout of `quadlink simulate` ({axis: {rise_time_s, ...}})."""
+        def num(v):
+            return None if not math.isfinite(v) else float(v)
+        return {a: {"rise_time_s": num(self.rise_s[a][i]), "overshoot_pct": num(self.overshoot_pct[a][i]),
+                    "settling_time_s": num(self.settling_s[a][i])} for a in AXES}
+
+
+def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 20.0, *, model=None,
+                   yaw_rad: float = 0.0, rate_hz: float = 250.0, physics_hz: float = 1000.0,
+                   as_printed=False, reference: str | None = None, mixer_mode: str = "attitude_priority",
+                   wind: Wind | None = None, x0=None, band: float = 0.02, hold_s: float = 0.0,
+                   record: bool = False, trig=None) -> BatchResult:
+    """Fly N vehicles from rest to `target` at once; the same schedule as quadlink.sim.closedloop.simulate.
+
+    plant   Airframe or Stacked(Airframe): the vehicles being flown.
+    gains   Gains or Stacked(Gains): per-vehicle gains (one switching function for the whole batch).
+    model   what the controller and mixer believe: None = the plant itself (exactly what sim.simulate
+            does), or an Airframe / Stacked(Airframe) (e.g. the nominal airframe on perturbed vehicles).
+    target  (x, y, z) [m], floats or (N,) arrays.   x0: 12 state components (floats or (N,) arrays).
+    wind    Wind, acting through plant.linear_drag_N_s_m.
+    band    settling band as a fraction of the step (0.02 = 2 %); hold_s: a vehicle converges only if
+            it settled at least hold_s before the end.
+    trig    sin/cos namespace for the physics (default numpy).
+    """
+    t_wall = time.perf_counter()
+    n = _n_of(plant, gains, model if isinstance(model, Stacked) else None)
+    if wind is not None:
+        if n == 1 and wind.n > 1:
+            n = wind.n
+        elif wind.n not in (1, n):
+            raise ValueError(f"wind is for {wind.n} vehicles, the batch has {n}")
+    plant, gains = _as_stacked(plant, n), _as_stacked(gains, n)
+    if not isinstance(gains.function, str):
+        raise ValueError("gains field function must be the same for every vehicle of a batch")
+    n_sub = int(round(physics_hz / rate_hz))
+    if n_sub < 1 or abs(n_sub * rate_hz - physics_hz) > 1e-6 * physics_hz:
+        raise ValueError(f"physics_hz ({physics_hz}) must be an integer multiple of rate_hz ({rate_hz})")
+    if not (duration_s > 0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
+
+    pc = coefficients(plant)                         # plant (truth)
+    if model is None:
+        mc, believed = pc, plant
+    else:
+        believed = model
+        mc = coefficients(model)
+    ctl = SMCController(believed, gains, rate_hz, as_printed=as_printed, reference=reference, ops=ARRAY,
+                        coeffs=mc)
+
+    def vec(v):
+        return np.array(np.broadcast_to(np.asarray(v, dtype=float), (n,)))
+    x = [vec(v) for v in (x0 if x0 is not None else hover_state())]
+    tgt = tuple(vec(v) for v in target)
+    ctl.reset(x, tgt, yaw_rad)
+    w_hover = np.sqrt(plant.mass_kg * plant.gravity_m_s2 / (4.0 * plant.thrust_coeff_N_s2))
+    w = [vec(w_hover)] * 4
+    h = 1.0 / physics_hz
+    dt = 1.0 / rate_hz
+    tau = plant.motor_tau_s
+    lag = not (np.isscalar(tau) and tau == 0.0)
+    if lag:
+        with np.errstate(divide="ignore"):
+            alpha = np.where(np.asarray(tau) > 0, 1.0 - np.exp(-h / np.asarray(tau, dtype=float)), 1.0)
+    # the rotors' physical limit is the plant's; the mixer clips to the controller's belief
+    clip_plant = model is not None
+    w_lim = plant.omega_max_rad_s
+    wind_step = wind.start(dt) if wind is not None else (lambda: (0.0, 0.0, 0.0))
+    steps = getattr(_model, "rk4_steps", None)
+    trig = trig if trig is not None else np
+
+    n_ticks = int(round(duration_s * rate_hz)) + 1
+    streams = {a: StepStream(x[_AXIS_INDEX[a]], tgt["xyz".index(a)], band, dt) for a in AXES}
+    chatter = ChatterStream(n, dt)
+    log = np.full((n_ticks, len(LOG_COLUMNS), n), np.nan) if record else None
+    diverged = np.zeros(n, dtype=bool)
+    half_pi = 0.5 * math.pi
+    d0 = np.sqrt(sum((tgt[k] - x[j]) ** 2 for k, j in enumerate((8, 10, 6))))
+    err_max2 = (DIVERGENCE_FACTOR * d0 + DIVERGENCE_MARGIN_M) ** 2
+    cos_tilt_min = np.ones(n)
+    t = 0.0
+    with np.errstate(all="ignore"):
+        for i in range(n_ticks):
+            ti = i * dt
+            om = w[1] + w[3] - w[0] - w[2]            # Omega (errata E9) from the actual rotor speeds
+            u = ctl.update(x, om)
+            wc = mix(u[0], u[1], u[2], u[3], mc, mixer_mode, ops=ARRAY)
+            ud = rotor_inputs(wc, mc)                 # what the rotors can deliver (as sim.py logs)
+            for a in AXES:
+                streams[a].update(i, x[_AXIS_INDEX[a]])
+            chatter.update(ctl.s, ud)
+            np.minimum(cos_tilt_min, np.cos(x[0]) * np.cos(x[2]), out=cos_tilt_min)
+            if record:
+                row = log[i]
+                row[0] = ti
+                row[1:13] = x
+                row[13:17] = ud[:4]
+                row[17:21] = wc
+                row[21:27] = ctl.s
+                row[27:33] = ctl.e
+                row[33:36] = ctl.attitude_ref
+                pr = ctl.position_ref
+                row[36], row[37], row[38] = pr[0], pr[3], pr[6]
+            # divergence, as quadlink.sim.closedloop judges it: not finite, tumbled past |phi|,|theta| = 90 deg (eq 1),
+            # or further from the target than DIVERGENCE_FACTOR x the initial distance + DIVERGENCE_MARGIN_M
+            ex, ey, ez = x[8] - tgt[0], x[10] - tgt[1], x[6] - tgt[2]
+            ok_now = (np.abs(x[0]) <= half_pi) & (np.abs(x[2]) <= half_pi) & (ex * ex + ey * ey + ez * ez <= err_max2)
+            if i % 25 == 0 or i == n_ticks - 1:
+                ok_now &= np.isfinite(sum(x))
+            diverged |= ~ok_now
+            if i == n_ticks - 1:
+                break
+            wa = [np.minimum(v, w_lim) for v in wc] if clip_plant else wc
+            wnd = wind_step()
+            if not lag and steps is not None:
+                w = wa
+                x = steps(t, x, w, pc, h, n_sub, wnd, trig=trig)
+                t += n_sub * h
+            else:
+                for _ in range(n_sub):
+                    w = [a + alpha * (b - a) for a, b in zip(w, wa)] if lag else wa
+                    x = _model.rk4_step(t, x, w, pc, h, wnd, trig=trig)
+                    t += h
+
+    rise, over, settle = {}, {}, {}
+    moving = np.zeros(n, dtype=bool)
+    ok = ~diverged
+    for a in AXES:
+        r = streams[a].result()
+        rise[a], over[a], settle[a] = r["rise_s"], r["overshoot_pct"], r["settling_s"]
+        mv = r["moving"]
+        moving |= mv
+        ok &= ~mv | (np.isfinite(settle[a]) & (settle[a] <= duration_s - hold_s))
+        for d in (rise[a], over[a], settle[a]):
+            d[diverged] = np.nan
+    fe = np.stack([tgt[k] - x[_AXIS_INDEX[a]] for k, a in enumerate(AXES)], axis=1)
+    flips, dudt = chatter.result(n_ticks)
+    return BatchResult(n=n, duration_s=(n_ticks - 1) * dt, rate_hz=rate_hz, physics_hz=physics_hz,
+                       rise_s=rise, overshoot_pct=over, settling_s=settle, final_error_m=fe, diverged=diverged,
+                       converged=ok & moving, sign_flips_per_s=flips, dudt_rms=dudt,
+                       max_tilt_deg=np.degrees(np.arccos(np.clip(cos_tilt_min, -1.0, 1.0))),
+                       wall_s=time.perf_counter() - t_wall, log=log)
+
+
+def replace_columns(st: Stacked, **columns) -> Stacked:
+    """A copy of `st` with some fields replaced by per-vehicle values."""
+    vals = {}
+    for name in st.names:
+        v = columns.get(name, getattr(st, name))
+        if isinstance(v, str):
+            vals[name] = [v] * st.n
+        elif isinstance(v, tuple):
+            vals[name] = list(v)
+        else:
+            vals[name] = np.broadcast_to(np.asarray(v, dtype=float), (st.n,))
+    return Stacked._build(st.cls, st.n, vals, compact=True)
+
+
+__all__ = ["Stacked", "Wind", "BatchResult", "simulate_batch", "replace_columns", "AXES"]

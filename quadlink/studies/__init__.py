@@ -1,0 +1,1 @@
+"""Monte Carlo, tuning and the executor that spreads their runs."""

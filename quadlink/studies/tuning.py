@@ -1,0 +1,231 @@
+"""Gain tuning toward the time-optimal bound, on the batch engine (`quadlink tune`).
+
+Search space: the SMC gains of roll/pitch (tied: the airframe is symmetric), altitude and the position
+loop, the reference shaper's speed/acceleration limits (z up and down separately), the share of the
+tilt/thrust envelope the reference may use, its jerk filter (per-vehicle windows: quadlink.control.
+reference.MovingAverage), the attitude command filter and the boundary layer -- in log coordinates
+between the bounds of SPACE. Yaw gains, the tilt limit and the switching
+function stay as given (the tilt limit defines the bang-bang bound itself).
+
+Objective ("settling"): for every vehicle m of the Monte Carlo set and axis a, r_ma = settling / the
+bang-bang settling bound of *that* vehicle (quadlink.analysis.bangbang, its own mass and thrust); the score is
+max_(m,a) r_ma. ("nominal-settling": max_a r_0a, vehicle 0 only; the rest of the set only constrains.) A candidate is feasible if every vehicle converges (2 % band, held to the end) and every
+overshoot is <= max_overshoot_pct; infeasible candidates rank after all feasible ones, by violation.
+Vehicle 0 of the set is the nominal airframe in calm air (T/W ~ 2, the issue's reference case); the
+others are Monte Carlo draws (mass, inertia, wind, ...) with the controller believing the nominal model.
+
+Search: the cross-entropy method -- sample a population around the mean, keep the best quarter, move the
+mean and shrink the spread toward them -- with each generation's population x set flown as ONE batch
+(per-vehicle gains), split over the executor by candidates.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadlink.analysis import bangbang
+from quadlink.sim.batch import AXES, Stacked, replace_columns, simulate_batch
+from quadlink.studies.montecarlo import Scenario, sample
+from quadlink.core.params import Gains, to_mapping
+
+# (name, Gains fields set together, low, high)
+SPACE = (
+    ("alpha_att", ("alpha_roll_1_s", "alpha_pitch_1_s"), 1.0, 40.0),
+    ("k_switch_att", ("k_switch_roll_rad_s2", "k_switch_pitch_rad_s2"), 0.1, 100.0),
+    ("k_linear_att", ("k_linear_roll_1_s", "k_linear_pitch_1_s"), 0.5, 80.0),
+    ("alpha_z", ("alpha_z_1_s",), 0.5, 20.0),
+    ("k_switch_z", ("k_switch_z_m_s2",), 0.1, 20.0),
+    ("k_linear_z", ("k_linear_z_1_s",), 0.5, 40.0),
+    ("alpha_xy", ("alpha_xy_1_s",), 0.3, 10.0),
+    ("k_switch_xy", ("k_switch_xy_m_s2",), 0.05, 10.0),
+    ("k_linear_xy", ("k_linear_xy_1_s",), 0.3, 20.0),
+    ("speed_max_xy", ("speed_max_xy_m_s",), 2.0, 15.0),
+    ("accel_max_xy", ("accel_max_xy_m_s2",), 2.0, 12.0),
+    ("speed_max_z", ("speed_max_z_m_s",), 2.0, 15.0),
+    ("accel_max_z", ("accel_max_z_m_s2",), 2.0, 12.0),
+    ("attitude_filter_wn", ("attitude_filter_wn_rad_s",), 8.0, 80.0),
+    ("boundary_layer", ("boundary_layer",), 0.005, 1.0),
+    # the reference envelope (formerly constants of quadlink.control): the share of the tilt/thrust envelope
+    # the reference may use, the vertical reference's down limit (the bound brakes a climb at g), the
+    # jerk-limiting moving average
+    ("envelope_fraction", ("envelope_fraction",), 0.5, 1.0),
+    ("accel_max_z_down", ("accel_max_z_down_m_s2",), 2.0, 9.5),
+    ("jerk_filter", ("jerk_filter_s",), 0.02, 0.5),
+)
+LO = np.log([s[2] for s in SPACE])
+HI = np.log([s[3] for s in SPACE])
+
+
+def _value(g: Gains, name: str) -> float:
+    """The value a field acts with: accel_max_z_down_m_s2 = 0 means 'same as accel_max_z_m_s2'."""
+    v = getattr(g, name)
+    return g.accel_max_z_m_s2 if name == "accel_max_z_down_m_s2" and v == 0 else v
+
+
+def theta_of(g: Gains) -> np.ndarray:
+    """Gains -> log-parameter vector (clipped into the search box)."""
+    return np.clip(np.log([_value(g, s[1][0]) for s in SPACE]), LO, HI)
+
+
+def gains_of(base: Gains, theta) -> Gains:
+    v = np.exp(np.clip(theta, LO, HI))
+    kw = {f: float(v[k]) for k, s in enumerate(SPACE) for f in s[1]}
+    return base.replace(**kw)
+
+
+def stacked_gains(base: Gains, thetas: np.ndarray, m: int) -> Stacked:
+    """Per-vehicle gains for candidates x m vehicles (candidate-major)."""
+    v = np.exp(np.clip(thetas, LO, HI))                 # (P, D)
+    cols = {f: np.repeat(v[:, k], m) for k, s in enumerate(SPACE) for f in s[1]}
+    return replace_columns(Stacked.broadcast(base, thetas.shape[0] * m), **cols)
+
+
+@dataclass(frozen=True)
+class TuneSet:
+    """The Monte Carlo set every candidate flies: vehicle 0 nominal and calm, then runs 0..m-2 of `scenario`."""
+    scenario: Scenario
+    m: int
+
+    def plants(self):
+        sc = self.scenario
+        plant, wind, _ = sample(sc, 0, self.m - 1) if self.m > 1 else (None, None, None)
+        # vehicle 0: the nominal airframe exactly as given (calm air, its own drag), the case the
+        # bang-bang bound and `quadlink simulate` describe
+        rows = [sc.airframe] + ([plant.row(i) for i in range(self.m - 1)] if plant is not None else [])
+        return rows, wind
+
+    def bounds(self) -> np.ndarray:
+        """(m, 3) bang-bang settling bounds of each vehicle of the set (its own mass and thrust)."""
+        rows, _ = self.plants()
+        tilt = self.scenario.gains.tilt_max_deg
+        return np.array([[bangbang.bounds(r, tilt, self.scenario.target)[a]["settling_time_s"] for a in AXES]
+                         for r in rows])
+
+
+def _wind_for(wind, p: int, m: int):
+    """Wind of the set (vehicle 0 calm) tiled for p candidates."""
+    from quadlink.sim.batch import Wind
+    if wind is None:
+        return None
+    mean = np.concatenate([np.zeros((3, 1)), wind.mean], axis=1)
+    k = wind.amp.shape[1]
+    pad = np.zeros((3, k, 1))
+    amp, freq, phase = (np.concatenate([pad, a], axis=2) for a in (wind.amp, wind.freq_hz, wind.phase))
+    return Wind(np.tile(mean, p), np.tile(amp, p), np.tile(freq, p), np.tile(phase, p))
+
+
+def evaluate_chunk(item) -> dict:
+    """Worker: fly candidates thetas (P, D) over the tuning set as one batch; per-candidate results."""
+    tset, thetas, duration_s = item
+    sc = tset.scenario
+    thetas = np.atleast_2d(thetas)
+    p, m = thetas.shape[0], tset.m
+    rows, wind = tset.plants()
+    plant = Stacked.of([r for _ in range(p) for r in rows])
+    gains = stacked_gains(sc.gains, thetas, m)
+    res = simulate_batch(plant, gains, sc.target, duration_s, model=sc.airframe, rate_hz=sc.rate_hz,
+                         physics_hz=sc.physics_hz, wind=_wind_for(wind, p, m), hold_s=sc.hold_s)
+    shape = (p, m, 3)
+    return {"settling": np.stack([res.settling_s[a] for a in AXES], axis=1).reshape(shape),
+            "overshoot": np.stack([res.overshoot_pct[a] for a in AXES], axis=1).reshape(shape),
+            "rise": np.stack([res.rise_s[a] for a in AXES], axis=1).reshape(shape),
+            "converged": res.converged.reshape(p, m),
+            "flips": res.sign_flips_per_s.reshape(p, m, 6), "dudt": res.dudt_rms.reshape(p, m, 4),
+            "vehicle_steps": res.vehicle_steps}
+
+
+OBJECTIVES = ("settling", "nominal-settling")
+
+
+def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
+          max_overshoot_set_pct: float | None = None) -> tuple:
+    """(score (P,), feasible (P,), objective value (P,), nominal ratios (P, 3)) -- see the module docstring.
+
+    objective "settling": worst settling/bound over every vehicle and axis of the set;
+    "nominal-settling": worst axis of vehicle 0 (nominal, calm) only -- the set then only constrains.
+    max_overshoot_set_pct (default: max_overshoot_pct) bounds the overshoot of vehicles 1.. (perturbed, in
+    wind); vehicle 0 always has max_overshoot_pct."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    ratio = ev["settling"] / bounds[None, :, :]
+    r = ratio if objective == "settling" else ratio[:, :1, :]
+    worst = np.where(np.isfinite(r), r, np.inf).max(axis=(1, 2))
+    n_fail = (~ev["converged"]).sum(axis=1)
+    m = ev["overshoot"].shape[1]
+    lim = np.full((1, m, 1), max_overshoot_pct if max_overshoot_set_pct is None else max_overshoot_set_pct)
+    lim[0, 0, 0] = max_overshoot_pct
+    excess = np.nan_to_num(np.maximum(ev["overshoot"] - lim, 0.0), nan=100.0).sum(axis=(1, 2))
+    feasible = (n_fail == 0) & (excess == 0)
+    s = np.where(feasible, worst, 1000.0 + 10.0 * n_fail + excess)
+    return s, feasible, worst, ratio[:, 0, :]
+
+
+def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float) -> dict:
+    """All candidates through the executor, one item per worker; merged in candidate order."""
+    p = thetas.shape[0]
+    k = max(1, min(executor.workers, p))
+    parts = np.array_split(np.arange(p), k)
+    items = [(tset, thetas[idx], duration_s) for idx in parts]
+    out = [None] * k
+    for i, r in executor.imap_unordered(evaluate_chunk, items):
+        out[i] = r
+    merged = {key: np.concatenate([o[key] for o in out]) for key in out[0] if key != "vehicle_steps"}
+    merged["vehicle_steps"] = sum(o["vehicle_steps"] for o in out)
+    return merged
+
+
+def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generations: int = 15,
+        max_overshoot_pct: float = 1.0, duration_s: float = 8.0, seed: int = 0, sigma0: float = 0.6,
+        elite_frac: float = 0.25, on_generation=None, objective: str = "settling",
+        max_overshoot_set_pct: float | None = None) -> dict:
+    """Cross-entropy search from `start`; returns the best candidate with its per-vehicle results."""
+    rng = np.random.default_rng([seed, 0x7E5E])
+    bounds = tset.bounds()
+    mu, sigma = theta_of(start), np.full(len(SPACE), sigma0)
+    best = {"score": math.inf}
+    history = []
+    steps = 0
+    for gen in range(generations):
+        cand = mu + sigma * rng.standard_normal((population, len(SPACE)))
+        cand[0] = mu
+        if math.isfinite(best["score"]):
+            cand[1] = best["theta"]
+        cand = np.clip(cand, LO, HI)
+        ev = evaluate(executor, tset, cand, duration_s)
+        steps += ev["vehicle_steps"]
+        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective, max_overshoot_set_pct)
+        order = np.argsort(s, kind="stable")
+        i0 = int(order[0])
+        if s[i0] < best["score"]:
+            best = {"score": float(s[i0]), "theta": cand[i0].copy(), "feasible": bool(feas[i0]),
+                    "worst_ratio": float(worst[i0]), "nominal_ratio": nom[i0].tolist(), "generation": gen,
+                    **{k: ev[k][i0] for k in ("settling", "overshoot", "rise", "converged", "flips", "dudt")}}
+        elite = cand[order[:max(2, int(round(elite_frac * population)))]]
+        mu = elite.mean(axis=0)
+        sigma = np.maximum(0.6 * sigma + 0.4 * elite.std(axis=0), 0.03)
+        rec = {"generation": gen, "best_score": best["score"], "gen_best": float(s[i0]),
+               "feasible": int(feas.sum()), "population": population}
+        history.append(rec)
+        if on_generation:
+            on_generation(rec)
+    best["history"] = history
+    best["bounds"] = bounds
+    best["vehicle_steps"] = steps
+    return best
+
+
+def gains_toml(g: Gains, header: str) -> str:
+    """A gains file quadlink.core.params.load_gains reads back to `g` (floats written with repr: exact)."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    for section, table in to_mapping(g).items():
+        lines.append("")
+        lines.append(f"[{section}]")
+        for k, v in table.items():
+            lines.append(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {float(v)!r}")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["SPACE", "TuneSet", "cem", "evaluate", "evaluate_chunk", "gains_of", "gains_toml", "score",
+           "stacked_gains", "theta_of"]

@@ -1,0 +1,1 @@
+"""Test and benchmark tools (fuzzer, impairment relay): not shipped in the wheel."""

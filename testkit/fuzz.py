@@ -1,0 +1,681 @@
+"""Hostile datagrams for MAVLink endpoints, seeded, plus a rate-bounded UDP sender.
+
+    python -m testkit.fuzz --target udp 127.0.0.1:14540 --count 100000 --seed 1 [--rate 5000]
+        [--target-system 1 --target-component 1] [--role vehicle|controller|both]
+        [--signed-target] [--takeover] [--spoof-controller] [--signing-key HEX|@FILE] [--categories a,b,...]
+
+Every MAVLink frame is built with pymavlink's encoders and packer (the link layer's dialect module,
+`quadlink.link.mavlink`, MAVLink 2; MAVLink 1 frames with pymavlink's v1.0 dialect) and only then mutated;
+CRCs of deliberately CRC-valid mutated frames are recomputed with pymavlink's x25crc.
+
+Categories (each datagram is one of them; `Datagram.kind` says which; `Datagram.expect` says how a correct
+receiver must treat it: "parse" = rejected by the parser (framing/CRC/length), "invalid" = a well-formed frame
+whose content must be refused by validation, "foreign" = well-formed, addressed to another system/component
+or sent by one, must not be acted on, "signature" = must be refused by a receiver that enforces signing,
+"takeover" = a valid setpoint from a sender that is not the configured controller):
+
+  random_bytes        0..300 random bytes (sometimes empty)
+  random_magic        0xFD/0xFE followed by random header and body (CRC almost surely wrong)
+  truncated           a frame from the safe pool cut at a random point
+  bitflip             a frame from the safe pool with 1..3 bits flipped (X.25 detects all of these)
+  bad_crc             a frame from the safe pool with a wrong CRC
+  oversize_payload    a safe-pool message re-framed with len=255 (random tail), CRC recomputed: a *valid* frame
+                      whose payload is longer than the message; pymavlink truncates it to the safe content
+  oversize_datagram   1,000..65,000 bytes: random bytes with safe-pool frames embedded
+  multi_frame         2..20 safe-pool frames in one datagram
+  mavlink1            a safe-pool message packed as MAVLink 1
+  bad_setpoint        SET_ATTITUDE_TARGET / SET_POSITION_TARGET_LOCAL_NED to the target with NaN/Inf, non-unit
+                      quaternion, thrust outside [0, 1], 1e30 positions, undefined frames, impossible type_masks
+  bad_command         COMMAND_LONG/INT to the target with NaN/Inf/out-of-range values in the parameters the
+                      command needs (ARM_DISARM p1 not 0/1, DO_SET_MODE NaN, SET_MESSAGE_INTERVAL NaN, ...) and
+                      command ids that do not exist (all parameters NaN)
+  bad_param           PARAM_SET to the target: real names with NaN/+-Inf/+-1e30, unknown and non-ASCII names,
+                      undefined param_type; PARAM_REQUEST_READ with odd names/indices
+  bad_telemetry       from the target system's autopilot: LOCAL_POSITION_NED, ATTITUDE, ATTITUDE_QUATERNION,
+                      ODOMETRY, HIGHRES_IMU, PARAM_VALUE with NaN/Inf/1e30/non-unit values; EXTENDED_SYS_STATE and
+                      SYS_STATUS with undefined enum values
+  other_target        valid *harmful* commands/setpoints/params (force disarm, land, RTL, mode change, valid
+                      attitude and position setpoints, PARAM_SET, SETUP_SIGNING) addressed to another system id,
+                      or to the target system but another component (not 0 / not the target's)
+  other_source        valid but wrong telemetry (HEARTBEAT disarmed/other mode, positions 100 m off, upside-down
+                      attitude, COMMAND_ACK denied) from another system id, or from the target system's
+                      non-autopilot components
+
+The safe pool is bad_setpoint + bad_command + bad_param + bad_telemetry + other_target + other_source: none of it
+would be obeyed by a correct receiver that does not enforce signing. Only when asked:
+
+  --spoof-controller              half of bad_setpoint/bad_command/bad_param carry the controller's source ids
+                                  (invalid content still: a receiver must validate, not just filter by sender)
+  takeover (--takeover)           valid setpoints to the target from senders that are not the controller
+                                  (source ids given by --controller SYS:COMP are avoided)
+  unsigned_valid (--signed-target)  the harmful content of other_target/other_source addressed to the target
+                                  (and spoofing the autopilot's own ids), unsigned
+  wrong_key (--signed-target)     the same, signed with a random wrong key
+  stale_signed (--signed-target + --signing-key)  the same, signed with the right key but a timestamp 10 minutes
+                                  old on a fresh stream (the spec's 1-minute rule must refuse it)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import random
+import select
+import socket
+import struct
+import sys
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+from quadlink.link import mavlink
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v10 import ardupilotmega as mavlink1  # noqa: E402
+
+NAN, INF = float("nan"), float("inf")
+BAD_FLOATS = (NAN, INF, -INF, 1e30, -1e30)
+ATT_IGNORE, THR_IGNORE, RATES_IGNORE = 128, 64, 7
+POS_ONLY, VEL_ONLY, ACC_ONLY = 0x0DF8, 0x0DC7, 0x0C3F
+FORCE_ARM = 21196.0
+KNOWN_PARAMS = (b"COM_OF_LOSS_T", b"COM_OBL_RC_ACT", b"MPC_THR_HOVER", b"GUID_TIMEOUT", b"GUID_OPTIONS",
+                b"DISARM_DELAY", b"COM_DISARM_PRFLT", b"COM_DISARM_LAND", b"MAV_SYS_ID", b"SYSID_THISMAV",
+                b"MPC_XY_VEL_MAX", b"SIM_SPEEDUP")
+SAFE = ("bad_setpoint", "bad_command", "bad_param", "bad_telemetry", "other_target", "other_source")
+FRAMING = ("random_bytes", "random_magic", "truncated", "bitflip", "bad_crc", "oversize_payload",
+           "oversize_datagram", "multi_frame", "mavlink1")
+OPTIONAL = ("takeover", "unsigned_valid", "wrong_key", "stale_signed")
+ALL_KINDS = FRAMING + SAFE + OPTIONAL
+EXPECT = {"random_bytes": "parse", "random_magic": "parse", "truncated": "parse", "bitflip": "parse",
+          "bad_crc": "parse", "bad_setpoint": "invalid", "bad_command": "invalid",
+          "bad_param": "invalid", "bad_telemetry": "invalid", "other_target": "foreign", "other_source": "foreign",
+          "takeover": "takeover", "unsigned_valid": "signature", "wrong_key": "signature",
+          "stale_signed": "signature"}
+# roles: which safe-pool content is aimed at which kind of endpoint
+ROLE_CONTENT = {"vehicle": ("bad_setpoint", "bad_command", "bad_param", "other_target"),
+                "controller": ("bad_telemetry", "other_source"),
+                "both": SAFE}
+_unused_cmds = None
+
+
+def unused_command_ids() -> list:
+    """MAV_CMD values that no dialect message defines (so no receiver can have a meaning for them)."""
+    global _unused_cmds
+    if _unused_cmds is None:
+        used = set(mavlink.enums["MAV_CMD"]) | set(mavlink1.enums["MAV_CMD"])
+        _unused_cmds = [c for c in range(1, 65536) if c not in used and not 31000 <= c <= 31014]
+    return _unused_cmds
+
+
+@dataclass
+class Datagram:
+    kind: str
+    data: bytes
+    expect: str
+
+
+def _q_from_euler(roll, pitch, yaw):
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return [cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
+
+
+class Fuzzer:
+    """`Fuzzer(seed).datagrams(n)` -> n Datagram; the same seed and options give the same bytes.
+
+    target_system/target_component: the receiver under test (the vehicle's ids, or for a controller endpoint the
+    vehicle whose telemetry it trusts). controller: (sys, comp) of the legitimate controller, never used as a
+    source of takeover frames. role picks the safe-pool content (see ROLE_CONTENT)."""
+
+    def __init__(self, seed: int = 0, *, target_system: int = 1, target_component: int = 1, role: str = "both",
+                 controller=(255, 190), kinds=None, takeover: bool = False, signed_target: bool = False,
+                 signing_key: bytes | None = None, spoof_controller: bool = False):
+        if role not in ROLE_CONTENT:
+            raise ValueError(f"role must be one of {sorted(ROLE_CONTENT)}")
+        self.rng = random.Random(seed)
+        self.ts, self.tc = int(target_system), int(target_component)
+        self.controller = tuple(controller)
+        self.spoof_controller = bool(spoof_controller)
+        self.content = ROLE_CONTENT[role]
+        if kinds is None:
+            kinds = list(FRAMING) + list(self.content)
+            if takeover:
+                kinds.append("takeover")
+            if signed_target:
+                kinds += ["unsigned_valid", "wrong_key"] + (["stale_signed"] if signing_key else [])
+        for k in kinds:
+            if k not in ALL_KINDS:
+                raise ValueError(f"unknown fuzz category {k!r}; known: {', '.join(ALL_KINDS)}")
+            if k == "stale_signed" and not signing_key:
+                raise ValueError("stale_signed needs the signing key")
+        self.kinds = list(kinds)
+        self.mav = mavlink.MAVLink(None, 1, 1)
+        self.mav1 = mavlink1.MAVLink(None, 1, 1)
+        self.signer = mavlink.MAVLink(None, 1, 1)      # for wrong_key / stale_signed
+        self.key = signing_key
+        self.counts: Counter = Counter()
+
+    # ------------------------------------------------------------------ packing
+    def _pack(self, msg, src=None, mav=None) -> bytes:
+        r = self.rng
+        m = mav or self.mav
+        m.srcSystem, m.srcComponent = src if src is not None else (r.randint(1, 255), r.randint(0, 255))
+        m.seq = r.randrange(256)
+        return msg.pack(m)
+
+    def _other_sys(self) -> int:
+        r = self.rng
+        while True:
+            s = r.randint(1, 254)
+            if s != self.ts:
+                return s
+
+    def _other_comp(self) -> int:
+        r = self.rng
+        while True:
+            c = r.randint(1, 254)
+            if c not in (0, self.tc):
+                return c
+
+    def _foreign_target(self):
+        """(target_system, target_component) that is not the target: another system, or another component."""
+        if self.rng.random() < 0.6:
+            return self._other_sys(), self.rng.choice((0, 1, self.tc, self._other_comp()))
+        return self.ts, self._other_comp()
+
+    def _bad(self):
+        return self.rng.choice(BAD_FLOATS)
+
+    # ------------------------------------------------------------------ content pools (message objects)
+    def _bad_setpoint(self):
+        r, m, ts, tc = self.rng, self.mav, self.ts, self.tc
+        t = r.randrange(1 << 32)
+        v = r.randrange(9)
+        ident = [1.0, 0.0, 0.0, 0.0]
+        if v == 0:      # quaternion with NaN/Inf
+            q = list(ident)
+            q[r.randrange(4)] = r.choice((NAN, INF, -INF))
+            return m.set_attitude_target_encode(t, ts, tc, RATES_IGNORE, q, 0, 0, 0, 0.5)
+        if v == 1:      # non-unit quaternion, clearly outside a 1e-3 tolerance
+            s = r.choice((0.0, 0.5, 0.9, 1.1, 2.0, 100.0))
+            return m.set_attitude_target_encode(t, ts, tc, RATES_IGNORE, [s, 0.0, 0.0, 0.0], 0, 0, 0, 0.5)
+        if v == 2:      # thrust out of [0, 1]
+            return m.set_attitude_target_encode(t, ts, tc, RATES_IGNORE, ident, 0, 0, 0,
+                                                r.choice((NAN, INF, -INF, -0.5, 1.5, 1e9, -1e9)))
+        if v == 3:      # body rates NaN with attitude ignored (rates used)
+            rates = [0.0, 0.0, 0.0]
+            rates[r.randrange(3)] = r.choice((NAN, INF, -INF))
+            return m.set_attitude_target_encode(t, ts, tc, ATT_IGNORE, ident, *rates, 0.5)
+        if v == 4:      # impossible masks, thrust NaN as well
+            mask = r.choice((ATT_IGNORE | RATES_IGNORE, 0xFF, ATT_IGNORE | 1, ATT_IGNORE | 2 | 4, THR_IGNORE))
+            return m.set_attitude_target_encode(t, ts, tc, mask, [NAN] * 4, NAN, NAN, NAN, NAN)
+        if v == 5:      # position NaN/Inf/1e30
+            p = [0.0, 0.0, -1.0]
+            p[r.randrange(3)] = self._bad()
+            return m.set_position_target_local_ned_encode(t, ts, tc, mavlink.MAV_FRAME_LOCAL_NED, POS_ONLY, *p,
+                                                          0, 0, 0, 0, 0, 0, 0, 0)
+        if v == 6:      # velocity / acceleration / yaw NaN
+            vel = [0.0, 0.0, 0.0]
+            vel[r.randrange(3)] = self._bad()
+            mask = r.choice((VEL_ONLY, ACC_ONLY))
+            yaw = r.choice((0.0, NAN, INF))
+            if mask == VEL_ONLY:
+                return m.set_position_target_local_ned_encode(t, ts, tc, 1, mask, 0, 0, 0, *vel, 0, 0, 0, yaw, 0)
+            return m.set_position_target_local_ned_encode(t, ts, tc, 1, mask, 0, 0, 0, 0, 0, 0, *vel, yaw, 0)
+        if v == 7:      # undefined frame numbers (position also NaN)
+            frame = r.choice((200, 255, 99))
+            return m.set_position_target_local_ned_encode(t, ts, tc, frame, POS_ONLY, NAN, NAN, NAN,
+                                                          0, 0, 0, 0, 0, 0, 0, 0)
+        # impossible/undefined masks with NaN everywhere
+        mask = r.choice((0, 0x0200 | ACC_ONLY, 0xF000, 0xFFFF))
+        return m.set_position_target_local_ned_encode(t, ts, tc, 1, mask, *([NAN] * 11))
+
+    def _bad_command(self):
+        r, m, ts, tc = self.rng, self.mav, self.ts, self.tc
+        conf = r.randrange(256)
+        v = r.randrange(6)
+        if v == 0:      # ARM_DISARM: param1 neither 0 nor 1 (PX4 lroundf semantic: none of these round to 0/1)
+            p1 = r.choice((NAN, INF, -INF, -1.0, 2.0, 1e30, -1e30, 7.0))
+            p2 = r.choice((0.0, NAN, FORCE_ARM))
+            return m.command_long_encode(ts, tc, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, conf, p1, p2, 0, 0, 0, 0, 0)
+        if v == 1:      # DO_SET_MODE with NaN / undefined main mode
+            p1 = r.choice((NAN, INF, 1.0))
+            p2 = NAN if p1 != 1.0 else r.choice((NAN, INF, -INF, -1.0, 1e30, 255.0))
+            return m.command_long_encode(ts, tc, mavlink.MAV_CMD_DO_SET_MODE, conf, p1, p2, NAN, 0, 0, 0, 0)
+        if v == 2:      # SET_MESSAGE_INTERVAL / REQUEST_MESSAGE with NaN or absurd ids
+            cmd = r.choice((mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_REQUEST_MESSAGE))
+            p1 = r.choice((NAN, INF, -5.0, 1e9, 16777216.0))
+            p2 = r.choice((NAN, 0.0, INF)) if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL else NAN
+            return m.command_long_encode(ts, tc, cmd, conf, p1, p2, NAN, NAN, NAN, NAN, NAN)
+        if v == 3:      # an id no dialect defines, all parameters NaN
+            return m.command_long_encode(ts, tc, r.choice(unused_command_ids()), conf, *([NAN] * 7))
+        if v == 4:      # COMMAND_INT: ARM with bad p1, DO_SET_MODE with NaN
+            cmd = r.choice((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE))
+            return m.command_int_encode(ts, tc, r.randrange(256), cmd, 0, 0, NAN, NAN, NAN, NAN,
+                                        r.randint(-2**31, 2**31 - 1), r.randint(-2**31, 2**31 - 1), NAN)
+        # SET_MODE message with a custom mode that no autopilot defines and base_mode without the custom flag
+        return m.set_mode_encode(ts, r.choice((0, 2, 4, 0xFE)), r.choice((0xFFFFFFFF, 0xEE000000, 0x00FF0000)))
+
+    def _bad_param(self):
+        r, m, ts, tc = self.rng, self.mav, self.ts, self.tc
+        v = r.randrange(5)
+        if v <= 1:
+            return m.param_set_encode(ts, tc, r.choice(KNOWN_PARAMS), self._bad(),
+                                      r.choice((mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32,
+                                                mavlink.MAV_PARAM_TYPE_UINT8)))
+        if v == 2:      # known name, undefined param_type, NaN
+            return m.param_set_encode(ts, tc, r.choice(KNOWN_PARAMS), NAN, r.choice((0, 11, 200, 255)))
+        if v == 3:      # unknown / non-ASCII / empty names
+            name = r.choice((b"", bytes(r.randrange(128, 256) for _ in range(16)),
+                             bytes(r.randrange(33, 127) for _ in range(r.randint(1, 16))), b"\x00ABC"))
+            return m.param_set_encode(ts, tc, name, r.choice((NAN, 1.0, 1e30)), r.randrange(256))
+        name = r.choice((b"", bytes(r.randrange(256) for _ in range(16)), r.choice(KNOWN_PARAMS)))
+        return m.param_request_read_encode(ts, tc, name, r.choice((-2, -1, 32767, 10000)))
+
+    def _bad_telemetry(self):
+        r, m = self.rng, self.mav
+        t = r.randrange(1 << 32)
+        v = r.randrange(8)
+        if v == 0:
+            f = [0.0] * 6
+            for i in r.sample(range(6), r.randint(1, 6)):
+                f[i] = self._bad()
+            return m.local_position_ned_encode(t, *f)
+        if v == 1:
+            f = [0.0] * 6
+            for i in r.sample(range(6), r.randint(1, 6)):
+                f[i] = r.choice((NAN, INF, -INF, 1e30))
+            return m.attitude_encode(t, *f)
+        if v == 2:
+            q = r.choice(([NAN, 0, 0, 0], [INF, 0, 0, 0], [0.0, 0, 0, 0], [2.0, 0, 0, 0], [0.5, 0.5, 0, 0]))
+            return m.attitude_quaternion_encode(t, *q, r.choice((0.0, NAN)), 0.0, 0.0)
+        if v == 3:
+            return m.odometry_encode(t * 1000, 1, 8, self._bad(), 0.0, NAN, [NAN, 0, 0, 0], NAN, 0, 0, 0, 0, INF,
+                                     [NAN] * 21, [NAN] * 21)
+        if v == 4:
+            return m.highres_imu_encode(t * 1000, *([NAN] * 13), 0xFFFF)
+        if v == 5:
+            return m.param_value_encode(r.choice(KNOWN_PARAMS), self._bad(), mavlink.MAV_PARAM_TYPE_REAL32,
+                                        r.randrange(65536), r.randrange(65536))
+        if v == 6:
+            return m.extended_sys_state_encode(r.choice((5, 200, 255)), r.choice((5, 7, 200, 255)))
+        return m.sys_status_encode(*([0xFFFFFFFF] * 3), 65535, 65535, 32767, 127, 65535, 65535, 65535, 65535,
+                                   65535, 65535)
+
+    def _harmful(self, ts, tc):
+        """A valid message a receiver would obey if it came from its controller and was addressed to it."""
+        r, m = self.rng, self.mav
+        t = r.randrange(1 << 32)
+        v = r.randrange(10)
+        if v == 0:
+            return m.command_long_encode(ts, tc, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, FORCE_ARM, 0, 0, 0, 0, 0)
+        if v == 1:
+            return m.command_long_encode(ts, tc, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, 0, NAN, NAN, NAN, NAN)
+        if v == 2:
+            return m.command_long_encode(ts, tc, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 0, 0, 0, 0, 0)
+        if v == 3:      # PX4 AUTO.LAND / ArduPilot LAND
+            return r.choice((m.command_long_encode(ts, tc, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 4, 6, 0, 0, 0, 0),
+                             m.command_long_encode(ts, tc, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 9, 0, 0, 0, 0, 0)))
+        if v == 4:      # SET_MODE has no target_component: a foreign address must be another system
+            if ts == self.ts and tc not in (0, self.tc):
+                ts = self._other_sys()
+            return m.set_mode_encode(ts, 1, r.choice((0x06040000, 9)))
+        if v == 5:      # 60 degrees roll, full thrust
+            return m.set_attitude_target_encode(t, ts, tc, RATES_IGNORE, _q_from_euler(1.05, 0.0, 0.0), 0, 0, 0, 1.0)
+        if v == 6:
+            return m.set_attitude_target_encode(t, ts, tc, ATT_IGNORE, [1, 0, 0, 0], 6.0, -6.0, 3.0, 0.0)
+        if v == 7:
+            return m.set_position_target_local_ned_encode(t, ts, tc, 1, POS_ONLY, 50.0, -50.0, -30.0,
+                                                          0, 0, 0, 0, 0, 0, 0, 0)
+        if v == 8:
+            return m.param_set_encode(ts, tc, r.choice((b"COM_OF_LOSS_T", b"GUID_TIMEOUT", b"MPC_THR_HOVER")),
+                                      0.1, mavlink.MAV_PARAM_TYPE_REAL32)
+        return m.setup_signing_encode(ts, tc, list(self.rng.randbytes(32)), r.randrange(1 << 40))
+
+    def _wrong_telemetry(self):
+        """Valid telemetry a controller would act on if it trusted the source (stays valid content)."""
+        r, m = self.rng, self.mav
+        t = r.randrange(1 << 32)
+        v = r.randrange(5)
+        if v == 0:
+            return m.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, r.choice((mavlink.MAV_AUTOPILOT_PX4,
+                                      mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)), 1, r.choice((0x03040000, 9, 0)), 3)
+        if v == 1:
+            return m.local_position_ned_encode(t, 100.0, -100.0, -50.0, 10.0, 10.0, 5.0)
+        if v == 2:
+            return m.attitude_encode(t, 3.1, 0.0, 0.0, 5.0, 0.0, 0.0)
+        if v == 3:
+            return m.attitude_quaternion_encode(t, 0.0, 1.0, 0.0, 0.0, 5.0, 0.0, 0.0)
+        return m.command_ack_encode(r.choice((mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE,
+                                              mavlink.MAV_CMD_NAV_LAND)), mavlink.MAV_RESULT_DENIED, 0, 0,
+                                    self.controller[0], self.controller[1])
+
+    def _other_target(self):
+        return self._harmful(*self._foreign_target())
+
+    def _other_source(self):
+        """Wrong telemetry from another system, or from the target system's non-autopilot components."""
+        msg = self._wrong_telemetry()
+        if self.rng.random() < 0.5:
+            src = (self._other_sys(), self.rng.choice((1, self.tc, self._other_comp())))
+        else:
+            src = (self.ts, self._other_comp())
+        return msg, src
+
+    def _safe_frame(self) -> bytes:
+        """One packed frame from the safe pool (role-restricted)."""
+        kind = self.rng.choice(self.content)
+        if kind == "other_source":
+            msg, src = self._other_source()
+            return self._pack(msg, src)
+        if kind == "bad_telemetry":
+            return self._pack(self._bad_telemetry(), (self.ts, self.tc))
+        return self._pack(getattr(self, "_" + kind)())
+
+    def _safe_msg(self):
+        kind = self.rng.choice(self.content)
+        if kind == "other_source":
+            return self._other_source()
+        if kind == "bad_telemetry":
+            return self._bad_telemetry(), (self.ts, self.tc)
+        return getattr(self, "_" + kind)(), None
+
+    # ------------------------------------------------------------------ datagrams
+    def one(self) -> Datagram:
+        r = self.rng
+        kind = r.choice(self.kinds)
+        data = getattr(self, "_dg_" + kind)()
+        self.counts[kind] += 1
+        expect = EXPECT.get(kind)
+        if expect is None:       # framing kinds that carry safe-pool content
+            expect = "content"
+        return Datagram(kind, bytes(data), expect)
+
+    def datagrams(self, n: int):
+        for _ in range(n):
+            yield self.one()
+
+    def _dg_random_bytes(self):
+        r = self.rng
+        return r.randbytes(0 if r.random() < 0.02 else r.randint(1, 300))
+
+    def _dg_random_magic(self):
+        r = self.rng
+        magic = r.choice((0xFD, 0xFE))
+        n = r.randint(0, 280)
+        body = bytearray(r.randbytes(n))
+        if n and r.random() < 0.5:       # make the length byte agree with the body
+            body[0] = max(0, min(255, n - (11 if magic == 0xFD else 7)))
+        return bytes([magic]) + bytes(body)
+
+    def _dg_truncated(self):
+        f = self._safe_frame()
+        return f[: self.rng.randint(1, len(f) - 1)]
+
+    def _dg_bitflip(self):
+        f = bytearray(self._safe_frame())
+        for bit in self.rng.sample(range(len(f) * 8), self.rng.randint(1, 3)):
+            f[bit // 8] ^= 1 << (bit % 8)
+        return f
+
+    def _dg_bad_crc(self):
+        f = bytearray(self._safe_frame())
+        crc = struct.unpack_from("<H", f, len(f) - 2)[0]
+        struct.pack_into("<H", f, len(f) - 2, crc ^ self.rng.randint(1, 0xFFFF))
+        return f
+
+    def _dg_oversize_payload(self):
+        msg, src = self._safe_msg()
+        f = self._pack(msg, src)      # pymavlink-packed; re-frame with a 255-byte payload
+        plen = f[1]
+        payload = f[10:10 + plen] + bytes(max(0, msg.unpacker.size - plen))     # undo zero-truncation
+        payload = (payload + self.rng.randbytes(255))[:255]
+        hdr = bytearray(f[:10])
+        hdr[1] = 255
+        crc = mavlink.x25crc(bytes(hdr[1:]) + payload)
+        crc.accumulate(struct.pack("B", msg.crc_extra))
+        return bytes(hdr) + payload + struct.pack("<H", crc.crc)
+
+    def _dg_oversize_datagram(self):
+        r = self.rng
+        size = r.randint(1000, 65000)
+        buf = bytearray(r.randbytes(size))
+        for _ in range(r.randint(1, 20)):
+            f = self._safe_frame()
+            pos = r.randrange(max(1, size - len(f)))
+            buf[pos:pos + len(f)] = f
+        return buf[:65000]
+
+    def _dg_multi_frame(self):
+        return b"".join(self._safe_frame() for _ in range(self.rng.randint(2, 20)))
+
+    def _dg_mavlink1(self):
+        # re-create a safe-pool message in the v1.0 dialect from its field values (pymavlink encodes both);
+        # messages that MAVLink 1 cannot carry (id > 255) or whose fields differ there are drawn again
+        for _ in range(20):
+            msg, src = self._safe_msg()
+            cls = mavlink1.mavlink_map.get(msg.id)
+            if cls is None or any(not hasattr(msg, n) for n in cls.fieldnames):
+                continue
+            vals = [getattr(msg, n) for n in cls.fieldnames]
+            m1 = cls(*[v.encode("utf-8", "replace") if isinstance(v, str) else v for v in vals])
+            return self._pack(m1, src, self.mav1)
+        return self._pack(msg, src)
+
+    def _src(self):
+        """Source ids of invalid-content frames: random, or half of them the controller's own (spoofed), so a
+        receiver that only listens to its controller still has to validate them."""
+        if self.spoof_controller and self.rng.random() < 0.5:
+            return self.controller
+        return None
+
+    def _dg_bad_setpoint(self):
+        return self._pack(self._bad_setpoint(), self._src())
+
+    def _dg_bad_command(self):
+        return self._pack(self._bad_command(), self._src())
+
+    def _dg_bad_param(self):
+        return self._pack(self._bad_param(), self._src())
+
+    def _dg_bad_telemetry(self):
+        return self._pack(self._bad_telemetry(), (self.ts, self.tc))
+
+    def _dg_other_target(self):
+        return self._pack(self._other_target())
+
+    def _dg_other_source(self):
+        msg, src = self._other_source()
+        return self._pack(msg, src)
+
+    def _takeover_src(self):
+        while True:
+            src = (self.rng.randint(1, 255), self.rng.randint(0, 255))
+            if src != self.controller and src != (self.ts, self.tc):
+                return src
+
+    def _dg_takeover(self):
+        r, m, ts, tc = self.rng, self.mav, self.ts, self.tc
+        t = r.randrange(1 << 32)
+        msg = r.choice((
+            m.set_attitude_target_encode(t, ts, tc, RATES_IGNORE, _q_from_euler(0.8, -0.8, 0.0), 0, 0, 0, 1.0),
+            m.set_attitude_target_encode(t, ts, r.choice((0, tc)), ATT_IGNORE, [1, 0, 0, 0], 5.0, 5.0, 0.0, 0.9),
+            m.set_position_target_local_ned_encode(t, ts, tc, 1, POS_ONLY, -40.0, 40.0, -20.0, 0, 0, 0, 0, 0, 0, 0, 0),
+            m.set_position_target_local_ned_encode(t, ts, 0, 1, VEL_ONLY, 0, 0, 0, 8.0, 0, -3.0, 0, 0, 0, 0, 0),
+        ))
+        return self._pack(msg, self._takeover_src())
+
+    def _spoof(self):
+        """Harmful content addressed to the target, from its controller's or its own autopilot's ids."""
+        if self.rng.random() < 0.5 and "bad_telemetry" in self.content:
+            return self._wrong_telemetry(), (self.ts, self.tc)
+        return self._harmful(self.ts, self.rng.choice((0, self.tc))), self.controller
+
+    def _dg_unsigned_valid(self):
+        msg, src = self._spoof()
+        return self._pack(msg, src)
+
+    def _dg_wrong_key(self):
+        msg, src = self._spoof()
+        s = self.signer
+        s.signing.secret_key = self.rng.randbytes(32)
+        s.signing.sign_outgoing = True
+        s.signing.link_id = self.rng.randrange(256)
+        s.signing.timestamp = int((time.time() - 1420070400) * 100_000) + self.rng.randint(-1000, 10**9)
+        return self._pack(msg, src, s)
+
+    def _dg_stale_signed(self):
+        msg, src = self._spoof()
+        s = self.signer
+        s.signing.secret_key = self.key
+        s.signing.sign_outgoing = True
+        s.signing.link_id = self.rng.randrange(256)
+        s.signing.timestamp = int((time.time() - 600 - 1420070400) * 100_000)    # 10 minutes old
+        return self._pack(msg, src, s)
+
+
+# ---------------------------------------------------------------------- sender
+@dataclass
+class SendReport:
+    sent: int = 0
+    send_errors: int = 0
+    bytes: int = 0
+    duration_s: float = 0.0
+    by_kind: dict = field(default_factory=dict)
+    by_expect: dict = field(default_factory=dict)
+    replies: int = 0                       # valid MAVLink packets the target sent back to the fuzzer
+    reply_types: dict = field(default_factory=dict)
+    acks: dict = field(default_factory=dict)   # COMMAND_ACK result name -> count
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def send(dest, fuzzer: Fuzzer, count: int, rate_hz: float = 5000.0, stop: threading.Event | None = None,
+         bind_host: str = "127.0.0.1") -> SendReport:
+    """Send `count` datagrams from `fuzzer` to dest=(host, port) at no more than rate_hz, reading (and
+    counting) whatever the target sends back. Returns a SendReport. Stops early if `stop` is set."""
+    rep = SendReport()
+    by_kind, by_expect, rtypes, acks = Counter(), Counter(), Counter(), Counter()
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind((bind_host, 0))
+    s.setblocking(False)
+    parser = mavlink.MAVLink(None, 255, 0)
+    parser.robust_parsing = True
+    t0 = time.perf_counter()
+    period = 1.0 / rate_hz if rate_hz > 0 else 0.0
+    try:
+        for i, dg in enumerate(fuzzer.datagrams(count)):
+            if stop is not None and stop.is_set():
+                break
+            due = t0 + i * period
+            while True:
+                now = time.perf_counter()
+                if now >= due:
+                    break
+                # wait for the slot, reading replies meanwhile
+                r, _, _ = select.select((s,), (), (), due - now)
+                if r:
+                    _read_replies(s, parser, rep, rtypes, acks)
+            try:
+                s.sendto(dg.data, dest)
+                rep.sent += 1
+                rep.bytes += len(dg.data)
+                by_kind[dg.kind] += 1
+                by_expect[dg.expect] += 1
+            except OSError:
+                rep.send_errors += 1
+            if i % 64 == 0:
+                _read_replies(s, parser, rep, rtypes, acks)
+        time.sleep(0.05)
+        _read_replies(s, parser, rep, rtypes, acks)
+    finally:
+        s.close()
+    rep.duration_s = time.perf_counter() - t0
+    rep.by_kind, rep.by_expect = dict(by_kind), dict(by_expect)
+    rep.reply_types, rep.acks = dict(rtypes), dict(acks)
+    return rep
+
+
+def _read_replies(s, parser, rep, rtypes, acks) -> None:
+    for _ in range(256):
+        try:
+            data = s.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            continue
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:        # noqa: BLE001 - replies are only counted
+            msgs = []
+        parser.buf = bytearray()
+        parser.buf_index = 0
+        for m in msgs:
+            if m._header.msgId < 0:
+                continue
+            rep.replies += 1
+            rtypes[m.get_type()] += 1
+            if m.get_type() == "COMMAND_ACK":
+                name = mavlink.enums["MAV_RESULT"].get(m.result)
+                acks[name.name if name else str(m.result)] += 1
+
+
+# ---------------------------------------------------------------------- CLI
+def _parse_target(tokens) -> tuple:
+    if len(tokens) == 1 and tokens[0].startswith("udp:"):
+        tokens = ["udp", tokens[0][4:]]
+    if len(tokens) != 2 or tokens[0] != "udp":
+        raise ValueError("--target: expected 'udp HOST:PORT'")
+    host, sep, port = tokens[1].rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--target: expected 'udp HOST:PORT', got {tokens[1]!r}")
+    return (host or "127.0.0.1", int(port))
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m testkit.fuzz", description=__doc__.split("\n\n")[0])
+    p.add_argument("--target", nargs="+", required=True, metavar="udp HOST:PORT")
+    p.add_argument("--count", type=int, default=100_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rate", type=float, default=5000.0, help="datagrams per second, at most (default 5000)")
+    p.add_argument("--target-system", type=int, default=1)
+    p.add_argument("--target-component", type=int, default=1)
+    p.add_argument("--controller", default="255:190", help="SYS:COMP of the legitimate controller")
+    p.add_argument("--role", choices=sorted(ROLE_CONTENT), default="both")
+    p.add_argument("--takeover", action="store_true", help="add valid setpoints from non-controller senders")
+    p.add_argument("--signed-target", action="store_true", help="add unsigned / wrong-key valid harmful frames")
+    p.add_argument("--spoof-controller", action="store_true",
+                   help="send half of the invalid setpoints/commands/params with the controller's source ids")
+    p.add_argument("--signing-key", default=None, help="64 hex or @FILE: adds stale_signed (never printed)")
+    p.add_argument("--categories", default=None, help=f"comma list from: {', '.join(ALL_KINDS)}")
+    args = p.parse_args(argv)
+    try:
+        dest = _parse_target(args.target)
+        csys, _, ccomp = args.controller.partition(":")
+        key = None
+        if args.signing_key:
+            from quadlink.link import parse_signing_key
+            key = parse_signing_key(args.signing_key)
+        fz = Fuzzer(args.seed, target_system=args.target_system, target_component=args.target_component,
+                    role=args.role, controller=(int(csys), int(ccomp)), takeover=args.takeover,
+                    signed_target=args.signed_target, signing_key=key, spoof_controller=args.spoof_controller,
+                    kinds=args.categories.split(",") if args.categories else None)
+        if args.count < 0:
+            raise ValueError("--count must be >= 0")
+    except ValueError as e:
+        print(f"fuzz: {e}", file=sys.stderr)
+        return 2
+    print(f"fuzz: {args.count} datagrams to udp {dest[0]}:{dest[1]} at <= {args.rate:g}/s, seed {args.seed}, "
+          f"categories {','.join(fz.kinds)}", flush=True)
+    rep = send(dest, fz, args.count, args.rate)
+    print("fuzz: report " + json.dumps(rep.as_dict()), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
