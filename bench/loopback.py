@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 
 from quadlink.offboard.flight import Flight, FlyConfig  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
-from quadlink.cli.main import procs  # noqa: E402
+from quadlink.cli import procs  # noqa: E402
 
 
 def start_vehicle(autopilot, port, lockstep, rate_hz):
