@@ -64,6 +64,13 @@ def main(argv=None) -> int:
               f"{res.duration_s * n / wall:>12,.1f}", flush=True)
         last = vs
     print(f"offline single-vehicle real-time factor: {rtf:,.0f}x")
+    # the float loop again after the batch runs, so a load change during the run shows as a spread
+    best2 = min(_timed(lambda: simulate(af, g, duration_s=dur)) for _ in range(a.repeat))
+    scalar_vs2 = dur * 1000.0 / best2
+    lo, hi = sorted((scalar_vs, scalar_vs2))
+    print(f"float loop before/after the batch runs: {scalar_vs:,.0f} / {scalar_vs2:,.0f} vehicle-steps/s")
+    print(f"batch/float throughput ratio at N={a.vehicles[-1]}: {last / hi:.1f}x (against the faster float "
+          f"measurement; {last / lo:.1f}x against the slower) (issue 12 target: >= 30x at N = 10,000)")
     print(f"vehicle-steps/s: {last:.0f}")
     return 0
 
