@@ -1,29 +1,48 @@
 # Two entry points on a fresh machine: `make demo` and `make test`. Each creates .venv itself.
+#   make demo    installs quadlink alone (numpy, matplotlib, pymavlink) and flies the paper's step
+#   make test    adds the test tools (the `test` extra: pytest, xdist, MAVSDK, MAVProxy, dask, ruff, mypy, build)
+#                and runs the whole suite on 2 workers
+#   make check   the unit tests only (no sockets, no processes): seconds
+#   make lint    ruff + mypy, as CI runs them (.ci/run)
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | sha1sum | cut -c1-12)
+HASH := $(shell cat pyproject.toml | sha1sum | cut -c1-12)
+BASE := $(VENV)/.installed-base-$(HASH)
+TEST := $(VENV)/.installed-test-$(HASH)
+# pytest-xdist workers: 2 (the machine has 2 cores; every port is picked free, so tests may run side by side)
+WORKERS ?= 2
 
-.PHONY: demo test bench soak clean
+.PHONY: demo test check lint bench soak clean
 
-$(STAMP): pyproject.toml
+$(BASE): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
-	rm -f $(VENV)/.installed-*; touch $(STAMP)
+	$(BIN)/python -m pip install -q -e .
+	rm -f $(VENV)/.installed-base-*; touch $(BASE)
 
-demo: $(STAMP)
+$(TEST): $(BASE)
+	$(BIN)/python -m pip install -q -e '.[test]'
+	rm -f $(VENV)/.installed-test-*; touch $(TEST)
+
+demo: $(BASE)
 	$(BIN)/quadlink demo --out out/demo
 
-test: $(STAMP)
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+test: $(TEST)
+	$(BIN)/python -m pytest -q -n $(WORKERS) $(PYTEST_ARGS)
+
+check: $(TEST)
+	$(BIN)/python -m pytest -q -m "unit and not slow" $(PYTEST_ARGS)
+
+lint: $(TEST)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 # The quick benchmarks (a few minutes). The long ones run on their own: `make soak` (30 min real-time hover),
 # `$(BIN)/python bench/fuzz_full.py` (100,000 datagrams per endpoint), `$(BIN)/python bench/impair_grid.py`.
-bench: $(STAMP)
+bench: $(TEST)
 	for b in offline batch vehicle loopback; do echo "== bench/$$b.py"; $(BIN)/python bench/$$b.py || exit 1; done
 
-soak: $(STAMP)
+soak: $(BASE)
 	$(BIN)/python bench/soak.py --minutes 30
 
 clean:
