@@ -29,6 +29,11 @@ def _home(text: str):
     return lat, lon, alt
 
 
+def _version() -> str:
+    from quadlink.cli.main import version_string
+    return version_string("sim-vehicle")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):          # one line, exit 2 (argparse prints the whole usage otherwise)
         self.exit(2, f"sim-vehicle: {message} (see --help)\n")
@@ -47,18 +52,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: free-run after this many wall seconds without setpoints (default 1)")
     p.add_argument("--airframe", metavar="FILE", help="airframe TOML (default: the bundled OS4)")
     p.add_argument("--gains", metavar="FILE", help="controller gains TOML (default: the paper's)")
-    p.add_argument("--home", default="47.397742,8.545594,488.0", metavar="LAT,LON,ALT")
+    p.add_argument("--home", default="47.397742,8.545594,488.0", metavar="LAT,LON,ALT",
+                   help="home position: degrees, degrees, metres AMSL")
     p.add_argument("--rate-hz", type=float, default=250.0, help="onboard control rate and lockstep step (Hz)")
     p.add_argument("--tlog", metavar="FILE", help="write every packet (both directions) as a .tlog")
     p.add_argument("--log", metavar="FILE", help="CSV state log, one row per control period")
     p.add_argument("--signing-key", metavar="HEX|@FILE", help="MAVLink 2 signing key (64 hex chars or @FILE)")
-    p.add_argument("--signing-link-id", type=int, default=0)
+    p.add_argument("--signing-link-id", type=int, default=0, help="signing link id 0..255")
     p.add_argument("--controller", metavar="SYS:COMP",
                    help="the configured offboard controller: only its setpoints and OFFBOARD requests are used "
                         "(default: whoever streams first keeps control while armed; docs/reliability.md)")
     p.add_argument("--seed", type=int, default=0, help="seed of gusts and sensor noise")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a parameter at start (repeatable)")
-    p.add_argument("--quiet", action="store_true", help="no log lines on stderr")
+    p.add_argument("-q", "--quiet", action="store_true", help="no log lines on stderr")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more log detail (debug: -v)")
+    p.add_argument("--version", action="version", version=_version())
     return p
 
 
@@ -110,6 +118,8 @@ def _apply_params(v: Vehicle, items) -> None:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from quadlink.cli.main import setup_logging
+    setup_logging(args.verbose, args.quiet)
     try:
         cfg = make_config(args)
         v = Vehicle(cfg)

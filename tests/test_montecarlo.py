@@ -22,7 +22,7 @@ def test_bad_arguments_give_one_line_naming_the_value(argv, needle, capsys, tmp_
     code = cli.main(["montecarlo", "--out", str(tmp_path), "--no-progress"] + argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and err[0].startswith("quadlink: ") and needle in err[0], err
+    assert len(err) == 1 and err[0].startswith("quadlink montecarlo: ") and needle in err[0], err
 
 
 def test_run_i_depends_only_on_seed_and_i():

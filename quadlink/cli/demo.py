@@ -31,7 +31,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--output", choices=OUTPUTS, default="actuator",
                    help="setpoint type (default actuator: the paper's full U1..U4, comparable to simulate)")
     p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4", help="vehicle personality")
-    p.add_argument("--rate-hz", type=float, default=250.0)
+    p.add_argument("--rate-hz", type=float, default=250.0, metavar="HZ", help="controller and telemetry rate")
     p.add_argument("--quiet", action="store_true", help="no per-transition log lines")
     p.set_defaults(run=run)
 

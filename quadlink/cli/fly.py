@@ -39,7 +39,8 @@ def add_arguments(p) -> None:
     p.add_argument("--output", choices=OUTPUTS, default="attitude",
                    help="attitude (SET_ATTITUDE_TARGET q+thrust), rates (body rates+thrust) or actuator "
                         "(SET_ACTUATOR_CONTROL_TARGET U1..U4; bundled vehicle and PX4 <= 1.13 only)")
-    p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), default="auto")
+    p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), default="auto",
+                   help="autopilot rules to follow (auto: detected from the HEARTBEAT)")
     p.add_argument("--rate-hz", type=float, default=250.0, help="controller and telemetry rate (default 250)")
     p.add_argument("--hold", type=float, default=5.0, metavar="S", help="hold at the target for S s (default 5)")
     p.add_argument("--no-land", action="store_true", help="stay at the target (the vehicle's failsafe acts later)")
@@ -72,7 +73,7 @@ def add_arguments(p) -> None:
     p.add_argument("--min-step-s", type=float, default=0.0, help=argparse_suppress())
     p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S",
                    help="give up if no autopilot HEARTBEAT arrives within S seconds (default 15)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no per-transition log lines")
 
 
 def argparse_suppress():

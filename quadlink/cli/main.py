@@ -1,12 +1,32 @@
-"""`quadlink` command line: a thin dispatcher. Each subcommand lives in its own module that provides
-`add_parser(subparsers)` (registering its arguments and `set_defaults(run=...)`) and a run function
-returning the process exit code. Errors a user can fix exit non-zero with one line naming the bad value.
+"""The `quadlink` command line: a thin dispatcher.
+
+Each subcommand lives in its own module that provides `add_parser(subparsers)` (registering its arguments and
+`set_defaults(run=...)`) and a run function returning the process exit code. This module adds what every
+subcommand shares: `-v/--verbose` and `-q/--quiet` (the level of the `quadlink` and `sim_vehicle` loggers),
+defaults shown in `--help`, and one-line errors that name the subcommand. Errors a user can fix exit 2 with one
+line naming the bad value.
 """
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
+import logging
 import sys
+
+DESCRIPTION = ("quadlink: fly a quadrotor with the backstepping sliding-mode controller of the paper -- offline, "
+               "or over MAVLink against PX4, ArduPilot or the bundled sim-vehicle.")
+EXAMPLES = """\
+examples:
+  quadlink demo                                     # bundled vehicle + the paper's [10,10,10] step over UDP
+  quadlink simulate --target 10 10 10 --out out/sim # offline closed loop, Table I and Figs. 3-4
+  quadlink fly --connect udpin:0.0.0.0:14540 --target 10 10 10 --output attitude
+  quadlink montecarlo --runs 1000 --vary mass=0.3,inertia=0.3 --wind 3,1 --out out/mc
+  quadlink tune --objective settling --runs 12 --out out/tune
+  quadlink COMMAND --help                           # the options of one command, with their defaults
+
+docs: README.md and docs/*.md in the source tree (model, control, sim_vehicle, flying real vehicles,
+reliability, batch)."""
 
 # subcommand name -> module (each small, one capability, MAVSDK-style)
 SUBCOMMANDS = {
@@ -16,6 +36,8 @@ SUBCOMMANDS = {
     "montecarlo": "quadlink.cli.montecarlo",
     "tune": "quadlink.cli.tune",
 }
+
+LOGGERS = ("quadlink", "sim_vehicle")
 
 
 class CliError(Exception):
@@ -27,13 +49,61 @@ class OneLineParser(argparse.ArgumentParser):
     instead of the usage block; `--help` still prints the full usage."""
 
     def error(self, message):
-        self.exit(2, f"{self.prog}: {message}\n")
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the modules' hand-formatted descriptions and appends `(default: X)` to every option whose help
+    does not state its default already (booleans and options without a default are left alone)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if (action.option_strings and d not in (None, False, argparse.SUPPRESS, [], ())
+                and "default" not in text.lower() and "%(default)" not in text):
+            shown = " ".join(map(str, d)) if isinstance(d, (list, tuple)) else "%(default)s"
+            text = f"{text} (default: {shown})" if text else f"(default: {shown})"
+        return text
+
+
+def version_string(prog: str) -> str:
+    from quadlink import __version__
+    return f"{prog} {__version__} (Python {sys.version.split()[0]})"
+
+
+def add_verbosity(p: argparse.ArgumentParser) -> None:
+    """-v/--verbose (repeatable) and -q/--quiet on one parser; an existing --quiet gains the -q spelling."""
+    have = p._option_string_actions          # argparse keeps no public view of the registered options
+    if "--quiet" in have and "-q" not in have:
+        act = have["--quiet"]
+        act.option_strings.insert(0, "-q")
+        have["-q"] = act
+    elif "--quiet" not in have:
+        p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")
+    if "--verbose" not in have:
+        p.add_argument("-v", "--verbose", action="count", default=0, help="more log detail (debug: -v)")
+
+
+def setup_logging(verbose: int = 0, quiet: bool = False, stream=None) -> None:
+    """Our loggers to stderr as plain lines (the libraries log; only the CLIs print results): INFO by default,
+    WARNING with -q, DEBUG with -v. Replaces a handler set by an earlier call (tests call main() repeatedly)."""
+    level = logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO
+    fmt = "%(levelname)s %(name)s: %(message)s" if verbose else "%(message)s"
+    for name in LOGGERS:
+        log = logging.getLogger(name)
+        for h in [h for h in log.handlers if getattr(h, "_quadlink_cli", False)]:
+            log.removeHandler(h)
+        h = logging.StreamHandler(stream if stream is not None else sys.stderr)
+        h.setFormatter(logging.Formatter(fmt))
+        h._quadlink_cli = True                # type: ignore[attr-defined]
+        log.addHandler(h)
+        log.setLevel(level)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from quadlink import __version__
-    parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version=f"quadlink {__version__}")
+    parser = OneLineParser(prog="quadlink", description=DESCRIPTION, epilog=EXAMPLES,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=version_string("quadlink"))
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name, modname in SUBCOMMANDS.items():
         try:
@@ -43,23 +113,42 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         mod.add_parser(sub)
+        sp = sub.choices.get(name)
+        if sp is not None:
+            sp.formatter_class = HelpFormatter
+            add_verbosity(sp)
     return parser
+
+
+def _subparser(parser: argparse.ArgumentParser, name: str | None):
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            return a.choices.get(name) if name else None
+    return None
 
 
 def main(argv=None) -> int:
     from quadlink.core.params import ParamError
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and not argv[0].startswith("-") and argv[0] not in SUBCOMMANDS:
+        close = difflib.get_close_matches(argv[0], list(SUBCOMMANDS), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        parser.error(f"unknown command {argv[0]!r} (choose from {', '.join(SUBCOMMANDS)}){hint}")
+    args, extra = parser.parse_known_args(argv)
+    if extra:                  # name the subcommand whose options were mistyped, not just "quadlink"
+        (_subparser(parser, args.command) or parser).error(f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(args, "run", None):
         parser.print_help()
         return 2
+    setup_logging(getattr(args, "verbose", 0), getattr(args, "quiet", False))
     try:
         return int(args.run(args) or 0)
     except (CliError, ParamError, ValueError) as e:
-        print(f"quadlink: {e}", file=sys.stderr)
+        print(f"quadlink {args.command}: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("quadlink: interrupted", file=sys.stderr)
+        print(f"quadlink {args.command}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -56,15 +56,16 @@ def add_parser(subparsers) -> None:
     p.add_argument("--gains", default=None, metavar="FILE", help="reference gains compared against (default: paper)")
     p.add_argument("--start", default=None, metavar="FILE", help="starting point of the search (default: --gains)")
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe (default: OS4)")
-    p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"))
+    p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"),
+                   help="step target [m], paper frame (z up)")
     p.add_argument("--duration", default="8", metavar="S", help="simulated seconds per candidate run (default 8)")
     p.add_argument("--validate-runs", default="200", metavar="V",
                    help="fresh Monte Carlo runs to validate tuned and paper gains (default 200; 0 = skip)")
     p.add_argument("--sigma", default="0.6", metavar="S",
                    help="initial spread of the search in log units (default 0.6; ~0.2 to refine a good start)")
-    p.add_argument("--seed", default="0", metavar="S")
+    p.add_argument("--seed", default="0", metavar="S", help="seed of the tuning set and the search")
     p.add_argument("--executor", default="local", metavar="SPEC", help=f"{SPEC_HELP} (default local)")
-    p.add_argument("--out", default="out/tune", metavar="DIR")
+    p.add_argument("--out", default="out/tune", metavar="DIR", help="writes gains.toml and tune.json here")
     p.add_argument("--quiet", action="store_true", help="no per-generation lines")
     p.set_defaults(run=run)
 
