@@ -17,10 +17,23 @@ def _af(**kw):
     return dataclasses.replace(AF, **kw)
 
 
+# Batch vs scalar tolerance, relative to each column's size. The two loops run the same equations through
+# different floating-point paths (numpy's vectorised sin/cos/sqrt vs the math module), which differ in the last
+# bit. The closed loop itself amplifies such differences: the *scalar* loop, run twice with one input moved by
+# 1 ulp (yaw 0.3 -> nextafter, target z 8.0 -> nextafter), differs by up to 9e-9 (sign) and 1.3e-8 (sat) in
+# some column over these 5 s (the switching function and the tilt/thrust saturations pick the other side of a
+# boundary for one control period). So no bound below ~1e-8 can hold across numpy builds and CPUs (8.4e-9 was
+# seen with `sign` on one of them). 1e-6 (10 um on a 10 m step) sits two orders above that and
+# six below any real defect (a wrong term moves columns by > 1e-3). Identical floating-point paths are held to
+# bit equality below (test_identical_vehicles_in_any_batch_are_bit_identical).
+BATCH_VS_SCALAR_REL = 1e-6
+
+
 @pytest.mark.parametrize("function", ["sign", "sat"])
 def test_batch_equals_scalar_loop_per_vehicle(function):
     """Four different vehicles with four different gain sets in one batch reproduce, column by column,
-    the scalar quadlink.sim.closedloop.simulate log of each vehicle to 1e-9 (relative to the column's size)."""
+    the scalar quadlink.sim.closedloop.simulate log of each vehicle to BATCH_VS_SCALAR_REL (relative to the
+    column's size; see above for why not tighter)."""
     afs = [AF, _af(mass_kg=0.8), _af(ixx_kg_m2=9e-3, izz_kg_m2=1.5e-2, motor_tau_s=0.02),
            _af(omega_max_rad_s=300.0, rotor_inertia_kg_m2=8e-5)]
     gs = [G, G.replace(alpha_z_1_s=4.0, k_linear_z_1_s=3.0), G.replace(k_linear_xy_1_s=3.0),
@@ -36,10 +49,28 @@ def test_batch_equals_scalar_loop_per_vehicle(function):
         scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
         err = (np.abs(got - ref) / scale).max(axis=0)
         worst = int(np.argmax(err))
-        assert err.max() < 1e-9, f"vehicle {i}: column {LOG_COLUMNS[worst]} differs by {err.max():.2e}"
+        assert err.max() < BATCH_VS_SCALAR_REL, f"vehicle {i}: column {LOG_COLUMNS[worst]} differs by {err.max():.2e}"
         # the vehicles really are different (a batch of copies would pass trivially)
         if i:
             assert np.abs(res.log[:, 1:13, i] - res.log[:, 1:13, 0]).max() > 1e-3
+
+
+@pytest.mark.parametrize("function", ["sign", "sat"])
+def test_identical_vehicles_in_any_batch_are_bit_identical(function):
+    """On identical floating-point paths the result is identical to the last bit, chattering or not: a vehicle
+    alone (N = 1), three copies of it, and the same vehicle inside a batch of different vehicles give the same
+    log bit for bit (nothing leaks between vehicles, and the batch position does not change the arithmetic)."""
+    odd = _af(ixx_kg_m2=9e-3, izz_kg_m2=1.5e-2, motor_tau_s=0.02)     # the vehicle that chatters most with sign
+    g = G.replace(function=function, k_linear_xy_1_s=3.0)
+    kw = dict(duration_s=3.0, yaw_rad=0.3, record=True)
+    alone = simulate_batch(Stacked.of([odd]), Stacked.of([g]), (10.0, -5.0, 8.0), **kw).log[:, :, 0]
+    copies = simulate_batch(Stacked.of([odd] * 3), Stacked.of([g] * 3), (10.0, -5.0, 8.0), **kw).log
+    mixed = simulate_batch(Stacked.of([AF, odd, _af(mass_kg=0.8)]), Stacked.of([G.replace(function=function), g, g]),
+                           (10.0, -5.0, 8.0), **kw).log
+    for k in range(3):
+        assert np.array_equal(copies[:, :, k], alone), f"copy {k} differs from the vehicle alone"
+    assert np.array_equal(mixed[:, :, 1], alone)
+    assert not np.array_equal(mixed[:, :, 0], alone)           # the other vehicles really are different
 
 
 def test_stacked_is_a_struct_of_arrays_with_the_dataclass_names():
