@@ -12,6 +12,7 @@ import sys
 from quadlink.link import LinkError, parse_endpoint, parse_signing_key
 from quadlink.core.params import ParamError, load_airframe, load_gains
 
+from sim_vehicle import backend
 from sim_vehicle.vehicle import DEFAULT_OUTS, Config, Vehicle
 
 
@@ -67,6 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="no log lines on stderr")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log detail (debug: -v)")
     p.add_argument("--version", action="version", version=_version())
+    p.add_argument("--physics", choices=backend.BACKENDS, default="paper",
+                   help="the plant: paper (the paper's model, default) or rotorpy (RotorPy's Multirotor and "
+                        "its attitude/rate controllers; pip install quadlink[rotorpy]; docs/sim_vehicle.md)")
+    p.add_argument("--rotorpy-vehicle", default="hummingbird", metavar="NAME",
+                   help="--physics rotorpy: RotorPy's vehicle parameter set (hummingbird, crazyflie, "
+                        "crazyfliebrushless, px4_sihsim_quadx, ...)")
     return p
 
 
@@ -82,6 +89,7 @@ def make_config(args) -> Config:
     outs = tuple(args.out) if args.out else DEFAULT_OUTS
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
+    backend.validate(args.physics, args.rotorpy_vehicle, args.airframe)
     key = parse_signing_key(args.signing_key) if args.signing_key else None
     controller = None
     if args.controller:
@@ -90,10 +98,11 @@ def make_config(args) -> Config:
             raise ArgError(f"--controller must be SYS:COMP (1..255:0..255), got {args.controller!r}")
         controller = (int(sys_s), int(comp_s))
     return Config(autopilot=args.autopilot, sysid=args.sysid, outs=outs, speedup=args.speedup,
-                  lockstep=args.lockstep, airframe=load_airframe(args.airframe), gains=load_gains(args.gains),
+                  lockstep=args.lockstep, gains=load_gains(args.gains),
+                  airframe=None if args.physics == "rotorpy" else load_airframe(args.airframe),
                   home=_home(args.home), rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
                   signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
-                  quiet=args.quiet)
+                  quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle)
 
 
 def _apply_params(v: Vehicle, items) -> None:
@@ -144,7 +153,7 @@ def main(argv=None) -> int:
     if not cfg.quiet:
         print(f"sim-vehicle: {v.pers.name} quadrotor, system {cfg.sysid} component 1, "
               f"{'lockstep' if cfg.lockstep else f'speed-up {cfg.speedup:g}'}, control {v.rate_hz:g} Hz, "
-              f"physics {cfg.physics_hz:g} Hz; links: {links}; {scope}"
+              f"physics {cfg.physics} {1e6 / v.step_us:g} Hz ({v.params.airframe.name}); links: {links}; {scope}"
               f"{'; signing on' if cfg.signing_key else ''}", file=sys.stderr, flush=True)
     try:
         if cfg.lockstep:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 
 from quadlink.control.controller import SMCController
+from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
 from quadlink.core.mixer import mix
 
 HOLD_LIKE = ("HOLD", "POSHOLD", "BRAKE", "ALT_HOLD", "POSCTL", "ALTCTL", "IDLE")
@@ -130,6 +131,8 @@ class FlightControl:
             self._active = None
             return (idle,) * 4
         u = self._control(mode, x, t_us)
+        if v.physics.own_inner_loop:     # the backend allocates (sim_vehicle.backend): wrench, or its own inner loop
+            return u if isinstance(u, (ThrustAttitude, ThrustRates)) else BodyWrench(u[0], (u[1], u[2], u[3]))
         return mix(u[0], u[1], u[2], u[3], self.c)
 
     def _wants_ground(self, mode) -> bool:
@@ -267,6 +270,8 @@ class FlightControl:
             if self._active not in ("att", "rates"):
                 ctl.reset(x)
             self._active = "att" if kind == "attitude" else "rates"
+        if self.v.physics.own_inner_loop:     # the backend's own attitude/rate controller tracks the setpoint
+            return ThrustAttitude(u1, sp.att) if kind == "attitude" else ThrustRates(u1, sp.rates)
         if kind == "attitude":
             return ctl.update_attitude(x, om, sp.att[0], sp.att[1], sp.att[2], u1)
         return ctl.update_rates(x, om, sp.rates[0], sp.rates[1], sp.rates[2], u1)

@@ -28,6 +28,8 @@ MAX_POS = 100_000.0         # m
 
 
 class Physics:
+    own_inner_loop = False      # attitude/rate setpoints are tracked by modes' SMC (sim_vehicle.backend)
+
     def __init__(self, airframe: Airframe, step_s: float = 0.001, seed: int = 0):
         self.step_s = step_s
         self.rng = random.Random(seed)

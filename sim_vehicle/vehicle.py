@@ -21,7 +21,7 @@ from sim_vehicle.commands import Commands
 from sim_vehicle.modes import FlightControl
 from sim_vehicle.params import ParamTable
 from sim_vehicle.personality import personality
-from sim_vehicle.physics import Physics
+from sim_vehicle import backend
 from sim_vehicle.services import Services
 from sim_vehicle.telemetry import DEFAULT_HZ, Streams, Telemetry
 
@@ -46,6 +46,8 @@ class Config:
     home: tuple = (47.397742, 8.545594, 488.0)      # PX4 SITL's default home (Zurich)
     rate_hz: float = 250.0
     physics_hz: float = 1000.0
+    physics: str = "paper"                       # sim_vehicle.backend: paper | rotorpy
+    rotorpy_vehicle: str = "hummingbird"         # --physics rotorpy: RotorPy's vehicle parameter set
     tlog: str | None = None
     log: str | None = None
     signing_key: bytes | None = None
@@ -58,20 +60,21 @@ class Config:
 
 class Vehicle:
     def __init__(self, cfg: Config):
-        from quadlink.core.params import load_airframe, load_gains
+        from quadlink.core.params import load_gains
         self.cfg = cfg
         self.pers = personality(cfg.autopilot)
         self.sysid = cfg.sysid
-        self.step_us = int(round(1e6 / cfg.physics_hz))
-        self.period_steps = max(1, int(round(cfg.physics_hz / cfg.rate_hz)))
+        physics_hz = backend.physics_hz(cfg)
+        self.step_us = int(round(1e6 / physics_hz))
+        self.period_steps = max(1, int(round(physics_hz / cfg.rate_hz)))
         self.period_us = self.period_steps * self.step_us
         self.rate_hz = 1e6 / self.period_us          # the rate actually run: a whole number of physics steps
         self.home = cfg.home
         self.t_us = 0
-        af = cfg.airframe or load_airframe()
+        af = cfg.airframe or backend.default_airframe(cfg)
         self.params = ParamTable(self.pers, af, cfg.gains or load_gains(), on_change=self._param_changed)
         self.params.values["sysid"] = float(cfg.sysid)
-        self.physics = Physics(af, self.step_us * 1e-6, cfg.seed)
+        self.physics = backend.make_physics(cfg, af, self.step_us * 1e-6)
         self.battery = Battery(self.params["batt_mah"])
         self.fc = FlightControl(self)
         self.telemetry = Telemetry(self)

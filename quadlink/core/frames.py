@@ -84,3 +84,53 @@ def paper_state_from_ned(pos_ned_m, vel_ned_m_s, euler_ned_rad, rates_frd_rad_s,
     s[PHI], s[THETA], s[PSI] = flip_euler(*euler_ned_rad)
     s[P], s[Q], s[R] = flip_vec(rates_frd_rad_s)
     return s
+
+
+# ---------------------------------------------------------------------------------------------- RotorPy
+# RotorPy (sim-vehicle --physics rotorpy) integrates in world ENU with body FLU (its px4_multirotor.py sends
+# state['x'] as (east, north, up); ardupilot_multirotor.py names its quaternion "GLU -> ENU"), quaternions
+# scalar-last (x, y, z, w), body -> world. ENU -> NWU is a -90 deg rotation about z:
+#     position / velocity / wind           (N, W, U) = (y_enu, -x_enu, z_enu)
+#     quaternion                            q_paper = q_z(-90 deg) * q_enu   (yaw_paper = yaw_enu - 90 deg)
+#     body rates, forces, torques           unchanged (FLU on both sides)
+_HALF = math.sqrt(0.5)
+
+
+def paper_from_enu(v):
+    """(east, north, up) -> paper (x North, y West, z up)."""
+    return (v[1], -v[0], v[2])
+
+
+def enu_from_paper(v):
+    """paper (x North, y West, z up) -> (east, north, up)."""
+    return (-v[1], v[0], v[2])
+
+
+def paper_quat_from_enu_xyzw(q):
+    """RotorPy quaternion (x, y, z, w) body FLU -> ENU  ->  paper (w, x, y, z) body FLU -> NWU."""
+    x, y, z, w = q                      # q_z(-90) = (c, 0, 0, -c), c = sqrt(1/2), times (w, x, y, z)
+    c = _HALF
+    return (c * (w + z), c * (x + y), c * (y - x), c * (z - w))
+
+
+def enu_xyzw_from_paper_quat(q):
+    """paper (w, x, y, z) body FLU -> NWU  ->  RotorPy (x, y, z, w) body FLU -> ENU (q_z(+90) * q_paper)."""
+    w, x, y, z = q
+    c = _HALF
+    return (c * (x - y), c * (y + x), c * (z + w), c * (w - z))
+
+
+def paper_state_from_rotorpy(pos_enu_m, vel_enu_m_s, q_xyzw, rates_flu_rad_s, out=None):
+    """RotorPy state (x, v, q, w) -> paper state (12, quadlink.core.model order); into `out` when given."""
+    s = out if out is not None else [0.0] * N_STATE
+    s[X], s[Y], s[Z] = paper_from_enu(pos_enu_m)
+    s[VX], s[VY], s[VZ] = paper_from_enu(vel_enu_m_s)
+    s[PHI], s[THETA], s[PSI] = quat_to_euler(paper_quat_from_enu_xyzw(q_xyzw))
+    s[P], s[Q], s[R] = float(rates_flu_rad_s[0]), float(rates_flu_rad_s[1]), float(rates_flu_rad_s[2])
+    return s
+
+
+def rotorpy_from_paper_state(x):
+    """Paper state (12) -> RotorPy (pos ENU, vel ENU, quaternion (x, y, z, w), body rates FLU), as tuples."""
+    q = enu_xyzw_from_paper_quat(euler_to_quat(x[PHI], x[THETA], x[PSI]))
+    return (enu_from_paper((x[X], x[Y], x[Z])), enu_from_paper((x[VX], x[VY], x[VZ])), q, (x[P], x[Q], x[R]))

@@ -1,0 +1,72 @@
+"""The physics backend seam: which plant sim_vehicle flies (`sim-vehicle --physics paper|rotorpy`).
+
+A backend is the object at `Vehicle.physics`. Personalities, telemetry, modes, lockstep and real time use only
+this interface, so they work unchanged on either plant:
+
+    airframe, c           the vehicle as an Airframe / its Coefficients: mass, weight, thrust_max (hover throttle
+                          = weight / thrust_max, reported as MPC_THR_HOVER / MOT_THST_HOVER), omega_max, limits
+    step_s                the step [s]; step() advances one step with the command held
+    set_rotor_command(c)  rotor speeds [rad/s] x4, or (own_inner_loop backends only) a
+                          quadlink.control.protocol BodyWrench / ThrustAttitude / ThrustRates, paper frame
+    own_inner_loop        False: modes tracks attitude/rate setpoints with the SMC and sends rotor speeds;
+                          True: modes sends the wrench / thrust+attitude / thrust+rates and the backend's own
+                          controllers track them
+    x                     the state after the last step, paper frame, quadlink.core.model order
+                          (quadlink.core.state.VehicleState.from_model(x) gives the typed view)
+    w, thrust_N, omega_rel, on_ground, landed, crashed, accel_paper, specific_force_body_flu(), noisy(),
+    wind_ned, gust_std, noise, reset_on_ground(x, y, psi), set_airframe(af)
+
+    backend     physics                                        step
+    paper       sim_vehicle.physics.Physics: the paper's model  1 kHz (Config.physics_hz)
+                (RK4), motor lag, wind, ground
+    rotorpy     sim_vehicle.physics_rotorpy.RotorPyPhysics:    the control period (1 / --rate-hz): RotorPy
+                RotorPy's Multirotor and low-level controllers  holds its command over its step
+"""
+from __future__ import annotations
+
+from quadlink.core.params import Airframe, load_airframe
+
+BACKENDS = ("paper", "rotorpy")
+
+
+def check(name: str) -> str:
+    if name not in BACKENDS:
+        raise ValueError(f"--physics must be one of {', '.join(BACKENDS)}, got {name!r}")
+    return name
+
+
+def physics_hz(cfg) -> float:
+    """The physics step rate of `cfg`: RotorPy steps once per control period (its low-level controller's
+    command is held over a step, so that step is its inner-loop rate)."""
+    return cfg.rate_hz if check(cfg.physics) == "rotorpy" else cfg.physics_hz
+
+
+def default_airframe(cfg) -> Airframe:
+    """The airframe a backend flies when none is given: the bundled OS4, or the RotorPy vehicle's own."""
+    if check(cfg.physics) == "rotorpy":
+        from sim_vehicle.physics_rotorpy import airframe_from_rotorpy
+        return airframe_from_rotorpy(cfg.rotorpy_vehicle)
+    return load_airframe()
+
+
+def make_physics(cfg, airframe: Airframe, step_s: float):
+    if check(cfg.physics) == "rotorpy":
+        from sim_vehicle.physics_rotorpy import RotorPyPhysics
+        return RotorPyPhysics(airframe, step_s, cfg.seed, vehicle=cfg.rotorpy_vehicle)
+    from sim_vehicle.physics import Physics
+    return Physics(airframe, step_s, cfg.seed)
+
+
+def validate(physics: str, rotorpy_vehicle: str, airframe_file: str | None) -> None:
+    """Command-line check: ValueError with a one-line message naming the bad value."""
+    check(physics)
+    if physics != "rotorpy":
+        return
+    if airframe_file:
+        raise ValueError(f"--airframe {airframe_file!r} is for --physics paper: a RotorPy vehicle brings its own "
+                         "parameters (--rotorpy-vehicle NAME; change them with --param SIM_*)")
+    from sim_vehicle.physics_rotorpy import RotorPyMissing, quad_params
+    try:
+        quad_params(rotorpy_vehicle)
+    except RotorPyMissing as e:
+        raise ValueError(str(e)) from None

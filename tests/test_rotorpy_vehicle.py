@@ -1,0 +1,150 @@
+"""`sim-vehicle --physics rotorpy`: RotorPy's Multirotor and its low-level controllers behind sim_vehicle.
+
+Physics by physics: the hover equilibrium of the backend with each command kind, the ENU <-> paper frame
+converter (round trip, and against scipy's rotations), a pure NED yaw-rate setpoint turning the vehicle
+clockwise seen from above, a nose-down pitch accelerating along the heading (North, then East); and one real
+flight over UDP: `sim-vehicle --physics rotorpy --autopilot px4` + `quadlink fly --output attitude`.
+RotorPy is in the `test` extra, so in CI these run; they skip only where it is not installed.
+"""
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rotorpy", reason="RotorPy not installed: pip install 'quadlink[rotorpy]' (in the test extra)")
+
+from scipy.spatial.transform import Rotation  # noqa: E402  (a RotorPy dependency)
+
+from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates  # noqa: E402
+from quadlink.core import actuator, frames  # noqa: E402
+from quadlink.core.model import PHI, PSI, THETA, VX, VY, VZ, X, Y, Z, hover_state  # noqa: E402
+from sim_vehicle import backend  # noqa: E402
+from sim_vehicle.physics_rotorpy import RotorPyPhysics, airframe_from_rotorpy, available_vehicles  # noqa: E402
+from sim_vehicle.vehicle import Config  # noqa: E402
+
+STEP_S = 0.004                     # the default control period: RotorPy steps once per period
+
+
+def _vehicle(name="hummingbird", airborne_z_m=5.0, psi_rad=0.3):
+    """A RotorPy vehicle at rest in the air (rotors at hover speed), as the backend builds it."""
+    cfg = Config(physics="rotorpy", rotorpy_vehicle=name)
+    af = backend.default_airframe(cfg)
+    ph = backend.make_physics(cfg, af, backend.physics_hz(cfg) and 1.0 / backend.physics_hz(cfg))
+    ph.set_state(hover_state(airborne_z_m, 1.0, -2.0, psi_rad), (af.omega_hover_rad_s,) * 4)
+    return ph, af
+
+
+def _run(ph, cmd, seconds):
+    for _ in range(int(round(seconds / ph.step_s))):
+        ph.set_rotor_command(cmd)
+        ph.step()
+
+
+# ---------------------------------------------------------------------------------------------- the seam
+def test_backend_selects_the_plant_and_steps_at_the_control_rate():
+    paper = Config()
+    assert backend.physics_hz(paper) == paper.physics_hz
+    assert not backend.make_physics(paper, backend.default_airframe(paper), 0.001).own_inner_loop
+    cfg = Config(physics="rotorpy", rate_hz=250.0)
+    assert backend.physics_hz(cfg) == 250.0
+    ph = backend.make_physics(cfg, backend.default_airframe(cfg), STEP_S)
+    assert isinstance(ph, RotorPyPhysics) and ph.own_inner_loop and ph.on_ground
+    with pytest.raises(ValueError, match="--physics must be one of paper, rotorpy, got 'bullet'"):
+        backend.check("bullet")
+    with pytest.raises(ValueError, match="--rotorpy-vehicle must be one of .*got 'nope'"):
+        backend.validate("rotorpy", "nope", None)
+    with pytest.raises(ValueError, match="--airframe 'x.toml' is for --physics paper"):
+        backend.validate("rotorpy", "hummingbird", "x.toml")
+
+
+@pytest.mark.parametrize("name", available_vehicles())
+def test_airframe_is_the_rotorpy_vehicle(name):
+    """Hover throttle (reported as MPC_THR_HOVER / MOT_THST_HOVER) = m g / (4 k_eta w_max^2) of RotorPy's params,
+    and the normalized thrust at that throttle is the weight: `quadlink fly` hovers with what it reads."""
+    import importlib
+    qp = importlib.import_module(f"rotorpy.vehicles.{name}_params").quad_params
+    af = airframe_from_rotorpy(name)
+    assert af.mass_kg == qp["mass"] and af.thrust_coeff_N_s2 == qp["k_eta"]
+    assert af.hover_throttle == pytest.approx(qp["mass"] * 9.81 / (4 * qp["k_eta"] * qp["rotor_speed_max"] ** 2))
+    assert actuator.normalized_to_thrust(af.hover_throttle, af) == pytest.approx(af.weight_N)
+
+
+# ---------------------------------------------------------------------------------------------- frames
+def test_frame_converter_round_trip_and_against_scipy():
+    rng = random.Random(3)
+    enu_to_nwu = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for _ in range(200):
+        x = [rng.uniform(-3, 3) for _ in range(12)]
+        x[PHI], x[THETA] = rng.uniform(-1.2, 1.2), rng.uniform(-1.2, 1.2)
+        x[PSI] = rng.uniform(-math.pi + 1e-6, math.pi)
+        pos, vel, q, rates = frames.rotorpy_from_paper_state(x)
+        back = frames.paper_state_from_rotorpy(pos, vel, q, rates)
+        assert np.allclose(back, x, atol=1e-9), (x, back)
+        # independent check: the attitude as a matrix, R_nwu = M R_enu, positions v_nwu = M v_enu
+        r_paper = Rotation.from_euler("ZYX", [x[PSI], x[THETA], x[PHI]]).as_matrix()
+        assert np.allclose(enu_to_nwu @ Rotation.from_quat(q).as_matrix(), r_paper, atol=1e-9)
+        assert np.allclose(enu_to_nwu @ np.array(pos), (x[X], x[Y], x[Z]))
+    # RotorPy's yaw 0 faces East (ENU x): that is the paper's psi = -90 deg and NED yaw +90 deg
+    s = frames.paper_state_from_rotorpy((0, 0, 0), (1.0, 0, 0), (0, 0, 0, 1.0), (0, 0, 0))
+    assert s[PSI] == pytest.approx(-math.pi / 2) and s[VY] == pytest.approx(-1.0)
+    assert frames.ned_from_paper_state(s)["euler_ned_rad"][2] == pytest.approx(math.pi / 2)
+    assert frames.ned_from_paper_state(s)["vel_ned_m_s"] == pytest.approx((0.0, 1.0, 0.0))
+
+
+# ---------------------------------------------------------------------------------------------- physics
+@pytest.mark.parametrize("kind", ["attitude", "rates", "wrench"])
+def test_hover_is_an_equilibrium(kind):
+    """At rest in the air with hover rotor speeds, the weight as thrust and a level/zero command, RotorPy's
+    vehicle (aerodynamics on: no airspeed, no aero force) stays put: 2 s within 1 um and 1 urad."""
+    ph, af = _vehicle()
+    x0 = list(ph.x)
+    cmd = {"attitude": ThrustAttitude(af.weight_N, (0.0, 0.0, x0[PSI])),
+           "rates": ThrustRates(af.weight_N, (0.0, 0.0, 0.0)),
+           "wrench": BodyWrench(af.weight_N, (0.0, 0.0, 0.0))}[kind]
+    _run(ph, cmd, 2.0)
+    assert not ph.crashed and not ph.on_ground
+    assert np.allclose(ph.x, x0, atol=1e-6), np.array(ph.x) - np.array(x0)
+    assert np.allclose(ph.w, af.omega_hover_rad_s, rtol=1e-6)
+    assert ph.thrust_N == pytest.approx(af.weight_N, rel=1e-6)
+
+
+def test_pure_ned_yaw_rate_turns_clockwise_seen_from_above():
+    """SET_ATTITUDE_TARGET body yaw rate +0.5 rad/s (FRD: clockwise seen from above) -> the NED yaw increases,
+    and nothing else moves (RotorPy's rate controller, converted at quadlink.core.frames)."""
+    ph, af = _vehicle(psi_rad=0.0)
+    yaw0 = frames.ned_from_paper_state(ph.x)["euler_ned_rad"][2]
+    rates = frames.flip_vec((0.0, 0.0, 0.5))                  # FRD -> FLU: the one boundary
+    _run(ph, ThrustRates(af.weight_N, rates), 1.5)
+    ned = frames.ned_from_paper_state(ph.x)
+    assert ned["rates_frd_rad_s"][2] > 0.1
+    assert ned["euler_ned_rad"][2] - yaw0 > 0.1
+    assert max(abs(ned["euler_ned_rad"][0]), abs(ned["euler_ned_rad"][1])) < 1e-6
+    assert abs(ph.x[VZ]) < 1e-3 and math.hypot(ph.x[VX], ph.x[VY]) < 1e-6
+
+
+@pytest.mark.parametrize("yaw_ned_deg,axis", [(0.0, 0), (90.0, 1)])
+def test_nose_down_pitch_accelerates_along_the_heading(yaw_ned_deg, axis):
+    """NED pitch -0.1 rad (nose down) at heading 0 accelerates North, at heading 90 deg East (RotorPy's attitude
+    controller tracks the quaternion converted at the one boundary)."""
+    yaw_ned = math.radians(yaw_ned_deg)
+    ph, af = _vehicle(psi_rad=-yaw_ned)
+    att = frames.quat_to_euler(frames.flip_quat(frames.euler_to_quat(0.0, -0.1, yaw_ned)))
+    _run(ph, ThrustAttitude(af.weight_N / math.cos(0.1), att), 1.0)
+    vel = frames.ned_from_paper_state(ph.x)["vel_ned_m_s"]
+    assert vel[axis] > 0.3, vel                           # ~ g tan(0.1) ~ 1 m/s^2 for most of the second
+    assert abs(vel[1 - axis]) < 0.05 * vel[axis], vel
+    assert abs(vel[2]) < 0.1 * vel[axis], vel
+
+
+def test_ground_start_and_crash_guard():
+    """On the ground it stays there at idle; NaN commands never reach the integrator."""
+    cfg = Config(physics="rotorpy")
+    af = backend.default_airframe(cfg)
+    ph = backend.make_physics(cfg, af, STEP_S)
+    _run(ph, (0.2 * af.omega_hover_rad_s,) * 4, 0.5)
+    assert ph.on_ground and ph.landed and ph.x[Z] == 0.0
+    _run(ph, ThrustAttitude(float("nan"), (0.0, 0.0, 0.0)), 0.1)
+    assert ph.on_ground and all(math.isfinite(v) for v in ph.x)
