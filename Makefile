@@ -40,7 +40,7 @@ lint: $(TEST)
 # The quick benchmarks (a few minutes). The long ones run on their own: `make soak` (30 min real-time hover),
 # `$(BIN)/python bench/fuzz_full.py` (100,000 datagrams per endpoint), `$(BIN)/python bench/impair_grid.py`.
 bench: $(TEST)
-	for b in offline batch vehicle loopback; do echo "== bench/$$b.py"; $(BIN)/python bench/$$b.py || exit 1; done
+	for b in offline batch vehicle loopback timings; do echo "== bench/$$b.py"; $(BIN)/python bench/$$b.py || exit 1; done
 
 soak: $(BASE)
 	$(BIN)/python bench/soak.py --minutes 30

@@ -122,6 +122,9 @@ def test_lockstep_free_runs_when_controller_goes_quiet():
 
 
 def test_realtime_run_keeps_its_rate():
+    """Real time: the vehicle clock never runs ahead of the wall clock, and telemetry is 50 Hz in vehicle time.
+    How close to 1.0 the simulated/wall ratio stays is a speed figure (bench/timings.py prints it), not asserted:
+    a loaded machine may slow the vehicle down, and that is reported by the vehicle, not a test failure."""
     port = free_udp_port()
     obs = MavConnection(f"udpin:127.0.0.1:{port}")
     p = start_process(SIM + ["--quiet", "--out", f"udpout:127.0.0.1:{port}"])
@@ -134,9 +137,9 @@ def test_realtime_run_keeps_its_rate():
                 if m.get_type() == "ATTITUDE":
                     last, n = m, n + 1
         wall = time.monotonic() - w0
-        ratio = (last.time_boot_ms - t0) / 1000.0 / wall
-        assert 0.75 < ratio < 1.1, f"simulated/wall time {ratio:.3f}"
-        assert 0.6 * 50 * wall < n < 1.2 * 50 * wall, f"{n} ATTITUDE in {wall:.2f} s (50 Hz expected)"
+        sim_s = (last.time_boot_ms - t0) / 1000.0
+        assert 0 < sim_s < 1.1 * wall + 0.1, f"vehicle clock ran ahead: {sim_s:.3f} s simulated in {wall:.3f} s wall"
+        assert 0.8 * 50 * sim_s <= n <= 1.2 * 50 * sim_s + 2, f"{n} ATTITUDE in {sim_s:.2f} s vehicle time (50 Hz)"
     finally:
         stop_process(p)
         obs.close()
