@@ -306,10 +306,12 @@ def fuzz_report(tmp, name) -> dict:
 def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     """CI-sized fuzz: FUZZ_COUNT hostile datagrams at each endpoint while the vehicle flies to its target."""
     target = (2.0, -2.0, 3.0)
-    # --max-rtt-ms 400: under this flood (and a loaded CI box) the TIMESYNC round trip reached ~180 ms and the
-    # default 150 ms link guard then (correctly) lands the vehicle; this test is about input handling
+    # --max-rtt-ms 0 (guard off): this test is about input handling. Under this flood the TIMESYNC round trip is
+    # a measure of how busy the machine is (~180 ms on a quiet 2-core box, 460 ms with a second suite beside it),
+    # and the guard would then (correctly) land the vehicle; the guard has its own test
+    # (test_link_too_slow_mid_flight_fails_safe, below), so here it is off rather than at a guessed margin.
     fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "2", "--no-land",
-                                                          "--max-rtt-ms", "400"])
+                                                          "--max-rtt-ms", "0"])
     fly.wait_for(r"arm -> offboard", 30.0)
     fly_port = int(re.search(r"udpin:127\.0\.0\.1:(\d+)", fly.text()).group(1))
     fz_v = fuzz_proc(tmp_path, "fuzz_vehicle", veh.local_ports[0], "--seed", "11", "--role", "vehicle",
