@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep: free-run after this many wall seconds without setpoints (default 1)")
     p.add_argument("--airframe", metavar="FILE", help="airframe TOML (default: the bundled OS4)")
     p.add_argument("--gains", metavar="FILE", help="controller gains TOML (default: the paper's)")
-    p.add_argument("--home", default="47.397742,8.545594,488.0", metavar="LAT,LON,ALT",
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT",
                    help="home position: degrees, degrees, metres AMSL")
     p.add_argument("--rate-hz", type=float, default=250.0, help="onboard control rate and lockstep step (Hz)")
     p.add_argument("--tlog", metavar="FILE", help="write every packet (both directions) as a .tlog")
@@ -100,7 +100,7 @@ def make_config(args) -> Config:
     return Config(autopilot=args.autopilot, sysid=args.sysid, outs=outs, speedup=args.speedup,
                   lockstep=args.lockstep, gains=load_gains(args.gains),
                   airframe=None if args.physics == "rotorpy" else load_airframe(args.airframe),
-                  home=_home(args.home), rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
+                  home=_home(args.home) if args.home else None, rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
                   signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle)
 

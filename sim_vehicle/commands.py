@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+from quadlink.autopilots import CommandRefused
 from quadlink.link import mavlink as ml
 
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = (ml.MAV_RESULT_ACCEPTED, ml.MAV_RESULT_TEMPORARILY_REJECTED,
@@ -19,7 +20,6 @@ ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = (ml.MAV_RESULT_ACCEPTED, 
                                                        ml.MAV_RESULT_FAILED)
 FORCE_MAGIC = 21196
 REQUESTABLE = {ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "AUTOPILOT_VERSION"}
-AP_ARMABLE = ("IDLE", "ALT_HOLD", "HOLD", "POSHOLD", "GUIDED", "GUIDED_NOGPS", "BRAKE")
 
 
 class Commands:
@@ -99,14 +99,13 @@ class Commands:
         v, fc = self.v, self.v.fc
         if not v.prearm_ok():
             return False, "pre-arm checks failed"
-        if v.pers.name == "px4":
-            if fc.mode in ("LAND", "RTL"):
-                fc.set_mode("HOLD", "arming")
-            if fc.mode == "OFFBOARD" and not fc.offboard_stream_ok(v.t_us):
-                return False, "no offboard setpoints"
-            return True, ""
-        if fc.mode not in AP_ARMABLE:
+        pers = v.pers                          # the autopilot's arming rules (quadlink.autopilots)
+        if fc.mode in pers.arm_mode_switch:
+            fc.set_mode(pers.arm_mode_switch[fc.mode], "arming")
+        if pers.armable_modes is not None and fc.mode not in pers.armable_modes:
             return False, "Mode not armable"
+        if fc.mode in pers.stream_modes and not fc.offboard_stream_ok(v.t_us):
+            return False, "no offboard setpoints"
         return True, ""
 
     def _set_mode(self, mode, src=None):
@@ -115,10 +114,10 @@ class Commands:
             return DENIED, "unknown or unsupported mode"
         if mode == fc.mode:
             return ACCEPTED, "already in mode"
-        if mode == "OFFBOARD" and not fc.offboard_stream_ok(v.t_us):
+        if mode in v.pers.stream_modes and not fc.offboard_stream_ok(v.t_us):
             v.statustext(4, "Switching to Offboard denied: no setpoint stream", refusal=True)
             return TEMP_REJECTED, "no offboard setpoint stream"
-        if mode == "OFFBOARD" and src is not None and src != fc.controller_id and src != v.cfg.controller:
+        if mode in v.pers.stream_modes and src is not None and src != fc.controller_id and src != v.cfg.controller:
             # takeover rule: whoever asks for OFFBOARD must be the one streaming (docs/reliability.md)
             v.statustext(4, "Switching to Offboard denied: setpoints come from another sender", refusal=True)
             return TEMP_REJECTED, f"setpoints are streamed by {fc.controller_id}, not by the requester"
@@ -139,17 +138,11 @@ class Commands:
         v, fc = self.v, self.v.fc
         if not fc.armed:
             return DENIED, "not armed"
-        if v.pers.name == "px4":
-            rel = p[6] - v.home[2] if math.isfinite(p[6]) else math.nan
-            alt = rel if math.isfinite(rel) and rel >= 0.5 else v.params["takeoff_alt"]
-            mode_after = "TAKEOFF"
-        else:
-            if fc.mode != "GUIDED" and fc.mode != "TAKEOFF":
-                return FAILED, "takeoff only in GUIDED"
-            if not math.isfinite(p[6]) or p[6] < 0.5:
-                return DENIED, "takeoff altitude (param7) must be >= 0.5 m"
-            alt = p[6]
-            mode_after = "TAKEOFF"
+        try:
+            alt = v.pers.takeoff_alt_m(fc.mode, p[6], v.home[2], v.params["takeoff_alt"])
+        except CommandRefused as e:
+            return e.result, str(e)
+        mode_after = "TAKEOFF"
         if alt > 500:
             return DENIED, "takeoff altitude above 500 m"
         if fc.mode == "TAKEOFF" and abs(fc.takeoff_alt - alt) < 1e-3:
@@ -202,19 +195,20 @@ class Commands:
             return DENIED, "altitude outside 0..500 m above home"
         yaw = -math.radians(p[3]) if math.isfinite(p[3]) else None        # NED yaw deg -> paper psi
         target = (n, -e, up)                                              # NED -> paper (quadlink.core.frames)
-        if v.pers.name == "px4":
+        hold = v.pers.reposition_hold_mode     # hold at the point in this mode, or take it as a position target
+        if hold is not None:
             fc.reposition = (target, yaw)
-            if fc.mode != "HOLD":
-                fc.set_mode("HOLD", "reposition")
+            if fc.mode != hold:
+                fc.set_mode(hold, "reposition")
             fc._active = None
         else:
-            if fc.mode not in ("GUIDED", "TAKEOFF"):
-                return DENIED, "reposition only in GUIDED"
+            if fc.mode not in v.pers.reposition_modes:
+                return DENIED, f"reposition only in {v.pers.mode_label(v.pers.reposition_modes[0])}"
             from sim_vehicle.setpoints import Setpoint
             sp = Setpoint("position", source=(m.get_srcSystem(), m.get_srcComponent()), pos=target, yaw=yaw)
             fc.accept_setpoint(sp, v.t_us)
-            if fc.mode == "TAKEOFF":
-                fc.set_mode("GUIDED", "reposition")
+            if fc.mode in v.pers.target_ends_mode:
+                fc.set_mode(v.pers.target_ends_mode[fc.mode], "reposition")
         return ACCEPTED, ""
 
     def request_message(self, link, p, m):
@@ -266,9 +260,7 @@ class Commands:
         if m.target_system != v.sysid:
             v.count_ignored("SET_MODE for another system")
             return
-        result, reason = self._set_mode(v.pers.decode_mode(m.base_mode, m.custom_mode & 0xFFFF if v.pers.name != "px4"
-                                                           else (m.custom_mode >> 16) & 0xFF,
-                                                           (m.custom_mode >> 24) & 0xFF),
+        result, reason = self._set_mode(v.pers.decode_set_mode(m.base_mode, m.custom_mode),
                                         (m.get_srcSystem(), m.get_srcComponent()))
         if result != ACCEPTED:
             v.log(f"SET_MODE {m.custom_mode}: result {result} ({reason})")

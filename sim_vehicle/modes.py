@@ -85,7 +85,7 @@ class FlightControl:
         self.armed = False
         self._active = None
         if self.mode == "TAKEOFF":
-            self.mode = "HOLD" if self.v.pers.name == "px4" else "GUIDED"
+            self.mode = self.v.pers.after_takeoff_mode
         self.v.on_arm_change(f"disarmed ({reason})" if reason else "disarmed")
 
     def offboard_stream_ok(self, t_us: int) -> bool:
@@ -119,7 +119,7 @@ class FlightControl:
                 if self.touchdown_t_us is None:
                     self.touchdown_t_us = t_us
                     v.statustext(6, "Landing detected")
-                delay = v.params["disarm_land"] if v.pers.name == "px4" else 0.5
+                delay = v.pers.landed_disarm_delay_s(v.params)
                 if (t_us - self.touchdown_t_us) >= delay * 1e6:
                     self.disarm("landed")
                     return (0.0,) * 4
@@ -186,7 +186,7 @@ class FlightControl:
                 self._start("takeoff", x, (x[8], x[10], self.takeoff_alt), x[4])
             if abs(x[6] - self.takeoff_alt) < 0.15 and abs(x[7]) < 0.25:
                 v.statustext(6, "Takeoff complete")
-                self.set_mode("HOLD" if v.pers.name == "px4" else "GUIDED", "takeoff complete")
+                self.set_mode(v.pers.after_takeoff_mode, "takeoff complete")
                 self._start("hold", x, (x[8], x[10], self.takeoff_alt), x[4])
             return ctl.update(x, om)
         if mode == "LAND":

@@ -123,7 +123,7 @@ class ParamTable:
         self.values = {p.key: float(p.default) for p in VEHICLE_PARAMS}
         self.airframe, self.gains = airframe, gains
         self.on_change = on_change          # callable(key, table) after a successful set; may raise ValueError
-        attr = "px4" if personality.name == "px4" else "ap"
+        attr = personality.param_column     # the ParamDef column with this autopilot's names
         self.defs = sorted((p for p in ALL_PARAMS if getattr(p, attr)), key=lambda p: getattr(p, attr))
         self._attr = attr
         self.by_name = {getattr(p, attr): p for p in self.defs}

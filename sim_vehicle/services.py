@@ -116,8 +116,8 @@ class Services:
 
     def request_data_stream(self, link, m):
         v = self.v
-        if v.pers.name != "ardupilot":
-            v.count_ignored("REQUEST_DATA_STREAM (PX4 does not implement it)")
+        if not v.pers.request_data_stream:
+            v.count_ignored(f"REQUEST_DATA_STREAM ({v.pers.label} does not implement it)")
             return
         if not v.addressed_to_me(m, "stream"):
             return

@@ -1,7 +1,10 @@
 """Offboard/guided setpoints: validate the MAVLink message, convert NED/FRD -> paper frame (quadlink.core.frames).
 
-Each parser returns a Setpoint or raises Rejected(reason). Rules (../shared/reference/mavlink-protocol.md):
-- SET_POSITION_TARGET_LOCAL_NED (§1.1 PX4-OFB, §2 AP-GCS): frames LOCAL_NED (1) and BODY_NED (8); ArduPilot also
+Each parser returns a Setpoint or raises Rejected(reason). The outputs quadlink fly sends (attitude, rates,
+actuator) are decoded by quadlink.outputs (next to their encoders); the autopilot's rules come from its profile
+(quadlink.autopilots: position_frames, rates_all_or_none, thrust_min_as_thrust, attitude_thrust_is_thrust).
+Rules (PX4 mavlink_receiver, ArduPilot GCS_MAVLink):
+- SET_POSITION_TARGET_LOCAL_NED: frames LOCAL_NED (1) and BODY_NED (8); ArduPilot also
   LOCAL_OFFSET_NED (7) and BODY_OFFSET_NED (9). type_mask ignore bits 1/2/4 position, 8/16/32 velocity,
   64/128/256 acceleration, 512 force, 1024 yaw, 2048 yaw rate. Supported: position, velocity, position+velocity
   (velocity then only a hint: the SMC tracks the position). Each group all-or-nothing. Acceleration/force: refused.
@@ -17,16 +20,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from quadlink.core import actuator
-from quadlink.core.frames import flip_quat, flip_vec, quat_to_euler
+from quadlink import outputs
+from quadlink.control.protocol import BodyWrench, ThrustAttitude
+from quadlink.core.frames import flip_vec
 
 MAX_ABS_POS_M = 10_000.0
 MAX_ABS_VEL_M_S = 100.0
-MAX_ABS_RATE_RAD_S = 20.0
+MAX_ABS_RATE_RAD_S = outputs.MAX_ABS_RATE_RAD_S
 
 
-class Rejected(ValueError):
-    """A setpoint that is not acted on; str() is the reason."""
+Rejected = outputs.Rejected          # a setpoint that is not acted on; str() is the reason
 
 
 @dataclass
@@ -49,8 +52,8 @@ def _finite(*vals):
     return all(math.isfinite(v) for v in vals)
 
 
-def position_target(m, state, ardupilot: bool) -> Setpoint:
-    frames_ok = (1, 7, 8, 9) if ardupilot else (1, 8)
+def position_target(m, state, profile) -> Setpoint:
+    frames_ok = profile.position_frames
     if m.coordinate_frame not in frames_ok:
         raise Rejected(f"coordinate_frame {m.coordinate_frame} not supported (use {', '.join(map(str, frames_ok))})")
     tm = m.type_mask
@@ -95,51 +98,22 @@ def position_target(m, state, ardupilot: bool) -> Setpoint:
     return sp
 
 
-def attitude_target(m, airframe, ardupilot: bool, thrust_is_thrust: bool, speed_up: float,
-                    speed_dn: float) -> Setpoint:
-    tm = m.type_mask
-    if tm & 64:
-        raise Rejected("throttle-ignore (type_mask bit 64) is not supported")
-    if tm & 32:
-        raise Rejected("THRUST_BODY_SET (type_mask bit 32) is not supported")
-    thrust = m.thrust
-    if not _finite(thrust):
-        raise Rejected("thrust not finite")
-    lo = -1.0 if (ardupilot and thrust_is_thrust) else 0.0
-    if not lo <= thrust <= 1.0:
-        raise Rejected(f"thrust {thrust:g} outside [{lo:g}, 1]")
-    rate_bits = tm & 7
-    if ardupilot and rate_bits not in (0, 7):
-        raise Rejected(f"type_mask {tm}: give all three body rates or none")
-    if not tm & 128:
-        q = tuple(m.q)
-        if not _finite(*q):
-            raise Rejected("quaternion not finite")
-        norm = math.sqrt(sum(v * v for v in q))
-        if abs(norm - 1.0) > 1e-3:
-            raise Rejected(f"quaternion not unit length (|q| = {norm:.4f})")
-        sp = Setpoint("attitude", att=quat_to_euler(flip_quat(q)))
-    elif rate_bits & 3 == 0:
-        r = (m.body_roll_rate, m.body_pitch_rate, 0.0 if tm & 4 else m.body_yaw_rate)
-        if not _finite(*r) or max(abs(v) for v in r) > MAX_ABS_RATE_RAD_S:
-            raise Rejected("body rates not finite or beyond 20 rad/s")
-        sp = Setpoint("rates", rates=flip_vec(r))
-    else:
-        raise Rejected(f"type_mask {tm}: neither attitude nor body rates given")
-    if ardupilot and not thrust_is_thrust:
-        sp.climb_rate = (thrust - 0.5) * 2.0 * (speed_up if thrust >= 0.5 else speed_dn)
-    else:
-        sp.thrust_N = actuator.normalized_to_thrust(max(0.0, thrust), airframe)
-    return sp
-
-
-def actuator_target(m, airframe) -> Setpoint:
-    if m.group_mlx != 0:
-        raise Rejected(f"actuator group {m.group_mlx} not supported (only group 0)")
+def output_target(m, airframe, profile, thrust_is_thrust: bool, speed_up: float, speed_dn: float) -> Setpoint:
+    """SET_ATTITUDE_TARGET / SET_ACTUATOR_CONTROL_TARGET -> Setpoint, by the output registry's decoders
+    (quadlink.outputs: type-mask rules, quaternion/rate/actuator checks, thrust scaling). With thrust as a
+    climb-rate command (profile.attitude_thrust_is_thrust False), 0.5 holds, 1 = +speed_up, 0 = -speed_dn."""
     try:
-        u = actuator.denormalize(m.controls, airframe)
-    except ValueError as e:
+        spec, cmd, thrust = outputs.decode_setpoint(m, airframe, profile, thrust_is_thrust)
+    except outputs.Rejected as e:
         raise Rejected(str(e)) from None
-    if any(v != 0.0 and not math.isfinite(v) for v in m.controls[4:]):
-        raise Rejected("controls[4..7] must be finite")
-    return Setpoint("actuator", u=u)
+    if isinstance(cmd, BodyWrench):
+        return Setpoint(spec.name, u=(cmd.thrust_N, *cmd.torque_N_m))
+    if isinstance(cmd, ThrustAttitude):
+        sp = Setpoint(spec.name, att=cmd.attitude_rad)
+    else:
+        sp = Setpoint(spec.name, rates=cmd.rates_rad_s)
+    if thrust_is_thrust:
+        sp.thrust_N = cmd.thrust_N
+    else:
+        sp.climb_rate = (thrust - 0.5) * 2.0 * (speed_up if thrust >= 0.5 else speed_dn)
+    return sp

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from quadlink.offboard.detect import SIM_PRODUCT_ID, SIM_VENDOR_ID
+from quadlink.autopilots import SIM_PRODUCT_ID, SIM_VENDOR_ID
 from quadlink.core.frames import euler_to_quat, flip_euler, flip_vec
 from quadlink.link import mavlink as ml
 from quadlink.core.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
@@ -74,7 +74,7 @@ class Telemetry:
     def _heartbeat(self):
         v, fc = self.v, self.v.fc
         return ml.MAVLink_heartbeat_message(
-            ml.MAV_TYPE_QUADROTOR, v.pers.autopilot, v.pers.base_mode(fc.mode, fc.armed),
+            ml.MAV_TYPE_QUADROTOR, v.pers.mav_autopilot, v.pers.base_mode(fc.mode, fc.armed),
             v.pers.custom_mode(fc.mode), v.pers.system_status(fc.armed, v.physics.landed, fc.failsafe), 3)
 
     def _attitude(self):
@@ -132,8 +132,7 @@ class Telemetry:
         health = SENSORS
         if v.prearm_ok():
             health |= ml.MAV_SYS_STATUS_PREARM_CHECK
-        if v.pers.name == "ardupilot":      # ArduPilot reports the fence healthy (not breached) even when absent
-            health |= ml.MAV_SYS_STATUS_GEOFENCE
+        health |= v.pers.extra_sensor_health    # ArduPilot: the fence healthy (not breached) even when absent
         b = v.battery
         st = v.link_stats_total()
         return ml.MAVLink_sys_status_message(

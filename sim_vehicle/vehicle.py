@@ -43,7 +43,7 @@ class Config:
     lockstep: bool = False
     airframe: Airframe | None = None
     gains: Gains | None = None
-    home: tuple = (47.397742, 8.545594, 488.0)      # PX4 SITL's default home (Zurich)
+    home: tuple | None = None                    # (lat, lon, alt AMSL); None: the personality's SITL default
     rate_hz: float = 250.0
     physics_hz: float = 1000.0
     physics: str = "paper"                       # sim_vehicle.backend: paper | rotorpy
@@ -69,7 +69,7 @@ class Vehicle:
         self.period_steps = max(1, int(round(physics_hz / cfg.rate_hz)))
         self.period_us = self.period_steps * self.step_us
         self.rate_hz = 1e6 / self.period_us          # the rate actually run: a whole number of physics steps
-        self.home = cfg.home
+        self.home = cfg.home if cfg.home is not None else self.pers.home
         self.t_us = 0
         af = cfg.airframe or backend.default_airframe(cfg)
         self.params = ParamTable(self.pers, af, cfg.gains or load_gains(), on_change=self._param_changed)
@@ -253,7 +253,7 @@ class Vehicle:
     def _apply_setpoint(self, m) -> bool:
         """Handle one setpoint; False only if it was dropped because another sender is in control (such a
         setpoint does not advance the lockstep clock either)."""
-        fc, p, ap = self.fc, self.params, self.pers.name == "ardupilot"
+        fc, p, pers = self.fc, self.params, self.pers
         src = (m.get_srcSystem(), m.get_srcComponent())
         # Takeover rule (docs/reliability.md): with --controller only that sender steers. Otherwise, while armed
         # (in any mode, not only OFFBOARD: an intruder streaming between ARM and the OFFBOARD switch must not
@@ -266,28 +266,26 @@ class Vehicle:
                 and fc.offboard_stream_ok(self.t_us)):
             self.count_ignored(f"setpoint from {src[0]}/{src[1]}: {fc.controller_id} is in control")
             return False
-        if ap and fc.mode not in ("GUIDED", "GUIDED_NOGPS", "TAKEOFF"):
-            self.count_ignored(f"{m.get_type()} outside GUIDED")
+        if pers.setpoint_modes is not None and fc.mode not in pers.setpoint_modes:
+            self.count_ignored(f"{m.get_type()} outside {pers.mode_label(pers.setpoint_modes[0])}")
             return True
         t = m.get_type()
         try:
             if t == "SET_POSITION_TARGET_LOCAL_NED":
-                if ap and fc.mode == "GUIDED_NOGPS":
-                    raise spm.Rejected("GUIDED_NOGPS accepts only SET_ATTITUDE_TARGET")
-                sp = spm.position_target(m, self.physics.x, ap)
-            elif t == "SET_ATTITUDE_TARGET":
-                sp = spm.attitude_target(m, p.airframe, ap, bool(int(p["guid_options"]) & 8), p["speed_up"],
-                                         p["speed_dn"])
-            else:
-                sp = spm.actuator_target(m, p.airframe)
+                if fc.mode in pers.attitude_only_modes:
+                    raise spm.Rejected(f"{pers.mode_label(fc.mode)} accepts only SET_ATTITUDE_TARGET")
+                sp = spm.position_target(m, self.physics.x, pers)
+            else:                          # the outputs (quadlink.outputs): attitude, rates, actuator
+                sp = spm.output_target(m, p.airframe, pers, pers.attitude_thrust_is_thrust(p), p["speed_up"],
+                                       p["speed_dn"])
         except spm.Rejected as e:
             self.rejected_setpoints += 1
             self.log(f"setpoint rejected ({t}): {e} [total {self.rejected_setpoints}]", key="rej:" + str(e)[:20])
             return True
         sp.source = src
         fc.accept_setpoint(sp, self.t_us)
-        if ap and fc.mode == "TAKEOFF":
-            fc.set_mode("GUIDED", "new target")
+        if fc.mode in pers.target_ends_mode:
+            fc.set_mode(pers.target_ends_mode[fc.mode], "new target")
         return True
 
     # ------------------------------------------------------------------ dispatch and time

@@ -8,6 +8,7 @@ import time
 
 import pytest
 
+from quadlink import outputs
 from quadlink.offboard import detect
 from quadlink.offboard.commands import CommandClient
 from quadlink.offboard.params import decode_value
@@ -31,14 +32,15 @@ def _vehicle(ap, version=None, caps=None, sim=False):
 
 
 def test_actuator_output_refused_on_px4_1_14_and_later_and_on_ardupilot():
-    r = _vehicle(detect.PX4, (1, 15, 0), caps=0xFFFF).actuator_refusal()
+    refusal = outputs.get("actuator").refusal
+    r = refusal(_vehicle(detect.PX4, (1, 15, 0), caps=0xFFFF))
     assert r and "PX4 >= 1.14" in r and "1.15.0" in r and "--output attitude" in r
-    assert _vehicle(detect.PX4, (1, 14, 0), caps=1024).actuator_refusal()          # even with the bit set
-    assert _vehicle(detect.PX4, (1, 13, 3), caps=1024).actuator_refusal() is None
-    assert "capability bit 1024" in _vehicle(detect.PX4, (1, 13, 3), caps=0).actuator_refusal()
-    assert "ArduPilot" in _vehicle(detect.ARDUPILOT, (4, 5, 0), caps=0).actuator_refusal()
-    assert "AUTOPILOT_VERSION" in _vehicle(detect.PX4, None, None).actuator_refusal()
-    assert _vehicle(detect.PX4, (1, 15, 0), caps=0, sim=True).actuator_refusal() is None
+    assert refusal(_vehicle(detect.PX4, (1, 14, 0), caps=1024))          # even with the bit set
+    assert refusal(_vehicle(detect.PX4, (1, 13, 3), caps=1024)) is None
+    assert "capability bit 1024" in refusal(_vehicle(detect.PX4, (1, 13, 3), caps=0))
+    assert "ArduPilot" in refusal(_vehicle(detect.ARDUPILOT, (4, 5, 0), caps=0xFFFF))   # even with the bit set
+    assert "AUTOPILOT_VERSION" in refusal(_vehicle(detect.PX4, None, None))
+    assert refusal(_vehicle(detect.PX4, (1, 15, 0), caps=0, sim=True)) is None
 
 
 def test_mode_encoding_and_names():
@@ -46,10 +48,10 @@ def test_mode_encoding_and_names():
     assert detect.mode_name(detect.PX4, (4 << 16) | (3 << 24)) == "AUTO.LOITER"
     assert detect.mode_name(detect.ARDUPILOT, 20) == "GUIDED_NOGPS"
     v = _vehicle(detect.PX4)
-    assert v.in_mode(6 << 16, detect.PX4_OFFBOARD) and not v.in_mode(3 << 16, detect.PX4_OFFBOARD)
-    assert v.offboard_mode() == (6, 0)
+    assert v.in_mode(6 << 16, v.offboard_mode()) and not v.in_mode(3 << 16, v.offboard_mode())
+    assert v.offboard_mode() == 6 << 16
     a = _vehicle(detect.ARDUPILOT)
-    assert a.offboard_mode(gps=True) == (4, 0) and a.offboard_mode(gps=False) == (20, 0)
+    assert a.offboard_mode(gps=True) == 4 and a.offboard_mode(gps=False) == 20
     with pytest.raises(ValueError, match="HEARTBEAT says PX4"):
         detect.from_heartbeat(mavlink.MAV_AUTOPILOT_PX4, 1, 1, 2, forced="ardupilot")
     with pytest.raises(ValueError, match="unsupported autopilot"):

@@ -64,7 +64,8 @@ def test_qgc_connect_sequence(proc, autopilot):
         # 4. home position
         gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 242, 0, 0, 0, 0, 0, 0)
         home = recv(gcs, "HOME_POSITION")
-        assert abs(home.latitude / 1e7 - 47.397742) < 1e-6 and home.altitude == 488000
+        lat, _lon, alt = autopilots.by_name(autopilot).home           # the personality's SITL default home
+        assert abs(home.latitude / 1e7 - lat) < 1e-6 and home.altitude == round(alt * 1000)
         # telemetry a QGC main view needs keeps flowing
         for t in ("SYS_STATUS", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "BATTERY_STATUS", "GPS_RAW_INT"):
             recv(gcs, t, 5)

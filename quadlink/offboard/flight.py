@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import array
 import math
-import struct
 import sys
 import time
 from dataclasses import dataclass, field
 
+from quadlink import outputs
 from quadlink.control.controller import SMCController
 from quadlink.link import LinkError, MavConnection, mavlink
 from quadlink.core.model import PSI, X, Y, Z, coefficients
@@ -178,21 +178,21 @@ class Flight(EventLoop):
             raise FlightAbort(f"{what} failed: {c.describe()}{why}")
         return c
 
-    def set_mode(self, mode: tuple, what: str, fatal: bool = True):
+    def set_mode(self, mode: int, what: str, fatal: bool = True):
+        """MAV_CMD_DO_SET_MODE to `mode` (a HEARTBEAT custom_mode; the profile gives the params)."""
         v = self.vehicle
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.tel.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if v.autopilot == detect.PX4:
-            return self.command(mavlink.MAV_CMD_DO_SET_MODE, base, mode[0], mode[1], what=what, fatal=fatal)
-        return self.command(mavlink.MAV_CMD_DO_SET_MODE, base, mode[0], what=what, fatal=fatal)
+        return self.command(mavlink.MAV_CMD_DO_SET_MODE, base, *v.profile.set_mode_params(mode), what=what,
+                            fatal=fatal)
 
     def read_param(self, name: str, timeout_s: float = 3.0):
         r = self.params.read(name, self.clock())
         self._spin(lambda: r.done, timeout_s, f"read parameter {name}")
         return None if r.timed_out else r.value
 
-    def _wait_heartbeat_mode(self, mode: tuple, timeout_s: float, what: str) -> None:
+    def _wait_heartbeat_mode(self, mode: int, timeout_s: float, what: str) -> None:
         v = self.vehicle
         self._spin(lambda: self.tel.heartbeat is not None and v.in_mode(self.tel.heartbeat.custom_mode, mode)
                    and self.tel.heartbeat.seq > self._mode_cmd_seq, timeout_s, what)
@@ -295,7 +295,7 @@ class Flight(EventLoop):
             raise FlightAbort(str(e), code=2, land=False) from None
         self.vehicle = v
         self.cmds = CommandClient(self.conn, v.system, v.component)
-        self.params = ParamClient(self.conn, v.system, v.component, bytewise=(v.autopilot == detect.PX4))
+        self.params = ParamClient(self.conn, v.system, v.component, bytewise=v.profile.param_bytewise)
         self.guard = LinkGuard(self.conn, v.system, v.component, max_rtt_s=cfg.max_rtt_s or float("inf"),
                                say=self.say)
         # 2. what is it: AUTOPILOT_VERSION (version, capabilities)
@@ -307,22 +307,18 @@ class Flight(EventLoop):
             except FlightAbort:
                 pass
         if tel.version is not None:
-            v.version = detect.version_tuple(tel.version.flight_sw_version)
-            v.capabilities = tel.version.capabilities
-            v.bundled_sim = (tel.version.vendor_id, tel.version.product_id) == (detect.SIM_VENDOR_ID,
-                                                                                detect.SIM_PRODUCT_ID)
+            v.identify(tel.version)
             tel.rotor_speeds = v.bundled_sim
             self.deterministic = v.bundled_sim
             if v.bundled_sim:
                 # its frame always ends with LOCAL_POSITION_NED (docs/sim_vehicle.md): wait for it even on a
                 # busy machine rather than answer with last frame's position (a lost one still times out)
                 tel.pair_wait_s = 0.05
-        self.say(f"vehicle: {v.label}; mode {detect.mode_name(v.autopilot, hb.custom_mode)}, "
+        self.say(f"vehicle: {v.label}; mode {v.mode_name(hb.custom_mode)}, "
                  f"{'armed' if hb.armed else 'disarmed'}")
-        if cfg.output == "actuator":
-            refusal = v.actuator_refusal()
-            if refusal:
-                raise FlightAbort(refusal, code=2, land=False)
+        refusal = outputs.get(cfg.output).refusal(v)
+        if refusal:
+            raise FlightAbort(refusal, code=2, land=False)
         # 3. configure: parameters, thrust scaling, telemetry rates
         self.goto("configure")
         for name, value in cfg.set_params:
@@ -356,7 +352,7 @@ class Flight(EventLoop):
             if not tel.armed or tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
                 raise FlightAbort("--resume: the vehicle is not flying (armed, in the air); fly without --resume",
                                   code=2, land=False)
-            self.say(f"resume: taking over in {detect.mode_name(v.autopilot, tel.heartbeat.custom_mode)} at "
+            self.say(f"resume: taking over in {v.mode_name(tel.heartbeat.custom_mode)} at "
                      f"{tuple(round(a, 3) for a in self.start_xyz)} (paper frame)")
         else:
             why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
@@ -376,10 +372,10 @@ class Flight(EventLoop):
             self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
             self._spin(lambda: tel.armed, 3.0, "wait for the armed HEARTBEAT")
         mode = v.offboard_mode(cfg.gps)
-        self.goto("offboard", f"request {detect.mode_name(v.autopilot, self._custom(mode))}")
+        self.goto("offboard", f"request {v.mode_name(mode)}")
         self._mode_cmd_seq = tel.n_heartbeats     # only heartbeats handled after the request count
         if not (cfg.resume and v.in_mode(tel.heartbeat.custom_mode, mode)):
-            self.set_mode(mode, what=f"set mode {detect.mode_name(v.autopilot, self._custom(mode))}")
+            self.set_mode(mode, what=f"set mode {v.mode_name(mode)}")
             self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")
         self.offboard = mode
         self.in_control = True             # from now on leaving the mode or disarming ends the flight
@@ -397,15 +393,10 @@ class Flight(EventLoop):
         t_end = max(t_arr + cfg.hold_s, self.step_t0 + cfg.min_step_s)
         self._spin(lambda: tel.t_s >= t_end, (t_end - tel.t_s) + 30.0, "hold", vehicle_time=True)
         if not cfg.land:
-            self.say("--no-land: leaving the vehicle in offboard at the target; the offboard-loss failsafe "
-                     "takes over when we stop streaming")
+            self.say(f"--no-land: leaving the vehicle in offboard at the target; the offboard-loss failsafe "
+                     f"({v.profile.offboard_loss_param}) takes over when we stop streaming")
             return
         self._land_sequence()
-
-    def _custom(self, mode):
-        if self.vehicle.autopilot == detect.PX4:
-            return (mode[0] << 16) | (mode[1] << 24)
-        return mode[0]
 
     def _arrived(self) -> bool:
         st, tgt = self.tel.state, self.target_abs
@@ -414,10 +405,11 @@ class Flight(EventLoop):
 
     def _request_land(self, fatal=True, timeout_s=5.0):
         v = self.vehicle
-        if v.autopilot == detect.PX4:
+        if v.profile.land_with_command:
             return self.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan,
                                 what="land (MAV_CMD_NAV_LAND)", fatal=fatal, timeout_s=timeout_s)
-        return self.set_mode((detect.AP_LAND, 0), what="set mode LAND", fatal=fatal)
+        land = v.profile.land_mode()
+        return self.set_mode(land, what=f"set mode {v.mode_name(land)}", fatal=fatal)
 
     def _land_sequence(self) -> None:
         tel = self.tel
@@ -441,7 +433,8 @@ class Flight(EventLoop):
 
     def _set_param(self, name: str, value: float) -> None:
         """PARAM_SET, confirmed by the echoed PARAM_VALUE (reference §4.2: no COMMAND_ACK for parameters); the
-        type is the one the vehicle reported, and INT32 goes bytewise on PX4, as a C cast on ArduPilot."""
+        type is the one the vehicle reported, and integers go in the profile's encoding (PX4 bytewise,
+        ArduPilot a C cast)."""
         p = self.params
         r = p.read(name, self.clock())
         self._spin(lambda: r.done, 3.0, f"read parameter {name}")
@@ -454,8 +447,7 @@ class Flight(EventLoop):
                      mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8):
             if value != int(value):
                 raise FlightAbort(f"--param {name}={value:g}: {name} is an integer parameter", code=2, land=False)
-            if p.bytewise:
-                wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+            wire = self.vehicle.profile.encode_int(int(value))
         for _ in range(3):
             p.values.pop(name, None)
             self.conn.send(self.conn.mav.param_set_encode(self.vehicle.system, self.vehicle.component,
@@ -473,19 +465,12 @@ class Flight(EventLoop):
     def _thrust_scaling(self) -> float:
         """T_max [N] such that thrust = U1 / T_max; see offboard.py and docs/flying-real-vehicles.md."""
         cfg, v = self.cfg, self.vehicle
-        if cfg.output == "actuator":
+        if not outputs.get(cfg.output).hover_scaled:
             return self.airframe.thrust_max_N
-        if v.autopilot == detect.ARDUPILOT:
-            opts = self.read_param("GUID_OPTIONS")
-            if opts is None:
-                raise FlightAbort("cannot read GUID_OPTIONS: refusing to guess what SET_ATTITUDE_TARGET.thrust "
-                                  "means on this ArduPilot", code=2, land=False)
-            if not int(opts) & 8:
-                raise FlightAbort(f"ArduPilot GUID_OPTIONS = {int(opts)}: bit 3 (value 8) is clear, so "
-                                  "SET_ATTITUDE_TARGET.thrust is a climb-rate command, not thrust. Set "
-                                  "GUID_OPTIONS to include 8 (e.g. `quadlink fly --param GUID_OPTIONS=8`, or "
-                                  "`param set GUID_OPTIONS 8` in MAVProxy) and retry", code=2, land=False)
-        name = "MPC_THR_HOVER" if v.autopilot == detect.PX4 else "MOT_THST_HOVER"
+        why = v.profile.thrust_refusal(self.read_param)
+        if why:
+            raise FlightAbort(why, code=2, land=False)
+        name = v.profile.hover_thrust_param
         if cfg.hover_throttle is not None:
             hover, src = cfg.hover_throttle, "--hover-throttle"
         else:

@@ -11,7 +11,6 @@ import time
 
 from quadlink.core.mixer import mix
 from quadlink.core.model import PSI
-from quadlink.offboard import detect
 from quadlink.offboard.safety import FlightAbort
 
 # one log row per controller tick (same leading columns as quadlink.sim.closedloop.LOG_COLUMNS, plus the phase and
@@ -138,8 +137,8 @@ class EventLoop:
                 v = self.vehicle
                 if not v.in_mode(hb.custom_mode, self.offboard):
                     self.in_control = False
-                    raise FlightAbort(f"the vehicle left {detect.mode_name(v.autopilot, self._custom(self.offboard))}"
-                                      f" (now {detect.mode_name(v.autopilot, hb.custom_mode)}): a pilot, GCS or "
+                    raise FlightAbort(f"the vehicle left {v.mode_name(self.offboard)}"
+                                      f" (now {v.mode_name(hb.custom_mode)}): a pilot, GCS or "
                                       f"failsafe took over; not fighting it", land=False)
                 if not hb.armed:
                     self.in_control = False

@@ -18,7 +18,7 @@ import signal
 from dataclasses import dataclass
 
 from quadlink.link import mavlink
-from quadlink.offboard.detect import Vehicle, mode_name
+from quadlink.offboard.detect import Vehicle
 
 
 class FlightAbort(Exception):
@@ -67,7 +67,7 @@ def prearm_refusal(vehicle: Vehicle, heartbeat, landed_state) -> str | None:
                  mavlink.MAV_STATE_EMERGENCY: "EMERGENCY", mavlink.MAV_STATE_FLIGHT_TERMINATION: "TERMINATION"}
         return f"the vehicle reports system_status {names[heartbeat.system_status]}: not safe to arm"
     if not vehicle.armable_mode(heartbeat.custom_mode):
-        return (f"the vehicle is in {mode_name(vehicle.autopilot, heartbeat.custom_mode)}, not a mode this "
+        return (f"the vehicle is in {vehicle.mode_name(heartbeat.custom_mode)}, not a mode this "
                 f"controller expects to take over from (switch it to a manual/hold mode first)")
     return None
 

@@ -1,0 +1,241 @@
+"""What an autopilot is, to quadlink: the profile both `quadlink fly` (the client) and `sim_vehicle` (the
+bundled vehicle that impersonates it) read, and the registry that finds one.
+
+A profile is a class with the attributes in PROFILE_ATTRIBUTES and the methods of AutopilotProfile. One module
+per autopilot (quadlink/autopilots/px4.py, ardupilot.py) defines one and calls `register(...)`; the package
+imports every module in it, so a new autopilot is one new file (docs/sim_vehicle.md, "Adding an autopilot").
+
+Two vocabularies meet here:
+- the autopilot's own: HEARTBEAT.custom_mode numbers and mode names, taken from pymavlink's tables
+  (pymavlink.mavutil: mode_mapping_acm, px4_map, PX4_CUSTOM_*_MODE_*) rather than written by hand;
+- sim_vehicle's internal behaviour names (one per onboard behaviour, sim_vehicle/modes.py): IDLE, HOLD,
+  TAKEOFF, LAND, RTL, OFFBOARD, GUIDED, GUIDED_NOGPS, ALT_HOLD, POSHOLD, BRAKE, POSCTL, ALTCTL.
+  `custom_mode(behaviour)` / `decode_mode(...)` translate between them.
+
+The bundled vehicle's identity (AUTOPILOT_VERSION vendor/product id) is not an autopilot: it lives here too,
+since both sides need it and it is the same in every personality.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+import struct
+
+from quadlink.link import mavlink as ml
+
+# The bundled sim_vehicle identifies itself in AUTOPILOT_VERSION with the pid.codes open-source vendor id and
+# its own product id; it acts on SET_ACTUATOR_CONTROL_TARGET in every personality (docs/sim_vehicle.md).
+SIM_VENDOR_ID, SIM_PRODUCT_ID = 0x1209, 0x5156
+
+_F = struct.Struct("<f")
+_I = struct.Struct("<i")
+
+# Every profile defines all of these (checked by register(); tests/test_autopilots.py compares them).
+PROFILE_ATTRIBUTES = (
+    # identity
+    "name", "label", "mav_autopilot", "sw_version", "caps", "home",
+    # parameters
+    "param_bytewise", "param_column", "hover_thrust_param", "offboard_loss_param",
+    # client: modes and rules
+    "land_with_command", "actuator_max_version", "thrust_meaning",
+    # vehicle: behaviour rules
+    "boot_mode", "after_takeoff_mode", "arm_mode_switch", "armable_modes", "stream_modes",
+    "setpoint_modes", "attitude_only_modes", "position_frames", "rates_all_or_none", "thrust_min_as_thrust",
+    "target_ends_mode", "reposition_hold_mode", "reposition_modes", "extra_sensor_health",
+    "request_data_stream",
+)
+
+
+class CommandRefused(Exception):
+    """A command the profile's rules refuse: `result` is the MAV_RESULT, str() the reason."""
+
+    def __init__(self, result: int, reason: str):
+        super().__init__(reason)
+        self.result = result
+
+
+class AutopilotProfile:
+    """Base class: the shared parts; subclasses set the attributes in PROFILE_ATTRIBUTES and the mode tables."""
+
+    # identity -----------------------------------------------------------------------------------------------
+    name = ""                    # --autopilot value
+    label = ""                   # for people ("PX4")
+    mav_autopilot = -1           # HEARTBEAT.autopilot (MAV_AUTOPILOT_*)
+    sw_version = (0, 0, 0)       # what the bundled vehicle reports in AUTOPILOT_VERSION
+    caps = 0                     # MAV_PROTOCOL_CAPABILITY_* the bundled vehicle advertises
+    home = (0.0, 0.0, 0.0)       # this autopilot's SITL default home (lat deg, lon deg, alt m AMSL)
+    # parameters ---------------------------------------------------------------------------------------------
+    param_bytewise = True        # INT params travel as float32 bit patterns (PX4) or as a C cast (ArduPilot)
+    param_column = ""            # the ParamDef column with this autopilot's parameter names (sim_vehicle/params.py)
+    hover_thrust_param = ""      # normalized hover thrust, 0..1 (thrust scaling of attitude/rates outputs)
+    offboard_loss_param = ""     # the setpoint-stream loss timeout [s]
+    # client rules -------------------------------------------------------------------------------------------
+    land_with_command = True     # land with MAV_CMD_NAV_LAND (else: switch to land_mode)
+    actuator_max_version = None  # newest (major, minor) that acts on SET_ACTUATOR_CONTROL_TARGET; None = never
+    thrust_meaning = ""          # what SET_ATTITUDE_TARGET.thrust means here (log line, docs)
+    # vehicle (sim_vehicle) rules, in behaviour names --------------------------------------------------------
+    boot_mode = "HOLD"
+    after_takeoff_mode = "HOLD"
+    arm_mode_switch: dict = {}   # arming in this mode first switches to that one (PX4: LAND/RTL -> HOLD)
+    armable_modes = None         # None = any mode
+    stream_modes = ()            # modes that can be entered or armed in only while setpoints stream (PX4 OFFBOARD)
+    setpoint_modes = None        # modes that act on setpoints (None = every mode takes the stream)
+    attitude_only_modes = ()     # modes that accept only SET_ATTITUDE_TARGET
+    position_frames = (ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_BODY_NED)
+    rates_all_or_none = False    # SET_ATTITUDE_TARGET: a partial set of body rates is refused
+    thrust_min_as_thrust = 0.0   # lowest SET_ATTITUDE_TARGET.thrust accepted when it means thrust
+    target_ends_mode: dict = {}  # a new setpoint in this mode switches to that one (ArduPilot TAKEOFF -> GUIDED)
+    reposition_hold_mode = None  # DO_REPOSITION: hold there in this mode; None = a position target ...
+    reposition_modes = ()        # ... accepted only in these modes
+    extra_sensor_health = 0      # SYS_STATUS health bits this autopilot sets beyond the sensors
+    request_data_stream = False  # answers REQUEST_DATA_STREAM (ArduPilot) or ignores it (PX4)
+
+    # ---------------------------------------------------------------------- client: HEARTBEAT.custom_mode
+    def mode_name(self, custom_mode: int) -> str:
+        raise NotImplementedError
+
+    def mode_key(self, custom_mode: int) -> tuple:
+        """What identifies the mode (two custom_mode values with the same key are the same mode)."""
+        raise NotImplementedError
+
+    def in_mode(self, custom_mode: int, wanted: int) -> bool:
+        return self.mode_key(custom_mode) == self.mode_key(wanted)
+
+    def set_mode_params(self, custom_mode: int) -> tuple:
+        """MAV_CMD_DO_SET_MODE param2.. for this mode (param1 is MAV_MODE_FLAG_CUSTOM_MODE_ENABLED [| ARMED])."""
+        raise NotImplementedError
+
+    def offboard_mode(self, gps: bool = True) -> int:
+        """custom_mode of the mode an offboard controller flies in."""
+        raise NotImplementedError
+
+    def land_mode(self) -> int:
+        raise NotImplementedError
+
+    def hold_mode(self) -> int:
+        raise NotImplementedError
+
+    def armable(self, custom_mode: int) -> bool:
+        """True if a client may arm and take over from this mode (anything else is unexpected: refuse)."""
+        raise NotImplementedError
+
+    def thrust_refusal(self, read_param) -> str | None:
+        """None if SET_ATTITUDE_TARGET.thrust means thrust here, else why not. read_param(name) -> value|None."""
+        return None
+
+    # ---------------------------------------------------------------------- parameters
+    def encode_int(self, v: int) -> float:
+        """An integer parameter value as the float PARAM_VALUE / PARAM_SET carry on this autopilot."""
+        if self.param_bytewise:
+            return _F.unpack(_I.pack(int(v)))[0]
+        return float(int(v))
+
+    def decode_int(self, f: float) -> int:
+        if self.param_bytewise:
+            return _I.unpack(_F.pack(f))[0]
+        return int(round(f))
+
+    def param_name(self, pdef) -> str | None:
+        """The name a sim_vehicle ParamDef has on this autopilot (None: not shown here)."""
+        return getattr(pdef, self.param_column)
+
+    # ---------------------------------------------------------------------- vehicle: behaviours <-> modes
+    def custom_mode(self, mode: str) -> int:
+        """HEARTBEAT.custom_mode the bundled vehicle reports in behaviour `mode`."""
+        raise NotImplementedError
+
+    def decode_mode(self, base_mode: int, custom_main: float, custom_sub: float) -> str | None:
+        """DO_SET_MODE params -> behaviour name, None if unknown/unsupported."""
+        raise NotImplementedError
+
+    def decode_set_mode(self, base_mode: int, custom_mode: int) -> str | None:
+        """SET_MODE message fields -> behaviour name, None if unknown/unsupported."""
+        raise NotImplementedError
+
+    def base_mode(self, mode: str, armed: bool) -> int:
+        raise NotImplementedError
+
+    def mode_label(self, mode: str) -> str:
+        """The autopilot's name for behaviour `mode` (STATUSTEXT "Mode ...")."""
+        return self.mode_name(self.custom_mode(mode))
+
+    def system_status(self, armed: bool, landed: bool, failsafe: bool) -> int:
+        if failsafe and armed:
+            return ml.MAV_STATE_CRITICAL
+        if not armed:
+            return ml.MAV_STATE_STANDBY
+        return ml.MAV_STATE_ACTIVE
+
+    def flight_sw_version(self) -> int:
+        a, b, c = self.sw_version
+        return (a << 24) | (b << 16) | (c << 8) | ml.FIRMWARE_VERSION_TYPE_OFFICIAL
+
+    def landed_disarm_delay_s(self, params) -> float:
+        """How long after touchdown the vehicle disarms; params: sim_vehicle's ParamTable (SI keys)."""
+        raise NotImplementedError
+
+    def attitude_thrust_is_thrust(self, params) -> bool:
+        """True if SET_ATTITUDE_TARGET.thrust is thrust, False if a climb-rate command (ArduPilot, bit 3 clear)."""
+        return True
+
+    def takeoff_alt_m(self, mode: str, param7: float, home_alt_m: float, default_alt_m: float) -> float:
+        """MAV_CMD_NAV_TAKEOFF altitude above home; raises CommandRefused."""
+        raise NotImplementedError
+
+
+def pymavlink_mavutil():
+    """pymavlink.mavutil, the source of the mode tables. It picks its wire dialect from MAVLINK20 once, at
+    import; quadlink speaks MAVLink 2 only (quadlink.link), so a process that loads the profiles first must not
+    leave mavutil on the MAVLink 1 dialect for later mavutil connections: MAVLINK20 defaults to 1 here."""
+    os.environ.setdefault("MAVLINK20", "1")
+    return importlib.import_module("pymavlink.mavutil")
+
+
+def version_tuple(flight_sw_version: int) -> tuple:
+    """AUTOPILOT_VERSION.flight_sw_version (major<<24 | minor<<16 | patch<<8 | type) -> (major, minor, patch)."""
+    v = int(flight_sw_version)
+    return (v >> 24) & 0xFF, (v >> 16) & 0xFF, (v >> 8) & 0xFF
+
+
+# ------------------------------------------------------------------------------ registry
+_BY_NAME: dict = {}
+
+
+def register(profile: AutopilotProfile) -> AutopilotProfile:
+    """Add a profile (an instance); one-line ValueError if it lacks an attribute or clashes with another."""
+    own = [vars(k) for k in type(profile).__mro__ if k not in (AutopilotProfile, object)] + [vars(profile)]
+    missing = [a for a in PROFILE_ATTRIBUTES if not any(a in d for d in own)]
+    if missing:
+        raise ValueError(f"autopilot profile {type(profile).__name__} does not set {', '.join(missing)}")
+    if not profile.name:
+        raise ValueError(f"autopilot profile {type(profile).__name__} has an empty name")
+    for other in _BY_NAME.values():
+        if other.name != profile.name and other.mav_autopilot == profile.mav_autopilot:
+            raise ValueError(f"autopilot profile {profile.name!r}: HEARTBEAT autopilot {profile.mav_autopilot} "
+                             f"is already {other.name!r}")
+    _BY_NAME[profile.name] = profile
+    return profile
+
+
+def unregister(name: str) -> None:
+    _BY_NAME.pop(name, None)
+
+
+def names() -> tuple:
+    return tuple(_BY_NAME)
+
+
+def profiles() -> tuple:
+    return tuple(_BY_NAME.values())
+
+
+def by_name(name: str) -> AutopilotProfile:
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise ValueError(f"--autopilot must be one of {', '.join(_BY_NAME)}, got {name!r}") from None
+
+
+def by_heartbeat(mav_autopilot: int) -> AutopilotProfile | None:
+    """The profile of HEARTBEAT.autopilot, None if no profile claims it."""
+    return next((p for p in _BY_NAME.values() if p.mav_autopilot == mav_autopilot), None)
