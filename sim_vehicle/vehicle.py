@@ -6,8 +6,8 @@ Loops: real time (`--speedup F`, F = 0 as fast as possible) here, lockstep in si
 """
 from __future__ import annotations
 
+import logging
 import re
-import sys
 import time
 from dataclasses import dataclass
 
@@ -26,6 +26,7 @@ from sim_vehicle.services import Services
 from sim_vehicle.telemetry import DEFAULT_HZ, Streams, Telemetry
 
 DEFAULT_OUTS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
+_log = logging.getLogger("sim_vehicle")
 LOG_LINES_PER_S = 20          # stderr budget (hostile input must not turn into a log flood)
 POLL_BUDGET_S = 0.002         # at most this long handling input before physics/telemetry get their turn
 POLL_CHUNK = 32               # datagrams per link per round
@@ -137,8 +138,7 @@ class Vehicle:
             return
         if now - self._log_window[0] >= 1.0:           # at most LOG_LINES_PER_S lines a second in all
             if self._log_window[2]:
-                print(f"sim_vehicle: [{self.t_us / 1e6:9.3f}] ({self._log_window[2]} log lines suppressed)",
-                      file=sys.stderr, flush=True)
+                _log.warning("sim_vehicle: [%9.3f] (%d log lines suppressed)", self.t_us / 1e6, self._log_window[2])
             self._log_window = [now, 0, 0]
         if self._log_window[1] >= LOG_LINES_PER_S:
             self._log_window[2] += 1
@@ -147,7 +147,7 @@ class Vehicle:
         if len(self._log_times) > 4096:
             self._log_times.clear()
         self._log_times[k] = now
-        print(f"sim_vehicle: [{self.t_us / 1e6:9.3f}] {text}", file=sys.stderr, flush=True)
+        _log.info("sim_vehicle: [%9.3f] %s", self.t_us / 1e6, text)
 
     def statustext(self, severity: int, text: str, refusal: bool = False) -> None:
         """STATUSTEXT on every link. refusal=True (answers to requests a peer can repeat at will): at most one a

@@ -16,8 +16,8 @@ our monotonic clock. So lockstep flights take the same vehicle time as real-time
 from __future__ import annotations
 
 import array
+import logging
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -95,12 +95,15 @@ class FlightResult:
         return None if ta is None or tb is None else tb - ta
 
 
+_log = logging.getLogger("quadlink.offboard")
+
+
 class Flight(EventLoop):
     """The state machine (phases, commands, landing) over EventLoop's tick (loop.py)."""
 
     def __init__(self, cfg: FlyConfig, conn: MavConnection | None = None, out=None):
         self.cfg = cfg
-        self.out = out or sys.stderr
+        self.out = out                     # an explicit stream (tests, benches); None: the quadlink.offboard logger
         self.airframe = cfg.airframe or load_airframe()
         self.gains = cfg.gains or load_gains()
         self.coeffs = coefficients(self.airframe)
@@ -153,7 +156,10 @@ class Flight(EventLoop):
             return
         t = self.tel.t_s
         ts = f"t={t:8.3f}s" if t >= 0 else "t=   --   "
-        print(f"[fly] {ts} {text}", file=self.out, flush=True)
+        if self.out is not None:
+            print(f"[fly] {ts} {text}", file=self.out, flush=True)
+        else:
+            _log.log(logging.ERROR if text.startswith("ABORT") else logging.INFO, "[fly] %s %s", ts, text)
 
     def _on_text(self, severity, text):
         self.say(f"vehicle: {text}")
