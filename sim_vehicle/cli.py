@@ -9,6 +9,7 @@ import math
 import signal
 import sys
 
+from quadlink import autopilots
 from quadlink.link import LinkError, parse_endpoint, parse_signing_key
 from quadlink.core.params import ParamError, load_airframe, load_gains
 
@@ -42,7 +43,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="sim-vehicle", description=__doc__.splitlines()[0])
-    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4", help="personality (default px4)")
+    p.add_argument("--autopilot", choices=autopilots.names(), default="px4", help="personality (default px4)")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id 1..254 (component is always 1)")
     p.add_argument("--out", action="append", metavar="URL",
                    help="link (repeatable; replaces the defaults %s). udpin:/udpout:/tcp:/tcpin: or "

@@ -10,6 +10,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 from conftest import PYTHON, free_udp_port  # noqa: E402
+from quadlink import autopilots  # noqa: E402
 
 
 def recv(conn, type_, timeout_s=10.0, cond=None):

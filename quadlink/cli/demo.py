@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from quadlink import autopilots, outputs
 from quadlink.offboard.offboard import OUTPUTS
 from quadlink.cli import procs
 
@@ -30,7 +31,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
     p.add_argument("--output", choices=OUTPUTS, default="actuator",
                    help="setpoint type (default actuator: the paper's full U1..U4, comparable to simulate)")
-    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4", help="vehicle personality")
+    p.add_argument("--autopilot", choices=autopilots.names(), default="px4", help="vehicle personality")
     p.add_argument("--rate-hz", type=float, default=250.0, metavar="HZ", help="controller and telemetry rate")
     p.add_argument("--quiet", action="store_true", help="no per-transition log lines")
     p.set_defaults(run=run)
@@ -71,7 +72,8 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     airframe, gains = load_airframe(), load_gains()
     lockstep = not args.realtime
-    params = (("GUID_OPTIONS", 8.0),) if args.autopilot == "ardupilot" and args.output != "actuator" else ()
+    # what makes SET_ATTITUDE_TARGET.thrust mean thrust on this autopilot (ArduPilot: GUID_OPTIONS bit 3)
+    params = autopilots.by_name(args.autopilot).thrust_setup_params if outputs.get(args.output).hover_scaled else ()
     # bind our udpin port first (port 0: the kernel picks a free one, no race), then start the vehicle
     # sending to it
     from quadlink.link import MavConnection

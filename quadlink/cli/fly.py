@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 
+from quadlink import autopilots
 from quadlink.core.frames import flip_vec
 from quadlink.offboard.offboard import OUTPUTS
 from quadlink.offboard.safety import Fence
@@ -39,7 +40,7 @@ def add_arguments(p) -> None:
     p.add_argument("--output", choices=OUTPUTS, default="attitude",
                    help="attitude (SET_ATTITUDE_TARGET q+thrust), rates (body rates+thrust) or actuator "
                         "(SET_ACTUATOR_CONTROL_TARGET U1..U4; bundled vehicle and PX4 <= 1.13 only)")
-    p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), default="auto",
+    p.add_argument("--autopilot", choices=("auto", *autopilots.names()), default="auto",
                    help="autopilot rules to follow (auto: detected from the HEARTBEAT)")
     p.add_argument("--rate-hz", type=float, default=250.0, help="controller and telemetry rate (default 250)")
     p.add_argument("--hold", type=float, default=5.0, metavar="S", help="hold at the target for S s (default 5)")

@@ -487,7 +487,8 @@ class Flight(EventLoop):
         if not (0.05 <= float(hover) <= 0.95):
             raise FlightAbort(f"hover throttle {src} = {hover!r} is outside 0.05..0.95", code=2, land=False)
         t_max = self.airframe.weight_N / float(hover)
-        self.say(f"thrust scaling: {src} = {float(hover):.4f} -> thrust = U1 / {t_max:.3f} N")
+        self.say(f"thrust scaling: {src} = {float(hover):.4f} -> thrust = U1 / {t_max:.3f} N "
+                 f"({v.profile.label}: {v.profile.thrust_meaning})")
         return t_max
 
     def _request_telemetry(self) -> None:
