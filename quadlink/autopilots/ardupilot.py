@@ -53,6 +53,7 @@ class ArduPilot(AutopilotProfile):
     land_with_command = False
     actuator_max_version = None
     thrust_meaning = "normalized collective thrust 0..1 (GUID_OPTIONS bit 3 set)"
+    thrust_setup_params = (("GUID_OPTIONS", float(GUID_OPTIONS_THRUST)),)
     boot_mode = "IDLE"
     after_takeoff_mode = "GUIDED"
     arm_mode_switch: dict = {}

@@ -37,7 +37,7 @@ PROFILE_ATTRIBUTES = (
     # parameters
     "param_bytewise", "param_column", "hover_thrust_param", "offboard_loss_param",
     # client: modes and rules
-    "land_with_command", "actuator_max_version", "thrust_meaning",
+    "land_with_command", "actuator_max_version", "thrust_meaning", "thrust_setup_params",
     # vehicle: behaviour rules
     "boot_mode", "after_takeoff_mode", "arm_mode_switch", "armable_modes", "stream_modes",
     "setpoint_modes", "attitude_only_modes", "position_frames", "rates_all_or_none", "thrust_min_as_thrust",
@@ -73,6 +73,7 @@ class AutopilotProfile:
     land_with_command = True     # land with MAV_CMD_NAV_LAND (else: switch to land_mode)
     actuator_max_version = None  # newest (major, minor) that acts on SET_ACTUATOR_CONTROL_TARGET; None = never
     thrust_meaning = ""          # what SET_ATTITUDE_TARGET.thrust means here (log line, docs)
+    thrust_setup_params = ()     # (name, value) PARAM_SETs that make it mean thrust (the demo sets them)
     # vehicle (sim_vehicle) rules, in behaviour names --------------------------------------------------------
     boot_mode = "HOLD"
     after_takeoff_mode = "HOLD"

@@ -72,6 +72,7 @@ class PX4(AutopilotProfile):
     land_with_command = True
     actuator_max_version = (1, 13)
     thrust_meaning = "normalized collective thrust 0..1"
+    thrust_setup_params = ()
     boot_mode = "HOLD"
     after_takeoff_mode = "HOLD"
     arm_mode_switch = {"LAND": "HOLD", "RTL": "HOLD"}
