@@ -9,8 +9,8 @@ constants from it rather than importing pymavlink yourself, so MAVLINK20 is set 
 """
 from quadlink.link.connection import LinkStats, MavConnection, mavlink
 from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint
-from quadlink.link.signing import parse_signing_key, signing_timestamp_now
+from quadlink.link.signing import SigningState, parse_signing_key, signing_timestamp_now
 from quadlink.link.tlog import TlogWriter
 
 __all__ = ["Endpoint", "LinkError", "LinkStats", "MavConnection", "TlogWriter", "mavlink", "parse_endpoint",
-           "parse_signing_key", "signing_timestamp_now"]
+           "parse_signing_key", "signing_timestamp_now", "SigningState"]

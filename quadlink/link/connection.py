@@ -15,16 +15,26 @@ Semantics
 - udpout sends to HOST:PORT from an ephemeral port (bound to 127.0.0.1 when HOST is loopback, so nothing
          listens on other interfaces); replies are read on the same socket.
 - tcp    client; connects at construction (retrying until connect_timeout_s).
-- tcpin  server; accepts any number of clients, sends to all, one parser per client.
+- tcpin  server; accepts up to `max_tcp_clients` clients (default 8; more are accepted and closed at once,
+         counted `tcp_refused`), sends to all, one parser per client.
+- TCP writes never block: each connection has a send queue of at most `max_tx_queue_bytes` (default 256 KiB),
+  flushed from `poll` and `send`; a tcpin client whose queue overflows (it does not read, or reads slower than
+  we send) is dropped and counted (`tcp_slow_dropped`); on a `tcp` client link the packet that does not fit
+  is dropped instead (`tx_queue_dropped`), so the one connection survives a stall of the other side.
 - Each UDP datagram is parsed on its own: a packet cut short at the end of a datagram is counted as
   truncated and discarded, it never poisons the next datagram.
 - No pymavlink exception escapes `poll`: bad prefixes, wrong lengths, CRC failures, bad signatures are
   counted in `stats` (robust parsing; anything else raised by the parser is caught and counted too).
 
-Signing (reference §5): `setup_signing(key32, link_id, sign_outgoing, allow_unsigned)`. Unlike pymavlink's
-own `check_signature`, the signature is verified *before* the per-stream timestamp is advanced, so a forged or
-bit-flipped signature block (the CRC does not cover it) cannot push the stream timestamp into the future and
-lock the real sender out.
+Signing (reference §5): `setup_signing(key32, link_id, sign_outgoing, allow_unsigned, state=...)`. Pass one
+`SigningState` to every link of a program: then they share one replay table and one clock-based timestamp
+(PX4 and ArduPilot do the same; signing.py). Unlike pymavlink's own `check_signature`, the signature is
+verified *before* the per-stream timestamp is advanced, so a forged or bit-flipped signature block (the CRC
+does not cover it) cannot push the stream timestamp into the future and lock the real sender out. A packet
+that carries a signature which does not verify (wrong key, replay, stale) is always refused, whatever
+`allow_unsigned` says; only packets without a signature go to `allow_unsigned`. On a udpin link with signing
+on, only correctly signed packets create or refresh a peer (unless `unsigned_peers=True`: a program that
+accepts unsigned input anyway), so unsigned exempt messages (RADIO_STATUS) cannot push a keyed peer out.
 """
 from __future__ import annotations
 
@@ -37,12 +47,14 @@ from typing import Callable
 
 os.environ["MAVLINK20"] = "1"
 from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
-from quadlink.link.signing import KEY_LEN, signing_timestamp_now  # noqa: E402
+from quadlink.link.signing import KEY_LEN, SIGNING_EPOCH_UNIX_S, SIGNING_TICKS_PER_S, LinkSigning, SigningState  # noqa: E402
 from quadlink.link.parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
 from quadlink.link.tlog import TlogWriter  # noqa: E402
 
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
+MAX_TCP_CLIENTS = 8                  # tcpin default cap (sim-vehicle --max-tcp-clients)
+MAX_TX_QUEUE_BYTES = 256 * 1024      # per TCP connection: seconds of the bundled vehicle's default telemetry
 
 
 class MavConnection:
@@ -58,7 +70,8 @@ class MavConnection:
 
     def __init__(self, url: str | Endpoint, source_system: int = 1, source_component: int = 1, *,
                  tlog=None, tlog_clock_us: Callable[[], int] | None = None, max_peers: int = 16,
-                 connect_timeout_s: float = 5.0, rcvbuf_bytes: int = 1 << 22, tlog_rx: bool = True):
+                 connect_timeout_s: float = 5.0, rcvbuf_bytes: int = 1 << 22, tlog_rx: bool = True,
+                 max_tcp_clients: int = MAX_TCP_CLIENTS, max_tx_queue_bytes: int = MAX_TX_QUEUE_BYTES):
         self.endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
         self.stats = LinkStats()
         self.mav = new_parser(source_system, source_component, self)
@@ -66,6 +79,11 @@ class MavConnection:
         self._peers: dict = {}               # addr -> last time heard (udpin)
         self._dest = None                    # udpout destination
         self._clients: dict = {}             # tcpin: socket -> parser
+        self._txq: dict = {}                 # TCP: socket -> bytearray not yet accepted by the kernel
+        self._addrs: dict = {}               # tcpin: socket -> client address (msg._addr)
+        self.max_tcp_clients = int(max_tcp_clients)
+        self.max_tx_queue_bytes = int(max_tx_queue_bytes)
+        self._peers_need_sig = False         # udpin + signing: only signed packets make a peer
         self._sock: socket.socket | None = None
         self._listen: socket.socket | None = None
         self._rbuf = bytearray(_RECV_BUF)
@@ -137,7 +155,7 @@ class MavConnection:
                     raise LinkError(f"{ep}: cannot connect ({e.strerror or e})") from None
                 time.sleep(0.1)
         s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        s.settimeout(1.0)      # sends may block up to 1 s; receives are gated by select
+        s.setblocking(False)   # sends are queued (_tcp_send/_flush), receives gated by select
         self._sock = s
         self._clients[s] = self.mav
 
@@ -179,32 +197,50 @@ class MavConnection:
     # ------------------------------------------------------------------ signing
     def setup_signing(self, key: bytes, link_id: int = 0, sign_outgoing: bool = True,
                       allow_unsigned: Callable[[int], bool] | None = None,
-                      initial_timestamp: int | None = None) -> None:
+                      initial_timestamp: int | None = None, *, state: SigningState | None = None,
+                      unsigned_peers: bool = False) -> None:
         """Enable MAVLink 2 signing (reference §5). key: 32 bytes. allow_unsigned(msg_id) -> bool decides
-        whether an unsigned (or badly signed) packet is still accepted; None rejects all of them."""
+        whether a packet *without* a signature is still accepted (None: none is); a packet whose signature does
+        not verify is always refused. `state`: the program's SigningState shared by all its links (one replay
+        table, one timestamp); default a new one for this link. `initial_timestamp` (tests, tools): sign with
+        this timestamp and +1 per packet instead of the clock."""
         if not isinstance(key, (bytes, bytearray)) or len(key) != KEY_LEN:
             raise LinkError(f"signing key must be {KEY_LEN} bytes")
         if not 0 <= int(link_id) <= 255:
             raise LinkError(f"signing link_id must be in 0..255, got {link_id!r}")
-        sg = self.mav.signing
-        sg.secret_key = bytes(key)
-        sg.link_id = int(link_id)
-        sg.sign_outgoing = bool(sign_outgoing)
-        sg.timestamp = signing_timestamp_now() if initial_timestamp is None else int(initial_timestamp)
-        sg.allow_unsigned_callback = (None if allow_unsigned is None
-                                      else (lambda _mav, msg_id: bool(allow_unsigned(msg_id))))
+        if state is None:
+            if initial_timestamp is None:
+                state = SigningState(bytes(key))
+            else:
+                t0 = SIGNING_EPOCH_UNIX_S + int(initial_timestamp) / SIGNING_TICKS_PER_S
+                state = SigningState(bytes(key), clock=lambda: t0)
+        elif bytes(key) != state.secret_key:
+            raise LinkError("signing key differs from the shared signing state's key")
+        self.signing_state = state
+
+        def accept(mav, msg_id, _allow=allow_unsigned):
+            bad = getattr(mav, "sig_failed", False)      # set by SafeMAVLink.check_signature for this packet
+            mav.sig_failed = False
+            return not bad and _allow is not None and bool(_allow(msg_id))
+
+        sg = LinkSigning(state, link_id, sign_outgoing, accept)
+        self.mav.signing = sg
         for parser in self._clients.values():
             parser.signing = sg
+        self._peers_need_sig = not unsigned_peers
 
     def disable_signing(self) -> None:
-        sg = self.mav.signing
-        sg.secret_key = None
-        sg.sign_outgoing = False
-        sg.allow_unsigned_callback = None
+        self.mav.signing = mavlink.MAVLinkSigning()
+        for parser in self._clients.values():
+            parser.signing = self.mav.signing
+        self._peers_need_sig = False
+        self.signing_state = None
 
     @property
     def signing_enabled(self) -> bool:
         return self.mav.signing.secret_key is not None
+
+    signing_state: SigningState | None = None
 
     # ------------------------------------------------------------------ send
     def send(self, msg) -> None:
@@ -225,12 +261,7 @@ class MavConnection:
             targets = self._peers
         else:
             for c in list(self._clients):
-                try:
-                    c.sendall(buf)
-                    st.tx_packets += 1
-                except OSError:
-                    st.tx_errors += 1
-                    self._drop_client(c)
+                self._tcp_send(c, buf)
             return
         sendto = self._sock.sendto
         for addr in targets:
@@ -239,6 +270,58 @@ class MavConnection:
                 st.tx_packets += 1
             except OSError:
                 st.tx_errors += 1
+
+    def _tcp_send(self, c, buf) -> None:
+        """Send one packet on a TCP connection without blocking, or queue it (see the module docstring)."""
+        st = self.stats
+        q = self._txq.get(c)
+        if q:                                       # keep packet order: behind what is already waiting
+            if len(q) + len(buf) > self.max_tx_queue_bytes:
+                self._overflow(c)
+                return
+            q += buf
+            st.tx_packets += 1
+            self._flush(c)
+            return
+        try:
+            n = c.send(buf)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError:
+            st.tx_errors += 1
+            self._drop_client(c)
+            return
+        st.tx_packets += 1
+        if n < len(buf):
+            self._txq[c] = bytearray(buf[n:])
+
+    def _overflow(self, c) -> None:
+        if self.endpoint.kind == "tcpin":
+            self.stats.tcp_slow_dropped += 1
+            self._drop_client(c)
+        else:
+            self.stats.tx_queue_dropped += 1
+
+    def _flush(self, c) -> None:
+        q = self._txq.get(c)
+        if not q:
+            return
+        try:
+            n = c.send(q)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self.stats.tx_errors += 1
+            self._drop_client(c)
+            return
+        del q[:n]
+        if not q:
+            del self._txq[c]
+
+    @property
+    def tx_queued_bytes(self) -> int:
+        """Bytes waiting in the TCP send queues."""
+        return sum(len(q) for q in self._txq.values())
 
     # ------------------------------------------------------------------ receive
     def fileno(self) -> int:
@@ -259,6 +342,8 @@ class MavConnection:
         (UDP; the rest stay queued in the socket for the next call), maybe []."""
         if self._closed:
             return []
+        if self.signing_state is not None and self.signing_state.timestamp_file:
+            self.signing_state.maybe_save(time.monotonic())
         if self.endpoint.kind in ("udpin", "udpout"):
             if timeout_s > 0.0:
                 r, _, _ = select.select((self._sock,), (), (), timeout_s)
@@ -287,7 +372,9 @@ class MavConnection:
                 st.rx_oversize += 1
                 st.rx_bad += 1
                 continue
-            if self._parse(mav, view[:n], out, addr, datagram=True):
+            k = len(out)
+            if self._parse(mav, view[:n], out, addr, datagram=True) and (
+                    not self._peers_need_sig or any(m._signed for m in out[k:])):
                 if addr not in peers and len(peers) >= self.max_peers:
                     oldest = min(peers, key=peers.get)
                     del peers[oldest]
@@ -296,6 +383,8 @@ class MavConnection:
 
     def _poll_tcp(self, timeout_s: float) -> list:
         out: list = []
+        for c in list(self._txq):
+            self._flush(c)
         socks = list(self._clients)
         if self._listen is not None:
             socks.append(self._listen)
@@ -318,7 +407,7 @@ class MavConnection:
                 self._drop_client(s)
                 continue
             self.stats.rx_datagrams += 1
-            self._parse(self._clients[s], self._rview[:n], out, None, datagram=False)
+            self._parse(self._clients[s], self._rview[:n], out, self._addrs.get(s), datagram=False)
         return out
 
     def _accept(self) -> None:
@@ -326,14 +415,24 @@ class MavConnection:
             c, _addr = self._listen.accept()
         except OSError:
             return
+        if len(self._clients) >= self.max_tcp_clients:
+            self.stats.tcp_refused += 1               # over the cap: closed at once (documented default)
+            try:
+                c.close()
+            except OSError:
+                pass
+            return
         c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        c.settimeout(1.0)
+        c.setblocking(False)
         parser = new_parser(self.mav.srcSystem, self.mav.srcComponent, None)
         parser.signing = self.mav.signing
         self._clients[c] = parser
+        self._addrs[c] = _addr
 
     def _drop_client(self, c) -> None:
         self._clients.pop(c, None)
+        self._txq.pop(c, None)
+        self._addrs.pop(c, None)
         try:
             c.close()
         except OSError:
@@ -370,6 +469,8 @@ class MavConnection:
         if self._closed:
             return
         self._closed = True
+        if self.signing_state is not None:
+            self.signing_state.save()            # persisted at shutdown (no-op without a timestamp file)
         for c in list(self._clients):
             self._drop_client(c)
         for s in (self._sock, self._listen):

@@ -38,6 +38,9 @@ class LinkStats:
     rx_oversize: int = 0         # UDP datagram longer than MAX_DATAGRAM_BYTES, dropped unparsed
     tx_packets: int = 0
     tx_errors: int = 0           # send failed (no route, buffer full, peer gone)
+    tx_queue_dropped: int = 0    # tcp client link: packets dropped because the send queue was full
+    tcp_slow_dropped: int = 0    # tcpin: clients dropped because their send queue overflowed (slow readers)
+    tcp_refused: int = 0         # tcpin: connections closed at once because max_tcp_clients were connected
 
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -46,7 +49,10 @@ class LinkStats:
 class SafeMAVLink(mavlink.MAVLink):
     """pymavlink's MAVLink with the signature checked before the replay timestamp is updated."""
 
+    sig_failed = False           # this packet's signature did not verify (read by the allow-unsigned callback)
+
     def check_signature(self, msgbuf, srcSystem, srcComponent):  # noqa: N803 (pymavlink's names)
+        self.sig_failed = True
         sg = self.signing
         h = hashlib.sha256(sg.secret_key)
         h.update(msgbuf[:-6])
@@ -62,8 +68,9 @@ class SafeMAVLink(mavlink.MAVLink):
         elif timestamp + 6_000_000 < sg.timestamp:     # new stream more than 1 min behind us
             return False
         sg.stream_timestamps[key] = timestamp
-        if timestamp > sg.timestamp:
+        if timestamp > sg.timestamp:                   # the newest valid timestamp seen (signing.SigningState)
             sg.timestamp = timestamp
+        self.sig_failed = False
         return True
 
 
