@@ -1,20 +1,22 @@
 """Child processes for the demo, the benchmarks and the tests: one way to start and stop them.
 
 A child runs in its own session (so a Ctrl-C in the terminal reaches only the parent, which then stops it
-cleanly), finds this checkout first on PYTHONPATH, is unbuffered, and -- on Linux -- gets SIGTERM from the
-kernel if its parent dies without stopping it (prctl PR_SET_PDEATHSIG), so a killed test run or demo leaves no
-sim_vehicle behind.
+cleanly), imports the same quadlink/sim_vehicle as its parent, is unbuffered, and -- on Linux -- gets SIGTERM
+from the kernel if its parent dies without stopping it (prctl PR_SET_PDEATHSIG), so a killed test run or demo
+leaves no sim_vehicle behind. Nothing here assumes a checkout: from an installed wheel the children find the
+packages where the parent did (site-packages), and they run in the caller's working directory.
 """
 from __future__ import annotations
 
 import ctypes
 import os
 import signal
+import site
 import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]   # the directory holding quadlink/ (checkout or site-packages)
+ROOT = Path(__file__).resolve().parents[2]   # the directory holding quadlink/ (a source tree or site-packages)
 _PR_SET_PDEATHSIG = 1
 
 
@@ -25,9 +27,17 @@ def _die_with_parent() -> None:      # runs in the child between fork and exec
         pass                          # not Linux: the parent's finally/stop() is the only guard
 
 
+def _site_dirs() -> set:
+    dirs = list(site.getsitepackages()) + [site.getusersitepackages()]
+    return {Path(d).resolve() for d in dirs if d}
+
+
 def child_env(extra: dict | None = None) -> dict:
+    """The parent's environment, unbuffered; a source tree (not a site directory) goes first on PYTHONPATH so
+    that `python -m sim_vehicle` (and, in a checkout, `-m testkit.fuzz`) import the parent's code."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    if ROOT not in _site_dirs():          # site-packages before the standard library would shadow it
+        env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     if extra:
         env.update(extra)
     return env
@@ -43,7 +53,8 @@ def start(argv, log_path: str | Path | None = None, *, env: dict | None = None, 
     elif "stdout" not in popen_kw:
         popen_kw["stdout"] = subprocess.DEVNULL
     try:
-        return subprocess.Popen(argv, env=child_env(env), cwd=str(cwd or ROOT), start_new_session=True,
+        return subprocess.Popen(argv, env=child_env(env), cwd=None if cwd is None else str(cwd),
+                                start_new_session=True,
                                 preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
                                 **popen_kw)
     finally:
