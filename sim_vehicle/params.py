@@ -15,6 +15,9 @@ from dataclasses import dataclass, fields
 from quadlink.link import mavlink as ml
 from quadlink.core.params import Airframe, Gains
 
+from sim_vehicle.inner import airframe_values as inner_airframe_values
+from sim_vehicle.inner import param_rows as inner_param_rows
+
 REAL = ml.MAV_PARAM_TYPE_REAL32
 INT = ml.MAV_PARAM_TYPE_INT32
 
@@ -107,7 +110,11 @@ def _model_defs(cls, names, group):
     return out
 
 
-ALL_PARAMS = VEHICLE_PARAMS + _model_defs(Airframe, _AF_NAMES, "airframe") + _model_defs(Gains, _GAIN_NAMES, "gains")
+# the autopilots' inner-loop gains (sim_vehicle.inner.params: their names, shipped defaults, ranges, own units)
+INNER_PARAMS = [_d("inner." + k, px4, ap, INT if integer else REAL, default, lo, hi, unit, doc, group="inner")
+                for k, px4, ap, integer, default, lo, hi, unit, doc in inner_param_rows(None)]
+ALL_PARAMS = (VEHICLE_PARAMS + INNER_PARAMS + _model_defs(Airframe, _AF_NAMES, "airframe")
+              + _model_defs(Gains, _GAIN_NAMES, "gains"))
 assert all(len(n) <= 16 for p in ALL_PARAMS for n in (p.px4, p.ap) if n), "MAVLink param ids are at most 16 chars"
 
 
@@ -120,7 +127,10 @@ class ParamTable:
 
     def __init__(self, personality, airframe: Airframe, gains: Gains, on_change=None):
         self.pers = personality
-        self.values = {p.key: float(p.default) for p in VEHICLE_PARAMS}
+        self.values = {p.key: float(p.default) for p in VEHICLE_PARAMS + INNER_PARAMS}
+        for k, v in inner_airframe_values(airframe.name).items():     # the integrator's per-airframe values
+            self.values["inner." + k] = float(v)
+        self.hover_model = None             # callable(table) -> hover throttle of the inner loop, or None (linear)
         self.airframe, self.gains = airframe, gains
         self.on_change = on_change          # callable(key, table) after a successful set; may raise ValueError
         attr = personality.param_column     # the ParamDef column with this autopilot's names
@@ -140,7 +150,18 @@ class ParamTable:
         return p.ap_scale if self._attr == "ap" else 1.0
 
     def _refresh_derived(self):
-        self.values["thr_hover"] = self.airframe.hover_throttle
+        hm = self.hover_model
+        self.values["thr_hover"] = hm(self) if hm is not None else self.airframe.hover_throttle
+
+    def set_hover_model(self, fn) -> None:
+        """fn(table) -> MPC_THR_HOVER / MOT_THST_HOVER through the attached inner loop's thrust chain."""
+        self.hover_model = fn
+        self._refresh_derived()
+
+    def inner_getter(self):
+        """g(key) -> inner-loop parameter value (sim_vehicle.inner.params key, the autopilot's own units)."""
+        v = self.values
+        return lambda k: v["inner." + k]
 
     def si_value(self, p: ParamDef) -> float:
         if p.group == "airframe":

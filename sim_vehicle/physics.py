@@ -11,6 +11,9 @@ The equations live in quadlink.core.model (eqs 15-21, corrected); this module on
 - optional sensor noise, applied to measurements only, never to the true state (seeded, off by default);
 - a crash guard: body rates beyond 200 rad/s, positions beyond 100 km or NaN put the vehicle back on the
   ground (at rest, rotors stopped) and set `crashed`, so no input can make the simulation produce NaN.
+- optionally an autopilot's own inner loop (sim_vehicle.inner, `attach_inner`): then attitude/rate commands
+  (ThrustAttitude / ThrustRates) are tracked by it every physics step, and a BodyWrench (onboard modes, the
+  actuator output) is mixed with quadlink.core.mixer exactly as sim_vehicle.modes does without it.
 Paper frame throughout (world NWU z up, body FLU); telemetry converts through quadlink.core.frames.
 """
 from __future__ import annotations
@@ -19,6 +22,8 @@ import dataclasses
 import math
 import random
 
+from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
+from quadlink.core.mixer import mix
 from quadlink.core.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_step
 from quadlink.core.params import Airframe
 
@@ -49,7 +54,13 @@ class Physics:
         self._still_s = self.landed_after_s
         self.accel_paper = (0.0, 0.0, 0.0)  # last step's world acceleration [m/s^2]
         self.crashed = False                # set by step() when the state left the model's domain
+        self.inner = None                   # sim_vehicle.inner.InnerLoop when an autopilot inner loop is attached
         self.set_airframe(airframe)
+
+    def attach_inner(self, inner) -> None:
+        """Track attitude/rate commands with `inner` (sim_vehicle.inner.InnerLoop) from now on."""
+        self.inner = inner
+        self.own_inner_loop = True          # modes sends ThrustAttitude / ThrustRates / BodyWrench (backend.py)
 
     def reset_on_ground(self, x_m: float, y_m: float, psi_rad: float) -> None:
         """Put the vehicle at rest on the ground (rotors stopped) at (x, y), heading psi."""
@@ -60,6 +71,8 @@ class Physics:
         self.on_ground = self.landed = True
         self._still_s = self.landed_after_s
         self.accel_paper = (0.0, 0.0, 0.0)
+        if self.inner is not None:
+            self.inner.active = False
 
     def set_airframe(self, af: Airframe, drag_N_s_m: float | None = None) -> None:
         self.airframe = af
@@ -71,6 +84,23 @@ class Physics:
         self._lag = 1.0 - math.exp(-self.step_s / af.motor_tau_s) if af.motor_tau_s > 0 else 1.0
 
     def set_rotor_command(self, w) -> None:
+        """Rotor speeds [rad/s] x4; with an inner loop attached also ThrustAttitude / ThrustRates (tracked by
+        it) or a BodyWrench (mixed here)."""
+        inner = self.inner
+        if inner is not None:
+            if isinstance(w, (ThrustAttitude, ThrustRates)):
+                vec = w.attitude_rad if isinstance(w, ThrustAttitude) else w.rates_rad_s
+                if all(math.isfinite(v) for v in (w.thrust_N, *vec)):
+                    inner.set_command(w, self)
+                    return
+                w = (0.0, 0.0, 0.0, 0.0)          # never hand NaN to the inner loop
+            inner.active = False
+            if isinstance(w, BodyWrench):
+                w = mix(w.thrust_N, w.torque_N_m[0], w.torque_N_m[1], w.torque_N_m[2], self.c)
+        wm = self.c.omega_max_rad_s
+        self.w_cmd = [0.0 if not (v == v) else (0.0 if v < 0.0 else wm if v > wm else float(v)) for v in w]
+
+    def set_rotor_command_speeds(self, w) -> None:
         wm = self.c.omega_max_rad_s
         self.w_cmd = [0.0 if not (v == v) else (0.0 if v < 0.0 else wm if v > wm else float(v)) for v in w]
 
@@ -99,6 +129,8 @@ class Physics:
     def step(self) -> None:
         """Advance one physics step."""
         h = self.step_s
+        if self.inner is not None and self.inner.active:
+            self.set_rotor_command_speeds(self.inner.step(self))
         if self._lag < 1.0:
             lag = self._lag
             self.w = [a + lag * (b - a) for a, b in zip(self.w, self.w_cmd)]

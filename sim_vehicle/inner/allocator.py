@@ -1,0 +1,145 @@
+"""Torque + collective thrust -> per-rotor thrust demands for our '+' quad, as PX4 and ArduPilot allocate.
+
+Rotor order (quadlink.core.mixer, paper eqs 19-20): 1 front, 2 right, 3 rear, 4 left; rotors 2 and 4 turn so that
+speeding them up yaws the body clockwise seen from above (+z FRD). Torques are FRD (roll right, pitch up, yaw
+clockwise positive), demands are fractions of one rotor's maximum thrust f_max = b w_max^2 (0..1).
+
+PX4 (control_allocator, ControlAllocationPseudoInverse + SequentialDesaturation, MC_AIRMODE = 0):
+  the mix is the pseudo-inverse of the rotor effectiveness, normalised as updateControlAllocationMatrixScale
+  does: roll/pitch columns by sqrt(max(|col_roll|^2, |col_pitch|^2) / (n/2)), yaw by its largest entry, thrust
+  by the mean thrust-vector norm. For the '+' quad that gives
+      roll (0, -1, 0, 1)   pitch (1, 0, -1, 0)   yaw (-1, 1, -1, 1)   thrust (1, 1, 1, 1)
+  so a normalized roll/pitch torque of 1 is 2 l f_max [N m] and a yaw torque of 1 is 4 d w_max^2 [N m].
+  Desaturation (mixAirmodeDisabled): roll+pitch+thrust, reduce thrust only, then reduce roll, pitch; add yaw,
+  reduce yaw (with MINIMUM_YAW_MARGIN 15 % above the top), reduce thrust only. Saturation per axis (the
+  torque not achieved) goes back to the rate controller's integrator (RateControl::setSaturationStatus).
+ArduPilot (AP_MotorsMatrix, MOTOR_FRAME_PLUS): factors normalised to 0.5 (normalise_rpy_factors):
+      roll (0, -0.5, 0, 0.5)   pitch (0.5, 0, -0.5, 0)   yaw (-0.5, 0.5, -0.5, 0.5)
+  so roll/pitch 1 is l f_max [N m] and yaw 1 is 2 d w_max^2 [N m]; output_armed_stabilizing mixes
+  (yaw headroom MOT_YAW_HEADROOM, rpy scaling, throttle adjustment) and reports limit.roll/pitch/yaw.
+"""
+from __future__ import annotations
+
+PX4_ROLL = (0.0, -1.0, 0.0, 1.0)
+PX4_PITCH = (1.0, 0.0, -1.0, 0.0)
+PX4_YAW = (-1.0, 1.0, -1.0, 1.0)
+_THRUST_DOWN = (-1.0, -1.0, -1.0, -1.0)     # PX4's thrust-z column (thrust_z = -collective)
+MINIMUM_YAW_MARGIN = 0.15                   # ControlAllocationSequentialDesaturation.hpp
+AP_ROLL = (0.0, -0.5, 0.0, 0.5)
+AP_PITCH = (0.5, 0.0, -0.5, 0.0)
+AP_YAW = (-0.5, 0.5, -0.5, 0.5)
+
+
+def px4_torque_scale(af):
+    """Physical torque [N m] of a normalized torque 1 on (roll, pitch, yaw), FRD."""
+    f_max = af.thrust_coeff_N_s2 * af.omega_max_rad_s ** 2
+    yaw = 4.0 * af.drag_coeff_N_m_s2 * af.omega_max_rad_s ** 2
+    return (2.0 * af.arm_length_m * f_max, 2.0 * af.arm_length_m * f_max, yaw)
+
+
+def ap_torque_scale(af):
+    s = px4_torque_scale(af)
+    return (0.5 * s[0], 0.5 * s[1], 0.5 * s[2])
+
+
+def _gain(vec, sp, lo, hi):
+    """ControlAllocationSequentialDesaturation::computeDesaturationGain."""
+    k_min = k_max = 0.0
+    for i in range(4):
+        d = vec[i]
+        if abs(d) < 1e-7:
+            continue
+        if sp[i] < lo:
+            k = (lo - sp[i]) / d
+            k_min, k_max = min(k_min, k), max(k_max, k)
+        if sp[i] > hi:
+            k = (hi - sp[i]) / d
+            k_min, k_max = min(k_min, k), max(k_max, k)
+    return k_min + k_max
+
+
+def _desaturate(sp, vec, increase_only=False, lo=0.0, hi=1.0):
+    """desaturateActuators: apply the gain, then half of a second gain (near-symmetric limits)."""
+    g = _gain(vec, sp, lo, hi)
+    if increase_only and g < 0.0:
+        return
+    for i in range(4):
+        sp[i] += g * vec[i]
+    g = 0.5 * _gain(vec, sp, lo, hi)
+    if increase_only and g < 0.0:
+        return
+    for i in range(4):
+        sp[i] += g * vec[i]
+
+
+def px4_allocate(roll, pitch, yaw, thrust):
+    """(demands x4 in [0, 1], saturation_positive x3, saturation_negative x3) for normalized FRD torques and
+    collective thrust (0..1)."""
+    sp = [thrust + roll * PX4_ROLL[i] + pitch * PX4_PITCH[i] for i in range(4)]
+    _desaturate(sp, _THRUST_DOWN, True)
+    _desaturate(sp, PX4_ROLL)
+    _desaturate(sp, PX4_PITCH)
+    for i in range(4):
+        sp[i] += yaw * PX4_YAW[i]
+    _desaturate(sp, PX4_YAW, hi=1.0 + MINIMUM_YAW_MARGIN)
+    _desaturate(sp, _THRUST_DOWN, True)
+    out = [0.0 if not v > 0.0 else 1.0 if v > 1.0 else v for v in sp]
+    got = px4_achieved(out)
+    want = (roll, pitch, yaw)
+    pos = tuple(want[a] - got[a] > 1e-6 for a in range(3))
+    neg = tuple(want[a] - got[a] < -1e-6 for a in range(3))
+    return out, pos, neg
+
+
+def px4_achieved(m):
+    """Effectiveness: normalized (roll, pitch, yaw) torques the demands m produce."""
+    return (0.5 * (m[3] - m[1]), 0.5 * (m[0] - m[2]), 0.25 * (m[1] + m[3] - m[0] - m[2]))
+
+
+def ap_mix(roll, pitch, yaw, throttle, throttle_avg_max, yaw_headroom):
+    """AP_MotorsMatrix::output_armed_stabilizing (no compensation gain, no thrust boost).
+
+    Returns (thrust demands x4 in [0, 1], limit_rpy (roll, pitch, yaw), throttle_upper)."""
+    lim_r = lim_p = lim_y = upper = False
+    if throttle <= 0.0:
+        throttle = 0.0
+    if throttle >= 1.0:
+        throttle, upper = 1.0, True
+    avg_max = min(max(throttle_avg_max, throttle), 1.0)
+    best = min(0.5, avg_max)
+    rp = [roll * AP_ROLL[i] + pitch * AP_PITCH[i] for i in range(4)]
+    rp_low, rp_high = min(rp), max(rp)
+    yaw_allowed = 1.0
+    for i in range(4):
+        f = AP_YAW[i]
+        t = best + rp[i]
+        room = 1.0 - t if f > 0.0 else t
+        yaw_allowed = min(yaw_allowed, max(room, 0.0) / abs(f))
+    if rp_high - rp_low > 1.0 or avg_max < -rp_low:
+        lim_r = lim_p = True
+    yaw_allowed = max(yaw_allowed, yaw_headroom * 0.001)
+    if abs(yaw) > yaw_allowed:
+        yaw = max(-yaw_allowed, min(yaw_allowed, yaw))
+        lim_y = True
+    rpy = [rp[i] + yaw * AP_YAW[i] for i in range(4)]
+    lo, hi = min(rpy), max(rpy)
+    scale = 1.0
+    if hi - lo > 1.0:
+        scale = 1.0 / (hi - lo)
+    if avg_max + lo < 0.0:
+        scale = min(scale, -avg_max / lo)
+    hi, lo = hi * scale, lo * scale
+    best = -lo
+    adj = throttle - best
+    if scale < 1.0:
+        lim_r = lim_p = lim_y = True
+        upper = upper or adj > 0.0
+        adj = 0.0
+    elif adj < 0.0:
+        adj = 0.0
+    elif adj > 1.0 - (best + hi):
+        adj = 1.0 - (best + hi)
+        upper = True
+    base = best + adj
+    out = [min(max(base + scale * v, 0.0), 1.0) for v in rpy]
+    return out, (lim_r, lim_p, lim_y), upper
