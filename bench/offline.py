@@ -18,7 +18,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from quadlink.control.controller import SMCController  # noqa: E402
+from quadlink.control import make_controller  # noqa: E402
+from quadlink.control.protocol import Reference  # noqa: E402
+from quadlink.core.state import VehicleState  # noqa: E402
 from quadlink.core.mixer import mix  # noqa: E402
 from quadlink.core.model import coefficients, hover_state, rk4_steps  # noqa: E402
 from quadlink.core.params import load_airframe, load_gains  # noqa: E402
@@ -54,13 +56,14 @@ def main(argv=None) -> int:
     ticks = len(res.log)
     # breakdown of one controller tick
     c = coefficients(af)
-    ctl = SMCController(af, g, a.rate_hz, coeffs=c)
+    ctl = make_controller("smc", af, g, a.rate_hz, coeffs=c)
     x = hover_state()
-    ctl.reset(x, (10.0, 10.0, 10.0), 0.0)
+    st, ref = VehicleState.from_model(x), Reference((10.0, 10.0, 10.0))
+    ctl.reset(st, ref)
     n_sub = int(round(a.physics_hz / a.rate_hz))
     w = [af.omega_hover_rad_s] * 4
     n = 3000
-    us_ctl = _per_call_us(lambda: ctl.update(x, 0.0), n)
+    us_ctl = _per_call_us(lambda: ctl.update(st, ref, 0.0), n)
     us_mix = _per_call_us(lambda: mix(6.4, 0.01, -0.01, 0.001, c), n)
     us_phys = _per_call_us(lambda: rk4_steps(0.0, x, w, c, 1.0 / a.physics_hz, n_sub), n)
     per_tick = best / ticks * 1e6

@@ -14,7 +14,6 @@ from quadlink.link import LinkError, parse_endpoint, parse_signing_key
 from quadlink.core.params import ParamError, load_airframe, load_gains
 
 from sim_vehicle import backend
-from sim_vehicle.inner import INNER_LOOPS
 from sim_vehicle.vehicle import DEFAULT_OUTS, Config, Vehicle
 
 
@@ -65,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", metavar="SYS:COMP",
                    help="the configured offboard controller: only its setpoints and OFFBOARD requests are used "
                         "(default: whoever streams first keeps control while armed; docs/reliability.md)")
+    p.add_argument("--position-controller", choices=("smc", "pid"), default="smc",
+                   help="onboard position controller of the AUTO modes (takeoff, hold, land, RTL, position/velocity "
+                        "setpoints): smc (the paper's, default) or pid (PX4-style cascade); --controller is the "
+                        "offboard sender's SYS:COMP")
     p.add_argument("--seed", type=int, default=0, help="seed of gusts and sensor noise")
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a parameter at start (repeatable)")
     p.add_argument("-q", "--quiet", action="store_true", help="no log lines on stderr")
@@ -76,10 +79,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rotorpy-vehicle", default="hummingbird", metavar="NAME",
                    help="--physics rotorpy: RotorPy's vehicle parameter set (hummingbird, crazyflie, "
                         "crazyfliebrushless, px4_sihsim_quadx, ...)")
-    p.add_argument("--inner-loop", choices=INNER_LOOPS, default="autopilot",
-                   help="what tracks attitude/rate setpoints: autopilot (the personality's own: PX4's "
-                        "AttitudeControl/RateControl/allocator, ArduPilot's AC_AttitudeControl/AP_Motors; default) "
-                        "or paper (the paper's attitude SMC, today's twin); docs/sim_vehicle.md")
     return p
 
 
@@ -109,7 +108,7 @@ def make_config(args) -> Config:
                   home=_home(args.home) if args.home else None, rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
                   signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle,
-                  inner_loop=args.inner_loop)
+                  position_controller=args.position_controller)
 
 
 def _apply_params(v: Vehicle, items) -> None:

@@ -1,4 +1,10 @@
-"""Onboard flight modes and failsafes. All control goes through the paper's SMC (quadlink.control) + mixer.
+"""Onboard flight modes and failsafes. Control goes through a quadlink.control Controller + the mixer.
+
+The position modes (TAKEOFF, HOLD-like, LAND, RTL, OFFBOARD position/velocity) fly the configured position
+controller (`sim-vehicle --position-controller smc|pid`, built by quadlink.control.make_controller) through the
+Controller protocol, one `update(VehicleState, Reference, t)` per tick, then quadlink.sim.loop.allocate (the
+mixer) -- the same step as the offline loop. Attitude, rate and climb-rate setpoints are tracked with the
+paper's attitude SMC stages (update_attitude / update_rates / update_position): the vehicle's inner loops.
 
 One `tick(t_us)` per control period (1/rate_hz) turns the current mode and setpoint into rotor speeds:
 
@@ -22,9 +28,11 @@ from __future__ import annotations
 
 import math
 
+from quadlink.control import make_controller
 from quadlink.control.controller import SMCController
-from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
-from quadlink.core.mixer import mix
+from quadlink.control.protocol import BodyWrench, Reference, ThrustAttitude, ThrustRates
+from quadlink.core.state import VehicleState
+from quadlink.sim.loop import allocate
 
 HOLD_LIKE = ("HOLD", "POSHOLD", "BRAKE", "ALT_HOLD", "POSCTL", "ALTCTL", "IDLE")
 OFFBOARD_MODES = ("OFFBOARD", "GUIDED", "GUIDED_NOGPS")
@@ -52,12 +60,17 @@ class FlightControl:
         self._active = None                     # what the SMC is currently tracking (for resets)
         self._target = [0.0, 0.0, 0.0]
         self._yaw = 0.0
+        self._ref = Reference((0.0, 0.0, 0.0))  # what the position controller is asked to reach
+        self._t_s = 0.0
         self.rebuild()
 
     def rebuild(self):
-        """(Re)create the SMC from the current airframe/gains (after a PARAM_SET) and restart it in place."""
+        """(Re)create the controllers from the current airframe/gains (after a PARAM_SET); restart in place."""
         v = self.v
-        self.ctl = SMCController(v.params.airframe, v.params.gains, rate_hz=self.rate_hz)
+        af = v.params.airframe
+        self.smc = SMCController(af, v.params.gains, rate_hz=self.rate_hz)   # attitude/rate setpoint tracking
+        name = getattr(v.cfg, "position_controller", "smc")
+        self.ctl = self.smc if name == "smc" else make_controller(name, af, None, self.rate_hz)
         self.c = v.physics.c
         self._active = None
 
@@ -130,10 +143,13 @@ class FlightControl:
                     return (0.0,) * 4
             self._active = None
             return (idle,) * 4
+        self._t_s = t_us * 1e-6
         u = self._control(mode, x, t_us)
+        if not isinstance(u, (BodyWrench, ThrustAttitude, ThrustRates)):
+            u = BodyWrench(u[0], (u[1], u[2], u[3]))
         if v.physics.own_inner_loop:     # the backend allocates (sim_vehicle.backend): wrench, or its own inner loop
-            return u if isinstance(u, (ThrustAttitude, ThrustRates)) else BodyWrench(u[0], (u[1], u[2], u[3]))
-        return mix(u[0], u[1], u[2], u[3], self.c)
+            return u
+        return allocate(u, self.c)
 
     def _wants_ground(self, mode) -> bool:
         """True if the mode, with the vehicle landed, keeps it on the ground (no takeoff requested)."""
@@ -158,14 +174,24 @@ class FlightControl:
         return True
 
     def _start(self, key, x, target, yaw):
-        """Restart the SMC's references at the current state when what it tracks changes."""
+        """Restart the controller at the current state when what it tracks changes."""
+        ref = Reference((target[0], target[1], target[2]), yaw_rad=yaw)
         if self._active != key:
             self._active = key
-            self.ctl.reset(x, target_xyz=target, yaw_rad=yaw)
+            self.ctl.reset(VehicleState.from_model(x, self._t_s), ref)
+            if self.smc is not self.ctl:               # the SMC stages (level / climb-rate paths) restart too
+                self.smc.start(x, target, yaw)
             self._target = list(target)
             self._yaw = yaw
-        else:
-            self.ctl.set_target(target[0], target[1], target[2], yaw)
+        self._ref = ref
+
+    def _aim(self, x, y, z, yaw):
+        """A new target for the running controller (no restart)."""
+        self._ref = Reference((x, y, z), yaw_rad=yaw)
+
+    def _fly(self, x, om):
+        """One tick of the position controller through the Controller protocol -> BodyWrench."""
+        return self.ctl.update(VehicleState.from_model(x, self._t_s, om), self._ref, self._t_s)
 
     def _hold_here(self, key, x):
         if self.reposition is not None:              # MAV_CMD_DO_REPOSITION: hold there instead
@@ -176,10 +202,10 @@ class FlightControl:
         elif self._active != key:
             self._start(key, x, (x[8], x[10], x[6]), x[4])
         else:
-            self.ctl.set_target(*self._target, self._yaw)
+            self._aim(*self._target, self._yaw)
 
     def _control(self, mode, x, t_us):
-        ctl, om = self.ctl, self.v.physics.omega_rel
+        om = self.v.physics.omega_rel
         v = self.v
         if mode == "TAKEOFF":
             if self._active != "takeoff":
@@ -188,25 +214,25 @@ class FlightControl:
                 v.statustext(6, "Takeoff complete")
                 self.set_mode(v.pers.after_takeoff_mode, "takeoff complete")
                 self._start("hold", x, (x[8], x[10], self.takeoff_alt), x[4])
-            return ctl.update(x, om)
+            return self._fly(x, om)
         if mode == "LAND":
             if self._active != "land":
                 self._start("land", x, (x[8], x[10], x[6]), x[4])
             self._descend(x)
-            return ctl.update(x, om)
+            return self._fly(x, om)
         if mode == "RTL":
             return self._rtl(x, om)
         if mode in OFFBOARD_MODES:
             return self._offboard(x, om, t_us)
         self._hold_here("hold", x)
-        return ctl.update(x, om)
+        return self._fly(x, om)
 
     def _descend(self, x):
         tz = max(self._target[2] - self.v.params["land_speed"] * self.dt, -1.0)
         if tz > x[6] + 1.0:      # don't let the target run away above a vehicle that sinks faster
             tz = x[6] + 1.0
         self._target[2] = tz
-        self.ctl.set_target(self._target[0], self._target[1], tz, self._yaw)
+        self._aim(self._target[0], self._target[1], tz, self._yaw)
 
     def _rtl(self, x, om):
         alt = max(self.v.params["rtl_alt"], 1.0)
@@ -225,13 +251,13 @@ class FlightControl:
             if self._active != "rtl_land":
                 self._start("rtl_land", x, (0.0, 0.0, x[6]), x[4])
             self._descend(x)
-        return self.ctl.update(x, om)
+        return self._fly(x, om)
 
     def _offboard(self, x, om, t_us):
-        ctl, sp = self.ctl, self.setpoint
+        ctl, sp = self.smc, self.setpoint             # ctl: the SMC stages for attitude / rate / climb setpoints
         if sp is None:
             self._hold_here("hold", x)
-            return ctl.update(x, om)
+            return self._fly(x, om)
         if self.guided_timed_out:                    # ArduPilot GUID_TIMEOUT: level, hold altitude
             if self._active != "level":
                 self._start("level", x, (x[8], x[10], x[6]), x[4])
@@ -241,7 +267,7 @@ class FlightControl:
         if kind == "position":
             yaw = self._yaw_from(sp, x)
             self._start("pos", x, sp.pos, yaw)
-            return ctl.update(x, om)
+            return self._fly(x, om)
         if kind == "velocity":
             if self._active != "vel":
                 self._start("vel", x, (x[8], x[10], x[6]), x[4])
@@ -254,8 +280,8 @@ class FlightControl:
             for i, k in ((0, 8), (1, 10), (2, 6)):
                 t[i] = min(max(t[i], x[k] - 2.0), x[k] + 2.0)
             self._yaw = self._yaw_from(sp, x)
-            ctl.set_target(t[0], t[1], t[2], self._yaw)
-            return ctl.update(x, om)
+            self._aim(t[0], t[1], t[2], self._yaw)
+            return self._fly(x, om)
         if kind == "actuator":
             self._active = None
             return sp.u
@@ -268,7 +294,7 @@ class FlightControl:
         else:
             u1 = sp.thrust_N
             if self._active not in ("att", "rates"):
-                ctl.reset(x)
+                ctl.start(x)
             self._active = "att" if kind == "attitude" else "rates"
         if self.v.physics.own_inner_loop:     # the backend's own attitude/rate controller tracks the setpoint
             return ThrustAttitude(u1, sp.att) if kind == "attitude" else ThrustRates(u1, sp.rates)

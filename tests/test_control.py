@@ -7,7 +7,7 @@ import pytest
 
 from quadlink.analysis import bangbang
 from quadlink.control import smc
-from quadlink.control.controller import SMCController
+from quadlink.control.controller import AsPrintedSMC, SMCController
 from quadlink.control.reference import MovingAverage, PlanarShaper, StepShaper
 from quadlink.analysis.metrics import PAPER_TABLE_I, sim_metrics, sign_flips_per_s
 from quadlink.core.mixer import mix
@@ -52,10 +52,10 @@ def test_lyapunov_rate_formula_matches_the_ideal_error_dynamics():
 def _attitude_loop(phi0, theta0, psi0, p0=0.0, as_printed=False, function="sign", T=3.0):
     """Full model + mixer + attitude SMC regulating to zero attitude at hover thrust; returns V per tick."""
     g = G.replace(function=function)
-    ctl = SMCController(AF, g, 250.0, as_printed="attitude" if as_printed else False)
+    ctl = AsPrintedSMC(AF, g, 250.0, which="attitude") if as_printed else SMCController(AF, g, 250.0)
     x = hover_state(z_m=50.0)
     x[PHI], x[THETA], x[PSI], x[P] = phi0, theta0, psi0, p0
-    ctl.reset(x)
+    ctl.start(x)
     for f in (ctl.filt_phi, ctl.filt_theta, ctl.filt_psi):   # constant reference at 0: no filter transient
         f.reset(0.0)
     vs, w = [], [AF.omega_hover_rad_s] * 4
@@ -119,7 +119,7 @@ def test_as_printed_everything_diverges_too():
 
 def test_as_printed_value_is_validated():
     with pytest.raises(ValueError, match="as_printed"):
-        SMCController(AF, G, 250.0, as_printed="yes")
+        AsPrintedSMC(AF, G, 250.0, which="yes")
 
 
 # --- symmetry and the Table I requirements of issue 2 -----------------------------------------------------------
@@ -182,11 +182,11 @@ def test_controller_runs_on_arrays_like_on_floats():
     ctl_s = SMCController(AF, G, 250.0)
     xs = hover_state()
     xa = [np.full(n, v) for v in xs]
-    ctl_s.reset(xs, (3.0, -2.0, 4.0), 0.2)
-    ctl_a.reset(xa, tuple(np.full(n, v) for v in (3.0, -2.0, 4.0)), 0.2)
+    ctl_s.start(xs, (3.0, -2.0, 4.0), 0.2)
+    ctl_a.start(xa, tuple(np.full(n, v) for v in (3.0, -2.0, 4.0)), 0.2)
     for _ in range(50):
-        us = ctl_s.update(xs, 0.0)
-        ua = ctl_a.update(xa, np.zeros(n))
+        us = ctl_s.step(xs, 0.0)
+        ua = ctl_a.step(xa, np.zeros(n))
     for i in range(4):
         np.testing.assert_allclose(ua[i], us[i], rtol=1e-12, atol=1e-12)
 
@@ -274,11 +274,11 @@ def test_altitude_lyapunov_function_decreases_in_the_full_cascade(function):
     g = G.replace(function=function)
     ctl = SMCController(AF, g, 250.0)
     x = hover_state(z_m=10.0)
-    ctl.reset(x, (0.0, 0.0, 10.0), 0.0)          # references at rest at 10 m
+    ctl.start(x, (0.0, 0.0, 10.0), 0.0)          # references at rest at 10 m
     x[6], x[7] = 10.6, -0.8                      # kick: 0.6 m high, sinking at 0.8 m/s
     w, vs = [AF.omega_hover_rad_s] * 4, []
     for _ in range(int(4.0 * 250)):
-        u = ctl.update(x, w[1] + w[3] - w[0] - w[2])
+        u = ctl.step(x, w[1] + w[3] - w[0] - w[2])
         vs.append(ctl.lyapunov()[3])
         w = mix(*u, C)
         x = rk4_steps(0.0, x, w, C, 1e-3, 4)

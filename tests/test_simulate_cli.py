@@ -49,7 +49,7 @@ def test_writes_the_three_figures(paper_run):
 
 def test_prints_table_I_three_ways(paper_run):
     _, text, _ = paper_run
-    assert "paper" in text and "ours" in text and "bang-bang" in text
+    assert "paper" in text and "smc" in text and "pid" in text and "bang-bang" in text
     x = next(line for line in text.splitlines() if line.startswith("X "))
     assert "15.20" in x and "10.00" in x                      # the paper's X row is there verbatim
     assert "diverged" not in text

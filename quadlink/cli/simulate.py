@@ -22,6 +22,7 @@ SWITCHES = ("sign", "sat", "tanh")
 REFERENCES = ("shaped", "step")
 AS_PRINTED = {"all": True, "altitude": "altitude", "attitude": "attitude"}
 MIXERS = ("attitude_priority", "clip")
+CONTROLLERS = ("smc", "pid")
 
 
 def add_parser(subparsers):
@@ -41,6 +42,9 @@ def add_parser(subparsers):
                    help="use the paper's control laws exactly as printed (all, or only one loop)")
     p.add_argument("--reference", metavar="|".join(REFERENCES),
                    help="shaped (default) or the paper's raw step (default with --as-printed)")
+    p.add_argument("--controller", metavar="|".join(CONTROLLERS), default="smc",
+                   help="controller of the run behind metrics.json and the figures: smc (the paper's, default) or "
+                        "pid (PX4-style cascade, PX4 defaults); Table I shows both")
     p.add_argument("--rate-hz", default="250", metavar="HZ", help="controller rate (default 250)")
     p.add_argument("--physics-hz", default="1000", metavar="HZ",
                    help="RK4 physics rate, an integer multiple of --rate-hz (default 1000)")
@@ -101,6 +105,7 @@ def run(args) -> int:
     _choice("--reference", args.reference, REFERENCES)
     _choice("--as-printed", args.as_printed, tuple(AS_PRINTED))
     _choice("--mixer", args.mixer, MIXERS)
+    _choice("--controller", args.controller, CONTROLLERS)
     n_sub = physics_hz / rate_hz
     if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
         raise CliError(f"--physics-hz: {args.physics_hz!r} is not an integer multiple of --rate-hz {args.rate_hz!r}")
@@ -113,13 +118,23 @@ def run(args) -> int:
         g = g.replace(boundary_layer=_number("--boundary-layer", args.boundary_layer, positive=True))
     as_printed = AS_PRINTED[args.as_printed] if args.as_printed else False
 
+    common = dict(yaw_rad=math.radians(yaw_deg), rate_hz=rate_hz, physics_hz=physics_hz, mixer_mode=args.mixer)
+    smc_label = "as-printed" if as_printed else "smc"
+
+    def run_controller(name):
+        if name == "pid":
+            return simulate(af, None, target, duration, controller="pid", **common)
+        return simulate(af, g, target, duration, as_printed=as_printed, reference=args.reference, **common)
+
     t0 = time.perf_counter()
-    res = simulate(af, g, target, duration, yaw_rad=math.radians(yaw_deg), rate_hz=rate_hz,
-                   physics_hz=physics_hz, as_printed=as_printed, reference=args.reference, mixer_mode=args.mixer)
+    res = run_controller(args.controller)
     wall = time.perf_counter() - t0
     m = metrics.sim_metrics(res)
+    other = "pid" if args.controller == "smc" else "smc"
+    m_other = metrics.sim_metrics(run_controller(other))
+    by_name = {args.controller: m, other: m_other}
     bb = bangbang.bounds(af, g.tilt_max_deg, target)
-    ours_label = "as-printed" if as_printed else "ours"
+    ours_label = smc_label if args.controller == "smc" else "pid"
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -128,6 +143,11 @@ def run(args) -> int:
     doc.update({
         "diverged": m["diverged"], "notes": m["notes"], "peak_tilt_deg": m["peak_tilt_deg"],
         "chattering": m["chattering"],
+        "controller": args.controller,
+        "controllers": {("as_printed" if k == "smc" and as_printed else k):
+                        {ax: {q: v[ax][q] for q in ("rise_time_s", "overshoot_pct", "settling_time_s")} for ax in "xyz"}
+                        | {"diverged": v["diverged"], "peak_tilt_deg": v["peak_tilt_deg"]}
+                        for k, v in by_name.items()},
         "paper": metrics.PAPER_TABLE_I,
         "bang_bang": {ax: {k: bb[ax][k] for k in ("rise_time_s", "overshoot_pct", "settling_time_s", "arrival_s")}
                       for ax in "xyz"} | {"limits_m_s2": bb["limits"]},
@@ -149,11 +169,13 @@ def run(args) -> int:
                                   title_suffix=f"[{ours_label}, {g.function}]")
 
     lim = bb["limits"]
-    print(f"quadlink simulate: {af.name} (T/W {af.thrust_to_weight:.2f}), target {list(target)} m, "
+    print(f"quadlink simulate: {af.name} (T/W {af.thrust_to_weight:.2f}), controller {args.controller}, "
+          f"target {list(target)} m, "
           f"{m['duration_s']:.2f} s simulated in {wall:.2f} s ({doc['real_time_factor']:.0f}x real time), "
           f"switch={g.function}, {doc['config']['reference']} reference"
           + (f", laws AS PRINTED ({args.as_printed})" if as_printed else ""))
-    print(metrics.format_table({"paper": metrics.PAPER_TABLE_I, ours_label: m, "bang-bang": bb},
+    print(metrics.format_table({"paper": metrics.PAPER_TABLE_I, smc_label: by_name["smc"], "pid": by_name["pid"],
+                                "bang-bang": bb},
                                title="Table I (rise 10-90 %, peak overshoot, settling 2 % band; '-' = never)"))
     print(f"bang-bang: point mass, instant attitude, up {lim['up_m_s2']:.2f} m/s^2 (T_max/m - g), down "
           f"{lim['down_m_s2']:.2f} (g), horizontal {lim['horizontal_m_s2']:.2f} (g tan {g.tilt_max_deg:g} deg, "
@@ -163,7 +185,8 @@ def run(args) -> int:
     print("chattering: sign flips/s " + ", ".join(f"{k} {v:.0f}" for k, v in ch["sign_flips_per_s"].items())
           + "; RMS dU/dt " + ", ".join(f"{k} {v:.3g}" for k, v in ch["rms_dU_dt"].items())
           + f"; peak tilt {m['peak_tilt_deg']:.1f} deg")
-    for note in m["notes"]:
-        print(note)
+    for name, mm in by_name.items():
+        for note in mm["notes"]:
+            print(f"{name}: {note}" if name != args.controller else note)
     print(f"wrote {out / 'metrics.json'}" + "".join(f", {p}" for p in paths.values()))
     return 0

@@ -1,17 +1,23 @@
 """The full cascade: step shaper -> altitude SMC (U1) + position loop -> (phi_d, theta_d) -> command
 filter -> attitude SMC (U2, U3, U4). Paper frame (z up, NWU, FLU). One tick = 1/rate_hz seconds.
 
-    ctl = SMCController(airframe, gains, rate_hz=250.0)
-    ctl.reset(state, target_xyz=(10, 10, 10), yaw_rad=0.0)
-    U1, U2, U3, U4 = ctl.update(state, omega_rel_rad_s)        # full position control (actuator output)
+As a Controller (quadlink.control.protocol; build it with quadlink.control.make_controller):
+    ctl = SMCController(airframe, gains, rate_hz=250.0, output="wrench")    # | "attitude" | "rates"
+    ctl.reset(state, Reference((10, 10, 10)))                                 # state: VehicleState
+    cmd = ctl.update(state, reference, t_s)        # BodyWrench | ThrustAttitude | ThrustRates (by `output`)
+    ctl.internals()                                # {"s2_rad_s": ..., "ex_m": ..., "phi_ref_rad": ...}
 
-Partial entry points for the other output modes and for the simulated autopilot's onboard loops:
-    ctl.update_position(state)             -> (phi_d, theta_d, psi_d, U1)   position/altitude only ("attitude")
-    ctl.update_attitude(state, om, phi_d, theta_d, psi_d, U1)  -> U1..U4     attitude SMC for a given target
-    ctl.update_rates(state, om, p_d, q_d, r_d, U1)             -> U1..U4     second backstepping step only
-After update()/update_position(), ctl.rate_command holds the first backstepping step's body rates (eq 25
+The cascade's stages, on the model's 12-list (paper frame), for the protocol methods above and for the
+simulated autopilot's onboard modes (which track attitude/rate setpoints with the same laws):
+    ctl.start(x, target_xyz, yaw_rad)      restart references/filters at x (the old reset)
+    ctl.step(x, omega_rel)                 -> (U1, U2, U3, U4)               full position control
+    ctl.update_position(x)                 -> (phi_d, theta_d, psi_d, U1)   position/altitude only
+    ctl.update_attitude(x, om, phi_d, theta_d, psi_d, U1)  -> U1..U4      attitude SMC for a given target
+    ctl.update_rates(x, om, p_d, q_d, r_d, U1)             -> U1..U4      second backstepping step only
+After step()/update_attitude(), ctl.rate_command holds the first backstepping step's body rates (eq 25
 corrected) for the "rates" output, ctl.attitude_ref the filtered attitude target.
 
+The paper's laws exactly as printed are a variant, AsPrintedSMC (controller name "smc-as-printed").
 Everything also runs on arrays (ops=ARRAY, coefficient/gain fields as (N,) arrays) for batch simulation.
 """
 from __future__ import annotations
@@ -22,7 +28,9 @@ from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
 from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
 from quadlink.control import smc
+from quadlink.control.protocol import OUTPUT_STAGES, BodyWrench, Reference, ThrustAttitude, ThrustRates
 from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper
+from quadlink.core.state import StateBatch, VehicleState
 
 # The fraction of the tilt/thrust envelope the *reference* may use (the rest is left to the feedback terms),
 # the vertical reference's down limit and the jerk filter are gains: Gains.envelope_fraction,
@@ -33,19 +41,25 @@ REFERENCES = ("shaped", "step")
 
 
 class SMCController:
-    def __init__(self, airframe: Airframe, gains: Gains, rate_hz: float = 250.0, *, as_printed: bool = False,
+    """The paper's corrected SMC cascade as a Controller (quadlink.control.protocol)."""
+    name = "smc"
+    as_printed = False           # which of the paper's printed laws replace the corrected ones (AsPrintedSMC)
+
+    def __init__(self, airframe: Airframe, gains: Gains, rate_hz: float = 250.0, *, output: str = "wrench",
                  reference: str | None = None, ops=SCALAR, coeffs: Coefficients | None = None):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be a finite number > 0, got {rate_hz!r}")
+        if output not in OUTPUT_STAGES:
+            raise ValueError(f"output must be one of {', '.join(OUTPUT_STAGES)}, got {output!r}")
+        self.output, self.rate_hz = output, float(rate_hz)
+        as_printed = self.as_printed
         reference = reference or ("step" if as_printed else "shaped")
         if reference not in REFERENCES:
             raise ValueError(f"reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
         self.airframe, self.gains, self.ops = airframe, gains, ops
         self.c = coeffs if coeffs is not None else coefficients(airframe)
         self.dt = 1.0 / rate_hz
-        if as_printed not in AS_PRINTED:
-            raise ValueError(f"as_printed must be one of {AS_PRINTED}, got {as_printed!r}")
-        self.as_printed, self.reference = as_printed, reference
+        self.reference = reference
         # which of the paper's printed laws to use: eq (38)/(41) for altitude, (30)/(35) for attitude
         self.printed_altitude = as_printed in (True, "altitude")
         self.printed_attitude = as_printed in (True, "attitude")
@@ -85,8 +99,8 @@ class SMCController:
         self.u = (0.0,) * 4
 
     # ----------------------------------------------------------------------------------------------
-    def reset(self, state, target_xyz=None, yaw_rad=None):
-        """Start from `state` (paper frame): references at the current pose, filters at rest."""
+    def start(self, state, target_xyz=None, yaw_rad=None):
+        """Start from the model's 12-list `state` (paper frame): references at the current pose, filters at rest."""
         self.shape_xy.reset(state[8], state[10], state[9], state[11])
         self.shape_z.reset(state[6], state[7])
         self.filt_phi.reset(state[PHI])
@@ -238,8 +252,8 @@ class SMCController:
         self.u = (u1, u2, u3, u4)
         return self.u
 
-    def update(self, state, omega_rel):
-        """One full tick: position/altitude then attitude; returns (U1 [N], U2, U3, U4 [N m])."""
+    def step(self, state, omega_rel):
+        """One full tick on the model's 12-list: position/altitude then attitude; returns (U1 [N], U2, U3, U4 [N m])."""
         phi_d, th_d, psi_d, u1 = self.update_position(state)
         return self.update_attitude(state, omega_rel, phi_d, th_d, psi_d, u1)
 
@@ -247,3 +261,65 @@ class SMCController:
         """(V_roll, V_pitch, V_yaw, V_z) = (e^2 + s^2)/2 per axis, eqs (28), (39), for the last tick."""
         e, s = self.e, self.s
         return tuple(smc.lyapunov(e[i], s[i]) for i in range(4))
+
+    # -- the Controller protocol (quadlink.control.protocol) -------------------------------------------
+    def reset(self, state: VehicleState | StateBatch, reference: Reference) -> None:
+        """Restart at `state` (shapers at its pose, filters at rest) heading for `reference`."""
+        if not isinstance(state, (VehicleState, StateBatch)):
+            raise TypeError(f"reset() takes a VehicleState or StateBatch, got {type(state).__name__} "
+                            "(the model's 12-list goes to start())")
+        p = reference.position_m
+        self.start(state.model_view(), (p[0], p[1], p[2]), reference.yaw_rad)
+        self._ref = reference
+
+    def update(self, state: VehicleState | StateBatch, reference: Reference, t_s: float):
+        """One tick; the Command of this controller's `output` stage (t_s unused: the SMC ticks at rate_hz)."""
+        x = state.model_view()
+        if reference is not self._ref:
+            p = reference.position_m
+            self.set_target(p[0], p[1], p[2], reference.yaw_rad)
+            self._ref = reference
+        om = state.omega_rel_rad_s
+        out = self.output
+        if out == "wrench":
+            u = self.step(x, om)
+            return BodyWrench(u[0], (u[1], u[2], u[3]))
+        phi_d, th_d, psi_d, u1 = self.update_position(x)
+        self.update_attitude(x, om, phi_d, th_d, psi_d, u1)      # the command filter and eq (25)'s rates
+        if out == "attitude":
+            return ThrustAttitude(u1, self.attitude_ref, self.rate_command)
+        return ThrustRates(u1, self.rate_command)
+
+    def internals(self) -> dict:
+        """The last tick's sliding variables, errors, references (paper names, E21 indexing; units in names)."""
+        return dict(zip(SMC_INTERNALS, self.internals_values()))
+
+    def internals_values(self) -> tuple:
+        return self.s + self.e + self.attitude_ref + self.position_ref[::3] + self.rate_command + self.u
+
+    _ref = None
+
+
+# internals() names: sliding variables s2 s4 s6 (attitude) s8 (z) s_x s_y; errors z1 z3 z5 z7 e_x e_y;
+# filtered attitude reference; shaped position reference; eq (25) rate command; U1..U4 asked for
+SMC_INTERNALS = ("s2_rad_s", "s4_rad_s", "s6_rad_s", "s8_m_s", "sx_m_s", "sy_m_s",
+                 "z1_rad", "z3_rad", "z5_rad", "z7_m", "ex_m", "ey_m",
+                 "phi_ref_rad", "theta_ref_rad", "psi_ref_rad", "x_ref_m", "y_ref_m", "z_ref_m",
+                 "p_cmd_rad_s", "q_cmd_rad_s", "r_cmd_rad_s", "U1_N", "U2_N_m", "U3_N_m", "U4_N_m")
+
+
+SMCController.internals_names = SMC_INTERNALS
+
+
+class AsPrintedSMC(SMCController):
+    """The paper's laws exactly as printed (docs/control.md, E17/E18): the altitude law of eqs (38)/(41),
+    the attitude laws of eqs (30)/(35), or both. They are unstable (the vehicle falls / tumbles); kept so the
+    documentation and the tests can show it. Default reference: the paper's raw step."""
+    name = "smc-as-printed"
+
+    def __init__(self, airframe: Airframe, gains: Gains, rate_hz: float = 250.0, *, which="all", **kw):
+        which = {"all": True, True: True}.get(which, which)
+        if which not in AS_PRINTED[1:]:
+            raise ValueError(f"as_printed must be one of all, altitude, attitude, got {which!r}")
+        self.as_printed = which
+        super().__init__(airframe, gains, rate_hz, **kw)

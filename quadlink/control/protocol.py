@@ -5,6 +5,7 @@ baseline) implements, and the small typed union of commands it can return.
     ctl.reset(state, reference)
     cmd = ctl.update(state, reference, t_s)     # -> BodyWrench | ThrustAttitude | ThrustRates
     log_row = ctl.internals()                   # {name_with_unit: float} for logs and plots
+    ctl.internals_names, ctl.internals_values() # the same as a fixed name tuple + a value tuple (hot loops)
 
 Everything here is in the paper frame (world NWU z up, body FLU): the offboard side converts a command to
 MAVLink at the one frame boundary (quadlink.core.frames). `output` says which stage of the cascade the
@@ -63,8 +64,10 @@ COMMAND_OF_OUTPUT = {"wrench": BodyWrench, "attitude": ThrustAttitude, "rates": 
 @runtime_checkable
 class Controller(Protocol):
     """A position controller. `output` is fixed at construction; update() returns that stage's Command."""
+    name: str
     output: Output
     rate_hz: float
+    internals_names: tuple[str, ...]
 
     def reset(self, state: VehicleState, reference: Reference) -> None:
         """Start from `state` (filters and shapers at rest there) heading for `reference`."""
@@ -74,3 +77,6 @@ class Controller(Protocol):
 
     def internals(self) -> dict[str, float]:
         """The last tick's internal signals (sliding variables, errors, references), names with units."""
+
+    def internals_values(self) -> tuple:
+        """internals() as a tuple in the order of internals_names (what the recorders store every tick)."""

@@ -9,10 +9,18 @@ type, which names every quantity with its unit and says which frame it is in:
 
 quadlink.core.frames converts between the two (`to_mavlink`, `to_paper`); it is the only place a sign flips.
 Euler rates are taken equal to the body rates (the paper's small-angle assumption, docs/model.md).
+
+`omega_rel_rad_s` is the rotor-speed imbalance Omega = w2 + w4 - w1 - w3 (errata E9) when the rotor speeds are
+known (the offline loops, the bundled vehicle's onboard loop, its ESC telemetry), else 0: the SMC's attitude law
+cancels the gyroscopic term a2 q Omega with it. It is the same in both frames (a sum of speeds).
+
+The hot loops build one VehicleState per tick straight from the integrator's list (`from_model`); that list is
+kept (not copied) so a controller can read it back without rebuilding it (`model_view`): the integrator never
+modifies a state list in place (rk4_steps returns a new one), and nobody may modify the returned list.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -33,6 +41,8 @@ class VehicleState:
     rates_rad_s: Vec3           # body rates (p, q, r): FLU in the paper frame, FRD in the MAVLink frame
     t_s: float = 0.0            # time of the sample on the clock of whoever measured it [s]
     frame: Frame = "paper"
+    omega_rel_rad_s: float = 0.0   # rotor-speed imbalance w2 + w4 - w1 - w3 (E9); 0 when unknown
+    _model: list | None = field(default=None, repr=False, compare=False)   # the integrator's list, if built from one
 
     def __post_init__(self):
         if self.frame not in FRAMES:
@@ -40,10 +50,18 @@ class VehicleState:
 
     # -- the model's 12-list (paper frame only) ---------------------------------------------------
     @classmethod
-    def from_model(cls, x, t_s: float = 0.0) -> VehicleState:
-        """From the model's state list (paper frame, quadlink.core.model order)."""
+    def from_model(cls, x, t_s: float = 0.0, omega_rel_rad_s: float = 0.0) -> VehicleState:
+        """From the model's state list (paper frame, quadlink.core.model order); keeps `x` for model_view()."""
         return cls((x[X], x[Y], x[Z]), (x[VX], x[VY], x[VZ]), (x[PHI], x[THETA], x[PSI]),
-                   (x[P], x[Q], x[R]), t_s, "paper")
+                   (x[P], x[Q], x[R]), t_s, "paper", omega_rel_rad_s, x)
+
+    def model_view(self):
+        """The model's 12-list for reading (the list this state was built from, else a new one); do not modify."""
+        return self._model if self._model is not None else self.to_model()
+
+    def with_time(self, t_s: float) -> VehicleState:
+        return VehicleState(self.position_m, self.velocity_m_s, self.attitude_rad, self.rates_rad_s, t_s,
+                            self.frame, self.omega_rel_rad_s, self._model)
 
     def to_model(self) -> list:
         """The model's state list; only a paper-frame state has one (convert with frames.to_paper first)."""
@@ -68,6 +86,8 @@ class StateBatch:
     rates_rad_s: np.ndarray
     t_s: np.ndarray | float = 0.0
     frame: Frame = "paper"
+    omega_rel_rad_s: np.ndarray | float = 0.0
+    _model: list | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if self.frame not in FRAMES:
@@ -81,10 +101,15 @@ class StateBatch:
         return int(np.shape(self.position_m)[0])
 
     @classmethod
-    def from_model(cls, x, t_s=0.0) -> StateBatch:
-        """From the batch engine's state: a sequence of 12 (N,) arrays in quadlink.core.model order."""
+    def from_model(cls, x, t_s=0.0, omega_rel_rad_s=0.0) -> StateBatch:
+        """From the batch engine's state: a sequence of 12 (N,) arrays in quadlink.core.model order (kept)."""
         return cls(np.stack([x[X], x[Y], x[Z]], 1), np.stack([x[VX], x[VY], x[VZ]], 1),
-                   np.stack([x[PHI], x[THETA], x[PSI]], 1), np.stack([x[P], x[Q], x[R]], 1), t_s, "paper")
+                   np.stack([x[PHI], x[THETA], x[PSI]], 1), np.stack([x[P], x[Q], x[R]], 1), t_s, "paper",
+                   omega_rel_rad_s, x)
+
+    def model_view(self):
+        """The 12 (N,) arrays for reading (the ones this batch was built from, else new ones); do not modify."""
+        return self._model if self._model is not None else self.to_model()
 
     def to_model(self) -> list:
         if self.frame != "paper":
@@ -98,6 +123,7 @@ class StateBatch:
 
     def vehicle(self, i: int) -> VehicleState:
         t = self.t_s if np.ndim(self.t_s) == 0 else self.t_s[i]
+        om = self.omega_rel_rad_s if np.ndim(self.omega_rel_rad_s) == 0 else self.omega_rel_rad_s[i]
         return VehicleState(tuple(map(float, self.position_m[i])), tuple(map(float, self.velocity_m_s[i])),
                             tuple(map(float, self.attitude_rad[i])), tuple(map(float, self.rates_rad_s[i])),
-                            float(t), self.frame)
+                            float(t), self.frame, float(om))

@@ -1,8 +1,8 @@
 """Batch closed loop: N vehicles at once, one numpy array of shape (N,) per state component (issue 6).
 
 There is no batch copy of the equations. The model (quadlink.core.model.rk4_step / rk4_steps), the mixer
-(quadlink.core.mixer.mix) and the SMC cascade (quadlink.control.controller.SMCController) are the
-single-vehicle code itself, run on arrays: ops=ARRAY, trig=numpy, and parameter objects whose fields are
+(quadlink.core.mixer.mix), the controllers (quadlink.control.make_controller: SMC, PID) and the loop
+(quadlink.sim.loop.run) are the single-vehicle code itself, run on arrays: ops=ARRAY, trig=numpy, and parameter objects whose fields are
 (N,) arrays. This module only supplies
 
 * `Stacked`: a struct-of-arrays view of N Airframe or N Gains dataclasses. It has the same attribute names
@@ -29,13 +29,16 @@ from typing import Sequence
 
 import numpy as np
 
-from quadlink.core import model as _model
 from quadlink.analysis.batch_metrics import ChatterStream, StepStream
-from quadlink.control.controller import SMCController
-from quadlink.core.mixer import mix
+from quadlink.control.protocol import Reference
+from quadlink.control.registry import make_controller
 from quadlink.core.model import coefficients, hover_state, rotor_inputs
 from quadlink.core.ops import ARRAY
-from quadlink.sim.closedloop import DIVERGENCE_FACTOR, DIVERGENCE_MARGIN_M, LOG_COLUMNS
+from quadlink.core.params import load_gains
+from quadlink.core.state import StateBatch
+from quadlink.sim import loop
+from quadlink.sim.closedloop import CONTROLLER_COLUMNS, INTERNALS_OF_COLUMN, LOG_COLUMNS
+from quadlink.sim.monitor import OFFLINE, Monitor
 
 AXES = ("x", "y", "z")
 _AXIS_INDEX = {"x": 8, "y": 10, "z": 6}        # state index of each position axis (paper frame)
@@ -256,11 +259,13 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
                    yaw_rad: float = 0.0, rate_hz: float = 250.0, physics_hz: float = 1000.0,
                    as_printed=False, reference: str | None = None, mixer_mode: str = "attitude_priority",
                    wind: Wind | None = None, x0=None, band: float = 0.02, hold_s: float = 0.0,
-                   record: bool = False, trig=None) -> BatchResult:
-    """Fly N vehicles from rest to `target` at once; the same schedule as quadlink.sim.closedloop.simulate.
+                   record: bool = False, trig=None, controller: str = "smc", **controller_options) -> BatchResult:
+    """Fly N vehicles from rest to `target` at once; the same loop as quadlink.sim.closedloop.simulate
+    (quadlink.sim.loop.run on arrays).
 
     plant   Airframe or Stacked(Airframe): the vehicles being flown.
-    gains   Gains or Stacked(Gains): per-vehicle gains (one switching function for the whole batch).
+    gains   the controller's gains: Gains or Stacked(Gains) for the SMC (one switching function and law for the
+            whole batch), PIDGains or None for controller="pid".
     model   what the controller and mixer believe: None = the plant itself (exactly what sim.simulate
             does), or an Airframe / Stacked(Airframe) (e.g. the nominal airframe on perturbed vehicles).
     target  (x, y, z) [m], floats or (N,) arrays.   x0: 12 state components (floats or (N,) arrays).
@@ -268,20 +273,22 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
     band    settling band as a fraction of the step (0.02 = 2 %); hold_s: a vehicle converges only if
             it settled at least hold_s before the end.
     trig    sin/cos namespace for the physics (default numpy).
+    controller, as_printed, reference, **controller_options: as quadlink.sim.closedloop.simulate.
     """
     t_wall = time.perf_counter()
-    n = _n_of(plant, gains, model if isinstance(model, Stacked) else None)
+    smc_family = controller != "pid"
+    n = _n_of(plant, gains if smc_family else None, model if isinstance(model, Stacked) else None)
     if wind is not None:
         if n == 1 and wind.n > 1:
             n = wind.n
         elif wind.n not in (1, n):
             raise ValueError(f"wind is for {wind.n} vehicles, the batch has {n}")
-    plant, gains = _as_stacked(plant, n), _as_stacked(gains, n)
-    if not isinstance(gains.function, str):
-        raise ValueError("gains field function must be the same for every vehicle of a batch")
-    n_sub = int(round(physics_hz / rate_hz))
-    if n_sub < 1 or abs(n_sub * rate_hz - physics_hz) > 1e-6 * physics_hz:
-        raise ValueError(f"physics_hz ({physics_hz}) must be an integer multiple of rate_hz ({rate_hz})")
+    plant = _as_stacked(plant, n)
+    if smc_family:
+        gains = _as_stacked(gains if gains is not None else load_gains(), n)
+        if not isinstance(gains.function, str):
+            raise ValueError("gains field function must be the same for every vehicle of a batch")
+    n_sub = loop.check_rates(rate_hz, physics_hz)
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
 
@@ -291,88 +298,39 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
     else:
         believed = model
         mc = coefficients(model)
-    ctl = SMCController(believed, gains, rate_hz, as_printed=as_printed, reference=reference, ops=ARRAY,
-                        coeffs=mc)
+    if as_printed:
+        controller, controller_options["as_printed"] = "smc-as-printed", as_printed
+    if reference is not None:
+        controller_options["reference"] = reference
+    ctl = make_controller(controller, believed, gains, rate_hz, ops=ARRAY, coeffs=mc, **controller_options)
 
     def vec(v):
         return np.array(np.broadcast_to(np.asarray(v, dtype=float), (n,)))
     x = [vec(v) for v in (x0 if x0 is not None else hover_state())]
     tgt = tuple(vec(v) for v in target)
-    ctl.reset(x, tgt, yaw_rad)
+    ref = Reference(tgt, yaw_rad=yaw_rad)
+    ctl.reset(StateBatch.from_model(x), ref)
     w_hover = np.sqrt(plant.mass_kg * plant.gravity_m_s2 / (4.0 * plant.thrust_coeff_N_s2))
     w = [vec(w_hover)] * 4
-    h = 1.0 / physics_hz
     dt = 1.0 / rate_hz
-    tau = plant.motor_tau_s
-    lag = not (np.isscalar(tau) and tau == 0.0)
-    if lag:
-        with np.errstate(divide="ignore"):
-            alpha = np.where(np.asarray(tau) > 0, 1.0 - np.exp(-h / np.asarray(tau, dtype=float)), 1.0)
     # the rotors' physical limit is the plant's; the mixer clips to the controller's belief
-    clip_plant = model is not None
-    w_lim = plant.omega_max_rad_s
-    wind_step = wind.start(dt) if wind is not None else (lambda: (0.0, 0.0, 0.0))
-    steps = getattr(_model, "rk4_steps", None)
-    trig = trig if trig is not None else np
-
+    phys = loop.Plant(pc, physics_hz, n_sub, plant.motor_tau_s,
+                      wind_step=wind.start(dt) if wind is not None else None,
+                      omega_limit=plant.omega_max_rad_s if model is not None else None,
+                      trig=trig if trig is not None else np)
     n_ticks = int(round(duration_s * rate_hz)) + 1
-    streams = {a: StepStream(x[_AXIS_INDEX[a]], tgt["xyz".index(a)], band, dt) for a in AXES}
-    chatter = ChatterStream(n, dt)
-    log = np.full((n_ticks, len(LOG_COLUMNS), n), np.nan) if record else None
-    diverged = np.zeros(n, dtype=bool)
-    half_pi = 0.5 * math.pi
-    d0 = np.sqrt(sum((tgt[k] - x[j]) ** 2 for k, j in enumerate((8, 10, 6))))
-    err_max2 = (DIVERGENCE_FACTOR * d0 + DIVERGENCE_MARGIN_M) ** 2
-    cos_tilt_min = np.ones(n)
-    t = 0.0
+    rec = _BatchRecorder(n, n_ticks, x, tgt, band, dt, mc, ctl.internals_names, record)
+    monitor = Monitor(OFFLINE, (x[8], x[10], x[6]), tgt)
     with np.errstate(all="ignore"):
-        for i in range(n_ticks):
-            ti = i * dt
-            om = w[1] + w[3] - w[0] - w[2]            # Omega (errata E9) from the actual rotor speeds
-            u = ctl.update(x, om)
-            wc = mix(u[0], u[1], u[2], u[3], mc, mixer_mode, ops=ARRAY)
-            ud = rotor_inputs(wc, mc)                 # what the rotors can deliver (as sim.py logs)
-            for a in AXES:
-                streams[a].update(i, x[_AXIS_INDEX[a]])
-            chatter.update(ctl.s, ud)
-            np.minimum(cos_tilt_min, np.cos(x[0]) * np.cos(x[2]), out=cos_tilt_min)
-            if record:
-                row = log[i]
-                row[0] = ti
-                row[1:13] = x
-                row[13:17] = ud[:4]
-                row[17:21] = wc
-                row[21:27] = ctl.s
-                row[27:33] = ctl.e
-                row[33:36] = ctl.attitude_ref
-                pr = ctl.position_ref
-                row[36], row[37], row[38] = pr[0], pr[3], pr[6]
-            # divergence, as quadlink.sim.closedloop judges it: not finite, tumbled past |phi|,|theta| = 90 deg (eq 1),
-            # or further from the target than DIVERGENCE_FACTOR x the initial distance + DIVERGENCE_MARGIN_M
-            ex, ey, ez = x[8] - tgt[0], x[10] - tgt[1], x[6] - tgt[2]
-            ok_now = (np.abs(x[0]) <= half_pi) & (np.abs(x[2]) <= half_pi) & (ex * ex + ey * ey + ez * ez <= err_max2)
-            if i % 25 == 0 or i == n_ticks - 1:
-                ok_now &= np.isfinite(sum(x))
-            diverged |= ~ok_now
-            if i == n_ticks - 1:
-                break
-            wa = [np.minimum(v, w_lim) for v in wc] if clip_plant else wc
-            wnd = wind_step()
-            if not lag and steps is not None:
-                w = wa
-                x = steps(t, x, w, pc, h, n_sub, wnd, trig=trig)
-                t += n_sub * h
-            else:
-                for _ in range(n_sub):
-                    w = [a + alpha * (b - a) for a, b in zip(w, wa)] if lag else wa
-                    x = _model.rk4_step(t, x, w, pc, h, wnd, trig=trig)
-                    t += h
+        x, _ = loop.run(ctl, ref, phys, x, w, n_ticks, rate_hz, coeffs=mc, monitor=monitor, recorder=rec,
+                        mixer_mode=mixer_mode, ops=ARRAY)
 
+    diverged = rec.diverged
     rise, over, settle = {}, {}, {}
     moving = np.zeros(n, dtype=bool)
     ok = ~diverged
     for a in AXES:
-        r = streams[a].result()
+        r = rec.streams[a].result()
         rise[a], over[a], settle[a] = r["rise_s"], r["overshoot_pct"], r["settling_s"]
         mv = r["moving"]
         moving |= mv
@@ -380,12 +338,51 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
         for d in (rise[a], over[a], settle[a]):
             d[diverged] = np.nan
     fe = np.stack([tgt[k] - x[_AXIS_INDEX[a]] for k, a in enumerate(AXES)], axis=1)
-    flips, dudt = chatter.result(n_ticks)
+    flips, dudt = rec.chatter.result(n_ticks)
     return BatchResult(n=n, duration_s=(n_ticks - 1) * dt, rate_hz=rate_hz, physics_hz=physics_hz,
                        rise_s=rise, overshoot_pct=over, settling_s=settle, final_error_m=fe, diverged=diverged,
                        converged=ok & moving, sign_flips_per_s=flips, dudt_rms=dudt,
-                       max_tilt_deg=np.degrees(np.arccos(np.clip(cos_tilt_min, -1.0, 1.0))),
-                       wall_s=time.perf_counter() - t_wall, log=log)
+                       max_tilt_deg=np.degrees(np.arccos(np.clip(rec.cos_tilt_min, -1.0, 1.0))),
+                       wall_s=time.perf_counter() - t_wall, log=rec.log)
+
+
+_SLIDING = ("s2_rad_s", "s4_rad_s", "s6_rad_s", "s8_m_s", "sx_m_s", "sy_m_s")
+
+
+class _BatchRecorder:
+    """Streaming step metrics, chattering (sign flips of the SMC's sliding variables, NaN-free zero for a
+    controller without them), peak tilt, divergence flags and, with record=True, the full log."""
+
+    def __init__(self, n, n_ticks, x, tgt, band, dt, mc, names, record):
+        self.streams = {a: StepStream(x[_AXIS_INDEX[a]], tgt["xyz".index(a)], band, dt) for a in AXES}
+        self.chatter = ChatterStream(n, dt)
+        self.mc = mc
+        self.names = tuple(names)
+        self.s_idx = tuple(self.names.index(k) if k in self.names else None for k in _SLIDING)
+        self.col_idx = tuple((j, self.names.index(INTERNALS_OF_COLUMN[c])) for j, c in enumerate(CONTROLLER_COLUMNS)
+                             if INTERNALS_OF_COLUMN[c] in self.names)
+        self.log = np.full((n_ticks, len(LOG_COLUMNS), n), np.nan) if record else None
+        self.diverged = np.zeros(n, dtype=bool)
+        self.cos_tilt_min = np.ones(n)
+
+    def record(self, i, t, x, wc, ctl):
+        ud = rotor_inputs(wc, self.mc)                # what the rotors can deliver (as sim.closedloop logs)
+        for a in AXES:
+            self.streams[a].update(i, x[_AXIS_INDEX[a]])
+        iv = ctl.internals_values()
+        self.chatter.update(tuple(iv[k] if k is not None else np.nan for k in self.s_idx), ud)
+        np.minimum(self.cos_tilt_min, np.cos(x[0]) * np.cos(x[2]), out=self.cos_tilt_min)
+        if self.log is not None:
+            row = self.log[i]
+            row[0] = t
+            row[1:13] = x
+            row[13:17] = ud[:4]
+            row[17:21] = wc
+            for j, k in self.col_idx:
+                row[21 + j] = iv[k]
+
+    def check(self, i, ok_now) -> None:
+        self.diverged |= ~ok_now
 
 
 def replace_columns(st: Stacked, **columns) -> Stacked:

@@ -1,0 +1,43 @@
+"""The one place controllers are built: make_controller(name, ...) -> a Controller (quadlink.control.protocol).
+
+    ctl = make_controller("smc", airframe, gains, 250.0, output="wrench")          # the paper's SMC, corrected
+    ctl = make_controller("smc-as-printed", airframe, gains, 250.0, as_printed="altitude")
+    ctl = make_controller("pid", airframe, None, 250.0, output="attitude")         # PX4-style cascade
+
+`gains` is the controller's own gains type: quadlink.core.params.Gains for the SMC variants (a Stacked
+Gains in the batch engine), quadlink.control.pid.PIDGains (None = PX4's defaults) for the PID.
+`ops=ARRAY` and a `coeffs` of (N,) arrays build the batch-engine version of the same controller.
+Extra keyword options go to the controller (SMC: reference=, law= when the SMC has it; smc-as-printed:
+as_printed=all|altitude|attitude). A new controller is one module plus one line in CONTROLLERS below.
+"""
+from __future__ import annotations
+
+import inspect
+
+from quadlink.core.ops import SCALAR
+
+CONTROLLERS = ("smc", "smc-as-printed", "pid")
+
+
+def _classes():
+    from quadlink.control.controller import AsPrintedSMC, SMCController
+    from quadlink.control.pid import PIDController
+    return {"smc": SMCController, "smc-as-printed": AsPrintedSMC, "pid": PIDController}
+
+
+def make_controller(name: str, airframe, gains=None, rate_hz: float = 250.0, *, output: str = "wrench",
+                    ops=SCALAR, coeffs=None, **options):
+    """Build controller `name` for `airframe` with `gains`, ticking at rate_hz, stopping at stage `output`."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    cls = _classes()[name]
+    if name == "smc-as-printed" and "as_printed" in options:
+        options["which"] = options.pop("as_printed")
+    accepted = inspect.signature(cls.__init__).parameters
+    for k in list(options):
+        if k not in accepted and not any(p.kind is p.VAR_KEYWORD for p in accepted.values()):
+            raise ValueError(f"controller {name} has no option {k!r}")
+    if name != "pid" and gains is None:
+        from quadlink.core.params import load_gains
+        gains = load_gains()
+    return cls(airframe, gains, rate_hz, output=output, ops=ops, coeffs=coeffs, **options)
