@@ -14,6 +14,7 @@ from quadlink.link import LinkError, parse_endpoint, parse_signing_key
 from quadlink.core.params import ParamError, load_airframe, load_gains
 
 from sim_vehicle import backend
+from sim_vehicle.inner import INNER_LOOPS
 from sim_vehicle.vehicle import DEFAULT_OUTS, Config, Vehicle
 
 
@@ -79,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rotorpy-vehicle", default="hummingbird", metavar="NAME",
                    help="--physics rotorpy: RotorPy's vehicle parameter set (hummingbird, crazyflie, "
                         "crazyfliebrushless, px4_sihsim_quadx, ...)")
+    p.add_argument("--inner-loop", choices=INNER_LOOPS, default="autopilot",
+                   help="what tracks attitude/rate setpoints: autopilot (the personality's own: PX4's "
+                        "AttitudeControl/RateControl/allocator, ArduPilot's AC_AttitudeControl/AP_Motors; default) "
+                        "or paper (the paper's attitude SMC, today's twin); docs/sim_vehicle.md")
     return p
 
 
@@ -108,7 +113,7 @@ def make_config(args) -> Config:
                   home=_home(args.home) if args.home else None, rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
                   signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle,
-                  position_controller=args.position_controller)
+                  position_controller=args.position_controller, inner_loop=args.inner_loop)
 
 
 def _apply_params(v: Vehicle, items) -> None:

@@ -21,7 +21,7 @@ from sim_vehicle.commands import Commands
 from sim_vehicle.modes import FlightControl
 from sim_vehicle.params import ParamTable
 from sim_vehicle.personality import personality
-from sim_vehicle import backend
+from sim_vehicle import backend, inner
 from sim_vehicle.services import Services
 from sim_vehicle.telemetry import DEFAULT_HZ, Streams, Telemetry
 
@@ -58,6 +58,7 @@ class Config:
     seed: int = 0
     lockstep_timeout_s: float = 1.0
     quiet: bool = False
+    inner_loop: str = "autopilot"                # sim_vehicle.inner: the personality's own inner loop | paper
 
 
 class Vehicle:
@@ -77,6 +78,7 @@ class Vehicle:
         self.params = ParamTable(self.pers, af, cfg.gains or load_gains(), on_change=self._param_changed)
         self.params.values["sysid"] = float(cfg.sysid)
         self.physics = backend.make_physics(cfg, af, self.step_us * 1e-6)
+        inner.attach(self)                        # PX4 / ArduPilot attitude+rate loops, allocator, motors
         self.battery = Battery(self.params["batt_mah"])
         self.fc = FlightControl(self)
         self.telemetry = Telemetry(self)
@@ -224,6 +226,8 @@ class Vehicle:
         self.statustext(6, what.capitalize())
 
     def _param_changed(self, key: str, table: ParamTable) -> None:
+        if key.startswith(("inner.", "airframe.")):
+            inner.reconfigure(self)
         if key.startswith(("airframe.", "gains.")) or key in ("wind_n", "wind_e", "wind_d", "gust", "noise"):
             ph = self.physics
             if key.startswith("airframe."):
