@@ -1,6 +1,6 @@
 """The one frame boundary: paper frame (world NWU z-up, body FLU) <-> MAVLink (world NED, body FRD).
 
-Mapping A of ../shared/reference/frames.md (docs/model.md, "Frames"): T = diag(1, -1, -1), a 180 deg
+Mapping A of docs/frames.md (docs/model.md, "Frames"): T = diag(1, -1, -1), a 180 deg
 rotation about x, takes NWU to NED and FLU to FRD, so
     position / velocity / acceleration   (N, E, D) = (x, -y, -z)
     Euler ZYX                            (roll, pitch, yaw)_NED = (phi, -theta, -psi)

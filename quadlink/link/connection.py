@@ -1,7 +1,7 @@
 """MavConnection: one MAVLink 2 link over a raw socket, parsed with MAVLink.parse_buffer.
 
 Why not mavutil: its recv loop is about half as fast as raw `socket.recv` + `MAVLink.parse_buffer`, and
-byte-wise `parse_char` is ~7x slower still (reference §7.2-7.3, ../shared/reference/mavlink-protocol.md).
+byte-wise `parse_char` is ~7x slower still (reference §7.2-7.3, docs/mavlink-reference.md).
 
 Dialect: `pymavlink.dialects.v20.ardupilotmega`. It is `common` plus the ArduPilot messages, so traffic from
 ArduPilot tools (MAVProxy sends ArduPilot-only messages) decodes instead of being counted as unknown, and it is

@@ -1,6 +1,6 @@
 """Connection URLs: the pymavlink and MAVSDK spellings, parsed into one Endpoint.
 
-Accepted (reference §6, ../shared/reference/mavlink-protocol.md; PYM `mavlink_connection`, MAVSDK `cli_arg.cpp`):
+Accepted (reference §6, docs/mavlink-reference.md; PYM `mavlink_connection`, MAVSDK `cli_arg.cpp`):
 
     pymavlink style            MAVSDK style              meaning
     udpin:HOST:PORT            udpin://HOST:PORT         bind HOST:PORT, reply to every peer heard

@@ -1,6 +1,6 @@
 """MAVLink 2 signing helpers: the --signing-key parser and the signing timestamp.
 
-Facts (reference §5, ../shared/reference/mavlink-protocol.md; ML-DOC message_signing.md, PYM):
+Facts (reference §5, docs/mavlink-reference.md; ML-DOC message_signing.md, PYM):
 - the secret key is 32 *bytes* (pymavlink hashes it directly; a str raises TypeError);
 - the timestamp is in 10 microsecond units since 2015-01-01 00:00:00 UTC (Unix 1420070400);
 - the signature is the first 48 bits of SHA-256(key + header + payload + CRC + link_id + timestamp).

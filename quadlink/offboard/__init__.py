@@ -10,5 +10,5 @@
     flight.py     the state machine (one log line per transition) and the event loop
     report.py     metrics.json / internals / plots from the flown telemetry
 
-Protocol facts follow ../shared/reference/mavlink-protocol.md (cited by section as "reference §N").
+Protocol facts follow docs/mavlink-reference.md (cited by section as "reference §N").
 """
