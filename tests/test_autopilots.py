@@ -286,7 +286,7 @@ def test_a_third_autopilot_flies_end_to_end(testpilot, proc):
     veh = proc([PYTHON, "-c", boot, "--autopilot", "testpilot", "--quiet", "--lockstep",
                 "--out", f"udpout:127.0.0.1:{port}"], env=env)
     cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", target=(1.0, 0.0, 1.0), hold_s=0.5, quiet=True,
-                    heartbeat_timeout_s=30.0, step_timeout_s=30.0)
+                    heartbeat_timeout_s=15.0, step_timeout_s=30.0)
     res = Flight(cfg).run()
     assert veh.poll() is None, "the vehicle process died"
     assert res.code == 0, res.reason

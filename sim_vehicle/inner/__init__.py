@@ -109,6 +109,8 @@ def attach(vehicle):
     if getattr(cfg, "inner_loop", "autopilot") == "paper" or ph.own_inner_loop or not hasattr(ph, "attach_inner"):
         return None
     name = vehicle.pers.name
+    if name not in _CLASSES:       # an autopilot profile without a model of its inner loop: the paper's SMC flies
+        return None                # its attitude/rate setpoints (as --inner-loop paper; docs/sim_vehicle.md)
     loop = InnerLoop(name, ph.step_s)
     loop.configure(vehicle.params.inner_getter(), vehicle.params.airframe)
     ph.attach_inner(loop)
