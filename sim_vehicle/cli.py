@@ -42,10 +42,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"sim-vehicle: {message} (see --help)\n")
 
 
+def instance_outs(instance: int) -> tuple:
+    """The default links of instance N (PX4 SITL): offboard API port 14540 + N, the GCS port 14550 shared."""
+    if instance == 0:
+        return DEFAULT_OUTS
+    return (f"udpout:127.0.0.1:{14540 + instance}", "udpout:127.0.0.1:14550")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="sim-vehicle", description=__doc__.splitlines()[0])
     p.add_argument("--autopilot", choices=autopilots.names(), default="px4", help="personality (default px4)")
-    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id 1..254 (component is always 1)")
+    p.add_argument("--sysid", type=int, default=None,
+                   help="MAVLink system id 1..254 (component is always 1; default: instance + 1)")
+    p.add_argument("--instance", type=int, default=0, metavar="N",
+                   help="PX4 SITL's multi-vehicle convention: system id N + 1, offboard link udpout to port "
+                        "14540 + N, GCS link to 14550 for every instance (default 0)")
     p.add_argument("--out", action="append", metavar="URL",
                    help="link (repeatable; replaces the defaults %s). udpin:/udpout:/tcp:/tcpin: or "
                         "udpin:// udpout:// tcpout:// tcpin://" % " ".join(DEFAULT_OUTS))
@@ -88,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def make_config(args) -> Config:
+    if not 0 <= args.instance <= 253:
+        raise ArgError(f"--instance must be in 0..253, got {args.instance}")
+    if args.sysid is None:
+        args.sysid = args.instance + 1
     if not 1 <= args.sysid <= 254:
         raise ArgError(f"--sysid must be in 1..254, got {args.sysid}")
     if not (math.isfinite(args.speedup) and args.speedup >= 0):
@@ -96,7 +111,7 @@ def make_config(args) -> Config:
         raise ArgError(f"--rate-hz must be in 1..1000, got {args.rate_hz}")
     if not 0 <= args.signing_link_id <= 255:
         raise ArgError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
-    outs = tuple(args.out) if args.out else DEFAULT_OUTS
+    outs = tuple(args.out) if args.out else instance_outs(args.instance)
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
     backend.validate(args.physics, args.rotorpy_vehicle, args.airframe)

@@ -1,11 +1,9 @@
-"""Microservices other than commands: parameters, mission (minimum), TIMESYNC, REQUEST_DATA_STREAM.
+"""Microservices other than commands and missions: parameters, TIMESYNC, REQUEST_DATA_STREAM.
 
 - Parameters (ML-DOC parameter.md, reference §4.2): PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE with
   param_count/param_index; PARAM_REQUEST_READ by name or index; PARAM_SET -> apply, echo PARAM_VALUE on every
   link (refused: echo the unchanged value + STATUSTEXT). INT32 values use the personality's encoding.
-- Mission (ML-DOC mission.md): MISSION_REQUEST_LIST -> MISSION_COUNT(0) for any mission_type; an upload
-  (MISSION_COUNT > 0, or items) is refused with MISSION_ACK(MAV_MISSION_UNSUPPORTED); clearing
-  (MISSION_CLEAR_ALL, or MISSION_COUNT 0) -> MISSION_ACK(ACCEPTED); item requests -> MISSION_ACK(INVALID_SEQUENCE).
+- Mission, fence and rally storage: sim_vehicle/missions.py (the mission protocol).
 - TIMESYNC (ML-DOC timesync.md): a request (tc1 = 0) is answered with tc1 = our simulated time [ns], ts1 echoed.
 - REQUEST_DATA_STREAM (ArduPilot only, AP-REQ): sets the interval of every message of the stream group on
   the link it came from; rate 0 or start_stop 0 stops the group.
@@ -69,45 +67,6 @@ class Services:
         msg = self._value_msg(p)
         for ln in v.links:
             ln.send(msg)
-
-    # ------------------------------------------------------------------ mission
-    def mission_request_list(self, link, m):
-        if not self.v.addressed_to_me(m, "mission"):
-            return
-        link.send(ml.MAVLink_mission_count_message(m.get_srcSystem(), m.get_srcComponent(), 0,
-                                                   getattr(m, "mission_type", 0)))
-
-    def mission_count(self, link, m):
-        if not self.v.addressed_to_me(m, "mission"):
-            return
-        mt = getattr(m, "mission_type", 0)
-        if m.count == 0:
-            result = ml.MAV_MISSION_ACCEPTED
-        else:
-            result = ml.MAV_MISSION_UNSUPPORTED
-            self.v.statustext(4, "Mission upload not supported by sim_vehicle", refusal=True)
-        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(), result, mt))
-
-    def mission_clear_all(self, link, m):
-        if not self.v.addressed_to_me(m, "mission"):
-            return
-        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(), ml.MAV_MISSION_ACCEPTED,
-                                                 getattr(m, "mission_type", 0)))
-
-    def mission_item(self, link, m):
-        if not self.v.addressed_to_me(m, "mission"):
-            return
-        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(),
-                                                 ml.MAV_MISSION_UNSUPPORTED, getattr(m, "mission_type", 0)))
-
-    def mission_request(self, link, m):
-        if not self.v.addressed_to_me(m, "mission"):
-            return
-        link.send(ml.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(),
-                                                 ml.MAV_MISSION_INVALID_SEQUENCE, getattr(m, "mission_type", 0)))
-
-    def mission_ack(self, link, m):
-        pass                      # end of a (zero-item) download: nothing to do
 
     # ------------------------------------------------------------------ timesync / streams
     def timesync(self, link, m):

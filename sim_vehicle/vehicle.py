@@ -22,6 +22,7 @@ from sim_vehicle.modes import FlightControl
 from sim_vehicle.params import ParamTable
 from sim_vehicle.personality import personality
 from sim_vehicle import backend, inner
+from sim_vehicle.missions import MissionServer
 from sim_vehicle.services import Services
 from sim_vehicle.telemetry import DEFAULT_HZ, Streams, Telemetry
 
@@ -84,6 +85,7 @@ class Vehicle:
         self.telemetry = Telemetry(self)
         self.commands = Commands(self)
         self.services = Services(self)
+        self.missions = MissionServer(self)       # mission / fence / rally storage (mission protocol)
         self.rejected_setpoints = 0
         self.ignored_messages = 0
         self.handler_errors = 0
@@ -113,17 +115,17 @@ class Vehicle:
                                  allow_unsigned=lambda mid: mid == RADIO_STATUS_ID)
         self._streams = {id(ln): Streams() for ln in self.links}
         self._name_by_id = {getattr(ml, "MAVLINK_MSG_ID_" + n): n for n in DEFAULT_HZ}
-        c, s = self.commands, self.services
+        c, s, ms = self.commands, self.services, self.missions
         self.handlers = {
             "COMMAND_LONG": lambda ln, m: c.handle(ln, m, False),
             "COMMAND_INT": lambda ln, m: c.handle(ln, m, True),
             "SET_MODE": c.handle_set_mode,
             "PARAM_REQUEST_LIST": s.param_request_list, "PARAM_REQUEST_READ": s.param_request_read,
             "PARAM_SET": s.param_set,
-            "MISSION_REQUEST_LIST": s.mission_request_list, "MISSION_COUNT": s.mission_count,
-            "MISSION_CLEAR_ALL": s.mission_clear_all, "MISSION_ITEM_INT": s.mission_item,
-            "MISSION_ITEM": s.mission_item, "MISSION_REQUEST_INT": s.mission_request,
-            "MISSION_REQUEST": s.mission_request, "MISSION_ACK": s.mission_ack,
+            "MISSION_REQUEST_LIST": ms.mission_request_list, "MISSION_COUNT": ms.mission_count,
+            "MISSION_CLEAR_ALL": ms.mission_clear_all, "MISSION_ITEM_INT": ms.mission_item,
+            "MISSION_ITEM": ms.mission_item, "MISSION_REQUEST_INT": ms.mission_request,
+            "MISSION_REQUEST": ms.mission_request, "MISSION_ACK": ms.mission_ack,
             "TIMESYNC": s.timesync, "REQUEST_DATA_STREAM": s.request_data_stream,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint, "SET_ATTITUDE_TARGET": self._on_setpoint,
             "SET_ACTUATOR_CONTROL_TARGET": self._on_setpoint,
