@@ -46,6 +46,7 @@ class ArduPilot(AutopilotProfile):
             | ml.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | ml.MAV_PROTOCOL_CAPABILITY_MAVLINK2
             | ml.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
     home = (-35.363261, 149.165230, 584.0)
+    mission_home_at_seq0 = True       # ArduPilot keeps home as mission item 0 (AP_Mission)
     param_bytewise = False
     param_column = "ap"
     hover_thrust_param = "MOT_THST_HOVER"

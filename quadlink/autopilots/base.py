@@ -77,6 +77,7 @@ class AutopilotProfile:
     # vehicle (sim_vehicle) rules, in behaviour names --------------------------------------------------------
     boot_mode = "HOLD"
     after_takeoff_mode = "HOLD"
+    mission_home_at_seq0 = False  # the mission list's item 0 is the home position (ArduPilot), sim_vehicle/missions.py
     arm_mode_switch: dict = {}   # arming in this mode first switches to that one (PX4: LAND/RTL -> HOLD)
     armable_modes = None         # None = any mode
     stream_modes = ()            # modes that can be entered or armed in only while setpoints stream (PX4 OFFBOARD)
