@@ -7,7 +7,6 @@ from __future__ import annotations
 import importlib
 import math
 import sys
-import textwrap
 
 import pytest
 from pymavlink import mavutil

@@ -61,9 +61,9 @@ class AutopilotProfile:
     name = ""                    # --autopilot value
     label = ""                   # for people ("PX4")
     mav_autopilot = -1           # HEARTBEAT.autopilot (MAV_AUTOPILOT_*)
-    sw_version = (0, 0, 0)       # what the bundled vehicle reports in AUTOPILOT_VERSION
+    sw_version: tuple[int, int, int] = (0, 0, 0)   # what the bundled vehicle reports in AUTOPILOT_VERSION
     caps = 0                     # MAV_PROTOCOL_CAPABILITY_* the bundled vehicle advertises
-    home = (0.0, 0.0, 0.0)       # this autopilot's SITL default home (lat deg, lon deg, alt m AMSL)
+    home: tuple[float, float, float] = (0.0, 0.0, 0.0)   # this autopilot's SITL default home (lat deg, lon deg, alt m AMSL)
     # parameters ---------------------------------------------------------------------------------------------
     param_bytewise = True        # INT params travel as float32 bit patterns (PX4) or as a C cast (ArduPilot)
     param_column = ""            # the ParamDef column with this autopilot's parameter names (sim_vehicle/params.py)
@@ -71,24 +71,24 @@ class AutopilotProfile:
     offboard_loss_param = ""     # the setpoint-stream loss timeout [s]
     # client rules -------------------------------------------------------------------------------------------
     land_with_command = True     # land with MAV_CMD_NAV_LAND (else: switch to land_mode)
-    actuator_max_version = None  # newest (major, minor) that acts on SET_ACTUATOR_CONTROL_TARGET; None = never
+    actuator_max_version: tuple[int, int] | None = None   # newest (major, minor) that acts on SET_ACTUATOR_CONTROL_TARGET; None = never
     thrust_meaning = ""          # what SET_ATTITUDE_TARGET.thrust means here (log line, docs)
-    thrust_setup_params = ()     # (name, value) PARAM_SETs that make it mean thrust (the demo sets them)
+    thrust_setup_params: tuple[tuple[str, float], ...] = ()   # (name, value) PARAM_SETs that make it mean thrust (the demo sets them)
     # vehicle (sim_vehicle) rules, in behaviour names --------------------------------------------------------
     boot_mode = "HOLD"
     after_takeoff_mode = "HOLD"
     mission_home_at_seq0 = False  # the mission list's item 0 is the home position (ArduPilot), sim_vehicle/missions.py
-    arm_mode_switch: dict = {}   # arming in this mode first switches to that one (PX4: LAND/RTL -> HOLD)
-    armable_modes = None         # None = any mode
-    stream_modes = ()            # modes that can be entered or armed in only while setpoints stream (PX4 OFFBOARD)
-    setpoint_modes = None        # modes that act on setpoints (None = every mode takes the stream)
-    attitude_only_modes = ()     # modes that accept only SET_ATTITUDE_TARGET
-    position_frames = (ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_BODY_NED)
+    arm_mode_switch: dict[str, str] = {}   # arming in this mode first switches to that one (PX4: LAND/RTL -> HOLD)
+    armable_modes: tuple[str, ...] | None = None   # None = any mode
+    stream_modes: tuple[str, ...] = ()   # modes that can be entered or armed in only while setpoints stream (PX4 OFFBOARD)
+    setpoint_modes: tuple[str, ...] | None = None   # modes that act on setpoints (None = every mode takes the stream)
+    attitude_only_modes: tuple[str, ...] = ()   # modes that accept only SET_ATTITUDE_TARGET
+    position_frames: tuple[int, ...] = (ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_BODY_NED)   # SET_POSITION_TARGET frames
     rates_all_or_none = False    # SET_ATTITUDE_TARGET: a partial set of body rates is refused
     thrust_min_as_thrust = 0.0   # lowest SET_ATTITUDE_TARGET.thrust accepted when it means thrust
-    target_ends_mode: dict = {}  # a new setpoint in this mode switches to that one (ArduPilot TAKEOFF -> GUIDED)
-    reposition_hold_mode = None  # DO_REPOSITION: hold there in this mode; None = a position target ...
-    reposition_modes = ()        # ... accepted only in these modes
+    target_ends_mode: dict[str, str] = {}   # a new setpoint in this mode switches to that one (ArduPilot TAKEOFF -> GUIDED)
+    reposition_hold_mode: str | None = None   # DO_REPOSITION: hold there in this mode; None = a position target ...
+    reposition_modes: tuple[str, ...] = ()   # ... accepted only in these modes
     extra_sensor_health = 0      # SYS_STATUS health bits this autopilot sets beyond the sensors
     request_data_stream = False  # answers REQUEST_DATA_STREAM (ArduPilot) or ignores it (PX4)
 
