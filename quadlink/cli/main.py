@@ -76,7 +76,7 @@ def add_verbosity(p: argparse.ArgumentParser) -> None:
     have = p._option_string_actions          # argparse keeps no public view of the registered options
     if "--quiet" in have and "-q" not in have:
         act = have["--quiet"]
-        act.option_strings.insert(0, "-q")
+        act.option_strings = ["-q", *act.option_strings]
         have["-q"] = act
     elif "--quiet" not in have:
         p.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only")

@@ -18,7 +18,9 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 import sys
+import threading
 import time
+import weakref
 from typing import Callable, Iterable, Iterator
 
 SPEC_HELP = "serial | local | local:N | dask://HOST:PORT"
@@ -165,36 +167,65 @@ def make_executor(spec: str | None = "local") -> Executor:
 
 
 class Progress:
-    """A small progress bar on stderr: redrawn in place on a terminal, a line per ~10 % otherwise."""
+    """A small progress bar on stderr: redrawn in place on a terminal, one line per update otherwise -- and at
+    least once every `every_s` seconds while work is outstanding (a background ticker), so a long sweep whose
+    chunks finish rarely still shows it is alive, with the elapsed time."""
 
-    def __init__(self, total: int, label: str, unit: str = "runs", stream=None, enabled: bool = True):
+    def __init__(self, total: int, label: str, unit: str = "runs", stream=None, enabled: bool = True,
+                 every_s: float = 1.0):
         self.total, self.label, self.unit = max(int(total), 1), label, unit
         self.stream = stream if stream is not None else sys.stderr
         self.enabled = enabled
         self.done = 0
         self.t0 = time.perf_counter()
         self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._next_pct = 10
+        self._lock = threading.Lock()
+        self._last = self.t0
+        self._stop = threading.Event()
+        if enabled and every_s > 0:
+            threading.Thread(target=_tick, args=(weakref.ref(self), self._stop, every_s), daemon=True,
+                             name=f"progress-{label}").start()
 
-    def update(self, n: int) -> None:
-        self.done += int(n)
-        if not self.enabled:
-            return
+    def line(self) -> str:
         pct = 100.0 * self.done / self.total
         el = time.perf_counter() - self.t0
         rate = self.done / el if el > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        eta = f"{(self.total - self.done) / rate:,.0f} s" if rate > 0 else "?"
         width = 28
         fill = int(width * self.done / self.total)
-        line = (f"{self.label} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} {self.unit} "
-                f"{pct:5.1f}%  {rate:,.0f} {self.unit}/s  eta {eta:,.0f} s")
-        if self._tty:
-            self.stream.write("\r" + line)
-            if self.done >= self.total:
-                self.stream.write("\n")
+        return (f"{self.label} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} {self.unit} "
+                f"{pct:5.1f}%  {rate:,.1f} {self.unit}/s  elapsed {el:,.0f} s  eta {eta}")
+
+    def _show(self) -> None:
+        with self._lock:
+            finished = self.done >= self.total
+            self.stream.write(("\r" if self._tty else "") + self.line() + ("\n" if finished or not self._tty else ""))
             self.stream.flush()
-        elif pct >= self._next_pct or self.done >= self.total:
-            self.stream.write(line + "\n")
-            self.stream.flush()
-            while self._next_pct <= pct:
-                self._next_pct += 10
+            self._last = time.perf_counter()
+            if finished:
+                self._stop.set()
+
+    def update(self, n: int) -> None:
+        self.done += int(n)
+        if self.enabled and not self._stop.is_set():
+            self._show()
+
+    def close(self) -> None:
+        """Stop the ticker (also stopped when done reaches total, or when the bar is garbage collected)."""
+        self._stop.set()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _tick(ref, stop: threading.Event, every_s: float) -> None:
+    while not stop.wait(every_s / 4):
+        bar = ref()
+        if bar is None:
+            return
+        if time.perf_counter() - bar._last >= every_s:
+            bar._show()
+        del bar
