@@ -95,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what tracks attitude/rate setpoints: autopilot (the personality's own: PX4's "
                         "AttitudeControl/RateControl/allocator, ArduPilot's AC_AttitudeControl/AP_Motors; default) "
                         "or paper (the paper's attitude SMC, today's twin); docs/sim_vehicle.md")
+    p.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
+                   help="estimator latency: telemetry reports the state of MS milliseconds ago (vehicle time)")
+    p.add_argument("--noise", type=float, nargs="+", metavar="SIGMA",
+                   help="estimator noise, standard deviations POS [m] [VEL [m/s] [ATT [rad] [RATE [rad/s]]]] "
+                        "(missing ones 0; seeded by --seed)")
     return p
 
 
@@ -115,6 +120,11 @@ def make_config(args) -> Config:
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
     backend.validate(args.physics, args.rotorpy_vehicle, args.airframe)
+    if not (math.isfinite(args.latency_ms) and 0.0 <= args.latency_ms <= 2000.0):
+        raise ArgError(f"--latency-ms must be in 0..2000, got {args.latency_ms}")
+    noise = tuple(args.noise or ())
+    if len(noise) > 4 or not all(math.isfinite(v) and 0.0 <= v <= 100.0 for v in noise):
+        raise ArgError(f"--noise takes 1 to 4 standard deviations in 0..100 (POS VEL ATT RATE), got {list(noise)}")
     key = parse_signing_key(args.signing_key) if args.signing_key else None
     controller = None
     if args.controller:
@@ -128,7 +138,8 @@ def make_config(args) -> Config:
                   home=_home(args.home) if args.home else None, rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
                   signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle,
-                  position_controller=args.position_controller, inner_loop=args.inner_loop)
+                  position_controller=args.position_controller, inner_loop=args.inner_loop,
+                  latency_ms=args.latency_ms, noise_sigmas=noise)
 
 
 def _apply_params(v: Vehicle, items) -> None:

@@ -55,6 +55,7 @@ class Physics:
         self.accel_paper = (0.0, 0.0, 0.0)  # last step's world acceleration [m/s^2]
         self.crashed = False                # set by step() when the state left the model's domain
         self.inner = None                   # sim_vehicle.inner.InnerLoop when an autopilot inner loop is attached
+        self.history = None                 # deque of (t_us, x, accel) per step, kept for sim_vehicle.estimator
         self.set_airframe(airframe)
 
     def attach_inner(self, inner) -> None:
@@ -174,13 +175,16 @@ class Physics:
         self.landed = self._still_s >= self.landed_after_s
         self.accel_paper = ((x[VX] - vx0) / h, (x[VY] - vy0) / h, (x[VZ] - vz0) / h)
         self.x = x
+        if self.history is not None:
+            self.history.append((int(round(self.t * 1e6)), tuple(x), self.accel_paper))
 
     # ------------------------------------------------------------------ measurements
-    def specific_force_body_flu(self):
-        """Accelerometer reading in the body frame FLU [m/s^2]: R^T (a - g_vec), g_vec = (0, 0, -g)."""
-        ax, ay, az = self.accel_paper
+    def specific_force_body_flu(self, x=None, accel_paper=None):
+        """Accelerometer reading in the body frame FLU [m/s^2]: R^T (a - g_vec), g_vec = (0, 0, -g); of the
+        current state, or of (x, accel_paper) if given (sim_vehicle.estimator's delayed sample)."""
+        ax, ay, az = self.accel_paper if accel_paper is None else accel_paper
         az += self.c.gravity_m_s2
-        x = self.x
+        x = self.x if x is None else x
         sphi, cphi = math.sin(x[PHI]), math.cos(x[PHI])
         sth, cth = math.sin(x[THETA]), math.cos(x[THETA])
         sps, cps = math.sin(x[PSI]), math.cos(x[PSI])

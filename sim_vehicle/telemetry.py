@@ -1,9 +1,8 @@
 """Telemetry: one builder per message (state -> MAVLink, through quadlink.core.frames), and per-link streams.
 
-All timestamps are simulated time. Default rates (Hz) follow PX4 SITL's GCS link (PX4-RCMAV: 50 Hz attitude and
-position) and MAVSDK's needs (reference §4.2: SYS_STATUS health bits, HOME_POSITION, EXTENDED_SYS_STATE).
-Rates are per link and changed by MAV_CMD_SET_MESSAGE_INTERVAL (both personalities) or, for ArduPilot,
-REQUEST_DATA_STREAM (AP-REQ stream groups below). Interval semantics (ML-XML): -1 off, 0 default, >0 us.
+All timestamps are simulated time. Which message goes out when is sim_vehicle.streams (each personality's default
+rates per link, SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM); the state they report is the estimate of
+sim_vehicle.estimator (the true state, or delayed and noisy with --latency-ms / --noise).
 """
 from __future__ import annotations
 
@@ -14,23 +13,11 @@ from quadlink.core.frames import euler_to_quat, flip_euler, flip_vec
 from quadlink.link import mavlink as ml
 from quadlink.core.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
 
+from sim_vehicle.estimator import Estimator
+from sim_vehicle.streams import AP_STREAMS, STREAMABLE, Streams  # noqa: F401  (re-exported)
+
 EARTH_R_M = 6_378_137.0
-DEFAULT_HZ = {
-    "HEARTBEAT": 1.0, "ATTITUDE": 50.0, "ATTITUDE_QUATERNION": 50.0, "LOCAL_POSITION_NED": 50.0,
-    "GLOBAL_POSITION_INT": 10.0, "ODOMETRY": 30.0, "HIGHRES_IMU": 50.0, "SYS_STATUS": 2.0,
-    "EXTENDED_SYS_STATE": 2.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": 5.0, "BATTERY_STATUS": 1.0,
-    "VFR_HUD": 4.0, "SERVO_OUTPUT_RAW": 10.0, "ACTUATOR_OUTPUT_STATUS": 10.0,
-}
-# ArduPilot REQUEST_DATA_STREAM groups (AP-REQ)
-AP_STREAMS = {
-    ml.MAV_DATA_STREAM_RAW_SENSORS: ("HIGHRES_IMU",),
-    ml.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE"),
-    ml.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
-    ml.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
-    ml.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "ATTITUDE_QUATERNION"),
-    ml.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
-    ml.MAV_DATA_STREAM_EXTRA3: ("BATTERY_STATUS", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS", "HOME_POSITION"),
-}
+DEFAULT_HZ = {n: 1.0 for n in STREAMABLE}     # the message names this module builds (rates: sim_vehicle.streams)
 SENSORS = (ml.MAV_SYS_STATUS_SENSOR_3D_GYRO | ml.MAV_SYS_STATUS_SENSOR_3D_ACCEL | ml.MAV_SYS_STATUS_SENSOR_3D_MAG
            | ml.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | ml.MAV_SYS_STATUS_SENSOR_GPS
            | ml.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | ml.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
@@ -46,18 +33,24 @@ class Telemetry:
         self.v = vehicle
         self.builders = {n: getattr(self, "_" + n.lower()) for n in DEFAULT_HZ}
         self.builders["AUTOPILOT_VERSION"] = self._autopilot_version
+        cfg = vehicle.cfg
+        self.est = Estimator(vehicle.physics, getattr(cfg, "latency_ms", 0.0), getattr(cfg, "noise_sigmas", ()))
 
     def build(self, name: str):
         b = self.builders.get(name)
         return b() if b else None
 
     # -- helpers
+    def _est(self):
+        """(x, world acceleration) as the estimator reports them now (sim_vehicle.estimator)."""
+        return self.est.state(self.v.t_us)
+
     def _ned(self):
-        x = self.v.physics.x
+        x = self._est()[0]
         return flip_vec((x[X], x[Y], x[Z])), flip_vec((x[VX], x[VY], x[VZ]))
 
     def _euler(self):
-        x = self.v.physics.x
+        x = self._est()[0]
         return flip_euler(x[PHI], x[THETA], x[PSI]), flip_vec((x[P], x[Q], x[R]))
 
     def _ms(self):
@@ -79,9 +72,7 @@ class Telemetry:
 
     def _attitude(self):
         (r, p, y), (pr, qr, rr) = self._euler()
-        ph = self.v.physics
-        return ml.MAVLink_attitude_message(self._ms(), ph.noisy(r, 0.002), ph.noisy(p, 0.002), ph.noisy(y, 0.004),
-                                           ph.noisy(pr, 0.01), ph.noisy(qr, 0.01), ph.noisy(rr, 0.01))
+        return ml.MAVLink_attitude_message(self._ms(), r, p, y, pr, qr, rr)
 
     def _attitude_quaternion(self):
         (r, p, y), (pr, qr, rr) = self._euler()
@@ -90,10 +81,7 @@ class Telemetry:
 
     def _local_position_ned(self):
         (n, e, d), (vn, ve, vd) = self._ned()
-        ph = self.v.physics
-        return ml.MAVLink_local_position_ned_message(self._ms(), ph.noisy(n, 0.02), ph.noisy(e, 0.02),
-                                                     ph.noisy(d, 0.02), ph.noisy(vn, 0.02), ph.noisy(ve, 0.02),
-                                                     ph.noisy(vd, 0.02))
+        return ml.MAVLink_local_position_ned_message(self._ms(), n, e, d, vn, ve, vd)
 
     def _global_position_int(self):
         lat, lon, alt = self._latlon()
@@ -118,13 +106,14 @@ class Telemetry:
 
     def _highres_imu(self):
         ph = self.v.physics
-        f = flip_vec(ph.specific_force_body_flu())
+        x, acc = self._est()
+        f = flip_vec(ph.specific_force_body_flu(x, acc))
         _, (pr, qr, rr) = self._euler()
-        alt = self.v.home[2] + ph.x[Z]
+        alt = self.v.home[2] + x[Z]
         press = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
         return ml.MAVLink_highres_imu_message(
             self.v.t_us, ph.noisy(f[0], 0.05), ph.noisy(f[1], 0.05), ph.noisy(f[2], 0.05),
-            ph.noisy(pr, 0.005), ph.noisy(qr, 0.005), ph.noisy(rr, 0.005), 0.21, 0.0, 0.42,
+            pr, qr, rr, 0.21, 0.0, 0.42,
             ph.noisy(press, 0.01), 0.0, alt, 25.0, 0x1FFF, 0)
 
     def _sys_status(self):
@@ -193,33 +182,3 @@ class Telemetry:
 def _i16(v):
     v = int(round(v))
     return -32768 if v < -32768 else 32767 if v > 32767 else v
-
-
-class Streams:
-    """Per-link message intervals in simulated microseconds, and what is due."""
-
-    def __init__(self):
-        self.interval_us = {n: int(1e6 / hz) for n, hz in DEFAULT_HZ.items()}
-        self.next_us = {n: 0 for n in DEFAULT_HZ}
-
-    def set_interval(self, name: str, interval_us: int, now_us: int) -> None:
-        """interval_us: -1 off, 0 default, > 0 interval."""
-        if interval_us == 0:
-            interval_us = int(1e6 / DEFAULT_HZ[name]) if name in DEFAULT_HZ else -1
-        self.interval_us[name] = interval_us
-        self.next_us[name] = now_us
-
-    def get_interval(self, name: str) -> int:
-        return self.interval_us.get(name, -1)
-
-    def due(self, now_us: int, skip=()):
-        out = []
-        nxt = self.next_us
-        for name, iv in self.interval_us.items():
-            if iv <= 0 or name in skip:
-                continue
-            if now_us >= nxt.get(name, 0):
-                out.append(name)
-                n = nxt.get(name, 0) + iv
-                nxt[name] = n if n > now_us else now_us + iv
-        return out

@@ -24,6 +24,7 @@ from sim_vehicle.personality import personality
 from sim_vehicle import backend, inner
 from sim_vehicle.missions import MissionServer
 from sim_vehicle.services import Services
+from sim_vehicle.streams import default_rates
 from sim_vehicle.telemetry import DEFAULT_HZ, Streams, Telemetry
 
 DEFAULT_OUTS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
@@ -60,6 +61,8 @@ class Config:
     lockstep_timeout_s: float = 1.0
     quiet: bool = False
     inner_loop: str = "autopilot"                # sim_vehicle.inner: the personality's own inner loop | paper
+    latency_ms: float = 0.0                      # estimator latency of the telemetry (sim_vehicle.estimator)
+    noise_sigmas: tuple = ()                     # estimator noise: pos [m], vel [m/s], att [rad], rate [rad/s]
 
 
 class Vehicle:
@@ -113,7 +116,8 @@ class Vehicle:
             for ln in self.links:
                 ln.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
                                  allow_unsigned=lambda mid: mid == RADIO_STATUS_ID)
-        self._streams = {id(ln): Streams() for ln in self.links}
+        # each personality's default stream rates; link 0 is PX4's onboard (offboard API) link (sim_vehicle.streams)
+        self._streams = {id(ln): Streams(default_rates(self.pers.name, i)) for i, ln in enumerate(self.links)}
         self._name_by_id = {getattr(ml, "MAVLINK_MSG_ID_" + n): n for n in DEFAULT_HZ}
         c, s, ms = self.commands, self.services, self.missions
         self.handlers = {

@@ -385,6 +385,8 @@ def test_garbage_and_nan_commands_do_not_crash(px4):
 # ---------------------------------------------------------------- telemetry frames, physics options, signing
 def test_telemetry_in_ned_frd(px4):
     stream = lambda: pos_sp(px4, 3.0, -2.0, -4.0, yaw=math.pi / 2)     # noqa: E731  (NED, yaw east)
+    # PX4's onboard link does not stream ACTUATOR_OUTPUT_STATUS by default (sim_vehicle/streams.py): ask for it
+    px4.cmd(ml.MAV_CMD_SET_MESSAGE_INTERVAL, ml.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, 100_000)
     px4.run(0.2, stream)
     px4.cmd(ml.MAV_CMD_DO_SET_MODE, 1, 6, 0)
     px4.cmd(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1)

@@ -1,0 +1,86 @@
+"""Per-link telemetry streams: each personality's default rates, as the real autopilot sets them, and what is due.
+
+PX4 (src/modules/mavlink/mavlink_main.cpp, Mavlink::configure_streams_to_default): PX4 SITL starts its offboard
+API link (udp 14540) in MAVLINK_MODE_ONBOARD and its GCS link (udp 14550) in MAVLINK_MODE_NORMAL. Here the first
+--out link is the onboard link and every further one a normal link. "unlimited" (GPS_RAW_INT on ONBOARD: every
+new GPS sample) is the simulated GPS rate, 10 Hz. Streams the mode does not list are off.
+ArduPilot (libraries/GCS_MAVLink/GCS_MAVLink_Parameters.cpp): every SRn_* stream group defaults to 1 Hz on every
+link until a ground station asks for more (REQUEST_DATA_STREAM per group, or SET_MESSAGE_INTERVAL); the groups
+are AP_STREAMS below.
+Rates are per link and in vehicle (simulated) time; MAV_CMD_SET_MESSAGE_INTERVAL changes one message (interval
+semantics, MAVLink common.xml: -1 off, 0 back to this table's default, > 0 interval in us), REQUEST_DATA_STREAM
+one ArduPilot group (sim_vehicle/services.py).
+"""
+from __future__ import annotations
+
+from quadlink.link import mavlink as ml
+
+STREAMABLE = ("HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
+              "ODOMETRY", "HIGHRES_IMU", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION", "GPS_RAW_INT",
+              "BATTERY_STATUS", "VFR_HUD", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS")
+GPS_HZ = 10.0
+PX4_ONBOARD_HZ = {
+    "HEARTBEAT": 1.0, "ATTITUDE": 100.0, "ATTITUDE_QUATERNION": 50.0, "LOCAL_POSITION_NED": 30.0,
+    "GLOBAL_POSITION_INT": 50.0, "ODOMETRY": 30.0, "HIGHRES_IMU": 50.0, "SYS_STATUS": 5.0,
+    "EXTENDED_SYS_STATE": 5.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": GPS_HZ, "BATTERY_STATUS": 0.5,
+    "VFR_HUD": 10.0, "SERVO_OUTPUT_RAW": 10.0,
+}
+PX4_NORMAL_HZ = {
+    "HEARTBEAT": 1.0, "ATTITUDE": 15.0, "LOCAL_POSITION_NED": 1.0, "GLOBAL_POSITION_INT": 5.0, "SYS_STATUS": 1.0,
+    "EXTENDED_SYS_STATE": 1.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": 1.0, "BATTERY_STATUS": 0.5, "VFR_HUD": 4.0,
+    "SERVO_OUTPUT_RAW": 1.0,
+}
+# ArduPilot REQUEST_DATA_STREAM groups (which SRn_* parameter streams which message)
+AP_STREAMS = {
+    ml.MAV_DATA_STREAM_RAW_SENSORS: ("HIGHRES_IMU",),
+    ml.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE"),
+    ml.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
+    ml.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    ml.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "ATTITUDE_QUATERNION"),
+    ml.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+    ml.MAV_DATA_STREAM_EXTRA3: ("BATTERY_STATUS", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS", "HOME_POSITION"),
+}
+AP_SR_DEFAULT_HZ = 1.0
+ARDUPILOT_HZ = {"HEARTBEAT": 1.0, **{n: AP_SR_DEFAULT_HZ for names in AP_STREAMS.values() for n in names}}
+
+
+def default_rates(autopilot: str, link_index: int) -> dict:
+    """{message: Hz} a link starts with (missing = off)."""
+    if autopilot == "ardupilot":
+        return dict(ARDUPILOT_HZ)
+    return dict(PX4_ONBOARD_HZ if link_index == 0 else PX4_NORMAL_HZ)
+
+
+class Streams:
+    """Per-link message intervals in simulated microseconds, and what is due."""
+
+    def __init__(self, defaults_hz: dict | None = None):
+        self.defaults_hz = dict(PX4_ONBOARD_HZ if defaults_hz is None else defaults_hz)
+        self.interval_us = {n: self._default_us(n) for n in STREAMABLE}
+        self.next_us = {n: 0 for n in STREAMABLE}
+
+    def _default_us(self, name: str) -> int:
+        hz = self.defaults_hz.get(name, 0.0)
+        return int(round(1e6 / hz)) if hz > 0.0 else -1
+
+    def set_interval(self, name: str, interval_us: int, now_us: int) -> None:
+        """interval_us: -1 off, 0 default, > 0 interval."""
+        if interval_us == 0:
+            interval_us = self._default_us(name)
+        self.interval_us[name] = interval_us
+        self.next_us[name] = now_us
+
+    def get_interval(self, name: str) -> int:
+        return self.interval_us.get(name, -1)
+
+    def due(self, now_us: int, skip=()):
+        out = []
+        nxt = self.next_us
+        for name, iv in self.interval_us.items():
+            if iv <= 0 or name in skip:
+                continue
+            if now_us >= nxt.get(name, 0):
+                out.append(name)
+                n = nxt.get(name, 0) + iv
+                nxt[name] = n if n > now_us else now_us + iv
+        return out
