@@ -179,6 +179,7 @@ class TestPilot(AutopilotProfile):
     reposition_modes = ()
     extra_sensor_health = 0
     request_data_stream = False
+    mission_home_at_seq0 = False
 
     def mode_name(self, custom_mode):
         return NAMES.get(custom_mode, f"TP{custom_mode}")

@@ -42,7 +42,7 @@ PROFILE_ATTRIBUTES = (
     "boot_mode", "after_takeoff_mode", "arm_mode_switch", "armable_modes", "stream_modes",
     "setpoint_modes", "attitude_only_modes", "position_frames", "rates_all_or_none", "thrust_min_as_thrust",
     "target_ends_mode", "reposition_hold_mode", "reposition_modes", "extra_sensor_health",
-    "request_data_stream",
+    "request_data_stream", "mission_home_at_seq0",
 )
 
 

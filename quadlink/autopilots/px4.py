@@ -88,6 +88,7 @@ class PX4(AutopilotProfile):
     reposition_modes = ()
     extra_sensor_health = 0
     request_data_stream = False
+    mission_home_at_seq0 = False      # PX4's mission has no home item
 
     # ---------------------------------------------------------------------- client
     def mode_name(self, custom_mode):
