@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rotorpy-vehicle", default="hummingbird", metavar="NAME",
                    help="--physics rotorpy: RotorPy's vehicle parameter set (hummingbird, crazyflie, "
                         "crazyfliebrushless, px4_sihsim_quadx, ...)")
+    p.add_argument("--rotorpy-param", action="append", metavar="NAME=VALUE",
+                   help="--physics rotorpy: override one of the RotorPy vehicle's parameters, e.g. its rate gain "
+                        "k_w or attitude gains kp_att, kd_att (repeatable)")
     p.add_argument("--inner-loop", choices=INNER_LOOPS, default="autopilot",
                    help="what tracks attitude/rate setpoints: autopilot (the personality's own: PX4's "
                         "AttitudeControl/RateControl/allocator, ArduPilot's AC_AttitudeControl/AP_Motors; default) "
@@ -119,7 +122,8 @@ def make_config(args) -> Config:
     outs = tuple(args.out) if args.out else instance_outs(args.instance)
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
-    backend.validate(args.physics, args.rotorpy_vehicle, args.airframe)
+    rotorpy_params = backend.parse_rotorpy_params(args.rotorpy_param)
+    backend.validate(args.physics, args.rotorpy_vehicle, args.airframe, rotorpy_params)
     if not (math.isfinite(args.latency_ms) and 0.0 <= args.latency_ms <= 2000.0):
         raise ArgError(f"--latency-ms must be in 0..2000, got {args.latency_ms}")
     noise = tuple(args.noise or ())
@@ -138,6 +142,7 @@ def make_config(args) -> Config:
                   home=_home(args.home) if args.home else None, rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
                   signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle,
+                  rotorpy_params=rotorpy_params,
                   position_controller=args.position_controller, inner_loop=args.inner_loop,
                   latency_ms=args.latency_ms, noise_sigmas=noise)
 

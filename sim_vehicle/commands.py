@@ -212,9 +212,10 @@ class Commands:
         return ACCEPTED, ""
 
     def request_message(self, link, p, m):
-        if not math.isfinite(p[0]):
-            return DENIED, "message id not finite"
-        return self._send_once(link, int(p[0]))
+        mid, why = _message_id(p[0])
+        if why:
+            return DENIED, why
+        return self._send_once(link, mid)
 
     def _send_once(self, link, msg_id):
         v = self.v
@@ -232,14 +233,17 @@ class Commands:
 
     def set_message_interval(self, link, p, m):
         v = self.v
-        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
-            return DENIED, "params not finite"
-        name = v.stream_name(int(p[0]))
+        mid, why = _message_id(p[0])
+        if why:
+            return DENIED, why
+        if not math.isfinite(p[1]):
+            return DENIED, "interval not finite"
+        name = v.stream_name(mid)
         if name is None:
-            return DENIED, f"message {int(p[0])} cannot be streamed"
+            return DENIED, f"message {mid} cannot be streamed"
         iv = int(p[1])
-        if iv < -1:
-            return DENIED, "interval must be -1, 0 or > 0 us"
+        if iv < -1 or iv > MAX_INTERVAL_US:
+            return DENIED, f"interval must be -1, 0 or 1..{MAX_INTERVAL_US} us"
         if 0 < iv < 1000:
             iv = 1000              # at most 1 kHz (the physics rate)
         v.streams_for(link).set_interval(name, iv, v.t_us)
@@ -247,9 +251,9 @@ class Commands:
 
     def get_message_interval(self, link, p, m):
         v = self.v
-        if not math.isfinite(p[0]):
-            return DENIED, "message id not finite"
-        mid = int(p[0])
+        mid, why = _message_id(p[0])
+        if why:
+            return DENIED, why
         name = v.stream_name(mid)
         iv = v.streams_for(link).get_interval(name) if name else 0
         return ACCEPTED, "", (lambda: link.send(ml.MAVLink_message_interval_message(mid, iv)))
@@ -257,8 +261,11 @@ class Commands:
     # ------------------------------------------------------------------ SET_MODE message
     def handle_set_mode(self, link, m) -> None:
         v = self.v
-        if m.target_system != v.sysid:
+        if m.target_system not in (0, v.sysid):            # 0 = broadcast (MAVLink addressing rules)
             v.count_ignored("SET_MODE for another system")
+            return
+        if m.get_srcSystem() == v.sysid and m.get_srcComponent() == 1:
+            v.count_ignored("SET_MODE from our own system/component id")
             return
         result, reason = self._set_mode(v.pers.decode_set_mode(m.base_mode, m.custom_mode),
                                         (m.get_srcSystem(), m.get_srcComponent()))
@@ -267,6 +274,22 @@ class Commands:
         # ArduPilot acknowledges SET_MODE with COMMAND_ACK(command = 11) (AP-GCS); harmless for PX4 clients
         link.send(ml.MAVLink_command_ack_message(ml.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, m.get_srcSystem(),
                                                  m.get_srcComponent()))
+
+
+MAX_MESSAGE_ID = 65535           # MESSAGE_INTERVAL.message_id is a uint16
+MAX_INTERVAL_US = 2**31 - 1      # MESSAGE_INTERVAL.interval_us is an int32
+
+
+def _message_id(x):
+    """(id, None) for a float command parameter naming a message this dialect knows, else (None, reason)."""
+    if not math.isfinite(x) or x != int(x):
+        return None, f"message id {x!r} is not an integer"
+    mid = int(x)
+    if not 0 <= mid <= MAX_MESSAGE_ID:
+        return None, f"message id {mid} outside 0..{MAX_MESSAGE_ID}"
+    if mid not in ml.mavlink_map:
+        return None, f"message id {mid} unknown"
+    return mid, None
 
 
 def _near(v, target):

@@ -1,24 +1,32 @@
-"""Lockstep: simulated time advances only when the offboard controller answers a telemetry frame.
+"""Lockstep: simulated time advances only when the offboard controller answers the current telemetry frame.
 
-Protocol (also in docs/sim_vehicle.md):
+Protocol (also in docs/sim_vehicle.md): exactly one frame is in flight.
  1. At simulated time t the vehicle sends, on every link, the streams due at t (HEARTBEAT at 1 Hz *simulated*,
     the other streams at their intervals) and then the lockstep frame
         ATTITUDE, ACTUATOR_OUTPUT_STATUS, LOCAL_POSITION_NED      (LOCAL_POSITION_NED last = end of frame)
-    all stamped t (time_boot_ms = t / 1000; time_usec = t).
- 2. The controller answers with one setpoint (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED or
-    SET_ACTUATOR_CONTROL_TARGET) addressed to the vehicle (target_system 0 or ours).
- 3. Each such setpoint message is first handled (accepted or rejected, in any mode - in onboard modes such as
-    TAKEOFF/LAND it is only a clock tick), then the vehicle runs one control period (1/--rate-hz, i.e.
-    round(1000 / rate_hz) physics steps at 1 kHz) and goes to 1 with t + period.
-    Commands, parameter requests, heartbeats etc. are handled at the current t and never advance time; nor
-    does a setpoint dropped because another sender is in control (the takeover rule, docs/sim_vehicle.md).
- 4. No deadlock: before the first setpoint, time stays at 0 and the vehicle re-sends HEARTBEAT + frame every
-    second of wall time (so a controller can find it). Once setpoints have started, if none arrives for
-    --lockstep-timeout seconds of wall time (default 1 s: the controller died or paused), the vehicle free-runs
-    in real time (so its failsafes, e.g. COM_OF_LOSS_T, still fire) until setpoints resume.
+    all stamped t (time_boot_ms = t / 1000; time_usec = t). The frame's id is its time_boot_ms (a control period
+    is a whole number of 1 ms physics steps, so every frame has its own).
+ 2. The controller answers it with one setpoint (SET_ATTITUDE_TARGET or SET_POSITION_TARGET_LOCAL_NED with
+    time_boot_ms = the frame's time_boot_ms, or SET_ACTUATOR_CONTROL_TARGET with time_usec = 1000 x that)
+    addressed to the vehicle (target_system 0 or ours).
+ 3. Only the answer to the *current* frame counts: it is handled (accepted or rejected, in any mode - in onboard
+    modes such as TAKEOFF/LAND it is only a clock tick), then the vehicle runs one control period (1/--rate-hz:
+    round(1000 / rate_hz) physics steps at 1 kHz) and goes to 1 with t + period. A setpoint answering any other
+    frame (late answers to older frames, an intruder's stream, a controller's backlog after a freeze) is not
+    applied and does not advance time (counted `stale`), so a backlog can never build up: whatever arrives,
+    at most one frame is outstanding. Commands, parameter requests, heartbeats etc. are handled at the current t
+    and never advance time; nor does an answer dropped because another sender is in control (the takeover rule,
+    docs/reliability.md).
+ 4. No deadlock: before the first answer, time stays at 0 and the vehicle re-sends HEARTBEAT + frame every
+    second of wall time (so a controller can find it). Once answers have started, if none to the current frame
+    arrives for --lockstep-timeout seconds of wall time (default 1 s: the controller died or paused), the
+    vehicle free-runs in real time, sending a frame every period (so its failsafes, e.g. COM_OF_LOSS_T, still
+    fire). A setpoint answering a frame sent within the last --lockstep-timeout (in vehicle time) ends the
+    free run: that setpoint is applied, the vehicle re-sends its current frame and waits for its answer (1).
+    Answers to older frames (a backlog) are ignored as in 3.
 Determinism: with a controller whose setpoints depend only on the frames, two runs produce identical state
-logs (--log) and identical simulated-time telemetry, because UDP on loopback delivers the one outstanding
-message per step and nothing else advances time. The wall-clock resends of step 4 are the only exception.
+logs (--log) and identical simulated-time telemetry, because exactly one answer per frame advances time and
+nothing else does. The wall-clock resends and free runs of step 4 are the only exception.
 """
 from __future__ import annotations
 
@@ -27,22 +35,68 @@ import time
 FRAME = ("ATTITUDE", "ACTUATOR_OUTPUT_STATUS", "LOCAL_POSITION_NED")
 
 
+def answered_frame_ms(m) -> int | None:
+    """The frame (time_boot_ms) a setpoint message answers."""
+    t = getattr(m, "time_boot_ms", None)
+    if t is not None:
+        return int(t)
+    t = getattr(m, "time_usec", None)
+    return None if t is None else int(t) // 1000
+
+
 class Lockstep:
     def __init__(self, vehicle, timeout_s: float = 1.0):
         self.v = vehicle
         self.timeout_s = timeout_s
         self.started = False
-        self.last_setpoint_wall = 0.0
+        self.free_running = False
+        self.last_answer_wall = 0.0
         self.steps = 0
+        self.stale = 0                 # setpoints that did not answer the current frame (not applied)
         self.free_run_periods = 0
+        self._tick = False
+        self._resend = False
+        vehicle.setpoint_gate = self._gate
         vehicle.on_setpoint_message = self._on_setpoint
+
+    @property
+    def frame_ms(self) -> int:
+        return self.v.t_us // 1000
 
     def send_frame(self) -> None:
         self.v.send_due(always=FRAME, skip_due=FRAME)
 
+    def _gate(self, m) -> bool:
+        """Before a setpoint for us is handled: apply it? (and does it advance time, see _on_setpoint)"""
+        ms = answered_frame_ms(m)
+        cur = self.frame_ms
+        self._tick = ms == cur
+        self._resend = False
+        if self._tick:
+            return True
+        if self.free_running and ms is not None and cur - 1000.0 * self.timeout_s <= ms < cur:
+            # the controller is back and answering recent frames: stop free-running, ask it for the current one
+            self.free_running = False
+            self.last_answer_wall = time.monotonic()
+            self._resend = True
+            self.v.log(f"lockstep: controller answering again (frame {ms} ms, now {cur} ms): lockstep resumes")
+            return True
+        self.stale += 1
+        self.v.log(f"lockstep: setpoint for frame {ms} ms ignored, the current frame is {cur} ms "
+                   f"[total {self.stale}]", key="lockstep-stale")
+        return False
+
     def _on_setpoint(self) -> None:
+        """After an applied setpoint (not dropped by the takeover rule)."""
+        if self._resend:
+            self._resend = False
+            self.send_frame()
+        if not self._tick:
+            return
+        self._tick = False
         self.started = True
-        self.last_setpoint_wall = time.monotonic()
+        self.free_running = False
+        self.last_answer_wall = time.monotonic()
         v = self.v
         v.advance_period()
         self.steps += 1
@@ -62,21 +116,24 @@ class Lockstep:
                     self.send_frame()
                     last_resend = now
                 continue
-            if now - self.last_setpoint_wall < self.timeout_s:
+            if now - self.last_answer_wall < self.timeout_s:
                 next_free = None
                 continue
             # the controller went quiet: free-run in real time so failsafes can act
             period = v.period_us * 1e-6
-            if next_free is None:
+            if not self.free_running:
+                self.free_running = True
                 next_free = now
                 v.log("lockstep: no setpoint for %.1f s wall, free-running" % self.timeout_s)
             n = 0
             while now >= next_free and n < 50:
                 v.advance_period()
-                v.send_due()
+                self.send_frame()
                 self.free_run_periods += 1
                 next_free += period
                 n += 1
+            if n >= 50:
+                next_free = now
             if now - last_resend >= 1.0:
                 v.send_heartbeat()
                 last_resend = now

@@ -122,6 +122,11 @@ class ParamError(ValueError):
     pass
 
 
+class ParamTypeError(ParamError):
+    """PARAM_SET whose param_type is not the parameter's own (PX4 refuses it: mavlink_parameters.cpp accepts only
+    (INT32, INT32) and (FLOAT, REAL32) and reports "[pm] param types mismatch")."""
+
+
 class ParamTable:
     """Values (SI) by key, plus the personality's view: names, order, encodings."""
 
@@ -186,6 +191,11 @@ class ParamTable:
             raise ParamError(f"unknown parameter {name!r}")
         if p.readonly:
             raise ParamError(f"{name} is read-only")
+        if self.pers.param_bytewise and ptype != p.kind:
+            # PX4 decodes INT32 bytewise: a REAL32 6.6 would otherwise become 7, an INT32 5 bit pattern a
+            # denormal float. ArduPilot ignores param_type (C-cast floats either way), so it keeps converting.
+            raise ParamTypeError(f"{name}: param type {ptype} does not match its type "
+                                 f"{'INT32' if p.kind == INT else 'REAL32'} ({p.kind})")
         if ptype in (ml.MAV_PARAM_TYPE_REAL32, ml.MAV_PARAM_TYPE_REAL64):
             raw = float(value)
         else:

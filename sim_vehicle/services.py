@@ -2,7 +2,8 @@
 
 - Parameters (ML-DOC parameter.md, reference §4.2): PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE with
   param_count/param_index; PARAM_REQUEST_READ by name or index; PARAM_SET -> apply, echo PARAM_VALUE on every
-  link (refused: echo the unchanged value + STATUSTEXT). INT32 values use the personality's encoding.
+  link (refused: echo the unchanged value + STATUSTEXT, counted, one log line a second). INT32 values use the
+  personality's encoding; PX4 refuses a param_type that is not the parameter's own (params.ParamTypeError).
 - Mission, fence and rally storage: sim_vehicle/missions.py (the mission protocol).
 - TIMESYNC (ML-DOC timesync.md): a request (tc1 = 0) is answered with tc1 = our simulated time [ns], ts1 echoed.
 - REQUEST_DATA_STREAM (ArduPilot only, AP-REQ): sets the interval of every message of the stream group on
@@ -59,8 +60,9 @@ class Services:
             p = t.set_from_wire(name, m.param_value, m.param_type)
             v.log(f"param {name} set")
         except ParamError as e:
+            v.params_refused += 1
             v.statustext(4, f"Param not set: {e}"[:50], refusal=True)
-            v.log(f"PARAM_SET refused: {e}")
+            v.log(f"PARAM_SET refused: {e} [total {v.params_refused}]", key="prm:" + type(e).__name__)
             p = t.by_name.get(name)
             if p is None:
                 return

@@ -51,6 +51,7 @@ class Config:
     physics_hz: float = 1000.0
     physics: str = "paper"                       # sim_vehicle.backend: paper | rotorpy
     rotorpy_vehicle: str = "hummingbird"         # --physics rotorpy: RotorPy's vehicle parameter set
+    rotorpy_params: tuple = ()                   # --rotorpy-param: ((name, value), ...) over its parameters
     tlog: str | None = None
     log: str | None = None
     signing_key: bytes | None = None

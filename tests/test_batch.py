@@ -62,7 +62,7 @@ def test_identical_vehicles_in_any_batch_are_bit_identical(function):
     log bit for bit (nothing leaks between vehicles, and the batch position does not change the arithmetic)."""
     odd = _af(ixx_kg_m2=9e-3, izz_kg_m2=1.5e-2, motor_tau_s=0.02)     # the vehicle that chatters most with sign
     g = G.replace(function=function, k_linear_xy_1_s=3.0)
-    kw = dict(duration_s=3.0, yaw_rad=0.3, record=True)
+    kw = dict(duration_s=1.5, yaw_rad=0.3, record=True)     # the sign path differs from row ~20 on
     alone = simulate_batch(Stacked.of([odd]), Stacked.of([g]), (10.0, -5.0, 8.0), **kw).log[:, :, 0]
     copies = simulate_batch(Stacked.of([odd] * 3), Stacked.of([g] * 3), (10.0, -5.0, 8.0), **kw).log
     mixed = simulate_batch(Stacked.of([AF, odd, _af(mass_kg=0.8)]), Stacked.of([G.replace(function=function), g, g]),
@@ -114,6 +114,7 @@ def fleet():
     return simulate_batch(plant, G_SAT, duration_s=10.0, model=AF, wind=wind, record=True)
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_nominal_controller_on_off_nominal_mass_sags_by_the_predicted_amount(fleet):
     """The controller believes the nominal mass; the plant's mass differs. At equilibrium (s = -alpha e)
     the corrected altitude law (41) gives az = k7 sw(s) + k8 alpha7 e, which must supply the thrust
@@ -133,6 +134,7 @@ def test_nominal_controller_on_off_nominal_mass_sags_by_the_predicted_amount(fle
     assert fleet.diverged.sum() == 0
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_wind_through_linear_drag_displaces_by_the_predicted_amount(fleet):
     """Constant wind w along x, drag c: at rest the drag force is c w, and the position law needs
     ax = -k_sw + k_lin alpha e = -c w / m, so the vehicle settles downwind by (c w/m - k_sw)/(alpha k_lin)."""
@@ -146,6 +148,7 @@ def test_wind_through_linear_drag_displaces_by_the_predicted_amount(fleet):
     assert abs(fleet.final_error_m[0, 0]) < 1e-3
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_motor_lag_is_per_vehicle_and_grows_the_tracking_difference(fleet):
     """A longer rotor lag moves the trajectory further from the ideal-motor one (same plant otherwise)."""
     zi = fleet.log[:, LOG_COLUMNS.index("theta"), 0]

@@ -40,6 +40,7 @@ def test_underdamped_second_order_overshoot_and_never_settling_when_cut_short():
     assert math.isnan(_stream(t[:1500], y[:1500], -2.0)["settling_s"])   # still ringing at 1.5 s
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 @pytest.mark.parametrize("duration", [3.0, 9.0])
 def test_batch_metrics_equal_quadlink_metrics_on_the_scalar_log(duration):
     """Same vehicles, same definitions: streaming batch metrics == quadlink.analysis.metrics.sim_metrics of the

@@ -53,6 +53,7 @@ def test_gust_has_the_requested_rms():
     assert np.sqrt((gz ** 2).mean()) == pytest.approx(0.75, rel=0.05)
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_sweep_convergence_follows_the_predicted_altitude_sag():
     """Paper gains, mass +-30 %, calm air: the nominal controller leaves a steady altitude error
     (|g (m/m0 - 1)| - k7) / (alpha7 k8) (tests/test_batch.py derives it). Runs whose predicted sag is
@@ -69,6 +70,7 @@ def test_sweep_convergence_follows_the_predicted_altitude_sag():
     assert r["diverged"].sum() == 0
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_cli_writes_summary_histograms_and_runs(tmp_path, capsys):
     out = tmp_path / "mc"
     code = cli.main(["montecarlo", "--runs", "8", "--vary", "mass=0.3,inertia=0.3", "--wind", "2,0.5",

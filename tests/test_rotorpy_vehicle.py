@@ -95,6 +95,7 @@ def test_frame_converter_round_trip_and_against_scipy():
 
 
 # ---------------------------------------------------------------------------------------------- physics
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 @pytest.mark.parametrize("kind", ["attitude", "rates", "wrench"])
 def test_hover_is_an_equilibrium(kind):
     """At rest in the air with hover rotor speeds, the weight as thrust and a level/zero command, RotorPy's

@@ -25,6 +25,7 @@ def paper_run(tmp_path_factory):
     return rc, buf.getvalue(), out
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_writes_metrics_json_with_the_schema(paper_run):
     rc, _, out = paper_run
     assert rc == 0
@@ -40,6 +41,7 @@ def test_writes_metrics_json_with_the_schema(paper_run):
     assert doc["diverged"] is False and doc["config"]["target_m"] == [10.0, 10.0, 10.0]
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_writes_the_three_figures(paper_run):
     _, _, out = paper_run
     for name in ("positions.png", "euler.png", "controls.png"):
@@ -47,6 +49,7 @@ def test_writes_the_three_figures(paper_run):
         assert data[:8] == PNG and len(data) > 20000, name
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_prints_table_I_three_ways(paper_run):
     _, text, _ = paper_run
     assert "paper" in text and "smc" in text and "pid" in text and "bang-bang" in text

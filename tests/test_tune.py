@@ -56,6 +56,7 @@ def test_score_ranks_infeasible_after_feasible_and_uses_each_vehicles_bound():
     assert score(ev2, bounds, 1.0, "settling", 3.0)[1].tolist() == [True, True, False]
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_candidates_in_one_batch_fly_as_if_alone():
     """Per-vehicle gains are really per vehicle: two candidates in one batch == each candidate alone."""
     sc = Scenario(AF, G.replace(function="sat"), vary=(("mass", 0.2),), duration_s=2.5, seed=1, hold_s=0.0)
@@ -69,6 +70,7 @@ def test_candidates_in_one_batch_fly_as_if_alone():
     assert not np.allclose(both["rise"][0], both["rise"][1])
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_cli_writes_gains_that_simulate_reproduces(tmp_path, capsys):
     out = tmp_path / "t"
     code = cli.main(["tune", "--runs", "2", "--population", "4", "--generations", "1", "--duration", "3",

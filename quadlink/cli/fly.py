@@ -64,7 +64,10 @@ def add_arguments(p) -> None:
                    help="MAVLink 2 signing key (64 hex characters, or @FILE): sign everything we send")
     p.add_argument("--signing-link-id", type=int, default=0, help="signing link id 0..255 (default 0)")
     p.add_argument("--require-signing", action="store_true",
-                   help="refuse unsigned or badly signed telemetry (needs --signing-key)")
+                   help="refuse unsigned telemetry (needs --signing-key; badly signed input is refused whenever "
+                        "a key is given)")
+    p.add_argument("--signing-timestamp-file", metavar="FILE",
+                   help="persist the signing timestamp here (read at start, written every 30 s and at exit)")
     p.add_argument("--resume", action="store_true",
                    help="take over a vehicle that is already flying (e.g. after a controller restart): no arming, "
                         "the controller starts from the current state; --target is relative to where it is")
@@ -107,11 +110,14 @@ def config_from_args(args):
         key = parse_signing_key(args.signing_key)        # LinkError (a ValueError) never contains the key
     if args.require_signing and key is None:
         raise ValueError("--require-signing needs --signing-key")
+    if args.signing_timestamp_file and key is None:
+        raise ValueError("--signing-timestamp-file needs --signing-key")
     if not 0 <= args.signing_link_id <= 255:
         raise ValueError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
     if not (math.isfinite(args.max_rtt_ms) and args.max_rtt_ms >= 0):
         raise ValueError(f"--max-rtt-ms must be a finite number >= 0, got {args.max_rtt_ms!r}")
     return FlyConfig(signing_key=key, signing_link_id=args.signing_link_id, require_signing=args.require_signing,
+                     signing_timestamp_file=args.signing_timestamp_file,
                      resume=args.resume, max_rtt_s=args.max_rtt_ms / 1000.0,
                      heartbeat_timeout_s=args.heartbeat_timeout, connect=args.connect, target=target, yaw_rad=yaw, output=args.output,
                      autopilot=args.autopilot, rate_hz=args.rate_hz, hold_s=args.hold, land=not args.no_land,

@@ -18,7 +18,8 @@ Semantics
 - tcpin  server; accepts up to `max_tcp_clients` clients (default 8; more are accepted and closed at once,
          counted `tcp_refused`), sends to all, one parser per client.
 - TCP writes never block: each connection has a send queue of at most `max_tx_queue_bytes` (default 256 KiB),
-  flushed from `poll` and `send`; a tcpin client whose queue overflows (it does not read, or reads slower than
+  flushed from `poll` and `send` (accepted clients also get a fixed 64 KiB kernel send buffer, so a client that
+  stops reading is noticed within ~320 KiB rather than after Linux has autotuned ~4 MB); a tcpin client whose queue overflows (it does not read, or reads slower than
   we send) is dropped and counted (`tcp_slow_dropped`); on a `tcp` client link the packet that does not fit
   is dropped instead (`tx_queue_dropped`), so the one connection survives a stall of the other side.
 - Each UDP datagram is parsed on its own: a packet cut short at the end of a datagram is counted as
@@ -55,6 +56,7 @@ _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
 MAX_TCP_CLIENTS = 8                  # tcpin default cap (sim-vehicle --max-tcp-clients)
 MAX_TX_QUEUE_BYTES = 256 * 1024      # per TCP connection: seconds of the bundled vehicle's default telemetry
+TCP_SNDBUF_BYTES = 64 * 1024         # kernel send buffer of an accepted client (fixed: no autotuning to 4 MB)
 
 
 class MavConnection:
@@ -423,6 +425,10 @@ class MavConnection:
                 pass
             return
         c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            c.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, TCP_SNDBUF_BYTES)
+        except OSError:
+            pass
         c.setblocking(False)
         parser = new_parser(self.mav.srcSystem, self.mav.srcComponent, None)
         parser.signing = self.mav.signing

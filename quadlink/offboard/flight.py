@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 from quadlink import outputs
 from quadlink.control.controller import SMCController
-from quadlink.link import LinkError, MavConnection, mavlink
+from quadlink.link import LinkError, MavConnection, SigningState, mavlink
 from quadlink.core.model import PSI, X, Y, Z, coefficients
 from quadlink.core.params import Airframe, Gains, load_airframe, load_gains
 from quadlink.offboard import detect
@@ -32,6 +32,7 @@ from quadlink.offboard.linkguard import LinkGuard
 from quadlink.offboard.loop import LOG_COLUMNS, NCOL, PHASE_CODE, PHASES, EventLoop  # noqa: F401  (LOG_COLUMNS, PHASE_CODE re-exported)
 from quadlink.offboard.offboard import SetpointEncoder
 from quadlink.offboard.params import ParamClient
+from quadlink.offboard.sources import SourceWatch
 from quadlink.offboard.safety import Fence, FlightAbort, Interrupt, prearm_refusal
 from quadlink.offboard.telemetry import Telemetry
 
@@ -66,7 +67,8 @@ class FlyConfig:
     # reliability (issue 5, docs/reliability.md)
     signing_key: bytes | None = None          # MAVLink 2 signing: sign everything we send; never logged
     signing_link_id: int = 0
-    require_signing: bool = False             # refuse unsigned / badly signed input (needs signing_key)
+    require_signing: bool = False             # refuse unsigned input (needs signing_key); badly signed: always
+    signing_timestamp_file: str | None = None # persisted signing timestamp (quadlink.link.signing.SigningState)
     resume: bool = False                      # take over a vehicle that is already flying (controller restart)
     max_rtt_s: float = 0.15                   # link guard round-trip limit (linkguard.py); 0 = off
 
@@ -147,6 +149,8 @@ class Flight(EventLoop):
         self.check_stale = False
         self.intr = None
         self.handler_errors = 0
+        self.sources = SourceWatch()       # one system/component id from two addresses (sources.py)
+        self.n_stale_frames = 0            # samples not answered because a newer frame was already here
         self.guard: LinkGuard | None = None
         self.tick_hook = None              # bench: called with (rx_wall, tx_wall) after each setpoint send
 
@@ -217,10 +221,13 @@ class Flight(EventLoop):
                                                           mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                           mavlink.MAV_STATE_ACTIVE)
             if cfg.signing_key is not None:
+                # a packet whose signature does not verify is refused either way (quadlink.link.connection)
                 self.conn.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
-                                        allow_unsigned=None if cfg.require_signing else (lambda _mid: True))
+                                        allow_unsigned=None if cfg.require_signing else (lambda _mid: True),
+                                        state=SigningState(cfg.signing_key, cfg.signing_timestamp_file),
+                                        unsigned_peers=not cfg.require_signing)
                 self.say(f"signing: on (link id {cfg.signing_link_id}); unsigned input "
-                         f"{'refused' if cfg.require_signing else 'accepted'}")
+                         f"{'refused' if cfg.require_signing else 'accepted'}, badly signed input refused")
             with Interrupt() as self.intr:
                 try:
                     self._fly()
@@ -245,7 +252,8 @@ class Flight(EventLoop):
         stats = dict(self.conn.stats.as_dict()) if self.conn is not None else {}
         stats.update(ticks=self.n_ticks, setpoints=self.n_setpoints, samples=self.tel.n_samples,
                      paired_telemetry=self.tel.paired, telemetry_rejected=self.tel.rejected,
-                     telemetry_rejected_reasons=dict(self.tel.rejected_reasons), handler_errors=self.handler_errors)
+                     telemetry_rejected_reasons=dict(self.tel.rejected_reasons), handler_errors=self.handler_errors,
+                     stale_frames_skipped=self.n_stale_frames)
         if self.guard is not None:
             stats.update(self.guard.as_dict())
         return FlightResult(code, reason, self.vehicle, log, self.step_t0, self.start_xyz, self.target_abs,

@@ -22,6 +22,9 @@ LOG_COLUMNS = ("t", "phi", "p", "theta", "q", "psi", "r", "z", "vz", "x", "vx", 
                "p_cmd", "q_cmd", "r_cmd", "thrust", "phase", "latency_us")
 NCOL = len(LOG_COLUMNS)
 
+EXIT_DUPLICATE_ID = 3       # `quadlink fly` exit status: one system/component id from two addresses (sources.py)
+PREARM_PHASES = ("wait_heartbeat", "detect", "configure", "wait_telemetry", "preflight", "stream")
+SOURCES_UNCHECKED = ("land", "wait_landed", "disarm", "done", "abort")   # already landing / over
 PHASES = ("wait_heartbeat", "detect", "configure", "wait_telemetry", "preflight", "stream", "arm", "offboard",
           "step", "hold", "land", "wait_landed", "disarm", "done", "abort")
 PHASE_CODE = {p: i for i, p in enumerate(PHASES)}
@@ -86,8 +89,13 @@ class EventLoop:
         sampled = False
         if msgs:
             cmds, params = self.cmds, self.params
+            last = {}                                  # msg id -> index of its last copy in this batch
+            for j, b in enumerate(msgs):
+                last[b._header.msgId] = j
             for i, m in enumerate(msgs):
                 mid = m._header.msgId
+                if mid == 0:
+                    self.sources.note(m, now)          # same ids from two addresses (sources.py)
                 try:
                     tel.handle(m, now)
                     if cmds is not None and mid == 77:
@@ -101,6 +109,11 @@ class EventLoop:
                     if self.handler_errors <= 3:
                         self.say(f"warning: {m.get_type()} handler error {type(e).__name__}: {e}")
                 if (mid == 32 or mid == 30) and tel.take_sample(now):
+                    if last[mid] > i and not getattr(self, "wall_clocked", False):
+                        # a newer frame is already here (we were behind): answer only the newest one; a
+                        # lockstep vehicle ignores answers to any frame but its current one (docs/sim_vehicle.md)
+                        self.n_stale_frames += 1
+                        continue
                     # a sample is complete: answer it now, and keep what came behind it for the next pass, so
                     # the flight logic sees exactly what the vehicle sent up to this frame
                     self._on_sample()
@@ -110,6 +123,9 @@ class EventLoop:
                     break
         if not sampled and tel.take_sample(now):
             self._on_sample()
+        if self.sources.conflict is not None and self.phase not in SOURCES_UNCHECKED:
+            raise FlightAbort(("refused before arming: " if self.phase in PREARM_PHASES else "")
+                              + self.sources.describe(), code=EXIT_DUPLICATE_ID)
         if self.cmds is not None:
             self.cmds.service(now)
         if self.params is not None:
