@@ -138,18 +138,18 @@ class ParamTable:
         self.hover_model = None             # callable(table) -> hover throttle of the inner loop, or None (linear)
         self.airframe, self.gains = airframe, gains
         self.on_change = on_change          # callable(key, table) after a successful set; may raise ValueError
-        attr = personality.param_column     # the ParamDef column with this autopilot's names
-        self.defs = sorted((p for p in ALL_PARAMS if getattr(p, attr)), key=lambda p: getattr(p, attr))
-        self._attr = attr
-        self.by_name = {getattr(p, attr): p for p in self.defs}
-        self.index = {getattr(p, attr): i for i, p in enumerate(self.defs)}
+        name = personality.param_name       # this autopilot's name of a ParamDef (None: not shown there)
+        self.defs = sorted((p for p in ALL_PARAMS if name(p)), key=name)
+        self._attr = personality.param_column
+        self.by_name = {name(p): p for p in self.defs}
+        self.index = {name(p): i for i, p in enumerate(self.defs)}
         self._refresh_derived()
 
     def __getitem__(self, key):
         return self.values[key]
 
     def name(self, p: ParamDef) -> str:
-        return getattr(p, self._attr)
+        return self.pers.param_name(p)
 
     def _scale(self, p: ParamDef) -> float:
         return p.ap_scale if self._attr == "ap" else 1.0

@@ -157,8 +157,8 @@ class TestPilot(AutopilotProfile):
             | ml.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
     home = (60.186, 24.828, 10.0)
     param_bytewise = False
-    param_column = "px4"              # it shows sim_vehicle's parameters under PX4's names
-    hover_thrust_param = "MPC_THR_HOVER"
+    param_column = "px4"              # sim_vehicle's parameters under PX4's names and scales ...
+    hover_thrust_param = "TP_THR_HOVER"   # ... but its hover thrust under a name of its own (param_name)
     offboard_loss_param = "COM_OF_LOSS_T"
     land_with_command = False         # lands by switching to DESCEND
     actuator_max_version = None
@@ -180,6 +180,9 @@ class TestPilot(AutopilotProfile):
     extra_sensor_health = 0
     request_data_stream = False
     mission_home_at_seq0 = False
+
+    def param_name(self, pdef):
+        return "TP_THR_HOVER" if pdef.px4 == "MPC_THR_HOVER" else pdef.px4
 
     def mode_name(self, custom_mode):
         return NAMES.get(custom_mode, f"TP{custom_mode}")
@@ -273,7 +276,7 @@ def test_a_third_autopilot_module_is_detected_and_encoded(testpilot):
 @pytest.mark.process
 def test_a_third_autopilot_flies_end_to_end(testpilot, proc):
     """sim_vehicle impersonates the new autopilot (its process imports the module) and an in-process `quadlink
-    fly` detects it from HEARTBEAT, reads its hover thrust, arms, switches to its offboard mode, flies a 1 m step
+    fly` detects it from HEARTBEAT, reads its hover thrust (under its own parameter name), arms, switches to its offboard mode, flies a 1 m step
     in lockstep and lands by its land mode: no other module knows 'testpilot'."""
     import os
 
