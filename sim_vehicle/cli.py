@@ -73,6 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log", metavar="FILE", help="CSV state log, one row per control period")
     p.add_argument("--signing-key", metavar="HEX|@FILE", help="MAVLink 2 signing key (64 hex chars or @FILE)")
     p.add_argument("--signing-link-id", type=int, default=0, help="signing link id 0..255")
+    p.add_argument("--signing-timestamp-file", metavar="FILE",
+                   help="persist the signing timestamp here (read at start, written every 30 s and at exit; "
+                        "docs/reliability.md)")
+    p.add_argument("--max-tcp-clients", type=int, default=8, metavar="N",
+                   help="tcpin links: at most N clients at once, more are closed at once (default 8)")
     p.add_argument("--controller", metavar="SYS:COMP",
                    help="the configured offboard controller: only its setpoints and OFFBOARD requests are used "
                         "(default: whoever streams first keeps control while armed; docs/reliability.md)")
@@ -119,6 +124,10 @@ def make_config(args) -> Config:
         raise ArgError(f"--rate-hz must be in 1..1000, got {args.rate_hz}")
     if not 0 <= args.signing_link_id <= 255:
         raise ArgError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
+    if not 1 <= args.max_tcp_clients <= 1024:
+        raise ArgError(f"--max-tcp-clients must be in 1..1024, got {args.max_tcp_clients}")
+    if args.signing_timestamp_file and not args.signing_key:
+        raise ArgError("--signing-timestamp-file needs --signing-key")
     outs = tuple(args.out) if args.out else instance_outs(args.instance)
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
@@ -140,7 +149,8 @@ def make_config(args) -> Config:
                   lockstep=args.lockstep, gains=load_gains(args.gains),
                   airframe=None if args.physics == "rotorpy" else load_airframe(args.airframe),
                   home=_home(args.home) if args.home else None, rate_hz=args.rate_hz, tlog=args.tlog, log=args.log, signing_key=key,
-                  signing_link_id=args.signing_link_id, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
+                  signing_link_id=args.signing_link_id, signing_timestamp_file=args.signing_timestamp_file,
+                  max_tcp_clients=args.max_tcp_clients, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle,
                   rotorpy_params=rotorpy_params,
                   position_controller=args.position_controller, inner_loop=args.inner_loop,
@@ -162,7 +172,12 @@ def _apply_params(v: Vehicle, items) -> None:
         except ValueError:
             raise ArgError(f"--param {name}: value must be a number, got {val!r}") from None
         try:
-            v.params.set_from_wire(name, value, ml.MAV_PARAM_TYPE_REAL32)
+            if p.kind == ml.MAV_PARAM_TYPE_INT32:          # typed like a GCS would (PARAM_SET type rules)
+                if not math.isfinite(value) or value != int(value):
+                    raise ArgError(f"--param {name} is an integer parameter, got {val!r}")
+                v.params.set_from_wire(name, v.pers.encode_int(int(value)), ml.MAV_PARAM_TYPE_INT32)
+            else:
+                v.params.set_from_wire(name, value, ml.MAV_PARAM_TYPE_REAL32)
         except PErr as e:
             raise ArgError(f"--param {e}") from None
 

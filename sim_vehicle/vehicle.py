@@ -11,7 +11,7 @@ import re
 import time
 from dataclasses import dataclass
 
-from quadlink.link import MavConnection, TlogWriter
+from quadlink.link import MavConnection, SigningState, TlogWriter
 from quadlink.link import mavlink as ml
 from quadlink.core.params import Airframe, Gains
 
@@ -56,6 +56,8 @@ class Config:
     log: str | None = None
     signing_key: bytes | None = None
     signing_link_id: int = 0
+    signing_timestamp_file: str | None = None     # persisted signing timestamp (quadlink.link.signing)
+    max_tcp_clients: int = 8                     # per tcpin link (quadlink.link.connection.MAX_TCP_CLIENTS)
     controller: tuple | None = None              # (sysid, compid): the only sender whose setpoints are used
     position_controller: str = "smc"             # onboard position controller (quadlink.control.make_controller)
     seed: int = 0
@@ -93,6 +95,7 @@ class Vehicle:
         self.rejected_setpoints = 0
         self.ignored_messages = 0
         self.handler_errors = 0
+        self.params_refused = 0                # PARAM_SETs answered with the unchanged value (services.py)
         self.crashes = 0
         self.load_permille = 0
         self._log_times: dict = {}
@@ -109,14 +112,19 @@ class Vehicle:
         self.links: list = []
         try:
             for url in cfg.outs:
-                self.links.append(MavConnection(url, cfg.sysid, 1, tlog=self._tlog, tlog_rx=False))
+                self.links.append(MavConnection(url, cfg.sysid, 1, tlog=self._tlog, tlog_rx=False,
+                                                max_tcp_clients=cfg.max_tcp_clients))
         except Exception:
             self.close()
             raise
+        self.signing = None
         if cfg.signing_key is not None:
+            # one key, timestamp and replay table for all links (PX4 / ArduPilot): a signed packet captured on
+            # one link is a replay on every other link too
+            self.signing = SigningState(cfg.signing_key, cfg.signing_timestamp_file)
             for ln in self.links:
                 ln.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
-                                 allow_unsigned=lambda mid: mid == RADIO_STATUS_ID)
+                                 allow_unsigned=lambda mid: mid == RADIO_STATUS_ID, state=self.signing)
         # each personality's default stream rates; link 0 is PX4's onboard (offboard API) link (sim_vehicle.streams)
         self._streams = {id(ln): Streams(default_rates(self.pers.name, i)) for i, ln in enumerate(self.links)}
         self._name_by_id = {getattr(ml, "MAVLINK_MSG_ID_" + n): n for n in DEFAULT_HZ}
@@ -136,6 +144,7 @@ class Vehicle:
             "SET_ACTUATOR_CONTROL_TARGET": self._on_setpoint,
         }
         self.on_setpoint_message = None        # lockstep hook: called after each setpoint message for us
+        self.setpoint_gate = None              # lockstep hook: gate(m) -> False drops the setpoint unhandled
 
     # ------------------------------------------------------------------ helpers used by handlers
     def log(self, text: str, key: str | None = None) -> None:
@@ -255,6 +264,8 @@ class Vehicle:
     def _on_setpoint(self, link, m) -> None:
         if not self.addressed_to_me(m, "setpoint"):
             return
+        if self.setpoint_gate is not None and not self.setpoint_gate(m):
+            return                     # lockstep: not an answer to the current frame (sim_vehicle/lockstep.py)
         tick = True
         try:
             tick = self._apply_setpoint(m)
@@ -400,4 +411,6 @@ class Vehicle:
         return (f"t={self.t_us / 1e6:.3f} s, rx {sum(s.rx_packets for s in st)} ok / {sum(s.rx_bad for s in st)} bad "
                 f"(crc {sum(s.rx_crc_errors for s in st)}, signature {sum(s.rx_sig_rejected for s in st)}), "
                 f"setpoints rejected {self.rejected_setpoints}, ignored {self.ignored_messages}, "
-                f"handler errors {self.handler_errors}, crashes {self.crashes}")
+                f"handler errors {self.handler_errors}, crashes {self.crashes}, "
+                f"tcp clients dropped {sum(s.tcp_slow_dropped for s in st)} refused {sum(s.tcp_refused for s in st)}, "
+                f"params refused {self.params_refused}")
