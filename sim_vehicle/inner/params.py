@@ -85,9 +85,21 @@ PLANT_ROWS = [   # the ESC + motor behind either autopilot (both personalities s
 ]
 
 # An integrator's per-airframe values (PX4 airframe file / ArduPilot .parm), on top of the shipped defaults.
+# OS4 (docs/sim_vehicle.md, "Inner loops", has the step responses that motivate each value):
+# - THR_MDL_FAC: PX4 ships 0 (linear); the airframe file sets its motors' measured curve (SIM_MOT_FAC 0.5).
+# - MC_YAWRATE_P 0.2 -> 0.4: the OS4's yaw authority is small (4 d w_max^2 / Izz = 23.6 rad/s^2 per unit), so
+#   the shipped gain leaves a yaw-rate bandwidth (4.7 1/s) below MC_YAW_P (2.8): 19 % overshoot on a 30 deg
+#   yaw step; 0.4 gives 0.3 %.
+# - ATC_RAT_RLL/PIT_P = _I 0.135 -> 0.25, _D 0.0036 -> 0.006 (what an AUTOTUNE does: P = I): the shipped set
+#   gives 11 % overshoot on a 10 deg roll step, this 2.4 %.
+# - ATC_RAT_YAW_P 0.18 -> 1.5, _I 0.018 -> 0.15, _FLTE 2.5 -> 10 Hz: ArduPilot's yaw unit (2 d w_max^2 / Izz =
+#   11.8 rad/s^2) is half PX4's; the shipped gains give 56 % overshoot on a 30 deg yaw step, these 2.5 %.
 AIRFRAME_VALUES = {
     "OS4": {
-        # PX4 ships THR_MDL_FAC = 0 (linear); the airframe file sets the measured curve of its motors.
         "thr_mdl_fac": 0.5,
+        "mc_yawrate_p": 0.4,
+        "atc_rat_rll_p": 0.25, "atc_rat_rll_i": 0.25, "atc_rat_rll_d": 0.006,
+        "atc_rat_pit_p": 0.25, "atc_rat_pit_i": 0.25, "atc_rat_pit_d": 0.006,
+        "atc_rat_yaw_p": 1.5, "atc_rat_yaw_i": 0.15, "atc_rat_yaw_flte": 10.0,
     },
 }
