@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 from quadlink.autopilots import CommandRefused
+from quadlink.core.frames import ned_from_paper, paper_from_ned, yaw_paper_from_ned
 from quadlink.link import mavlink as ml
 
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED, FAILED = (ml.MAV_RESULT_ACCEPTED, ml.MAV_RESULT_TEMPORARILY_REJECTED,
@@ -187,14 +188,15 @@ class Commands:
             return DENIED, "target too far from home"
         r = 6_378_137.0
         n = math.radians(lat - lat0) * r if math.isfinite(lat) else x[8]
-        e = math.radians(lon - lon0) * r * math.cos(math.radians(lat0)) if math.isfinite(lon) else -x[10]
+        e = math.radians(lon - lon0) * r * math.cos(math.radians(lat0)) if math.isfinite(lon) else \
+            ned_from_paper((x[8], x[10], x[6]))[1]
         rel = p[6] if frame in (ml.MAV_FRAME_GLOBAL_RELATIVE_ALT, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) else \
             p[6] - alt0
         up = rel if math.isfinite(rel) else x[6]
         if not 0.0 <= up <= 500.0:
             return DENIED, "altitude outside 0..500 m above home"
-        yaw = -math.radians(p[3]) if math.isfinite(p[3]) else None        # NED yaw deg -> paper psi
-        target = (n, -e, up)                                              # NED -> paper (quadlink.core.frames)
+        yaw = yaw_paper_from_ned(math.radians(p[3])) if math.isfinite(p[3]) else None   # NED yaw deg -> psi
+        target = paper_from_ned((n, e, 0.0))[:2] + (up,)                  # NED -> paper (quadlink.core.frames)
         hold = v.pers.reposition_hold_mode     # hold at the point in this mode, or take it as a position target
         if hold is not None:
             fc.reposition = (target, yaw)

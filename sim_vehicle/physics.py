@@ -23,6 +23,7 @@ import math
 import random
 
 from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
+from quadlink.core.frames import paper_from_ned
 from quadlink.core.mixer import mix
 from quadlink.core.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_step
 from quadlink.core.params import Airframe
@@ -117,7 +118,7 @@ class Physics:
 
     def _wind_paper(self):
         n, e, d = self.wind_ned
-        base = (n, -e, -d)                     # NED -> NWU (quadlink.core.frames mapping A)
+        base = paper_from_ned((n, e, d))       # NED -> NWU (quadlink.core.frames mapping A)
         if self.gust_std > 0.0:
             a = self.step_s / self.gust_tau_s
             k = self.gust_std * math.sqrt(2.0 * a)

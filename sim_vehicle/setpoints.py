@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from quadlink import outputs
 from quadlink.control.protocol import BodyWrench, ThrustAttitude
-from quadlink.core.frames import flip_vec
+from quadlink.core.frames import flip_vec, yaw_ned_from_paper
 
 MAX_ABS_POS_M = 10_000.0
 MAX_ABS_VEL_M_S = 100.0
@@ -68,7 +68,7 @@ def position_target(m, state, profile) -> Setpoint:
     body = m.coordinate_frame in (8, 9)
     offset = m.coordinate_frame in (7, 9)
     # heading for body frames: the vehicle's yaw, NED (= -psi)
-    yaw_ned = -state[4]
+    yaw_ned = yaw_ned_from_paper(state[4])
     cy, sy = math.cos(yaw_ned), math.sin(yaw_ned)
     if pos_ign == 0:
         n, e, d = m.x, m.y, m.z

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 from quadlink.autopilots import SIM_PRODUCT_ID, SIM_VENDOR_ID
-from quadlink.core.frames import euler_to_quat, flip_euler, flip_vec
+from quadlink.core.frames import euler_to_quat, flip_euler, flip_vec, up_from_down
 from quadlink.link import mavlink as ml
 from quadlink.core.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
 
@@ -88,7 +88,7 @@ class Telemetry:
         (_, _, d), (vn, ve, vd) = self._ned()
         (_, _, yaw), _ = self._euler()
         hdg = int(round(math.degrees(yaw) * 100)) % 36000
-        return ml.MAVLink_global_position_int_message(self._ms(), lat, lon, int(alt * 1000), int(-d * 1000),
+        return ml.MAVLink_global_position_int_message(self._ms(), lat, lon, int(alt * 1000), int(up_from_down(d) * 1000),
                                                       _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg)
 
     def _odometry(self):
@@ -160,7 +160,7 @@ class Telemetry:
         thr = int(round(100 * ph.thrust_N / ph.airframe.thrust_max_N))
         gs = math.hypot(vn, ve)
         return ml.MAVLink_vfr_hud_message(gs, gs, int(round(math.degrees(yaw))) % 360, thr,
-                                          self.v.home[2] - d, -vd)
+                                          self.v.home[2] + up_from_down(d), up_from_down(vd))
 
     def _servo_output_raw(self):
         ph = self.v.physics

@@ -57,6 +57,7 @@ def add_arguments(p) -> None:
     p.add_argument("--param", action="append", default=[], type=_param_assignment, metavar="NAME=VALUE",
                    help="PARAM_SET before arming, verified by its echo (e.g. GUID_OPTIONS=8); repeatable")
     p.add_argument("--nogps", action="store_true", help="ArduPilot: fly in GUIDED_NOGPS instead of GUIDED")
+    p.add_argument("--no-plots", action="store_true", help="with --out: metrics and internals only, no figures")
     p.add_argument("--airframe", metavar="TOML", help="airframe file (default: the bundled OS4)")
     p.add_argument("--gains", metavar="TOML", help="gains file (default: the paper's)")
     p.add_argument("--source-system", type=int, default=245, help="our MAVLink system id (default 245)")
@@ -132,15 +133,15 @@ def run(args) -> int:
     from quadlink.offboard.flight import Flight
     cfg = config_from_args(args)
     res = Flight(cfg).run()
-    return finish(res, cfg, out=sys.stdout)
+    return finish(res, cfg, out=sys.stdout, plots=not getattr(args, "no_plots", False))
 
 
-def finish(res, cfg, out=sys.stdout) -> int:
+def finish(res, cfg, out=sys.stdout, plots: bool = True) -> int:
     """Write the report (if --out) and print the outcome; returns the exit code."""
     if cfg.out:
         from quadlink.offboard.report import write_report
         try:
-            doc = write_report(res, cfg.out, output=cfg.output, airframe_name=cfg.airframe.name)
+            doc = write_report(res, cfg.out, output=cfg.output, airframe_name=cfg.airframe.name, plots=plots)
         except Exception as e:          # a report problem must not hide the flight's own outcome
             print(f"quadlink fly: could not write the report to {cfg.out}: {e}", file=sys.stderr)
         else:

@@ -42,6 +42,8 @@ def add_parser(subparsers) -> None:
                         "when the airframe has none)")
     p.add_argument("--seed", default="0", metavar="S", help="random seed (default 0)")
     p.add_argument("--gains", default=None, metavar="FILE", help="gains TOML (default: bundled paper gains)")
+    p.add_argument("--controller", default="smc", choices=("smc", "pid"),
+                   help="controller flown: smc (default, --gains/--law) or pid (PX4-style cascade, PX4 defaults)")
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe TOML (default: OS4)")
     p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"),
                    help="step target, paper frame [m] (default 10 10 10)")
@@ -113,7 +115,8 @@ def scenario_from_args(args) -> Scenario:
     sc = Scenario(airframe=af, gains=gains, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
                   drag_N_s_m=drag, target=tuple(parse_float("--target", v) for v in args.target),
                   duration_s=parse_float("--duration", args.duration, 0.0, strict=True),
-                  seed=parse_int("--seed", args.seed, 0), hold_s=parse_float("--hold", args.hold, 0.0))
+                  seed=parse_int("--seed", args.seed, 0), hold_s=parse_float("--hold", args.hold, 0.0),
+                  controller=getattr(args, "controller", "smc"))
     if sc.hold_s >= sc.duration_s:
         raise CliError(f"--hold {args.hold!r}: must be shorter than --duration {args.duration}")
     if (mean or gust) and sc.drag == 0.0:
@@ -170,7 +173,8 @@ def run(args) -> int:
         raise CliError(str(e)) from None
     t0 = time.perf_counter()
     with executor:
-        print(f"montecarlo: {runs} runs on {executor.describe()}, seed {sc.seed}", file=sys.stderr)
+        print(f"montecarlo: {runs} runs on {executor.describe()}, seed {sc.seed}, controller {sc.controller}",
+              file=sys.stderr)
         r = run_sweep(sc, runs, executor, progress=not args.no_progress)
     wall = time.perf_counter() - t0
     summary = summarize(r)
@@ -181,7 +185,8 @@ def run(args) -> int:
                            "target": list(sc.target), "duration_s": sc.duration_s, "hold_s": sc.hold_s,
                            "rate_hz": sc.rate_hz, "physics_hz": sc.physics_hz,
                            "airframe": to_mapping(sc.airframe), "gains": to_mapping(sc.gains),
-                           "gains_file": args.gains, "airframe_file": args.airframe}
+                           "gains_file": args.gains, "airframe_file": args.airframe,
+                           "controller": sc.controller}
     summary["executor"] = executor.describe()
     summary["wall_s"] = wall
     summary["vehicle_steps"] = r["_vehicle_steps"]

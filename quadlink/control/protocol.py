@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, Protocol, runtime_checkable
 
-from quadlink.core.state import Vec3, VehicleState
+from quadlink.core.state import Frame, Vec3, VehicleState
 
 Output = Literal["wrench", "attitude", "rates"]
 OUTPUT_STAGES: tuple[Output, ...] = ("wrench", "attitude", "rates")
@@ -37,9 +37,12 @@ class Reference:
 
 @dataclass(frozen=True, slots=True)
 class BodyWrench:
-    """The paper's U1..U4: collective thrust along body z (up) and body torques about FLU x, y, z."""
+    """The paper's U1..U4: collective thrust along body z (up) and body torques about FLU x, y, z.
+    In the "mavlink" frame (quadlink.core.frames.to_mavlink) the torques are about FRD axes; the thrust is the
+    same collective (along -z FRD)."""
     thrust_N: float
     torque_N_m: Vec3
+    frame: Frame = "paper"
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,13 +51,15 @@ class ThrustAttitude:
     thrust_N: float
     attitude_rad: Vec3
     rates_ff_rad_s: Vec3 = (0.0, 0.0, 0.0)
+    frame: Frame = "paper"
 
 
 @dataclass(frozen=True, slots=True)
 class ThrustRates:
-    """Collective thrust and body-rate targets (FLU)."""
+    """Collective thrust and body-rate targets (FLU; FRD in the "mavlink" frame)."""
     thrust_N: float
     rates_rad_s: Vec3
+    frame: Frame = "paper"
 
 
 Command = BodyWrench | ThrustAttitude | ThrustRates

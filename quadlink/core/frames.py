@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from quadlink.core.model import N_STATE, P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
 
 
@@ -134,3 +136,79 @@ def rotorpy_from_paper_state(x):
     """Paper state (12) -> RotorPy (pos ENU, vel ENU, quaternion (x, y, z, w), body rates FLU), as tuples."""
     q = enu_xyzw_from_paper_quat(euler_to_quat(x[PHI], x[THETA], x[PSI]))
     return (enu_from_paper((x[X], x[Y], x[Z])), enu_from_paper((x[VX], x[VY], x[VZ])), q, (x[P], x[Q], x[R]))
+
+
+# ---------------------------------------------------------------------------------------------- the types
+# VehicleState / StateBatch (quadlink.core.state) and the Commands (quadlink.control.protocol) carry their frame;
+# to_mavlink / to_paper convert them (mapping A above) and refuse a value that is already in the target frame.
+def ned_from_paper(v):
+    """Paper (x, y, z up) -> NED (N, E, D): positions, velocities, accelerations, targets (a tuple)."""
+    return flip_vec(v)
+
+
+def paper_from_ned(v):
+    """NED (N, E, D) -> paper (x, y, z up)."""
+    return flip_vec(v)
+
+
+def yaw_ned_from_paper(psi: float) -> float:
+    """Paper yaw (CCW from North, z up) -> NED yaw (CW from North), wrapped to (-pi, pi]."""
+    return wrap_pi(-psi)
+
+
+def yaw_paper_from_ned(yaw: float) -> float:
+    """NED yaw -> paper yaw, wrapped to (-pi, pi]."""
+    return wrap_pi(-yaw)
+
+
+def up_from_down(d):
+    """A NED down component (D, or a down speed) -> the same quantity positive up (altitude, climb rate)."""
+    return -d
+
+
+def _flip_state(s, frame):
+    from quadlink.core.state import StateBatch, VehicleState
+    if isinstance(s, StateBatch):
+        sign = np.array([1.0, -1.0, -1.0])
+        att = s.attitude_rad * sign
+        a = np.fmod(att[:, 2] + math.pi, 2.0 * math.pi)
+        att[:, 2] = np.where(a <= 0.0, a + 2.0 * math.pi, a) - math.pi      # as wrap_pi: (-pi, pi]
+        return StateBatch(s.position_m * sign, s.velocity_m_s * sign, att, s.rates_rad_s * sign, s.t_s, frame,
+                          s.omega_rel_rad_s)
+    if isinstance(s, VehicleState):
+        return VehicleState(flip_vec(s.position_m), flip_vec(s.velocity_m_s), flip_euler(*s.attitude_rad),
+                            flip_vec(s.rates_rad_s), s.t_s, frame, s.omega_rel_rad_s)
+    return None
+
+
+def _flip_command(c, frame):
+    from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
+    if isinstance(c, BodyWrench):
+        return BodyWrench(c.thrust_N, flip_vec(c.torque_N_m), frame)
+    if isinstance(c, ThrustAttitude):
+        return ThrustAttitude(c.thrust_N, flip_euler(*c.attitude_rad), flip_vec(c.rates_ff_rad_s), frame)
+    if isinstance(c, ThrustRates):
+        return ThrustRates(c.thrust_N, flip_vec(c.rates_rad_s), frame)
+    return None
+
+
+def _convert(obj, frm, to):
+    if getattr(obj, "frame", None) != frm:
+        raise ValueError(f"to_{to}() needs a {frm}-frame value, got {type(obj).__name__} in frame "
+                         f"{getattr(obj, 'frame', None)!r}")
+    out = _flip_state(obj, to) or _flip_command(obj, to)
+    if out is None:
+        raise TypeError(f"cannot convert a {type(obj).__name__} between frames")
+    return out
+
+
+def to_mavlink(obj):
+    """A paper-frame VehicleState, StateBatch, BodyWrench, ThrustAttitude or ThrustRates -> the same in the
+    MAVLink frame (NED / FRD; Euler as MAVLink's ATTITUDE, yaw wrapped to (-pi, pi])."""
+    return _convert(obj, "paper", "mavlink")
+
+
+def to_paper(obj):
+    """The inverse of to_mavlink (the map is an involution; only the frame label differs)."""
+    return _convert(obj, "mavlink", "paper")
+

@@ -22,13 +22,14 @@ from collections import deque
 
 from quadlink.link import mavlink
 from quadlink.core.model import PHI, THETA, X, Y, Z
+from quadlink.sim.monitor import FLIGHT, Envelope, Monitor
 
 MSG_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC
 
 
 class LinkGuard:
     def __init__(self, conn, target_system: int, target_component: int = 1, *, max_rtt_s: float = 0.15,
-                 probe_s: float = 0.25, window: int = 5, margin_m: float = 5.0, max_tilt_rad: float = math.radians(60),
+                 probe_s: float = 0.25, window: int = 5, margin_m: float = FLIGHT.margin_m, max_tilt_rad: float = FLIGHT.max_tilt_rad,
                  say=None):
         self.conn = conn
         self.target = (target_system, target_component)
@@ -36,6 +37,8 @@ class LinkGuard:
         self.probe_s = probe_s
         self.margin_m = margin_m
         self.max_tilt_rad = max_tilt_rad
+        self.envelope = Envelope(max_tilt_rad, 1.0, margin_m)     # monitor.FLIGHT with the defaults
+        self._monitor = None
         self.say = say or (lambda text: None)
         self.rtts: deque = deque(maxlen=window)
         self.pending: dict = {}           # ts1 (ns) -> sent (s)
@@ -89,14 +92,19 @@ class LinkGuard:
 
     # ------------------------------------------------------------------ envelope
     def divergence(self, state, start_xyz, target_xyz) -> str | None:
-        d0 = math.dist(start_xyz, target_xyz)
+        """The one divergence definition (quadlink.sim.monitor), with the flight envelope: margin_m and
+        max_tilt_rad (defaults: monitor.FLIGHT)."""
+        env = self.envelope
+        mon = self._monitor
+        if mon is None or mon.target != tuple(target_xyz) or mon.start != tuple(start_xyz):
+            mon = self._monitor = Monitor(env, start_xyz, target_xyz)
+        if mon.ok(state):
+            return None
         d = math.dist((state[X], state[Y], state[Z]), target_xyz)
-        if d > d0 + self.margin_m:
-            return f"diverging: {d:.1f} m from the target, which was {d0:.1f} m away at the start"
+        if d * d > mon.err_max2 or not math.isfinite(d):
+            return f"diverging: {d:.1f} m from the target, which was {mon.d0:.1f} m away at the start"
         tilt = max(abs(state[PHI]), abs(state[THETA]))
-        if tilt > self.max_tilt_rad:
-            return f"diverging: tilt {math.degrees(tilt):.0f} deg > {math.degrees(self.max_tilt_rad):.0f} deg"
-        return None
+        return f"diverging: tilt {math.degrees(tilt):.0f} deg > {math.degrees(env.max_tilt_rad):.0f} deg"
 
     def as_dict(self) -> dict:
         r = self.rtt_s

@@ -59,7 +59,8 @@ def _clean(d):
     return d
 
 
-def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str = "", extra: dict | None = None):
+def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str = "", extra: dict | None = None,
+                 plots: bool = True):
     """Write metrics.json, internals.npz, internals.csv and plots into out_dir; returns the metrics dict."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -90,7 +91,7 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
                         t_step_s=np.nan if res.t_step_s is None else res.t_step_s)
     header = ",".join(LOG_COLUMNS)
     np.savetxt(out / "internals.csv", res.log, delimiter=",", header=header, comments="", fmt="%.9g")
-    if rows.shape[0]:
+    if rows.shape[0] and plots:
         _plots(t, rows, res, out, output)
     return doc
 

@@ -57,7 +57,7 @@ class Monitor:
 
     def __init__(self, envelope: Envelope, start_xyz, target_xyz):
         self.envelope = envelope
-        self.target = tuple(target_xyz)
+        self.start, self.target = tuple(start_xyz), tuple(target_xyz)
         tx, ty, tz = self.target
         d0 = ((tx - start_xyz[0]) ** 2 + (ty - start_xyz[1]) ** 2 + (tz - start_xyz[2]) ** 2) ** 0.5
         self.d0 = d0

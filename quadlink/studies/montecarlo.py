@@ -50,6 +50,7 @@ class Scenario:
     physics_hz: float = 1000.0
     seed: int = 0
     hold_s: float = 1.0
+    controller: str = "smc"              # quadlink.control.make_controller name (pid: PX4 defaults, gains unused)
 
     @property
     def drag(self) -> float:
@@ -125,8 +126,9 @@ def run_chunk(item) -> dict:
     """Worker: simulate runs [start, stop) of a scenario as one batch; returns flat per-run arrays."""
     sc, start, stop = item
     plant, wind, params = sample(sc, start, stop)
-    res = simulate_batch(plant, sc.gains, sc.target, sc.duration_s, model=sc.airframe, rate_hz=sc.rate_hz,
-                         physics_hz=sc.physics_hz, wind=wind, hold_s=sc.hold_s)
+    res = simulate_batch(plant, None if sc.controller == "pid" else sc.gains, sc.target, sc.duration_s,
+                         model=sc.airframe, rate_hz=sc.rate_hz, physics_hz=sc.physics_hz, wind=wind, hold_s=sc.hold_s,
+                         controller=sc.controller)
     out = {"index": np.arange(start, stop)}
     out.update(params)
     for a in AXES:
