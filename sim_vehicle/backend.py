@@ -16,11 +16,11 @@ this interface, so they work unchanged on either plant:
     w, thrust_N, omega_rel, on_ground, landed, crashed, accel_paper, specific_force_body_flu(), noisy(),
     wind_ned, gust_std, noise, reset_on_ground(x, y, psi), set_airframe(af)
 
-    backend     physics                                        step
-    paper       sim_vehicle.physics.Physics: the paper's model  1 kHz (Config.physics_hz)
-                (RK4), motor lag, wind, ground
-    rotorpy     sim_vehicle.physics_rotorpy.RotorPyPhysics:    the control period (1 / --rate-hz): RotorPy
-                RotorPy's Multirotor and low-level controllers  holds its command over its step
+    backend     physics                                                      step
+    paper       sim_vehicle.physics.Physics: the paper's model (RK4),         1 kHz (Config.physics_hz)
+                motor lag, wind, ground
+    rotorpy     sim_vehicle.physics_rotorpy.RotorPyPhysics: RotorPy's        1 kHz; RotorPy holds its command
+                Multirotor (solve_ivp) and its low-level controllers          (and controller output) over a step
 """
 from __future__ import annotations
 
@@ -36,37 +36,56 @@ def check(name: str) -> str:
 
 
 def physics_hz(cfg) -> float:
-    """The physics step rate of `cfg`: RotorPy steps once per control period (its low-level controller's
-    command is held over a step, so that step is its inner-loop rate)."""
-    return cfg.rate_hz if check(cfg.physics) == "rotorpy" else cfg.physics_hz
+    """The physics step rate of `cfg`: Config.physics_hz (1 kHz) for both backends. RotorPy holds its low-level
+    controller's output over one step, so its step is its inner-loop rate: at 4 ms (250 Hz) the attitude loops
+    of its vehicles with 50 ms motors (px4_sihsim_quadx, crazyfliebrushless) limit-cycle and lose lift; at 1 ms
+    they converge (docs/sim_vehicle.md, RotorPy)."""
+    check(cfg.physics)
+    return cfg.physics_hz
 
 
 def default_airframe(cfg) -> Airframe:
     """The airframe a backend flies when none is given: the bundled OS4, or the RotorPy vehicle's own."""
     if check(cfg.physics) == "rotorpy":
-        from sim_vehicle.physics_rotorpy import airframe_from_rotorpy
-        return airframe_from_rotorpy(cfg.rotorpy_vehicle)
+        from sim_vehicle.physics_rotorpy import airframe_from_rotorpy, quad_params
+        return airframe_from_rotorpy(cfg.rotorpy_vehicle, quad_params(cfg.rotorpy_vehicle, cfg.rotorpy_params))
     return load_airframe()
 
 
 def make_physics(cfg, airframe: Airframe, step_s: float):
     if check(cfg.physics) == "rotorpy":
         from sim_vehicle.physics_rotorpy import RotorPyPhysics
-        return RotorPyPhysics(airframe, step_s, cfg.seed, vehicle=cfg.rotorpy_vehicle)
+        return RotorPyPhysics(airframe, step_s, cfg.seed, vehicle=cfg.rotorpy_vehicle, overrides=cfg.rotorpy_params)
     from sim_vehicle.physics import Physics
     return Physics(airframe, step_s, cfg.seed)
 
 
-def validate(physics: str, rotorpy_vehicle: str, airframe_file: str | None) -> None:
+def parse_rotorpy_params(items) -> tuple:
+    """--rotorpy-param NAME=VALUE items -> ((name, value), ...); ValueError names the bad item."""
+    out = []
+    for item in items or ():
+        name, sep, val = item.partition("=")
+        try:
+            out.append((name, float(val)))
+        except ValueError:
+            sep = ""
+        if not sep or not name:
+            raise ValueError(f"--rotorpy-param must be NAME=NUMBER, got {item!r}")
+    return tuple(out)
+
+
+def validate(physics: str, rotorpy_vehicle: str, airframe_file: str | None, rotorpy_params=()) -> None:
     """Command-line check: ValueError with a one-line message naming the bad value."""
     check(physics)
     if physics != "rotorpy":
+        if rotorpy_params:
+            raise ValueError("--rotorpy-param needs --physics rotorpy")
         return
     if airframe_file:
         raise ValueError(f"--airframe {airframe_file!r} is for --physics paper: a RotorPy vehicle brings its own "
                          "parameters (--rotorpy-vehicle NAME; change them with --param SIM_*)")
     from sim_vehicle.physics_rotorpy import RotorPyMissing, quad_params
     try:
-        quad_params(rotorpy_vehicle)
+        quad_params(rotorpy_vehicle, rotorpy_params)
     except RotorPyMissing as e:
         raise ValueError(str(e)) from None

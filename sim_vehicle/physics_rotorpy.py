@@ -16,8 +16,9 @@ frame is NWU/FLU), the Airframe derived from the RotorPy vehicle's parameters (s
 scaling, limits and the onboard SMC all describe the vehicle actually flown), landed detection, wind and
 gusts (as the paper physics), the crash guard, and everything MAVLink.
 
-RotorPy's step holds its command (and so its low-level controller's output) for one step: the step is the
-vehicle's control period (sim_vehicle.backend sets physics_hz = rate_hz), so its inner loop runs at --rate-hz.
+RotorPy's step holds its command (and so its low-level controller's output) for one step, so the physics
+step (1 ms, Config.physics_hz) is the rate of RotorPy's inner loop; the command from sim_vehicle.modes is held
+over the control period (1 / --rate-hz) as on the paper physics.
 """
 from __future__ import annotations
 
@@ -65,13 +66,31 @@ def available_vehicles() -> tuple[str, ...]:
                         if m.name.endswith("_params")))
 
 
-def quad_params(name: str) -> dict:
-    """RotorPy's parameter dict of vehicle `name` (a copy)."""
+# Multirotor's optional parameters (read with .get and a default in its __init__); motor_noise_std is left out
+# (RotorPy draws it from numpy's global, unseeded generator: runs would stop being reproducible)
+OPTIONAL_PARAMS = ("c_Dx", "c_Dy", "c_Dz", "k_d", "k_z", "k_h", "k_flap", "k_w", "k_v", "kp_att", "kd_att",
+                   "ground_friction_beta")
+
+
+def quad_params(name: str, overrides=()) -> dict:
+    """RotorPy's parameter dict of vehicle `name` (a copy), with `overrides` ((key, value), ...) applied.
+
+    Overridable: the vehicle's numeric parameters and Multirotor's optional ones (OPTIONAL_PARAMS), e.g. the
+    low-level gains k_w (rate P, cmd_ctbr), kp_att / kd_att (attitude PD, cmd_ctatt); values finite and >= 0."""
     _import_rotorpy()
     names = available_vehicles()
     if name not in names:
         raise ValueError(f"--rotorpy-vehicle must be one of {', '.join(names)}, got {name!r}")
-    return dict(importlib.import_module(f"rotorpy.vehicles.{name}_params").quad_params)
+    qp = dict(importlib.import_module(f"rotorpy.vehicles.{name}_params").quad_params)
+    keys = sorted({k for k, v in qp.items() if isinstance(v, (int, float)) and k not in ("num_rotors",
+                   "motor_noise_std")} | set(OPTIONAL_PARAMS))
+    for key, value in overrides:
+        if key not in keys:
+            raise ValueError(f"--rotorpy-param: {key!r} is not a RotorPy parameter of {name} ({', '.join(keys)})")
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"--rotorpy-param {key} must be a finite number >= 0, got {value!r}")
+        qp[key] = float(value)
+    return qp
 
 
 def _arm_length_m(qp: dict) -> float:
@@ -102,10 +121,10 @@ class RotorPyPhysics(Physics):
     own_inner_loop = True          # attitude/rate setpoints go to RotorPy's controllers, not to our SMC
 
     def __init__(self, airframe: Airframe, step_s: float, seed: int = 0, vehicle: str = DEFAULT_VEHICLE,
-                 aero: bool = True):
+                 aero: bool = True, overrides=()):
         self.np, self._Multirotor = _import_rotorpy()
         self.vehicle_name = vehicle
-        self.base_params = quad_params(vehicle)
+        self.base_params = quad_params(vehicle, overrides)
         self.aero = aero
         self.mr: Any = None                     # rotorpy.vehicles.multirotor.Multirotor
         self._s: Any = None                     # RotorPy's state dict

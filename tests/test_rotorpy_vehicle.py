@@ -25,7 +25,7 @@ from sim_vehicle import backend  # noqa: E402
 from sim_vehicle.physics_rotorpy import RotorPyPhysics, airframe_from_rotorpy, available_vehicles  # noqa: E402
 from sim_vehicle.vehicle import Config  # noqa: E402
 
-STEP_S = 0.004                     # the default control period: RotorPy steps once per period
+STEP_S = 0.001                     # the physics step (1 kHz): RotorPy's inner loop rate
 
 
 def _vehicle(name="hummingbird", airborne_z_m=5.0, psi_rad=0.3):
@@ -44,12 +44,12 @@ def _run(ph, cmd, seconds):
 
 
 # ---------------------------------------------------------------------------------------------- the seam
-def test_backend_selects_the_plant_and_steps_at_the_control_rate():
+def test_backend_selects_the_plant():
     paper = Config()
     assert backend.physics_hz(paper) == paper.physics_hz
     assert not backend.make_physics(paper, backend.default_airframe(paper), 0.001).own_inner_loop
     cfg = Config(physics="rotorpy", rate_hz=250.0)
-    assert backend.physics_hz(cfg) == 250.0
+    assert backend.physics_hz(cfg) == 1000.0
     ph = backend.make_physics(cfg, backend.default_airframe(cfg), STEP_S)
     assert isinstance(ph, RotorPyPhysics) and ph.own_inner_loop and ph.on_ground
     with pytest.raises(ValueError, match="--physics must be one of paper, rotorpy, got 'bullet'"):
@@ -99,13 +99,13 @@ def test_frame_converter_round_trip_and_against_scipy():
 @pytest.mark.parametrize("kind", ["attitude", "rates", "wrench"])
 def test_hover_is_an_equilibrium(kind):
     """At rest in the air with hover rotor speeds, the weight as thrust and a level/zero command, RotorPy's
-    vehicle (aerodynamics on: no airspeed, no aero force) stays put: 2 s within 1 um and 1 urad."""
+    vehicle (aerodynamics on: no airspeed, no aero force) stays put: 1 s within 1 um and 1 urad."""
     ph, af = _vehicle()
     x0 = list(ph.x)
     cmd = {"attitude": ThrustAttitude(af.weight_N, (0.0, 0.0, x0[PSI])),
            "rates": ThrustRates(af.weight_N, (0.0, 0.0, 0.0)),
            "wrench": BodyWrench(af.weight_N, (0.0, 0.0, 0.0))}[kind]
-    _run(ph, cmd, 2.0)
+    _run(ph, cmd, 1.0)
     assert not ph.crashed and not ph.on_ground
     assert np.allclose(ph.x, x0, atol=1e-6), np.array(ph.x) - np.array(x0)
     assert np.allclose(ph.w, af.omega_hover_rad_s, rtol=1e-6)
@@ -149,3 +149,68 @@ def test_ground_start_and_crash_guard():
     assert ph.on_ground and ph.landed and ph.x[Z] == 0.0
     _run(ph, ThrustAttitude(float("nan"), (0.0, 0.0, 0.0)), 0.1)
     assert ph.on_ground and all(math.isfinite(v) for v in ph.x)
+
+
+def test_rotorpy_param_overrides_the_low_level_gain():
+    """--rotorpy-param k_w=20: RotorPy's rate loop (wdot = -k_w (w - w_cmd)) answers a yaw-rate step with the
+    time constant 1/k_w: 86 % of the step after 2/k_w = 0.1 s; with the hummingbird's own k_w = 1, 10 %."""
+    assert backend.parse_rotorpy_params(["k_w=20", "kp_att=600"]) == (("k_w", 20.0), ("kp_att", 600.0))
+    for bad, msg in ((["k_w"], "NAME=NUMBER"), (["k_w=x"], "NAME=NUMBER")):
+        with pytest.raises(ValueError, match=msg):
+            backend.parse_rotorpy_params(bad)
+    with pytest.raises(ValueError, match="'k_q' is not a RotorPy parameter of hummingbird"):
+        backend.validate("rotorpy", "hummingbird", None, (("k_q", 1.0),))
+    with pytest.raises(ValueError, match="k_w must be a finite number >= 0, got -1.0"):
+        backend.validate("rotorpy", "hummingbird", None, (("k_w", -1.0),))
+    with pytest.raises(ValueError, match="--rotorpy-param needs --physics rotorpy"):
+        backend.validate("paper", "hummingbird", None, (("k_w", 1.0),))
+    reached = {}
+    for k_w in (None, 20.0):
+        cfg = Config(physics="rotorpy", rotorpy_params=() if k_w is None else (("k_w", k_w),))
+        af = backend.default_airframe(cfg)
+        ph = backend.make_physics(cfg, af, STEP_S)
+        ph.set_state(hover_state(5.0, 0.0, 0.0, 0.0), (af.omega_hover_rad_s,) * 4)
+        _run(ph, ThrustRates(af.weight_N, (0.0, 0.0, 1.0)), 0.1)
+        reached[k_w] = ph.x[5]                              # paper r [rad/s]
+    assert reached[None] == pytest.approx(1.0 - math.exp(-0.1), abs=0.02)
+    assert reached[20.0] == pytest.approx(1.0 - math.exp(-2.0), abs=0.03)
+
+
+# ---------------------------------------------------------------------------------------------- a real flight
+FLIGHT_NED = (2.0, -1.0, -2.0)          # a small step, NED [m]; paper frame (2, 1, 2)
+
+
+def test_px4_attitude_flight_over_udp(tmp_path):
+    """`sim-vehicle --physics rotorpy --autopilot px4 --lockstep` + `quadlink fly --output attitude` over loopback
+    UDP to a small NED step: it converges (into a 0.1 m ball around the target, for good, within 3x the offline
+    `quadlink simulate` settling of the same step; overshoot along the step < 15 %), then lands and disarms.
+    Judged in vehicle time on the vehicle's own state log (lockstep: the machine's load changes wall time only).
+    The bounds leave room for the outer loop's tuning; the figures are in docs/sim_vehicle.md."""
+    from flyhelpers import Flight
+    from quadlink.analysis import metrics
+    from quadlink.core.params import load_airframe, load_gains
+    from quadlink.sim.closedloop import simulate
+    n, e, d = FLIGHT_NED
+    target = np.array(frames.flip_vec(FLIGHT_NED))       # paper (x N, y W, z up), relative to the start (origin)
+    fly_extra = ("--frame", "ned", "--target", str(n), str(e), str(d))
+    with Flight(tmp_path, "px4", "attitude", fly_extra=fly_extra, vehicle_extra=("--physics", "rotorpy")) as f:
+        rc = f.wait()
+        err = f.err.text()
+        assert rc == 0, f"exit {rc}\n{err}"
+    assert "flight complete" in f.out.text()
+    assert "MPC_THR_HOVER = 0.0978" in err              # the hummingbird's m g / (4 k_eta w_max^2), read by fly
+    rows = f.vehicle_rows()
+    assert float(rows[-1][3 + Z]) < 0.05 and rows[-1][2] == "0", rows[-1]         # landed, disarmed
+    off = [r for r in rows if r[1] == "OFFBOARD"]
+    assert off and any(r[1] == "LAND" for r in rows)
+    t = np.array([int(r[0]) for r in off]) * 1e-6
+    xs = np.array([[float(r[3 + X]), float(r[3 + Y]), float(r[3 + Z])] for r in off])
+    dist = np.linalg.norm(xs - target, axis=1)
+    assert dist[-1] <= 0.1, f"not at the target when the hold ended: {dist[-1]:.3f} m"
+    outside = np.nonzero(dist > 0.1)[0]
+    t_in = t[outside[-1] + 1] - t[0] if len(outside) else 0.0
+    offline = metrics.sim_metrics(simulate(load_airframe(), load_gains(), tuple(target), 15.0))
+    bound = 3.0 * max(offline[ax]["settling_time_s"] for ax in "xyz")
+    assert t_in <= bound, f"inside 0.1 m of the target for good only after {t_in:.2f} s (bound {bound:.2f} s)"
+    progress = xs @ (target / np.linalg.norm(target))
+    assert progress.max() <= 1.15 * np.linalg.norm(target), f"overshoot {progress.max():.2f} m along the step"

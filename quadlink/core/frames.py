@@ -125,9 +125,9 @@ def enu_xyzw_from_paper_quat(q):
 def paper_state_from_rotorpy(pos_enu_m, vel_enu_m_s, q_xyzw, rates_flu_rad_s, out=None):
     """RotorPy state (x, v, q, w) -> paper state (12, quadlink.core.model order); into `out` when given."""
     s = out if out is not None else [0.0] * N_STATE
-    s[X], s[Y], s[Z] = paper_from_enu(pos_enu_m)
-    s[VX], s[VY], s[VZ] = paper_from_enu(vel_enu_m_s)
-    s[PHI], s[THETA], s[PSI] = quat_to_euler(paper_quat_from_enu_xyzw(q_xyzw))
+    s[X], s[Y], s[Z] = (float(v) for v in paper_from_enu(pos_enu_m))          # plain floats, not numpy scalars
+    s[VX], s[VY], s[VZ] = (float(v) for v in paper_from_enu(vel_enu_m_s))
+    s[PHI], s[THETA], s[PSI] = quat_to_euler(tuple(float(v) for v in paper_quat_from_enu_xyzw(q_xyzw)))
     s[P], s[Q], s[R] = float(rates_flu_rad_s[0]), float(rates_flu_rad_s[1]), float(rates_flu_rad_s[2])
     return s
 
@@ -211,4 +211,3 @@ def to_mavlink(obj):
 def to_paper(obj):
     """The inverse of to_mavlink (the map is an involution; only the frame label differs)."""
     return _convert(obj, "mavlink", "paper")
-
