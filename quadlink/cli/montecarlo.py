@@ -1,7 +1,8 @@
 """`quadlink montecarlo`: robustness of the SMC over perturbed vehicles, on the batch engine.
 
     quadlink montecarlo --runs N [--vary mass=0.2,inertia=0.3,omega_max=0.1,motor_tau=0.02]
-                        [--wind MEAN,GUST] [--drag N_S_M] [--seed S] [--gains FILE] [--airframe FILE]
+                        [--wind MEAN,GUST] [--drag N_S_M] [--seed S] [--gains FILE|NAME] [--law NAME]
+                        [--airframe FILE]
                         [--target X Y Z] [--duration S] [--executor serial|local|local:N|dask://HOST:PORT]
                         [--out DIR]
 
@@ -25,8 +26,12 @@ from quadlink.analysis import bangbang
 from quadlink.sim.batch import AXES
 from quadlink.studies.montecarlo import (VARY_KEYS, Scenario, chunks, histograms, merge, run_chunk, summarize)
 from quadlink.cli.main import CliError
+from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import load_airframe, load_gains, to_mapping
+
+
+DEFAULT_GAINS = "robust"          # quadlink/gains/robust.toml (docs/batch.md)
 
 
 def add_parser(subparsers) -> None:
@@ -41,7 +46,10 @@ def add_parser(subparsers) -> None:
                    help="linear drag [N s/m] the wind acts through (default: the airframe's, or 0.15 with --wind "
                         "when the airframe has none)")
     p.add_argument("--seed", default="0", metavar="S", help="random seed (default 0)")
-    p.add_argument("--gains", default=None, metavar="FILE", help="gains TOML (default: bundled paper gains)")
+    p.add_argument("--gains", default=DEFAULT_GAINS, metavar="FILE|NAME",
+                   help=f"gains TOML or a bundled set by name: paper, tuned, robust (default {DEFAULT_GAINS}: the "
+                        "most robust law, tuned for the population)")
+    p.add_argument("--law", default=None, metavar="NAME", help=f"sliding law (default: the gains file's): {LAW_HELP}")
     p.add_argument("--controller", default="smc", choices=("smc", "pid"),
                    help="controller flown: smc (default, --gains/--law) or pid (PX4-style cascade, PX4 defaults)")
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe TOML (default: OS4)")
@@ -110,6 +118,11 @@ def parse_wind(text: str) -> tuple:
 def scenario_from_args(args) -> Scenario:
     af = load_airframe(args.airframe)
     gains = load_gains(args.gains)
+    law = getattr(args, "law", None)
+    if law is not None:
+        if law not in LAW_NAMES:
+            raise CliError(f"--law {law!r}: must be one of {', '.join(LAW_NAMES)}")
+        gains = gains.replace(law=law)
     mean, gust = parse_wind(args.wind)
     drag = None if args.drag is None else parse_float("--drag", args.drag, 0.0)
     sc = Scenario(airframe=af, gains=gains, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
@@ -173,7 +186,8 @@ def run(args) -> int:
         raise CliError(str(e)) from None
     t0 = time.perf_counter()
     with executor:
-        print(f"montecarlo: {runs} runs on {executor.describe()}, seed {sc.seed}, controller {sc.controller}",
+        print(f"montecarlo: {runs} runs on {executor.describe()}, seed {sc.seed}, controller {sc.controller}"
+              + (f", gains {args.gains}, law {sc.gains.law}" if sc.controller != "pid" else " (PX4 defaults)"),
               file=sys.stderr)
         r = run_sweep(sc, runs, executor, progress=not args.no_progress)
     wall = time.perf_counter() - t0
@@ -185,7 +199,7 @@ def run(args) -> int:
                            "target": list(sc.target), "duration_s": sc.duration_s, "hold_s": sc.hold_s,
                            "rate_hz": sc.rate_hz, "physics_hz": sc.physics_hz,
                            "airframe": to_mapping(sc.airframe), "gains": to_mapping(sc.gains),
-                           "gains_file": args.gains, "airframe_file": args.airframe,
+                           "gains_file": args.gains, "law": sc.gains.law, "airframe_file": args.airframe,
                            "controller": sc.controller}
     summary["executor"] = executor.describe()
     summary["wall_s"] = wall

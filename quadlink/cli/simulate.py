@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from quadlink.cli.main import CliError
+from quadlink.control.laws import LAW_HELP, LAW_NAMES
 
 SWITCHES = ("sign", "sat", "tanh")
 REFERENCES = ("shaped", "step")
@@ -34,7 +35,9 @@ def add_parser(subparsers):
                    help="target position [m], paper frame (z up); default 10 10 10 (the paper's)")
     p.add_argument("--duration", metavar="S", default="20", help="simulated time [s] (default 20)")
     p.add_argument("--airframe", metavar="FILE", help="airframe TOML (default: bundled OS4)")
-    p.add_argument("--gains", metavar="FILE", help="gains TOML (default: bundled paper gains + ours)")
+    p.add_argument("--gains", metavar="FILE|NAME",
+                   help="gains TOML, or a bundled set by name: paper (default, Table I), tuned, robust")
+    p.add_argument("--law", metavar="NAME", help=f"sliding law (default: the gains file's, paper): {LAW_HELP}")
     p.add_argument("--switch", metavar="|".join(SWITCHES),
                    help="switching function (default: the gains file's, i.e. sign as in the paper)")
     p.add_argument("--boundary-layer", metavar="PHI", help="boundary-layer width for sat/tanh")
@@ -106,6 +109,7 @@ def run(args) -> int:
     _choice("--as-printed", args.as_printed, tuple(AS_PRINTED))
     _choice("--mixer", args.mixer, MIXERS)
     _choice("--controller", args.controller, CONTROLLERS)
+    _choice("--law", args.law, LAW_NAMES)
     n_sub = physics_hz / rate_hz
     if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
         raise CliError(f"--physics-hz: {args.physics_hz!r} is not an integer multiple of --rate-hz {args.rate_hz!r}")
@@ -116,6 +120,8 @@ def run(args) -> int:
         g = g.replace(function=args.switch)
     if args.boundary_layer is not None:
         g = g.replace(boundary_layer=_number("--boundary-layer", args.boundary_layer, positive=True))
+    if args.law:
+        g = g.replace(law=args.law)
     as_printed = AS_PRINTED[args.as_printed] if args.as_printed else False
 
     common = dict(yaw_rad=math.radians(yaw_deg), rate_hz=rate_hz, physics_hz=physics_hz, mixer_mode=args.mixer)
@@ -153,7 +159,7 @@ def run(args) -> int:
                       for ax in "xyz"} | {"limits_m_s2": bb["limits"]},
         "config": {"target_m": list(target), "duration_s": duration, "simulated_s": m["duration_s"],
                    "airframe": af.name, "airframe_file": args.airframe, "gains_file": args.gains,
-                   "switch": g.function, "boundary_layer": g.boundary_layer,
+                   "switch": g.function, "boundary_layer": g.boundary_layer, "law": g.law,
                    "as_printed": args.as_printed or False,
                    "reference": args.reference or ("step" if as_printed else "shaped"),
                    "rate_hz": rate_hz, "physics_hz": physics_hz, "yaw_deg": yaw_deg, "mixer": args.mixer,
@@ -172,7 +178,7 @@ def run(args) -> int:
     print(f"quadlink simulate: {af.name} (T/W {af.thrust_to_weight:.2f}), controller {args.controller}, "
           f"target {list(target)} m, "
           f"{m['duration_s']:.2f} s simulated in {wall:.2f} s ({doc['real_time_factor']:.0f}x real time), "
-          f"switch={g.function}, {doc['config']['reference']} reference"
+          f"switch={g.function}, law={g.law}, {doc['config']['reference']} reference"
           + (f", laws AS PRINTED ({args.as_printed})" if as_printed else ""))
     print(metrics.format_table({"paper": metrics.PAPER_TABLE_I, smc_label: by_name["smc"], "pid": by_name["pid"],
                                 "bang-bang": bb},

@@ -32,29 +32,39 @@ from quadlink.cli.main import CliError
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, make_executor
 from quadlink.core.params import load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
-from quadlink.studies.tuning import OBJECTIVES, SPACE, TuneSet, _value, cem, gains_of, gains_toml
+from quadlink.studies.tuning import OBJECTIVES, TuneSet, _value, cem, gains_of, gains_toml, space_for
+from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.cli.montecarlo import parse_float, parse_int, parse_vary, parse_wind, run_sweep
 
+
+
+DEFAULT_VARY = "mass=0.3,inertia=0.3,motor_tau=0.02,omega_max=0.1,thrust_gain=0.1"
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("tune", help="tune the gains toward the bang-bang bound over a Monte Carlo set",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--objective", default="settling", metavar="NAME",
-                   help="settling (worst settling/bound over the set, default) | nominal-settling (vehicle 0 only)")
+    p.add_argument("--objective", default="population", metavar="NAME",
+                   help="population (default: max(nominal settling/bound / 1.3, the set's settling / nominal bound "
+                        "/ 1.6), the issue's goals) | settling (worst settling/own bound over the set) | "
+                        "nominal-settling (vehicle 0 only)")
     p.add_argument("--max-overshoot", default="1", metavar="PCT", help="overshoot bound [%%] (default 1)")
     p.add_argument("--max-overshoot-set", default=None, metavar="PCT",
                    help="overshoot bound [%%] for the perturbed vehicles of the set (default: --max-overshoot)")
     p.add_argument("--runs", default="8", metavar="N", help="vehicles in the tuning set (default 8)")
     p.add_argument("--population", default="32", metavar="P", help="candidates per generation (default 32)")
     p.add_argument("--generations", default="20", metavar="G", help="generations (default 20)")
-    p.add_argument("--vary", default="mass=0.3,inertia=0.3", metavar="K=F,...",
-                   help="variation of the tuning set (default mass=0.3,inertia=0.3; see montecarlo)")
+    p.add_argument("--vary", default=DEFAULT_VARY, metavar="K=F,...",
+                   help=f"variation of the tuning set (default {DEFAULT_VARY}; see montecarlo)")
+    p.add_argument("--law", default=None, metavar="NAME",
+                   help=f"sliding law to tune (default: the --start file's): {LAW_HELP}")
     p.add_argument("--wind", default="3,1", metavar="MEAN,GUST", help="wind of the tuning set (default 3,1)")
     p.add_argument("--drag", default=None, metavar="N_S_M", help="linear drag for the wind (default as montecarlo)")
     p.add_argument("--switch", default="sat", metavar="FN", help="switching function sat|tanh|sign (default sat)")
-    p.add_argument("--gains", default=None, metavar="FILE", help="reference gains compared against (default: paper)")
-    p.add_argument("--start", default=None, metavar="FILE", help="starting point of the search (default: --gains)")
+    p.add_argument("--gains", default=None, metavar="FILE|NAME",
+                   help="reference gains compared against (default: paper; bundled: paper, tuned, robust)")
+    p.add_argument("--start", default=None, metavar="FILE|NAME",
+                   help="starting point of the search (default: --gains)")
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe (default: OS4)")
     p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"),
                    help="step target [m], paper frame (z up)")
@@ -83,9 +93,12 @@ def _validate(sc: Scenario, gains, runs: int, executor) -> dict:
         s = r[f"{a}_settling_time_s"]
         o = r[f"{a}_overshoot_pct"]
         # each run's own bound (its mass and thrust)
-        bnd = np.array([bangbang.bounds(dataclasses.replace(sc.airframe, mass_kg=float(m), omega_max_rad_s=float(w)),
+        bnd = np.array([bangbang.bounds(dataclasses.replace(sc.airframe, mass_kg=float(m), omega_max_rad_s=float(w),
+                                                            thrust_coeff_N_s2=float(b)),
                                         tilt, sc.target)[a]["settling_time_s"]
-                        for m, w in zip(r["mass_kg"], r["omega_max_rad_s"])])
+                        for m, w, b in zip(r["mass_kg"], r["omega_max_rad_s"], r["thrust_coeff_N_s2"])])
+        nominal_bound = bangbang.bounds(sc.airframe, tilt, sc.target)[a]["settling_time_s"]
+        s_all = np.where(np.isfinite(s), s, np.inf)
         ratio = s / bnd
         fin = ratio[np.isfinite(ratio)]
         out[a] = {"settling_p50_s": _num(np.nanmedian(s)) if np.isfinite(s).any() else None,
@@ -95,6 +108,7 @@ def _validate(sc: Scenario, gains, runs: int, executor) -> dict:
                   "ratio_max": _num(fin.max()) if fin.size else None,
                   "overshoot_max_pct": _num(np.nanmax(o)) if np.isfinite(o).any() else None,
                   "overshoot_p95_pct": _num(np.nanpercentile(o, 95)) if np.isfinite(o).any() else None,
+                  "nominal_ratio_p95": _num(np.percentile(s_all, 95) / nominal_bound),
                   "never_settled": int((~np.isfinite(s)).sum())}
     return out
 
@@ -131,6 +145,11 @@ def run(args) -> int:
     af = load_airframe(args.airframe)
     paper = load_gains(args.gains)
     start = (load_gains(args.start) if args.start else paper).replace(function=args.switch)
+    if args.law is not None:
+        if args.law not in LAW_NAMES:
+            raise CliError(f"--law {args.law!r}: must be one of {', '.join(LAW_NAMES)}")
+        start = start.replace(law=args.law)
+    space = space_for(start.law)
     mean, gust = parse_wind(args.wind)
     sc = Scenario(airframe=af, gains=start, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
                   drag_N_s_m=None if args.drag is None else parse_float("--drag", args.drag, 0.0),
@@ -154,8 +173,8 @@ def run(args) -> int:
         tset = TuneSet(sc, m)
         best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
                    duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0,
-                   max_overshoot_set_pct=max_os_set)
-        tuned = gains_of(start, best["theta"])
+                   max_overshoot_set_pct=max_os_set, space=space)
+        tuned = gains_of(start, best["theta"], space)
         t_search = time.perf_counter() - t0
         vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
                        drag_N_s_m=sc.drag_N_s_m, target=sc.target, duration_s=max(duration, 10.0),
@@ -182,17 +201,20 @@ def run(args) -> int:
         f"{a.upper()} paper {_fmt(ratios[a]['paper'])}x tuned {_fmt(ratios[a]['tuned'])}x" for a in AXES))
     print(_chatter_table({f"paper ({paper.function})": m_paper, f"tuned ({tuned.function})": m_tuned}))
     print("gains                        paper        tuned")
-    for name, flds, _, _ in SPACE:
+    for name, flds, _, _ in space:
         print(f"  {flds[0]:<26} {_value(paper, flds[0]):>9.4g}  {_value(tuned, flds[0]):>11.4g}"
               + ("" if len(flds) == 1 else f"   (also {', '.join(flds[1:])})"))
     print(f"  {'function':<26} {paper.function:>9}  {tuned.function:>11}")
+    print(f"  {'law':<26} {paper.law:>9}  {tuned.law:>11}")
     if validation:
         print(f"validation: {vruns} fresh runs (seed {vsc.seed}), vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s:")
         for k in ("paper", "tuned"):
             v = validation[k]
             print(f"  {k:<6} converged {100 * v['convergence_rate']:.1f} %; " + "; ".join(
                 f"{a.upper()} settling/bound p50 {_fmt(v[a]['ratio_p50'])} max {_fmt(v[a]['ratio_max'])}, "
-                f"overshoot max {_fmt(v[a]['overshoot_max_pct'])} %" for a in AXES))
+                f"settling/nominal bound p95 {_fmt(v[a]['nominal_ratio_p95'])}, "
+                f"overshoot p95 {_fmt(v[a]['overshoot_p95_pct'])} max {_fmt(v[a]['overshoot_max_pct'])} %"
+                for a in AXES) + f"; diverged {v['diverged']}")
     out.mkdir(parents=True, exist_ok=True)
     header = (f"Tuned by `quadlink tune` (objective {args.objective}, max overshoot {max_os:g} %, {m} vehicles, "
               f"vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s, seed {seed}).\n"
@@ -213,8 +235,9 @@ def run(args) -> int:
                           "ratio": ratios, "chattering": {"paper": m_paper["chattering"],
                                                           "tuned": m_tuned["chattering"]}},
               "validation": validation,
-              "gains": {"paper": {n: _value(paper, f[0]) for n, f, _, _ in SPACE},
-                        "tuned": {n: _value(tuned, f[0]) for n, f, _, _ in SPACE}}}
+              "law": tuned.law,
+              "gains": {"paper": {n: _value(paper, f[0]) for n, f, _, _ in space},
+                        "tuned": {n: _value(tuned, f[0]) for n, f, _, _ in space}}}
     (out / "tune.json").write_text(json.dumps(report, indent=1, default=float))
     print(f"wrote {out / 'gains.toml'} and {out / 'tune.json'} ({time.perf_counter() - t0:.0f} s)")
     return 0

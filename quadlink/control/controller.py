@@ -27,7 +27,8 @@ import math
 from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
 from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
-from quadlink.control import smc
+from quadlink.control import laws, smc
+from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.protocol import OUTPUT_STAGES, BodyWrench, Reference, ThrustAttitude, ThrustRates
 from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper
 from quadlink.core.state import StateBatch, VehicleState
@@ -38,6 +39,7 @@ from quadlink.core.state import StateBatch, VehicleState
 AS_PRINTED = (False, True, "altitude", "attitude")
 
 REFERENCES = ("shaped", "step")
+CEILING_MIN = 0.5       # the attitude-priority ceiling never drops below half the thrust ceiling
 
 
 class SMCController:
@@ -66,6 +68,15 @@ class SMCController:
         g = gains
         self.switch_kind, self.phi = g.function, g.boundary_layer
         self._switch = smc.switch_function(g.function, g.boundary_layer, ops)
+        # the sliding law of every loop and, for the observer laws, the disturbance estimates (laws.py)
+        if not isinstance(g.law, str):
+            raise ValueError("gains field law must be the same for every vehicle of a batch")
+        self.law = laws.check_law(g.law)
+        self.loop = laws.loop_laws(g, laws.LAWS[self.law][0], self._switch, self.dt, ops)
+        self.observe = laws.uses_observer(self.law)
+        self.obs_tr = TranslationalObserver(g, self.dt, self.c.gravity_m_s2, self.c.mass_kg, ops) \
+            if self.observe else None
+        self.obs_att = AttitudeObserver(g, self.dt, ops) if self.observe else None
         shaped = reference == "shaped"
         self.envelope_fraction = g.envelope_fraction
         az_up = g.accel_max_z_m_s2
@@ -75,13 +86,17 @@ class SMCController:
         self.shape_xy = PlanarShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped,
                                      g.jerk_filter_s)
         self.shape_z = StepShaper(g.speed_max_z_m_s, az_up, self.dt, ops, shaped, g.jerk_filter_s, az_dn)
+        self.accel_z_up, self.accel_z_down = az_up, az_dn
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
         self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
         self.filt_theta = CommandFilter(wn, zeta, self.dt, ops=ops)
         self.filt_psi = CommandFilter(wn, zeta, self.dt, wrap=True, ops=ops)
         self.tan_tilt = math.tan(math.radians(g.tilt_max_deg)) if ops is SCALAR else ops.tan(
             g.tilt_max_deg * (math.pi / 180.0))
-        self.f_max = self.airframe_thrust_max() / self.c.mass_kg   # max specific thrust [m/s^2]
+        # max specific thrust the controller may ask for [m/s^2]: the model's, times the thrust ceiling
+        self.f_max = self.airframe_thrust_max() / self.c.mass_kg
+        if not (isinstance(g.thrust_ceiling_fraction, float) and g.thrust_ceiling_fraction == 1.0):
+            self.f_max = self.f_max * g.thrust_ceiling_fraction
         # worst case over a vertical move: braking a climb at the full vertical reference acceleration
         gz = self.c.gravity_m_s2
         self.budget_worst = ops.minimum(self._envelope(gz - az_dn), self._envelope(gz + az_up))
@@ -106,6 +121,11 @@ class SMCController:
         self.filt_phi.reset(state[PHI])
         self.filt_theta.reset(state[THETA])
         self.filt_psi.reset(state[PSI])
+        for law in self.loop.values():
+            law.reset()
+        if self.observe:
+            self.obs_tr.reset(state)
+            self.obs_att.reset(state)
         self.set_target(*(target_xyz if target_xyz is not None else (state[8], state[10], state[6])),
                         yaw_rad=state[PSI] if yaw_rad is None else yaw_rad)
 
@@ -124,6 +144,13 @@ class SMCController:
         gz = c.gravity_m_s2
         f_max = self.f_max
         tan_tilt = self.tan_tilt
+        observe = self.observe
+        if observe:
+            # disturbance estimates (observer.py): thrust scale kappa_hat, horizontal d_hat [m/s^2]; the
+            # reference gets the *estimated* envelope minus the feedback reserve (docs/control.md, "Reserve")
+            kappa, dxh, dyh = self.obs_tr.correct(state)
+            f_max = kappa * f_max
+            self.shape_z.a_max = ops.minimum(self.accel_z_up, ops.maximum(f_max - gz - g.reserve_z_m_s2, 0.5))
         # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
         rz, vzr, azr = self.shape_z.step(tz)
         shz = self.shape_z
@@ -131,7 +158,14 @@ class SMCController:
         # moving average, which preserves |a_h| <= c (g + a_z) (docs/control.md, "Reference")
         fz_r = gz + shz.a
         # while z still moves, the horizontal braking curve may only count on the worst-case budget
-        if ops is SCALAR:                        # same values as the ops path below, fewer calls
+        if observe:
+            reserve = g.reserve_disturbance_fraction * ops.sqrt(dxh * dxh + dyh * dyh)
+            budget = ops.maximum(self._envelope(fz_r, f_max) - reserve, 0.1)
+            worst = ops.minimum(self._envelope(gz - self.accel_z_down, f_max),
+                                self._envelope(gz + shz.a_max, f_max))
+            z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
+            a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
+        elif ops is SCALAR:                      # same values as the ops path below, fewer calls
             budget = self._envelope_float(fz_r)
             a_brake = self.budget_worst if (abs(shz.v) > 1e-3 or abs(tz - shz.r) > 1e-3) else budget
         else:
@@ -150,16 +184,15 @@ class SMCController:
             sw8 = sw(s8)
             az = smc.accel_as_printed_altitude(e7, s8, a7, k7, k8, sw8)  # eq (41) as printed
         else:
-            s8 = smc.surface(e7, state[7], vzr, a7)                      # eq (38), E18
-            sw8 = sw(s8)
-            az = smc.accel_command(e7, s8, azr, a7, k7, k8, sw8)         # eq (41), E19
+            # eq (38), E18; the law (eq (41), E19, for "paper"; laws.py)
+            az, s8, sw8 = self.loop["z"].accel(e7, smc.surface(e7, state[7], vzr, a7), azr, a7, k7, k8)
         # position loop [ours]: the same backstepping-SMC law on x and y (docs/control.md)
         axy, kxy, kxyl = g.alpha_xy_1_s, g.k_switch_xy_m_s2, g.k_linear_xy_1_s
         ex, ey = rx - state[8], ry - state[10]
-        sx, sy = smc.surface(ex, state[9], vxr, axy), smc.surface(ey, state[11], vyr, axy)
-        swx, swy = sw(sx), sw(sy)
-        ax = smc.accel_command(ex, sx, axr, axy, kxy, kxyl, swx)
-        ay = smc.accel_command(ey, sy, ayr, axy, kxy, kxyl, swy)
+        ax, sx, swx = self.loop["x"].accel(ex, smc.surface(ex, state[9], vxr, axy), axr, axy, kxy, kxyl)
+        ay, sy, swy = self.loop["y"].accel(ey, smc.surface(ey, state[11], vyr, axy), ayr, axy, kxy, kxyl)
+        if observe:                                              # cancel the estimated disturbance
+            ax, ay = ax - dxh, ay - dyh
         # exact thrust-direction inversion with tilt and thrust limits
         fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
         cpsi, spsi = ops.cos(psi), ops.sin(psi)
@@ -172,7 +205,16 @@ class SMCController:
         phi_c = ops.asin(ops.clip(-ayb / fnorm, -1.0, 1.0))     # from (15): n' = (c_phi s_th, -s_phi, c_phi c_th)
         th_c = ops.atan2(axb, fz)
         cc = ops.maximum(ops.cos(phi) * ops.cos(th), self.cos_min)
-        u1 = ops.clip(c.mass_kg * (gz + az) / cc, 0.0, f_max * c.mass_kg)   # eq (41)
+        u1_max = self.f_max * c.mass_kg
+        k_att = g.ceiling_attitude_gain_s_rad
+        if not (isinstance(k_att, float) and k_att == 0.0):     # attitude priority by feedback (params.py)
+            s_att = ops.maximum(ops.fabs(self.s[0]), ops.fabs(self.s[1]))      # last tick's s2, s4
+            u1_max = u1_max * ops.clip(1.0 - k_att * s_att / g.thrust_ceiling_fraction, CEILING_MIN, 1.0)
+        if observe:                                  # kappa_hat: the thrust the model believes is kappa x real
+            u1 = ops.clip(c.mass_kg * (gz + az) / (cc * kappa), 0.0, u1_max)
+            self.obs_tr.predict(state, u1)
+        else:
+            u1 = ops.clip(c.mass_kg * (gz + az) / cc, 0.0, u1_max)   # eq (41)
         self.attitude_cmd = (phi_c, th_c, self.yaw_target)
         e, s_, w_ = self.e, self.s, self.sw
         self.e = (e[0], e[1], e[2], e7, ex, ey)
@@ -180,9 +222,11 @@ class SMCController:
         self.sw = (w_[0], w_[1], w_[2], sw8, swx, swy)
         return phi_c, th_c, self.yaw_target, u1
 
-    def _envelope(self, fz):
-        """Horizontal specific force the reference may use at vertical specific force fz [m/s^2]."""
-        ops, f_max = self.ops, self.f_max
+    def _envelope(self, fz, f_max=None):
+        """Horizontal specific force the reference may use at vertical specific force fz [m/s^2] (f_max:
+        the specific thrust available, default the model's)."""
+        ops = self.ops
+        f_max = self.f_max if f_max is None else f_max
         return self.envelope_fraction * ops.minimum(
             ops.maximum(fz, 0.0) * self.tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
 
@@ -213,16 +257,21 @@ class SMCController:
         s2 = smc.surface(z1, p, pdr, al1)                    # eq (27), E15
         s4 = smc.surface(z3, q, tdr, al2)                    # eq (32)
         s6 = smc.surface(z5, r, ydr, al3)                    # eq (34)
-        sw = self._switch
-        sw2, sw4, sw6 = sw(s2), sw(s4), sw(s6)
         if self.printed_attitude:                            # eqs (30), (35) as printed (E17)
+            sw = self._switch
+            sw2, sw4, sw6 = sw(s2), sw(s4), sw(s6)
             v2 = smc.accel_as_printed_attitude(z1, s2, al1, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s, sw2)
             v4 = smc.accel_as_printed_attitude(z3, s4, al2, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s, sw4)
             v6 = smc.accel_as_printed_attitude(z5, s6, al3, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s, sw6)
-        else:                                                # eqs (30), (35) corrected (E16, E17)
-            v2 = smc.accel_command(z1, s2, pddr, al1, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s, sw2)
-            v4 = smc.accel_command(z3, s4, tddr, al2, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s, sw4)
-            v6 = smc.accel_command(z5, s6, yddr, al3, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s, sw6)
+        else:                          # eqs (30), (35) corrected (E16, E17) for "paper"; the robust laws: laws.py
+            lp = self.loop
+            v2, s2, sw2 = lp["roll"].accel(z1, s2, pddr, al1, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s)
+            v4, s4, sw4 = lp["pitch"].accel(z3, s4, tddr, al2, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s)
+            v6, s6, sw6 = lp["yaw"].accel(z5, s6, yddr, al3, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s)
+            if self.observe:                                 # cancel the estimated angular disturbance
+                d2, d4, d6 = self.obs_att.correct(state)
+                v2, v4, v6 = v2 - d2, v4 - d4, v6 - d6
+                self.obs_att.predict(v2, v4, v6)
         u2 = (v2 - a1 * q * r - a2 * q * omega_rel) / c.b1   # eq (30)
         u3 = (v4 - a3 * p * r - a4 * p * omega_rel) / c.b2   # eq (35), U3
         u4 = (v6 - a5 * p * q) / c.b3                        # eq (35), U4

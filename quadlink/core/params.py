@@ -90,6 +90,10 @@ class Airframe:
         return 2.0 * self.drag_coeff_N_m_s2 * self.omega_max_rad_s ** 2
 
 
+# the sliding laws (quadlink.control.laws.LAW_NAMES; a test checks the two agree)
+LAW_CHOICES = ("paper", "integral", "st", "eso", "integral-eso", "st-eso")
+
+
 @dataclass(frozen=True)
 class Gains:
     """Controller gains (paper Sec. IV where given). See gains/paper.toml for the meaning of each."""
@@ -128,6 +132,35 @@ class Gains:
                                          f"{n} must be >= 0 (0 = same as accel_max_z_m_s2), got {v!r}",
                                          default=0.0)
     jerk_filter_s: float = _spec("reference", _non_negative, default=0.3)
+    # the feedback reserve [ours] (docs/control.md, "Reserve"): with an observer law the vertical reference may
+    # accelerate up at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and
+    # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
+    # Without an observer (kappa_hat = 1, d_hat = 0) the defaults change nothing.
+    reserve_z_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    reserve_disturbance_fraction: float = _spec("reference", _non_negative, default=1.0)
+    # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
+    # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
+    thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
+                                           f"{n} must be in (0, 1], got {v!r}", default=1.0)
+    # attitude priority by feedback: the collective ceiling drops by this share of the full thrust per rad/s of
+    # attitude sliding variable (max |s2|, |s4|), so rotors clipped by a real w_max below the model's come back
+    # under it and the torque differential returns; 0 = off
+    ceiling_attitude_gain_s_rad: float = _spec("reference", _non_negative, default=0.0)
+    # the sliding law and its parameters (quadlink/control/laws.py, observer.py; docs/control.md "Robust laws").
+    # Defaults: the paper's law, so a gains file without [law] flies exactly as before.
+    law: str = field(default="paper", metadata={"section": "law", "kind": str, "choices": LAW_CHOICES})
+    k_integral_att_1_s: float = _spec("law", default=2.0)          # conditional integrator rate k_i
+    k_integral_z_1_s: float = _spec("law", default=2.0)
+    k_integral_xy_1_s: float = _spec("law", default=1.0)
+    k_twist_att_rad_s3: float = _spec("law", _non_negative, default=20.0)   # super-twisting integral gain
+    k_twist_z_m_s3: float = _spec("law", _non_negative, default=10.0)
+    k_twist_xy_m_s3: float = _spec("law", _non_negative, default=5.0)
+    disturbance_max_att_rad_s2: float = _spec("law", _non_negative, default=50.0)  # clamp of w and d_hat
+    disturbance_max_z_m_s2: float = _spec("law", _non_negative, default=5.0)
+    disturbance_max_xy_m_s2: float = _spec("law", _non_negative, default=4.0)
+    observer_att_rad_s: float = _spec("law", _non_negative, default=0.0)   # ESO double pole; 0 = off
+    observer_z_rad_s: float = _spec("law", _non_negative, default=10.0)
+    observer_xy_rad_s: float = _spec("law", _non_negative, default=5.0)
 
     def __post_init__(self):
         _validate(self, "gains")
@@ -205,6 +238,18 @@ def load_airframe(path: str | Path | None = None) -> Airframe:
     return _from_toml(Airframe, path, "os4.toml", "airframes", "airframe")
 
 
+BUNDLED_GAINS = ("paper", "tuned", "robust")    # quadlink/gains/NAME.toml, selectable by name
+
+
 def load_gains(path: str | Path | None = None) -> Gains:
-    """Load a gains TOML file (default: the paper's gains plus our documented choices)."""
-    return _from_toml(Gains, path, "paper.toml", "gains", "gains")
+    """Load a gains TOML file (default: the paper's gains plus our documented choices).
+
+    A bundled set is selected by name (`paper`, `tuned`, `robust`) unless a file of that name exists."""
+    if isinstance(path, str) and path in BUNDLED_GAINS and not Path(path).exists():
+        return _from_toml(Gains, None, f"{path}.toml", "gains", "gains")
+    try:
+        return _from_toml(Gains, path, "paper.toml", "gains", "gains")
+    except ParamError as e:
+        if path is not None and "cannot read" in str(e):
+            raise ParamError(f"{e}; bundled gains by name: {', '.join(BUNDLED_GAINS)}") from None
+        raise

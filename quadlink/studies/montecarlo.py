@@ -11,6 +11,9 @@ vehicle is a perturbed plant:
   inertia=F     ixx, iyy, izz each x its own U(1-F, 1+F)
   omega_max=F   omega_max_rad_s x U(1-F, 1+F)      (the rotors saturate at the plant's limit)
   motor_tau=S   motor_tau_s + U(0, S) seconds       (first-order rotor-speed lag)
+  thrust_gain=F thrust_coeff_N_s2 x U(1-F, 1+F)     (thrust-curve / hover-throttle error: the controller and
+                the mixer believe the nominal b, so U1 delivered = (b/b0) U1 asked -- a matched thrust-gain
+                error, what a hover throttle wrong by F does on a real vehicle)
   wind MEAN,GUST   mean MEAN m/s from a uniformly random horizontal direction, plus a gust of RMS GUST m/s
                 per horizontal axis (GUST/2 vertical): a sum of 4 sines per axis, frequencies log-uniform
                 in [0.05, 1] Hz, random phases. Wind acts through the plant's linear drag.
@@ -26,14 +29,15 @@ import numpy as np
 from quadlink.sim.batch import AXES, Stacked, Wind, simulate_batch
 from quadlink.core.params import Airframe, Gains, ParamError
 
-VARY_KEYS = ("mass", "inertia", "omega_max", "motor_tau")
+VARY_KEYS = ("mass", "inertia", "omega_max", "motor_tau", "thrust_gain")
 N_GUST = 4
 GUST_BAND_HZ = (0.05, 1.0)
 DEFAULT_DRAG_N_S_M = 0.15       # used with wind when the airframe has no drag (docs/batch.md)
 # fixed layout of the per-run uniforms
 _U_MASS, _U_IXX, _U_IYY, _U_IZZ, _U_WMAX, _U_TAU, _U_DIR = range(7)
 _U_GUST = 7                                     # then 3 axes x N_GUST x (freq, phase)
-N_UNIFORM = _U_GUST + 3 * N_GUST * 2
+_U_THRUST = _U_GUST + 3 * N_GUST * 2           # appended after the gusts: older sweeps keep their numbers
+N_UNIFORM = _U_THRUST + 1
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,7 @@ class Scenario:
         af = self.airframe
         fm, fi, fw = v.get("mass", 0.0), v.get("inertia", 0.0), v.get("omega_max", 0.0)
         worst = dict(mass_kg=af.mass_kg * (1 + fm), omega_max_rad_s=af.omega_max_rad_s * (1 - fw),
+                     thrust_coeff_N_s2=af.thrust_coeff_N_s2 * (1 - v.get("thrust_gain", 0.0)),
                      ixx_kg_m2=af.ixx_kg_m2 * (1 - fi), motor_tau_s=af.motor_tau_s + v.get("motor_tau", 0.0),
                      linear_drag_N_s_m=self.drag)
         try:
@@ -102,13 +107,14 @@ def sample(sc: Scenario, start: int, stop: int):
                 izz_kg_m2=af.izz_kg_m2 * scale("inertia", _U_IZZ),
                 omega_max_rad_s=af.omega_max_rad_s * scale("omega_max", _U_WMAX),
                 motor_tau_s=af.motor_tau_s + v.get("motor_tau", 0.0) * u[:, _U_TAU],
+                thrust_coeff_N_s2=af.thrust_coeff_N_s2 * scale("thrust_gain", _U_THRUST),
                 linear_drag_N_s_m=np.full(n, sc.drag))
     plant = Stacked.broadcast(af, n, **cols)
     direction = 2.0 * math.pi * u[:, _U_DIR]
     mean = np.stack([sc.wind_mean_m_s * np.cos(direction), sc.wind_mean_m_s * np.sin(direction), np.zeros(n)])
     wind = None
     if sc.wind_mean_m_s > 0 or sc.wind_gust_m_s > 0:
-        g = u[:, _U_GUST:].reshape(n, 3, N_GUST, 2).transpose(1, 2, 3, 0)      # (3, K, 2, n)
+        g = u[:, _U_GUST:_U_THRUST].reshape(n, 3, N_GUST, 2).transpose(1, 2, 3, 0)      # (3, K, 2, n)
         lo, hi = GUST_BAND_HZ
         freq = lo * (hi / lo) ** g[:, :, 0, :]
         phase = 2.0 * math.pi * g[:, :, 1, :]
@@ -117,7 +123,7 @@ def sample(sc: Scenario, start: int, stop: int):
         wind = Wind(mean, amp, freq, phase)
     params = {k: np.asarray(c, dtype=float) for k, c in cols.items() if k != "linear_drag_N_s_m"}
     params["wind_x_m_s"], params["wind_y_m_s"] = mean[0], mean[1]
-    params["thrust_to_weight"] = 4 * af.thrust_coeff_N_s2 * cols["omega_max_rad_s"] ** 2 / (
+    params["thrust_to_weight"] = 4 * cols["thrust_coeff_N_s2"] * cols["omega_max_rad_s"] ** 2 / (
         cols["mass_kg"] * af.gravity_m_s2)
     return plant, wind, params
 
@@ -150,7 +156,7 @@ def run_chunk(item) -> dict:
 
 SLIDING = ("s2_roll", "s4_pitch", "s6_yaw", "s8_z", "s_x", "s_y")
 PARAM_KEYS = ("mass_kg", "ixx_kg_m2", "iyy_kg_m2", "izz_kg_m2", "omega_max_rad_s", "motor_tau_s",
-              "thrust_to_weight", "wind_x_m_s", "wind_y_m_s")
+              "thrust_coeff_N_s2", "thrust_to_weight", "wind_x_m_s", "wind_y_m_s")
 
 
 def chunks(runs: int, workers: int, max_chunk: int = 4096, min_chunk: int = 1024) -> list:

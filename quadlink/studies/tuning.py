@@ -54,8 +54,41 @@ SPACE = (
     ("accel_max_z_down", ("accel_max_z_down_m_s2",), 2.0, 9.5),
     ("jerk_filter", ("jerk_filter_s",), 0.02, 0.5),
 )
-LO = np.log([s[2] for s in SPACE])
-HI = np.log([s[3] for s in SPACE])
+# the robust laws' own parameters (quadlink/control/laws.py, observer.py), searched when the law uses them
+RESERVE_SPACE = (
+    ("thrust_ceiling", ("thrust_ceiling_fraction",), 0.6, 1.0),
+    ("ceiling_attitude_gain", ("ceiling_attitude_gain_s_rad",), 0.01, 2.0),
+)
+OBSERVER_SPACE = (
+    ("observer_z", ("observer_z_rad_s",), 2.0, 40.0),
+    ("observer_xy", ("observer_xy_rad_s",), 1.0, 30.0),
+    ("reserve_z", ("reserve_z_m_s2",), 0.05, 5.0),
+    ("reserve_disturbance", ("reserve_disturbance_fraction",), 0.1, 2.0),
+)
+INTEGRAL_SPACE = (
+    ("k_integral_z", ("k_integral_z_1_s",), 0.2, 20.0),
+    ("k_integral_xy", ("k_integral_xy_1_s",), 0.2, 20.0),
+)
+TWIST_SPACE = (
+    ("k_twist_z", ("k_twist_z_m_s3",), 0.1, 100.0),
+    ("k_twist_xy", ("k_twist_xy_m_s3",), 0.1, 100.0),
+)
+
+
+def space_for(law: str = "paper") -> tuple:
+    """The search space for a law: SPACE, the thrust ceiling, plus the law's own parameters."""
+    from quadlink.control.laws import LAWS, check_law
+    kind, observer = LAWS[check_law(law)]
+    extra = RESERVE_SPACE + (OBSERVER_SPACE if observer else ()) + \
+        {"paper": (), "integral": INTEGRAL_SPACE, "st": TWIST_SPACE}[kind]
+    return SPACE + (extra if law != "paper" else ())
+
+
+def _box(space):
+    return np.log([s[2] for s in space]), np.log([s[3] for s in space])
+
+
+LO, HI = _box(SPACE)
 
 
 def _value(g: Gains, name: str) -> float:
@@ -64,21 +97,24 @@ def _value(g: Gains, name: str) -> float:
     return g.accel_max_z_m_s2 if name == "accel_max_z_down_m_s2" and v == 0 else v
 
 
-def theta_of(g: Gains) -> np.ndarray:
+def theta_of(g: Gains, space=SPACE) -> np.ndarray:
     """Gains -> log-parameter vector (clipped into the search box)."""
-    return np.clip(np.log([_value(g, s[1][0]) for s in SPACE]), LO, HI)
+    lo, hi = _box(space)
+    return np.clip(np.log([_value(g, s[1][0]) for s in space]), lo, hi)
 
 
-def gains_of(base: Gains, theta) -> Gains:
-    v = np.exp(np.clip(theta, LO, HI))
-    kw = {f: float(v[k]) for k, s in enumerate(SPACE) for f in s[1]}
+def gains_of(base: Gains, theta, space=SPACE) -> Gains:
+    lo, hi = _box(space)
+    v = np.exp(np.clip(theta, lo, hi))
+    kw = {f: float(v[k]) for k, s in enumerate(space) for f in s[1]}
     return base.replace(**kw)
 
 
-def stacked_gains(base: Gains, thetas: np.ndarray, m: int) -> Stacked:
+def stacked_gains(base: Gains, thetas: np.ndarray, m: int, space=SPACE) -> Stacked:
     """Per-vehicle gains for candidates x m vehicles (candidate-major)."""
-    v = np.exp(np.clip(thetas, LO, HI))                 # (P, D)
-    cols = {f: np.repeat(v[:, k], m) for k, s in enumerate(SPACE) for f in s[1]}
+    lo, hi = _box(space)
+    v = np.exp(np.clip(thetas, lo, hi))                 # (P, D)
+    cols = {f: np.repeat(v[:, k], m) for k, s in enumerate(space) for f in s[1]}
     return replace_columns(Stacked.broadcast(base, thetas.shape[0] * m), **cols)
 
 
@@ -118,13 +154,14 @@ def _wind_for(wind, p: int, m: int):
 
 def evaluate_chunk(item) -> dict:
     """Worker: fly candidates thetas (P, D) over the tuning set as one batch; per-candidate results."""
-    tset, thetas, duration_s = item
+    tset, thetas, duration_s = item[:3]
+    space = item[3] if len(item) > 3 else SPACE
     sc = tset.scenario
     thetas = np.atleast_2d(thetas)
     p, m = thetas.shape[0], tset.m
     rows, wind = tset.plants()
     plant = Stacked.of([r for _ in range(p) for r in rows])
-    gains = stacked_gains(sc.gains, thetas, m)
+    gains = stacked_gains(sc.gains, thetas, m, space)
     res = simulate_batch(plant, gains, sc.target, duration_s, model=sc.airframe, rate_hz=sc.rate_hz,
                          physics_hz=sc.physics_hz, wind=_wind_for(wind, p, m), hold_s=sc.hold_s)
     shape = (p, m, 3)
@@ -136,7 +173,10 @@ def evaluate_chunk(item) -> dict:
             "vehicle_steps": res.vehicle_steps}
 
 
-OBJECTIVES = ("settling", "nominal-settling")
+OBJECTIVES = ("settling", "nominal-settling", "population")
+# objective "population": the issue's goals -- nominal settling <= 1.3x its bound, the set's settling <= 1.6x the
+# *nominal* vehicle's bound -- as one score max(nominal ratio / 1.3, set ratio to the nominal bound / 1.6)
+NOMINAL_GOAL, POPULATION_GOAL = 1.3, 1.6
 
 
 def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
@@ -150,7 +190,11 @@ def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     ratio = ev["settling"] / bounds[None, :, :]
-    r = ratio if objective == "settling" else ratio[:, :1, :]
+    if objective == "population":
+        pop = ev["settling"] / bounds[None, :1, :]
+        r = np.concatenate([ratio[:, :1, :] / NOMINAL_GOAL, pop / POPULATION_GOAL], axis=1)
+    else:
+        r = ratio if objective == "settling" else ratio[:, :1, :]
     worst = np.where(np.isfinite(r), r, np.inf).max(axis=(1, 2))
     n_fail = (~ev["converged"]).sum(axis=1)
     m = ev["overshoot"].shape[1]
@@ -162,12 +206,12 @@ def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str
     return s, feasible, worst, ratio[:, 0, :]
 
 
-def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float) -> dict:
+def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float, space=SPACE) -> dict:
     """All candidates through the executor, one item per worker; merged in candidate order."""
     p = thetas.shape[0]
     k = max(1, min(executor.workers, p))
     parts = np.array_split(np.arange(p), k)
-    items = [(tset, thetas[idx], duration_s) for idx in parts]
+    items = [(tset, thetas[idx], duration_s, space) for idx in parts]
     out = [None] * k
     for i, r in executor.imap_unordered(evaluate_chunk, items):
         out[i] = r
@@ -179,21 +223,22 @@ def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float) -> 
 def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generations: int = 15,
         max_overshoot_pct: float = 1.0, duration_s: float = 8.0, seed: int = 0, sigma0: float = 0.6,
         elite_frac: float = 0.25, on_generation=None, objective: str = "settling",
-        max_overshoot_set_pct: float | None = None) -> dict:
+        max_overshoot_set_pct: float | None = None, space=SPACE) -> dict:
     """Cross-entropy search from `start`; returns the best candidate with its per-vehicle results."""
     rng = np.random.default_rng([seed, 0x7E5E])
     bounds = tset.bounds()
-    mu, sigma = theta_of(start), np.full(len(SPACE), sigma0)
+    lo, hi = _box(space)
+    mu, sigma = theta_of(start, space), np.full(len(space), sigma0)
     best = {"score": math.inf}
     history = []
     steps = 0
     for gen in range(generations):
-        cand = mu + sigma * rng.standard_normal((population, len(SPACE)))
+        cand = mu + sigma * rng.standard_normal((population, len(space)))
         cand[0] = mu
         if math.isfinite(best["score"]):
             cand[1] = best["theta"]
-        cand = np.clip(cand, LO, HI)
-        ev = evaluate(executor, tset, cand, duration_s)
+        cand = np.clip(cand, lo, hi)
+        ev = evaluate(executor, tset, cand, duration_s, space)
         steps += ev["vehicle_steps"]
         s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective, max_overshoot_set_pct)
         order = np.argsort(s, kind="stable")
@@ -227,5 +272,5 @@ def gains_toml(g: Gains, header: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["SPACE", "TuneSet", "cem", "evaluate", "evaluate_chunk", "gains_of", "gains_toml", "score",
+__all__ = ["SPACE", "space_for", "TuneSet", "cem", "evaluate", "evaluate_chunk", "gains_of", "gains_toml", "score",
            "stacked_gains", "theta_of"]
