@@ -205,6 +205,9 @@ class ParamTable:
         si = raw / self._scale(p)
         if p.kind == INT:
             si = float(int(round(si)))
+        else:                       # a REAL32 on the wire: a bound itself (e.g. 0.6 -> 0.6000000238) is in range
+            tol = 1e-6 * max(1.0, abs(p.lo), abs(p.hi))
+            si = p.lo if p.lo - tol <= si < p.lo else p.hi if p.hi < si <= p.hi + tol else si
         if not p.lo <= si <= p.hi:
             raise ParamError(f"{name}: {raw:g} out of range [{p.lo * self._scale(p):g}, {p.hi * self._scale(p):g}]")
         self._apply(p, si)
