@@ -29,7 +29,7 @@ from quadlink.analysis import metrics
 from quadlink.sim.batch import AXES
 from quadlink.studies.montecarlo import Scenario
 from quadlink.cli.main import CliError
-from quadlink.studies.executor import SPEC_HELP, ExecutorError, make_executor
+from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
 from quadlink.studies.tuning import OBJECTIVES, TuneSet, _value, cem, gains_of, gains_toml, space_for
@@ -162,18 +162,24 @@ def run(args) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
 
+    bar = Progress(gens, "tune", unit="generations", enabled=not args.quiet)   # a line a second between generations
+
     def show(rec):
+        bar.done += 1                      # the generation line below is the update; the bar only ticks
         if not args.quiet:
             print(f"tune: generation {rec['generation'] + 1}/{gens}: best score {rec['best_score']:.3f} "
                   f"(this generation {rec['gen_best']:.3f}, {rec['feasible']}/{rec['population']} feasible), "
                   f"{time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
 
     with executor:
-        print(f"tune: {pop} candidates x {m} vehicles x {gens} generations on {executor.describe()}", file=sys.stderr)
+        print(f"tune: {pop} candidates x {m} vehicles x {gens} generations on {executor.describe()}; starting from "
+              f"{args.start or args.gains or 'the paper'} gains, law {start.law}, switch {start.function}",
+              file=sys.stderr)
         tset = TuneSet(sc, m)
-        best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
-                   duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0,
-                   max_overshoot_set_pct=max_os_set, space=space)
+        with bar:
+            best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
+                       duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0,
+                       max_overshoot_set_pct=max_os_set, space=space)
         tuned = gains_of(start, best["theta"], space)
         t_search = time.perf_counter() - t0
         vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
