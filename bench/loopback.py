@@ -23,6 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from quadlink import autopilots, outputs  # noqa: E402
 from quadlink.offboard.flight import Flight, FlyConfig  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
 from quadlink.cli import procs  # noqa: E402
@@ -53,7 +54,8 @@ def proc_cpu_s(pid) -> float:
 def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
     conn = MavConnection("udpin:127.0.0.1:0", 245, 191)       # port 0: a free port, no race
     port = conn.local_address[1]
-    params = (("GUID_OPTIONS", 8.0),) if autopilot == "ardupilot" and output != "actuator" else ()
+    # what makes SET_ATTITUDE_TARGET.thrust mean thrust on this autopilot (ArduPilot: GUID_OPTIONS bit 3)
+    params = autopilots.by_name(autopilot).thrust_setup_params if outputs.get(output).hover_scaled else ()
     cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", output=output, autopilot=autopilot, rate_hz=rate_hz,
                     hold_s=0.0, min_step_s=record_s, land=False, set_params=params, quiet=True)
     f = Flight(cfg, conn=conn)

@@ -28,6 +28,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from quadlink import autopilots, outputs  # noqa: E402
 from quadlink.link import MavConnection  # noqa: E402
 from quadlink.cli.procs import free_udp_port, start, stop  # noqa: E402
 
@@ -90,8 +91,9 @@ def main(argv=None) -> int:
         fly_argv = [sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
                     "--target", "0", "0", f"{args.height:g}", "--hold", f"{hold_s:g}", "--output", args.output,
                     "--autopilot", args.autopilot, "--rate-hz", f"{args.rate_hz:g}"]
-        if args.autopilot == "ardupilot" and args.output != "actuator":
-            fly_argv += ["--param", "GUID_OPTIONS=8"]
+        if outputs.get(args.output).hover_scaled:     # what makes thrust mean thrust (ArduPilot GUID_OPTIONS=8)
+            for name, value in autopilots.by_name(args.autopilot).thrust_setup_params:
+                fly_argv += ["--param", f"{name}={value:g}"]
         fly = start(fly_argv, out / "fly.log")
         time.sleep(1.0)              # fly binds its udpin port before the vehicle sends to it
         veh = start([sys.executable, "-m", "sim_vehicle", "--autopilot", args.autopilot,
