@@ -300,3 +300,17 @@ def test_a_third_autopilot_flies_end_to_end(testpilot, proc):
     assert "request EXTERNAL" in whys, whys
     end = res.log[-1]
     assert math.isfinite(end[0]) and len(res.log) > 100
+
+
+def test_sim_vehicle_does_not_import_the_client():
+    """The vehicle and the client share quadlink.autopilots / quadlink.outputs, never each other's modules."""
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "sim_vehicle"
+    bad = []
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            bad += [f"{path.name}: {n}" for n in names if n.startswith("quadlink.offboard")]
+    assert not bad, bad
