@@ -159,10 +159,16 @@ def test_delay_is_added_each_way_and_jitter_spreads_it(echo, client):
     assert min(rtts) >= 0.040
     with Relay(echo.getsockname(), delay_ms=20.0, jitter_ms=10.0, seed=2) as rj:
         rtts_j = echo_rtts(80, rj, client)
-    sd = statistics.pstdev(rtts_j)
-    # sum of two U(-10, 10) ms: sd = 10 * sqrt(2/3) = 8.2 ms
-    assert 0.005 < sd < 0.012, sd
-    assert min(rtts_j) >= 0.019 and max(rtts_j) <= 0.065
+    # The relay can only add delay, so lower bounds hold on any machine; what it adds is judged with order
+    # statistics (a loaded machine adds scheduling outliers of tens of ms to a few round trips -- 81 ms was seen
+    # with a second suite running -- which a max or a standard deviation would count as jitter).
+    # Added delay = sum of two U(10, 30) ms (triangular on 20..60 ms): interquartile range
+    # 2 * 20 * (1 - sqrt(1/2)) = 11.7 ms; 60 ms is its maximum.
+    q1, _, q3 = statistics.quantiles(rtts_j, n=4)
+    assert 0.008 < q3 - q1 < 0.016, (q1, q3)
+    assert min(rtts_j) >= 0.019, min(rtts_j)
+    within = sum(r <= 0.060 + base + 0.005 for r in rtts_j) / len(rtts_j)
+    assert within >= 0.9, sorted(rtts_j)[-10:]
 
 
 def test_per_direction_settings_and_client_address_remembered(echo):
