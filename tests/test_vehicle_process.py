@@ -9,6 +9,7 @@ import pytest
 from conftest import PYTHON, free_udp_port, start_process, stop_process
 
 from quadlink.link import MavConnection, mavlink as ml
+from sim_vehicle.streams import PX4_ONBOARD_HZ
 
 SIM = [PYTHON, "-m", "sim_vehicle"]
 
@@ -122,7 +123,7 @@ def test_lockstep_free_runs_when_controller_goes_quiet():
 
 
 def test_realtime_run_keeps_its_rate():
-    """Real time: the vehicle clock never runs ahead of the wall clock, and telemetry is 50 Hz in vehicle time.
+    """Real time: the vehicle clock never runs ahead of the wall clock, and telemetry keeps its rate in vehicle time.
     How close to 1.0 the simulated/wall ratio stays is a speed figure (bench/timings.py prints it), not asserted:
     a loaded machine may slow the vehicle down, and that is reported by the vehicle, not a test failure."""
     port = free_udp_port()
@@ -139,7 +140,8 @@ def test_realtime_run_keeps_its_rate():
         wall = time.monotonic() - w0
         sim_s = (last.time_boot_ms - t0) / 1000.0
         assert 0 < sim_s < 1.1 * wall + 0.1, f"vehicle clock ran ahead: {sim_s:.3f} s simulated in {wall:.3f} s wall"
-        assert 0.8 * 50 * sim_s <= n <= 1.2 * 50 * sim_s + 2, f"{n} ATTITUDE in {sim_s:.2f} s vehicle time (50 Hz)"
+        hz = PX4_ONBOARD_HZ["ATTITUDE"]         # PX4's onboard-link default (sim_vehicle/streams.py): 100 Hz
+        assert 0.8 * hz * sim_s <= n <= 1.2 * hz * sim_s + 2, f"{n} ATTITUDE in {sim_s:.2f} s vehicle time ({hz:g} Hz)"
     finally:
         stop_process(p)
         obs.close()
