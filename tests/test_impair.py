@@ -4,6 +4,7 @@ import socket
 import statistics
 import struct
 import subprocess
+import sys
 import time
 
 import pytest
@@ -28,7 +29,7 @@ def recv_all(sock, idle_s=0.3):
     while True:
         try:
             data, addr = sock.recvfrom(65536)
-        except TimeoutError:
+        except socket.timeout:
             return out
         out.append((time.monotonic(), data, addr))
 
@@ -135,7 +136,7 @@ def echo():
         while not stop.is_set():
             try:
                 d, a = s.recvfrom(65536)
-            except TimeoutError:
+            except socket.timeout:
                 continue
             except OSError:
                 return

@@ -29,7 +29,7 @@ from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
 from quadlink.control import laws, smc
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
-from quadlink.control.protocol import OUTPUT_STAGES, BodyWrench, Reference, ThrustAttitude, ThrustRates
+from quadlink.control.protocol import OUTPUT_STAGES, Reference, ThrustAttitude, ThrustRates, wrench
 from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper
 from quadlink.core.state import StateBatch, VehicleState
 
@@ -332,7 +332,7 @@ class SMCController:
         out = self.output
         if out == "wrench":
             u = self.step(x, om)
-            return BodyWrench(u[0], (u[1], u[2], u[3]))
+            return wrench(u[0], (u[1], u[2], u[3]))
         phi_d, th_d, psi_d, u1 = self.update_position(x)
         self.update_attitude(x, om, phi_d, th_d, psi_d, u1)      # the command filter and eq (25)'s rates
         if out == "attitude":

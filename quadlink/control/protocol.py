@@ -35,7 +35,7 @@ class Reference:
     shaped: bool = True
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class BodyWrench:
     """The paper's U1..U4: collective thrust along body z (up) and body torques about FLU x, y, z.
     In the "mavlink" frame (quadlink.core.frames.to_mavlink) the torques are about FRD axes; the thrust is the
@@ -60,6 +60,17 @@ class ThrustRates:
     thrust_N: float
     rates_rad_s: Vec3
     frame: Frame = "paper"
+
+
+_new = object.__new__
+
+
+def wrench(thrust_N, torque_N_m) -> BodyWrench:
+    """BodyWrench(thrust_N, torque_N_m) in the paper frame, built without the generated __init__ (a controller's
+    hot path: one per tick; same instance, 2x cheaper)."""
+    w = _new(BodyWrench)
+    w.__dict__.update(thrust_N=thrust_N, torque_N_m=torque_N_m, frame="paper")
+    return w
 
 
 Command = BodyWrench | ThrustAttitude | ThrustRates

@@ -401,7 +401,7 @@ class MavConnection:
                 continue
             try:
                 n = s.recv_into(self._rbuf)
-            except (TimeoutError, BlockingIOError, InterruptedError):
+            except (BlockingIOError, InterruptedError, socket.timeout):
                 continue
             except OSError:
                 n = 0
