@@ -4,7 +4,6 @@ import socket
 import statistics
 import struct
 import subprocess
-import sys
 import time
 
 import pytest
@@ -29,7 +28,7 @@ def recv_all(sock, idle_s=0.3):
     while True:
         try:
             data, addr = sock.recvfrom(65536)
-        except socket.timeout:
+        except TimeoutError:
             return out
         out.append((time.monotonic(), data, addr))
 
@@ -136,7 +135,7 @@ def echo():
         while not stop.is_set():
             try:
                 d, a = s.recvfrom(65536)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return

@@ -9,7 +9,7 @@ import pytest
 from quadlink import cli
 from quadlink.control import laws, smc
 from quadlink.control.observer import ESO, ThrustScaleObserver, observer_gains
-from quadlink.core.ops import ARRAY, SCALAR
+from quadlink.core.ops import SCALAR
 from quadlink.core.params import LAW_CHOICES, ParamError, load_airframe, load_gains
 from quadlink.sim.batch import Stacked, simulate_batch
 from quadlink.sim.closedloop import LOG_COLUMNS, simulate

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from conftest import PYTHON, free_tcp_port, free_udp_port, start_process, stop_process
+from conftest import free_tcp_port, free_udp_port
 from quadlink.link import MavConnection, mavlink as ml
 from test_faults import Gcs, VehicleProc
 
@@ -108,7 +108,7 @@ def test_tcp_connection_cap_default_and_option(tmp_path):
                     while s.recv(65536):
                         pass
                     closed += 1
-                except socket.timeout:
+                except TimeoutError:
                     pass
             alive = sum(1 for s in socks if s.recv(65536))
         finally:

@@ -10,7 +10,7 @@ from quadlink.analysis import metrics
 from quadlink.studies.montecarlo import Scenario
 from quadlink.core.params import load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
-from quadlink.studies.tuning import SPACE, TuneSet, _value, evaluate, evaluate_chunk, gains_of, gains_toml, score, theta_of
+from quadlink.studies.tuning import SPACE, TuneSet, _value, evaluate_chunk, gains_of, gains_toml, score, theta_of
 
 AF, G = load_airframe(), load_gains()
 

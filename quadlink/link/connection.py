@@ -401,7 +401,7 @@ class MavConnection:
                 continue
             try:
                 n = s.recv_into(self._rbuf)
-            except (BlockingIOError, InterruptedError, socket.timeout):
+            except (TimeoutError, BlockingIOError, InterruptedError):
                 continue
             except OSError:
                 n = 0
