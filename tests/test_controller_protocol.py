@@ -174,6 +174,7 @@ def test_flight_guard_and_offline_loops_share_the_monitor():
 
 
 # --- one closed-loop step: the vehicle's onboard position modes == the offline loop's control step ------------
+@pytest.mark.process                   # the vehicle binds a (never used) UDP port on 127.0.0.1
 @pytest.mark.parametrize("name", ["smc", "pid"])
 def test_vehicle_onboard_step_is_the_offline_control_step(name):
     from sim_vehicle.vehicle import Config, Vehicle
