@@ -11,7 +11,7 @@ import math
 import sys
 
 from quadlink import autopilots
-from quadlink.core.frames import flip_vec
+from quadlink.core.frames import flip_vec, yaw_paper_from_ned
 from quadlink.offboard.offboard import OUTPUTS
 from quadlink.offboard.safety import Fence
 
@@ -42,6 +42,8 @@ def add_arguments(p) -> None:
                         "(SET_ACTUATOR_CONTROL_TARGET U1..U4; bundled vehicle and PX4 <= 1.13 only)")
     p.add_argument("--autopilot", choices=("auto", *autopilots.names()), default="auto",
                    help="autopilot rules to follow (auto: detected from the HEARTBEAT)")
+    p.add_argument("--controller", choices=("smc", "pid"), default="smc",
+                   help="position controller: smc (the paper's, default) or pid (PX4-style cascade, PX4 defaults)")
     p.add_argument("--rate-hz", type=float, default=250.0, help="controller and telemetry rate (default 250)")
     p.add_argument("--hold", type=float, default=5.0, metavar="S", help="hold at the target for S s (default 5)")
     p.add_argument("--no-land", action="store_true", help="stay at the target (the vehicle's failsafe acts later)")
@@ -59,7 +61,11 @@ def add_arguments(p) -> None:
     p.add_argument("--nogps", action="store_true", help="ArduPilot: fly in GUIDED_NOGPS instead of GUIDED")
     p.add_argument("--no-plots", action="store_true", help="with --out: metrics and internals only, no figures")
     p.add_argument("--airframe", metavar="TOML", help="airframe file (default: the bundled OS4)")
-    p.add_argument("--gains", metavar="TOML", help="gains file (default: the paper's)")
+    p.add_argument("--gains", metavar="TOML|NAME", default=None,
+                   help="gains file, or a bundled set by name: paper, tuned, robust (default robust: the most "
+                        "robust law, tuned for the perturbed population; docs/control.md)")
+    p.add_argument("--law", metavar="NAME", default=None,
+                   help="sliding law (default: the gains file's): paper | integral | st | eso | integral-eso | st-eso")
     p.add_argument("--source-system", type=int, default=245, help="our MAVLink system id (default 245)")
     p.add_argument("--signing-key", metavar="HEX|@FILE",
                    help="MAVLink 2 signing key (64 hex characters, or @FILE): sign everything we send")
@@ -79,6 +85,25 @@ def add_arguments(p) -> None:
     p.add_argument("--heartbeat-timeout", type=float, default=15.0, metavar="S",
                    help="give up if no autopilot HEARTBEAT arrives within S seconds (default 15)")
     p.add_argument("--quiet", action="store_true", help="no per-transition log lines")
+    # control clock and inner-loop compensation (docs/flying-real-vehicles.md, "Control loop")
+    p.add_argument("--clock", choices=("auto", "frames", "wall"), default="auto",
+                   help="auto (default): one tick per frame of a lockstep bundled vehicle, else a fixed-rate loop "
+                        "on the vehicle's time base with latency compensation (wall)")
+    p.add_argument("--telemetry-hz", type=float, default=None, metavar="HZ",
+                   help="ATTITUDE/LOCAL_POSITION_NED rate to request (default: --rate-hz)")
+    p.add_argument("--min-tick-ratio", type=float, default=0.5, metavar="R",
+                   help="tick-rate watchdog: land when under R x --rate-hz for 1.5 s (default 0.5, 0 = off)")
+    p.add_argument("--inner-model", choices=("auto", "off"), default="auto",
+                   help="auto (default): model the autopilot's attitude/rate response from its parameters and "
+                        "delay the position reference by it; off: assume the paper's attitude loop")
+    p.add_argument("--no-hover-estimate", action="store_true",
+                   help="do not correct the thrust scale in flight (default: estimate it, like PX4's MPC_USE_HTE)")
+    p.add_argument("--switch", choices=("auto", "sign", "sat", "tanh"), default="auto",
+                   help="switching function; auto (default): the gains file's for --output actuator, sat "
+                        "(smooth, no sign chatter on real motors) for attitude/rates")
+
+
+DEFAULT_GAINS = "robust"      # quadlink/gains/robust.toml
 
 
 def argparse_suppress():
@@ -101,7 +126,11 @@ def config_from_args(args):
     yaw = None if args.yaw is None else math.radians(args.yaw)
     if args.frame == "ned":
         target = flip_vec(target)
-        yaw = None if yaw is None else -yaw
+        yaw = None if yaw is None else yaw_paper_from_ned(yaw)
+    if args.telemetry_hz is not None and not (math.isfinite(args.telemetry_hz) and args.telemetry_hz > 0):
+        raise ValueError(f"--telemetry-hz must be a finite number > 0, got {args.telemetry_hz!r}")
+    if not (math.isfinite(args.min_tick_ratio) and 0 <= args.min_tick_ratio <= 1):
+        raise ValueError(f"--min-tick-ratio must be in 0..1, got {args.min_tick_ratio!r}")
     for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s)):
         if not (math.isfinite(v) and v >= 0) or (name != "--hold" and v == 0):
             raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
@@ -121,12 +150,28 @@ def config_from_args(args):
                      signing_timestamp_file=args.signing_timestamp_file,
                      resume=args.resume, max_rtt_s=args.max_rtt_ms / 1000.0,
                      heartbeat_timeout_s=args.heartbeat_timeout, connect=args.connect, target=target, yaw_rad=yaw, output=args.output,
+                     controller=args.controller,
                      autopilot=args.autopilot, rate_hz=args.rate_hz, hold_s=args.hold, land=not args.no_land,
                      log=args.log, out=args.out, stale_s=args.stale_s,
                      fence=Fence(box_m=args.fence_box, ceiling_m=args.ceiling),
                      hover_throttle=args.hover_throttle, set_params=tuple(args.param),
                      min_step_s=args.min_step_s, source_system=args.source_system, gps=not args.nogps,
-                     airframe=load_airframe(args.airframe), gains=load_gains(args.gains), quiet=args.quiet)
+                     airframe=load_airframe(args.airframe), gains=_gains(args), quiet=args.quiet,
+                     clock=args.clock, telemetry_hz=args.telemetry_hz, min_tick_ratio=args.min_tick_ratio,
+                     inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate)
+
+
+def _gains(args):
+    """The gains file, with the switching function of --switch (auto: smooth for attitude/rates)."""
+    from quadlink.core.params import load_gains
+    g = load_gains(DEFAULT_GAINS if args.gains is None else args.gains)
+    if args.law is not None:
+        from quadlink.control.laws import check_law
+        g = g.replace(law=check_law(args.law))
+    fn = args.switch
+    if fn == "auto":
+        fn = g.function if args.output == "actuator" or g.function != "sign" else "sat"
+    return g if fn == g.function else g.replace(function=fn)
 
 
 def run(args) -> int:

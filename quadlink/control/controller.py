@@ -195,6 +195,9 @@ class SMCController:
             ax, ay = ax - dxh, ay - dyh
         # exact thrust-direction inversion with tilt and thrust limits
         fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
+        lead = getattr(shz, "lead_accel_m_s2", None)              # offboard: z reference delayed by the
+        if lead is not None:                                      # inner-loop lag (offboard/inner.py): the
+            fz = ops.clip(gz + az + (lead - azr), 0.1 * gz, f_max)  # tilt meets the thrust of then
         cpsi, spsi = ops.cos(psi), ops.sin(psi)
         axb, ayb = cpsi * ax + spsi * ay, -spsi * ax + cpsi * ay  # heading frame
         ah = ops.sqrt(axb * axb + ayb * ayb)

@@ -22,14 +22,15 @@ import time
 from dataclasses import dataclass, field
 
 from quadlink import outputs
-from quadlink.control.controller import SMCController
+from quadlink.control import make_controller
+from quadlink.core.frames import ned_from_paper
 from quadlink.link import LinkError, MavConnection, SigningState, mavlink
 from quadlink.core.model import PSI, X, Y, Z, coefficients
 from quadlink.core.params import Airframe, Gains, load_airframe, load_gains
-from quadlink.offboard import detect
+from quadlink.offboard import compensate, detect
 from quadlink.offboard.commands import CommandClient
 from quadlink.offboard.linkguard import LinkGuard
-from quadlink.offboard.loop import LOG_COLUMNS, NCOL, PHASE_CODE, PHASES, EventLoop  # noqa: F401  (LOG_COLUMNS, PHASE_CODE re-exported)
+from quadlink.offboard.loop import LOG_COLUMNS, NCOL, PHASE_CODE, PHASES, EventLoop, restart  # noqa: F401  (LOG_COLUMNS, PHASE_CODE re-exported)
 from quadlink.offboard.offboard import SetpointEncoder
 from quadlink.offboard.params import ParamClient
 from quadlink.offboard.sources import SourceWatch
@@ -43,6 +44,7 @@ class FlyConfig:
     yaw_rad: float | None = 0.0               # paper yaw (CCW from x, i.e. from North towards West); None = keep
                                               # the heading the vehicle has at the step start
     output: str = "attitude"
+    controller: str = "smc"                   # quadlink.control.make_controller name: smc | pid
     autopilot: str = "auto"
     rate_hz: float = 250.0
     hold_s: float = 5.0
@@ -71,6 +73,12 @@ class FlyConfig:
     signing_timestamp_file: str | None = None # persisted signing timestamp (quadlink.link.signing.SigningState)
     resume: bool = False                      # take over a vehicle that is already flying (controller restart)
     max_rtt_s: float = 0.15                   # link guard round-trip limit (linkguard.py); 0 = off
+    # control clock and inner-loop compensation (issue 14 items 3-4; offboard/compensate.py)
+    clock: str = "auto"                       # auto | frames (one tick per lockstep frame) | wall (fixed rate)
+    telemetry_hz: float | None = None         # ATTITUDE/LOCAL_POSITION_NED rate to ask for (None = rate_hz)
+    min_tick_ratio: float = 0.5               # tick-rate watchdog: land below this share of rate_hz (0 = off)
+    inner_model: str = "auto"                 # auto: model the autopilot's inner loop from its parameters; off
+    hover_estimate: bool = True               # estimate the thrust scale in flight (wrong hover throttle)
 
 
 @dataclass
@@ -118,7 +126,8 @@ class Flight(EventLoop):
         self.params: ParamClient | None = None
         self.phase = "wait_heartbeat"
         self.transitions: list = []
-        self.ctl = SMCController(self.airframe, self.gains, cfg.rate_hz)
+        self.ctl = make_controller(cfg.controller, self.airframe, None if cfg.controller == "pid" else self.gains,
+                                   cfg.rate_hz, output=outputs.get(cfg.output).stage)
         self.encoder: SetpointEncoder | None = None
         self.streaming = False
         self.stream_start_t = None
@@ -153,6 +162,7 @@ class Flight(EventLoop):
         self.n_stale_frames = 0            # samples not answered because a newer frame was already here
         self.guard: LinkGuard | None = None
         self.tick_hook = None              # bench: called with (rx_wall, tx_wall) after each setpoint send
+        compensate.init(self)              # control clock, predictor, inner-loop model (compensate.py)
 
     # ------------------------------------------------------------------ logging
     def say(self, text: str) -> None:
@@ -256,6 +266,7 @@ class Flight(EventLoop):
                      stale_frames_skipped=self.n_stale_frames)
         if self.guard is not None:
             stats.update(self.guard.as_dict())
+        stats.update(compensate.stats(self))
         return FlightResult(code, reason, self.vehicle, log, self.step_t0, self.start_xyz, self.target_abs,
                             self.transitions, stats)
 
@@ -339,6 +350,7 @@ class Flight(EventLoop):
             self._set_param(name, value)
         t_max = self._thrust_scaling()
         self.encoder = SetpointEncoder(cfg.output, self.conn.mav, v.system, v.component, self.airframe, t_max)
+        compensate.configure(self, t_max)
         self._request_telemetry()
         # 4. fresh attitude + local position
         self.goto("wait_telemetry")
@@ -350,6 +362,7 @@ class Flight(EventLoop):
         self.check_stale = True
         self.say(f"telemetry: {'paired' if tel.paired else 'unpaired'} attitude/position, "
                  f"landed_state {tel.landed_name}")
+        compensate.choose_clock(self)
         # 5. preflight: geofence, never arm in the air or in an unexpected mode
         self.goto("preflight")
         st = tel.state
@@ -373,8 +386,7 @@ class Flight(EventLoop):
             if why:
                 raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
         # 6. stream setpoints (hold where we are) for >= 1 s of vehicle time before asking for the mode
-        self.ctl.reset(st, self.start_xyz, st[PSI] if cfg.yaw_rad is None else cfg.yaw_rad)
-        self.ctl.set_target(*self.start_xyz, yaw_rad=st[PSI])
+        restart(self.ctl, st, self.start_xyz, st[PSI])     # hold at the start, heading kept
         self.streaming = True
         self.goto("stream", "setpoints streaming (hold at start) before any mode change")
         self._on_sample()          # answer the sample we already have (a lockstep vehicle waits for it)
@@ -396,7 +408,7 @@ class Flight(EventLoop):
         # 8. the step: the controller restarts at the state of the next sample, which is also t = 0 of the
         # step response (as in quadlink.sim.closedloop: reset and first update on the same state)
         self.goto("step", f"to {tuple(round(a, 3) for a in tgt)} (paper frame; NED "
-                          f"{(round(tgt[0], 3), round(-tgt[1], 3), round(-tgt[2], 3))})")
+                          f"{tuple(round(v, 3) for v in ned_from_paper(tgt))})")
         self._pending_step = tgt
         self._spin(lambda: self.step_t0 is not None, 5.0, "start the step")
         self._spin(self._arrived, cfg.step_timeout_s, "reach the target", vehicle_time=True)
@@ -500,7 +512,7 @@ class Flight(EventLoop):
         return t_max
 
     def _request_telemetry(self) -> None:
-        interval_us = 1e6 / self.cfg.rate_hz
+        interval_us = 1e6 / (self.cfg.telemetry_hz or self.cfg.rate_hz)
         for mid, us in ((mavlink.MAVLINK_MSG_ID_ATTITUDE, interval_us),
                         (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, interval_us),
                         (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2e5)):

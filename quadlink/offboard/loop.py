@@ -6,12 +6,31 @@ here (set in Flight.__init__).
 """
 from __future__ import annotations
 
+import math
 import select
 import time
 
+from quadlink.control.protocol import BodyWrench, Reference, ThrustAttitude
 from quadlink.core.mixer import mix
-from quadlink.core.model import PSI
+from quadlink.core.state import VehicleState
+from quadlink.core.model import PSI, VZ, Z
 from quadlink.offboard.safety import FlightAbort
+
+SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
+WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
+STALL_PERIODS = 5          # a gap of more than this many control periods between ticks ...
+STALL_MIN_S = 0.1          # ... and more than this [s of vehicle time] is a stall (a busy machine's hiccup is not)
+
+
+
+def restart(ctl, state, target_xyz, yaw_rad) -> None:
+    """Restart the controller at the model 12-list `state`: the SMC cascade's start(); any other Controller
+    through the protocol, reset(VehicleState, Reference)."""
+    if hasattr(ctl, "start"):
+        ctl.start(state, target_xyz, yaw_rad)
+    else:
+        ctl.reset(VehicleState.from_model(state), Reference(tuple(target_xyz), yaw_rad=yaw_rad))
+
 
 # one log row per controller tick (same leading columns as quadlink.sim.closedloop.LOG_COLUMNS, plus the phase and
 # the normalized thrust actually sent)
@@ -19,7 +38,7 @@ LOG_COLUMNS = ("t", "phi", "p", "theta", "q", "psi", "r", "z", "vz", "x", "vx", 
                "U1", "U2", "U3", "U4", "w1", "w2", "w3", "w4",
                "s2", "s4", "s6", "s8", "sx", "sy", "z1", "z3", "z5", "z7", "ex", "ey",
                "phi_ref", "theta_ref", "psi_ref", "xr", "yr", "zr",
-               "p_cmd", "q_cmd", "r_cmd", "thrust", "phase", "latency_us")
+               "p_cmd", "q_cmd", "r_cmd", "thrust", "phase", "latency_us", "t_tick", "horizon_s")
 NCOL = len(LOG_COLUMNS)
 
 EXIT_DUPLICATE_ID = 3       # `quadlink fly` exit status: one system/component id from two addresses (sources.py)
@@ -63,6 +82,8 @@ class EventLoop:
             elif now - start_wall > timeout_s:
                 raise FlightAbort(f"{what}: not done after {timeout_s:g} s")
             self._iterate(0.0 if self._backlog else 0.002 if tel._att_new else 0.05)
+            if self.wall_clocked and self.streaming:
+                self._wall_tick()
 
     def _iterate(self, wait_s: float) -> None:
         tel = self.tel
@@ -73,6 +94,9 @@ class EventLoop:
             msgs, now = self._backlog, self._backlog_now
             self._backlog = None
         elif self._select_fd is not None:
+            if self.wall_clocked and self.streaming:
+                # sleep only until just before the next tick's deadline (_wall_tick spins the rest)
+                wait_s = min(wait_s, max(0.0, self.sched.due_in(self.clock()) - SPIN_S))
             # wait here, then stamp the arrival *before* parsing, so the latency figures include the parse
             try:
                 r, _, _ = select.select(self._select_fd, (), (), wait_s)
@@ -82,8 +106,17 @@ class EventLoop:
             now = self.clock()
             msgs = conn.poll(0.0) if r else ()
         else:
+            if self.wall_clocked and self.streaming:
+                wait_s = min(wait_s, max(0.0, self.sched.due_in(self.clock()) - SPIN_S))
             msgs = conn.poll(wait_s)
             now = self.clock()
+        if self.wall_clocked and msgs:
+            # never act on a backlog: take everything queued now; the last complete sample is the freshest
+            for _ in range(64):
+                more = conn.poll(0.0)
+                if not more:
+                    break
+                msgs = msgs + more
         if self.clock() >= self._next_heartbeat:
             self._send_heartbeat(self.clock())
         sampled = False
@@ -109,10 +142,15 @@ class EventLoop:
                     if self.handler_errors <= 3:
                         self.say(f"warning: {m.get_type()} handler error {type(e).__name__}: {e}")
                 if (mid == 32 or mid == 30) and tel.take_sample(now):
-                    if last[mid] > i and not getattr(self, "wall_clocked", False):
+                    if last[mid] > i and msgs[last[mid]].time_boot_ms > m.time_boot_ms and \
+                            not getattr(self, "wall_clocked", False):
                         # a newer frame is already here (we were behind): answer only the newest one; a
                         # lockstep vehicle ignores answers to any frame but its current one (docs/sim_vehicle.md)
                         self.n_stale_frames += 1
+                        continue
+                    if self.wall_clocked:
+                        self._on_sample()
+                        sampled = True
                         continue
                     # a sample is complete: answer it now, and keep what came behind it for the next pass, so
                     # the flight logic sees exactly what the vehicle sent up to this frame
@@ -179,66 +217,192 @@ class EventLoop:
 
     # ------------------------------------------------------------------ control tick
     def _on_sample(self) -> None:
+        """A complete telemetry sample is in tel.state (vehicle time tel.t_s)."""
+        tel = self.tel
+        if self.hover_est is not None and self.phase in ("step", "hold") and self.start_xyz is not None and \
+                tel.state[Z] - self.start_xyz[2] > 0.3:
+            st = tel.state
+            self.hover_est.observe(tel.t_s, st[VZ], math.cos(st[0]) * math.cos(st[2]))
+        if self.wall_clocked:
+            self.vclock.observe(tel.t_s, tel.rx_wall)
+            return
         if not self.streaming:
             return
-        tel = self.tel
-        st = tel.state
-        t = tel.t_s
-        ctl = self.ctl
-        out = self.cfg.output
-        enc = self.encoder
+        # frames (lockstep): the frame is the clock -- one setpoint per frame, a new one every control period
+        st, t = tel.state, tel.t_s
         if self._pending_step is not None:
-            ctl.reset(st, self._pending_step, st[PSI] if self.cfg.yaw_rad is None else self.cfg.yaw_rad)
-            self._pending_step = None
-            self.step_t0 = t
+            self._start_step(st, t)
             self.next_tick_t = -1.0
         if t + 1e-9 >= self.next_tick_t:
             self.next_tick_t = (self.next_tick_t + self.dt) if self.next_tick_t >= 0 and \
                 t - self.next_tick_t < self.dt else t + self.dt
-            t_ms = tel.att_ms
-            if out == "actuator":
-                if tel.rotor_ms == t_ms:               # bundled sim: measured rotor speeds of this frame
-                    ro = tel.rotor
-                    self.omega = ro[1] + ro[3] - ro[0] - ro[2]
-                u = ctl.update(st, self.omega)
-                w = mix(u[0], u[1], u[2], u[3], self.coeffs)
-                self.omega = w[1] + w[3] - w[0] - w[2]
-                msg = enc.actuator(t_ms * 1000, u)
-                pc = (0.0, 0.0, 0.0)
-            else:
-                phi_d, th_d, psi_d, u1 = ctl.update_position(st)
-                u = ctl.update_attitude(st, 0.0, phi_d, th_d, psi_d, u1)   # the filter + eq (25) rates
-                w = mix(u[0], u[1], u[2], u[3], self.coeffs)
-                if out == "attitude":
-                    ar = ctl.attitude_ref
-                    msg = enc.attitude(t_ms, ar[0], ar[1], ar[2], u1)
-                else:
-                    rc = ctl.rate_command
-                    msg = enc.rates(t_ms, rc[0], rc[1], rc[2], u1)
-                pc = ctl.rate_command
-            self.last_msg = msg
-            self.conn.send(msg)
-            tx = self.clock()
-            self.n_ticks += 1
-            pr = ctl.position_ref
-            ar = ctl.attitude_ref
-            lat = (tx - tel.rx_wall) * 1e6
-            if self.tick_hook is not None:
-                self.tick_hook(tel.rx_wall, tx)
-            if self.phase == "hold" and self.arrived_t is not None and \
-                    t - max(self.arrived_t + LOG_FULL_HOLD_S, self.step_t0 + self.cfg.min_step_s) > 0:
-                # long holds (soak): no rows after the first LOG_FULL_HOLD_S of the hold, so memory stays flat
-                self.n_setpoints += 1
-                return
-            self.buf.append(t)
-            self.buf.extend(st)
-            self.buf.extend(u)
-            self.buf.extend(w)
-            self.buf.extend(ctl.s)
-            self.buf.extend(ctl.e)
-            self.buf.extend(ar)
-            self.buf.extend((pr[0], pr[3], pr[6], pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase], lat))
+            self._control(st, t, t, tel.rx_wall)
         else:
             self.conn.send(self.last_msg)              # one setpoint per sample (lockstep), same content
         self.n_setpoints += 1
 
+    def _start_step(self, st, t: float) -> None:
+        restart(self.ctl, st, self._pending_step, st[PSI] if self.cfg.yaw_rad is None else self.cfg.yaw_rad)
+        self._pending_step = None
+        self.step_t0 = t
+
+    def _wall_tick(self) -> None:
+        """Wall-clocked (real-time vehicles): make the tick that is due, on the freshest sample, propagated to
+        the time its setpoint acts; never a backlog, never a catch-up (clock.py)."""
+        tel, sched, vc = self.tel, self.sched, self.vclock
+        if tel.n_samples == 0 or not vc.ready:
+            return
+        now = self.clock()
+        if sched.next_wall is None:
+            sched.restart(now)
+        d = sched.due_in(now)
+        if d > SPIN_S:
+            why = self.watchdog.check(vc.now(now))
+            if why and self.phase in WATCHED_PHASES:
+                raise FlightAbort(why)
+            return
+        while d > 0.0:                                  # the last part of the wait: spin to the deadline
+            now = self.clock()
+            d = sched.due_in(now)
+        sched.started(now, vc)
+        t_now = vc.now(now)
+        rtt = self.guard.rtt_s if self.guard is not None else None
+        # t_now lags the vehicle by the downlink delay (the clock is fitted to arrivals), the setpoint needs the
+        # uplink delay to get there: it acts at about t_now + the round trip
+        t_eff = t_now + (min(rtt, 0.2) if rtt else 0.0)
+        if vc.excess_age(tel.t_s, tel.rx_wall) > self.backlog_s:
+            self.n_backlog_skips += 1                   # a sample out of a queue (we were stopped): wait for news
+            return
+        last = self._last_tick_t
+        self._last_tick_t = t_eff
+        if self._pending_step is not None:
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
+            self._start_step(self._pstate, t_eff)
+        elif last is not None and t_eff - last > max(STALL_PERIODS * self.dt, STALL_MIN_S) and \
+                self.phase in ("step", "hold"):
+            # we were stalled (stopped, starved): resume from the measured state, do not catch up
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
+            ctl = self.ctl
+            restart(ctl, self._pstate, ctl.target, ctl.yaw_target)
+            self.n_stalls += 1
+            self.max_stall_s = max(self.max_stall_s, t_eff - last)
+            if self.n_stalls <= 3:
+                self.say(f"control resumed after {t_eff - last:.2f} s without ticks: restarting the reference "
+                         f"from the measured state (no catch-up)")
+        else:
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
+        why = self.watchdog.tick(t_eff)
+        if why and self.phase in WATCHED_PHASES:
+            raise FlightAbort(why)
+        self._control(self._pstate, tel.t_s, t_eff, tel.rx_wall)
+        self.n_setpoints += 1
+
+    def _control(self, st, t_sample: float, t_eff: float, rx_wall: float) -> None:
+        """One controller tick on state st (valid at t_eff); sends the setpoint and logs the row."""
+        tel = self.tel
+        ctl = self.ctl
+        if not hasattr(ctl, "update_position"):          # any other Controller: through the protocol
+            return self._control_protocol(st, t_sample, t_eff, rx_wall)
+        out = self.cfg.output
+        enc = self.encoder
+        t_ms = int(round(t_eff * 1000.0))
+        if out == "actuator":
+            if tel.rotor_ms == tel.att_ms:              # bundled sim: measured rotor speeds of this frame
+                ro = tel.rotor
+                self.omega = ro[1] + ro[3] - ro[0] - ro[2]
+            u = ctl.step(st, self.omega) if hasattr(ctl, "start") else ctl.update(st, self.omega)
+            w = mix(u[0], u[1], u[2], u[3], self.coeffs)
+            self.omega = w[1] + w[3] - w[0] - w[2]
+            msg = enc.actuator(t_ms * 1000, u)
+            pc = (0.0, 0.0, 0.0)
+        else:
+            phi_d, th_d, psi_d, u1 = ctl.update_position(st)
+            u = ctl.update_attitude(st, 0.0, phi_d, th_d, psi_d, u1)   # the filter + eq (25) rates
+            w = mix(u[0], u[1], u[2], u[3], self.coeffs)
+            tm = self.tmap
+            u1_wire = tm.setpoint(u1) / enc.inv_thrust_max if tm is not None else u1
+            if out == "attitude":
+                ar = ctl.attitude_ref
+                msg = enc.attitude(t_ms, ar[0], ar[1], ar[2], u1_wire)
+                sp = ar
+                pc = ctl.rate_command
+            else:
+                # the filtered reference's rates plus our attitude P loop (k_att, not eq (25)'s alpha: the
+                # autopilot's rate loop, not the paper's SMC, follows these)
+                rc, e, g = ctl.rate_command, ctl.e, ctl.gains
+                ka, ky = self.k_att, self.k_yaw
+                pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0], rc[1] + (ka - g.alpha_pitch_1_s) * e[1],
+                      rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
+                msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
+                sp = pc
+            if tm is not None:
+                self.predictor.record(t_eff, sp, tm.force(enc.thrust))
+                if self.hover_est is not None:
+                    self.hover_est.command(enc.thrust)
+        self.last_msg = msg
+        self.conn.send(msg)
+        tx = self.clock()
+        self.n_ticks += 1
+        pr = ctl.position_ref
+        ar = ctl.attitude_ref
+        lat = (tx - rx_wall) * 1e6
+        if self.tick_hook is not None:
+            self.tick_hook(rx_wall, tx)
+        if self.phase == "hold" and self.arrived_t is not None and \
+                t_sample - max(self.arrived_t + LOG_FULL_HOLD_S, self.step_t0 + self.cfg.min_step_s) > 0:
+            return                  # long holds (soak): no rows after the first LOG_FULL_HOLD_S of the hold
+        ms = tel.state              # the log holds the *measured* sample (metrics come from telemetry)
+        self.buf.append(t_sample)
+        self.buf.extend(ms)
+        self.buf.extend(u)
+        self.buf.extend(w)
+        self.buf.extend(ctl.s)
+        self.buf.extend(ctl.e)
+        self.buf.extend(ar)
+        self.buf.extend((pr[0], pr[3], pr[6], pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase], lat,
+                         t_eff, t_eff - t_sample))
+
+    def _control_protocol(self, st, t_sample: float, t_eff: float, rx_wall: float) -> None:
+        """One tick of a Controller (quadlink.control.protocol, e.g. the PID) whose output stage is the flight's
+        output: update(VehicleState, Reference, t) -> Command -> encoder; the log row from its internals()."""
+        tel, ctl, enc = self.tel, self.ctl, self.encoder
+        t_ms = int(round(t_eff * 1000.0))
+        if tel.rotor_ms == tel.att_ms:                  # bundled sim: measured rotor speeds of this frame
+            ro = tel.rotor
+            self.omega = ro[1] + ro[3] - ro[0] - ro[2]
+        ref = Reference(tuple(ctl.target), yaw_rad=ctl.yaw_target)
+        cmd = ctl.update(VehicleState.from_model(st, t_eff, self.omega), ref, t_eff)
+        iv = dict(zip(ctl.internals_names, ctl.internals_values()))
+        nan = math.nan
+        if type(cmd) is BodyWrench:
+            u = (cmd.thrust_N,) + tuple(cmd.torque_N_m)
+            msg = enc.actuator(t_ms * 1000, u)
+        else:
+            u = (cmd.thrust_N, iv.get("U2_N_m", nan), iv.get("U3_N_m", nan), iv.get("U4_N_m", nan))
+            if type(cmd) is ThrustAttitude:
+                msg = enc.attitude(t_ms, *cmd.attitude_rad, cmd.thrust_N)
+            else:
+                msg = enc.rates(t_ms, *cmd.rates_rad_s, cmd.thrust_N)
+        w = mix(u[0], *(0.0 if v != v else v for v in u[1:]), self.coeffs)
+        self.omega = w[1] + w[3] - w[0] - w[2]
+        self.last_msg = msg
+        self.conn.send(msg)
+        tx = self.clock()
+        self.n_ticks += 1
+        if self.tick_hook is not None:
+            self.tick_hook(rx_wall, tx)
+        if self.phase == "hold" and self.arrived_t is not None and \
+                t_sample - max(self.arrived_t + LOG_FULL_HOLD_S, self.step_t0 + self.cfg.min_step_s) > 0:
+            return
+        self.buf.append(t_sample)
+        self.buf.extend(tel.state)
+        self.buf.extend(u)
+        self.buf.extend(w)
+        self.buf.extend(iv.get(k, nan) for k in _INTERNALS_OF_LOG)
+        self.buf.extend((enc.thrust, PHASE_CODE[self.phase], (tx - rx_wall) * 1e6, t_eff, t_eff - t_sample))
+
+
+# LOG_COLUMNS s2 .. r_cmd filled from a Controller's internals() (NaN where it has no such signal)
+_INTERNALS_OF_LOG = ("s2_rad_s", "s4_rad_s", "s6_rad_s", "s8_m_s", "sx_m_s", "sy_m_s", "z1_rad", "z3_rad", "z5_rad",
+                     "z7_m", "ex_m", "ey_m", "phi_ref_rad", "theta_ref_rad", "psi_ref_rad", "x_ref_m", "y_ref_m",
+                     "z_ref_m", "p_cmd_rad_s", "q_cmd_rad_s", "r_cmd_rad_s")

@@ -84,6 +84,14 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
         "reason": res.reason,
         "link": res.stats,
     })
+    from quadlink.offboard.compensate import flips_per_s
+    flips = flips_per_s(res.log, LOG_COLUMNS, res.t_step_s)
+    doc["sliding_flips_per_s"] = flips                    # chattering: sign flips/s of s2..sy over step + hold
+    # the ones whose switching reaches the rotors: with attitude/rates the autopilot closes the attitude loop,
+    # so quadlink's s2, s4, s6 are only internal; with actuator all six act
+    acting = ("s2", "s4", "s6", "s8", "sx", "sy") if output == "actuator" else ("s8", "sx", "sy")
+    doc["max_flips_per_s"] = max(flips[k] for k in acting) if flips else None
+    doc["max_flips_per_s_of"] = list(acting)
     if extra:
         doc.update(extra)
     (out / "metrics.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")

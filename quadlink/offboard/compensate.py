@@ -1,0 +1,163 @@
+"""Wiring of the control clock (clock.py), latency compensation (predict.py) and the inner-loop model
+(inner.py) into a Flight, so flight.py only calls three functions:
+
+    init(flight)                    attributes with their defaults (Flight.__init__)
+    configure(flight, t_max_N)      read the autopilot's inner-loop parameters, build the response model,
+                                    the thrust map, the hover estimator, the predictor; wrap the controller's
+                                    reference shapers with the inner-loop lag (phase `configure`)
+    choose_clock(flight)            frames (lockstep bundled vehicle) or wall (everything else), after the
+                                    first telemetry
+    stats(flight) -> dict           figures for metrics.json
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.core.model import N_STATE
+from quadlink.offboard import detect, inner
+from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
+from quadlink.offboard.predict import Predictor
+
+CLOCKS = ("auto", "frames", "wall")
+INNER_MODELS = ("auto", "off")
+SPEEDUP_FRAMES = 1.2          # a bundled simulator running this much faster than real time is clocked by frames
+LOCKSTEP_PROBE_S = 0.3        # no new sample for this long before our first setpoint = a lockstep vehicle
+K_ATT_MAX_1_S = 6.5           # rates output: our attitude P gain at most this (PX4's MC_ROLL_P default) ...
+K_YAW_MAX_1_S = 2.8           # ... and MC_YAW_P for yaw
+
+
+def init(f) -> None:
+    cfg = f.cfg
+    f.wall_clocked = False
+    f.vclock = VehicleClock()
+    f.sched = TickSchedule(cfg.rate_hz)
+    f.watchdog = TickWatchdog(cfg.rate_hz, min_ratio=cfg.min_tick_ratio)
+    f.backlog_s = 0.05
+    f.n_backlog_skips = 0
+    f.n_stalls = 0
+    f.max_stall_s = 0.0
+    f._last_tick_t = None
+    f._pstate = [0.0] * N_STATE
+    f.response = inner.InnerResponse()
+    f.predictor = Predictor(f.response, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
+    f.tmap = None
+    f.hover_est = None
+    f.reference_lag_s = 0.0
+    f.xy_gain_scale = 1.0
+    f.k_att = f.gains.alpha_roll_1_s
+    f.k_yaw = f.gains.alpha_yaw_1_s
+
+
+def _read_many(f, names, timeout_s: float = 1.5) -> dict:
+    """PARAM_REQUEST_READ for all names at once; {name: value or None}."""
+    p = f.params
+    reqs = {n: p.read(n, f.clock()) for n in names}
+    try:
+        f._spin(lambda: all(r.done for r in reqs.values()), timeout_s, "read the inner-loop parameters")
+    except Exception:                      # noqa: BLE001 - missing parameters are defaults, not an error
+        pass
+    for n, r in reqs.items():              # do not leave unanswered requests retrying forever
+        p.pending.pop(n, None)
+    return {n: (r.value if r.done and not r.timed_out else None) for n, r in reqs.items()}
+
+
+def configure(f, t_max_N: float) -> None:
+    cfg, v = f.cfg, f.vehicle
+    if cfg.output == "actuator":
+        return
+    hover_u = f.airframe.weight_N / t_max_N
+    ap = "px4" if v.autopilot == detect.PX4 else "ardupilot"
+    values = {}
+    if cfg.inner_model != "off":
+        values = _read_many(f, inner.param_names(ap) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL"))
+    resp = inner.response_from_params(ap, values, f.airframe)
+    if resp.kind == "paper twin" and values.get("SMC_ALPHA_ROLL") is not None:
+        a, k = float(values["SMC_ALPHA_ROLL"]), float(values.get("SMC_KLIN_ROLL") or 2.0)
+        resp = inner.InnerResponse(resp.tau_att_s, resp.tau_yaw_s, 1.0 / max(a + k, 0.5), resp.tau_thrust_s,
+                                   resp.kind, resp.sources)
+    f.response = resp
+    f.predictor = Predictor(resp, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
+    fac = 0.0
+    f.tmap = inner.ThrustMap(hover_u, f.airframe.weight_N, fac)
+    if cfg.hover_estimate:
+        f.hover_est = inner.HoverEstimator(f.tmap, f.airframe.mass_kg, f.airframe.gravity_m_s2)
+    g = f.gains
+    if resp.kind == "paper twin":
+        f.k_att, f.k_yaw = g.alpha_roll_1_s, g.alpha_yaw_1_s          # eq (25) as designed for the twin
+    else:
+        f.k_att = min(K_ATT_MAX_1_S, 1.0 / (4.0 * resp.tau_rate_s))
+        f.k_yaw = min(K_YAW_MAX_1_S, f.k_att)
+    if cfg.inner_model != "off" and hasattr(f.ctl, "shape_xy"):     # the SMC's shaped references (not the PID)
+        lag = inner.reference_lag_s(resp, cfg.output, g.attitude_filter_wn_rad_s, f.k_att)
+        ctl = f.ctl
+        ctl.shape_xy = inner.LaggedReference(ctl.shape_xy, lag, ctl.dt, 2)
+        # z: the thrust acts at once, the tilt ~lag later: the whole z reference (feed-forward too) is delayed
+        # by the lag, so that at every moment both axes fly the reference of the same instant; the tilt is
+        # computed for the vertical force of when it will be reached (lead_accel_m_s2, controller.py)
+        ctl.shape_z = inner.LaggedReference(ctl.shape_z, lag, ctl.dt, 1, accel_lag_s=lag - resp.tau_thrust_s)
+        # the x/y feedback loop sees the whole lag: keep its phase margin (bandwidth limit, inner.py)
+        sigma = inner.bandwidth_scale(g.alpha_xy_1_s, g.k_linear_xy_1_s, lag)
+        if sigma < 1.0 and hasattr(ctl, "gains"):
+            ctl.gains = g.replace(alpha_xy_1_s=g.alpha_xy_1_s * sigma, k_linear_xy_1_s=g.k_linear_xy_1_s * sigma)
+        f.xy_gain_scale = sigma
+        f.reference_lag_s = lag
+    f.say(f"inner loop: {resp.kind}, attitude response {resp.tau_att_s * 1e3:.0f} ms, rate {resp.tau_rate_s * 1e3:.0f}"
+          f" ms (parameters: {', '.join(k for k, s in resp.sources.items() if s == 'vehicle') or 'none, defaults'});"
+          f" x/y reference lag {f.reference_lag_s * 1e3:.0f} ms, x/y gains x{f.xy_gain_scale:.2f}"
+          + (f"; rates P gain {f.k_att:.2f}/s" if cfg.output == "rates" else ""))
+
+
+def choose_clock(f) -> None:
+    cfg, v, tel = f.cfg, f.vehicle, f.tel
+    mode = cfg.clock
+    if mode == "auto":
+        mode = "wall"
+        if v.bundled_sim and not cfg.resume:
+            # the bundled simulator: lockstep (its clock waits for us: no new sample before our first setpoint)
+            # or a free-running speed-up (its frames are its control periods, faster than we could tick on a
+            # busy machine: answer each frame, as in lockstep) -> frames; real time -> wall, like a real vehicle
+            n0, t0, w0 = tel.n_samples, tel.t_s, f.clock()
+            t_end = w0 + LOCKSTEP_PROBE_S
+            try:
+                f._spin(lambda: f.clock() >= t_end, LOCKSTEP_PROBE_S + 1.0, "probe the vehicle's clock")
+            except Exception:                  # noqa: BLE001
+                pass
+            ratio = (tel.t_s - t0) / max(f.clock() - w0, 1e-3)
+            if tel.n_samples <= n0 + 1 or ratio > SPEEDUP_FRAMES:
+                mode = "frames"
+    f.wall_clocked = mode == "wall"
+    if f.wall_clocked:
+        f.deterministic = False
+        f.backlog_s = max(0.05, 3.0 / max(cfg.telemetry_hz or cfg.rate_hz, 1.0))
+    f.say(f"control clock: {mode} ({'one tick per lockstep frame' if mode == 'frames' else f'{cfg.rate_hz:g} Hz on the vehicle time base, latency-compensated'})")
+
+
+def flips_per_s(log, columns, t_step_s) -> dict:
+    """Sign flips per second of each sliding variable over the step + hold (the chattering figure)."""
+    from quadlink.analysis.metrics import sign_flips_per_s
+    import numpy as np
+    if t_step_s is None or log.shape[0] < 2:
+        return {}
+    from quadlink.offboard.loop import PHASE_CODE
+    ph = log[:, columns.index("phase")]
+    keep = (log[:, 0] >= t_step_s - 1e-9) & np.isin(ph, [PHASE_CODE["step"], PHASE_CODE["hold"]])
+    rows = log[keep]
+    if rows.shape[0] < 2:
+        return {}
+    t = rows[:, columns.index("t_tick")] if "t_tick" in columns else rows[:, 0]
+    return {name: sign_flips_per_s(t, rows[:, columns.index(name)]) for name in ("s2", "s4", "s6", "s8", "sx", "sy")}
+
+
+def stats(f) -> dict:
+    d = {"control_clock": "wall" if f.wall_clocked else "frames", "stalls": f.n_stalls,
+         "max_stall_s": f.max_stall_s, "backlog_skips": f.n_backlog_skips,
+         "vehicle_time_ratio": f.vclock.ratio, "watchdog_worst_ratio": f.watchdog.worst_ratio,
+         "inner_response": f.response.as_dict(), "reference_lag_s": f.reference_lag_s, "xy_gain_scale": f.xy_gain_scale}
+    if f.wall_clocked:
+        d.update(f.sched.as_dict(f.cfg.rate_hz))
+    if f.tmap is not None:
+        d["thrust_hover_setpoint"] = f.tmap.hover_u
+        d["thrust_scale_estimate"] = f.tmap.scale
+    if math.isfinite(f.predictor.last_horizon_s):
+        d["last_horizon_s"] = f.predictor.last_horizon_s
+    return d

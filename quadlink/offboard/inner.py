@@ -1,0 +1,294 @@
+"""What sits between quadlink's setpoint and the rotors (issue 14 item 4): the autopilot's attitude / rate
+response, its thrust curve, and how the position loop accounts for them.
+
+`InnerResponse` -- first-order time constants of the autopilot's inner loops, from the parameters it reports:
+
+  PX4 (mc_att_control: rate_sp = P * attitude error, yaw weighted; mc_rate_control: PID + K on normalized
+  torque)           tau_att = 1 / MC_ROLL_P (MC_PITCH_P), tau_yaw = 1 / MC_YAW_P,
+                    tau_rate = 1 / (MC_ROLLRATE_K * MC_ROLLRATE_P * torque_max / I_xx)   (bounded 10..100 ms)
+  ArduPilot (AC_AttitudeControl: the target follows the input through the ATC_INPUT_TC shaping and the rate
+  feed-forward flies the shaped target, ATC_ANG_*_P corrects the rest)
+                    tau_att = ATC_INPUT_TC + 1 / (4 ATC_ANG_RLL_P) with ATC_RATE_FF_ENAB, else 1 / ATC_ANG_RLL_P;
+                    tau_rate = 1 / (ATC_RAT_RLL_P * torque_max / I_xx)
+  bundled twin (`sim-vehicle --inner-loop paper`: the paper's attitude SMC behind a critically damped command
+  filter of SMC_ATT_WN) tau_att = 2 / SMC_ATT_WN.
+  Missing parameters fall back to the autopilots' shipped defaults (PX4 6.5 / 2.8 / 0.15, ArduPilot 0.15 s,
+  4.5, 0.135); each value says where it came from (`sources`).
+
+`reference_lag_s(output)` is what the position loop must allow for: quadlink's own attitude command filter
+(2 / attitude_filter_wn) plus the autopilot's attitude response (attitude output), or plus quadlink's
+attitude-to-rate gain 1/k_att and the rate loop (rates output). `LaggedReference` wraps the controller's
+step shapers so that the feedback terms track the reference *delayed by that lag* while the reference
+acceleration is fed forward undelayed: the vehicle's acceleration is the commanded one ~lag later, so it
+follows r(t - lag) exactly when nothing disturbs it, instead of lagging a reference that does not know about
+the inner loop (which is what overshoots). The flight then takes `lag` longer; the feedback loop is unchanged.
+
+`ThrustMap` -- normalized thrust setpoint <-> force. PX4's output stage inverts THR_MDL_FAC
+(rel_thrust = f s^2 + (1 - f) s, FunctionMotors) and ArduPilot's inverts MOT_THST_EXPO
+(AP_Motors thrust_to_actuator), so the setpoint each accepts is linear in force *if those parameters match
+the motors*; `curve_fac` models an autopilot that does not linearize (rel_thrust = fac u^2 + (1 - fac) u).
+`HoverEstimator` takes up what is left (a wrong hover throttle, a mismatched curve, a payload): it
+estimates the force per unit setpoint in flight from the vertical acceleration, like PX4's hover thrust
+estimator (MPC_USE_HTE), and the map uses the estimate.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+TAU_RATE_BOUNDS_S = (0.01, 0.1)
+
+PX4_DEFAULTS = {"MC_ROLL_P": 6.5, "MC_PITCH_P": 6.5, "MC_YAW_P": 2.8, "MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_K": 1.0,
+                "THR_MDL_FAC": 0.0}
+AP_DEFAULTS = {"ATC_INPUT_TC": 0.15, "ATC_ANG_RLL_P": 4.5, "ATC_ANG_YAW_P": 4.5, "ATC_RAT_RLL_P": 0.135,
+               "ATC_RATE_FF_ENAB": 1.0, "MOT_THST_EXPO": 0.65}
+PX4_NAMES = tuple(PX4_DEFAULTS)
+AP_NAMES = tuple(AP_DEFAULTS)
+TWIN_NAMES = ("SMC_ATT_WN",)
+
+
+@dataclass(frozen=True)
+class InnerResponse:
+    tau_att_s: float = 0.15          # roll/pitch attitude response to an attitude setpoint
+    tau_yaw_s: float = 0.36
+    tau_rate_s: float = 0.03         # body-rate response to a rate setpoint
+    tau_thrust_s: float = 0.02       # collective thrust response (motors)
+    kind: str = "default"
+    sources: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for name in ("tau_att_s", "tau_yaw_s", "tau_rate_s", "tau_thrust_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 < v <= 2.0):
+                raise ValueError(f"{name} must be in (0, 2] s, got {v!r}")
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "tau_att_s": self.tau_att_s, "tau_yaw_s": self.tau_yaw_s,
+                "tau_rate_s": self.tau_rate_s, "tau_thrust_s": self.tau_thrust_s, "sources": dict(self.sources)}
+
+
+def _bounded_rate_tau(k_total: float, torque_max_N_m: float, inertia_kg_m2: float) -> float:
+    lo, hi = TAU_RATE_BOUNDS_S
+    if k_total <= 0 or torque_max_N_m <= 0:
+        return hi
+    return min(hi, max(lo, inertia_kg_m2 / (k_total * torque_max_N_m)))
+
+
+def response_from_params(autopilot: str, values: dict, airframe) -> InnerResponse:
+    """InnerResponse from the parameters the vehicle reported (`values`: name -> value, missing = default)."""
+    tq, ixx = airframe.torque_max_roll_N_m, airframe.ixx_kg_m2
+    motor = max(airframe.motor_tau_s, 0.01)
+    src = {}
+
+    def get(name, defaults):
+        if values.get(name) is not None:
+            src[name] = "vehicle"
+            return float(values[name])
+        src[name] = "default"
+        return float(defaults[name])
+
+    if autopilot == "twin" or (values.get("SMC_ATT_WN") is not None and all(values.get(n) is None for n in
+                                                                            PX4_NAMES + AP_NAMES)):
+        wn = float(values.get("SMC_ATT_WN") or 25.0)
+        src["SMC_ATT_WN"] = "vehicle" if values.get("SMC_ATT_WN") is not None else "default"
+        return InnerResponse(tau_att_s=2.0 / wn, tau_yaw_s=2.0 / wn, tau_rate_s=0.02, tau_thrust_s=motor,
+                             kind="paper twin", sources=src)
+    if autopilot == "px4":
+        p, py = get("MC_ROLL_P", PX4_DEFAULTS), get("MC_YAW_P", PX4_DEFAULTS)
+        get("MC_PITCH_P", PX4_DEFAULTS)
+        kr = get("MC_ROLLRATE_K", PX4_DEFAULTS) * get("MC_ROLLRATE_P", PX4_DEFAULTS)
+        tr = _bounded_rate_tau(kr, tq, ixx)
+        return InnerResponse(tau_att_s=1.0 / max(p, 0.5), tau_yaw_s=1.0 / max(py, 0.5), tau_rate_s=tr,
+                             tau_thrust_s=motor, kind="px4", sources=src)
+    tc = get("ATC_INPUT_TC", AP_DEFAULTS)
+    kp, kpy = get("ATC_ANG_RLL_P", AP_DEFAULTS), get("ATC_ANG_YAW_P", AP_DEFAULTS)
+    ff = get("ATC_RATE_FF_ENAB", AP_DEFAULTS)
+    tr = _bounded_rate_tau(get("ATC_RAT_RLL_P", AP_DEFAULTS), tq, ixx)
+    if ff:
+        ta, ty = tc + 1.0 / (4.0 * max(kp, 0.5)), tc + 1.0 / (4.0 * max(kpy, 0.5))
+    else:
+        ta, ty = 1.0 / max(kp, 0.5), 1.0 / max(kpy, 0.5)
+    return InnerResponse(tau_att_s=ta, tau_yaw_s=ty, tau_rate_s=tr, tau_thrust_s=motor, kind="ardupilot",
+                         sources=src)
+
+
+def param_names(autopilot: str) -> tuple:
+    return (PX4_NAMES if autopilot == "px4" else AP_NAMES) + TWIN_NAMES
+
+
+def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_att_1_s: float) -> float:
+    """Lag between the position loop's attitude command and the vehicle's attitude [s]."""
+    f = 2.0 / filter_wn_rad_s               # quadlink's critically damped command filter
+    if output == "attitude":
+        return f + resp.tau_att_s
+    if output == "rates":
+        return f + 1.0 / k_att_1_s + resp.tau_rate_s
+    return 0.0
+
+
+PHASE_MARGIN_RAD = math.radians(40.0)
+
+
+def bandwidth_scale(alpha_1_s: float, k_1_s: float, lag_s: float, pm_rad: float = PHASE_MARGIN_RAD) -> float:
+    """Factor (<= 1) on the position loop's alpha and k so that the loop keeps `pm_rad` of phase margin with a
+    delay of lag_s. Near the target the backstepping-SMC law is a PD on the error, a = kd e' + kp e with
+    kd = alpha + k, kp = alpha k, acting on a double integrator: L(s) = (kd s + kp) / s^2 e^(-s lag). Scaling
+    alpha and k by sigma scales the crossover by sigma and leaves the PD phase atan(kd w / kp) unchanged, so
+    PM = atan(kd w_c / kp) - sigma w_c lag; solve for sigma."""
+    kd, kp = alpha_1_s + k_1_s, alpha_1_s * k_1_s
+    if lag_s <= 0 or kp <= 0:
+        return 1.0
+    w2 = (kd * kd + math.sqrt(kd ** 4 + 4.0 * kp * kp)) / 2.0     # |kd j w + kp| = w^2
+    wc = math.sqrt(w2)
+    room = math.atan2(kd * wc, kp) - pm_rad
+    if room <= 0:
+        return 0.25
+    return max(0.25, min(1.0, room / (wc * lag_s)))
+
+
+class _Delay:
+    """Fixed delay of n ticks of two values (r, v); n = 0 is a pass-through."""
+
+    def __init__(self, n: int):
+        self.n = max(0, int(n))
+        self.buf = None
+        self.i = 0
+
+    def reset(self, r, v):
+        self.buf = [(r, v)] * self.n if self.n else None
+        self.i = 0
+
+    def step(self, r, v):
+        if not self.n:
+            return r, v
+        b = self.buf
+        old = b[self.i]
+        b[self.i] = (r, v)
+        self.i = (self.i + 1) % self.n
+        return old
+
+
+class LaggedReference:
+    """Wraps a controller's StepShaper (axes=1) or PlanarShaper (axes=2): step() returns (r, v) delayed by
+    lag_s and the acceleration undelayed; every other attribute is the wrapped shaper's."""
+
+    def __init__(self, shaper, lag_s: float, dt: float, axes: int, *, accel_lag_s: float = 0.0):
+        self.__dict__["_s"] = shaper
+        self.__dict__["_axes"] = axes
+        self.__dict__["_d"] = [_Delay(round(lag_s / dt)) for _ in range(axes)]
+        self.__dict__["_da"] = _Delay(round(accel_lag_s / dt)) if axes == 1 else None
+        self.__dict__["lag_s"] = round(lag_s / dt) * dt
+        self.__dict__["lead_accel_m_s2"] = 0.0      # the undelayed reference acceleration of the last step
+
+    def __getattr__(self, name):
+        return getattr(self.__dict__["_s"], name)
+
+    def __setattr__(self, name, value):
+        setattr(self.__dict__["_s"], name, value)
+
+    def reset(self, *a):
+        self._s.reset(*a)
+        if self._axes == 1:
+            self._d[0].reset(a[0], a[1] if len(a) > 1 else 0.0)
+            self._da.reset(0.0, 0.0)
+            self.__dict__["lead_accel_m_s2"] = 0.0
+        else:
+            vx = a[2] if len(a) > 2 else 0.0
+            vy = a[3] if len(a) > 3 else 0.0
+            self._d[0].reset(a[0], vx)
+            self._d[1].reset(a[1], vy)
+
+    def step(self, *a):
+        out = self._s.step(*a)
+        if self._axes == 1:
+            r, v = self._d[0].step(out[0], out[1])
+            self.__dict__["lead_accel_m_s2"] = out[2]
+            acc, _ = self._da.step(out[2], 0.0)
+            return r, v, acc
+        rx, vx = self._d[0].step(out[0], out[1])
+        ry, vy = self._d[1].step(out[3], out[4])
+        return rx, vx, out[2], ry, vy, out[5]
+
+
+class ThrustMap:
+    """Collective force [N] <-> the normalized thrust setpoint the autopilot accepts."""
+
+    def __init__(self, hover_u: float, weight_N: float, curve_fac: float = 0.0):
+        if not 0.05 <= hover_u <= 0.95:
+            raise ValueError(f"hover throttle {hover_u!r} is outside 0.05..0.95")
+        if not 0.0 <= curve_fac <= 1.0:
+            raise ValueError(f"thrust curve factor must be in 0..1, got {curve_fac!r}")
+        self.fac, self.weight_N = curve_fac, weight_N
+        self.hover_u0 = hover_u
+        self.force_max_N = weight_N / self._rel(hover_u)     # force at setpoint 1 [N]
+        self.scale = 1.0            # in-flight correction (HoverEstimator): true force / modelled force
+
+    def _rel(self, u):
+        return self.fac * u * u + (1.0 - self.fac) * u
+
+    def force(self, u: float) -> float:
+        return self.scale * self.force_max_N * self._rel(u)
+
+    def setpoint(self, force_N: float) -> float:
+        rel = force_N / (self.scale * self.force_max_N)
+        rel = 0.0 if rel < 0.0 else 1.0 if rel > 1.0 else rel
+        f = self.fac
+        if f <= 1e-9:
+            return rel
+        b = 1.0 - f
+        return (-b + math.sqrt(b * b + 4.0 * f * rel)) / (2.0 * f)
+
+    @property
+    def hover_u(self) -> float:
+        return self.setpoint(self.weight_N)
+
+
+class HoverEstimator:
+    """In-flight estimate of ThrustMap.scale from the vertical acceleration (the velocity's finite difference
+    over >= span_s of vehicle time): a_z + g = cos(phi) cos(theta) * force / m, with force the map's force of
+    the mean setpoint sent over the span, low-passed with tau_s, updated only while airborne (the caller's
+    decision) and away from the thrust limits."""
+
+    def __init__(self, tmap: ThrustMap, mass_kg: float, gravity_m_s2: float, *, tau_s: float = 0.8,
+                 span_s: float = 0.05, bounds=(0.6, 1.6)):
+        self.tmap, self.m, self.g = tmap, mass_kg, gravity_m_s2
+        self.tau_s, self.span_s, self.bounds = tau_s, span_s, bounds
+        self._prev = None           # (t, vz) at the start of the span
+        self._sum_rel, self._n = 0.0, 0
+        self.updates = 0
+
+    def reset(self):
+        self._prev = None
+        self._sum_rel, self._n = 0.0, 0
+
+    def command(self, u: float) -> None:
+        """A setpoint u was sent (every tick)."""
+        if 0.05 < u < 0.95:
+            self._sum_rel += self.tmap._rel(u)
+            self._n += 1
+        else:
+            self._n = -10 ** 9           # near a limit: this span is not used
+
+    def observe(self, t: float, vz: float, cc: float) -> None:
+        """A measured sample: vehicle time t, vertical speed vz (up), cc = cos(phi) cos(theta)."""
+        p = self._prev
+        if p is None or t < p[0]:
+            self._prev = (t, vz)
+            self._sum_rel, self._n = 0.0, 0
+            return
+        dt = t - p[0]
+        if dt < self.span_s:
+            return
+        n, s = self._n, self._sum_rel
+        self._prev = (t, vz)
+        self._sum_rel, self._n = 0.0, 0
+        if dt > 0.5 or cc < 0.7 or n <= 0:
+            return
+        modelled = cc * self.tmap.force_max_N * (s / n) / self.m
+        if modelled <= 0.1:
+            return
+        target = ((vz - p[1]) / dt + self.g) / modelled
+        a = min(1.0, dt / self.tau_s)
+        sc = self.tmap.scale + a * (target - self.tmap.scale)
+        self.tmap.scale = min(self.bounds[1], max(self.bounds[0], sc))
+        self.updates += 1

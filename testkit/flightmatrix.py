@@ -1,0 +1,317 @@
+"""One case of the flight matrix (issue 14 "What it must show"): a vehicle, an output, a step, a condition;
+flown by two real processes (`sim_vehicle`, `quadlink fly`) over loopback UDP, judged against the offline
+closed loop of the same step. Used by bench/matrix.py (the whole matrix, a table) and tests/test_fly_matrix.py
+(a representative subset in CI).
+
+Conditions
+    nominal     lockstep vehicle (the vehicle's frame is the clock: fast, and judged in vehicle time)
+    slow        real time, telemetry asked at 50 Hz, 20 ms added each way by testkit.impair
+    stall:S@F   real time; quadlink is frozen (SIGSTOP) for S seconds starting F x the offline settling time
+                after the step starts, then SIGCONT
+Judgement (`judge`)
+    overshoot <= 5 % on every axis that moves (|step| >= 0.5 m), settling <= ratio x the offline settling of the
+    same step (axes that move), exit 0 (landed and disarmed), and for stalls: every flown point after the
+    stall within 1 m of the target path (the offline trajectory of the same step, as a curve).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+STEPS_NED = {"10,-10,-10": ((10.0, -10.0, -10.0), None), "3,-2,-4": ((3.0, -2.0, -4.0), None),
+             "0,0,-5": ((0.0, 0.0, -5.0), None), "2,0,-2@90": ((2.0, 0.0, -2.0), 90.0)}
+MOVING_M = 0.5
+FAST_LAND = {"px4": ("--param", "MPC_LAND_SPEED=3", "--param", "COM_DISARM_LAND=0.5"),
+             "ardupilot": ("--param", "LAND_SPEED=300")}
+
+
+def parse_step(text: str):
+    """'N,E,D' or 'N,E,D@YAWDEG' (NED, yaw clockwise from North) -> ((n, e, d), yaw_deg | None)."""
+    if text in STEPS_NED:
+        return STEPS_NED[text]
+    pos, _, yaw = text.partition("@")
+    v = tuple(float(a) for a in pos.split(","))
+    if len(v) != 3:
+        raise ValueError(f"step {text!r}: expected N,E,D[@YAW]")
+    return v, (float(yaw) if yaw else None)
+
+
+@dataclass
+class Case:
+    autopilot: str
+    output: str
+    step: str
+    condition: str = "nominal"
+    vehicle_args: tuple = ()
+    fly_args: tuple = ()
+
+    @property
+    def name(self) -> str:
+        return f"{self.autopilot}/{self.output}/{self.step}/{self.condition}"
+
+
+@dataclass
+class Outcome:
+    case: Case
+    rc: int | None
+    metrics: dict = field(default_factory=dict)
+    offline: dict = field(default_factory=dict)
+    path_dev_m: float | None = None
+    wall_s: float = 0.0
+    failures: list = field(default_factory=list)
+    log_tail: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+_OFFLINE_CACHE: dict = {}
+
+
+def offline(step: str, gains=None):
+    """(per-axis metrics, (n,3) paper-frame trajectory) of `quadlink simulate` for this step, fly's gains."""
+    from quadlink.analysis import metrics
+    from quadlink.core.frames import flip_vec
+    from quadlink.core.params import load_airframe, load_gains
+    from quadlink.sim.closedloop import simulate
+    key = (step, None if gains is None else id(gains))
+    if key in _OFFLINE_CACHE:
+        return _OFFLINE_CACHE[key]
+    ned, yaw = parse_step(step)
+    g = gains or load_gains()
+    if g.function == "sign":
+        g = g.replace(function="sat")        # what `quadlink fly` flies attitude/rates with (--switch auto)
+    tgt = flip_vec(ned)
+    res = simulate(load_airframe(), g, tgt, 20.0, yaw_rad=math.radians(-(yaw or 0.0)))
+    m = metrics.sim_metrics(res)
+    traj = np.column_stack([res.col("x"), res.col("y"), res.col("z")])
+    _OFFLINE_CACHE[key] = (m, traj)
+    return m, traj
+
+
+def path_deviation(points, path) -> float:
+    """Max over points of the distance to the polyline `path` (both (n, 3))."""
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    worst = 0.0
+    for chunk in np.array_split(points, max(1, len(points) // 256)):
+        ap = chunk[:, None, :] - a[None, :, :]
+        tt = np.clip(np.einsum("kij,ij->ki", ap, ab) / L2, 0.0, 1.0)
+        d = ap - tt[..., None] * ab[None, :, :]
+        dist = np.sqrt(np.einsum("kij,kij->ki", d, d)).min(axis=1)
+        worst = max(worst, float(dist.max()))
+    return worst
+
+
+def _start(argv, **kw):
+    from quadlink.cli.procs import start
+    return start(argv, **kw)
+
+
+def _stop(p):
+    from quadlink.cli.procs import stop
+    if p is not None:
+        stop(p, timeout_s=5.0)
+
+
+def _free_port() -> int:
+    from quadlink.cli.procs import free_udp_port
+    return free_udp_port()
+
+
+def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
+    """Fly one case; returns its Outcome (not yet judged)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ned, yaw = parse_step(case.step)
+    cond = case.condition
+    lockstep = cond == "nominal"
+    port = _free_port()
+    py = sys.executable
+    vargv = [py, "-m", "sim_vehicle", "--autopilot", case.autopilot, "--quiet", *FAST_LAND[case.autopilot],
+             *case.vehicle_args]
+    fargv = [py, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned",
+             "--target", *(f"{v:g}" for v in ned), "--output", case.output, "--hold", "2", "--out", str(out_dir),
+             *case.fly_args]
+    if yaw is not None:
+        fargv += ["--yaw", f"{yaw:g}"]
+    if case.autopilot == "ardupilot":
+        fargv += ["--param", "GUID_OPTIONS=8"]
+    if lockstep:
+        vargv.append("--lockstep")
+    relay = None
+    veh_port = port
+    if cond == "slow":
+        fargv += ["--telemetry-hz", "50"]
+        veh_port = _free_port()
+        relay = _start([py, "-m", "testkit.impair", "--listen", f"127.0.0.1:{veh_port}", "--forward",
+                        f"127.0.0.1:{port}", "--delay", "20"])
+    vargv += ["--out", f"udpout:127.0.0.1:{veh_port}"]
+    stall = None
+    if cond.startswith("stall:"):
+        s, _, frac = cond[6:].partition("@")
+        stall = (float(s), float(frac or 0.5))
+    t0 = time.monotonic()
+    err_path = out_dir / "fly.stderr"
+    fly = veh = None
+    try:
+        with open(err_path, "wb") as ferr:
+            fly = _start(fargv, stdout=subprocess.DEVNULL, stderr=ferr)
+            time.sleep(0.3)
+            sim_root = os.environ.get("MATRIX_SIM_ROOT")    # fly against another checkout's sim_vehicle
+            veh = _start(vargv, env={"PYTHONPATH": sim_root}, cwd=sim_root) if sim_root else _start(vargv)
+            if stall is not None:
+                _stall_when_stepping(fly, err_path, case, stall, timeout_s)
+            try:
+                rc = fly.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                rc = None
+    finally:
+        _stop(fly)
+        _stop(veh)
+        _stop(relay)
+    o = Outcome(case, rc, wall_s=time.monotonic() - t0)
+    try:
+        o.metrics = json.loads((out_dir / "metrics.json").read_text())
+    except (OSError, ValueError):
+        o.metrics = {}
+    o.log_tail = "\n".join(err_path.read_text(errors="replace").splitlines()[-8:]) if err_path.exists() else ""
+    if stall is not None:
+        o.path_dev_m = _stall_deviation(out_dir, case, stall)
+    return o
+
+
+def _stall_when_stepping(fly, err_path: Path, case: Case, stall, timeout_s: float) -> None:
+    """SIGSTOP quadlink `frac` x the offline settling time after it logs the step start, for `dur` s."""
+    dur, frac = stall
+    m, _ = offline(case.step)
+    ts = [m[a]["settling_time_s"] for a in "xyz" if m[a].get("settling_time_s") and abs(m[a]["step"]) >= MOVING_M]
+    delay = frac * (max(ts) if ts else 3.0)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and fly.poll() is None:
+        if "-> step" in err_path.read_text(errors="replace"):
+            break
+        time.sleep(0.01)
+    else:
+        return
+    time.sleep(delay)
+    if fly.poll() is None:
+        os.kill(fly.pid, signal.SIGSTOP)
+        time.sleep(dur)
+        os.kill(fly.pid, signal.SIGCONT)
+
+
+def _stall_deviation(out_dir: Path, case: Case, stall) -> float | None:
+    """Max distance of the flown (telemetry) positions from the target path, step start to the end."""
+    try:
+        z = np.load(out_dir / "internals.npz")
+    except OSError:
+        return None
+    log, cols = z["log"], list(z["columns"])
+    t_step = float(z["t_step_s"])
+    if not math.isfinite(t_step) or log.shape[0] == 0:
+        return None
+    ph = log[:, cols.index("phase")]
+    from quadlink.offboard.loop import PHASE_CODE
+    keep = (log[:, 0] >= t_step) & np.isin(ph, [PHASE_CODE["step"], PHASE_CODE["hold"]])
+    rows = log[keep]
+    if rows.shape[0] == 0:
+        return None
+    start = rows[0, [cols.index("x"), cols.index("y"), cols.index("z")]]
+    pts = rows[:, [cols.index("x"), cols.index("y"), cols.index("z")]] - start
+    _, traj = offline(case.step)
+    return path_deviation(pts, traj - traj[0])
+
+
+def judge(o: Outcome, *, max_overshoot_pct: float = 5.0, max_settling_ratio: float = 1.6,
+          max_path_dev_m: float = 1.0) -> Outcome:
+    """Fill o.failures (empty = pass) and o.offline."""
+    m = o.metrics
+    off, _ = offline(o.case.step)
+    o.offline = {a: off[a] for a in "xyz"}
+    if o.rc != 0:
+        o.failures.append(f"exit {o.rc}: {m.get('reason') if m else o.log_tail[-300:]}")
+    if not m:
+        o.failures.append("no metrics.json")
+        return o
+    for a in "xyz":
+        fa, oa = m.get(a) or {}, off[a]
+        if abs(oa.get("step") or 0.0) < MOVING_M:
+            continue
+        if o.case.condition.startswith("stall:"):
+            continue                        # a frozen controller: the path is what is judged (below)
+        os_pct = fa.get("overshoot_pct")
+        if os_pct is None or os_pct > max_overshoot_pct:
+            o.failures.append(f"{a} overshoot {os_pct} % > {max_overshoot_pct:g} %")
+        ts, to = fa.get("settling_time_s"), oa.get("settling_time_s")
+        if ts is None or to is None or ts > max_settling_ratio * to:
+            o.failures.append(f"{a} settling {ts} s > {max_settling_ratio:g} x offline {to} s")
+    if o.case.condition.startswith("stall:"):
+        if o.path_dev_m is None or o.path_dev_m > max_path_dev_m:
+            o.failures.append(f"path deviation {o.path_dev_m} m > {max_path_dev_m:g} m")
+    return o
+
+
+def row(o: Outcome) -> dict:
+    m = o.metrics or {}
+    d = {"case": o.case.name, "ok": o.ok, "rc": o.rc, "wall_s": round(o.wall_s, 1)}
+    for a in "xyz":
+        fa, oa = m.get(a) or {}, o.offline.get(a) or {}
+        if abs(oa.get("step") or 0.0) < MOVING_M:
+            continue
+        d[f"{a}_os"] = fa.get("overshoot_pct")
+        ts, to = fa.get("settling_time_s"), oa.get("settling_time_s")
+        d[f"{a}_ts"] = ts
+        d[f"{a}_ratio"] = (ts / to) if ts and to else None
+    d["flips"] = m.get("max_flips_per_s")
+    d["path_dev_m"] = o.path_dev_m
+    d["failures"] = o.failures
+    return d
+
+
+def tmpdir(prefix="matrix-") -> Path:
+    return Path(tempfile.mkdtemp(prefix=prefix))
+
+
+def run_all(cases, out_root: Path, jobs: int = 1, progress=None) -> list:
+    """Fly cases (lockstep ones `jobs` at a time; real-time ones one at a time, alone) and judge them."""
+    out_root = Path(out_root)
+    results: list = [None] * len(cases)
+    lock = threading.Lock()
+
+    def work(i):
+        c = cases[i]
+        o = judge(run_case(c, out_root / c.name.replace("/", "_").replace(":", "-").replace("@", "at")))
+        with lock:
+            results[i] = o
+            if progress:
+                progress(o)
+
+    ls = [i for i, c in enumerate(cases) if c.condition == "nominal"]
+    rt = [i for i, c in enumerate(cases) if c.condition != "nominal"]
+    threads: list = []
+    for i in ls:
+        while len([t for t in threads if t.is_alive()]) >= max(1, jobs):
+            time.sleep(0.05)
+        t = threading.Thread(target=work, args=(i,))
+        t.start()
+        threads.append(t)
+    for t in threads:
+        t.join()
+    for i in rt:
+        work(i)
+    return results
