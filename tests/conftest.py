@@ -136,9 +136,16 @@ def _uses_processes(item) -> bool:
 
 
 def pytest_collection_modifyitems(config, items):
+    both = []
     for item in items:
-        if not any(item.get_closest_marker(k) for k in _KINDS):
+        kinds = {m.name for m in item.iter_markers() if m.name in _KINDS}
+        if not kinds:
             item.add_marker(pytest.mark.process if _uses_processes(item) else pytest.mark.unit)
+        elif len(kinds) > 1:
+            both.append(item.nodeid)
+    if both:          # `-m unit` would select them and the guard below would skip them: neither is true
+        raise pytest.UsageError("marked both unit and process (a module-level pytestmark counts): "
+                                + ", ".join(both))
 
 
 class _NotInUnitTest(AssertionError):

@@ -98,8 +98,7 @@ def test_vehicle_signing_timestamps_follow_the_clock_and_are_persisted(tmp_path)
         gcs.close()
 
 
-@pytest.mark.unit
-def test_signing_state_is_monotonic_and_follows_the_newest_valid_timestamp():
+def test_signing_state_is_monotonic_and_follows_the_newest_valid_timestamp():    # process, as its module
     """Item 2, the rules themselves: the outgoing timestamp is max(clock, last + 1, newest valid seen)."""
     t = [1_700_000_000.0]
     st = SigningState(KEY, clock=lambda: t[0])
