@@ -13,42 +13,24 @@ one ArduPilot group (sim_vehicle/services.py).
 """
 from __future__ import annotations
 
-from quadlink.link import mavlink as ml
+from quadlink.autopilots import ardupilot as _ap
+from quadlink.autopilots import px4 as _px4
 
 STREAMABLE = ("HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
               "ODOMETRY", "HIGHRES_IMU", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION", "GPS_RAW_INT",
               "BATTERY_STATUS", "VFR_HUD", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS")
-GPS_HZ = 10.0
-PX4_ONBOARD_HZ = {
-    "HEARTBEAT": 1.0, "ATTITUDE": 100.0, "ATTITUDE_QUATERNION": 50.0, "LOCAL_POSITION_NED": 30.0,
-    "GLOBAL_POSITION_INT": 50.0, "ODOMETRY": 30.0, "HIGHRES_IMU": 50.0, "SYS_STATUS": 5.0,
-    "EXTENDED_SYS_STATE": 5.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": GPS_HZ, "BATTERY_STATUS": 0.5,
-    "VFR_HUD": 10.0, "SERVO_OUTPUT_RAW": 10.0,
-}
-PX4_NORMAL_HZ = {
-    "HEARTBEAT": 1.0, "ATTITUDE": 15.0, "LOCAL_POSITION_NED": 1.0, "GLOBAL_POSITION_INT": 5.0, "SYS_STATUS": 1.0,
-    "EXTENDED_SYS_STATE": 1.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": 1.0, "BATTERY_STATUS": 0.5, "VFR_HUD": 4.0,
-    "SERVO_OUTPUT_RAW": 1.0,
-}
-# ArduPilot REQUEST_DATA_STREAM groups (which SRn_* parameter streams which message)
-AP_STREAMS = {
-    ml.MAV_DATA_STREAM_RAW_SENSORS: ("HIGHRES_IMU",),
-    ml.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE"),
-    ml.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
-    ml.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
-    ml.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "ATTITUDE_QUATERNION"),
-    ml.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
-    ml.MAV_DATA_STREAM_EXTRA3: ("BATTERY_STATUS", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS", "HOME_POSITION"),
-}
-AP_SR_DEFAULT_HZ = 1.0
-ARDUPILOT_HZ = {"HEARTBEAT": 1.0, **{n: AP_SR_DEFAULT_HZ for names in AP_STREAMS.values() for n in names}}
+# The default rates are the autopilots' own facts and live in their profiles (quadlink/autopilots: px4.py
+# ONBOARD_HZ / NORMAL_HZ, ardupilot.py STREAM_GROUPS / DEFAULT_HZ); the names below are kept for importers.
+GPS_HZ = _px4.GPS_HZ
+PX4_ONBOARD_HZ, PX4_NORMAL_HZ = _px4.ONBOARD_HZ, _px4.NORMAL_HZ
+AP_STREAMS = _ap.STREAM_GROUPS               # ArduPilot REQUEST_DATA_STREAM groups (which SRn_* streams what)
+AP_SR_DEFAULT_HZ = _ap.SR_DEFAULT_HZ
+ARDUPILOT_HZ = _ap.DEFAULT_HZ
 
 
-def default_rates(autopilot: str, link_index: int) -> dict:
-    """{message: Hz} a link starts with (missing = off)."""
-    if autopilot == "ardupilot":
-        return dict(ARDUPILOT_HZ)
-    return dict(PX4_ONBOARD_HZ if link_index == 0 else PX4_NORMAL_HZ)
+def default_rates(personality, link_index: int) -> dict:
+    """{message: Hz} a link starts with (missing = off): the personality's own (profile.default_stream_hz)."""
+    return personality.default_stream_hz(link_index)
 
 
 class Streams:

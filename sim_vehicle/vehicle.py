@@ -126,7 +126,7 @@ class Vehicle:
                 ln.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
                                  allow_unsigned=lambda mid: mid == RADIO_STATUS_ID, state=self.signing)
         # each personality's default stream rates; link 0 is PX4's onboard (offboard API) link (sim_vehicle.streams)
-        self._streams = {id(ln): Streams(default_rates(self.pers.name, i)) for i, ln in enumerate(self.links)}
+        self._streams = {id(ln): Streams(default_rates(self.pers, i)) for i, ln in enumerate(self.links)}
         self._name_by_id = {getattr(ml, "MAVLINK_MSG_ID_" + n): n for n in DEFAULT_HZ}
         c, s, ms = self.commands, self.services, self.missions
         self.handlers = {

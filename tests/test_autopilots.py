@@ -222,6 +222,9 @@ class TestPilot(AutopilotProfile):
             b |= ml.MAV_MODE_FLAG_GUIDED_ENABLED
         return b | (ml.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
 
+    def default_stream_hz(self, link_index):
+        return {"HEARTBEAT": 1.0, "ATTITUDE": 50.0, "LOCAL_POSITION_NED": 50.0, "EXTENDED_SYS_STATE": 2.0}
+
     def landed_disarm_delay_s(self, params):
         return 1.0
 

@@ -33,6 +33,19 @@ REPORTED_AS = {**{b: m for m, b in BEHAVIOUR.items()}, "TAKEOFF": "GUIDED"}
 _ARMABLE = {NUMBERS[m] for m in ("STABILIZE", "ALT_HOLD", "GUIDED", "LOITER", "POSHOLD", "GUIDED_NOGPS")}
 _GUIDED_LIKE = ("GUIDED", "GUIDED_NOGPS", "TAKEOFF", "HOLD", "RTL", "LAND", "POSHOLD", "BRAKE")
 GUID_OPTIONS_THRUST = 8                                 # GUID_OPTIONS bit 3
+# Telemetry (libraries/GCS_MAVLink/GCS_MAVLink_Parameters.cpp): every SRn_* stream group defaults to 1 Hz on
+# every link until a ground station asks for more (REQUEST_DATA_STREAM per group, or SET_MESSAGE_INTERVAL).
+STREAM_GROUPS = {
+    ml.MAV_DATA_STREAM_RAW_SENSORS: ("HIGHRES_IMU",),
+    ml.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE"),
+    ml.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
+    ml.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    ml.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE", "ATTITUDE_QUATERNION"),
+    ml.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+    ml.MAV_DATA_STREAM_EXTRA3: ("BATTERY_STATUS", "ODOMETRY", "ACTUATOR_OUTPUT_STATUS", "HOME_POSITION"),
+}
+SR_DEFAULT_HZ = 1.0
+DEFAULT_HZ = {"HEARTBEAT": 1.0, **{n: SR_DEFAULT_HZ for names in STREAM_GROUPS.values() for n in names}}
 
 
 class ArduPilot(AutopilotProfile):
@@ -124,6 +137,9 @@ class ArduPilot(AutopilotProfile):
         if armed:
             b |= ml.MAV_MODE_FLAG_SAFETY_ARMED
         return b
+
+    def default_stream_hz(self, link_index):
+        return dict(DEFAULT_HZ)
 
     def landed_disarm_delay_s(self, params):
         return 0.5

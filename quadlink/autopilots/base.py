@@ -172,6 +172,11 @@ class AutopilotProfile:
         a, b, c = self.sw_version
         return (a << 24) | (b << 16) | (c << 8) | ml.FIRMWARE_VERSION_TYPE_OFFICIAL
 
+    def default_stream_hz(self, link_index: int) -> dict[str, float]:
+        """{message name: Hz} this autopilot streams on its link number link_index before anyone asks (missing:
+        off); sim_vehicle starts each link with it (sim_vehicle/streams.py)."""
+        raise NotImplementedError
+
     def landed_disarm_delay_s(self, params) -> float:
         """How long after touchdown the vehicle disarms; params: sim_vehicle's ParamTable (SI keys)."""
         raise NotImplementedError

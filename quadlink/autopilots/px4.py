@@ -30,6 +30,22 @@ AUTO_SUB_NAMES = {getattr(mavutil, k): k[len("PX4_CUSTOM_SUB_MODE_AUTO_"):] for 
 # sim_vehicle behaviour -> the pymavlink px4_map mode it reports
 REPORTED_AS = {"HOLD": "LOITER", "TAKEOFF": "TAKEOFF", "LAND": "LAND", "RTL": "RTL", "OFFBOARD": "OFFBOARD",
                "POSCTL": "POSCTL", "ALTCTL": "ALTCTL"}
+# Default stream rates (src/modules/mavlink/mavlink_main.cpp, Mavlink::configure_streams_to_default): PX4 SITL
+# starts its offboard API link (udp 14540) in MAVLINK_MODE_ONBOARD and its GCS link (udp 14550) in
+# MAVLINK_MODE_NORMAL; sim_vehicle's first --out link is the onboard one, every further one a normal link.
+# "unlimited" (GPS_RAW_INT on ONBOARD: every new GPS sample) is the simulated GPS rate, 10 Hz.
+GPS_HZ = 10.0
+ONBOARD_HZ = {
+    "HEARTBEAT": 1.0, "ATTITUDE": 100.0, "ATTITUDE_QUATERNION": 50.0, "LOCAL_POSITION_NED": 30.0,
+    "GLOBAL_POSITION_INT": 50.0, "ODOMETRY": 30.0, "HIGHRES_IMU": 50.0, "SYS_STATUS": 5.0,
+    "EXTENDED_SYS_STATE": 5.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": GPS_HZ, "BATTERY_STATUS": 0.5,
+    "VFR_HUD": 10.0, "SERVO_OUTPUT_RAW": 10.0,
+}
+NORMAL_HZ = {
+    "HEARTBEAT": 1.0, "ATTITUDE": 15.0, "LOCAL_POSITION_NED": 1.0, "GLOBAL_POSITION_INT": 5.0, "SYS_STATUS": 1.0,
+    "EXTENDED_SYS_STATE": 1.0, "HOME_POSITION": 0.5, "GPS_RAW_INT": 1.0, "BATTERY_STATUS": 0.5, "VFR_HUD": 4.0,
+    "SERVO_OUTPUT_RAW": 1.0,
+}
 _AUTO_FLAGS = ml.MAV_MODE_FLAG_AUTO_ENABLED | ml.MAV_MODE_FLAG_GUIDED_ENABLED | ml.MAV_MODE_FLAG_STABILIZE_ENABLED
 
 
@@ -143,6 +159,9 @@ class PX4(AutopilotProfile):
         else:                                   # POSCTL / ALTCTL
             b |= ml.MAV_MODE_FLAG_STABILIZE_ENABLED | ml.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
         return b
+
+    def default_stream_hz(self, link_index):
+        return dict(ONBOARD_HZ if link_index == 0 else NORMAL_HZ)
 
     def landed_disarm_delay_s(self, params):
         return params["disarm_land"]           # COM_DISARM_LAND
