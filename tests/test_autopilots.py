@@ -120,6 +120,18 @@ def test_every_profile_exposes_the_same_attributes():
             assert isinstance(p.custom_mode(behaviour), int)     # every behaviour it names, it can report
 
 
+def test_every_profile_implements_every_profile_method():
+    import inspect
+    base = autopilots.AutopilotProfile
+    abstract = [n for n, f in vars(base).items() if callable(f) and "raise NotImplementedError" in inspect.getsource(f)]
+    assert {"mode_name", "custom_mode", "decode_mode", "default_stream_hz", "takeoff_alt_m"} <= set(abstract)
+    for p in autopilots.profiles():
+        missing = [n for n in abstract if getattr(type(p), n) is getattr(base, n)]
+        assert not missing, f"{p.name} does not implement {missing}"
+        rates = p.default_stream_hz(0)
+        assert rates["HEARTBEAT"] == 1.0 and all(hz > 0 for hz in rates.values())
+
+
 def test_register_refuses_incomplete_or_clashing_profiles():
     class Half(autopilots.AutopilotProfile):
         name = "half"
