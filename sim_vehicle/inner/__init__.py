@@ -4,8 +4,10 @@
       -> InnerLoop.set_command: NED quaternion / FRD rates (quadlink.core.frames), thrust / thrust_max (0..1)
       -> PX4Inner (sim_vehicle.inner.px4) or ArduPilotInner (sim_vehicle.inner.ardupilot): ESC commands 0..1
       -> PlantMotors (sim_vehicle.inner.motors): rotor speeds with the motor lag -> Physics
-Runs every physics step (1 kHz), on the true attitude and body rates (the autopilot's own estimator is not
-modelled: its attitude estimate is taken as exact). Parameters: sim_vehicle.inner.params.
+Runs at RATE_HZ = 500 Hz (every second physics step at 1 kHz; PX4's rate loop runs on each gyro sample, 400 Hz
+by default (IMU_GYRO_RATEMAX), ArduCopter at SCHED_LOOP_RATE 400 Hz), holding its ESC commands in between; the
+motors are integrated every physics step. It sees the true attitude and body rates (the autopilot's attitude
+estimate is taken as exact). Parameters: sim_vehicle.inner.params.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from sim_vehicle.inner.motors import PlantMotors, hover_throttle
 from sim_vehicle.inner.params import AIRFRAME_VALUES, AP_ROWS, PLANT_ROWS, PX4_ROWS
 from sim_vehicle.inner.px4 import PX4Inner
 
+RATE_HZ = 500.0
 INNER_LOOPS = ("autopilot", "paper")        # --inner-loop: the personality's own, or the paper's SMC twin
 _CLASSES = {"px4": PX4Inner, "ardupilot": ArduPilotInner}
 
@@ -46,10 +49,13 @@ def hover_for(autopilot: str, airframe, g) -> float:
 class InnerLoop:
     """One personality's inner loop + the plant motors, attached to sim_vehicle.physics.Physics."""
 
-    def __init__(self, autopilot: str, step_s: float):
+    def __init__(self, autopilot: str, step_s: float, rate_hz: float = RATE_HZ):
         self.autopilot = autopilot
-        self.ctl = make_controller(autopilot, step_s)
+        self.every = max(1, int(round(1.0 / (rate_hz * step_s))))     # physics steps per controller step
+        self.ctl = make_controller(autopilot, step_s * self.every)
         self.step_s = step_s
+        self._k = 0
+        self._commands = [0.0] * 4
         self.motors = PlantMotors(1.0, 0.5, 0.02, step_s)
         self.active = False
         self.target = ("attitude", (1.0, 0.0, 0.0, 0.0))
@@ -83,12 +89,15 @@ class InnerLoop:
             self.ctl.start(q, gyro)
             self.motors.start(physics.w)
             self.active = True
+            self._k = 0
 
     def step(self, physics) -> list:
         """Rotor speed commands [rad/s] for the next physics step."""
-        q, gyro = measured(physics.x)
-        c = self.ctl.step(q, gyro, self.target, self.thrust, physics.landed)
-        return self.motors.step(c)
+        if self._k % self.every == 0:
+            q, gyro = measured(physics.x)
+            self._commands = self.ctl.step(q, gyro, self.target, self.thrust, physics.landed)
+        self._k += 1
+        return self.motors.step(self._commands)
 
 
 def param_rows(autopilot_attr: str):

@@ -61,7 +61,7 @@ def _gain(vec, sp, lo, hi):
 def _desaturate(sp, vec, increase_only=False, lo=0.0, hi=1.0):
     """desaturateActuators: apply the gain, then half of a second gain (near-symmetric limits)."""
     g = _gain(vec, sp, lo, hi)
-    if increase_only and g < 0.0:
+    if g == 0.0 or (increase_only and g < 0.0):      # nothing saturated (the usual case): nothing to do
         return
     for i in range(4):
         sp[i] += g * vec[i]

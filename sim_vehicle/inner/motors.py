@@ -62,6 +62,8 @@ class PlantMotors:
         self.tau_s = tau_s
         self._lag = 1.0 - math.exp(-step_s / tau_s) if tau_s > 0.0 else 1.0
         self.w = [0.0] * 4
+        self._last_commands = None
+        self._targets = [0.0] * 4
 
     def start(self, w_now) -> None:
         """Continue from the rotor speeds the vehicle has now (no jump when the inner loop takes over)."""
@@ -71,9 +73,12 @@ class PlantMotors:
         return self.omega_max * math.sqrt(quadratic_thrust(_clip01(c), self.fac))
 
     def step(self, commands) -> list:
-        lag, w = self._lag, self.w
+        if commands is not self._last_commands:          # the steady speeds change only with the commands
+            self._last_commands = commands
+            self._targets = [self.steady_speed(c) for c in commands]
+        lag, w, tgt = self._lag, self.w, self._targets
         for i in range(4):
-            w[i] += lag * (self.steady_speed(commands[i]) - w[i])
+            w[i] += lag * (tgt[i] - w[i])
         return list(w)
 
 
