@@ -87,6 +87,7 @@ class SMCController:
                                      g.jerk_filter_s)
         self.shape_z = StepShaper(g.speed_max_z_m_s, az_up, self.dt, ops, shaped, g.jerk_filter_s, az_dn)
         self.accel_z_up, self.accel_z_down = az_up, az_dn
+        self.ceiling = 1.0                   # attitude-priority share of the thrust ceiling (update_position)
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
         self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
         self.filt_theta = CommandFilter(wn, zeta, self.dt, ops=ops)
@@ -123,6 +124,7 @@ class SMCController:
         self.filt_psi.reset(state[PSI])
         for law in self.loop.values():
             law.reset()
+        self.ceiling = 1.0                   # attitude-priority share of the thrust ceiling (update_position)
         if self.observe:
             self.obs_tr.reset(state)
             self.obs_att.reset(state)
@@ -194,6 +196,14 @@ class SMCController:
         if observe:                                              # cancel the estimated disturbance
             ax, ay = ax - dxh, ay - dyh
         # exact thrust-direction inversion with tilt and thrust limits
+        if observe:
+            # the z feedback may not take the thrust the x/y reference was budgeted (its planned acceleration
+            # plus the disturbance estimate): otherwise a vehicle that lags its climb leaves x/y no tilt at all,
+            # the horizontal error grows while the reference runs on, and the catch-up overshoots
+            ah_ff = ops.sqrt(axr * axr + ayr * ayr) + ops.sqrt(dxh * dxh + dyh * dyh)
+            fz_top = ops.sqrt(ops.maximum(f_max * f_max - ah_ff * ah_ff, 0.25 * gz * gz))
+            fz_top = ops.minimum(fz_top, f_max)
+            az = ops.minimum(az, fz_top - gz)
         fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
         lead = getattr(shz, "lead_accel_m_s2", None)              # offboard: z reference delayed by the
         if lead is not None:                                      # inner-loop lag (offboard/inner.py): the
@@ -212,7 +222,10 @@ class SMCController:
         k_att = g.ceiling_attitude_gain_s_rad
         if not (isinstance(k_att, float) and k_att == 0.0):     # attitude priority by feedback (params.py)
             s_att = ops.maximum(ops.fabs(self.s[0]), ops.fabs(self.s[1]))      # last tick's s2, s4
-            u1_max = u1_max * ops.clip(1.0 - k_att * s_att / g.thrust_ceiling_fraction, CEILING_MIN, 1.0)
+            want = ops.clip(1.0 - k_att * s_att / g.thrust_ceiling_fraction, CEILING_MIN, 1.0)
+            # fast attack, slow release
+            self.ceiling = ops.minimum(want, self.ceiling + self.dt * g.ceiling_recovery_1_s)
+            u1_max = u1_max * self.ceiling
         if observe:                                  # kappa_hat: the thrust the model believes is kappa x real
             u1 = ops.clip(c.mass_kg * (gz + az) / (cc * kappa), 0.0, u1_max)
             self.obs_tr.predict(state, u1)

@@ -146,6 +146,9 @@ class Gains:
     # attitude sliding variable (max |s2|, |s4|), so rotors clipped by a real w_max below the model's come back
     # under it and the torque differential returns; 0 = off
     ceiling_attitude_gain_s_rad: float = _spec("reference", _non_negative, default=0.0)
+    # ... and comes back up at most this fast [share of the full thrust per s] (fast attack, slow release: the
+    # ceiling remembers a real w_max found below the model's instead of clipping the rotors again)
+    ceiling_recovery_1_s: float = _spec("reference", default=1.0)
     # the sliding law and its parameters (quadlink/control/laws.py, observer.py; docs/control.md "Robust laws").
     # Defaults: the paper's law, so a gains file without [law] flies exactly as before.
     law: str = field(default="paper", metadata={"section": "law", "kind": str, "choices": LAW_CHOICES})

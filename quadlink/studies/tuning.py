@@ -58,6 +58,7 @@ SPACE = (
 RESERVE_SPACE = (
     ("thrust_ceiling", ("thrust_ceiling_fraction",), 0.6, 1.0),
     ("ceiling_attitude_gain", ("ceiling_attitude_gain_s_rad",), 0.01, 2.0),
+    ("ceiling_recovery", ("ceiling_recovery_1_s",), 0.02, 20.0),
 )
 OBSERVER_SPACE = (
     ("observer_z", ("observer_z_rad_s",), 2.0, 40.0),
@@ -175,8 +176,8 @@ def evaluate_chunk(item) -> dict:
 
 OBJECTIVES = ("settling", "nominal-settling", "population")
 # objective "population": the goals -- nominal settling <= 1.3x its bound, the set's settling <= 1.6x the
-# *nominal* vehicle's bound -- as one score max(nominal ratio / 1.3, set ratio to the nominal bound / 1.6)
-NOMINAL_GOAL, POPULATION_GOAL = 1.3, 1.6
+# *nominal* vehicle's bound -- as one score max(nominal ratio / 1.3, set p90 of settling / nominal bound / 1.6)
+NOMINAL_GOAL, POPULATION_GOAL, POPULATION_QUANTILE = 1.3, 1.6, 0.9
 
 
 def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
@@ -191,8 +192,13 @@ def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     ratio = ev["settling"] / bounds[None, :, :]
     if objective == "population":
-        pop = ev["settling"] / bounds[None, :1, :]
-        r = np.concatenate([ratio[:, :1, :] / NOMINAL_GOAL, pop / POPULATION_GOAL], axis=1)
+        # the set's p90 per axis, not its worst vehicle: the heaviest, weakest draws (T/W ~ 1.3) cannot reach
+        # 1.6x the nominal bound at all, and a max would tune the gains for them alone
+        pop = ev["settling"][:, 1:, :] / bounds[None, :1, :]
+        pop = np.where(np.isfinite(pop), pop, np.inf)
+        q = np.quantile(pop, POPULATION_QUANTILE, axis=1, method="higher")[:, None, :] if pop.shape[1] else \
+            np.zeros_like(ratio[:, :1, :])
+        r = np.concatenate([ratio[:, :1, :] / NOMINAL_GOAL, q / POPULATION_GOAL], axis=1)
     else:
         r = ratio if objective == "settling" else ratio[:, :1, :]
     worst = np.where(np.isfinite(r), r, np.inf).max(axis=(1, 2))
