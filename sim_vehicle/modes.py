@@ -145,7 +145,7 @@ class FlightControl:
             self._active = None
             return (idle,) * 4
         self._t_s = t_us * 1e-6
-        u = self._control(mode, x, t_us)
+        u = self._control(mode, VehicleState.from_model(x, self._t_s, ph.omega_rel), t_us)
         if not isinstance(u, (BodyWrench, ThrustAttitude, ThrustRates)):
             u = BodyWrench(u[0], (u[1], u[2], u[3]))
         if v.physics.own_inner_loop:     # the backend allocates (sim_vehicle.backend): wrench, or its own inner loop
@@ -174,14 +174,14 @@ class FlightControl:
             return thrust <= self.c.mass_kg * self.c.gravity_m_s2
         return True
 
-    def _start(self, key, x, target, yaw):
-        """Restart the controller at the current state when what it tracks changes."""
+    def _start(self, key, st, target, yaw):
+        """Restart the controller at the current state `st` (VehicleState) when what it tracks changes."""
         ref = Reference((target[0], target[1], target[2]), yaw_rad=yaw)
         if self._active != key:
             self._active = key
-            self.ctl.reset(VehicleState.from_model(x, self._t_s), ref)
+            self.ctl.reset(st, ref)
             if self.smc is not self.ctl:               # the SMC stages (level / climb-rate paths) restart too
-                self.smc.start(x, target, yaw)
+                self.smc.start(st.model_view(), target, yaw)
             self._target = list(target)
             self._yaw = yaw
         self._ref = ref
@@ -190,107 +190,115 @@ class FlightControl:
         """A new target for the running controller (no restart)."""
         self._ref = Reference((x, y, z), yaw_rad=yaw)
 
-    def _fly(self, x, om):
+    def _fly(self, st):
         """One tick of the position controller through the Controller protocol -> BodyWrench."""
-        return self.ctl.update(VehicleState.from_model(x, self._t_s, om), self._ref, self._t_s)
+        return self.ctl.update(st, self._ref, st.t_s)
 
-    def _hold_here(self, key, x):
+    @staticmethod
+    def _here(st):
+        """The current position and heading (x, y, z), psi of a VehicleState."""
+        return st.position_m, st.attitude_rad[2]
+
+    def _hold_here(self, key, st):
         if self.reposition is not None:              # MAV_CMD_DO_REPOSITION: hold there instead
             tgt, yaw = self.reposition
             self.reposition = None
             self._active = None
-            self._start(key, x, tgt, x[4] if yaw is None else yaw)
+            self._start(key, st, tgt, st.attitude_rad[2] if yaw is None else yaw)
         elif self._active != key:
-            self._start(key, x, (x[8], x[10], x[6]), x[4])
+            self._start(key, st, *self._here(st))
         else:
             self._aim(*self._target, self._yaw)
 
-    def _control(self, mode, x, t_us):
-        om = self.v.physics.omega_rel
+    def _control(self, mode, st, t_us):
         v = self.v
+        (px, py, pz), psi = self._here(st)
         if mode == "TAKEOFF":
             if self._active != "takeoff":
-                self._start("takeoff", x, (x[8], x[10], self.takeoff_alt), x[4])
-            if abs(x[6] - self.takeoff_alt) < 0.15 and abs(x[7]) < 0.25:
+                self._start("takeoff", st, (px, py, self.takeoff_alt), psi)
+            if abs(pz - self.takeoff_alt) < 0.15 and abs(st.velocity_m_s[2]) < 0.25:
                 v.statustext(6, "Takeoff complete")
                 self.set_mode(v.pers.after_takeoff_mode, "takeoff complete")
-                self._start("hold", x, (x[8], x[10], self.takeoff_alt), x[4])
-            return self._fly(x, om)
+                self._start("hold", st, (px, py, self.takeoff_alt), psi)
+            return self._fly(st)
         if mode == "LAND":
             if self._active != "land":
-                self._start("land", x, (x[8], x[10], x[6]), x[4])
-            self._descend(x)
-            return self._fly(x, om)
+                self._start("land", st, (px, py, pz), psi)
+            self._descend(st)
+            return self._fly(st)
         if mode == "RTL":
-            return self._rtl(x, om)
+            return self._rtl(st)
         if mode in OFFBOARD_MODES:
-            return self._offboard(x, om, t_us)
-        self._hold_here("hold", x)
-        return self._fly(x, om)
+            return self._offboard(st, t_us)
+        self._hold_here("hold", st)
+        return self._fly(st)
 
-    def _descend(self, x):
+    def _descend(self, st):
+        z = st.position_m[2]
         tz = max(self._target[2] - self.v.params["land_speed"] * self.dt, -1.0)
-        if tz > x[6] + 1.0:      # don't let the target run away above a vehicle that sinks faster
-            tz = x[6] + 1.0
+        if tz > z + 1.0:         # don't let the target run away above a vehicle that sinks faster
+            tz = z + 1.0
         self._target[2] = tz
         self._aim(self._target[0], self._target[1], tz, self._yaw)
 
-    def _rtl(self, x, om):
+    def _rtl(self, st):
         alt = max(self.v.params["rtl_alt"], 1.0)
+        (px, py, pz), psi = self._here(st)
         if self.rtl_phase == "climb":
             if self._active != "rtl_climb":
-                self._start("rtl_climb", x, (x[8], x[10], max(x[6], alt)), x[4])
-            if abs(x[6] - self._target[2]) < 0.3:
+                self._start("rtl_climb", st, (px, py, max(pz, alt)), psi)
+            if abs(pz - self._target[2]) < 0.3:
                 self.rtl_phase = "return"
         if self.rtl_phase == "return":
             if self._active != "rtl_return":
-                self._start("rtl_return", x, (0.0, 0.0, max(x[6], alt)), x[4])
-            if math.hypot(x[8], x[10]) < 0.3 and math.hypot(x[9], x[11]) < 0.3:
+                self._start("rtl_return", st, (0.0, 0.0, max(pz, alt)), psi)
+            vel = st.velocity_m_s
+            if math.hypot(px, py) < 0.3 and math.hypot(vel[0], vel[1]) < 0.3:
                 self.rtl_phase = "land"
                 self.v.statustext(6, "RTL: landing at home")
         if self.rtl_phase == "land":
             if self._active != "rtl_land":
-                self._start("rtl_land", x, (0.0, 0.0, x[6]), x[4])
-            self._descend(x)
-        return self._fly(x, om)
+                self._start("rtl_land", st, (0.0, 0.0, pz), psi)
+            self._descend(st)
+        return self._fly(st)
 
-    def _offboard(self, x, om, t_us):
+    def _offboard(self, st, t_us):
         ctl, sp = self.smc, self.setpoint             # ctl: the SMC stages for attitude / rate / climb setpoints
+        x, om = st.model_view(), st.omega_rel_rad_s   # (the stages work on the model's list)
+        pos, psi = self._here(st)
         if sp is None:
-            self._hold_here("hold", x)
-            return self._fly(x, om)
+            self._hold_here("hold", st)
+            return self._fly(st)
         if self.guided_timed_out:                    # ArduPilot GUID_TIMEOUT: level, hold altitude
             if self._active != "level":
-                self._start("level", x, (x[8], x[10], x[6]), x[4])
+                self._start("level", st, pos, psi)
             _phi, _th, _psi, u1 = ctl.update_position(x)
             return ctl.update_attitude(x, om, 0.0, 0.0, self._yaw, u1)
         kind = sp.kind
         if kind == "position":
-            yaw = self._yaw_from(sp, x)
-            self._start("pos", x, sp.pos, yaw)
-            return self._fly(x, om)
+            yaw = self._yaw_from(sp, st)
+            self._start("pos", st, sp.pos, yaw)
+            return self._fly(st)
         if kind == "velocity":
             if self._active != "vel":
-                self._start("vel", x, (x[8], x[10], x[6]), x[4])
+                self._start("vel", st, pos, psi)
             dt = self.dt
             t = self._target
-            t[0] += sp.vel[0] * dt
-            t[1] += sp.vel[1] * dt
-            t[2] += sp.vel[2] * dt
-            # keep the carrot within 2 m of the vehicle so a blocked climb (ground) cannot wind up
-            for i, k in ((0, 8), (1, 10), (2, 6)):
-                t[i] = min(max(t[i], x[k] - 2.0), x[k] + 2.0)
-            self._yaw = self._yaw_from(sp, x)
+            for i in range(3):
+                # integrate the velocity into the carrot, kept within 2 m of the vehicle so a blocked climb
+                # (ground) cannot wind up
+                t[i] = min(max(t[i] + sp.vel[i] * dt, pos[i] - 2.0), pos[i] + 2.0)
+            self._yaw = self._yaw_from(sp, st)
             self._aim(t[0], t[1], t[2], self._yaw)
-            return self._fly(x, om)
+            return self._fly(st)
         if kind == "actuator":
             self._active = None
             return sp.u
         if sp.climb_rate is not None:                # ArduPilot: thrust as climb rate
             if self._active != "climb":
-                self._start("climb", x, (x[8], x[10], x[6]), x[4])
-            self._target[2] = min(max(self._target[2] + sp.climb_rate * self.dt, x[6] - 2.0), x[6] + 2.0)
-            ctl.set_target(x[8], x[10], self._target[2], x[4])
+                self._start("climb", st, pos, psi)
+            self._target[2] = min(max(self._target[2] + sp.climb_rate * self.dt, pos[2] - 2.0), pos[2] + 2.0)
+            ctl.set_target(pos[0], pos[1], self._target[2], psi)
             _phi, _th, _psi, u1 = ctl.update_position(x)
         else:
             u1 = sp.thrust_N
@@ -303,13 +311,13 @@ class FlightControl:
             return ctl.update_attitude(x, om, sp.att[0], sp.att[1], sp.att[2], u1)
         return ctl.update_rates(x, om, sp.rates[0], sp.rates[1], sp.rates[2], u1)
 
-    def _yaw_from(self, sp, x):
+    def _yaw_from(self, sp, st):
         if sp.yaw is not None:
             return sp.yaw
         if sp.yaw_rate is not None:
             self._yaw = self._yaw + sp.yaw_rate * self.dt
             return self._yaw
-        return self._yaw if self._active else x[4]
+        return self._yaw if self._active else st.attitude_rad[2]
 
     # ------------------------------------------------------------------ failsafes
     def _failsafes(self, t_us):

@@ -188,7 +188,7 @@ def test_vehicle_onboard_step_is_the_offline_control_step(name):
         fc._active = None
         got = []
         orig = fc._fly
-        fc._fly = lambda x, om: got.append((list(x), om, fc._t_s, orig(x, om))) or got[-1][3]
+        fc._fly = lambda st: got.append((list(st.model_view()), st.omega_rel_rad_s, st.t_s, orig(st))) or got[-1][3]
         for _ in range(60):
             v.advance_period()
         assert len(got) >= 50
