@@ -10,6 +10,8 @@ BIN := $(VENV)/bin
 HASH := $(shell cat pyproject.toml | sha1sum | cut -c1-12)
 BASE := $(VENV)/.installed-base-$(HASH)
 TEST := $(VENV)/.installed-test-$(HASH)
+# --no-compile: pip would byte-compile every installed file (matplotlib, numpy, MAVProxy's GUI stack), half of the
+# install's CPU; Python compiles what is imported on first use instead.
 # pytest-xdist workers: 2 (the machine has 2 cores; every port is picked free, so tests may run side by side)
 WORKERS ?= 2
 
@@ -17,11 +19,11 @@ WORKERS ?= 2
 
 $(BASE): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q -e .
+	$(BIN)/python -m pip install -q --no-compile -e .
 	rm -f $(VENV)/.installed-base-*; touch $(BASE)
 
 $(TEST): $(BASE)
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q --no-compile -e '.[test]'
 	rm -f $(VENV)/.installed-test-*; touch $(TEST)
 
 demo: $(BASE)
