@@ -10,7 +10,7 @@ import math
 import select
 import time
 
-from quadlink.control.protocol import BodyWrench, Reference, ThrustAttitude
+from quadlink.control.protocol import BodyWrench, Reference
 from quadlink.core.mixer import mix
 from quadlink.core.state import VehicleState
 from quadlink.core.model import PSI, VZ, Z
@@ -374,15 +374,11 @@ class EventLoop:
         cmd = ctl.update(VehicleState.from_model(st, t_eff, self.omega), ref, t_eff)
         iv = dict(zip(ctl.internals_names, ctl.internals_values()))
         nan = math.nan
+        msg = enc.fill(t_ms, cmd)            # the flight output's encoder (quadlink.outputs; stage = cmd's type)
         if type(cmd) is BodyWrench:
             u = (cmd.thrust_N,) + tuple(cmd.torque_N_m)
-            msg = enc.actuator(t_ms * 1000, u)
         else:
             u = (cmd.thrust_N, iv.get("U2_N_m", nan), iv.get("U3_N_m", nan), iv.get("U4_N_m", nan))
-            if type(cmd) is ThrustAttitude:
-                msg = enc.attitude(t_ms, *cmd.attitude_rad, cmd.thrust_N)
-            else:
-                msg = enc.rates(t_ms, *cmd.rates_rad_s, cmd.thrust_N)
         w = mix(u[0], *(0.0 if v != v else v for v in u[1:]), self.coeffs)
         self.omega = w[1] + w[3] - w[0] - w[2]
         self.last_msg = msg
