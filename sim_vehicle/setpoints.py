@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from quadlink import outputs
 from quadlink.control.protocol import BodyWrench, ThrustAttitude
-from quadlink.core.frames import flip_vec, yaw_ned_from_paper
+from quadlink.core.frames import flip_vec, yaw_ned_from_paper, yaw_paper_from_ned, yaw_rate_paper_from_ned
 
 MAX_ABS_POS_M = 10_000.0
 MAX_ABS_VEL_M_S = 100.0
@@ -90,11 +90,11 @@ def position_target(m, state, profile) -> Setpoint:
     if not tm & 1024:
         if not _finite(m.yaw):
             raise Rejected("yaw not finite")
-        sp.yaw = -m.yaw
+        sp.yaw = yaw_paper_from_ned(m.yaw)
     if not tm & 2048:
         if not _finite(m.yaw_rate) or abs(m.yaw_rate) > MAX_ABS_RATE_RAD_S:
             raise Rejected("yaw_rate not finite or too large")
-        sp.yaw_rate = -m.yaw_rate
+        sp.yaw_rate = yaw_rate_paper_from_ned(m.yaw_rate)
     return sp
 
 

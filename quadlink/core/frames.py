@@ -161,6 +161,11 @@ def yaw_paper_from_ned(yaw: float) -> float:
     return wrap_pi(-yaw)
 
 
+def yaw_rate_paper_from_ned(r: float) -> float:
+    """A yaw rate about NED/FRD down -> about the paper's up axis (and back: the map is an involution)."""
+    return -r
+
+
 def up_from_down(d):
     """A NED down component (D, or a down speed) -> the same quantity positive up (altitude, climb rate)."""
     return -d
