@@ -127,7 +127,11 @@ class PX4Inner:
         self.att.set_gains((g("mc_roll_p"), g("mc_pitch_p"), g("mc_yaw_p")), g("mc_yaw_weight"),
                            (rad(g("mc_rollrate_max")), rad(g("mc_pitchrate_max")), rad(g("mc_yawrate_max"))))
         ax = ("mc_rollrate", "mc_pitchrate", "mc_yawrate")
-        self.rate.set_gains(*(tuple(g(f"{a}_{s}") for a in ax) for s in ("p", "i", "d", "ff", "k")),
+
+        def per_axis(s):
+            return tuple(g(f"{a}_{s}") for a in ax)
+
+        self.rate.set_gains(per_axis("p"), per_axis("i"), per_axis("d"), per_axis("ff"), per_axis("k"),
                             (g("mc_rr_int_lim"), g("mc_pr_int_lim"), g("mc_yr_int_lim")))
         self.gyro_lpf.alpha = lpf_alpha(g("imu_gyro_cutoff"), self.dt)
         self.accel_lpf.alpha = lpf_alpha(g("imu_dgyro_cutoff"), self.dt)

@@ -7,6 +7,7 @@ thrust, setpoints at 250 Hz, physics at 1 kHz; printed: time to 63 % and 90 % an
 from __future__ import annotations
 
 import math
+import sys
 
 from quadlink.control.protocol import ThrustAttitude
 from quadlink.core.model import PHI, PSI, hover_state
@@ -54,14 +55,15 @@ def step_response(autopilot: str, axis: int, step_rad: float, vals: dict, second
 
 
 def main() -> None:
-    print("| personality | gains | 10 deg roll: t63 / t90 / overshoot | 30 deg yaw: t63 / t90 / overshoot |")
-    print("|---|---|---|---|")
+    out = sys.stdout.write
+    out("| personality | gains | 10 deg roll: t63 / t90 / overshoot | 30 deg yaw: t63 / t90 / overshoot |\n")
+    out("|---|---|---|---|\n")
     for ap in ("px4", "ardupilot"):
         for label, vals in (("shipped defaults", values(None, thr_mdl_fac=0.5)), ("OS4 airframe values", values("OS4"))):
             r = step_response(ap, PHI, math.radians(10.0), vals)
             y = step_response(ap, PSI, math.radians(30.0), vals, 5.0)
-            print(f"| {ap} | {label} | {r[0]:.3f} s / {r[1]:.3f} s / {r[2]:.1f} % "
-                  f"| {y[0]:.3f} s / {y[1]:.3f} s / {y[2]:.1f} % |")
+            out(f"| {ap} | {label} | {r[0]:.3f} s / {r[1]:.3f} s / {max(r[2], 0.0):.1f} % "
+                f"| {y[0]:.3f} s / {y[1]:.3f} s / {max(y[2], 0.0):.1f} % |\n")
 
 
 if __name__ == "__main__":
