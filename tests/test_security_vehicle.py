@@ -88,7 +88,8 @@ def test_tcp_clients_that_do_not_read_never_stall_the_vehicle(tmp_path):
 
 
 def test_tcp_connection_cap_default_and_option(tmp_path):
-    """Item 5: at most --max-tcp-clients (default 8) at once; the rest are closed at once and counted."""
+    """Item 5: at most --max-tcp-clients (default 8) at once; the rest are closed at once and counted; a slot
+    freed by a leaving client is taken by the next one."""
     for args, cap in (((), 8), (("--max-tcp-clients", "3"), 3)):
         tport = free_tcp_port()
         veh = VehicleProc(tmp_path, "--out", f"tcpin:127.0.0.1:{tport}", *args, name=f"vehicle{cap}")
@@ -111,6 +112,13 @@ def test_tcp_connection_cap_default_and_option(tmp_path):
                 except TimeoutError:
                     pass
             alive = sum(1 for s in socks if s.recv(65536))
+            if cap == 3:                         # probe: slots free up when clients leave
+                socks.pop().close()
+                time.sleep(0.3)
+                late = tcp_client(tport, 1 << 16)
+                socks.append(late)
+                late.settimeout(5.0)
+                assert late.recv(65536), "a client in a freed slot got nothing"
         finally:
             for s in socks:
                 s.close()
@@ -269,10 +277,12 @@ def test_param_set_type_mismatch_refused_with_current_value(tmp_path):
         assert as_int(pv.param_value) == 4
         pv = c.param(b"COM_OF_LOSS_T", 2.5, ml.MAV_PARAM_TYPE_REAL32)
         assert pv.param_value == 2.5
+        pv = c.param(b"COM_OF_LOSS_T", 4.0, ml.MAV_PARAM_TYPE_REAL64)    # probe: PX4 takes REAL32 only
+        assert pv.param_value == 2.5
     finally:
         c.c.close()
         veh.stop()
-    assert extra(veh)["params_refused"] == 2
+    assert extra(veh)["params_refused"] == 3
     assert len(re.findall(r"PARAM_SET refused: .*does not match", veh.text())) >= 1
 
 
@@ -291,8 +301,11 @@ def test_set_mode_to_system_zero_is_broadcast(tmp_path):
         assert ack is not None and ack.result == ml.MAV_RESULT_ACCEPTED
         assert gcs.pump(3.0, until=lambda: gcs.custom_mode == posctl), hex(gcs.custom_mode or 0)
         c.c.send(c.c.mav.set_mode_encode(7, ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4 << 16 | 3 << 24))
+        own = MavConnection(f"udpout:127.0.0.1:{port}", 1, 1)      # probe: our own ids as sender = a loop
+        own.send(own.mav.set_mode_encode(0, ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4 << 16 | 3 << 24))
+        own.close()
         gcs.pump(1.0)
-        assert gcs.custom_mode == posctl                      # system 7 is not us
+        assert gcs.custom_mode == posctl                      # system 7 is not us; our own ids are a loop
     finally:
         c.c.close()
         veh.stop()
