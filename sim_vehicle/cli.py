@@ -16,6 +16,7 @@ from quadlink.core.params import ParamError, load_airframe, load_gains
 from sim_vehicle import backend
 from sim_vehicle.inner import INNER_LOOPS
 from sim_vehicle.vehicle import DEFAULT_OUTS, Config, Vehicle
+from quadlink.control.registry import SELECTABLE
 
 
 class ArgError(Exception):
@@ -81,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", metavar="SYS:COMP",
                    help="the configured offboard controller: only its setpoints and OFFBOARD requests are used "
                         "(default: whoever streams first keeps control while armed; docs/reliability.md)")
-    p.add_argument("--position-controller", choices=("smc", "pid"), default="smc",
+    p.add_argument("--position-controller", choices=SELECTABLE, default="smc",
                    help="onboard position controller of the AUTO modes (takeoff, hold, land, RTL, position/velocity "
                         "setpoints): smc (the paper's, default) or pid (PX4-style cascade); --controller is the "
                         "offboard sender's SYS:COMP")

@@ -29,6 +29,7 @@ from quadlink.cli.main import CliError
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import load_airframe, load_gains, to_mapping
+from quadlink.control.registry import SELECTABLE
 
 
 DEFAULT_GAINS = "robust"          # quadlink/gains/robust.toml (docs/batch.md)
@@ -50,7 +51,7 @@ def add_parser(subparsers) -> None:
                    help=f"gains TOML or a bundled set by name: paper, tuned, robust (default {DEFAULT_GAINS}: the "
                         "most robust law, tuned for the population)")
     p.add_argument("--law", default=None, metavar="NAME", help=f"sliding law (default: the gains file's): {LAW_HELP}")
-    p.add_argument("--controller", default="smc", choices=("smc", "pid"),
+    p.add_argument("--controller", default="smc", choices=SELECTABLE,
                    help="controller flown: smc (default, --gains/--law) or pid (PX4-style cascade, PX4 defaults)")
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe TOML (default: OS4)")
     p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"),

@@ -17,13 +17,14 @@ import time
 from pathlib import Path
 
 from quadlink.cli.main import CliError
+from quadlink.control.registry import SELECTABLE
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 
 SWITCHES = ("sign", "sat", "tanh")
 REFERENCES = ("shaped", "step")
 AS_PRINTED = {"all": True, "altitude": "altitude", "attitude": "attitude"}
 MIXERS = ("attitude_priority", "clip")
-CONTROLLERS = ("smc", "pid")
+CONTROLLERS = SELECTABLE              # quadlink.control.registry: smc, pid
 
 
 def add_parser(subparsers):
@@ -178,8 +179,8 @@ def run(args) -> int:
     print(f"quadlink simulate: {af.name} (T/W {af.thrust_to_weight:.2f}), controller {args.controller}, "
           f"target {list(target)} m, "
           f"{m['duration_s']:.2f} s simulated in {wall:.2f} s ({doc['real_time_factor']:.0f}x real time), "
-          f"switch={g.function}, law={g.law}, {doc['config']['reference']} reference"
-          + (f", laws AS PRINTED ({args.as_printed})" if as_printed else ""))
+          + (f"smc: switch={g.function}, law={g.law}, {doc['config']['reference']} reference"
+             + (f", laws AS PRINTED ({args.as_printed})" if as_printed else "") + "; pid: PX4 defaults"))
     print(metrics.format_table({"paper": metrics.PAPER_TABLE_I, smc_label: by_name["smc"], "pid": by_name["pid"],
                                 "bang-bang": bb},
                                title="Table I (rise 10-90 %, peak overshoot, settling 2 % band; '-' = never)"))

@@ -7,8 +7,8 @@
 `gains` is the controller's own gains type: quadlink.core.params.Gains for the SMC variants (a Stacked
 Gains in the batch engine), quadlink.control.pid.PIDGains (None = PX4's defaults) for the PID.
 `ops=ARRAY` and a `coeffs` of (N,) arrays build the batch-engine version of the same controller.
-Extra keyword options go to the controller (SMC: reference=, law= when the SMC has it; smc-as-printed:
-as_printed=all|altitude|attitude). A new controller is one module plus one line in CONTROLLERS below.
+Extra keyword options go to the controller (SMC: reference=; smc-as-printed: as_printed=all|altitude|attitude).
+A new controller is one module plus one line in _REGISTRY below.
 """
 from __future__ import annotations
 
@@ -16,13 +16,24 @@ import inspect
 
 from quadlink.core.ops import SCALAR
 
-CONTROLLERS = ("smc", "smc-as-printed", "pid")
+# name -> "module:Class" (imported on first use). A new controller is one module and one line here; the CLIs'
+# --controller choices come from SELECTABLE (smc-as-printed is reached through --as-printed).
+_REGISTRY = {
+    "smc": "quadlink.control.controller:SMCController",
+    "smc-as-printed": "quadlink.control.controller:AsPrintedSMC",
+    "pid": "quadlink.control.pid:PIDController",
+}
+CONTROLLERS = tuple(_REGISTRY)
+SELECTABLE = tuple(n for n in CONTROLLERS if n != "smc-as-printed")
 
 
 def _classes():
-    from quadlink.control.controller import AsPrintedSMC, SMCController
-    from quadlink.control.pid import PIDController
-    return {"smc": SMCController, "smc-as-printed": AsPrintedSMC, "pid": PIDController}
+    import importlib
+    out = {}
+    for name, spec in _REGISTRY.items():
+        mod, cls = spec.split(":")
+        out[name] = getattr(importlib.import_module(mod), cls)
+    return out
 
 
 def make_controller(name: str, airframe, gains=None, rate_hz: float = 250.0, *, output: str = "wrench",
