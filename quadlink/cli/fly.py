@@ -14,6 +14,7 @@ from quadlink import autopilots
 from quadlink.core.frames import flip_vec, yaw_paper_from_ned
 from quadlink.offboard.offboard import OUTPUTS
 from quadlink.offboard.safety import Fence
+from quadlink.control.registry import SELECTABLE
 
 
 def _param_assignment(text: str):
@@ -42,7 +43,7 @@ def add_arguments(p) -> None:
                         "(SET_ACTUATOR_CONTROL_TARGET U1..U4; bundled vehicle and PX4 <= 1.13 only)")
     p.add_argument("--autopilot", choices=("auto", *autopilots.names()), default="auto",
                    help="autopilot rules to follow (auto: detected from the HEARTBEAT)")
-    p.add_argument("--controller", choices=("smc", "pid"), default="smc",
+    p.add_argument("--controller", choices=SELECTABLE, default="smc",
                    help="position controller: smc (the paper's, default) or pid (PX4-style cascade, PX4 defaults)")
     p.add_argument("--rate-hz", type=float, default=250.0, help="controller and telemetry rate (default 250)")
     p.add_argument("--hold", type=float, default=5.0, metavar="S", help="hold at the target for S s (default 5)")
