@@ -105,6 +105,7 @@ def add_arguments(p) -> None:
 
 
 DEFAULT_GAINS = "robust"      # quadlink/gains/robust.toml
+DEFAULT_GAINS_INNER = "paper"  # attitude/rates with --inner-model auto (see _gains)
 
 
 def argparse_suppress():
@@ -165,7 +166,13 @@ def config_from_args(args):
 def _gains(args):
     """The gains file, with the switching function of --switch (auto: smooth for attitude/rates)."""
     from quadlink.core.params import load_gains
-    g = load_gains(DEFAULT_GAINS if args.gains is None else args.gains)
+    name = args.gains
+    if name is None:
+        # attitude/rates through a real autopilot's inner loop: the gains the inner-loop model (offboard/inner.py)
+        # was measured with (bench/matrix.py, docs/flying-real-vehicles.md); the robust set's observer is not yet
+        # tuned against an inner-loop lag (its x/y settling was 1.4-1.9x offline there, paper 1.0-1.1x)
+        name = DEFAULT_GAINS_INNER if args.output != "actuator" and args.inner_model == "auto" else DEFAULT_GAINS
+    g = load_gains(name)
     if args.law is not None:
         from quadlink.control.laws import check_law
         g = g.replace(law=check_law(args.law))

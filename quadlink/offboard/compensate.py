@@ -85,7 +85,7 @@ def configure(f, t_max_N: float) -> None:
     if resp.kind == "paper twin":
         f.k_att, f.k_yaw = g.alpha_roll_1_s, g.alpha_yaw_1_s          # eq (25) as designed for the twin
     else:
-        f.k_att = min(K_ATT_MAX_1_S, 1.0 / (4.0 * resp.tau_rate_s))
+        f.k_att = min(K_ATT_MAX_1_S, 1.0 / (2.0 * resp.tau_rate_s))   # damping ~0.7 on a first-order rate loop
         f.k_yaw = min(K_YAW_MAX_1_S, f.k_att)
     if cfg.inner_model != "off" and hasattr(f.ctl, "shape_xy"):     # the SMC's shaped references (not the PID)
         lag = inner.reference_lag_s(resp, cfg.output, g.attitude_filter_wn_rad_s, f.k_att)

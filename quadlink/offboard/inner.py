@@ -256,6 +256,7 @@ class HoverEstimator:
         self._prev = None           # (t, vz) at the start of the span
         self._sum_rel, self._n = 0.0, 0
         self.updates = 0
+        self.az_max = 1.5           # [m/s^2] vertical accelerations beyond this are not used
 
     def reset(self):
         self._prev = None
@@ -287,7 +288,10 @@ class HoverEstimator:
         modelled = cc * self.tmap.force_max_N * (s / n) / self.m
         if modelled <= 0.1:
             return
-        target = ((vz - p[1]) / dt + self.g) / modelled
+        az = (vz - p[1]) / dt
+        if abs(az) > self.az_max:
+            return                  # only near hover: a thrust curve that is not a straight line must not bias
+        target = (az + self.g) / modelled   # the scale at hover with what it does at full climb or braking
         a = min(1.0, dt / self.tau_s)
         sc = self.tmap.scale + a * (target - self.tmap.scale)
         self.tmap.scale = min(self.bounds[1], max(self.bounds[0], sc))

@@ -32,6 +32,18 @@ def restart(ctl, state, target_xyz, yaw_rad) -> None:
         ctl.reset(VehicleState.from_model(state), Reference(tuple(target_xyz), yaw_rad=yaw_rad))
 
 
+def tilt_for_heading(phi: float, theta: float, dpsi: float):
+    """(phi, theta) giving the same world thrust direction in a heading turned by -dpsi: the thrust axis in the
+    heading frame n = (c_phi s_theta, -s_phi, c_phi c_theta) (controller.update_position), rotated by dpsi."""
+    if dpsi == 0.0:
+        return phi, theta
+    cp = math.cos(phi)
+    nx, ny, nz = cp * math.sin(theta), -math.sin(phi), cp * math.cos(theta)
+    c, s = math.cos(dpsi), math.sin(dpsi)
+    nx, ny = c * nx - s * ny, s * nx + c * ny
+    return math.asin(max(-1.0, min(1.0, -ny))), math.atan2(nx, nz)
+
+
 # one log row per controller tick (same leading columns as quadlink.sim.closedloop.LOG_COLUMNS, plus the phase and
 # the normalized thrust actually sent)
 LOG_COLUMNS = ("t", "phi", "p", "theta", "q", "psi", "r", "z", "vz", "x", "vx", "y", "vy",
@@ -323,8 +335,11 @@ class EventLoop:
             u1_wire = tm.setpoint(u1) / enc.inv_thrust_max if tm is not None else u1
             if out == "attitude":
                 ar = ctl.attitude_ref
-                msg = enc.attitude(t_ms, ar[0], ar[1], ar[2], u1_wire)
-                sp = ar
+                # the position loop tilts in the heading it measured; the autopilot builds the thrust direction
+                # from the whole quaternion, i.e. with the yaw we send: re-express the tilt for that yaw
+                phi_s, th_s = tilt_for_heading(ar[0], ar[1], st[PSI] - ar[2])
+                msg = enc.attitude(t_ms, phi_s, th_s, ar[2], u1_wire)
+                sp = (phi_s, th_s, ar[2])
                 pc = ctl.rate_command
             else:
                 # the filtered reference's rates plus our attitude P loop (k_att, not eq (25)'s alpha: the

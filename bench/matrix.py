@@ -1,0 +1,84 @@
+"""The flight matrix of issue 14: vehicles x outputs x steps x conditions, flown over loopback UDP (two real
+processes per case, lockstep where the condition allows), judged against the offline closed loop, printed as a
+table (and optionally JSON). Nothing is asserted here; tests/test_fly_matrix.py runs a subset in CI.
+
+    .venv/bin/python bench/matrix.py                                   # the whole matrix (~20 min)
+    .venv/bin/python bench/matrix.py --autopilots px4 --outputs attitude --steps 3,-2,-4 --conditions nominal
+    .venv/bin/python bench/matrix.py --vehicle-arg=--inner-loop --vehicle-arg=paper   # today's twin
+    .venv/bin/python bench/matrix.py --vehicle-arg=--physics --vehicle-arg=rotorpy --max-settling-ratio 2
+
+Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair),
+stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts).
+Steps: NED N,E,D[@YAW_DEG]. Pass criteria (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis,
+settling <= --max-settling-ratio x offline, exit 0 (landed, disarmed); stalls: within 1 m of the target path.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from testkit import flightmatrix as fm  # noqa: E402
+
+DEFAULT_CONDITIONS = "nominal,slow,stall:0.3@0.5,stall:0.6@0.5"
+
+
+def _fmt(v, f="{:.2f}"):
+    return "-" if v is None else f.format(v)
+
+
+def table(rows) -> str:
+    out = ["| case | ok | x os % | x ts/off | y os % | y ts/off | z os % | z ts/off | flips/s | path dev m | note |",
+           "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        cells = [r["case"], "yes" if r["ok"] else "NO"]
+        for a in "xyz":
+            cells += [_fmt(r.get(f"{a}_os")), _fmt(r.get(f"{a}_ratio"))]
+        cells += [_fmt(r.get("flips"), "{:.1f}"), _fmt(r.get("path_dev_m")), "; ".join(r["failures"])[:90]]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--autopilots", default="px4,ardupilot")
+    p.add_argument("--outputs", default="attitude,rates")
+    p.add_argument("--steps", default=";".join(fm.STEPS_NED), help="';'-separated N,E,D[@YAW] (NED)")
+    p.add_argument("--conditions", default=DEFAULT_CONDITIONS)
+    p.add_argument("--vehicle-arg", action="append", default=[], help="extra sim-vehicle argument (repeatable)")
+    p.add_argument("--fly-arg", action="append", default=[], help="extra quadlink fly argument (repeatable)")
+    p.add_argument("--max-settling-ratio", type=float, default=1.6)
+    p.add_argument("--jobs", type=int, default=1, help="lockstep cases in parallel (real-time ones run alone)")
+    p.add_argument("--out", default=None, help="directory for the flights' reports (default: a temp dir)")
+    p.add_argument("--json", default=None, help="also write the rows as JSON here")
+    a = p.parse_args(argv)
+    cases = [fm.Case(ap, o, s, c, tuple(a.vehicle_arg), tuple(a.fly_arg))
+             for ap in a.autopilots.split(",") for o in a.outputs.split(",") for s in a.steps.split(";")
+             for c in a.conditions.split(",")]
+    out = Path(a.out) if a.out else fm.tmpdir()
+    print(f"{len(cases)} cases -> {out}", file=sys.stderr)
+
+    def progress(o):
+        print(f"  {'ok ' if o.ok else 'NO '} {o.case.name} ({o.wall_s:.0f} s) {'; '.join(o.failures)[:120]}",
+              file=sys.stderr, flush=True)
+
+    results = fm.run_all(cases, out, jobs=a.jobs, progress=progress)
+    rows = []
+    for o in results:
+        o.failures = []
+        fm.judge(o, max_settling_ratio=a.max_settling_ratio)
+        rows.append(fm.row(o))
+    print(table(rows))
+    n_ok = sum(r["ok"] for r in rows)
+    print(f"\n{n_ok} of {len(rows)} cases pass")
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""A representative subset of the flight matrix of issue 14 (bench/matrix.py runs all of it): `quadlink fly`
+against the bundled vehicle with the autopilots' own inner loops, two real processes over loopback UDP.
+
+Judged as the issue asks (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis and settling <= 1.6 x
+the offline closed loop of the same step (lockstep: vehicle time, so the machine's load does not enter), landed
+and disarmed; a 0.6 s SIGSTOP of quadlink in the middle of the step ends within 1 m of the target path (real
+time; the figure measured is ~0.4 m, so the margin holds on a loaded machine); 50 Hz telemetry with 20 ms each
+way; a hover throttle 20 % off still converges without overshoot.
+"""
+from __future__ import annotations
+
+import pytest
+
+from testkit import flightmatrix as fm
+
+LOCKSTEP = [("px4", "attitude", "3,-2,-4"), ("ardupilot", "attitude", "0,0,-5"), ("px4", "rates", "10,-10,-10")]
+
+
+def _fly(tmp_path, case: fm.Case, **judge_kw) -> fm.Outcome:
+    o = fm.judge(fm.run_case(case, tmp_path / "flight"), **judge_kw)
+    assert o.ok, f"{case.name}: {o.failures}\n{o.log_tail}"
+    return o
+
+
+@pytest.mark.parametrize("autopilot,output,step", LOCKSTEP)
+def test_step_with_the_autopilots_inner_loop(tmp_path, autopilot, output, step):
+    o = _fly(tmp_path, fm.Case(autopilot, output, step))
+    assert o.metrics["link"]["control_clock"] == "frames"
+    assert o.metrics["link"]["inner_response"]["kind"] == autopilot
+    # smooth on real motors: the switching of the loops that act flips a few times per second, not ~248
+    assert o.metrics["max_flips_per_s"] < 25.0
+
+
+def test_freeze_of_quadlink_mid_step_ends_on_the_path(tmp_path):
+    o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", "stall:0.6@0.5"))
+    link = o.metrics["link"]
+    assert link["control_clock"] == "wall" and link["stalls"] >= 1 and link["max_stall_s"] >= 0.5
+
+
+def test_slow_telemetry_with_latency(tmp_path):
+    o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", "slow"))
+    assert o.metrics["link"]["control_clock"] == "wall"
+
+
+def test_wrong_hover_throttle_still_converges_without_overshoot(tmp_path):
+    """MPC_THR_HOVER overridden 20 % high: the in-flight thrust-scale estimate takes it up."""
+    o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", fly_args=("--hover-throttle", "0.597")),
+             max_settling_ratio=2.0)
+    assert 1.1 < o.metrics["link"]["thrust_scale_estimate"] < 1.3      # 0.597 / 0.497: 20 % more force per unit

@@ -1,0 +1,165 @@
+"""Unit tests of quadlink's control clock, latency compensation and inner-loop model (no sockets, no processes):
+quadlink/offboard/clock.py, predict.py, inner.py."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from quadlink.core.model import N_STATE, PHI, PSI, THETA, VX, VZ, X, Z
+from quadlink.core.params import load_airframe
+from quadlink.offboard import inner
+from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
+from quadlink.offboard.predict import Predictor
+
+
+def _feed(clock, t0, w0, n, dt_v, dt_w, delay=lambda k: 0.0):
+    for k in range(n):
+        clock.observe(t0 + k * dt_v, w0 + k * dt_w + delay(k))
+
+
+def test_vehicle_clock_follows_the_least_delayed_samples():
+    c = VehicleClock()
+    # real time, 250 Hz, a constant 3 ms delay plus an occasional 40 ms queue: the estimate is the 3 ms one
+    _feed(c, 10.0, 100.0, 1000, 0.004, 0.004, lambda k: 0.003 + (0.04 if k % 7 == 0 else 0.0))
+    assert c.ratio == 1.0
+    assert c.now(100.0 + 999 * 0.004 + 0.003) == pytest.approx(10.0 + 999 * 0.004, abs=1e-6)
+    # a sample that came out of a 0.3 s queue is recognised as old
+    assert c.excess_age(10.0 + 999 * 0.004, 100.0 + 999 * 0.004 + 0.303) == pytest.approx(0.3, abs=1e-6)
+
+
+def test_vehicle_clock_measures_a_speed_up():
+    c = VehicleClock()
+    _feed(c, 0.0, 0.0, 2000, 0.004, 0.001)             # vehicle time runs 4x wall time
+    assert c.ratio == pytest.approx(4.0, rel=1e-6)
+    assert c.now(2.0) == pytest.approx(8.0, abs=1e-6)
+
+
+def test_schedule_never_catches_up_after_a_stall():
+    c = VehicleClock()
+    _feed(c, 0.0, 0.0, 10, 0.004, 0.004)
+    s = TickSchedule(250.0)
+    s.restart(0.0)
+    for k in range(10):
+        s.started(k * 0.004, c)
+    assert s.next_wall == pytest.approx(0.040)
+    s.started(0.640, c)                                  # 0.6 s late: the 150 ticks missed are not made up
+    assert s.missed == 150
+    assert s.due_in(0.640) == pytest.approx(0.004 - (0.640 - 0.640), abs=0.004)
+    assert s.next_wall > 0.640
+
+
+def test_watchdog_rides_out_a_stall_but_lands_a_starved_loop():
+    w = TickWatchdog(250.0)
+    t = 0.0
+    for _ in range(250):                                 # 1 s at full rate
+        t += 0.004
+        assert w.tick(t) is None
+    t += 0.6                                             # one 0.6 s stall
+    assert w.tick(t) is None
+    for _ in range(250):
+        t += 0.004
+        assert w.tick(t) is None
+    why = None
+    for _ in range(100):                                 # then 40 ticks/s for 2.5 s: lands
+        t += 0.025
+        why = why or w.tick(t)
+    assert why and "cannot keep its rate" in why
+
+
+def _hover(af):
+    x = [0.0] * N_STATE
+    return x, af.weight_N
+
+
+def test_zero_horizon_returns_the_sample_unchanged():
+    af = load_airframe()
+    p = Predictor(inner.InnerResponse(), af.mass_kg, af.gravity_m_s2, "attitude")
+    x, w = _hover(af)
+    x[X], x[VX] = 1.25, 0.5
+    p.record(0.0, (0.0, 0.0, 0.0), w)
+    out = [None] * N_STATE
+    assert p.propagate(x, 1.0, 1.0, out) == 0.0 and out == x
+
+
+def test_prediction_at_hover_stays_and_coasts_at_constant_velocity():
+    af = load_airframe()
+    p = Predictor(inner.InnerResponse(), af.mass_kg, af.gravity_m_s2, "attitude")
+    x, w = _hover(af)
+    x[VX] = 2.0
+    p.record(0.0, (0.0, 0.0, 0.0), w)
+    out = [0.0] * N_STATE
+    h = p.propagate(x, 0.0, 0.05, out)
+    assert h == pytest.approx(0.05)
+    assert out[X] == pytest.approx(0.1, abs=1e-9) and out[Z] == pytest.approx(0.0, abs=1e-9)
+    assert out[VZ] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_prediction_follows_the_attitude_setpoint_through_the_inner_loop():
+    """A pitch step through a first-order attitude response: after 3 time constants ~95 % of the step; the
+    vehicle accelerates along +x (paper frame: theta > 0 tilts the thrust towards +x)."""
+    af = load_airframe()
+    r = inner.InnerResponse(tau_att_s=0.05, tau_rate_s=0.01)
+    p = Predictor(r, af.mass_kg, af.gravity_m_s2, "attitude")
+    x, w = _hover(af)
+    p.record(0.0, (0.0, 0.2, 0.0), w)
+    out = [0.0] * N_STATE
+    p.propagate(x, 0.0, 0.15, out)
+    assert 0.17 < out[THETA] < 0.2 and abs(out[PHI]) < 1e-12 and abs(out[PSI]) < 1e-12
+    assert out[VX] > 0.0
+
+
+def test_lagged_reference_delays_position_and_velocity_not_acceleration():
+    class Ramp:
+        def __init__(self):
+            self.k = 0
+
+        def reset(self, r, v=0.0):
+            self.k = 0
+
+        def step(self, target):
+            self.k += 1
+            return float(self.k), 10.0 * self.k, 100.0 * self.k
+
+    lr = inner.LaggedReference(Ramp(), 0.012, 0.004, 1)          # 3 ticks
+    lr.reset(0.0, 0.0)
+    outs = [lr.step(1.0) for _ in range(6)]
+    assert [o[0] for o in outs] == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]
+    assert [o[2] for o in outs] == [100.0 * k for k in range(1, 7)]
+    assert lr.lead_accel_m_s2 == 600.0
+
+
+@pytest.mark.parametrize("lag_s", [0.1, 0.25, 0.4])
+def test_bandwidth_scale_keeps_the_phase_margin(lag_s):
+    a, k = 1.5, 2.0
+    s = inner.bandwidth_scale(a, k, lag_s)
+    kd, kp = s * (a + k), s * s * a * k
+    wc = math.sqrt((kd * kd + math.sqrt(kd ** 4 + 4 * kp * kp)) / 2)
+    pm = math.atan2(kd * wc, kp) - wc * lag_s
+    assert s == 1.0 and pm >= inner.PHASE_MARGIN_RAD - 1e-9 or pm == pytest.approx(inner.PHASE_MARGIN_RAD, abs=1e-6)
+
+
+@pytest.mark.parametrize("fac", [0.0, 0.5, 1.0])
+def test_thrust_map_round_trip_and_hover(fac):
+    af = load_airframe()
+    tm = inner.ThrustMap(0.45, af.weight_N, fac)
+    assert tm.force(0.45) == pytest.approx(af.weight_N)
+    for u in (0.1, 0.3, 0.45, 0.8):
+        assert tm.setpoint(tm.force(u)) == pytest.approx(u, abs=1e-12)
+
+
+def test_hover_estimator_finds_a_wrong_hover_throttle():
+    """The map believes hover is at 0.5; the vehicle really hovers at 0.6 (20 % less force per unit). Feeding
+    the vertical speed a vehicle with that true scale would have, the estimate converges to 1/1.2."""
+    af = load_airframe()
+    tm = inner.ThrustMap(0.5, af.weight_N)
+    est = inner.HoverEstimator(tm, af.mass_kg, af.gravity_m_s2)
+    true_scale = 0.5 / 0.6
+    vz, t, u = 0.0, 0.0, 0.55
+    for _ in range(2000):
+        est.command(u)
+        force = true_scale * tm.force_max_N * u
+        vz += (force / af.mass_kg - af.gravity_m_s2) * 0.004
+        t += 0.004
+        est.observe(t, vz, 1.0)
+    assert tm.scale == pytest.approx(true_scale, rel=0.01)
