@@ -35,7 +35,8 @@ class Estimator:
         self._cache = None
         if self.latency_us > 0:
             from sim_vehicle.physics import Physics
-            if not isinstance(physics, Physics) or type(physics).step is not Physics.step:
+            if not isinstance(physics, Physics) or (type(physics).step is not Physics.step
+                                                    and not getattr(physics, "records_history", False)):
                 raise ValueError("--latency-ms needs a plant that records its history (--physics paper)")
             steps = int(self.latency_us / max(physics.step_s * 1e6, 1.0)) + 4
             physics.history = deque(maxlen=steps)

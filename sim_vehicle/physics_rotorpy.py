@@ -119,6 +119,7 @@ class RotorPyPhysics(Physics):
     rotor speeds in RotorPy's rotor order (ACTUATOR_OUTPUT_STATUS shows them as they are)."""
 
     own_inner_loop = True          # attitude/rate setpoints go to RotorPy's controllers, not to our SMC
+    records_history = True         # step() fills `history` as Physics does (sim_vehicle.estimator, --latency-ms)
 
     def __init__(self, airframe: Airframe, step_s: float, seed: int = 0, vehicle: str = DEFAULT_VEHICLE,
                  aero: bool = True, overrides=()):
@@ -245,3 +246,5 @@ class RotorPyPhysics(Physics):
         self.landed = self._still_s >= self.landed_after_s
         self.accel_paper = ((x[9] - vx0) / h, (x[11] - vy0) / h, (x[7] - vz0) / h)
         self.x = x
+        if self.history is not None:
+            self.history.append((int(round(self.t * 1e6)), tuple(x), self.accel_paper))

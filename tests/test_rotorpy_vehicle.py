@@ -176,6 +176,23 @@ def test_rotorpy_param_overrides_the_low_level_gain():
     assert reached[20.0] == pytest.approx(1.0 - math.exp(-2.0), abs=0.03)
 
 
+def test_latency_option_reports_the_rotorpy_state_that_old():
+    """--latency-ms 20 on the RotorPy plant: the estimator reports the state of 20 ms ago (the plant records its
+    per-step history as the paper plant does): during a free fall from hover, the reported altitude is the one
+    the vehicle had 20 ms earlier."""
+    from sim_vehicle.estimator import Estimator
+    ph, af = _vehicle()
+    est = Estimator(ph, latency_ms=20.0)
+    z_at = {}
+    for i in range(200):                              # 0.2 s with the rotors stopped: z falls ~0.2 m
+        ph.set_rotor_command((0.0, 0.0, 0.0, 0.0))
+        ph.step()
+        z_at[i + 1] = ph.x[Z]
+    x, _acc = est.state(200_000)
+    assert x[Z] == pytest.approx(z_at[180], abs=1e-12)
+    assert z_at[180] - z_at[200] > 0.03                # the 20 ms are visible
+
+
 # ---------------------------------------------------------------------------------------------- a real flight
 FLIGHT_NED = (2.0, -1.0, -2.0)          # a small step, NED [m]; paper frame (2, 1, 2)
 
