@@ -46,7 +46,7 @@ def test_default_attitude_rates_on_the_wire(autopilot, expect):
 
 @pytest.mark.parametrize("args,named", [(["--inner-loop", "betaflight"], "betaflight"),
                                         (["--latency-ms", "-5"], "-5"), (["--noise", "1", "2", "3", "4", "5"], "4"),
-                                        (["--latency-ms", "20", "--physics", "rotorpy"], "latency")])
+                                        (["--noise", "nan"], "nan")])
 def test_bad_inner_options_one_line_exit_2(args, named):
     r = subprocess.run(SIM + args + ["--out", f"udpin:127.0.0.1:{free_udp_port()}"], capture_output=True,
                        text=True, timeout=60, cwd=str(REPO))
