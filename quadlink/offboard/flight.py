@@ -36,6 +36,7 @@ from quadlink.offboard.params import ParamClient
 from quadlink.offboard.sources import SourceWatch
 from quadlink.offboard.safety import Fence, FlightAbort, Interrupt, prearm_refusal
 from quadlink.offboard.telemetry import Telemetry
+from quadlink.sim.monitor import EXIT_ABORTED, EXIT_INTERRUPTED, EXIT_OK, EXIT_REFUSED
 
 @dataclass
 class FlyConfig:
@@ -220,7 +221,7 @@ class Flight(EventLoop):
     # ------------------------------------------------------------------ the flight
     def run(self) -> FlightResult:
         cfg = self.cfg
-        code, reason = 0, "ok"
+        code, reason = EXIT_OK, "ok"
         try:
             if self.conn is None:
                 self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
@@ -247,10 +248,10 @@ class Flight(EventLoop):
                     self.say(f"ABORT: {reason}")
                     self._emergency(e)
                 except KeyboardInterrupt:
-                    code, reason = 130, "interrupted twice (Ctrl-C): left the vehicle to its failsafe"
+                    code, reason = EXIT_INTERRUPTED, "interrupted twice (Ctrl-C): left the vehicle to its failsafe"
                     self.say(reason)
         except LinkError as e:
-            code, reason = 2, str(e)
+            code, reason = EXIT_REFUSED, str(e)
         finally:
             if self._own_conn and self.conn is not None:
                 self.conn.close()
@@ -282,7 +283,7 @@ class Flight(EventLoop):
         if not e.land and "stale" not in str(e):
             return
         # The vehicle may be gone; one best-effort request without waiting long.
-        if e.code == 130:
+        if e.code == EXIT_INTERRUPTED:
             try:
                 self.streaming = True      # keep the stream alive while landing (lockstep + PX4 offboard)
                 self._land_sequence()
@@ -311,13 +312,13 @@ class Flight(EventLoop):
                          f"(check --signing-key)")
             elif st.rx_bad:
                 extra = f"; {st.rx_bad} undecodable packets"
-            raise FlightAbort(f"{e}{extra}", code=1, land=False) from None
+            raise FlightAbort(f"{e}{extra}", code=EXIT_ABORTED, land=False) from None
         hb = tel.heartbeat
         self.goto("detect", f"HEARTBEAT from system {tel.target_system} component 1 (autopilot={hb.autopilot})")
         try:
             v = detect.from_heartbeat(hb.autopilot, tel.target_system, 1, hb.type, cfg.autopilot)
         except ValueError as e:
-            raise FlightAbort(str(e), code=2, land=False) from None
+            raise FlightAbort(str(e), code=EXIT_REFUSED, land=False) from None
         self.vehicle = v
         self.cmds = CommandClient(self.conn, v.system, v.component)
         self.params = ParamClient(self.conn, v.system, v.component, bytewise=v.profile.param_bytewise)
@@ -343,7 +344,7 @@ class Flight(EventLoop):
                  f"{'armed' if hb.armed else 'disarmed'}")
         refusal = outputs.get(cfg.output).refusal(v)
         if refusal:
-            raise FlightAbort(refusal, code=2, land=False)
+            raise FlightAbort(refusal, code=EXIT_REFUSED, land=False)
         # 3. configure: parameters, thrust scaling, telemetry rates
         self.goto("configure")
         for name, value in cfg.set_params:
@@ -371,20 +372,20 @@ class Flight(EventLoop):
         self.target_abs = tgt
         why = cfg.fence.check(self.start_xyz, tgt)
         if why:
-            raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
+            raise FlightAbort(f"refused before arming: {why}", code=EXIT_REFUSED, land=False)
         if cfg.resume:
             # --resume (docs/reliability.md): a restarted controller takes over a vehicle in flight. Never
             # arms; streams from the current state (the SMC restarts there: no step in commanded thrust), then
             # asks for the offboard mode unless the vehicle is still in it; the target is relative to here.
             if not tel.armed or tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND:
                 raise FlightAbort("--resume: the vehicle is not flying (armed, in the air); fly without --resume",
-                                  code=2, land=False)
+                                  code=EXIT_REFUSED, land=False)
             self.say(f"resume: taking over in {v.mode_name(tel.heartbeat.custom_mode)} at "
                      f"{tuple(round(a, 3) for a in self.start_xyz)} (paper frame)")
         else:
             why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
             if why:
-                raise FlightAbort(f"refused before arming: {why}", code=2, land=False)
+                raise FlightAbort(f"refused before arming: {why}", code=EXIT_REFUSED, land=False)
         # 6. stream setpoints (hold where we are) for >= 1 s of vehicle time before asking for the mode
         restart(self.ctl, st, self.start_xyz, st[PSI])     # hold at the start, heading kept
         self.streaming = True
@@ -465,14 +466,14 @@ class Flight(EventLoop):
         r = p.read(name, self.clock())
         self._spin(lambda: r.done, 3.0, f"read parameter {name}")
         if r.timed_out:
-            raise FlightAbort(f"--param {name}: the vehicle has no such parameter (no PARAM_VALUE)", code=2,
+            raise FlightAbort(f"--param {name}: the vehicle has no such parameter (no PARAM_VALUE)", code=EXIT_REFUSED,
                               land=False)
         ptype = r.param_type
         wire = float(value)
         if ptype in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT16,
                      mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT8):
             if value != int(value):
-                raise FlightAbort(f"--param {name}={value:g}: {name} is an integer parameter", code=2, land=False)
+                raise FlightAbort(f"--param {name}={value:g}: {name} is an integer parameter", code=EXIT_REFUSED, land=False)
             wire = self.vehicle.profile.encode_int(int(value))
         for _ in range(3):
             p.values.pop(name, None)
@@ -485,7 +486,7 @@ class Flight(EventLoop):
                 continue
         got = p.values.get(name)
         if got is None or abs(float(got) - float(value)) > 1e-6 * max(1.0, abs(float(value))):
-            raise FlightAbort(f"--param {name}={value:g}: the vehicle kept {got!r}", code=2, land=False)
+            raise FlightAbort(f"--param {name}={value:g}: the vehicle kept {got!r}", code=EXIT_REFUSED, land=False)
         self.say(f"parameter {name} = {got}")
 
     def _thrust_scaling(self) -> float:
@@ -495,7 +496,7 @@ class Flight(EventLoop):
             return self.airframe.thrust_max_N
         why = v.profile.thrust_refusal(self.read_param)
         if why:
-            raise FlightAbort(why, code=2, land=False)
+            raise FlightAbort(why, code=EXIT_REFUSED, land=False)
         name = v.profile.hover_thrust_param
         if cfg.hover_throttle is not None:
             hover, src = cfg.hover_throttle, "--hover-throttle"
@@ -503,9 +504,9 @@ class Flight(EventLoop):
             hover, src = self.read_param(name), name
             if hover is None:
                 raise FlightAbort(f"cannot read {name}: give the hover throttle with --hover-throttle",
-                                  code=2, land=False)
+                                  code=EXIT_REFUSED, land=False)
         if not (0.05 <= float(hover) <= 0.95):
-            raise FlightAbort(f"hover throttle {src} = {hover!r} is outside 0.05..0.95", code=2, land=False)
+            raise FlightAbort(f"hover throttle {src} = {hover!r} is outside 0.05..0.95", code=EXIT_REFUSED, land=False)
         t_max = self.airframe.weight_N / float(hover)
         self.say(f"thrust scaling: {src} = {float(hover):.4f} -> thrust = U1 / {t_max:.3f} N "
                  f"({v.profile.label}: {v.profile.thrust_meaning})")

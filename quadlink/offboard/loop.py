@@ -13,6 +13,7 @@ import time
 from quadlink.control.protocol import BodyWrench, Reference
 from quadlink.core.mixer import mix
 from quadlink.core.state import VehicleState
+from quadlink.sim.monitor import EXIT_INTERRUPTED
 from quadlink.core.model import PSI, VZ, Z
 from quadlink.offboard.safety import FlightAbort
 
@@ -196,7 +197,7 @@ class EventLoop:
                                   f"(limit {self.cfg.stale_s:g} s) -- vehicle or link lost")
         if self.intr is not None and self.intr.requested and self.phase in ("stream", "arm", "offboard", "step",
                                                                              "hold"):
-            raise FlightAbort("interrupted (Ctrl-C)", code=130)
+            raise FlightAbort("interrupted (Ctrl-C)", code=EXIT_INTERRUPTED)
         if self.in_control:
             hb = tel.heartbeat
             if hb.seq > self._mode_cmd_seq:

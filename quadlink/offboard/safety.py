@@ -19,12 +19,13 @@ from dataclasses import dataclass
 
 from quadlink.link import mavlink
 from quadlink.offboard.detect import Vehicle
+from quadlink.sim.monitor import EXIT_ABORTED
 
 
 class FlightAbort(Exception):
     """The flight cannot continue; str(e) is the reason, `code` the exit status."""
 
-    def __init__(self, reason: str, code: int = 1, land: bool = True):
+    def __init__(self, reason: str, code: int = EXIT_ABORTED, land: bool = True):
         super().__init__(reason)
         self.code, self.land = code, land
 
