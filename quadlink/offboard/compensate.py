@@ -88,7 +88,8 @@ def configure(f, t_max_N: float) -> None:
         f.k_att = min(K_ATT_MAX_1_S, 1.0 / (2.0 * resp.tau_rate_s))   # damping ~0.7 on a first-order rate loop
         f.k_yaw = min(K_YAW_MAX_1_S, f.k_att)
     if cfg.inner_model != "off" and hasattr(f.ctl, "shape_xy"):     # the SMC's shaped references (not the PID)
-        lag = inner.reference_lag_s(resp, cfg.output, g.attitude_filter_wn_rad_s, f.k_att)
+        lag = inner.reference_lag_s(resp, cfg.output, g.attitude_filter_wn_rad_s, f.k_att, large=True)
+        lag_small = inner.reference_lag_s(resp, cfg.output, g.attitude_filter_wn_rad_s, f.k_att)
         ctl = f.ctl
         ctl.shape_xy = inner.LaggedReference(ctl.shape_xy, lag, ctl.dt, 2)
         # z: the thrust acts at once, the tilt ~lag later: the whole z reference (feed-forward too) is delayed
@@ -96,7 +97,7 @@ def configure(f, t_max_N: float) -> None:
         # computed for the vertical force of when it will be reached (lead_accel_m_s2, controller.py)
         ctl.shape_z = inner.LaggedReference(ctl.shape_z, lag, ctl.dt, 1, accel_lag_s=lag - resp.tau_thrust_s)
         # the x/y feedback loop sees the whole lag: keep its phase margin (bandwidth limit, inner.py)
-        sigma = inner.bandwidth_scale(g.alpha_xy_1_s, g.k_linear_xy_1_s, lag)
+        sigma = inner.bandwidth_scale(g.alpha_xy_1_s, g.k_linear_xy_1_s, lag_small)
         if sigma < 1.0 and hasattr(ctl, "gains"):
             ctl.gains = g.replace(alpha_xy_1_s=g.alpha_xy_1_s * sigma, k_linear_xy_1_s=g.k_linear_xy_1_s * sigma)
         f.xy_gain_scale = sigma

@@ -41,7 +41,8 @@ TAU_RATE_BOUNDS_S = (0.01, 0.1)
 PX4_DEFAULTS = {"MC_ROLL_P": 6.5, "MC_PITCH_P": 6.5, "MC_YAW_P": 2.8, "MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_K": 1.0,
                 "THR_MDL_FAC": 0.0}
 AP_DEFAULTS = {"ATC_INPUT_TC": 0.15, "ATC_ANG_RLL_P": 4.5, "ATC_ANG_YAW_P": 4.5, "ATC_RAT_RLL_P": 0.135,
-               "ATC_RATE_FF_ENAB": 1.0, "MOT_THST_EXPO": 0.65}
+               "ATC_RATE_FF_ENAB": 1.0, "MOT_THST_EXPO": 0.65, "ATC_ACCEL_R_MAX": 110000.0}
+LARGE_TILT_RAD = 0.3          # a typical tilt change of a step (17 deg), for the acceleration-limit lag
 PX4_NAMES = tuple(PX4_DEFAULTS)
 AP_NAMES = tuple(AP_DEFAULTS)
 TWIN_NAMES = ("SMC_ATT_WN",)
@@ -53,6 +54,7 @@ class InnerResponse:
     tau_yaw_s: float = 0.36
     tau_rate_s: float = 0.03         # body-rate response to a rate setpoint
     tau_thrust_s: float = 0.02       # collective thrust response (motors)
+    extra_large_s: float = 0.0       # more lag for large tilt changes (ArduPilot's ATC_ACCEL_*_MAX shaping)
     kind: str = "default"
     sources: dict = field(default_factory=dict)
 
@@ -108,25 +110,31 @@ def response_from_params(autopilot: str, values: dict, airframe) -> InnerRespons
         ta, ty = tc + 1.0 / (4.0 * max(kp, 0.5)), tc + 1.0 / (4.0 * max(kpy, 0.5))
     else:
         ta, ty = 1.0 / max(kp, 0.5), 1.0 / max(kpy, 0.5)
-    return InnerResponse(tau_att_s=ta, tau_yaw_s=ty, tau_rate_s=tr, tau_thrust_s=motor, kind="ardupilot",
-                         sources=src)
+    # the input shaping limits the angular acceleration: a tilt change d takes >= 2 sqrt(d / a_max), i.e. about
+    # sqrt(d / a_max) more than the linear response for a step's typical tilt change
+    acc = math.radians(get("ATC_ACCEL_R_MAX", AP_DEFAULTS) / 100.0)
+    extra = math.sqrt(LARGE_TILT_RAD / acc) if ff and acc > 0 else 0.0
+    return InnerResponse(tau_att_s=ta, tau_yaw_s=ty, tau_rate_s=tr, tau_thrust_s=motor, extra_large_s=extra,
+                         kind="ardupilot", sources=src)
 
 
 def param_names(autopilot: str) -> tuple:
     return (PX4_NAMES if autopilot == "px4" else AP_NAMES) + TWIN_NAMES
 
 
-def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_att_1_s: float) -> float:
-    """Lag between the position loop's attitude command and the vehicle's attitude [s]."""
+def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_att_1_s: float,
+                    large: bool = False) -> float:
+    """Lag between the position loop's attitude command and the vehicle's attitude [s]; large: for the tilt
+    changes of a step (the reference's timing), else small-signal (the feedback loop near the target)."""
     f = 2.0 / filter_wn_rad_s               # quadlink's critically damped command filter
     if output == "attitude":
-        return f + resp.tau_att_s
+        return f + resp.tau_att_s + (resp.extra_large_s if large else 0.0)
     if output == "rates":
-        return f + 1.0 / k_att_1_s + resp.tau_rate_s
+        return f + 1.0 / k_att_1_s + resp.tau_rate_s + (resp.extra_large_s if large else 0.0)
     return 0.0
 
 
-PHASE_MARGIN_RAD = math.radians(40.0)
+PHASE_MARGIN_RAD = math.radians(35.0)
 
 
 def bandwidth_scale(alpha_1_s: float, k_1_s: float, lag_s: float, pm_rad: float = PHASE_MARGIN_RAD) -> float:
