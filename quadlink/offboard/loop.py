@@ -359,8 +359,6 @@ class EventLoop:
         self.conn.send(msg)
         tx = self.clock()
         self.n_ticks += 1
-        pr = ctl.position_ref
-        ar = ctl.attitude_ref
         lat = (tx - rx_wall) * 1e6
         if self.tick_hook is not None:
             self.tick_hook(rx_wall, tx)
@@ -372,11 +370,10 @@ class EventLoop:
         self.buf.extend(ms)
         self.buf.extend(u)
         self.buf.extend(w)
-        self.buf.extend(ctl.s)
-        self.buf.extend(ctl.e)
-        self.buf.extend(ar)
-        self.buf.extend((pr[0], pr[3], pr[6], pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase], lat,
-                         t_eff, t_eff - t_sample))
+        # s2..sy, z1..ey, phi_ref..psi_ref, xr yr zr: the first 18 of the SMC's internals (the log columns'
+        # order, quadlink.control.controller.SMC_INTERNALS), not its attributes
+        self.buf.extend(ctl.internals_values()[:18])
+        self.buf.extend((pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase], lat, t_eff, t_eff - t_sample))
 
     def _control_protocol(self, st, t_sample: float, t_eff: float, rx_wall: float) -> None:
         """One tick of a Controller (quadlink.control.protocol, e.g. the PID) whose output stage is the flight's
