@@ -43,6 +43,7 @@ def init(f) -> None:
     f.tmap = None
     f.hover_est = None
     f.reference_lag_s = 0.0
+    f.autopilot_boosts = False     # the autopilot divides the thrust setpoint by cos(lean) (ATC_ANGLE_BOOST)
     f.xy_gain_scale = 1.0
     f.k_att = f.gains.alpha_roll_1_s
     f.k_yaw = f.gains.alpha_yaw_1_s
@@ -71,6 +72,10 @@ def configure(f, t_max_N: float) -> None:
     if cfg.inner_model != "off":
         values = _read_many(f, inner.param_names(ap) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL"))
     resp = inner.response_from_params(ap, values, f.airframe)
+    # ArduPilot's GUIDED applies its angle boost to a thrust target too (set_throttle_out(thrust, true, ...));
+    # the bundled twin's paper inner loop does not (it has no ATC_ANGLE_BOOST)
+    f.autopilot_boosts = ap == "ardupilot" and resp.kind != "paper twin" and \
+        (values.get("ATC_ANGLE_BOOST") is None or float(values["ATC_ANGLE_BOOST"]) >= 0.5)
     if resp.kind == "paper twin" and values.get("SMC_ALPHA_ROLL") is not None:
         a, k = float(values["SMC_ALPHA_ROLL"]), float(values.get("SMC_KLIN_ROLL") or 2.0)
         resp = inner.InnerResponse(resp.tau_att_s, resp.tau_yaw_s, 1.0 / max(a + k, 0.5), resp.tau_thrust_s,
@@ -153,7 +158,8 @@ def stats(f) -> dict:
     d = {"control_clock": "wall" if f.wall_clocked else "frames", "stalls": f.n_stalls,
          "max_stall_s": f.max_stall_s, "backlog_skips": f.n_backlog_skips,
          "vehicle_time_ratio": f.vclock.ratio, "watchdog_worst_ratio": f.watchdog.worst_ratio,
-         "inner_response": f.response.as_dict(), "reference_lag_s": f.reference_lag_s, "xy_gain_scale": f.xy_gain_scale}
+         "inner_response": f.response.as_dict(), "reference_lag_s": f.reference_lag_s, "xy_gain_scale": f.xy_gain_scale,
+         "autopilot_angle_boost": f.autopilot_boosts}
     if f.wall_clocked:
         d.update(f.sched.as_dict(f.cfg.rate_hz))
     if f.tmap is not None:

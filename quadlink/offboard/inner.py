@@ -44,7 +44,7 @@ AP_DEFAULTS = {"ATC_INPUT_TC": 0.15, "ATC_ANG_RLL_P": 4.5, "ATC_ANG_YAW_P": 4.5,
                "ATC_RATE_FF_ENAB": 1.0, "MOT_THST_EXPO": 0.65, "ATC_ACCEL_R_MAX": 110000.0}
 LARGE_TILT_RAD = 0.3          # a typical tilt change of a step (17 deg), for the acceleration-limit lag
 PX4_NAMES = tuple(PX4_DEFAULTS)
-AP_NAMES = tuple(AP_DEFAULTS)
+AP_NAMES = tuple(AP_DEFAULTS) + ("ATC_ANGLE_BOOST",)
 TWIN_NAMES = ("SMC_ATT_WN",)
 
 

@@ -235,7 +235,8 @@ class EventLoop:
         if self.hover_est is not None and self.phase in ("step", "hold") and self.start_xyz is not None and \
                 tel.state[Z] - self.start_xyz[2] > 0.3:
             st = tel.state
-            self.hover_est.observe(tel.t_s, st[VZ], math.cos(st[0]) * math.cos(st[2]))
+            self.hover_est.observe(tel.t_s, st[VZ], 1.0 if self.autopilot_boosts else
+                                   math.cos(st[0]) * math.cos(st[2]))
         if self.wall_clocked:
             self.vclock.observe(tel.t_s, tel.rx_wall)
             return
@@ -333,7 +334,10 @@ class EventLoop:
             u = ctl.update_attitude(st, 0.0, phi_d, th_d, psi_d, u1)   # the filter + eq (25) rates
             w = mix(u[0], u[1], u[2], u[3], self.coeffs)
             tm = self.tmap
-            u1_wire = tm.setpoint(u1) / enc.inv_thrust_max if tm is not None else u1
+            # an autopilot that divides the thrust by cos(lean) itself (ArduPilot ATC_ANGLE_BOOST) gets the
+            # thrust before that division (U1 of eq (41) already has it)
+            boost = max(math.cos(st[0]) * math.cos(st[2]), 0.1) if self.autopilot_boosts else 1.0
+            u1_wire = tm.setpoint(u1 * boost) / enc.inv_thrust_max if tm is not None else u1
             if out == "attitude":
                 ar = ctl.attitude_ref
                 # the position loop tilts in the heading it measured; the autopilot builds the thrust direction
@@ -352,7 +356,7 @@ class EventLoop:
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             if tm is not None:
-                self.predictor.record(t_eff, sp, tm.force(enc.thrust))
+                self.predictor.record(t_eff, sp, tm.force(enc.thrust) / boost)
                 if self.hover_est is not None:
                     self.hover_est.command(enc.thrust)
         self.last_msg = msg
@@ -392,7 +396,7 @@ class EventLoop:
             u = (cmd.thrust_N,) + tuple(cmd.torque_N_m)
         else:
             u = (cmd.thrust_N, iv.get("U2_N_m", nan), iv.get("U3_N_m", nan), iv.get("U4_N_m", nan))
-        w = mix(u[0], *(0.0 if v != v else v for v in u[1:]), self.coeffs)
+        w = mix(u[0], *(0.0 if v != v else v for v in u[1:]), self.coeffs)  # type: ignore[call-arg]  # u2..u4
         self.omega = w[1] + w[3] - w[0] - w[2]
         self.last_msg = msg
         self.conn.send(msg)
