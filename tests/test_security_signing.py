@@ -203,3 +203,24 @@ def test_keyed_quadlink_refuses_badly_signed_vehicle_without_require_signing(tmp
     text = fly.text()
     assert rc == 1 and "HEARTBEAT" in text and "wrong signature" in text, text[-2000:]
     assert "-> detect" not in text                    # never selected (let alone armed) the vehicle
+
+
+def test_quadlink_persists_its_signing_timestamp(tmp_path):
+    """Item 2 on quadlink's side: `--signing-timestamp-file` is read at start (it signs above a stored value
+    ahead of the clock) and written at exit."""
+    port = free_udp_port()
+    ts_file = tmp_path / "fly.ts"
+    ahead = signing_timestamp_now() + 600 * SIGNING_TICKS_PER_S
+    ts_file.write_text(f"{ahead}\n")
+    rx = MavConnection(f"udpin:127.0.0.1:{port}", 1, 1)           # stands in for a vehicle: hears fly's heartbeat
+    rx.setup_signing(KEY, link_id=2)
+    fly = FlyProc(tmp_path, port, "--connect", f"udpout:127.0.0.1:{port}", "--signing-key", KEY_HEX,
+                  "--signing-timestamp-file", ts_file, "--heartbeat-timeout", "2.5", report=False)
+    try:
+        hb = rx.wait_message("HEARTBEAT", 20.0)
+        rc = fly.wait(30)
+    finally:
+        fly.stop()
+        rx.close()
+    assert hb is not None and stamp(hb.get_msgbuf()) >= ahead, "quadlink signed below its persisted timestamp"
+    assert rc == 1 and int(ts_file.read_text()) > stamp(hb.get_msgbuf())
