@@ -108,3 +108,19 @@ def test_shipped_tuned_gains_reach_the_goal_on_the_nominal_step():
     for a in "xyz":
         assert m[a]["settling_time_s"] / b[a]["settling_time_s"] <= 1.3, (a, m[a])
         assert m[a]["overshoot_pct"] <= 1.0, (a, m[a])
+
+
+def test_population_objective_is_nominal_over_1_3_or_the_sets_p90_over_1_6_of_the_nominal_bound():
+    """objective population = max(nominal settling / its bound / 1.3, p90 over the perturbed vehicles of
+    settling / the *nominal* bound / 1.6); the worst vehicle alone does not set it (it cannot reach 1.6x)."""
+    from quadlink.studies.tuning import NOMINAL_GOAL, POPULATION_GOAL
+    m = 21
+    bounds = np.tile([[2.0, 2.0, 1.0]], (m, 1)) * np.linspace(1.0, 1.5, m)[:, None]   # own bounds differ
+    settle = np.tile([[2.4, 2.4, 1.2]], (m, 1))                                          # nominal 1.2x
+    settle[1:, 0] = np.linspace(2.0, 3.0, m - 1)          # perturbed x (20 vehicles; p90 is the 18th)
+    settle[-1, 0] = 30.0                                  # one hopeless vehicle
+    ev = {"settling": settle[None], "overshoot": np.zeros((1, m, 3)), "converged": np.ones((1, m), bool)}
+    s, feas, worst, nom = score(ev, bounds, 1.0, "population")
+    p90 = np.quantile(settle[1:, 0] / 2.0, 0.9, method="higher")
+    assert feas[0] and s[0] == pytest.approx(max(1.2 / NOMINAL_GOAL, p90 / POPULATION_GOAL))
+    assert s[0] < 30.0 / 2.0 / POPULATION_GOAL

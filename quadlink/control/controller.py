@@ -152,7 +152,8 @@ class SMCController:
             # reference gets the *estimated* envelope minus the feedback reserve (docs/control.md, "Reserve")
             kappa, dxh, dyh = self.obs_tr.correct(state)
             f_max = kappa * f_max
-            self.shape_z.a_max = ops.minimum(self.accel_z_up, ops.maximum(f_max - gz - g.reserve_z_m_s2, 0.5))
+            margin = (1.0 - g.reserve_z_fraction) * (f_max - gz) - g.reserve_z_m_s2
+            self.shape_z.a_max = ops.minimum(self.accel_z_up, ops.maximum(margin, 0.5))
         # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
         rz, vzr, azr = self.shape_z.step(tz)
         shz = self.shape_z
@@ -373,7 +374,7 @@ SMC_INTERNALS = ("s2_rad_s", "s4_rad_s", "s6_rad_s", "s8_m_s", "sx_m_s", "sy_m_s
                  "p_cmd_rad_s", "q_cmd_rad_s", "r_cmd_rad_s", "U1_N", "U2_N_m", "U3_N_m", "U4_N_m")
 
 
-SMCController.internals_names = SMC_INTERNALS
+SMCController.internals_names = SMC_INTERNALS  # type: ignore[attr-defined]  # the protocol's class attribute
 
 
 class AsPrintedSMC(SMCController):

@@ -137,6 +137,10 @@ class Gains:
     # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
     # Without an observer (kappa_hat = 1, d_hat = 0) the defaults change nothing.
     reserve_z_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    # ... and keeps this share of the estimated up-acceleration margin kappa_hat f_max - g (a heavy vehicle's
+    # margin is small: a share costs it less than a fixed m/s^2)
+    reserve_z_fraction: float = _spec("reference", lambda n, v: None if 0 <= v < 1 else
+                                      f"{n} must be in [0, 1), got {v!r}", default=0.0)
     reserve_disturbance_fraction: float = _spec("reference", _non_negative, default=1.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it

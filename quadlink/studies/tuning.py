@@ -63,7 +63,8 @@ RESERVE_SPACE = (
 OBSERVER_SPACE = (
     ("observer_z", ("observer_z_rad_s",), 2.0, 40.0),
     ("observer_xy", ("observer_xy_rad_s",), 1.0, 30.0),
-    ("reserve_z", ("reserve_z_m_s2",), 0.05, 5.0),
+    ("reserve_z", ("reserve_z_m_s2",), 0.01, 5.0),
+    ("reserve_z_fraction", ("reserve_z_fraction",), 0.01, 0.5),
     ("reserve_disturbance", ("reserve_disturbance_fraction",), 0.1, 2.0),
 )
 INTEGRAL_SPACE = (
@@ -218,7 +219,7 @@ def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float, spa
     k = max(1, min(executor.workers, p))
     parts = np.array_split(np.arange(p), k)
     items = [(tset, thetas[idx], duration_s, space) for idx in parts]
-    out = [None] * k
+    out: list = [None] * k
     for i, r in executor.imap_unordered(evaluate_chunk, items):
         out[i] = r
     merged = {key: np.concatenate([o[key] for o in out]) for key in out[0] if key != "vehicle_steps"}
