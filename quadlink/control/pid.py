@@ -126,9 +126,16 @@ def _zaxis(q):
     return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
+PID_INTERNALS = ("ex_m", "ey_m", "ez_m", "vx_sp_m_s", "vy_sp_m_s", "vz_sp_m_s",
+                 "ax_sp_m_s2", "ay_sp_m_s2", "az_sp_m_s2", "ix_m_s2", "iy_m_s2", "iz_m_s2",
+                 "phi_ref_rad", "theta_ref_rad", "psi_ref_rad", "p_cmd_rad_s", "q_cmd_rad_s", "r_cmd_rad_s",
+                 "x_ref_m", "y_ref_m", "z_ref_m", "U1_N", "U2_N_m", "U3_N_m", "U4_N_m")
+
+
 class PIDController:
     """PX4-style cascaded PID (mc_pos_control -> mc_att_control -> mc_rate_control) as a Controller."""
     name = "pid"
+    internals_names = PID_INTERNALS
 
     def __init__(self, airframe: Airframe, gains: PIDGains | None = None, rate_hz: float = 250.0, *,
                  output: str = "wrench", ops=SCALAR, coeffs: Coefficients | None = None):
@@ -235,7 +242,8 @@ class PIDController:
         yaw_sp = reference.yaw_rad + self._zero
         bz = _normalize3(tx, ty, tz, ops)
         cy, sy = ops.cos(yaw_sp), ops.sin(yaw_sp)
-        bx = _normalize3(*_cross((-sy, cy, 0.0 * cy), bz), ops)       # y_C x body_z
+        yc_bz = _cross((-sy, cy, 0.0 * cy), bz)                         # y_C x body_z
+        bx = _normalize3(yc_bz[0], yc_bz[1], yc_bz[2], ops)
         by = _cross(bz, bx)
         phi_d = ops.atan2(by[2], bz[2])                                # R32, R33
         th_d = ops.asin(ops.clip(-bx[2], -1.0, 1.0))                   # -R31
@@ -304,14 +312,6 @@ class PIDController:
                            self.vel_int[0], self.vel_int[1], self.vel_int[2], att[0], att[1], att[2],
                            w_sp[0], w_sp[1], w_sp[2], r[0], r[1], r[2], thrust_N, tau[0], tau[1], tau[2])
 
-
-PID_INTERNALS = ("ex_m", "ey_m", "ez_m", "vx_sp_m_s", "vy_sp_m_s", "vz_sp_m_s",
-                 "ax_sp_m_s2", "ay_sp_m_s2", "az_sp_m_s2", "ix_m_s2", "iy_m_s2", "iz_m_s2",
-                 "phi_ref_rad", "theta_ref_rad", "psi_ref_rad", "p_cmd_rad_s", "q_cmd_rad_s", "r_cmd_rad_s",
-                 "x_ref_m", "y_ref_m", "z_ref_m", "U1_N", "U2_N_m", "U3_N_m", "U4_N_m")
-
-
-PIDController.internals_names = PID_INTERNALS
 
 
 # -- vector helpers (floats or arrays) ------------------------------------------------------------------
