@@ -99,6 +99,9 @@ def add_arguments(p) -> None:
                         "delay the position reference by it; off: assume the paper's attitude loop")
     p.add_argument("--no-hover-estimate", action="store_true",
                    help="do not correct the thrust scale in flight (default: estimate it, like PX4's MPC_USE_HTE)")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
+                        "default 0 = normal priority)")
     p.add_argument("--switch", choices=("auto", "sign", "sat", "tanh"), default="auto",
                    help="switching function; auto (default): the gains file's for --output actuator, sat "
                         "(smooth, no sign chatter on real motors) for attitude/rates")
@@ -131,6 +134,8 @@ def config_from_args(args):
         yaw = None if yaw is None else yaw_paper_from_ned(yaw)
     if args.telemetry_hz is not None and not (math.isfinite(args.telemetry_hz) and args.telemetry_hz > 0):
         raise ValueError(f"--telemetry-hz must be a finite number > 0, got {args.telemetry_hz!r}")
+    if not 0 <= args.rt_priority <= 99:
+        raise ValueError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
     if not (math.isfinite(args.min_tick_ratio) and 0 <= args.min_tick_ratio <= 1):
         raise ValueError(f"--min-tick-ratio must be in 0..1, got {args.min_tick_ratio!r}")
     for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s)):
@@ -160,7 +165,8 @@ def config_from_args(args):
                      min_step_s=args.min_step_s, source_system=args.source_system, gps=not args.nogps,
                      airframe=load_airframe(args.airframe), gains=_gains(args), quiet=args.quiet,
                      clock=args.clock, telemetry_hz=args.telemetry_hz, min_tick_ratio=args.min_tick_ratio,
-                     inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate)
+                     inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate,
+                     rt_priority=args.rt_priority)
 
 
 def _gains(args):

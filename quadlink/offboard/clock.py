@@ -46,7 +46,7 @@ class VehicleClock:
 
     def observe(self, t_s: float, w_rx: float) -> None:
         if self._last is not None and t_s < self._last[1] - 1.0:
-            self.__init__()            # the vehicle's clock went back (reboot, sim reset): start over
+            self.__init__()  # type: ignore[misc]  # the vehicle's clock went back (reboot, sim reset): start over
         self.n += 1
         self._last = (w_rx, t_s)
         if self._span0 is None:
@@ -103,6 +103,7 @@ class TickSchedule:
         self.intervals: list = []            # wall seconds between consecutive tick starts (bounded)
         self.lateness: list = []             # wall seconds a tick started after its deadline (bounded)
         self._last_start = None
+        self.compute: list = []              # wall seconds from a tick's start to its setpoint's send (bounded)
 
     def period_wall(self, clock: VehicleClock) -> float:
         return self.period_s / clock.ratio
@@ -135,6 +136,11 @@ class TickSchedule:
         self._last_start = wall
         self.made += 1
 
+    def sent(self, wall: float) -> None:
+        """The tick started last sent its setpoint at `wall`."""
+        if self._last_start is not None and len(self.compute) < 200_000:
+            self.compute.append(wall - self._last_start)
+
     def as_dict(self, rate_hz: float) -> dict:
         d = {"ticks_made": self.made, "ticks_missed": self.missed}
         if self.intervals:
@@ -143,6 +149,11 @@ class TickSchedule:
             jit = np.abs(iv - np.median(iv))
             d.update(tick_interval_p50_us=float(np.median(iv) * 1e6), tick_jitter_p50_us=float(np.percentile(jit, 50) * 1e6),
                      tick_jitter_p99_us=float(np.percentile(jit, 99) * 1e6))
+        if self.compute:
+            import numpy as np
+            co = np.asarray(self.compute)
+            d.update(tick_compute_p50_us=float(np.percentile(co, 50) * 1e6),
+                     tick_compute_p99_us=float(np.percentile(co, 99) * 1e6))
         if self.lateness:
             import numpy as np
             la = np.asarray(self.lateness)

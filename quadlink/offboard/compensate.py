@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 from quadlink.core.model import N_STATE
 from quadlink.offboard import detect, inner
@@ -134,6 +135,14 @@ def choose_clock(f) -> None:
     f.wall_clocked = mode == "wall"
     if f.wall_clocked:
         f.deterministic = False
+        if cfg.rt_priority > 0:
+            # a companion computer's control loop: SCHED_FIFO (the loop sleeps to just before each deadline,
+            # so it takes ~20 % of a core at 250 Hz and cannot starve the machine)
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.rt_priority))
+                f.say(f"real-time priority: SCHED_FIFO {cfg.rt_priority}")
+            except (AttributeError, OSError) as e:
+                f.say(f"warning: --rt-priority {cfg.rt_priority}: {e} (running at normal priority)")
         f.backlog_s = max(0.05, 3.0 / max(cfg.telemetry_hz or cfg.rate_hz, 1.0))
     f.say(f"control clock: {mode} ({'one tick per lockstep frame' if mode == 'frames' else f'{cfg.rate_hz:g} Hz on the vehicle time base, latency-compensated'})")
 

@@ -80,6 +80,7 @@ class FlyConfig:
     min_tick_ratio: float = 0.5               # tick-rate watchdog: land below this share of rate_hz (0 = off)
     inner_model: str = "auto"                 # auto: model the autopilot's inner loop from its parameters; off
     hover_estimate: bool = True               # estimate the thrust scale in flight (wrong hover throttle)
+    rt_priority: int = 0                      # SCHED_FIFO priority of the wall-clocked loop (0 = normal)
 
 
 @dataclass
@@ -381,7 +382,7 @@ class Flight(EventLoop):
                 raise FlightAbort("--resume: the vehicle is not flying (armed, in the air); fly without --resume",
                                   code=EXIT_REFUSED, land=False)
             self.say(f"resume: taking over in {v.mode_name(tel.heartbeat.custom_mode)} at "
-                     f"{tuple(round(a, 3) for a in self.start_xyz)} (paper frame)")
+                     f"{tuple(round(a, 3) for a in self.start_xyz)} (paper frame)")  # type: ignore[attr-defined]
         else:
             why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
             if why:

@@ -252,7 +252,14 @@ class EventLoop:
                 t - self.next_tick_t < self.dt else t + self.dt
             self._control(st, t, t, tel.rx_wall)
         else:
-            self.conn.send(self.last_msg)              # one setpoint per sample (lockstep), same content
+            # one setpoint per frame (lockstep), same content, stamped with this frame: a lockstep vehicle takes
+            # only the answer to its current frame (docs/sim_vehicle.md "Lockstep protocol")
+            msg = self.last_msg
+            if hasattr(msg, "time_boot_ms"):
+                msg.time_boot_ms = int(round(t * 1000.0))
+            else:
+                msg.time_usec = int(round(t * 1000.0)) * 1000
+            self.conn.send(msg)
         self.n_setpoints += 1
 
     def _start_step(self, st, t: float) -> None:
@@ -309,6 +316,7 @@ class EventLoop:
         if why and self.phase in WATCHED_PHASES:
             raise FlightAbort(why)
         self._control(self._pstate, tel.t_s, t_eff, tel.rx_wall)
+        sched.sent(self.clock())
         self.n_setpoints += 1
 
     def _control(self, st, t_sample: float, t_eff: float, rx_wall: float) -> None:
