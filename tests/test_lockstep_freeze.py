@@ -28,3 +28,16 @@ def test_frozen_controller_answers_only_the_newest_frame_and_the_flight_complete
     link = f.metrics()["link"]
     # the frames the vehicle sent while it free-ran (0.6 s at 250 Hz) were skipped, not answered one by one
     assert link["stale_frames_skipped"] >= 50, link
+
+
+@pytest.mark.parametrize("output", ["attitude", "actuator"])
+def test_controller_slower_than_the_vehicle_rate_still_answers_every_frame(tmp_path, output):
+    """quadlink at 100 Hz against a 250 Hz lockstep vehicle: between its ticks it re-sends its last setpoint,
+    stamped with the frame it answers, so every frame is answered and the flight completes."""
+    with Flight(tmp_path, "px4", output, fly_extra=("--target", "0", "0", "1", "--hold", "1",
+                                                    "--rate-hz", "100")) as f:
+        rc = f.wait()
+        text = f.err.text()
+    assert rc == 0, text[-3000:]
+    link = f.metrics()["link"]
+    assert link["setpoints"] >= 2 * link["ticks"], link      # 250 Hz frames, 100 Hz controller ticks
