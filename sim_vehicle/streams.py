@@ -16,8 +16,8 @@ from __future__ import annotations
 from quadlink.autopilots import ardupilot as _ap
 from quadlink.autopilots import px4 as _px4
 
-STREAMABLE = ("HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
-              "ODOMETRY", "HIGHRES_IMU", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION", "GPS_RAW_INT",
+STREAMABLE = ("HEARTBEAT", "ATTITUDE", "ATTITUDE_QUATERNION", "ATTITUDE_TARGET", "LOCAL_POSITION_NED",
+              "GLOBAL_POSITION_INT", "ODOMETRY", "HIGHRES_IMU", "SYS_STATUS", "EXTENDED_SYS_STATE", "HOME_POSITION", "GPS_RAW_INT",
               "BATTERY_STATUS", "VFR_HUD", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS")
 # The default rates are the autopilots' own facts and live in their profiles (quadlink/autopilots: px4.py
 # ONBOARD_HZ / NORMAL_HZ, ardupilot.py STREAM_GROUPS / DEFAULT_HZ); the names below are kept for importers.

@@ -79,6 +79,24 @@ class Telemetry:
         q = euler_to_quat(r, p, y)
         return ml.MAVLink_attitude_quaternion_message(self._ms(), q[0], q[1], q[2], q[3], pr, qr, rr, (0, 0, 0, 0))
 
+    def _attitude_target(self):
+        """What the inner loop tracks (PX4's vehicle_attitude_setpoint / vehicle_rates_setpoint): with an
+        autopilot inner loop active its attitude target (or, for a rate setpoint, the attitude with bit 128 set),
+        rate setpoint and thrust demand; otherwise the attitude and rates flown and the thrust produced."""
+        ph = self.v.physics
+        loop = getattr(ph, "inner", None)
+        (r, p, y), rates = self._euler()
+        q, mask = euler_to_quat(r, p, y), 0
+        thrust = ph.thrust_N / ph.airframe.thrust_max_N
+        if loop is not None and loop.active:
+            kind, value = loop.target
+            if kind == "attitude":
+                q = value
+            else:
+                mask = ml.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+            rates, thrust = loop.ctl.last_rate_sp, loop.thrust
+        return ml.MAVLink_attitude_target_message(self._ms(), mask, q, rates[0], rates[1], rates[2], thrust)
+
     def _local_position_ned(self):
         (n, e, d), (vn, ve, vd) = self._ned()
         return ml.MAVLink_local_position_ned_message(self._ms(), n, e, d, vn, ve, vd)

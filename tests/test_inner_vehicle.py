@@ -39,6 +39,7 @@ def _roll_step(autopilot, params=()):
         if autopilot == "ardupilot":
             assert _set(h, "GUID_OPTIONS", 8, ml.MAV_PARAM_TYPE_INT32) == 8
             h.cmd(ml.MAV_CMD_SET_MESSAGE_INTERVAL, ml.MAVLINK_MSG_ID_ATTITUDE, 10_000)    # SR1_EXTRA1 is 1 Hz
+            h.cmd(ml.MAV_CMD_SET_MESSAGE_INTERVAL, ml.MAVLINK_MSG_ID_ATTITUDE_TARGET, 100_000)
         for name, value in params:
             assert _set(h, name, value) == pytest.approx(value)
         hover = _param(h, "MPC_THR_HOVER" if autopilot == "px4" else "MOT_THST_HOVER")
@@ -51,8 +52,12 @@ def _roll_step(autopilot, params=()):
         assert h.v.physics.x[6] > 0.5 and h.v.physics.inner.active      # flying, on the inner loop
         t0 = h.v.t_us / 1e6
         h.take("ATTITUDE")
+        h.take("ATTITUDE_TARGET")
         h.run(2.0, lambda: _att(h, math.radians(10.0), hover))
         att = h.take("ATTITUDE")
+        target = h.take("ATTITUDE_TARGET")[-1]            # what the inner loop tracks: the setpoint sent
+        assert target.type_mask == 0 and target.thrust == pytest.approx(hover, abs=1e-6)
+        assert 2 * math.atan2(target.q[1], target.q[0]) == pytest.approx(math.radians(10.0), abs=1e-5)
         return [m.time_boot_ms / 1e3 - t0 for m in att], [m.roll for m in att]
     finally:
         h.close()
@@ -154,9 +159,10 @@ def test_default_stream_rates_per_personality_and_link():
         onboard, normal = _rates(v, conns, 4.0)
         # PX4 mavlink_main.cpp: MAVLINK_MODE_ONBOARD on the offboard link, MAVLINK_MODE_NORMAL on the GCS link
         for name, hz in (("ATTITUDE", 100), ("LOCAL_POSITION_NED", 30), ("ATTITUDE_QUATERNION", 50),
-                         ("HIGHRES_IMU", 50), ("GLOBAL_POSITION_INT", 50), ("SYS_STATUS", 5)):
+                         ("HIGHRES_IMU", 50), ("GLOBAL_POSITION_INT", 50), ("SYS_STATUS", 5), ("ATTITUDE_TARGET", 10)):
             assert onboard[name] == pytest.approx(hz, rel=0.05), name
         assert normal["ATTITUDE"] == pytest.approx(15, rel=0.05) and normal["GLOBAL_POSITION_INT"] == pytest.approx(5)
+        assert normal["ATTITUDE_TARGET"] == pytest.approx(2, rel=0.05)
         assert "ODOMETRY" not in normal and "ACTUATOR_OUTPUT_STATUS" not in onboard
     finally:
         for c in conns:

@@ -160,6 +160,7 @@ class ArduPilotInner:
         self.gyro_alpha = _alpha(20.0, dt_s)
         self.hover = 0.5
         self.limit = (False, False, False)
+        self.last_rate_sp = self.last_torque = (0.0, 0.0, 0.0)
         self.start((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
     def configure(self, g) -> None:
