@@ -9,13 +9,16 @@
 3. tcp:        4 TCP clients that never read + 1 that reads 2 KB per 0.1 s, one of them raising 8 streams to
    1 kHz: the largest wall gap of the vehicle's UDP telemetry, when each slow client was dropped, bytes a
    well-behaved TCP client got;
-4. lockstep:   a controller frozen 1.6 s (not reading) then answering every queued frame: frames still in
+4. cap:        200 idle TCP clients connect to a tcpin link: how many stay connected, and the vehicle's CPU
+   (of one core) over 5 s with them against 5 s before they came;
+5. lockstep:   a controller frozen 1.6 s (not reading) then answering every queued frame: frames still in
    flight when it holds its answer afterwards (one = the protocol; the old rule kept the backlog).
 Real processes over 127.0.0.1; printed, nothing asserted (the tests assert the behaviour: tests/test_security_*.py).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import socket
 import sys
@@ -143,6 +146,46 @@ def tcp(duration_s: float = 10.0) -> None:
           f"reads")
 
 
+def _cpu_s(pid: int) -> float:
+    f = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def cap() -> None:
+    tport = _port(socket.SOCK_STREAM)
+    v = _vehicle("--quiet", "--out", f"tcpin:127.0.0.1:{tport}")
+    socks = []
+    try:
+        time.sleep(3.0)
+
+        def cpu_over(d):
+            c0, t0 = _cpu_s(v.pid), time.monotonic()
+            time.sleep(d)
+            return 100.0 * (_cpu_s(v.pid) - c0) / (time.monotonic() - t0)
+        idle = cpu_over(5.0)
+        for _ in range(200):
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.connect(("127.0.0.1", tport))
+            s.setblocking(False)
+            socks.append(s)
+        time.sleep(1.0)
+        busy = cpu_over(5.0)
+        alive = 0
+        for s in socks:
+            try:
+                alive += bool(s.recv(65536))
+            except BlockingIOError:
+                alive += 1                    # connected, nothing sent yet
+            except OSError:
+                pass
+        print(f"cap: 200 idle TCP clients: {alive} still connected; vehicle CPU {idle:.0f} % before, {busy:.0f} % "
+              f"with them (of one core)")
+    finally:
+        for s in socks:
+            s.close()
+        procs.stop(v)
+
+
 def lockstep() -> None:
     port = _port()
     c = MavConnection(f"udpin:127.0.0.1:{port}", 245, 191)
@@ -177,7 +220,7 @@ def lockstep() -> None:
         c.close()
 
 
-ALL = {"timestamps": timestamps, "radio": radio, "tcp": tcp, "lockstep": lockstep}
+ALL = {"timestamps": timestamps, "radio": radio, "tcp": tcp, "cap": cap, "lockstep": lockstep}
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
