@@ -361,7 +361,8 @@ class SMCController:
         return dict(zip(SMC_INTERNALS, self.internals_values()))
 
     def internals_values(self) -> tuple:
-        return self.s + self.e + self.attitude_ref + self.position_ref[::3] + self.rate_command + self.u
+        pr = self.position_ref
+        return (*self.s, *self.e, *self.attitude_ref, pr[0], pr[3], pr[6], *self.rate_command, *self.u)
 
     _ref = None
 

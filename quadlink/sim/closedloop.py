@@ -66,11 +66,12 @@ class _Recorder:
 
     def __init__(self):
         self.x, self.w, self.iv, self.notes = [], [], [], []
+        self._ax, self._aw, self._ai = self.x.append, self.w.append, self.iv.append
 
     def record(self, i, t, x, wc, ctl):
-        self.x.append(x)                          # x is never modified in place (rk4 returns new lists)
-        self.w.append(wc)
-        self.iv.append(ctl.internals_values())
+        self._ax(x)                               # x is never modified in place (rk4 returns new lists)
+        self._aw(wc)
+        self._ai(ctl.internals_values())
 
     def diverged(self, i, t, why):
         self.notes.append(f"diverged at t={t:.2f} s: {why}")

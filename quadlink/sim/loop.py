@@ -98,7 +98,7 @@ def run(ctl, reference, plant: Plant, x, w, n_ticks: int, rate_hz: float, *, coe
     dt = 1.0 / rate_hz
     batch = ops is not SCALAR
     make = StateBatch.from_model if batch else VehicleState.from_model
-    update, record, advance = ctl.update, recorder.record, plant.advance
+    update, record, advance, ok = ctl.update, recorder.record, plant.advance, monitor.ok
     i = 0
     for i in range(n_ticks):
         t = i * dt
@@ -111,7 +111,7 @@ def run(ctl, reference, plant: Plant, x, w, n_ticks: int, rate_hz: float, *, coe
         record(i, t, x, wc, ctl)
         if batch:
             recorder.check(i, monitor.ok(x, check_finite=(i % 25 == 0 or i == n_ticks - 1)))
-        elif not monitor.ok(x):
+        elif not ok(x):
             recorder.diverged(i, t, monitor.reason(x))
             if stop_on_divergence:
                 return x, i + 1
