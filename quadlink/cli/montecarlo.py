@@ -193,7 +193,11 @@ def run(args) -> int:
         r = run_sweep(sc, runs, executor, progress=not args.no_progress)
     wall = time.perf_counter() - t0
     summary = summarize(r)
-    bound = bangbang.bounds(sc.airframe, sc.gains.tilt_max_deg, sc.target)
+    if sc.controller == "pid":                   # the bound under the flown controller's tilt limit (PX4: 45 deg)
+        from quadlink.control.pid import PIDGains
+        bound = bangbang.bounds(sc.airframe, PIDGains().tilt_max_deg, sc.target)
+    else:
+        bound = bangbang.bounds(sc.airframe, sc.gains.tilt_max_deg, sc.target)
     summary["bang_bang_nominal"] = {a: bound[a] for a in AXES}
     summary["scenario"] = {"vary": dict(sc.vary), "wind_mean_m_s": sc.wind_mean_m_s,
                            "wind_gust_m_s": sc.wind_gust_m_s, "drag_N_s_m": sc.drag, "seed": sc.seed,
