@@ -29,8 +29,8 @@ import math
 # |F - 1| below this is taken as F = 1 exactly (a real vehicle's crystal vs ours: ppm; a simulator's speed-up
 # is far away from 1)
 UNIT_RATIO_TOL = 0.02
-OFFSET_BLOCK_S = 0.5        # the offset envelope is kept as maxima of blocks of this much wall time ...
-OFFSET_BLOCKS = 4           # ... over the last this many blocks (2 s)
+OFFSET_BLOCK_S = 0.25       # the offset envelope is kept as maxima of blocks of this much wall time ...
+OFFSET_BLOCKS = 4           # ... over the last this many blocks (1 s: a vehicle clock that slips is followed)
 RATIO_SPAN_S = 1.0          # the ratio is measured over spans of at least this much wall time
 
 

@@ -38,6 +38,7 @@ def init(f) -> None:
     f.n_stalls = 0
     f.max_stall_s = 0.0
     f._last_tick_t = None
+    f._stall_seen = None
     f._pstate = [0.0] * N_STATE
     f.response = inner.InnerResponse()
     f.predictor = Predictor(f.response, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)

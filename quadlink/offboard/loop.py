@@ -20,6 +20,7 @@ from quadlink.offboard.safety import FlightAbort
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
 STALL_PERIODS = 5          # a gap of more than this many control periods between ticks ...
+STALL_WAIT_MAX_S = 0.3     # after a stall, wait at most this long [s, wall] for a fresh sample
 STALL_MIN_S = 0.1          # ... and more than this [s of vehicle time] is a stall (a busy machine's hiccup is not)
 
 
@@ -291,16 +292,21 @@ class EventLoop:
         # t_now lags the vehicle by the downlink delay (the clock is fitted to arrivals), the setpoint needs the
         # uplink delay to get there: it acts at about t_now + the round trip
         t_eff = t_now + (min(rtt, 0.2) if rtt else 0.0)
-        if vc.excess_age(tel.t_s, tel.rx_wall) > self.backlog_s:
-            self.n_backlog_skips += 1                   # a sample out of a queue (we were stopped): wait for news
-            return
         last = self._last_tick_t
+        stalled = last is not None and t_eff - last > max(STALL_PERIODS * self.dt, STALL_MIN_S)
+        if stalled and vc.excess_age(tel.t_s, tel.rx_wall) > self.backlog_s:
+            # we were stopped and this sample came out of the queue: wait (a little) for news
+            if self._stall_seen is None:
+                self._stall_seen = now
+            if now - self._stall_seen < STALL_WAIT_MAX_S:
+                self.n_backlog_skips += 1
+                return
+        self._stall_seen = None
         self._last_tick_t = t_eff
         if self._pending_step is not None:
             self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
             self._start_step(self._pstate, t_eff)
-        elif last is not None and t_eff - last > max(STALL_PERIODS * self.dt, STALL_MIN_S) and \
-                self.phase in ("step", "hold"):
+        elif stalled and self.phase in ("step", "hold"):
             # we were stalled (stopped, starved): resume from the measured state, do not catch up
             self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
             ctl = self.ctl
@@ -359,7 +365,11 @@ class EventLoop:
                 # autopilot's rate loop, not the paper's SMC, follows these)
                 rc, e, g = ctl.rate_command, ctl.e, ctl.gains
                 ka, ky = self.k_att, self.k_yaw
-                pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0], rc[1] + (ka - g.alpha_pitch_1_s) * e[1],
+                # + the heading's turn: a world-fixed thrust direction seen from a heading turning at r moves as
+                # phi' = r theta, theta' = -r phi (the filtered reference only follows it with its lag)
+                ar, r_now = ctl.attitude_ref, st[5]
+                pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
+                      rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
                       rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
