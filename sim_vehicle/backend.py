@@ -19,10 +19,13 @@ this interface, so they work unchanged on either plant:
     backend     physics                                                      step
     paper       sim_vehicle.physics.Physics: the paper's model (RK4),         1 kHz (Config.physics_hz)
                 motor lag, wind, ground
-    rotorpy     sim_vehicle.physics_rotorpy.RotorPyPhysics: RotorPy's        1 kHz; RotorPy holds its command
-                Multirotor (solve_ivp) and its low-level controllers          (and controller output) over a step
+    rotorpy     sim_vehicle.physics_rotorpy.RotorPyPhysics: RotorPy's        --rotorpy-hz (1 kHz); RotorPy holds
+                Multirotor (solve_ivp) and its low-level controllers          its command (and controller output)
+                                                                              over a step
 """
 from __future__ import annotations
+
+import math
 
 from quadlink.core.params import Airframe, load_airframe
 
@@ -36,12 +39,12 @@ def check(name: str) -> str:
 
 
 def physics_hz(cfg) -> float:
-    """The physics step rate of `cfg`: Config.physics_hz (1 kHz) for both backends. RotorPy holds its low-level
-    controller's output over one step, so its step is its inner-loop rate: at 4 ms (250 Hz) the attitude loops
-    of its vehicles with 50 ms motors (px4_sihsim_quadx, crazyfliebrushless) limit-cycle and lose lift; at 1 ms
-    they converge (docs/sim_vehicle.md, RotorPy)."""
-    check(cfg.physics)
-    return cfg.physics_hz
+    """The physics step rate of `cfg`: Config.physics_hz (1 kHz) for the paper plant, Config.rotorpy_hz
+    (--rotorpy-hz, default 1 kHz) for RotorPy. RotorPy holds its low-level controller's output over one step, so
+    its step is its inner-loop rate: at 4 ms (250 Hz) the attitude loops of its vehicles with 50 ms motors
+    (px4_sihsim_quadx, crazyfliebrushless) limit-cycle and lose lift; at 1 ms they converge; the hummingbird
+    (5 ms motors) flies the same at 250 Hz for a quarter of the CPU (docs/sim_vehicle.md, RotorPy)."""
+    return cfg.rotorpy_hz if check(cfg.physics) == "rotorpy" else cfg.physics_hz
 
 
 def default_airframe(cfg) -> Airframe:
@@ -74,13 +77,21 @@ def parse_rotorpy_params(items) -> tuple:
     return tuple(out)
 
 
-def validate(physics: str, rotorpy_vehicle: str, airframe_file: str | None, rotorpy_params=()) -> None:
+ROTORPY_HZ_DEFAULT = 1000.0
+
+
+def validate(physics: str, rotorpy_vehicle: str, airframe_file: str | None, rotorpy_params=(),
+             rotorpy_hz: float = ROTORPY_HZ_DEFAULT, rate_hz: float = 250.0) -> None:
     """Command-line check: ValueError with a one-line message naming the bad value."""
     check(physics)
     if physics != "rotorpy":
         if rotorpy_params:
             raise ValueError("--rotorpy-param needs --physics rotorpy")
+        if rotorpy_hz != ROTORPY_HZ_DEFAULT:
+            raise ValueError("--rotorpy-hz needs --physics rotorpy")
         return
+    if not (math.isfinite(rotorpy_hz) and rate_hz <= rotorpy_hz <= 1000.0):
+        raise ValueError(f"--rotorpy-hz must be in --rate-hz ({rate_hz:g})..1000, got {rotorpy_hz:g}")
     if airframe_file:
         raise ValueError(f"--airframe {airframe_file!r} is for --physics paper: a RotorPy vehicle brings its own "
                          "parameters (--rotorpy-vehicle NAME; change them with --param SIM_*)")

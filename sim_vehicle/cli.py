@@ -100,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rotorpy-param", action="append", metavar="NAME=VALUE",
                    help="--physics rotorpy: override one of the RotorPy vehicle's parameters, e.g. its rate gain "
                         "k_w or attitude gains kp_att, kd_att (repeatable)")
+    p.add_argument("--rotorpy-hz", type=float, default=backend.ROTORPY_HZ_DEFAULT, metavar="HZ",
+                   help="--physics rotorpy: RotorPy's step rate = the rate of its attitude/rate controllers "
+                        "(--rate-hz..1000, default 1000; 250 costs a quarter, fine for the hummingbird)")
     p.add_argument("--inner-loop", choices=INNER_LOOPS, default="autopilot",
                    help="what tracks attitude/rate setpoints: autopilot (the personality's own: PX4's "
                         "AttitudeControl/RateControl/allocator, ArduPilot's AC_AttitudeControl/AP_Motors; default) "
@@ -133,7 +136,8 @@ def make_config(args) -> Config:
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
     rotorpy_params = backend.parse_rotorpy_params(args.rotorpy_param)
-    backend.validate(args.physics, args.rotorpy_vehicle, args.airframe, rotorpy_params)
+    backend.validate(args.physics, args.rotorpy_vehicle, args.airframe, rotorpy_params, args.rotorpy_hz,
+                     args.rate_hz)
     if not (math.isfinite(args.latency_ms) and 0.0 <= args.latency_ms <= 2000.0):
         raise ArgError(f"--latency-ms must be in 0..2000, got {args.latency_ms}")
     noise = tuple(args.noise or ())
@@ -153,7 +157,7 @@ def make_config(args) -> Config:
                   signing_link_id=args.signing_link_id, signing_timestamp_file=args.signing_timestamp_file,
                   max_tcp_clients=args.max_tcp_clients, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle,
-                  rotorpy_params=rotorpy_params,
+                  rotorpy_params=rotorpy_params, rotorpy_hz=args.rotorpy_hz,
                   position_controller=args.position_controller, inner_loop=args.inner_loop,
                   latency_ms=args.latency_ms, noise_sigmas=noise)
 

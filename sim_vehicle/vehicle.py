@@ -52,6 +52,7 @@ class Config:
     physics: str = "paper"                       # sim_vehicle.backend: paper | rotorpy
     rotorpy_vehicle: str = "hummingbird"         # --physics rotorpy: RotorPy's vehicle parameter set
     rotorpy_params: tuple = ()                   # --rotorpy-param: ((name, value), ...) over its parameters
+    rotorpy_hz: float = 1000.0                   # --rotorpy-hz: RotorPy's step rate = its inner-loop rate
     tlog: str | None = None
     log: str | None = None
     signing_key: bytes | None = None

@@ -58,6 +58,11 @@ def test_backend_selects_the_plant():
         backend.validate("rotorpy", "nope", None)
     with pytest.raises(ValueError, match="--airframe 'x.toml' is for --physics paper"):
         backend.validate("rotorpy", "hummingbird", "x.toml")
+    assert backend.physics_hz(Config(physics="rotorpy", rotorpy_hz=250.0)) == 250.0      # --rotorpy-hz
+    with pytest.raises(ValueError, match=r"--rotorpy-hz must be in --rate-hz \(250\)..1000, got 100"):
+        backend.validate("rotorpy", "hummingbird", None, (), 100.0, 250.0)
+    with pytest.raises(ValueError, match="--rotorpy-hz needs --physics rotorpy"):
+        backend.validate("paper", "hummingbird", None, (), 250.0)
 
 
 @pytest.mark.parametrize("name", available_vehicles())
