@@ -57,11 +57,11 @@ def test_qgc_connect_sequence(proc, autopilot):
         assert len(seen) == first.param_count >= 40
         assert ("COM_OF_LOSS_T" in seen.values()) == (autopilot == "px4")
         assert ("GUID_TIMEOUT" in seen.values()) == (autopilot == "ardupilot")
-        # 3. mission, fence, rally: empty lists
+        # 3. mission, fence, rally: empty lists (ArduPilot's mission holds its home as item 0)
         for mt in (0, 1, 2):
             gcs.mav.mission_request_list_send(1, 1, mt)
             mc = recv(gcs, "MISSION_COUNT", cond=lambda m, mt=mt: m.mission_type == mt)
-            assert mc.count == 0
+            assert mc.count == (1 if mt == 0 and autopilots.by_name(autopilot).mission_home_at_seq0 else 0)
         # 4. home position
         gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 242, 0, 0, 0, 0, 0, 0)
         home = recv(gcs, "HOME_POSITION")

@@ -349,13 +349,15 @@ def test_rtl_returns_home_and_lands(px4):
 
 
 # ---------------------------------------------------------------- mission, timesync, bad input
-def test_mission_minimum_and_timesync(px4):
+def test_mission_lists_start_empty_uploads_start_and_timesync(px4):
     for mt in (0, 1, 2):
         px4.send(px4.c.mav.mission_request_list_encode(1, 1, mt))
         mc = px4.take("MISSION_COUNT")[-1]
         assert mc.count == 0 and mc.mission_type == mt
+    # an upload is started by requesting item 0 (the whole exchange: tests/test_missions.py)
     px4.send(px4.c.mav.mission_count_encode(1, 1, 3, 0))
-    assert px4.take("MISSION_ACK")[-1].type == ml.MAV_MISSION_UNSUPPORTED
+    req = px4.take("MISSION_REQUEST_INT")[-1]
+    assert req.seq == 0 and req.mission_type == 0
     px4.send(px4.c.mav.mission_clear_all_encode(1, 1, 0))
     assert px4.take("MISSION_ACK")[-1].type == ml.MAV_MISSION_ACCEPTED
     px4.run(0.5)
