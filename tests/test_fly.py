@@ -31,7 +31,8 @@ def offline():
 @pytest.mark.parametrize("autopilot,output", COMBOS)
 def test_flies_step_and_lands(tmp_path, autopilot, output, offline):
     # actuator: record the same 20 s as `simulate` for the Table I comparison; others: reach + 2 s hold
-    fly_extra = (("--min-step-s", "20") if output == "actuator" else ()) + _extra(autopilot, output)
+    # (the actuator flight is compared with `simulate`'s paper gains: the demo's Table I; fly's default is robust)
+    fly_extra = (("--min-step-s", "20", "--gains", "paper") if output == "actuator" else ()) + _extra(autopilot, output)
     tlog = tmp_path / "flight.tlog"
     if (autopilot, output) == ("px4", "actuator"):
         fly_extra += ("--log", str(tlog))
