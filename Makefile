@@ -33,7 +33,7 @@ test: $(TEST)
 	$(BIN)/python -m pytest -q -n $(WORKERS) $(PYTEST_ARGS)
 
 check: $(TEST)
-	$(BIN)/python -m pytest -q -m "unit and not slow" $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n $(WORKERS) -m "unit and not slow" $(PYTEST_ARGS)
 
 lint: $(TEST)
 	$(BIN)/ruff check .

@@ -19,6 +19,7 @@ import socket
 import subprocess
 import sys
 import threading
+import warnings
 from pathlib import Path
 
 import pytest
@@ -95,30 +96,72 @@ _KINDS = ("unit", "process")
 _defs_cache: dict = {}
 
 
+def _local_module(name: str) -> Path | None:
+    """The file of a helper module that lives in this checkout outside the package: tests/X.py, testkit/X.py."""
+    parts = name.split(".")
+    for base in (REPO / "tests", REPO):
+        f = base.joinpath(*parts).with_suffix(".py")
+        if f.is_file() and (f.parent == REPO / "tests" or REPO / "testkit" in f.parents):
+            return f
+    return None
+
+
 def _module_defs(path: Path) -> dict:
-    """{top-level name: set of names referenced inside it} for one source file (methods fold into their class)."""
-    if path not in _defs_cache:
-        defs: dict = {}
-        try:
-            tree = ast.parse(path.read_text(), str(path))
-        except (OSError, SyntaxError):
-            tree = ast.Module(body=[], type_ignores=[])
-        for node in tree.body:
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-                refs = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
-                refs |= {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
-                refs |= {a.arg for n in ast.walk(node) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
-                         for a in n.args.args + n.args.kwonlyargs}          # fixtures requested by parameter
-                defs[node.name] = refs
-        _defs_cache[path] = defs
-    return _defs_cache[path]
+    """{top-level name: set of names referenced inside it} for one source file (methods fold into their class;
+    module-level assignments count too). A name imported from a local helper module (tests/*.py, testkit/*)
+    maps to what it refers to there, a whole imported helper module to all of its top-level names."""
+    if path in _defs_cache:
+        return _defs_cache[path]
+    defs: dict = {}
+    _defs_cache[path] = defs                  # (cycles: a module importing its importer)
+    try:
+        tree = ast.parse(path.read_text(), str(path))
+    except (OSError, SyntaxError):
+        return defs
+
+    def refs_of(node) -> set:
+        refs = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
+        refs |= {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
+        refs |= {a.arg for n in ast.walk(node) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+                 for a in n.args.args + n.args.kwonlyargs}          # fixtures requested by parameter
+        return refs
+
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            defs[node.name] = refs_of(node)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            for t in targets:
+                for n in ast.walk(t):
+                    if isinstance(n, ast.Name):
+                        defs.setdefault(n.id, set()).update(refs_of(node.value) if node.value else set())
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for a in node.names:
+                sub = _local_module(f"{node.module}.{a.name}")
+                if sub is not None:                                   # from testkit import flightmatrix as fm
+                    defs.setdefault(a.asname or a.name, set()).update(_module_defs(sub).keys() | {"__module__"})
+                    defs.update({k: v for k, v in _module_defs(sub).items() if k not in defs})
+                    continue
+                mod = _local_module(node.module)
+                if mod is not None:                                   # from flyhelpers import Flight
+                    other = _module_defs(mod)
+                    defs.setdefault(a.asname or a.name, set()).update(other.get(a.name, set()))
+                    defs.update({k: v for k, v in other.items() if k not in defs})
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                mod = _local_module(a.name)
+                if mod is not None:                                   # import testkit.fuzz as fz
+                    other = _module_defs(mod)
+                    defs.setdefault(a.asname or a.name.split(".")[0], set()).update(other.keys())
+                    defs.update({k: v for k, v in other.items() if k not in defs})
+    return defs
 
 
 def _uses_processes(item) -> bool:
-    defs: dict = {}
+    defs: dict = dict(_module_defs(Path(str(item.fspath))))
     for helper in _HELPER_MODULES:
-        defs.update(_module_defs(REPO / "tests" / f"{helper}.py"))
-    defs.update(_module_defs(Path(str(item.fspath))))
+        for k, v in _module_defs(REPO / "tests" / f"{helper}.py").items():
+            defs.setdefault(k, v)
     fn = getattr(item, "originalname", None) or item.name.split("[")[0]
     start = [item.cls.__name__] if getattr(item, "cls", None) is not None else [fn]
     start += [f for f in getattr(item, "fixturenames", ()) if f != "_unit_tests_stay_in_process"]
@@ -152,21 +195,38 @@ class _NotInUnitTest(AssertionError):
     pass
 
 
+class UnitTestUsesProcesses(UserWarning):
+    """Shown in pytest's warnings summary (also from xdist workers) for a misfiled `unit` test in a full run."""
+
+
 @pytest.fixture(autouse=True)
 def _unit_tests_stay_in_process(request, monkeypatch):
-    """A `unit` test may not open a socket or start a process: the marker would send it to `make check`."""
+    """A `unit` test may not open a socket or start a process: the marker would send it to `make check`.
+    When the run selects by marker (`-m unit...`, i.e. make check) such a test fails at once; in a full run
+    (make test) it runs normally and is listed in the warnings summary: a misfiled new test is reported,
+    not broken."""
     if request.node.get_closest_marker("process") or not request.node.get_closest_marker("unit"):
         yield
         return
     where = request.node.nodeid
+    strict = "unit" in (request.config.getoption("markexpr", "") or "")
+    warned: set = set()
 
-    def refuse(what):
+    def refuse(what, original):
         def _refuse(*a, **kw):
-            raise _NotInUnitTest(f"{where} is marked unit but {what}: mark it @pytest.mark.process "
-                                 f"(or name what it uses in tests/conftest.py PROCESS_NAMES)")
+            if strict:
+                raise _NotInUnitTest(f"{where} is marked unit but {what}: mark it @pytest.mark.process "
+                                     f"(or name what it uses in tests/conftest.py PROCESS_NAMES)")
+            if what not in warned:
+                warned.add(what)
+                warnings.warn(UnitTestUsesProcesses(f"{where} is marked unit but {what}: mark it process"),
+                              stacklevel=2)
+            return original(*a, **kw)
         return _refuse
 
-    monkeypatch.setattr(socket.socket, "__init__", refuse("opened a socket"))
-    monkeypatch.setattr(subprocess.Popen, "__init__", refuse("started a process"))
-    monkeypatch.setattr(multiprocessing.process.BaseProcess, "start", refuse("started a process"))
+    monkeypatch.setattr(socket.socket, "__init__", refuse("opened a socket", socket.socket.__init__))
+    monkeypatch.setattr(subprocess.Popen, "__init__", refuse("started a process", subprocess.Popen.__init__))
+    monkeypatch.setattr(multiprocessing.process.BaseProcess, "start",
+                        refuse("started a process", multiprocessing.process.BaseProcess.start))
     yield
+

@@ -155,6 +155,7 @@ def test_paper_law_is_unchanged_by_the_law_seam():
         assert law.accel(e, s, 0.7, 3.0, 1.0, 2.0) == (smc.accel_command(e, s, 0.7, 3.0, 1.0, 2.0, sw), s, sw)
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_robust_law_rejects_heavier_vehicle_wind_and_thrust_error_where_paper_sags():
     """A vehicle 25 % heavier, 20 % less thrust gain, in 3 m/s wind: the paper law's z sags outside the band
     (k7 = 1 m/s^2 < the disturbance); the bundled robust gains hold it (converge, small overshoot)."""
@@ -207,6 +208,7 @@ def test_cli_law_and_bundled_gains_by_name(tmp_path, capsys):
     assert "st-eso" in capsys.readouterr().out
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_montecarlo_defaults_to_the_robust_gains_and_thrust_gain_varies(tmp_path, capsys):
     out = tmp_path / "mc"
     assert cli.main(["montecarlo", "--runs", "3", "--duration", "3", "--hold", "0.5", "--vary", "thrust_gain=0.2",

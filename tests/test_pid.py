@@ -84,6 +84,7 @@ def test_x_step_matches_the_linearized_cascade():
     assert np.max(np.abs(x - second)) < 0.08 * 0.1
 
 
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
 def test_velocity_integrator_removes_the_steady_state_error_of_a_heavier_vehicle():
     """Believed mass m, true mass 1.2 m: hover needs a_z = g (M/m - 1); with I off the P cascade settles where
     K_v K_p e_z = g (M/m - 1), i.e. e_z = 0.4905 m; PX4's velocity integrator (MPC_Z_VEL_I_ACC) removes it."""
