@@ -72,8 +72,8 @@ class InnerLoop:
         self.thrust_max_N = airframe.thrust_max_N
         self.hover = hover_throttle(self.ctl.output_chain, g("sim_mot_fac"), airframe.hover_throttle)
         self.ctl.hover = self.hover
-        self.idle_rotor_speed_rad_s = (self.motors.steady_speed(g("mot_spin_arm"))
-                                       if self.autopilot == "ardupilot" else None)
+        idle = self.ctl.armed_idle_output          # the autopilot's armed idle output, None: the vehicle's own
+        self.idle_rotor_speed_rad_s = None if idle is None else self.motors.steady_speed(idle)
 
     def set_command(self, cmd, physics) -> None:
         if isinstance(cmd, ThrustAttitude):

@@ -182,6 +182,11 @@ class ArduPilotInner:
     def output_chain(self, thrust: float) -> float:
         return ap_thrust_to_actuator(thrust, self.expo, self.spin_min, self.spin_max)
 
+    @property
+    def armed_idle_output(self) -> float:
+        """Actuator output of armed motors on the ground: MOT_SPIN_ARM (AP_MotorsMulticopter spins them there)."""
+        return self.spin_arm
+
     def start(self, q, gyro) -> None:
         """relax_attitude_controllers: target = current attitude and rates, PIDs reset."""
         self.att_target = tuple(q)

@@ -107,6 +107,7 @@ class PX4Inner:
     """The chain, one step per physics step. Gains are read from the parameter table by configure()."""
 
     name = "px4"
+    armed_idle_output: float | None = None      # no idle-spin parameter modelled: the vehicle's own idle speed
 
     def __init__(self, dt_s: float):
         self.dt = dt_s
