@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadlink import autopilots, outputs
+
 ROOT = Path(__file__).resolve().parents[1]
 STEPS_NED = {"10,-10,-10": ((10.0, -10.0, -10.0), None), "3,-2,-4": ((3.0, -2.0, -4.0), None),
              "0,0,-5": ((0.0, 0.0, -5.0), None), "2,0,-2@90": ((2.0, 0.0, -2.0), 90.0)}
@@ -149,8 +151,9 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
              *case.fly_args]
     if yaw is not None:
         fargv += ["--yaw", f"{yaw:g}"]
-    if case.autopilot == "ardupilot":
-        fargv += ["--param", "GUID_OPTIONS=8"]
+    if outputs.get(case.output).hover_scaled:       # what makes thrust mean thrust (ArduPilot: GUID_OPTIONS=8)
+        for name, value in autopilots.by_name(case.autopilot).thrust_setup_params:
+            fargv += ["--param", f"{name}={value:g}"]
     if lockstep:
         vargv.append("--lockstep")
     relay = None
