@@ -202,28 +202,29 @@ def test_latency_option_reports_the_rotorpy_state_that_old():
 FLIGHT_NED = (2.0, -1.0, -2.0)          # a small step, NED [m]; paper frame (2, 1, 2)
 
 
-def test_px4_attitude_flight_over_udp(tmp_path):
-    """`sim-vehicle --physics rotorpy --autopilot px4 --lockstep` + `quadlink fly --output attitude` over loopback
-    UDP to a small NED step: it converges (into a 0.1 m ball around the target, for good, within 3x the offline
-    `quadlink simulate` settling of the same step; overshoot along the step < 15 %), then lands and disarms.
-    Judged in vehicle time on the vehicle's own state log (lockstep: the machine's load changes wall time only).
-    The bounds leave room for the outer loop's tuning; the figures are in docs/sim_vehicle.md."""
+def _fly_step(tmp_path, autopilot, output, vehicle_extra=(), fly_extra=(), hover_param="MPC_THR_HOVER",
+              settle_factor=3.0):
+    """Fly FLIGHT_NED with `quadlink fly` against `sim-vehicle --physics rotorpy` (lockstep) and judge it on the
+    vehicle's own state log, in vehicle time: into a 0.1 m ball around the target for good within settle_factor x
+    the offline `quadlink simulate` settling of the same step, overshoot along the step < 15 %, then landed and disarmed."""
     from flyhelpers import Flight
     from quadlink.analysis import metrics
     from quadlink.core.params import load_airframe, load_gains
     from quadlink.sim.closedloop import simulate
     n, e, d = FLIGHT_NED
     target = np.array(frames.flip_vec(FLIGHT_NED))       # paper (x N, y W, z up), relative to the start (origin)
-    fly_extra = ("--frame", "ned", "--target", str(n), str(e), str(d))
-    with Flight(tmp_path, "px4", "attitude", fly_extra=fly_extra, vehicle_extra=("--physics", "rotorpy")) as f:
+    fly_extra = ("--frame", "ned", "--target", str(n), str(e), str(d)) + tuple(fly_extra)
+    with Flight(tmp_path, autopilot, output, fly_extra=fly_extra,
+                vehicle_extra=("--physics", "rotorpy") + tuple(vehicle_extra)) as f:
         rc = f.wait()
         err = f.err.text()
         assert rc == 0, f"exit {rc}\n{err}"
     assert "flight complete" in f.out.text()
-    assert "MPC_THR_HOVER = 0.0978" in err              # the hummingbird's m g / (4 k_eta w_max^2), read by fly
+    assert f"{hover_param} = 0.0978" in err            # the hummingbird's m g / (4 k_eta w_max^2), read by fly
     rows = f.vehicle_rows()
     assert float(rows[-1][3 + Z]) < 0.05 and rows[-1][2] == "0", rows[-1]         # landed, disarmed
-    off = [r for r in rows if r[1] == "OFFBOARD"]
+    mode = "OFFBOARD" if autopilot == "px4" else "GUIDED"
+    off = [r for r in rows if r[1] == mode]
     assert off and any(r[1] == "LAND" for r in rows)
     t = np.array([int(r[0]) for r in off]) * 1e-6
     xs = np.array([[float(r[3 + X]), float(r[3 + Y]), float(r[3 + Z])] for r in off])
@@ -232,7 +233,22 @@ def test_px4_attitude_flight_over_udp(tmp_path):
     outside = np.nonzero(dist > 0.1)[0]
     t_in = t[outside[-1] + 1] - t[0] if len(outside) else 0.0
     offline = metrics.sim_metrics(simulate(load_airframe(), load_gains(), tuple(target), 15.0))
-    bound = 3.0 * max(offline[ax]["settling_time_s"] for ax in "xyz")
+    bound = settle_factor * max(offline[ax]["settling_time_s"] for ax in "xyz")
     assert t_in <= bound, f"inside 0.1 m of the target for good only after {t_in:.2f} s (bound {bound:.2f} s)"
     progress = xs @ (target / np.linalg.norm(target))
     assert progress.max() <= 1.15 * np.linalg.norm(target), f"overshoot {progress.max():.2f} m along the step"
+
+
+def test_px4_attitude_flight_over_udp(tmp_path):
+    """`sim-vehicle --physics rotorpy --autopilot px4` (defaults: hummingbird, RotorPy at 1 kHz) + `quadlink fly
+    --output attitude` over loopback UDP: RotorPy's attitude controller between quadlink and the rotors."""
+    _fly_step(tmp_path, "px4", "attitude")
+
+
+def test_ardupilot_rates_flight_over_udp(tmp_path):
+    """The other personality and output: ArduPilot (GUID_OPTIONS=8: thrust is thrust, MOT_THST_HOVER) + `--output
+    rates` through RotorPy's rate loop with k_w = 20 (the hummingbird ships 1: 22 % overshoot), RotorPy stepped
+    once per control period (--rotorpy-hz 250). Measured 4.72 s into the 0.1 m ball (3.2x offline: quadlink models
+    ArduPilot's ATC_INPUT_TC shaping and a rate loop of time constant 1/k_w = 50 ms), so the bound is 4.5x."""
+    _fly_step(tmp_path, "ardupilot", "rates", ("--rotorpy-param", "k_w=20", "--rotorpy-hz", "250"),
+              ("--param", "GUID_OPTIONS=8"), "MOT_THST_HOVER", settle_factor=4.5)
