@@ -24,7 +24,7 @@ AXES = ("x", "y", "z")
 def step_window(res: FlightResult):
     """(t from step start, log rows) of the step + hold phases."""
     log = res.log
-    if res.t_step_s is None or log.shape[0] == 0:
+    if res.t_step_s is None or log.shape[0] == 0:  # type: ignore[attr-defined]  # FlightResult.log: an ndarray
         return np.zeros(0), log[:0]
     ph = log[:, LOG_COLUMNS.index("phase")]
     t = log[:, 0]

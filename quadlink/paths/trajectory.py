@@ -160,4 +160,4 @@ def parse_trajectory(spec: str) -> Circle | Figure8:
     for need in (size_key, "period"):
         if _KEYS[need] not in kwargs:
             raise PathError(f"trajectory {kind}: missing {need}= (e.g. {kind}:{size_key}=2,period=8)")
-    return cls(**kwargs)
+    return cls(**kwargs)        # type: ignore[call-arg, return-value]  # cls: Circle or Figure8, keys checked above
