@@ -92,6 +92,12 @@ def test_param_decoding_bytewise_vs_c_cast():
     assert decode_value(as_float, mavlink.MAV_PARAM_TYPE_INT32, bytewise=True) == 8          # PX4
     assert decode_value(8.0, mavlink.MAV_PARAM_TYPE_INT32, bytewise=False) == 8              # ArduPilot
     assert decode_value(0.5, mavlink.MAV_PARAM_TYPE_REAL32, bytewise=True) == 0.5
+    big = struct.unpack("<f", struct.pack("<I", 0xFFFFFFF0))[0]                              # a UINT32 bit pattern
+    assert decode_value(big, mavlink.MAV_PARAM_TYPE_UINT32, bytewise=True) == 0xFFFFFFF0
+    assert decode_value(big, mavlink.MAV_PARAM_TYPE_INT32, bytewise=True) == -16
+    from quadlink import autopilots                        # the profiles decode INT32 with the same function
+    for name, wire in (("px4", as_float), ("ardupilot", 8.0)):
+        assert autopilots.by_name(name).decode_int(wire) == 8
 
 
 def test_telemetry_pairs_attitude_with_position_of_the_same_time_and_converts_frames():

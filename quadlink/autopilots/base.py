@@ -29,6 +29,19 @@ SIM_VENDOR_ID, SIM_PRODUCT_ID = 0x1209, 0x5156
 
 _F = struct.Struct("<f")
 _I = struct.Struct("<i")
+_U = struct.Struct("<I")
+_UNSIGNED_TYPES = frozenset((ml.MAV_PARAM_TYPE_UINT8, ml.MAV_PARAM_TYPE_UINT16, ml.MAV_PARAM_TYPE_UINT32))
+INT_PARAM_TYPES = _UNSIGNED_TYPES | {ml.MAV_PARAM_TYPE_INT8, ml.MAV_PARAM_TYPE_INT16, ml.MAV_PARAM_TYPE_INT32}
+
+
+def decode_param(value: float, param_type: int, bytewise: bool):
+    """PARAM_VALUE.param_value -> Python value: a float for the REAL types; an int for the integer types, read
+    as the float32's bit pattern (bytewise, PX4; unsigned types unsigned) or as a C cast (ArduPilot)."""
+    if param_type not in INT_PARAM_TYPES:
+        return float(value)
+    if not bytewise:
+        return int(round(value))
+    return (_U if param_type in _UNSIGNED_TYPES else _I).unpack(_F.pack(value))[0]
 
 # Every profile defines all of these (checked by register(); tests/test_autopilots.py compares them).
 PROFILE_ATTRIBUTES = (
@@ -133,9 +146,8 @@ class AutopilotProfile:
         return float(int(v))
 
     def decode_int(self, f: float) -> int:
-        if self.param_bytewise:
-            return _I.unpack(_F.pack(f))[0]
-        return int(round(f))
+        """The INT32 value a PARAM_VALUE / PARAM_SET float carries on this autopilot (inverse of encode_int)."""
+        return decode_param(f, ml.MAV_PARAM_TYPE_INT32, self.param_bytewise)
 
     def param_name(self, pdef) -> str | None:
         """The name a sim_vehicle ParamDef has on this autopilot (None: not shown here)."""

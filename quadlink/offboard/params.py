@@ -10,24 +10,10 @@ MOT_THST_HOVER (hover throttle, 0..1), GUID_TIMEOUT (s). See docs/flying-real-ve
 """
 from __future__ import annotations
 
-import struct
-
+from quadlink.autopilots.base import decode_param as decode_value    # one decoding, shared with the profiles
 from quadlink.link import mavlink
 
-_INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT16,
-              mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT32}
-
-
-def decode_value(value: float, param_type: int, bytewise: bool):
-    """PARAM_VALUE.param_value -> Python value (int for integer types)."""
-    if param_type not in _INT_TYPES:
-        return float(value)
-    if not bytewise:
-        return int(round(value))
-    raw = struct.pack("<f", value)
-    if param_type in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT8):
-        return struct.unpack("<i", raw)[0]
-    return struct.unpack("<I", raw)[0]
+__all__ = ["ParamClient", "ParamRequest", "decode_value"]
 
 
 def _pid(name: str) -> str:
