@@ -25,12 +25,14 @@ loop lands the vehicle.
 from __future__ import annotations
 
 import math
+from array import array
 
 # |F - 1| below this is taken as F = 1 exactly (a real vehicle's crystal vs ours: ppm; a simulator's speed-up
 # is far away from 1)
 UNIT_RATIO_TOL = 0.02
 OFFSET_BLOCK_S = 0.25       # the offset envelope is kept as maxima of blocks of this much wall time ...
 OFFSET_BLOCKS = 4           # ... over the last this many blocks (1 s: a vehicle clock that slips is followed)
+STATS_MAX = 100_000          # scheduler figures are kept for this many ticks
 RATIO_SPAN_S = 1.0          # the ratio is measured over spans of at least this much wall time
 
 
@@ -100,10 +102,11 @@ class TickSchedule:
         self.next_wall = None
         self.missed = 0
         self.made = 0
-        self.intervals: list = []            # wall seconds between consecutive tick starts (bounded)
-        self.lateness: list = []             # wall seconds a tick started after its deadline (bounded)
+        # figures of the first STATS_MAX ticks (~7 min at 250 Hz), as doubles: a long hold stays flat in memory
+        self.intervals = array("d")          # wall seconds between consecutive tick starts
+        self.lateness = array("d")           # wall seconds a tick started after its deadline
         self._last_start = None
-        self.compute: list = []              # wall seconds from a tick's start to its setpoint's send (bounded)
+        self.compute = array("d")            # wall seconds from a tick's start to its setpoint's send
 
     def period_wall(self, clock: VehicleClock) -> float:
         return self.period_s / clock.ratio
@@ -123,7 +126,7 @@ class TickSchedule:
         if self.next_wall is None:
             self.next_wall = wall
         late = wall - self.next_wall
-        if len(self.lateness) < 200_000:
+        if len(self.lateness) < STATS_MAX:
             self.lateness.append(late)
         if late > pw:
             n = int(late / pw)
@@ -131,14 +134,14 @@ class TickSchedule:
             self.next_wall += (n + 1) * pw
         else:
             self.next_wall += pw
-        if self._last_start is not None and len(self.intervals) < 200_000:
+        if self._last_start is not None and len(self.intervals) < STATS_MAX:
             self.intervals.append(wall - self._last_start)
         self._last_start = wall
         self.made += 1
 
     def sent(self, wall: float) -> None:
         """The tick started last sent its setpoint at `wall`."""
-        if self._last_start is not None and len(self.compute) < 200_000:
+        if self._last_start is not None and len(self.compute) < STATS_MAX:
             self.compute.append(wall - self._last_start)
 
     def as_dict(self, rate_hz: float) -> dict:
