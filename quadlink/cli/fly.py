@@ -126,7 +126,7 @@ def add_parser(subparsers) -> None:
 
 def config_from_args(args):
     from quadlink.offboard.flight import FlyConfig
-    from quadlink.core.params import load_airframe, load_gains
+    from quadlink.core.params import load_airframe
     target = tuple(args.target) if args.target is not None else (10.0, 10.0, 10.0)
     yaw = None if args.yaw is None else math.radians(args.yaw)
     if args.frame == "ned":
