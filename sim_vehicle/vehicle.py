@@ -380,19 +380,27 @@ class Vehicle:
         self._pending_heartbeat = False
 
     def send_due(self, always=(), skip_due=()) -> None:
-        """Send each link's due streams, then the `always` messages (in order)."""
-        if self._pending_heartbeat:
-            self.send_heartbeat()
-        built: dict = {}
-        t = self.t_us
-        build = self.telemetry.build
-        for ln in self.links:
-            for name in self._streams[id(ln)].due(t, skip_due):
-                msg = built.get(name) or built.setdefault(name, build(name))
-                ln.send(msg)
-            for name in always:
-                msg = built.get(name) or built.setdefault(name, build(name))
-                ln.send(msg)
+        """Send each link's due streams, then the `always` messages (in order), in one datagram per UDP link
+        (MavConnection.begin_batch: one sendto and one wake-up of the controller per lockstep frame)."""
+        links = self.links
+        for ln in links:
+            ln.begin_batch()
+        try:
+            if self._pending_heartbeat:
+                self.send_heartbeat()
+            built: dict = {}
+            t = self.t_us
+            build = self.telemetry.build
+            for ln in links:
+                for name in self._streams[id(ln)].due(t, skip_due):
+                    msg = built.get(name) or built.setdefault(name, build(name))
+                    ln.send(msg)
+                for name in always:
+                    msg = built.get(name) or built.setdefault(name, build(name))
+                    ln.send(msg)
+        finally:
+            for ln in links:
+                ln.end_batch()
 
     def run_realtime(self) -> None:
         from sim_vehicle.realtime import run_realtime

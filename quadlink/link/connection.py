@@ -57,6 +57,7 @@ _RECV_BUF = 65536
 MAX_TCP_CLIENTS = 8                  # tcpin default cap (sim-vehicle --max-tcp-clients)
 MAX_TX_QUEUE_BYTES = 256 * 1024      # per TCP connection: seconds of the bundled vehicle's default telemetry
 TCP_SNDBUF_BYTES = 64 * 1024         # kernel send buffer of an accepted client (fixed: no autotuning to 4 MB)
+BATCH_MAX_BYTES = 1400              # begin_batch(): one datagram stays within an Ethernet MTU
 
 
 class MavConnection:
@@ -257,6 +258,13 @@ class MavConnection:
             self._tlog.write(buf)
         kind = self.endpoint.kind
         st = self.stats
+        if self._batch is not None and kind != "tcpin" and kind != "tcp":
+            # begin_batch(): whole packets collected into one datagram (ArduPilot's packetised UDP)
+            if len(self._batch) + len(buf) > BATCH_MAX_BYTES:
+                self._send_batch()
+            self._batch += buf
+            self._batch_n += 1
+            return
         if kind == "udpout":
             targets = (self._dest,)
         elif kind == "udpin":
@@ -272,6 +280,41 @@ class MavConnection:
                 st.tx_packets += 1
             except OSError:
                 st.tx_errors += 1
+
+    _batch: bytearray | None = None
+    _batch_n = 0
+
+    def begin_batch(self) -> None:
+        """Collect the packets sent until end_batch() into one UDP datagram (several whole MAVLink packets, at
+        most BATCH_MAX_BYTES; a longer batch goes out in several), as ArduPilot sends UDP on packet boundaries:
+        one sendto and one wake-up of the receiver per lockstep frame instead of one per message. TCP links
+        are a byte stream and send as before."""
+        if self._batch is None:
+            self._batch = bytearray()
+            self._batch_n = 0
+
+    def end_batch(self) -> None:
+        """Send what begin_batch() collected."""
+        if self._batch is not None:
+            self._send_batch()
+            self._batch = None
+
+    def _send_batch(self) -> None:
+        buf, n = self._batch, self._batch_n
+        if not buf or self._closed:
+            self._batch_n = 0
+            return
+        self._batch = bytearray()
+        self._batch_n = 0
+        st = self.stats
+        targets = (self._dest,) if self.endpoint.kind == "udpout" else self._peers
+        sendto = self._sock.sendto
+        for addr in targets:
+            try:
+                sendto(buf, addr)
+                st.tx_packets += n
+            except OSError:
+                st.tx_errors += n
 
     def _tcp_send(self, c, buf) -> None:
         """Send one packet on a TCP connection without blocking, or queue it (see the module docstring)."""
