@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from quadlink.control.px4_attitude import attitude_rate_setpoint, rate_p_gains, rate_pid
 from quadlink.control.protocol import OUTPUT_STAGES, BodyWrench, Reference, ThrustAttitude, ThrustRates
 from quadlink.core.model import Coefficients, coefficients
 from quadlink.core.ops import SCALAR
@@ -109,23 +110,6 @@ def euler_to_quat(phi, theta, psi, ops=SCALAR):
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
-def _qmul(a, b):
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
-
-
-def _qinv(q):
-    return (q[0], -q[1], -q[2], -q[3])
-
-
-def _zaxis(q):
-    """Third column of the rotation matrix of q (body z in world coordinates)."""
-    w, x, y, z = q
-    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
-
-
 PID_INTERNALS = ("ex_m", "ey_m", "ez_m", "vx_sp_m_s", "vy_sp_m_s", "vz_sp_m_s",
                  "ax_sp_m_s2", "ay_sp_m_s2", "az_sp_m_s2", "ix_m_s2", "iy_m_s2", "iz_m_s2",
                  "phi_ref_rad", "theta_ref_rad", "psi_ref_rad", "p_cmd_rad_s", "q_cmd_rad_s", "r_cmd_rad_s",
@@ -158,8 +142,7 @@ class PIDController:
         bl_w2 = c.thrust_coeff_N_s2 * c.arm_length_m * c.omega_max_rad_s * c.omega_max_rad_s
         self.tau_max = (bl_w2, bl_w2, 2.0 * c.drag_coeff_N_m_s2 * c.omega_max_rad_s * c.omega_max_rad_s)
         self.tilt_max = math.radians(g.tilt_max_deg)
-        yw = g.yaw_weight
-        self.att_p = (g.att_p_roll_1_s, g.att_p_pitch_1_s, g.att_p_yaw_1_s / yw if yw > 1e-4 else g.att_p_yaw_1_s)
+        self.att_p = rate_p_gains(g.att_p_roll_1_s, g.att_p_pitch_1_s, g.att_p_yaw_1_s, g.yaw_weight)
         self.rate_max = tuple(math.radians(v) for v in (g.rate_max_roll_deg_s, g.rate_max_pitch_deg_s,
                                                          g.rate_max_yaw_deg_s))
         k = g.rate_k
@@ -167,6 +150,7 @@ class PIDController:
         self.rate_i = (k * g.rate_i_roll, k * g.rate_i_pitch, k * g.rate_i_yaw)
         self.rate_d = (k * g.rate_d_roll_s2, k * g.rate_d_pitch_s2, k * g.rate_d_yaw_s2)
         self.rate_int_lim = (g.rate_int_lim_roll, g.rate_int_lim_pitch, g.rate_int_lim_yaw)
+        self.rate_ff = (0.0, 0.0, 0.0)           # MC_*RATE_FF (PX4 default 0)
         self.a_veld = _lowpass_alpha(g.vel_deriv_cutoff_hz, dt)
         self.a_gyro = _lowpass_alpha(g.gyro_deriv_cutoff_hz, dt)
         self.a_yawtq = _lowpass_alpha(g.yaw_torque_cutoff_hz, dt)
@@ -270,39 +254,19 @@ class PIDController:
 
     # -- stages -----------------------------------------------------------------------------------------
     def _attitude(self, q, qd):
-        """PX4 AttitudeControl::update: reduced (tilt-only) attitude first, then the weighted yaw."""
-        ops = self.ops
-        ez, ezd = _zaxis(q), _zaxis(qd)
-        cr = _cross(ez, ezd)
-        dot = ez[0] * ezd[0] + ez[1] * ezd[1] + ez[2] * ezd[2]
-        n = ops.sqrt((1.0 + dot) ** 2 + cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2])
-        n = ops.maximum(n, 1e-12)
-        qr = _qmul(((1.0 + dot) / n, cr[0] / n, cr[1] / n, cr[2] / n), q)      # world-frame reduced target
-        dy = _qmul(_qinv(qr), qd)
-        sgn = ops.where(dy[0] >= 0.0, 1.0, -1.0)                              # canonical
-        dw, dz = ops.clip(sgn * dy[0], -1.0, 1.0), ops.clip(sgn * dy[3], -1.0, 1.0)
-        yw = self.gains.yaw_weight
-        q_full = _qmul(qr, (ops.cos(yw * _acos(dw, ops)), 0.0 * dw, 0.0 * dw, ops.sin(yw * ops.asin(dz))))
-        qe = _qmul(_qinv(q), q_full)
-        s = ops.where(qe[0] >= 0.0, 2.0, -2.0)
-        p, lim = self.att_p, self.rate_max
-        return tuple(ops.clip(s * qe[i + 1] * p[i], -lim[i], lim[i]) for i in range(3))
+        """PX4 AttitudeControl::update (quadlink.control.px4_attitude, shared with the vehicle's PX4 loop)."""
+        return attitude_rate_setpoint(q, qd, self.att_p, self.gains.yaw_weight, self.rate_max, self.ops)
 
     def _rates(self, rates, w_sp):
-        """PX4 RateControl::update: PID on the rate error, D on the low-passed measured derivative."""
+        """PX4 RateControl::update (px4_attitude.rate_pid); D on the low-passed derivative of the rates."""
         ops, dt = self.ops, self.dt
         a = self.a_gyro
-        wp, wd, ri = self.w_prev, self.wdot, self.rate_int
-        out = []
+        wp, wd = self.w_prev, self.wdot
         for i in range(3):
             wd[i] = wd[i] + a * ((rates[i] - wp[i]) / dt - wd[i])
-            err = w_sp[i] - rates[i]
-            u = self.rate_p[i] * err + ri[i] - self.rate_d[i] * wd[i]
-            fac = err / math.radians(400.0)
-            fac = ops.maximum(1.0 - fac * fac, 0.0)
-            lim = self.rate_int_lim[i]
-            ri[i] = ops.clip(ri[i] + fac * self.rate_i[i] * err * dt, -lim, lim)
-            out.append(u * self.tau_max[i])
+        u = rate_pid(rates, w_sp, wd, self.rate_int, self.rate_p, self.rate_i, self.rate_d, self.rate_ff,
+                     self.rate_int_lim, dt, ops)
+        out = [u[i] * self.tau_max[i] for i in range(3)]
         self.w_prev = rates
         self.yaw_tq = self.yaw_tq + self.a_yawtq * (out[2] - self.yaw_tq)
         return (out[0], out[1], self.yaw_tq)

@@ -1,5 +1,8 @@
 """PX4's multicopter inner loop: AttitudeControl -> RateControl -> control allocator -> THR_MDL_FAC -> motors.
 
+The attitude and rate laws are quadlink.control.px4_attitude (one implementation, also the PID baseline's
+stages); AttitudeControl / RateControl here hold their gains, integral and saturation flags.
+
 Algorithms (PX4-Autopilot, read for this; no code carried over):
 - AttitudeControl::update (src/modules/mc_att_control/AttitudeControl): reduced attitude first (the shortest
   rotation of the body z axis onto the desired one), then the yaw part of the remaining rotation scaled by
@@ -19,12 +22,11 @@ from __future__ import annotations
 
 import math
 
-from sim_vehicle.inner import quat
+from quadlink.control.px4_attitude import attitude_rate_setpoint, rate_p_gains, rate_pid
+
 from sim_vehicle.inner.allocator import px4_allocate
 from sim_vehicle.inner.filters import LowPass3, lpf_alpha
 from sim_vehicle.inner.motors import quadratic_thrust_inverse
-
-I_FACTOR_RATE = math.radians(400.0)
 
 
 def _clip(v, lo, hi):
@@ -32,39 +34,25 @@ def _clip(v, lo, hi):
 
 
 class AttitudeControl:
+    """AttitudeControl with its gains; the law is quadlink.control.px4_attitude (shared with the PID baseline)."""
+
     def __init__(self, p_gain=(6.5, 6.5, 2.8), yaw_weight=0.4, rate_limit_rad_s=(3.84, 3.84, 3.49)):
         self.set_gains(p_gain, yaw_weight, rate_limit_rad_s)
 
     def set_gains(self, p_gain, yaw_weight, rate_limit_rad_s):
         self.yaw_w = _clip(yaw_weight, 0.0, 1.0)
-        kp = list(p_gain)
-        if self.yaw_w > 1e-4:
-            kp[2] /= self.yaw_w             # setProportionalGain: compensate the yaw weight's rescaling
-        self.kp = tuple(kp)
+        self.kp = rate_p_gains(*p_gain, self.yaw_w)   # setProportionalGain: compensate the yaw weight's rescaling
         self.rate_limit = tuple(rate_limit_rad_s)
 
     def update(self, q, qd, yawspeed_ff=0.0):
         """Body-rate setpoint (FRD) [rad/s] from attitude q and setpoint qd (both body -> NED)."""
-        e_z, e_z_d = quat.dcm_z(q), quat.dcm_z(qd)
-        qd_red = quat.from_two_vectors(e_z, e_z_d)
-        if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
-            qd_red = qd                     # thrust vectors opposite: full attitude control
-        else:
-            qd_red = quat.mul(qd_red, q)
-        q_mix = quat.canonical(quat.mul(quat.conj(qd_red), qd))
-        w0, w3 = _clip(q_mix[0], -1.0, 1.0), _clip(q_mix[3], -1.0, 1.0)
-        yw = self.yaw_w
-        qd_w = quat.mul(qd_red, (math.cos(yw * math.acos(w0)), 0.0, 0.0, math.sin(yw * math.asin(w3))))
-        qe = quat.canonical(quat.mul(quat.conj(q), qd_w))
-        kp, lim = self.kp, self.rate_limit
-        rate = [2.0 * qe[1] * kp[0], 2.0 * qe[2] * kp[1], 2.0 * qe[3] * kp[2]]
-        if yawspeed_ff:
-            zb = quat.rotate(quat.conj(q), (0.0, 0.0, 1.0))    # world z seen in the body frame
-            rate = [rate[i] + zb[i] * yawspeed_ff for i in range(3)]
-        return tuple(_clip(rate[i], -lim[i], lim[i]) for i in range(3))
+        return attitude_rate_setpoint(q, qd, self.kp, self.yaw_w, self.rate_limit,
+                                      yawspeed_ff=yawspeed_ff if yawspeed_ff else None)
 
 
 class RateControl:
+    """RateControl with its gains, integral and saturation flags; the law is quadlink.control.px4_attitude."""
+
     def __init__(self):
         self.set_gains((0.15, 0.15, 0.2), (0.2, 0.2, 0.1), (0.003, 0.003, 0.0), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0),
                        (0.3, 0.3, 0.3))
@@ -85,22 +73,8 @@ class RateControl:
         self.sat_pos, self.sat_neg = pos, neg
 
     def update(self, rate, rate_sp, angular_accel, dt, landed):
-        err = [rate_sp[a] - rate[a] for a in range(3)]
-        torque = tuple(self.kp[a] * err[a] + self.integral[a] - self.kd[a] * angular_accel[a]
-                       + self.kff[a] * rate_sp[a] for a in range(3))
-        if not landed:
-            for a in range(3):
-                e = err[a]
-                if self.sat_pos[a]:
-                    e = min(e, 0.0)
-                if self.sat_neg[a]:
-                    e = max(e, 0.0)
-                f = e / I_FACTOR_RATE
-                f = max(0.0, 1.0 - f * f)
-                v = self.integral[a] + f * self.ki[a] * e * dt
-                if math.isfinite(v):
-                    self.integral[a] = _clip(v, -self.int_lim[a], self.int_lim[a])
-        return torque
+        return rate_pid(rate, rate_sp, angular_accel, self.integral, self.kp, self.ki, self.kd, self.kff,
+                        self.int_lim, dt, sat_pos=self.sat_pos, sat_neg=self.sat_neg, landed=landed)
 
 
 class PX4Inner:
