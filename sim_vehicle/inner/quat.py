@@ -40,28 +40,6 @@ def rotate(q, v):
     return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
 
 
-def dcm_z(q):
-    """Third column of the rotation matrix: the body z axis expressed in the world frame."""
-    w, x, y, z = q
-    return (2.0 * (w * y + x * z), 2.0 * (y * z - w * x), w * w - x * x - y * y + z * z)
-
-
-def from_two_vectors(src, dst, eps=1e-5):
-    """The shortest rotation taking direction src to direction dst (PX4 matrix::Quaternion(src, dst))."""
-    cx, cy, cz = src[1] * dst[2] - src[2] * dst[1], src[2] * dst[0] - src[0] * dst[2], src[0] * dst[1] - src[1] * dst[0]
-    dot = src[0] * dst[0] + src[1] * dst[1] + src[2] * dst[2]
-    if math.sqrt(cx * cx + cy * cy + cz * cz) < eps and dot < 0.0:
-        ax, ay, az = abs(src[0]), abs(src[1]), abs(src[2])       # opposite: any axis orthogonal to src
-        if ax < ay:
-            e = (1.0, 0.0, 0.0) if ax < az else (0.0, 0.0, 1.0)
-        else:
-            e = (0.0, 1.0, 0.0) if ay < az else (0.0, 0.0, 1.0)
-        cx, cy, cz = src[1] * e[2] - src[2] * e[1], src[2] * e[0] - src[0] * e[2], src[0] * e[1] - src[1] * e[0]
-        return normalize((0.0, cx, cy, cz))
-    n2 = (src[0] ** 2 + src[1] ** 2 + src[2] ** 2) * (dst[0] ** 2 + dst[1] ** 2 + dst[2] ** 2)
-    return normalize((dot + math.sqrt(n2), cx, cy, cz))
-
-
 def from_rotation_vector(v):
     """exp of a rotation vector [rad] (axis * angle)."""
     a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
