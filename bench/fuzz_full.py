@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     hold_err = []
     try:
         procs["fly"] = start([sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
-                              "--target", *map(str, args.target), "--hold", f"{hold_s:g}", "--no-land",
+                              "--frame", "paper", "--target", *map(str, args.target), "--hold", f"{hold_s:g}", "--no-land",
                               "--max-rtt-ms", f"{args.max_rtt_ms:g}",
                               "--out", str(out / "fly")], out / "fly.log")
         time.sleep(0.8)

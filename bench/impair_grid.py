@@ -107,7 +107,7 @@ def run_cell(loss: float, delay: float, jitter: float, args, out: Path) -> dict:
     res = {"loss_pct": loss, "delay_ms": delay, "jitter_ms": jitter}
     try:
         fly = start([sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
-                     "--target", *map(str, TARGET), "--hold", str(args.hold), "--no-land",
+                     "--frame", "paper", "--target", *map(str, TARGET), "--hold", str(args.hold), "--no-land",
                      *(["--max-rtt-ms", f"{args.max_rtt_ms:g}"] if args.max_rtt_ms is not None else []),
                      "--output", args.output,
                      "--out", str(cell / "fly")], cell / "fly.log")

@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     rows = []
     try:
         fly_argv = [sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
-                    "--target", "0", "0", f"{args.height:g}", "--hold", f"{hold_s:g}", "--output", args.output,
+                    "--frame", "paper", "--target", "0", "0", f"{args.height:g}", "--hold", f"{hold_s:g}", "--output", args.output,
                     "--autopilot", args.autopilot, "--rate-hz", f"{args.rate_hz:g}"]
         if outputs.get(args.output).hover_scaled:     # what makes thrust mean thrust (ArduPilot GUID_OPTIONS=8)
             for name, value in autopilots.by_name(args.autopilot).thrust_setup_params:

@@ -65,7 +65,7 @@ def vehicle_argv(autopilot: str, ports, *, lockstep=True, csv_log=None, extra=()
 
 def fly_argv(port: int, output: str, out_dir=None, *extra, connect=None):
     argv = [PYTHON, "-m", "quadlink", "fly", "--connect", connect or f"udpin:127.0.0.1:{port}",
-            "--target", "10", "10", "10",
+            "--frame", "paper", "--target", "10", "10", "10",
             "--output", output, "--hold", "2"]
     if out_dir:
         argv += ["--out", str(out_dir), "--no-plots"]     # figures cost ~1.3 s of CPU; test_demo checks them

@@ -74,7 +74,7 @@ class FlyProc:
         self.out_dir = tmp / name
         self.log_path = tmp / f"{name}.log"
         self._f = open(self.log_path, "wb")
-        argv = [PYTHON, "-m", "quadlink", "fly", "--connect", connect or f"udpin:127.0.0.1:{port}",
+        argv = [PYTHON, "-m", "quadlink", "fly", "--connect", connect or f"udpin:127.0.0.1:{port}", "--frame", "paper",
                 *(["--out", str(self.out_dir), "--no-plots"] if report else []), *map(str, args)]
         self.p = start_process(argv, stdout=self._f, stderr=subprocess.STDOUT)
 

@@ -7,6 +7,7 @@ MAVLink NED telemetry with quadlink.core.frames first.
     plot_positions(path, t, positions, target=(10, 10, 10), reference=ref_xyz)
     plot_euler(path, t, eulers, reference=att_ref)
     plot_controls(path, t, U, w, omega_max=320.0)
+    plot_path(path, t, pos_ned, ref_ned)                      # top view, altitude and tracking error (NED)
     write_figures(out_dir, t, positions, eulers, U, w, ...)   # all three, returns the paths
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 _AXES = ("x", "y", "z")
+_AXIS_LABELS = ("x (North)", "y (West)", "z (up)")      # the paper frame (quadlink.core.frames)
 _EULER = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 
@@ -49,12 +51,22 @@ def _save(fig, path):
 
 
 def plot_positions(path, t, positions, target=None, reference=None, title=None, events=()):
-    """Fig. 3: x, y, z [m] against time, with the target (dashed) and the shaped reference (dotted)."""
+    """Fig. 3: x, y, z [m] against time, with the target (dashed) and the shaped reference (dotted); with a
+    reference, a fourth panel shows the tracking error (response - reference) per axis, which the position
+    panels cannot show when the response lies on the reference."""
     p = _arr(positions, 3, "positions")
     t = _time(t, len(p), "positions")
     ref = _arr(reference, 3, "reference") if reference is not None else None
-    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
-    for i, ax in enumerate(axs):
+    fig, axs = plt.subplots(4 if ref is not None else 3, 1, sharex=True, figsize=(8, 9 if ref is not None else 7))
+    if ref is not None:
+        ax = axs[3]
+        for i in range(3):
+            ax.plot(t, (p[:, i] - ref[:, i]) * 100.0, color=_COLORS[i], lw=0.9, label=f"{_AXES[i]} - reference")
+        ax.axhline(0.0, color="gray", lw=0.8)
+        ax.set_ylabel("tracking error [cm]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+    for i, ax in enumerate(axs[:3]):
         ax.plot(t, p[:, i], color=_COLORS[i], label=_AXES[i])
         if ref is not None:
             ax.plot(t, ref[:, i], ":", color="k", lw=1, label=f"{_AXES[i]} reference (shaped)")
@@ -65,7 +77,7 @@ def plot_positions(path, t, positions, target=None, reference=None, title=None, 
             if i == 0:
                 ax.annotate(label, (te, 1.0), xycoords=("data", "axes fraction"), color="red",
                             fontsize=8, ha="left", va="top")
-        ax.set_ylabel(f"{_AXES[i]} [m]")
+        ax.set_ylabel(f"{_AXIS_LABELS[i]} [m]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
     axs[-1].set_xlabel("t [s]")
@@ -94,8 +106,27 @@ def plot_euler(path, t, eulers, reference=None, title=None, degrees=True):
     return _save(fig, path)
 
 
+def moving_average(t, y, window_s: float):
+    """Centred moving average of y over window_s seconds of t (samples assumed evenly spaced)."""
+    y = np.asarray(y, dtype=float)
+    if y.size < 3:
+        return y
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    n = int(round(window_s / dt)) if dt > 0 else 1
+    if n < 2:
+        return y
+    k = np.ones(n) / n
+    pad = np.concatenate([np.full(n // 2, y[0]), y, np.full(n - 1 - n // 2, y[-1])])
+    return np.convolve(pad, k, mode="valid")
+
+
+AVERAGE_WINDOW_S = 0.1      # the controls' moving average: a chattering switch shows as a band, its mean as a line
+
+
 def plot_controls(path, t, U, w=None, omega_max=None, title=None):
-    """U1 [N], U2..U4 [N m] and, if given, the rotor speeds w1..w4 [rad/s] (with the limit omega_max)."""
+    """U1 [N], U2..U4 [N m] and, if given, the rotor speeds w1..w4 [rad/s] (with the limit omega_max). The raw
+    signals are drawn faint, their AVERAGE_WINDOW_S moving average on top: a sign-switching law's chattering
+    would otherwise hide the signal as a solid band."""
     U = _arr(U, 4, "U")
     t = _time(t, len(U), "U")
     wv = _arr(w, 4, "w") if w is not None else None
@@ -103,8 +134,12 @@ def plot_controls(path, t, U, w=None, omega_max=None, title=None):
     fig, axs = plt.subplots(n, 1, sharex=True, figsize=(8, 1.8 * n + 1))
     labels = ("U1 thrust [N]", "U2 roll torque [N m]", "U3 pitch torque [N m]", "U4 yaw torque [N m]")
     for i in range(4):
-        axs[i].plot(t, U[:, i], color=_COLORS[i], lw=0.8)
+        axs[i].plot(t, U[:, i], color=_COLORS[i], lw=0.5, alpha=0.35, label="raw")
+        axs[i].plot(t, moving_average(t, U[:, i], AVERAGE_WINDOW_S), color="k", lw=0.9,
+                    label=f"{AVERAGE_WINDOW_S * 1e3:.0f} ms average")
         axs[i].set_ylabel(labels[i], fontsize=8)
+        if i == 0:
+            axs[i].legend(loc="upper right", fontsize=7, ncol=2)
         axs[i].grid(True, alpha=0.3)
     if wv is not None:
         ax = axs[4]
@@ -117,6 +152,40 @@ def plot_controls(path, t, U, w=None, omega_max=None, title=None):
         ax.legend(loc="upper right", fontsize=7, ncol=5)
     axs[-1].set_xlabel("t [s]")
     fig.suptitle(title or "Control inputs U1..U4 (eqs 19-20) and rotor speeds")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_path(path, t, pos_ned, ref_ned, title=None):
+    """A flown path against its reference, NED metres relative to the start: top view (east right, north up),
+    altitude (up = -down) against time, and the 3-D tracking error |p - ref| against time."""
+    p = _arr(pos_ned, 3, "pos_ned")
+    t = _time(t, len(p), "pos_ned")
+    r = _arr(ref_ned, 3, "ref_ned")
+    fig = plt.figure(figsize=(10, 7))
+    top = fig.add_subplot(1, 2, 1)
+    top.plot(r[:, 1], r[:, 0], ":", color="k", lw=1.2, label="reference")
+    top.plot(p[:, 1], p[:, 0], color=_COLORS[0], lw=1.0, label="flown")
+    top.plot(p[:1, 1], p[:1, 0], "o", color="tab:green", label="start")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.grid(True, alpha=0.3)
+    top.legend(loc="best", fontsize=8)
+    top.set_title("top view", fontsize=10)
+    alt = fig.add_subplot(2, 2, 2)
+    alt.plot(t, -r[:, 2], ":", color="k", lw=1.2, label="reference")
+    alt.plot(t, -p[:, 2], color=_COLORS[2], lw=1.0, label="flown")
+    alt.set_ylabel("altitude above start [m]")
+    alt.grid(True, alpha=0.3)
+    alt.legend(loc="best", fontsize=8)
+    err = fig.add_subplot(2, 2, 4, sharex=alt)
+    e = np.sqrt(((p - r) ** 2).sum(axis=1))
+    err.plot(t, e * 100.0, color=_COLORS[3], lw=0.9)
+    err.set_ylabel("|flown - reference| [cm]")
+    err.set_xlabel("t [s]")
+    err.grid(True, alpha=0.3)
+    fig.suptitle(title or "Path against reference")
     fig.tight_layout()
     return _save(fig, path)
 

@@ -1,6 +1,8 @@
 """`quadlink fly`: fly a PX4 / ArduPilot / bundled sim_vehicle with the paper's SMC over MAVLink.
 
-    quadlink fly --connect udpin:0.0.0.0:14540 --target 10 10 10 --output attitude --out out/fly
+    quadlink fly --connect udpin:0.0.0.0:14540 --target 3 -2 -4 --out out/fly          # NED from the start
+    quadlink fly --waypoints square.csv | --plan mission.plan | --mission vehicle
+    quadlink fly --target 0 0 -3 --trajectory circle:radius=2,period=8   # climb 3 m, then fly the circle
 
 URLs are pymavlink's (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT) or MAVSDK's
 (udpin://, udpout://, tcpout://, tcpin://); see quadlink/link/endpoint.py and docs/flying-real-vehicles.md.
@@ -11,7 +13,8 @@ import math
 import sys
 
 from quadlink import autopilots
-from quadlink.core.frames import flip_vec, yaw_paper_from_ned
+from quadlink.core.frames import flip_vec, yaw_ned_from_paper, yaw_paper_from_ned
+from quadlink.paths import Waypoint
 from quadlink.offboard.offboard import OUTPUTS
 from quadlink.offboard.safety import Fence
 from quadlink.control.registry import SELECTABLE
@@ -31,10 +34,23 @@ def _param_assignment(text: str):
 def add_arguments(p) -> None:
     p.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
                    help="MAVLink endpoint (default udpin:0.0.0.0:14540, the PX4 SITL offboard port, like MAVSDK)")
-    p.add_argument("--target", nargs=3, type=float, metavar=("X", "Y", "Z"), default=None,
-                   help="target relative to the start position [m] (default: the paper's 10 10 10)")
-    p.add_argument("--frame", choices=("paper", "ned"), default="paper",
-                   help="frame of --target/--yaw: paper (x N, y W, z up) or ned (N, E, D); default paper")
+    p.add_argument("--target", nargs=3, type=float, metavar=("N", "E", "D"), default=None,
+                   help="target relative to the start position [m], in --frame (NED: N E D, so 0 0 -3 is 3 m up); "
+                        "required unless a path is given")
+    p.add_argument("--frame", choices=("paper", "ned"), default="ned",
+                   help="frame of --target/--yaw: ned (N, E, D; default) or paper (x N, y W, z up: the paper's)")
+    p.add_argument("--waypoints", metavar="FILE.csv",
+                   help="fly the waypoints of a CSV file (header north_m,east_m,down_m[,yaw_deg][,hold_s]; NED "
+                        "metres relative to the start), in order")
+    p.add_argument("--plan", metavar="FILE.plan", help="fly the mission items of a QGroundControl plan")
+    p.add_argument("--mission", choices=("vehicle",), default=None,
+                   help="vehicle: download the autopilot's mission (mission protocol) and fly its waypoints")
+    p.add_argument("--trajectory", metavar="SPEC",
+                   help="circle:radius=R,period=T or figure8:size=A,period=T [,laps=N,ramp=S,down=D,yaw=DEG]: an "
+                        "analytic path with exact velocity/acceleration fed forward, relative to where the legs "
+                        "before it (--target, waypoints) end")
+    p.add_argument("--accept-radius", type=float, default=0.1, metavar="M",
+                   help="a target or waypoint is reached within M m (default 0.1)")
     p.add_argument("--yaw", type=float, default=None, metavar="DEG",
                    help="target heading [deg] in --frame (paper: CCW from North; ned: CW from North); "
                         "default: keep the current heading")
@@ -124,14 +140,50 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
+NEEDS_TARGET = ("fly needs a target: --target N E D (NED metres from the start, e.g. 0 0 -3 is 3 m up), "
+                "--waypoints FILE.csv, --plan FILE.plan, --mission vehicle or --trajectory SPEC")
+
+
+def _paths(args):
+    """(waypoints, trajectory, label) from the path options; PathError (a ValueError) on a bad file or spec."""
+    from quadlink.paths import load_plan, load_waypoints_csv, parse_trajectory
+    sources = [n for n, v in (("--waypoints", args.waypoints), ("--plan", args.plan), ("--mission", args.mission))
+               if v]
+    if len(sources) > 1:
+        raise ValueError(f"give one of --waypoints, --plan, --mission (got {', '.join(sources)})")
+    if sources and args.target is not None:
+        raise ValueError(f"--target and {sources[0]} exclude each other (the path's first waypoint is the target)")
+    wps: tuple = ()
+    if args.waypoints:
+        wps = tuple(load_waypoints_csv(args.waypoints))
+    elif args.plan:
+        wps = tuple(load_plan(args.plan))
+    traj = parse_trajectory(args.trajectory) if args.trajectory else None
+    if not sources and args.target is None and traj is None:
+        raise ValueError(NEEDS_TARGET)
+    return wps, traj, (args.trajectory or "")
+
+
 def config_from_args(args):
+    """FlyConfig from the parsed options; every check happens here, before anything is opened or sent."""
     from quadlink.offboard.flight import FlyConfig
     from quadlink.core.params import load_airframe
-    target = tuple(args.target) if args.target is not None else (10.0, 10.0, 10.0)
+    if args.target is not None and not all(math.isfinite(v) for v in args.target):
+        raise ValueError(f"--target must be three finite numbers, got {' '.join(f'{v:g}' for v in args.target)}")
+    if args.yaw is not None and not math.isfinite(args.yaw):
+        raise ValueError(f"--yaw must be a finite number, got {args.yaw!r}")
+    if not (math.isfinite(args.accept_radius) and args.accept_radius > 0):
+        raise ValueError(f"--accept-radius must be a finite number > 0, got {args.accept_radius!r}")
+    wps, traj, traj_label = _paths(args)
+    target = tuple(args.target) if args.target is not None else (0.0, 0.0, 0.0)
     yaw = None if args.yaw is None else math.radians(args.yaw)
     if args.frame == "ned":
         target = flip_vec(target)
         yaw = None if yaw is None else yaw_paper_from_ned(yaw)
+    if traj is not None and args.target is not None:
+        # --target then --trajectory: the target is the first leg (e.g. the climb), the path starts there
+        wps = wps + (Waypoint(*flip_vec(target), yaw_deg=None if yaw is None else
+                              math.degrees(yaw_ned_from_paper(yaw)), hold_s=args.hold),)
     if args.telemetry_hz is not None and not (math.isfinite(args.telemetry_hz) and args.telemetry_hz > 0):
         raise ValueError(f"--telemetry-hz must be a finite number > 0, got {args.telemetry_hz!r}")
     if not 0 <= args.rt_priority <= 99:
@@ -166,7 +218,8 @@ def config_from_args(args):
                      airframe=load_airframe(args.airframe), gains=_gains(args), quiet=args.quiet,
                      clock=args.clock, telemetry_hz=args.telemetry_hz, min_tick_ratio=args.min_tick_ratio,
                      inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate,
-                     rt_priority=args.rt_priority)
+                     rt_priority=args.rt_priority, waypoints=wps, trajectory=traj, trajectory_label=traj_label,
+                     mission=args.mission, arrive_tol_m=args.accept_radius)
 
 
 def _gains(args):
@@ -204,11 +257,18 @@ def finish(res, cfg, out=sys.stdout, plots: bool = True) -> int:
         except Exception as e:          # a report problem must not hide the flight's own outcome
             print(f"quadlink fly: could not write the report to {cfg.out}: {e}", file=sys.stderr)
         else:
-            if res.t_step_s is not None:
+            if res.t_step_s is not None and "x" in doc:
                 for ax in ("x", "y", "z"):
                     m = doc.get(ax) or {}
                     print(f"  {ax}: " + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                                                    for k, v in m.items()), file=out)
+            for leg in doc.get("legs") or []:
+                extra = (f", tracking RMS {leg['tracking_rms_m']} m, max {leg['max_error_m']} m"
+                         if leg.get("tracking_rms_m") is not None else
+                         f", arrived after {leg['time_to_arrive_s']} s" if leg.get("time_to_arrive_s") is not None
+                         else "")
+                print(f"  leg {leg['leg']} ({leg['kind']}{' ' + leg['label'] if leg['label'] else ''}): NED "
+                      f"{tuple(leg['target_ned_m'])}{extra}, held {leg['hold_s']} s", file=out)
             print(f"report: {cfg.out}/metrics.json, internals.npz, internals.csv", file=out)
     if res.code == 0:
         print(f"quadlink fly: {res.reason}", file=out)

@@ -104,6 +104,9 @@ class SMCController:
         self.cos_min = 0.1                      # floor on cos(phi)cos(theta) in eq (41) (errata E22)
         self.target = (0.0, 0.0, 0.0)
         self.yaw_target = 0.0
+        # an unshaped reference with its derivatives ((x, y, z), velocity, acceleration; paper frame), used as is
+        # instead of the shapers' (Reference.shaped=False: a trajectory; None = shape a step to `target`)
+        self.track = None
         # internals of the last tick, for logging (paper's names; E21: we index s by the state it acts on)
         self.e = (0.0,) * 6          # z1, z3, z5, z7, e_x, e_y
         self.s = (0.0,) * 6          # s2, s4, s6, s8, s_x, s_y
@@ -176,6 +179,9 @@ class SMCController:
             z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
             a_brake = ops.where(z_moving, self.budget_worst, budget)
         rx, vxr, axr, ry, vyr, ayr = self.shape_xy.step(tx, ty, budget, a_brake)
+        trk = self.track
+        if trk is not None:                                      # the paper's laws take the reference's
+            (rx, ry, rz), (vxr, vyr, vzr), (axr, ayr, azr) = trk  # derivatives: a trajectory's, exact
         self.position_ref = (rx, vxr, axr, ry, vyr, ayr, rz, vzr, azr)
         phi, th, psi = state[0], state[2], state[4]
         sw = self._switch
@@ -206,7 +212,7 @@ class SMCController:
             fz_top = ops.minimum(fz_top, f_max)
             az = ops.minimum(az, fz_top - gz)
         fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
-        lead = getattr(shz, "lead_accel_m_s2", None)              # offboard: z reference delayed by the
+        lead = getattr(shz, "lead_accel_m_s2", None) if trk is None else None  # offboard: z ref. delayed by the
         if lead is not None:                                      # inner-loop lag (offboard/inner.py): the
             fz = ops.clip(gz + az + (lead - azr), 0.1 * gz, f_max)  # tilt meets the thrust of then
         cpsi, spsi = ops.cos(psi), ops.sin(psi)
@@ -344,6 +350,8 @@ class SMCController:
         if reference is not self._ref:
             p = reference.position_m
             self.set_target(p[0], p[1], p[2], reference.yaw_rad)
+            self.track = None if reference.shaped else (tuple(p), tuple(reference.velocity_m_s),
+                                                        tuple(reference.acceleration_m_s2))
             self._ref = reference
         om = state.omega_rel_rad_s
         out = self.output

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 from quadlink import outputs
 from quadlink.control import make_controller
-from quadlink.core.frames import ned_from_paper
+from quadlink.control.protocol import Reference
+from quadlink.core.frames import ned_from_paper, paper_from_ned, yaw_paper_from_ned
 from quadlink.link import LinkError, MavConnection, SigningState, mavlink
 from quadlink.core.model import PSI, X, Y, Z, coefficients
 from quadlink.core.params import Airframe, Gains, load_airframe, load_gains
@@ -81,6 +82,18 @@ class FlyConfig:
     inner_model: str = "auto"                 # auto: model the autopilot's inner loop from its parameters; off
     hover_estimate: bool = True               # estimate the thrust scale in flight (wrong hover throttle)
     rt_priority: int = 0                      # SCHED_FIFO priority of the wall-clocked loop (0 = normal)
+    # paths (issue 13; quadlink.paths: NED relative to the start). Waypoints replace `target`; a trajectory is
+    # flown after them (or alone)
+    waypoints: tuple = ()                     # quadlink.paths.Waypoint, flown in order
+    trajectory: object | None = None          # quadlink.paths.Circle / Figure8 (sample(t) -> PathSample)
+    trajectory_label: str = ""
+    mission: str | None = None                # "vehicle": download the autopilot's mission and fly its waypoints
+
+
+# said once when no autopilot answers (docs/flying-real-vehicles.md, "Ports")
+NO_VEHICLE_HINT = ("; PX4 sends to udp 14540 (offboard API) and 14550 (ground station): listen with "
+                   "--connect udpin:0.0.0.0:14540 (ArduPilot SITL: tcp:127.0.0.1:5760 or udpin:0.0.0.0:14550); "
+                   "check that the vehicle is running and sends to this machine")
 
 
 @dataclass
@@ -94,6 +107,7 @@ class FlightResult:
     target_xyz: tuple | None    # absolute paper-frame target
     transitions: list           # (vehicle t [s], from, to, why, wall monotonic [s])
     stats: dict
+    legs: list = field(default_factory=list)   # per-leg metrics (Flight.fly_to / follow), in flight order
 
     def wall_between(self, a: str, b: str):
         """Wall seconds from entering phase a to entering phase b (None if either is missing)."""
@@ -164,6 +178,14 @@ class Flight(EventLoop):
         self.n_stale_frames = 0            # samples not answered because a newer frame was already here
         self.guard: LinkGuard | None = None
         self.tick_hook = None              # bench: called with (rx_wall, tx_wall) after each setpoint send
+        self.legs: list = []               # per-leg metrics (fly_to / follow)
+        self.waypoints = tuple(cfg.waypoints)   # quadlink.paths.Waypoint (or the vehicle's mission, _fly)
+        self.first_step_t0 = None          # vehicle time the first leg started (the report's t = 0)
+        self.yaw_ref = cfg.yaw_rad         # the current leg's heading (paper) [rad]; None = keep
+        self.div_ref = None                # (leg start, target) the divergence check judges against
+        self._traj = None                  # (trajectory, vehicle t0) while following
+        self._traj_origin = (0.0, 0.0, 0.0)  # absolute paper-frame point the trajectory is relative to
+        self._track_err = [0.0, 0, 0.0]
         compensate.init(self)              # control clock, predictor, inner-loop model (compensate.py)
 
     # ------------------------------------------------------------------ logging
@@ -269,8 +291,8 @@ class Flight(EventLoop):
         if self.guard is not None:
             stats.update(self.guard.as_dict())
         stats.update(compensate.stats(self))
-        return FlightResult(code, reason, self.vehicle, log, self.step_t0, self.start_xyz, self.target_abs,
-                            self.transitions, stats)
+        return FlightResult(code, reason, self.vehicle, log, self.first_step_t0, self.start_xyz, self.target_abs,
+                            self.transitions, stats, self.legs)
 
     def _emergency(self, e: FlightAbort) -> None:
         """After an abort: stop commanding; land (or hold) if we had taken control, then exit."""
@@ -298,9 +320,120 @@ class Flight(EventLoop):
             pass
 
     def _fly(self) -> None:
+        """The CLI's flight, in phases: connect, preflight (every target checked), start, the legs, land."""
+        cfg = self.cfg
+        self.connect_phase()
+        if cfg.mission == "vehicle":
+            self.waypoints = self.vehicle_mission()
+        legs = self.plan_legs()
+        self.preflight([leg[1] for leg in legs if leg[0] == "goto"] + self._path_extent(legs))
+        self.start()
+        for i, leg in enumerate(legs):
+            if leg[0] == "goto":
+                _, tgt, yaw, hold = leg
+                self.fly_to(tgt, yaw, hold, label=f"leg {i + 1}/{len(legs)}" if len(legs) > 1 else "")
+            else:
+                self.follow(leg[1], label=leg[2])
+        if not cfg.land:
+            self.say(f"--no-land: leaving the vehicle in offboard at the target; the offboard-loss failsafe "
+                     f"({self.vehicle.profile.offboard_loss_param}) takes over when we stop streaming")
+            return
+        self._land_sequence()
+
+    def plan_legs(self) -> list:
+        """The flight's legs from the config: ("goto", absolute paper target, yaw [rad] | None, hold [s]) and
+        ("follow", trajectory, label). Waypoints and trajectories are NED relative to the start (quadlink.paths);
+        needs start_xyz (connect_phase)."""
+        cfg = self.cfg
+        legs: list = []
+        if self.waypoints:
+            down = 0.0
+            for wp in self.waypoints:
+                yaw = None if wp.yaw_deg is None else yaw_paper_from_ned(math.radians(wp.yaw_deg))
+                if wp.land:          # NAV_LAND: over its point at the last altitude; the autopilot lands there
+                    if legs and (wp.north_m, wp.east_m) != tuple(ned_from_paper(legs[-1][1])[:2]):
+                        legs.append(("goto", self.absolute_from_ned((wp.north_m, wp.east_m, down)), yaw, 0.0))
+                    break
+                legs.append(("goto", self.absolute_from_ned(wp.ned_m), yaw, wp.hold_s))
+                down = wp.down_m
+            if legs:
+                legs[-1] = legs[-1][:3] + (max(legs[-1][3], cfg.hold_s),)
+        if cfg.trajectory is not None:
+            legs.append(("follow", cfg.trajectory, cfg.trajectory_label or "trajectory"))
+        if not legs:
+            tgt = tuple(self.start_xyz[i] + cfg.target[i] for i in range(3))
+            legs.append(("goto", tgt, cfg.yaw_rad, cfg.hold_s))
+        return legs
+
+    def vehicle_mission(self) -> tuple:
+        """Download the autopilot's mission (mission protocol, quadlink.offboard.mission) and its home
+        (HOME_POSITION) -> waypoints relative to where the vehicle is now. Before streaming: blocking is fine."""
+        from quadlink.offboard import mission
+        from quadlink.paths import PathError, waypoints_from_mission
+        v = self.vehicle
+        try:
+            items = mission.download(self.conn, v.system, v.component)
+        except mission.MissionError as e:
+            raise FlightAbort(f"--mission vehicle: {e}", code=EXIT_REFUSED, land=False) from None
+        if v.profile.mission_home_at_seq0 and items and items[0].seq == 0:
+            items = items[1:]               # ArduPilot keeps home as item 0 (AP_Mission): not a waypoint
+        if not items:
+            raise FlightAbort("--mission vehicle: the vehicle has no mission (upload one with a ground station)",
+                              code=EXIT_REFUSED, land=False)
+        home = None
+        for _ in range(3):
+            self.conn.send(self.conn.mav.command_long_encode(v.system, v.component, mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                                             0, mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0,
+                                                             0))
+            home = self.conn.wait_message("HOME_POSITION", 1.0, lambda m: m.get_srcSystem() == v.system)
+            if home is not None:
+                break
+        if home is None:
+            raise FlightAbort("--mission vehicle: no HOME_POSITION from the vehicle (needed to place global "
+                              "waypoints)", code=EXIT_REFUSED, land=False)
+        start_ned = ned_from_paper(self.start_xyz)
+        rel = (start_ned[0] - home.x, start_ned[1] - home.y, start_ned[2] - home.z)
+        try:
+            wps = waypoints_from_mission(items, (home.latitude / 1e7, home.longitude / 1e7, home.altitude / 1e3),
+                                         rel, source="vehicle mission")
+        except PathError as e:
+            raise FlightAbort(str(e), code=EXIT_REFUSED, land=False) from None
+        self._stale_from = self.clock()      # the download held the loop: staleness counts from now
+        self.say(f"mission: {len(items)} items downloaded -> {len(wps)} waypoints (home "
+                 f"{home.latitude / 1e7:.7f}, {home.longitude / 1e7:.7f}, {home.altitude / 1e3:.2f} m)")
+        return tuple(wps)
+
+    def absolute_from_ned(self, ned_rel_m) -> tuple:
+        """NED metres relative to the start -> the absolute paper-frame point (quadlink.core.frames)."""
+        p = paper_from_ned(tuple(float(v) for v in ned_rel_m))
+        return tuple(self.start_xyz[i] + p[i] for i in range(3))
+
+    def from_origin(self, origin_abs, ned_rel_m) -> tuple:
+        """NED metres relative to the absolute paper-frame point origin_abs -> absolute paper frame."""
+        p = paper_from_ned(tuple(float(v) for v in ned_rel_m))
+        return tuple(origin_abs[i] + p[i] for i in range(3))
+
+    def _path_extent(self, legs) -> list:
+        """Points of every trajectory leg the fence must admit (sampled every 0.1 s of its duration); a
+        trajectory starts where the leg before it ended (or at the start)."""
+        pts, origin = [], self.start_xyz
+        for leg in legs:
+            if leg[0] == "follow":
+                tr = leg[1]
+                n = max(2, int(tr.duration_s / 0.1))
+                pts += [self.from_origin(origin, tr.sample(tr.duration_s * k / n).pos_ned_m) for k in range(n + 1)]
+                origin = pts[-1]
+            else:
+                origin = leg[1]
+        return pts
+
+    def connect_phase(self) -> None:
+        """wait_heartbeat -> detect -> configure -> wait_telemetry: ends with start_xyz, the origin of every
+        relative target (no command that moves the vehicle has been sent)."""
         cfg, tel = self.cfg, self.tel
-        self.say(f"connecting {cfg.connect}; output {cfg.output}, target {tuple(cfg.target)} (paper frame, "
-                 f"relative to start), rate {cfg.rate_hz:g} Hz")
+        what = (f"{len(cfg.waypoints)} waypoints" if cfg.waypoints else cfg.trajectory_label if cfg.trajectory
+                else f"target {tuple(cfg.target)} (paper frame, relative to start)")
+        self.say(f"connecting {cfg.connect}; output {cfg.output}, {what}, rate {cfg.rate_hz:g} Hz")
         # 1. heartbeat from an autopilot (component 1)
         try:
             self._spin(lambda: tel.heartbeat is not None, cfg.heartbeat_timeout_s,
@@ -313,6 +446,8 @@ class Flight(EventLoop):
                          f"(check --signing-key)")
             elif st.rx_bad:
                 extra = f"; {st.rx_bad} undecodable packets"
+            else:
+                extra = NO_VEHICLE_HINT
             raise FlightAbort(f"{e}{extra}", code=EXIT_ABORTED, land=False) from None
         hb = tel.heartbeat
         self.goto("detect", f"HEARTBEAT from system {tel.target_system} component 1 (autopilot={hb.autopilot})")
@@ -365,15 +500,21 @@ class Flight(EventLoop):
         self.say(f"telemetry: {'paired' if tel.paired else 'unpaired'} attitude/position, "
                  f"landed_state {tel.landed_name}")
         compensate.choose_clock(self)
-        # 5. preflight: geofence, never arm in the air or in an unexpected mode
-        self.goto("preflight")
         st = tel.state
         self.start_xyz = (st[X], st[Y], st[Z])
-        tgt = tuple(self.start_xyz[i] + cfg.target[i] for i in range(3))
-        self.target_abs = tgt
-        why = cfg.fence.check(self.start_xyz, tgt)
-        if why:
-            raise FlightAbort(f"refused before arming: {why}", code=EXIT_REFUSED, land=False)
+
+    def preflight(self, targets_abs) -> None:
+        """Geofence every absolute paper-frame target (and path point); never arm in the air or in an unexpected
+        mode. A vehicle left in LAND/RTL on the ground (e.g. by our last flight) is first switched to the
+        profile's hold mode, as MAVSDK's action plugin does before arming."""
+        cfg, tel, v = self.cfg, self.tel, self.vehicle
+        self.goto("preflight")
+        if targets_abs:
+            self.target_abs = tuple(targets_abs[0])
+        for tgt in targets_abs:
+            why = cfg.fence.check(self.start_xyz, tgt)
+            if why:
+                raise FlightAbort(f"refused before arming: {why}", code=EXIT_REFUSED, land=False)
         if cfg.resume:
             # --resume (docs/reliability.md): a restarted controller takes over a vehicle in flight. Never
             # arms; streams from the current state (the SMC restarts there: no step in commanded thrust), then
@@ -383,11 +524,33 @@ class Flight(EventLoop):
                                   code=EXIT_REFUSED, land=False)
             self.say(f"resume: taking over in {v.mode_name(tel.heartbeat.custom_mode)} at "
                      f"{tuple(round(a, 3) for a in self.start_xyz)} (paper frame)")  # type: ignore[attr-defined]
-        else:
-            why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
-            if why:
-                raise FlightAbort(f"refused before arming: {why}", code=EXIT_REFUSED, land=False)
-        # 6. stream setpoints (hold where we are) for >= 1 s of vehicle time before asking for the mode
+            return
+        hb = tel.heartbeat
+        prof = v.profile
+        if not hb.armed and not v.armable_mode(hb.custom_mode) and \
+                tel.landed_state in (mavlink.MAV_LANDED_STATE_ON_GROUND, None) and \
+                prof.mode_key(hb.custom_mode) in (prof.mode_key(prof.land_mode()), *self._rtl_keys()):
+            hold = v.profile.hold_mode()
+            self.say(f"the vehicle is on the ground in {v.mode_name(hb.custom_mode)}: switching to "
+                     f"{v.mode_name(hold)} before arming")
+            self._mode_cmd_seq = tel.n_heartbeats
+            self.set_mode(hold, what=f"set mode {v.mode_name(hold)}")
+            self._wait_heartbeat_mode(hold, 3.0, f"wait for {v.mode_name(hold)} in HEARTBEAT")
+        why = prearm_refusal(v, tel.heartbeat, tel.landed_state)
+        if why:
+            raise FlightAbort(f"refused before arming: {why}", code=EXIT_REFUSED, land=False)
+
+    def _rtl_keys(self) -> tuple:
+        v = self.vehicle
+        try:
+            return (v.profile.mode_key(v.profile.custom_mode("RTL")),)
+        except (KeyError, ValueError, NotImplementedError, AttributeError):
+            return ()
+
+    def start(self) -> None:
+        """stream (>= 1 s of vehicle time, hold at the start) -> arm -> offboard: ends in control."""
+        cfg, tel, v = self.cfg, self.tel, self.vehicle
+        st = tel.state
         restart(self.ctl, st, self.start_xyz, st[PSI])     # hold at the start, heading kept
         self.streaming = True
         self.goto("stream", "setpoints streaming (hold at start) before any mode change")
@@ -407,24 +570,120 @@ class Flight(EventLoop):
             self._wait_heartbeat_mode(mode, 3.0, "wait for the offboard mode in HEARTBEAT")
         self.offboard = mode
         self.in_control = True             # from now on leaving the mode or disarming ends the flight
-        # 8. the step: the controller restarts at the state of the next sample, which is also t = 0 of the
-        # step response (as in quadlink.sim.closedloop: reset and first update on the same state)
-        self.goto("step", f"to {tuple(round(a, 3) for a in tgt)} (paper frame; NED "
-                          f"{tuple(round(v, 3) for v in ned_from_paper(tgt))})")
+
+    def _leg_record(self, kind: str, label: str, target_abs) -> dict:
+        rec = {"leg": len(self.legs) + 1, "kind": kind, "label": label,
+               "target_ned_m": [round(a, 4) for a in ned_from_paper(
+                   tuple(target_abs[i] - self.start_xyz[i] for i in range(3)))],
+               "t_start_s": None, "time_to_arrive_s": None, "hold_s": 0.0}
+        self.legs.append(rec)
+        return rec
+
+    def fly_to(self, tgt, yaw_rad=None, hold_s: float = 0.0, label: str = "") -> dict:
+        """step -> hold: fly to the absolute paper-frame target (the controller restarts at the state of the
+        next sample, which is also t = 0 of the step response, as in quadlink.sim.closedloop), within
+        cfg.arrive_tol_m, then hold hold_s of vehicle time. Returns the leg's metrics."""
+        cfg, tel = self.cfg, self.tel
+        rec = self._leg_record("goto", label, tgt)
+        leg_start = (tel.state[X], tel.state[Y], tel.state[Z])
+        self.target_abs = tuple(tgt)
+        self.div_ref = (leg_start, self.target_abs)
+        self.yaw_ref = yaw_rad
+        self.ctl_track_off()
+        self.arrived_t = None
+        self.step_t0 = None
+        self.goto("step", (f"{label}: " if label else "") + f"to {tuple(round(a, 3) for a in tgt)} (paper frame; "
+                  f"NED {tuple(round(v, 3) for v in ned_from_paper(tgt))})")
         self._pending_step = tgt
         self._spin(lambda: self.step_t0 is not None, 5.0, "start the step")
+        if self.first_step_t0 is None:
+            self.first_step_t0 = self.step_t0
+        rec["t_start_s"] = round(self.step_t0, 4)
         self._spin(self._arrived, cfg.step_timeout_s, "reach the target", vehicle_time=True)
-        self.goto("hold", f"within {cfg.arrive_tol_m:g} m after {tel.t_s - self.step_t0:.2f} s; hold "
-                          f"{cfg.hold_s:g} s")
         t_arr = tel.t_s
+        rec["time_to_arrive_s"] = round(t_arr - self.step_t0, 4)
+        min_end = self.first_step_t0 + cfg.min_step_s
+        t_end = max(t_arr + hold_s, min_end)
+        self.goto("hold", f"within {cfg.arrive_tol_m:g} m after {t_arr - self.step_t0:.2f} s; hold "
+                          f"{t_end - t_arr:.3g} s")
         self.arrived_t = t_arr
-        t_end = max(t_arr + cfg.hold_s, self.step_t0 + cfg.min_step_s)
         self._spin(lambda: tel.t_s >= t_end, (t_end - tel.t_s) + 30.0, "hold", vehicle_time=True)
-        if not cfg.land:
-            self.say(f"--no-land: leaving the vehicle in offboard at the target; the offboard-loss failsafe "
-                     f"({v.profile.offboard_loss_param}) takes over when we stop streaming")
-            return
-        self._land_sequence()
+        rec["hold_s"] = round(tel.t_s - t_arr, 4)
+        return rec
+
+    def follow(self, traj, label: str = "trajectory", hold_s: float | None = None) -> dict:
+        """step (following) -> hold: fly an analytic trajectory (quadlink.paths: NED relative to the start,
+        position, velocity and acceleration) fed to the controller unshaped every tick, its derivatives as
+        feed-forward; then hold at its end. Returns the leg's metrics with the tracking RMS error."""
+        cfg, tel = self.cfg, self.tel
+        # the path starts where the last leg ended (its target), or at the start position
+        origin = self.target_abs if self.legs and self.target_abs is not None else self.start_xyz
+        self._traj_origin = origin
+        end = self.from_origin(origin, traj.sample(traj.duration_s).pos_ned_m)
+        rec = self._leg_record("follow", label, end)
+        n = 32
+        pts = [self.from_origin(origin, traj.sample(traj.duration_s * k / n).pos_ned_m) for k in range(n)]
+        centre = tuple(sum(p[i] for p in pts) / n for i in range(3))
+        self.div_ref = ((tel.state[X], tel.state[Y], tel.state[Z]), centre)
+        self.target_abs = end
+        self.yaw_ref = yaw_paper_from_ned(traj.yaw_rad)
+        self.arrived_t = None
+        self.step_t0 = None
+        self._track_err = [0.0, 0, 0.0]                    # sum of squares, samples, max [m]
+        self.goto("step", f"follow {label} for {traj.duration_s:.2f} s (unshaped reference + feed-forward)")
+        self._pending_step = self.from_origin(origin, traj.sample(0.0).pos_ned_m)
+        self._spin(lambda: self.step_t0 is not None, 5.0, "start the trajectory")
+        if self.first_step_t0 is None:
+            self.first_step_t0 = self.step_t0
+        t0 = self.step_t0
+        rec["t_start_s"] = round(t0, 4)
+        self._traj = (traj, t0)
+        self._spin(lambda: tel.t_s - t0 >= traj.duration_s, traj.duration_s + cfg.step_timeout_s,
+                   f"follow {label}", vehicle_time=True)
+        self._traj = None
+        self.ctl_track_off()
+        self.yaw_ref = yaw_paper_from_ned(traj.yaw_rad)
+        se, k, emax = self._track_err
+        rec["tracking_rms_m"] = round(math.sqrt(se / k), 4) if k else None
+        rec["max_error_m"] = round(emax, 4)
+        rec["samples"] = k
+        rec["duration_s"] = round(traj.duration_s, 4)
+        hold = cfg.hold_s if hold_s is None else hold_s
+        # the end of the path is a point at rest: hold there, shaped reference from where the vehicle is
+        self._pending_step = end
+        self._spin(lambda: self._pending_step is None, 5.0, "hold at the end of the trajectory")
+        t_arr = tel.t_s
+        self.goto("hold", f"{label} done, tracking RMS {rec['tracking_rms_m']} m; hold {hold:.3g} s")
+        self.arrived_t = t_arr
+        self._spin(lambda: tel.t_s >= t_arr + hold, hold + 30.0, "hold", vehicle_time=True)
+        rec["hold_s"] = round(tel.t_s - t_arr, 4)
+        return rec
+
+    def ctl_track_off(self) -> None:
+        self._traj = None
+        if hasattr(self.ctl, "track"):
+            self.ctl.track = None
+
+    def path_reference(self, t_eff: float):
+        """The trajectory's Reference at vehicle time t_eff (None outside a follow leg), paper frame, unshaped;
+        also accumulates the tracking error of the measured sample against the reference of its own time."""
+        if self._traj is None:
+            return None
+        traj, t0 = self._traj
+        p = traj.sample(t_eff - t0)
+        o = self._traj_origin
+        ref = Reference(self.from_origin(o, p.pos_ned_m), yaw_rad=yaw_paper_from_ned(p.yaw_rad),
+                        velocity_m_s=paper_from_ned(p.vel_ned_m_s), acceleration_m_s2=paper_from_ned(p.acc_ned_m_s2),
+                        shaped=False)
+        st, ts = self.tel.state, self.tel.t_s
+        if ts >= t0:
+            pm = self.from_origin(o, traj.sample(ts - t0).pos_ned_m)
+            e2 = (st[X] - pm[0]) ** 2 + (st[Y] - pm[1]) ** 2 + (st[Z] - pm[2]) ** 2
+            acc = self._track_err
+            acc[0] += e2
+            acc[1] += 1
+            acc[2] = max(acc[2], math.sqrt(e2))
+        return ref
 
     def _arrived(self) -> bool:
         st, tgt = self.tel.state, self.target_abs

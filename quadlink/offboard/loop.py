@@ -187,8 +187,8 @@ class EventLoop:
             g.service(now)
             if self.phase in ("stream", "arm", "offboard", "step", "hold"):
                 why = g.link_problem()
-                if why is None and self.phase in ("step", "hold") and self.target_abs is not None:
-                    why = g.divergence(tel.state, self.start_xyz, self.target_abs)
+                if why is None and self.phase in ("step", "hold") and self.div_ref is not None:
+                    why = g.divergence(tel.state, *self.div_ref)      # (leg start, target): flight.py
                 if why:
                     raise FlightAbort(why)
         if self.check_stale:
@@ -264,7 +264,7 @@ class EventLoop:
         self.n_setpoints += 1
 
     def _start_step(self, st, t: float) -> None:
-        restart(self.ctl, st, self._pending_step, st[PSI] if self.cfg.yaw_rad is None else self.cfg.yaw_rad)
+        restart(self.ctl, st, self._pending_step, st[PSI] if self.yaw_ref is None else self.yaw_ref)
         self._pending_step = None
         self.step_t0 = t
 
@@ -329,8 +329,12 @@ class EventLoop:
         """One controller tick on state st (valid at t_eff); sends the setpoint and logs the row."""
         tel = self.tel
         ctl = self.ctl
+        ref = self.path_reference(t_eff) if self._traj is not None else None   # a trajectory leg (flight.py)
         if not hasattr(ctl, "update_position"):          # any other Controller: through the protocol
-            return self._control_protocol(st, t_sample, t_eff, rx_wall)
+            return self._control_protocol(st, t_sample, t_eff, rx_wall, ref)
+        if ref is not None:                              # unshaped reference + its derivatives (feed-forward)
+            ctl.track = (ref.position_m, ref.velocity_m_s, ref.acceleration_m_s2)
+            ctl.yaw_target = ref.yaw_rad
         out = self.cfg.output
         enc = self.encoder
         t_ms = int(round(t_eff * 1000.0))
@@ -397,7 +401,7 @@ class EventLoop:
         self.buf.extend(ctl.internals_values()[:18])
         self.buf.extend((pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase], lat, t_eff, t_eff - t_sample))
 
-    def _control_protocol(self, st, t_sample: float, t_eff: float, rx_wall: float) -> None:
+    def _control_protocol(self, st, t_sample: float, t_eff: float, rx_wall: float, ref=None) -> None:
         """One tick of a Controller (quadlink.control.protocol, e.g. the PID) whose output stage is the flight's
         output: update(VehicleState, Reference, t) -> Command -> encoder; the log row from its internals()."""
         tel, ctl, enc = self.tel, self.ctl, self.encoder
@@ -405,7 +409,8 @@ class EventLoop:
         if tel.rotor_ms == tel.att_ms:                  # bundled sim: measured rotor speeds of this frame
             ro = tel.rotor
             self.omega = ro[1] + ro[3] - ro[0] - ro[2]
-        ref = Reference(tuple(ctl.target), yaw_rad=ctl.yaw_target)
+        if ref is None:
+            ref = Reference(tuple(ctl.target), yaw_rad=ctl.yaw_target)
         cmd = ctl.update(VehicleState.from_model(st, t_eff, self.omega), ref, t_eff)
         iv = dict(zip(ctl.internals_names, ctl.internals_values()))
         nan = math.nan

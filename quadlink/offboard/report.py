@@ -6,7 +6,11 @@ the vehicle clock. The step metrics come from quadlink.analysis.metrics (shared 
 "Table I three ways" are computed by one function.
 internals.npz / internals.csv: every controller tick (flight.LOG_COLUMNS): state, U1..U4, commanded rotor
 speeds, sliding variables s2..sy, errors, references, the setpoint sent, the phase, and the latency from the
-telemetry datagram's receipt to the setpoint's send.
+telemetry datagram's receipt to the setpoint's send. internals.csv's header gives every column's unit
+(`x[m]`, paper frame: x North, y West, z up); the .npz keeps the bare names.
+Paths (waypoints, missions, trajectories): metrics.json has "legs" (per leg: target, time to arrive, hold,
+and for a trajectory its tracking RMS and max error against the reference of the same vehicle time) and
+"tracking_rms_m"; path.png draws the flown path against the reference (top view, altitude, error).
 """
 from __future__ import annotations
 
@@ -19,6 +23,24 @@ import numpy as np
 from quadlink.offboard.flight import LOG_COLUMNS, PHASE_CODE, FlightResult
 
 AXES = ("x", "y", "z")
+# the unit of every LOG_COLUMNS entry (internals.csv header); "1" = dimensionless (normalized thrust, phase code)
+UNITS = {"t": "s", "phi": "rad", "p": "rad/s", "theta": "rad", "q": "rad/s", "psi": "rad", "r": "rad/s",
+         "z": "m", "vz": "m/s", "x": "m", "vx": "m/s", "y": "m", "vy": "m/s", "U1": "N", "U2": "N m",
+         "U3": "N m", "U4": "N m", "w1": "rad/s", "w2": "rad/s", "w3": "rad/s", "w4": "rad/s",
+         "s2": "rad/s", "s4": "rad/s", "s6": "rad/s", "s8": "m/s", "sx": "m/s", "sy": "m/s", "z1": "rad",
+         "z3": "rad", "z5": "rad", "z7": "m", "ex": "m", "ey": "m", "phi_ref": "rad", "theta_ref": "rad",
+         "psi_ref": "rad", "xr": "m", "yr": "m", "zr": "m", "p_cmd": "rad/s", "q_cmd": "rad/s", "r_cmd": "rad/s",
+         "thrust": "1", "phase": "1", "latency_us": "us", "t_tick": "s", "horizon_s": "s"}
+
+
+def csv_header() -> str:
+    """internals.csv's header: every column with its unit, e.g. t[s],phi[rad],...,latency[us]."""
+    cols = []
+    for name in LOG_COLUMNS:
+        unit = UNITS.get(name, "1")
+        base = name[:-3] if name.endswith("_us") else name[:-2] if name.endswith("_s") and name != "t" else name
+        cols.append(f"{base}[{unit}]")
+    return ",".join(cols)
 
 
 def step_window(res: FlightResult):
@@ -64,7 +86,10 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
     """Write metrics.json, internals.npz, internals.csv and plots into out_dir; returns the metrics dict."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    m = flown_metrics(res) if res.t_step_s is not None else {}
+    legs = list(getattr(res, "legs", None) or [])
+    single_step = len(legs) <= 1 and all(leg["kind"] == "goto" for leg in legs)
+    # step metrics (Table I) describe one step; a path has per-leg metrics instead
+    m = flown_metrics(res) if res.t_step_s is not None and single_step else {}
     t, rows = step_window(res)
     final = {}
     if rows.shape[0]:
@@ -84,6 +109,10 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
         "reason": res.reason,
         "link": res.stats,
     })
+    if legs:
+        doc["legs"] = legs
+        rms = [leg["tracking_rms_m"] for leg in legs if leg.get("tracking_rms_m") is not None]
+        doc["tracking_rms_m"] = max(rms) if rms else None
     from quadlink.offboard.compensate import flips_per_s
     flips = flips_per_s(res.log, LOG_COLUMNS, res.t_step_s)
     doc["sliding_flips_per_s"] = flips                    # chattering: sign flips/s of s2..sy over step + hold
@@ -97,11 +126,24 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
     (out / "metrics.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")
     np.savez_compressed(out / "internals.npz", log=res.log, columns=np.array(LOG_COLUMNS),
                         t_step_s=np.nan if res.t_step_s is None else res.t_step_s)
-    header = ",".join(LOG_COLUMNS)
+    header = csv_header()
     np.savetxt(out / "internals.csv", res.log, delimiter=",", header=header, comments="", fmt="%.9g")
     if rows.shape[0] and plots:
         _plots(t, rows, res, out, output)
+        if not single_step:
+            _path_plot(t, rows, res, out)
     return doc
+
+
+def _path_plot(t, rows, res, out: Path) -> None:
+    """path.png: the flown path against the controller's reference, NED relative to the start."""
+    from quadlink.analysis import plots
+    from quadlink.core.frames import flip_vec
+    c = {name: rows[:, i] for i, name in enumerate(LOG_COLUMNS)}
+    s = res.start_xyz
+    pos = np.column_stack(flip_vec((c["x"] - s[0], c["y"] - s[1], c["z"] - s[2])))
+    ref = np.column_stack(flip_vec((c["xr"] - s[0], c["yr"] - s[1], c["zr"] - s[2])))
+    plots.plot_path(out / "path.png", t, pos, ref, title="Path against reference (NED, relative to the start)")
 
 
 def _plots(t, rows, res, out: Path, output: str = "") -> None:
