@@ -102,7 +102,8 @@ def _value(g: Gains, name: str) -> float:
 def theta_of(g: Gains, space=SPACE) -> np.ndarray:
     """Gains -> log-parameter vector (clipped into the search box)."""
     lo, hi = _box(space)
-    return np.clip(np.log([_value(g, s[1][0]) for s in space]), lo, hi)
+    # a field at 0 (e.g. reserve_z_fraction, off) starts at the box's low edge
+    return np.clip(np.log(np.maximum([_value(g, s[1][0]) for s in space], 1e-300)), lo, hi)
 
 
 def gains_of(base: Gains, theta, space=SPACE) -> Gains:
