@@ -94,3 +94,22 @@ def test_cli_writes_summary_histograms_and_runs(tmp_path, capsys):
     assert (out / "histograms.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = capsys.readouterr().out
     assert "converged" in text and "vehicle-steps" in text
+
+
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
+def test_pid_summary_states_the_pid_gains_and_its_bound(tmp_path, capsys):
+    """--controller pid: the summary holds the gains the PID flew (PX4's defaults), not the SMC's --gains, and the
+    bang-bang column is the bound under the PID's own tilt limit."""
+    from quadlink.analysis import bangbang
+    from quadlink.control.pid import PIDGains
+    out = tmp_path / "mc"
+    code = cli.main(["montecarlo", "--controller", "pid", "--runs", "2", "--duration", "3", "--executor", "serial",
+                     "--out", str(out), "--no-progress"])
+    assert code == 0
+    s = json.loads((out / "summary.json").read_text())["scenario"]
+    assert s["gains"] == dataclasses.asdict(PIDGains()) and s["gains_type"] == "PIDGains"
+    assert s["law"] is None and s["gains_file"] is None
+    bound = json.loads((out / "summary.json").read_text())["bang_bang_nominal"]
+    assert bound["x"]["settling_time_s"] == pytest.approx(
+        bangbang.bounds(AF, PIDGains().tilt_max_deg, (10.0, 10.0, 10.0))["x"]["settling_time_s"])
+    assert "PIDGains defaults" in capsys.readouterr().err

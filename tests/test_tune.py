@@ -92,7 +92,8 @@ def test_cli_writes_gains_that_simulate_reproduces(tmp_path, capsys):
 
 def test_tune_rejects_bad_arguments(capsys):
     for argv, needle in ((["--objective", "speed"], "speed"), (["--max-overshoot", "-1"], "-1"),
-                         (["--switch", "relay"], "relay"), (["--runs", "x"], "'x'"), (["--sigma", "0"], "--sigma")):
+                         (["--switch", "relay"], "relay"), (["--runs", "x"], "'x'"), (["--sigma", "0"], "--sigma"),
+                         (["--controller", "pid"], "PIDGains")):
         assert cli.main(["tune"] + argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err

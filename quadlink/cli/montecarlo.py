@@ -29,7 +29,7 @@ from quadlink.cli.main import CliError
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import load_airframe, load_gains, to_mapping
-from quadlink.control.registry import SELECTABLE
+from quadlink.control.registry import SELECTABLE, flown_gains
 
 
 DEFAULT_GAINS = "robust"          # quadlink/gains/robust.toml (docs/batch.md)
@@ -185,26 +185,25 @@ def run(args) -> int:
         executor = make_executor(args.executor)
     except ExecutorError as e:
         raise CliError(str(e)) from None
+    flown = flown_gains(sc.controller, sc.gains)       # what the chosen controller uses (the PID: its own)
+    own = flown is sc.gains
     t0 = time.perf_counter()
     with executor:
         print(f"montecarlo: {runs} runs on {executor.describe()}, seed {sc.seed}, controller {sc.controller}"
-              + (f", gains {args.gains}, law {sc.gains.law}" if sc.controller != "pid" else " (PX4 defaults)"),
+              + (f", gains {args.gains}, law {sc.gains.law}" if own else f", {type(flown).__name__} defaults"),
               file=sys.stderr)
         r = run_sweep(sc, runs, executor, progress=not args.no_progress)
     wall = time.perf_counter() - t0
     summary = summarize(r)
-    if sc.controller == "pid":                   # the bound under the flown controller's tilt limit (PX4: 45 deg)
-        from quadlink.control.pid import PIDGains
-        bound = bangbang.bounds(sc.airframe, PIDGains().tilt_max_deg, sc.target)
-    else:
-        bound = bangbang.bounds(sc.airframe, sc.gains.tilt_max_deg, sc.target)
+    bound = bangbang.bounds(sc.airframe, flown.tilt_max_deg, sc.target)     # under the flown tilt limit
     summary["bang_bang_nominal"] = {a: bound[a] for a in AXES}
     summary["scenario"] = {"vary": dict(sc.vary), "wind_mean_m_s": sc.wind_mean_m_s,
                            "wind_gust_m_s": sc.wind_gust_m_s, "drag_N_s_m": sc.drag, "seed": sc.seed,
                            "target": list(sc.target), "duration_s": sc.duration_s, "hold_s": sc.hold_s,
                            "rate_hz": sc.rate_hz, "physics_hz": sc.physics_hz,
-                           "airframe": to_mapping(sc.airframe), "gains": to_mapping(sc.gains),
-                           "gains_file": args.gains, "law": sc.gains.law, "airframe_file": args.airframe,
+                           "airframe": to_mapping(sc.airframe), "gains": _gains_doc(flown),
+                           "gains_type": type(flown).__name__, "gains_file": args.gains if own else None,
+                           "law": getattr(flown, "law", None), "airframe_file": args.airframe,
                            "controller": sc.controller}
     summary["executor"] = executor.describe()
     summary["wall_s"] = wall
@@ -221,6 +220,14 @@ def run(args) -> int:
     print(f"{r['_vehicle_steps']:,} vehicle-steps in {wall:.1f} s wall "
           f"({summary['vehicle_steps_per_s_wall']:,.0f}/s); wrote {out}/summary.json, histograms.png, runs.npz")
     return 0
+
+
+def _gains_doc(gains) -> dict:
+    """The flown gains as the summary stores them: Gains by TOML section, another controller's flat."""
+    import dataclasses
+    if all("section" in f.metadata for f in dataclasses.fields(gains)):
+        return to_mapping(gains)
+    return dataclasses.asdict(gains)
 
 
 def _json_default(o):

@@ -30,10 +30,11 @@ from quadlink.sim.batch import AXES
 from quadlink.studies.montecarlo import Scenario
 from quadlink.cli.main import CliError
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
-from quadlink.core.params import load_airframe, load_gains
+from quadlink.core.params import Gains, load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
 from quadlink.studies.tuning import OBJECTIVES, TuneSet, _value, cem, gains_of, gains_toml, space_for
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
+from quadlink.control.registry import SELECTABLE, flown_gains
 from quadlink.cli.montecarlo import parse_float, parse_int, parse_vary, parse_wind, run_sweep
 
 
@@ -65,6 +66,8 @@ def add_parser(subparsers) -> None:
                    help="reference gains compared against (default: paper; bundled: paper, tuned, robust)")
     p.add_argument("--start", default=None, metavar="FILE|NAME",
                    help="starting point of the search (default: --gains)")
+    p.add_argument("--controller", default="smc", choices=SELECTABLE,
+                   help="controller tuned: smc (default; pid is refused: the search space is the SMC's gains)")
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe (default: OS4)")
     p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"),
                    help="step target [m], paper frame (z up)")
@@ -126,6 +129,10 @@ def _chatter_table(m_by: dict) -> str:
 
 
 def run(args) -> int:
+    controller = getattr(args, "controller", "smc")
+    if not isinstance(flown_gains(controller), Gains):      # the search space (studies/tuning.py) is Gains'
+        raise CliError(f"--controller {controller!r}: the tuner searches the SMC's gains (quadlink.core.params."
+                       f"Gains); {controller} flies {type(flown_gains(controller)).__name__} and is not tuned here")
     if args.objective not in OBJECTIVES:
         raise CliError(f"--objective {args.objective!r}: must be one of {', '.join(OBJECTIVES)}")
     if args.switch not in ("sat", "tanh", "sign"):

@@ -24,6 +24,11 @@ _REGISTRY = {
     "pid": "quadlink.control.pid:PIDController",
 }
 CONTROLLERS = tuple(_REGISTRY)
+# A controller with a gains type of its own (name -> "module:Class", built with no arguments for its defaults);
+# the others take quadlink.core.params.Gains, the SMC's.
+_OWN_GAINS = {
+    "pid": "quadlink.control.pid:PIDGains",
+}
 SELECTABLE = tuple(n for n in CONTROLLERS if n != "smc-as-printed")
 
 
@@ -34,6 +39,22 @@ def _classes():
         mod, cls = spec.split(":")
         out[name] = getattr(importlib.import_module(mod), cls)
     return out
+
+
+def flown_gains(name: str, gains=None):
+    """The gains controller `name` flies when the caller holds the SMC's `gains` (a Gains, or None for the
+    bundled default set): those for the SMC variants; a controller with a gains type of its own flies that
+    type's defaults (the PID: PIDGains(), PX4's parameter defaults) unless `gains` are of that type already."""
+    own = _OWN_GAINS.get(name)
+    if own is None:
+        if gains is None:
+            from quadlink.core.params import load_gains
+            gains = load_gains()
+        return gains
+    import importlib
+    mod, name_ = own.split(":")
+    cls = getattr(importlib.import_module(mod), name_)
+    return gains if isinstance(gains, cls) else cls()
 
 
 def make_controller(name: str, airframe, gains=None, rate_hz: float = 250.0, *, output: str = "wrench",
@@ -48,7 +69,6 @@ def make_controller(name: str, airframe, gains=None, rate_hz: float = 250.0, *, 
     for k in list(options):
         if k not in accepted and not any(p.kind is p.VAR_KEYWORD for p in accepted.values()):
             raise ValueError(f"controller {name} has no option {k!r}")
-    if name != "pid" and gains is None:
-        from quadlink.core.params import load_gains
-        gains = load_gains()
+    if gains is None:
+        gains = flown_gains(name, None)
     return cls(airframe, gains, rate_hz, output=output, ops=ops, coeffs=coeffs, **options)

@@ -28,6 +28,7 @@ import numpy as np
 
 from quadlink.sim.batch import AXES, Stacked, Wind, simulate_batch
 from quadlink.core.params import Airframe, Gains, ParamError
+from quadlink.control.registry import flown_gains
 
 VARY_KEYS = ("mass", "inertia", "omega_max", "motor_tau", "thrust_gain")
 N_GUST = 4
@@ -132,7 +133,7 @@ def run_chunk(item) -> dict:
     """Worker: simulate runs [start, stop) of a scenario as one batch; returns flat per-run arrays."""
     sc, start, stop = item
     plant, wind, params = sample(sc, start, stop)
-    res = simulate_batch(plant, None if sc.controller == "pid" else sc.gains, sc.target, sc.duration_s,
+    res = simulate_batch(plant, flown_gains(sc.controller, sc.gains), sc.target, sc.duration_s,
                          model=sc.airframe, rate_hz=sc.rate_hz, physics_hz=sc.physics_hz, wind=wind, hold_s=sc.hold_s,
                          controller=sc.controller)
     out = {"index": np.arange(start, stop)}
