@@ -69,7 +69,7 @@ def configure(f, t_max_N: float) -> None:
     if cfg.output == "actuator":
         return
     hover_u = f.airframe.weight_N / t_max_N
-    ap = "px4" if v.autopilot == detect.PX4 else "ardupilot"
+    ap = v.autopilot if v.autopilot in (detect.PX4, detect.ARDUPILOT) else "other"
     values = {}
     if cfg.inner_model != "off":
         values = _read_many(f, inner.param_names(ap) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL"))

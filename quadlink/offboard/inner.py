@@ -95,6 +95,8 @@ def response_from_params(autopilot: str, values: dict, airframe) -> InnerRespons
         src["SMC_ATT_WN"] = "vehicle" if values.get("SMC_ATT_WN") is not None else "default"
         return InnerResponse(tau_att_s=2.0 / wn, tau_yaw_s=2.0 / wn, tau_rate_s=0.02, tau_thrust_s=motor,
                              kind="paper twin", sources=src)
+    if autopilot not in ("px4", "ardupilot"):
+        return InnerResponse(tau_thrust_s=motor, kind="generic (defaults)", sources=src)
     if autopilot == "px4":
         p, py = get("MC_ROLL_P", PX4_DEFAULTS), get("MC_YAW_P", PX4_DEFAULTS)
         get("MC_PITCH_P", PX4_DEFAULTS)
@@ -119,7 +121,8 @@ def response_from_params(autopilot: str, values: dict, airframe) -> InnerRespons
 
 
 def param_names(autopilot: str) -> tuple:
-    return (PX4_NAMES if autopilot == "px4" else AP_NAMES) + TWIN_NAMES
+    names = {"px4": PX4_NAMES, "ardupilot": AP_NAMES}.get(autopilot, ())
+    return names + TWIN_NAMES
 
 
 def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_att_1_s: float,
