@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from quadlink.cli.main import CliError
-from quadlink.control.registry import SELECTABLE
+from quadlink.control.registry import SELECTABLE, has_own_gains
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 
 SWITCHES = ("sign", "sat", "tanh")
@@ -129,8 +129,8 @@ def run(args) -> int:
     smc_label = "as-printed" if as_printed else "smc"
 
     def run_controller(name):
-        if name == "pid":
-            return simulate(af, None, target, duration, controller="pid", **common)
+        if has_own_gains(name):           # its own defaults; --gains/--law/--reference/--as-printed are the SMC's
+            return simulate(af, None, target, duration, controller=name, **common)
         return simulate(af, g, target, duration, as_printed=as_printed, reference=args.reference, **common)
 
     t0 = time.perf_counter()

@@ -41,18 +41,22 @@ def _classes():
     return out
 
 
+def has_own_gains(name: str) -> bool:
+    """True if controller `name` takes a gains type of its own, not the SMC's Gains."""
+    return name in _OWN_GAINS
+
+
 def flown_gains(name: str, gains=None):
     """The gains controller `name` flies when the caller holds the SMC's `gains` (a Gains, or None for the
     bundled default set): those for the SMC variants; a controller with a gains type of its own flies that
     type's defaults (the PID: PIDGains(), PX4's parameter defaults) unless `gains` are of that type already."""
-    own = _OWN_GAINS.get(name)
-    if own is None:
+    if not has_own_gains(name):
         if gains is None:
             from quadlink.core.params import load_gains
             gains = load_gains()
         return gains
     import importlib
-    mod, name_ = own.split(":")
+    mod, name_ = _OWN_GAINS[name].split(":")
     cls = getattr(importlib.import_module(mod), name_)
     return gains if isinstance(gains, cls) else cls()
 

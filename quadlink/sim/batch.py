@@ -31,7 +31,7 @@ import numpy as np
 
 from quadlink.analysis.batch_metrics import ChatterStream, StepStream
 from quadlink.control.protocol import Reference
-from quadlink.control.registry import make_controller
+from quadlink.control.registry import has_own_gains, make_controller
 from quadlink.core.model import coefficients, hover_state, rotor_inputs
 from quadlink.core.ops import ARRAY
 from quadlink.core.params import load_gains
@@ -276,7 +276,7 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
     controller, as_printed, reference, **controller_options: as quadlink.sim.closedloop.simulate.
     """
     t_wall = time.perf_counter()
-    smc_family = controller != "pid"
+    smc_family = not has_own_gains(controller)          # the SMC variants take (Stacked) Gains
     n = _n_of(plant, gains if smc_family else None, model if isinstance(model, Stacked) else None)
     if wind is not None:
         if n == 1 and wind.n > 1:
