@@ -154,7 +154,9 @@ def test_delay_is_added_each_way_and_jitter_spreads_it(echo, client):
     with Relay(echo.getsockname(), delay_ms=20.0) as r:
         rtts = echo_rtts(40, r, client)
     added = statistics.median(rtts) - base
-    assert 0.038 <= added <= 0.048, added                      # 2 x 20 ms one way, a few ms of scheduling
+    # 2 x 20 ms (once each way, not once or three times); above it only the relay's timed wake-ups, which a
+    # loaded machine delays by a few ms (48.04 ms was seen at load 8 on 2 cores)
+    assert 0.038 <= added <= 0.055, added
     assert min(rtts) >= 0.040
     with Relay(echo.getsockname(), delay_ms=20.0, jitter_ms=10.0, seed=2) as rj:
         rtts_j = echo_rtts(80, rj, client)
