@@ -31,7 +31,7 @@ from quadlink.core.params import Airframe, Gains, load_airframe, load_gains
 from quadlink.offboard import compensate, detect
 from quadlink.offboard.commands import CommandClient
 from quadlink.offboard.linkguard import LinkGuard
-from quadlink.offboard.loop import LOG_COLUMNS, NCOL, PHASE_CODE, PHASES, EventLoop, restart  # noqa: F401  (LOG_COLUMNS, PHASE_CODE re-exported)
+from quadlink.offboard.loop import LOG_COLUMNS, NCOL, PHASE_CODE, PHASES, PREARM_PHASES, EventLoop, restart  # noqa: F401  (LOG_COLUMNS, PHASE_CODE re-exported)
 from quadlink.offboard.offboard import SetpointEncoder
 from quadlink.offboard.params import ParamClient
 from quadlink.offboard.sources import SourceWatch
@@ -243,36 +243,13 @@ class Flight(EventLoop):
 
     # ------------------------------------------------------------------ the flight
     def run(self) -> FlightResult:
-        cfg = self.cfg
         code, reason = EXIT_OK, "ok"
         try:
-            if self.conn is None:
-                self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
-                                          tlog_clock_us=self.tlog_clock_us)
-            # tcpin accepts several clients (fileno is the listening socket): let the link layer wait there
-            self._select_fd = None if self.conn.endpoint.kind == "tcpin" else (self.conn.fileno(),)
-            self._hb_msg = self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
-                                                          mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                                          mavlink.MAV_STATE_ACTIVE)
-            if cfg.signing_key is not None:
-                # a packet whose signature does not verify is refused either way (quadlink.link.connection)
-                self.conn.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
-                                        allow_unsigned=None if cfg.require_signing else (lambda _mid: True),
-                                        state=SigningState(cfg.signing_key, cfg.signing_timestamp_file),
-                                        unsigned_peers=not cfg.require_signing)
-                self.say(f"signing: on (link id {cfg.signing_link_id}); unsigned input "
-                         f"{'refused' if cfg.require_signing else 'accepted'}, badly signed input refused")
+            self.open_link()
             with Interrupt() as self.intr:
-                try:
-                    self._fly()
+                code, reason = self.guarded(self._fly)
+                if code == EXIT_OK:
                     reason = "flight complete"
-                except FlightAbort as e:
-                    code, reason = e.code, str(e)
-                    self.say(f"ABORT: {reason}")
-                    self._emergency(e)
-                except KeyboardInterrupt:
-                    code, reason = EXIT_INTERRUPTED, "interrupted twice (Ctrl-C): left the vehicle to its failsafe"
-                    self.say(reason)
         except LinkError as e:
             code, reason = EXIT_REFUSED, str(e)
         finally:
@@ -280,6 +257,46 @@ class Flight(EventLoop):
                 self.conn.close()
         if code == 0:
             self.goto("done", reason)
+        return self.result(code, reason)
+
+    def open_link(self) -> None:
+        """Open the MAVLink connection (unless one was given) and set up signing; LinkError if it cannot."""
+        cfg = self.cfg
+        if self.conn is None:
+            self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
+                                      tlog_clock_us=self.tlog_clock_us)
+        # tcpin accepts several clients (fileno is the listening socket): let the link layer wait there
+        self._select_fd = None if self.conn.endpoint.kind == "tcpin" else (self.conn.fileno(),)
+        self._hb_msg = self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                      mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                      mavlink.MAV_STATE_ACTIVE)
+        if cfg.signing_key is not None:
+            # a packet whose signature does not verify is refused either way (quadlink.link.connection)
+            self.conn.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
+                                    allow_unsigned=None if cfg.require_signing else (lambda _mid: True),
+                                    state=SigningState(cfg.signing_key, cfg.signing_timestamp_file),
+                                    unsigned_peers=not cfg.require_signing)
+            self.say(f"signing: on (link id {cfg.signing_link_id}); unsigned input "
+                     f"{'refused' if cfg.require_signing else 'accepted'}, badly signed input refused")
+
+    def guarded(self, fn, *args):
+        """Run a phase (or several); an abort is logged once, handled (_emergency) and returned as (code, reason)
+        instead of raised. (EXIT_OK, "ok") when fn returns."""
+        try:
+            fn(*args)
+            return EXIT_OK, "ok"
+        except FlightAbort as e:
+            if self.phase not in PREARM_PHASES or self.phase == "stream":
+                self.say(f"ABORT: {e}")     # before streaming nothing is to be undone: the caller says it once
+            self._emergency(e)
+            return e.code, str(e)
+        except KeyboardInterrupt:
+            reason = "interrupted twice (Ctrl-C): left the vehicle to its failsafe"
+            self.say(reason)
+            return EXIT_INTERRUPTED, reason
+
+    def result(self, code: int, reason: str) -> FlightResult:
+        """The FlightResult of what has been flown so far (log, link statistics, legs)."""
         import numpy as np
         log = np.frombuffer(self.buf, dtype=float).reshape(-1, NCOL).copy() if len(self.buf) else \
             np.zeros((0, NCOL))
@@ -292,7 +309,7 @@ class Flight(EventLoop):
             stats.update(self.guard.as_dict())
         stats.update(compensate.stats(self))
         return FlightResult(code, reason, self.vehicle, log, self.first_step_t0, self.start_xyz, self.target_abs,
-                            self.transitions, stats, self.legs)
+                            self.transitions, stats, list(self.legs))
 
     def _emergency(self, e: FlightAbort) -> None:
         """After an abort: stop commanding; land (or hold) if we had taken control, then exit."""
@@ -300,7 +317,7 @@ class Flight(EventLoop):
         self.check_stale = False
         self.in_control = False
         had_control = self.phase in ("offboard", "step", "hold", "arm")
-        self.goto("abort", str(e))
+        self.goto("abort")                 # the reason: the ABORT line above, or the caller's one line
         if self.vehicle is None or self.cmds is None or not had_control:
             return
         if not e.land and "stale" not in str(e):
@@ -573,7 +590,7 @@ class Flight(EventLoop):
 
     def _leg_record(self, kind: str, label: str, target_abs) -> dict:
         rec = {"leg": len(self.legs) + 1, "kind": kind, "label": label,
-               "target_ned_m": [round(a, 4) for a in ned_from_paper(
+               "target_ned_m": [round(a, 4) + 0.0 for a in ned_from_paper(
                    tuple(target_abs[i] - self.start_xyz[i] for i in range(3)))],
                "t_start_s": None, "time_to_arrive_s": None, "hold_s": 0.0}
         self.legs.append(rec)
@@ -703,6 +720,10 @@ class Flight(EventLoop):
         self.in_control = False
         self.goto("land")
         self._request_land()
+        if self.wall_clocked:
+            # the autopilot lands by itself: no more setpoints (ArduPilot logs every one it ignores in LAND). A
+            # lockstep bundled vehicle keeps getting its frame answers: they are only its clock ticks there
+            self.streaming = False
         self.goto("wait_landed")
         self._spin(lambda: tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND or not tel.armed,
                    self.cfg.land_timeout_s, "wait for landed", vehicle_time=True)
