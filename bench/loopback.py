@@ -55,7 +55,7 @@ def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
     conn = MavConnection("udpin:127.0.0.1:0", 245, 191)       # port 0: a free port, no race
     port = conn.local_address[1]
     # what makes SET_ATTITUDE_TARGET.thrust mean thrust on this autopilot (ArduPilot: GUID_OPTIONS bit 3)
-    params = autopilots.by_name(autopilot).thrust_setup_params if outputs.get(output).hover_scaled else ()
+    params = outputs.thrust_setup_params(output, autopilots.by_name(autopilot))
     cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", output=output, autopilot=autopilot, rate_hz=rate_hz,
                     hold_s=0.0, min_step_s=record_s, land=False, set_params=params, quiet=True)
     f = Flight(cfg, conn=conn)

@@ -91,9 +91,8 @@ def main(argv=None) -> int:
         fly_argv = [sys.executable, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{fly_port}",
                     "--frame", "paper", "--target", "0", "0", f"{args.height:g}", "--hold", f"{hold_s:g}", "--output", args.output,
                     "--autopilot", args.autopilot, "--rate-hz", f"{args.rate_hz:g}"]
-        if outputs.get(args.output).hover_scaled:     # what makes thrust mean thrust (ArduPilot GUID_OPTIONS=8)
-            for name, value in autopilots.by_name(args.autopilot).thrust_setup_params:
-                fly_argv += ["--param", f"{name}={value:g}"]
+        for name, value in outputs.thrust_setup_params(args.output, autopilots.by_name(args.autopilot)):
+            fly_argv += ["--param", f"{name}={value:g}"]        # what makes thrust mean thrust (ArduPilot)
         fly = start(fly_argv, out / "fly.log")
         time.sleep(1.0)              # fly binds its udpin port before the vehicle sends to it
         veh = start([sys.executable, "-m", "sim_vehicle", "--autopilot", args.autopilot,

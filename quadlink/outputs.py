@@ -194,6 +194,13 @@ def get(name: str) -> OutputSpec:
         raise ValueError(f"output must be one of {', '.join(OUTPUTS)}, got {name!r}") from None
 
 
+def thrust_setup_params(output: str, profile) -> tuple:
+    """The (name, value) PARAM_SETs that make this output's thrust mean thrust on the autopilot `profile`
+    (quadlink.autopilots): its thrust_setup_params for a hover-scaled output (ArduPilot: GUID_OPTIONS bit 3),
+    () otherwise. The demo, the benches and the flight matrix set them before they fly."""
+    return tuple(profile.thrust_setup_params) if get(output).hover_scaled else ()
+
+
 def register(spec: OutputSpec) -> OutputSpec:
     """Add an output (tests, extensions); its decoder is found by message type (see decode_setpoint)."""
     OUTPUTS[spec.name] = spec

@@ -151,9 +151,8 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
              *case.fly_args]
     if yaw is not None:
         fargv += ["--yaw", f"{yaw:g}"]
-    if outputs.get(case.output).hover_scaled:       # what makes thrust mean thrust (ArduPilot: GUID_OPTIONS=8)
-        for name, value in autopilots.by_name(case.autopilot).thrust_setup_params:
-            fargv += ["--param", f"{name}={value:g}"]
+    for name, value in outputs.thrust_setup_params(case.output, autopilots.by_name(case.autopilot)):
+        fargv += ["--param", f"{name}={value:g}"]             # what makes thrust mean thrust (ArduPilot)
     if lockstep:
         vargv.append("--lockstep")
     relay = None

@@ -167,3 +167,13 @@ def test_refusal_rules_are_one_line_reasons():
     # attitude/rates: refused only where AUTOPILOT_VERSION says SET_ATTITUDE_TARGET is not taken
     assert not accepted[("px4", (1, 13, 3), 0, False, "attitude")]
     assert accepted[("px4", None, None, False, "rates")] and accepted[("ardupilot", (4, 5, 0), 0, True, "rates")]
+
+
+def test_thrust_setup_params_are_the_profiles_for_hover_scaled_outputs_only():
+    ap, px4 = autopilots.by_name("ardupilot"), autopilots.by_name("px4")
+    assert outputs.thrust_setup_params("attitude", ap) == (("GUID_OPTIONS", 8.0),)     # bit 3: thrust is thrust
+    assert outputs.thrust_setup_params("rates", ap) == outputs.thrust_setup_params("attitude", ap)
+    assert outputs.thrust_setup_params("actuator", ap) == ()                          # actuator: no thrust target
+    assert outputs.thrust_setup_params("attitude", px4) == ()
+    with pytest.raises(ValueError, match="'torque'"):
+        outputs.thrust_setup_params("torque", px4)

@@ -73,7 +73,7 @@ def run(args) -> int:
     airframe, gains = load_airframe(), load_gains()
     lockstep = not args.realtime
     # what makes SET_ATTITUDE_TARGET.thrust mean thrust on this autopilot (ArduPilot: GUID_OPTIONS bit 3)
-    params = autopilots.by_name(args.autopilot).thrust_setup_params if outputs.get(args.output).hover_scaled else ()
+    params = outputs.thrust_setup_params(args.output, autopilots.by_name(args.autopilot))
     # bind our udpin port first (port 0: the kernel picks a free one, no race), then start the vehicle
     # sending to it
     from quadlink.link import MavConnection
