@@ -51,6 +51,7 @@ from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint  # noqa: 
 from quadlink.link.signing import KEY_LEN, SIGNING_EPOCH_UNIX_S, SIGNING_TICKS_PER_S, LinkSigning, SigningState  # noqa: E402
 from quadlink.link.parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
 from quadlink.link.tlog import TlogWriter  # noqa: E402
+from quadlink.link.codecs import CODEC_BY_CLASS  # noqa: E402
 
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
@@ -247,8 +248,19 @@ class MavConnection:
 
     # ------------------------------------------------------------------ send
     def send(self, msg) -> None:
-        """Pack msg (seq, ids, signature) and send it to the peer(s). Never raises on a network error."""
-        self.mav.send(msg)
+        """Pack msg (seq, ids, signature) and send it to the peer(s). Never raises on a network error.
+        Unsigned hot messages are packed by their precompiled codec (quadlink.link.codecs: the same bytes)."""
+        mav = self.mav
+        c = CODEC_BY_CLASS.get(type(msg))
+        if c is None or mav.signing.sign_outgoing or mav.send_callback is not None:
+            mav.send(msg)
+            return
+        buf = c.pack(msg, mav.seq, mav.srcSystem, mav.srcComponent)
+        msg._msgbuf = buf
+        self.write(buf)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
 
     def write(self, buf) -> None:
         """File-like sink used by `mav.send`: sends one packed packet. Counts failures instead of raising."""

@@ -177,8 +177,15 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
         if flags & ~_SIGNED:
             _count_error(st, "invalid incompat_flags")
             continue
+        m = None
+        if flags == 0 and buf[j] == _V2 and parser.signing.secret_key is None:
+            # the precompiled codec of a hot message (quadlink.link.codecs); None: let pymavlink say what is wrong
+            c = _CODECS.get(buf[j + 7] | (buf[j + 8] << 8) | (buf[j + 9] << 16))
+            if c is not None:
+                m = c.decode(bytearray(buf[j:i]))
         try:
-            m = parser.decode(bytearray(buf[j:i]))
+            if m is None:
+                m = parser.decode(bytearray(buf[j:i]))
         except mavlink.MAVError as e:
             _count_error(st, e.message)
             continue
@@ -200,3 +207,7 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
     st.rx_truncated += 1                          # the datagram ended inside a packet
     st.rx_bad += 1
     return good
+
+
+# the hot messages' codecs (codecs.py builds them from this module's dialect, hence imported last)
+from quadlink.link.codecs import CODEC_BY_ID as _CODECS  # noqa: E402
