@@ -225,7 +225,8 @@ class Vehicle:
         try:
             f.open_link()
         except LinkError as e:
-            self._failed = f.result(EXIT_REFUSED, str(e))
+            from quadlink.link.endpoint import LinkUnreachable
+            self._failed = f.result(EXIT_ABORTED if isinstance(e, LinkUnreachable) else EXIT_REFUSED, str(e))
             self.close()
             raise FlightError(self._failed) from None
         self._call(f.connect_phase)

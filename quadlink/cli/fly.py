@@ -174,6 +174,8 @@ def config_from_args(args):
         raise ValueError(f"--yaw must be a finite number, got {args.yaw!r}")
     if not (math.isfinite(args.accept_radius) and args.accept_radius > 0):
         raise ValueError(f"--accept-radius must be a finite number > 0, got {args.accept_radius!r}")
+    from quadlink.link.endpoint import parse_endpoint
+    parse_endpoint(args.connect)            # LinkError (a ValueError): exit 2 before anything is opened
     wps, traj, traj_label = _paths(args)
     target = tuple(args.target) if args.target is not None else (0.0, 0.0, 0.0)
     yaw = None if args.yaw is None else math.radians(args.yaw)

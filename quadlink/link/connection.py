@@ -47,7 +47,7 @@ import time
 from typing import Callable
 
 os.environ["MAVLINK20"] = "1"
-from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
+from quadlink.link.endpoint import Endpoint, LinkError, LinkUnreachable, parse_endpoint  # noqa: E402
 from quadlink.link.signing import KEY_LEN, SIGNING_EPOCH_UNIX_S, SIGNING_TICKS_PER_S, LinkSigning, SigningState  # noqa: E402
 from quadlink.link.parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
 from quadlink.link.tlog import TlogWriter  # noqa: E402
@@ -156,7 +156,7 @@ class MavConnection:
             except OSError as e:
                 s.close()
                 if time.monotonic() >= deadline:
-                    raise LinkError(f"{ep}: cannot connect ({e.strerror or e})") from None
+                    raise LinkUnreachable(f"{ep}: cannot connect ({e.strerror or e})") from None
                 time.sleep(0.1)
         s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         s.setblocking(False)   # sends are queued (_tcp_send/_flush), receives gated by select

@@ -26,6 +26,10 @@ class LinkError(ValueError):
     """A link cannot be set up (bad URL, port in use, peer unreachable). The message is one line."""
 
 
+class LinkUnreachable(LinkError):
+    """The peer does not answer (a refused or timed-out TCP connection): `quadlink fly` exits 1, no vehicle."""
+
+
 _PYM = {"udpin": "udpin", "udp": "udpin", "udpout": "udpout", "tcp": "tcp", "tcpin": "tcpin"}
 _MAVSDK = {"udpin": "udpin", "udpout": "udpout", "tcpout": "tcp", "tcpin": "tcpin"}
 _HOST_RE = re.compile(r"^[A-Za-z0-9.\-_]*$")
@@ -52,6 +56,11 @@ def parse_endpoint(url: str) -> Endpoint:
     if not isinstance(url, str) or not url.strip():
         raise LinkError(f"bad connection URL {url!r}: expected e.g. udpin:127.0.0.1:14540 or udpout://127.0.0.1:14550")
     text = url.strip()
+    if text.startswith(("/dev/", "serial:", "COM")) or text.lower().startswith("serial://"):
+        raise LinkError(f"connection URL {url!r}: 'serial' devices are not supported; bridge the serial port to UDP "
+                        f"with mavlink-router (mavlink-routerd -e 127.0.0.1:14540 /dev/ttyACM0:57600) or MAVProxy "
+                        f"(mavproxy.py --master=/dev/ttyACM0 --baudrate 57600 --out=udp:127.0.0.1:14540), then use "
+                        f"udpin:0.0.0.0:14540")
     if "://" in text:
         scheme, rest = text.split("://", 1)
         scheme = scheme.lower()
@@ -67,6 +76,11 @@ def parse_endpoint(url: str) -> Endpoint:
         raise LinkError(f"bad connection URL {url!r}: unknown scheme {scheme!r} "
                         f"(use udpin, udpout, udp, tcp, tcpin, or udpin://, udpout://, tcpout://, tcpin://)")
     host, sep, port_s = rest.rpartition(":")
+    if not sep and rest.strip().isdigit():
+        raise LinkError(f"bad connection URL {url!r}: the host is missing ({scheme}:HOST:PORT); to listen on every "
+                        f"interface use {scheme}:0.0.0.0:{rest.strip()}" if kind in LISTENING else
+                        f"bad connection URL {url!r}: the host is missing ({scheme}:HOST:PORT, e.g. "
+                        f"{scheme}:127.0.0.1:{rest.strip()})")
     if not sep:
         raise LinkError(f"bad connection URL {url!r}: missing ':PORT'")
     if not port_s.isdigit() or not 0 <= int(port_s) <= 65535:

@@ -26,6 +26,7 @@ from quadlink.control import make_controller
 from quadlink.control.protocol import Reference
 from quadlink.core.frames import ned_from_paper, paper_from_ned, yaw_paper_from_ned
 from quadlink.link import LinkError, MavConnection, SigningState, mavlink
+from quadlink.link.endpoint import LinkUnreachable
 from quadlink.core.model import PSI, X, Y, Z, coefficients
 from quadlink.core.params import Airframe, Gains, load_airframe, load_gains
 from quadlink.offboard import compensate, detect
@@ -250,6 +251,8 @@ class Flight(EventLoop):
                 code, reason = self.guarded(self._fly)
                 if code == EXIT_OK:
                     reason = "flight complete"
+        except LinkUnreachable as e:          # nothing answers there: no vehicle (exit 1, as documented)
+            code, reason = EXIT_ABORTED, f"{e}{NO_VEHICLE_HINT}"
         except LinkError as e:
             code, reason = EXIT_REFUSED, str(e)
         finally:
