@@ -51,7 +51,8 @@ def instance_outs(instance: int) -> tuple:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="sim-vehicle", description=__doc__.splitlines()[0])
+    from quadlink.cli.main import HelpFormatter          # shows each option's default, like quadlink's commands
+    p = _Parser(prog="sim-vehicle", description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
     p.add_argument("--autopilot", choices=autopilots.names(), default="px4", help="personality (default px4)")
     p.add_argument("--sysid", type=int, default=None,
                    help="MAVLink system id 1..254 (component is always 1; default: instance + 1)")

@@ -56,6 +56,8 @@ def test_sim_vehicle_options_have_help_and_version(capsys):
     p = sim_cli.build_parser()
     for a in _options(p):
         assert a.help, a.option_strings
+    text = " ".join(p.format_help().split())
+    assert "step (Hz) (default: 250.0)" in text                       # defaults shown, as on quadlink's commands
     with pytest.raises(SystemExit) as e:
         p.parse_args(["--version"])
     assert e.value.code == 0
