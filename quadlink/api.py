@@ -86,13 +86,12 @@ class Vehicle:
     def __enter__(self) -> Vehicle:
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None and self._f.in_control:
             _log.warning("leaving the block by %s: landing", exc_type.__name__)
             self._f.streaming = True
             self._call(self._f._land_sequence, raise_error=False)
         self.close()
-        return False
 
     # ------------------------------------------------------------------ telemetry (NED, relative to the start)
     @property

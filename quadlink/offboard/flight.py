@@ -613,7 +613,7 @@ class Flight(EventLoop):
         self.arrived_t = None
         self.step_t0 = None
         self.goto("step", (f"{label}: " if label else "") + f"to {tuple(round(a, 3) for a in tgt)} (paper frame; "
-                  f"NED {tuple(round(v, 3) for v in ned_from_paper(tgt))})")
+                  f"NED {tuple(round(v, 3) + 0.0 for v in ned_from_paper(tgt))})")
         self._pending_step = tgt
         self._spin(lambda: self.step_t0 is not None, 5.0, "start the step")
         if self.first_step_t0 is None:
@@ -723,7 +723,7 @@ class Flight(EventLoop):
         self.in_control = False
         self.goto("land")
         self._request_land()
-        if self.wall_clocked:
+        if self.wall_clocked:  # type: ignore[attr-defined]  # set by compensate.init
             # the autopilot lands by itself: no more setpoints (ArduPilot logs every one it ignores in LAND). A
             # lockstep bundled vehicle keeps getting its frame answers: they are only its clock ticks there
             self.streaming = False
