@@ -2,9 +2,10 @@
 
 Protocol (also in docs/sim_vehicle.md): exactly one frame is in flight.
  1. At simulated time t the vehicle sends, on every link, the streams due at t (HEARTBEAT at 1 Hz *simulated*,
-    the other streams at their intervals) and then the lockstep frame
+    the other streams at their intervals) and then, on the link the controller answers on (on every link before
+    the first answer and while free-running), the lockstep frame
         ATTITUDE, ACTUATOR_OUTPUT_STATUS, LOCAL_POSITION_NED      (LOCAL_POSITION_NED last = end of frame)
-    all stamped t (time_boot_ms = t / 1000; time_usec = t). The frame's id is its time_boot_ms (a control period
+    all stamped t (time_boot_ms = t / 1000; time_usec = t), in one datagram per link. The frame's id is its time_boot_ms (a control period
     is a whole number of 1 ms physics steps, so every frame has its own).
  2. The controller answers it with one setpoint (SET_ATTITUDE_TARGET or SET_POSITION_TARGET_LOCAL_NED with
     time_boot_ms = the frame's time_boot_ms, or SET_ACTUATOR_CONTROL_TARGET with time_usec = 1000 x that)
@@ -54,6 +55,7 @@ class Lockstep:
         self.steps = 0
         self.stale = 0                 # setpoints that did not answer the current frame (not applied)
         self.free_run_periods = 0
+        self.frame_link = None         # the link the current frame's answers come on (send_frame)
         self._tick = False
         self._resend = False
         vehicle.setpoint_gate = self._gate
@@ -64,7 +66,11 @@ class Lockstep:
         return self.v.t_us // 1000
 
     def send_frame(self) -> None:
-        self.v.send_due(always=FRAME, skip_due=FRAME)
+        # while a controller answers, the frame goes only to its link; every other link (a GCS) gets its
+        # streams at that link's rates (PX4 NORMAL: ATTITUDE 15 Hz, ...). Before the first answer and while
+        # free-running, every link gets the frame (so a controller on any link can find the vehicle).
+        only = self.frame_link if self.started and not self.free_running else None
+        self.v.send_due(always=FRAME, skip_due=FRAME, only=only)
 
     def _gate(self, m) -> bool:
         """Before a setpoint for us is handled: apply it? (and does it advance time, see _on_setpoint)"""
@@ -78,6 +84,7 @@ class Lockstep:
             # the controller is back and answering recent frames: stop free-running, ask it for the current one
             self.free_running = False
             self.last_answer_wall = time.monotonic()
+            self.frame_link = self.v.setpoint_link      # the re-sent frame goes where the answer came from
             self._resend = True
             self.v.log(f"lockstep: controller answering again (frame {ms} ms, now {cur} ms): lockstep resumes")
             return True
@@ -96,6 +103,7 @@ class Lockstep:
         self._tick = False
         self.started = True
         self.free_running = False
+        self.frame_link = self.v.setpoint_link
         self.last_answer_wall = time.monotonic()
         v = self.v
         v.advance_period()

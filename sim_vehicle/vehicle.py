@@ -146,6 +146,7 @@ class Vehicle:
         }
         self.on_setpoint_message = None        # lockstep hook: called after each setpoint message for us
         self.setpoint_gate = None              # lockstep hook: gate(m) -> False drops the setpoint unhandled
+        self.setpoint_link = None              # the link of the last setpoint for us
 
     # ------------------------------------------------------------------ helpers used by handlers
     def log(self, text: str, key: str | None = None) -> None:
@@ -265,6 +266,7 @@ class Vehicle:
     def _on_setpoint(self, link, m) -> None:
         if not self.addressed_to_me(m, "setpoint"):
             return
+        self.setpoint_link = link              # lockstep: the link the frames' answers come on
         if self.setpoint_gate is not None and not self.setpoint_gate(m):
             return                     # lockstep: not an answer to the current frame (sim_vehicle/lockstep.py)
         tick = True
@@ -379,9 +381,10 @@ class Vehicle:
             ln.send(hb)
         self._pending_heartbeat = False
 
-    def send_due(self, always=(), skip_due=()) -> None:
+    def send_due(self, always=(), skip_due=(), only=None) -> None:
         """Send each link's due streams, then the `always` messages (in order), in one datagram per UDP link
-        (MavConnection.begin_batch: one sendto and one wake-up of the controller per lockstep frame)."""
+        (MavConnection.begin_batch: one sendto and one wake-up of the controller per lockstep frame).
+        only: the link that gets `always` (and skips `skip_due`); the others get their streams at their rates."""
         links = self.links
         for ln in links:
             ln.begin_batch()
@@ -392,9 +395,12 @@ class Vehicle:
             t = self.t_us
             build = self.telemetry.build
             for ln in links:
-                for name in self._streams[id(ln)].due(t, skip_due):
+                mine = only is None or ln is only
+                for name in self._streams[id(ln)].due(t, skip_due if mine else ()):
                     msg = built.get(name) or built.setdefault(name, build(name))
                     ln.send(msg)
+                if not mine:
+                    continue
                 for name in always:
                     msg = built.get(name) or built.setdefault(name, build(name))
                     ln.send(msg)

@@ -57,10 +57,17 @@ class Monitor:
         self.t.start()
 
     def _run(self):
+        asked = False
         while not self.stop:
             for m in self.conn.poll(0.05):
                 ty = m.get_type()
                 now = time.monotonic()
+                if not asked and ty == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    # a lockstep vehicle sends its frames only to the controller's link: ask this (GCS) link for
+                    # ATTITUDE every 4 ms (SET_MESSAGE_INTERVAL), so its times resolve the last frame as before
+                    self.conn.send(self.conn.mav.command_long_encode(m.get_srcSystem(), 1, 511, 0, 30, 4000,
+                                                                     0, 0, 0, 0, 0))
+                    asked = True
                 if ty == "ATTITUDE":
                     self.events.append((now, "t", m.time_boot_ms / 1000.0))
                 elif ty == "STATUSTEXT":
