@@ -44,7 +44,7 @@ def test_waypoint_square(proc):
 def test_circle(proc):
     out = _run_example(proc, "circle.py")
     rms = float(out.split("tracking RMS ")[1].split(" m")[0])
-    assert 0 < rms < 0.4, out                     # 2 m circle at 1.57 m/s (measured 0.075 m)
+    assert 0 < rms < 0.05, out                    # 2 m circle at 1.57 m/s (measured 0.006 m; docs/api.md)
 
 
 def test_three_vehicles(proc):

@@ -126,10 +126,11 @@ def test_circle_tracking_rms_is_reported_and_bounded(tmp_path, proc):
     assert fol["samples"] >= 0.9 * 250 * fol["duration_s"]
     rms = doc["tracking_rms_m"]
     assert rms == fol["tracking_rms_m"]
-    # bounded: well under the circle's size (cruise speed 2 pi R / T = 1.57 m/s; the bundled PX4's inner loop
-    # lags ~0.15 s); measured 0.075 m (docs/api.md)
-    assert 0 < rms < 0.2 * radius, fol
-    assert fol["max_error_m"] < 0.5 * radius, fol
+    # bounded: cruise speed 2 pi R / T = 1.57 m/s behind the bundled PX4's attitude loop (~0.15 s); with the
+    # acceleration fed forward early by the modelled lag measured 0.006 m (without that lead 0.075 m: this
+    # bound catches it; docs/api.md)
+    assert 0 < rms < 0.025 * radius, fol
+    assert fol["max_error_m"] < 0.05 * radius, fol
     assert "tracking RMS" in text
 
 

@@ -691,9 +691,15 @@ class Flight(EventLoop):
             return None
         traj, t0 = self._traj
         p = traj.sample(t_eff - t0)
+        # attitude output: the acceleration acts through the tilt, which the autopilot's attitude loop reaches
+        # ~reference_lag_s later (offboard/inner.py): feed it forward that much early (bundled PX4, 2 m circle in
+        # 8 s: tracking RMS 0.075 -> 0.006 m). Not for rates: there quadlink closes the attitude loop itself and
+        # the same lead made it worse (circle 0.025 -> 0.088 m; docs/api.md)
+        lead = self.reference_lag_s if self.cfg.output == "attitude" else 0.0  # type: ignore[attr-defined]
+        pa = traj.sample(t_eff - t0 + lead) if lead > 0 else p
         o = self._traj_origin
         ref = Reference(self.from_origin(o, p.pos_ned_m), yaw_rad=yaw_paper_from_ned(p.yaw_rad),
-                        velocity_m_s=paper_from_ned(p.vel_ned_m_s), acceleration_m_s2=paper_from_ned(p.acc_ned_m_s2),
+                        velocity_m_s=paper_from_ned(p.vel_ned_m_s), acceleration_m_s2=paper_from_ned(pa.acc_ned_m_s2),
                         shaped=False)
         st, ts = self.tel.state, self.tel.t_s
         if ts >= t0:
