@@ -145,3 +145,34 @@ def test_two_flights_in_a_row_on_one_vehicle(tmp_path, proc):
         assert doc["legs"][0]["time_to_arrive_s"] is not None
         if k == 2:
             assert "on the ground in AUTO.LAND: switching to AUTO.LOITER before arming" in r.stderr, r.stderr
+
+
+def test_no_setpoints_after_land_on_a_wall_clocked_link(tmp_path):
+    """ArduPilot logs every setpoint it ignores in LAND: once LAND is accepted, quadlink sends none to a vehicle
+    that is not in lockstep (here the bundled ArduPilot free-running at 4x). Judged on quadlink's own .tlog:
+    SET_ATTITUDE_TARGETs after the HEARTBEAT that first reports LAND."""
+    from pymavlink import mavutil
+
+    from flyhelpers import Flight
+    from quadlink.autopilots import by_name
+    tlog = tmp_path / "fly.tlog"
+    with Flight(tmp_path, "ardupilot", "attitude", lockstep=False, vehicle_extra=("--speedup", "4"),
+                fly_extra=("--param", "GUID_OPTIONS=8", "--target", "0", "0", "1", "--hold", "0.5",
+                           "--log", str(tlog))) as f:
+        assert f.wait() == 0, f.err.text()
+    land = by_name("ardupilot").land_mode()
+    m = mavutil.mavlink_connection(str(tlog))
+    n_before = n_after = 0
+    in_land = False
+    while (msg := m.recv_match(type=["HEARTBEAT", "SET_ATTITUDE_TARGET"])) is not None:
+        if msg.get_type() == "HEARTBEAT":
+            if msg.get_srcComponent() == 1 and msg.custom_mode == land:
+                in_land = True
+        elif in_land:
+            n_after += 1
+        else:
+            n_before += 1
+    assert in_land and n_before > 100, (in_land, n_before)
+    # at most the one answering the frame that arrived with the LAND acknowledgement (sent before quadlink had
+    # read it); before this change every frame of the landing was answered (219 here)
+    assert n_after <= 1, f"{n_after} setpoints sent while the vehicle was in LAND"

@@ -118,6 +118,8 @@ def configure(f, t_max_N: float) -> None:
 def choose_clock(f) -> None:
     cfg, v, tel = f.cfg, f.vehicle, f.tel
     mode = cfg.clock
+    # a lockstep vehicle's time moves only with our answers (flight.py keeps answering it while it lands)
+    f.lockstep = mode == "frames"
     if mode == "auto":
         mode = "wall"
         if v.bundled_sim and not cfg.resume:
@@ -133,6 +135,7 @@ def choose_clock(f) -> None:
             ratio = (tel.t_s - t0) / max(f.clock() - w0, 1e-3)
             if tel.n_samples <= n0 + 1 or ratio > SPEEDUP_FRAMES:
                 mode = "frames"
+                f.lockstep = tel.n_samples <= n0 + 1
     f.wall_clocked = mode == "wall"
     if f.wall_clocked:
         f.deterministic = False

@@ -187,6 +187,7 @@ class Flight(EventLoop):
         self._traj = None                  # (trajectory, vehicle t0) while following
         self._traj_origin = (0.0, 0.0, 0.0)  # absolute paper-frame point the trajectory is relative to
         self._track_err = [0.0, 0, 0.0]
+        self.lockstep = False              # the vehicle's time waits for our answers (compensate.choose_clock)
         compensate.init(self)              # control clock, predictor, inner-loop model (compensate.py)
 
     # ------------------------------------------------------------------ logging
@@ -729,7 +730,7 @@ class Flight(EventLoop):
         self.in_control = False
         self.goto("land")
         self._request_land()
-        if self.wall_clocked:  # type: ignore[attr-defined]  # set by compensate.init
+        if not self.lockstep:
             # the autopilot lands by itself: no more setpoints (ArduPilot logs every one it ignores in LAND). A
             # lockstep bundled vehicle keeps getting its frame answers: they are only its clock ticks there
             self.streaming = False
