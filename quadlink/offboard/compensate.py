@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -80,8 +81,7 @@ def configure(f, t_max_N: float) -> None:
         (values.get("ATC_ANGLE_BOOST") is None or float(values["ATC_ANGLE_BOOST"]) >= 0.5)
     if resp.kind == "paper twin" and values.get("SMC_ALPHA_ROLL") is not None:
         a, k = float(values["SMC_ALPHA_ROLL"]), float(values.get("SMC_KLIN_ROLL") or 2.0)
-        resp = inner.InnerResponse(resp.tau_att_s, resp.tau_yaw_s, 1.0 / max(a + k, 0.5), resp.tau_thrust_s,
-                                   resp.kind, resp.sources)
+        resp = dataclasses.replace(resp, tau_rate_s=1.0 / max(a + k, 0.5))
     f.response = resp
     f.predictor = Predictor(resp, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
     fac = 0.0

@@ -59,10 +59,13 @@ class InnerResponse:
     sources: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        for name in ("tau_att_s", "tau_yaw_s", "tau_rate_s", "tau_thrust_s"):
+        for name in ("tau_att_s", "tau_yaw_s", "tau_rate_s", "tau_thrust_s", "extra_large_s"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 < v <= 2.0):
+            lo_ok = v >= 0.0 if name == "extra_large_s" else v > 0.0
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo_ok and v <= 2.0):
                 raise ValueError(f"{name} must be in (0, 2] s, got {v!r}")
+        if not isinstance(self.kind, str):
+            raise ValueError(f"kind must be a string, got {self.kind!r}")
 
     def as_dict(self) -> dict:
         return {"kind": self.kind, "tau_att_s": self.tau_att_s, "tau_yaw_s": self.tau_yaw_s,
