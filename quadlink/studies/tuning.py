@@ -63,6 +63,7 @@ RESERVE_SPACE = (
 OBSERVER_SPACE = (
     ("observer_z", ("observer_z_rad_s",), 2.0, 40.0),
     ("observer_xy", ("observer_xy_rad_s",), 1.0, 30.0),
+    ("observer_att", ("observer_att_rad_s",), 5.0, 100.0),
     ("reserve_z", ("reserve_z_m_s2",), 0.01, 5.0),
     ("reserve_z_fraction", ("reserve_z_fraction",), 0.01, 0.5),
     ("reserve_disturbance", ("reserve_disturbance_fraction",), 0.1, 2.0),
