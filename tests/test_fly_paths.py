@@ -62,6 +62,10 @@ def test_waypoint_file(tmp_path, proc):
     _check_legs(doc, [(0, 0, -2), (2, 0, -2), (2, 2, -2), (0, 2, -2)], 1e-6)
     assert text.count("-> step: leg ") == 4 and "hold -> land" in text, text
     assert doc["tracking_rms_m"] is None and "x" not in doc      # no Table I for a path
+    legs = doc["legs"]
+    assert all(leg["overshoot_m"] >= 0 and leg["cross_track_max_m"] >= 0 for leg in legs), legs
+    # the climb is straight up; the first side starts 0.2 s after arriving, nearly at rest (measured 0.066 m)
+    assert legs[0]["cross_track_max_m"] < 0.05 and legs[1]["cross_track_max_m"] < 0.15, legs
 
 
 def test_plan_file(tmp_path, proc):

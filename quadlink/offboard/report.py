@@ -110,6 +110,7 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
         "link": res.stats,
     })
     if legs:
+        legs = leg_geometry(res, legs)
         doc["legs"] = legs
         rms = [leg["tracking_rms_m"] for leg in legs if leg.get("tracking_rms_m") is not None]
         doc["tracking_rms_m"] = max(rms) if rms else None
@@ -133,6 +134,45 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
         if not single_step:
             _path_plot(t, rows, res, out)
     return doc
+
+
+def leg_geometry(res: FlightResult, legs: list) -> list:
+    """Per goto leg, from the logged telemetry (paper frame, metres): overshoot_m (the farthest the vehicle went
+    past the target along the leg's direction, during the leg and its hold) and cross_track_max_m (the largest
+    distance from the straight line start -> target). Legs are returned as new dicts."""
+    log = res.log
+    if log.shape[0] == 0 or res.start_xyz is None:  # type: ignore[attr-defined]
+        return [dict(leg) for leg in legs]
+    t, ph = log[:, 0], log[:, LOG_COLUMNS.index("phase")]
+    ix = [LOG_COLUMNS.index(a) for a in AXES]
+    out = []
+    for k, leg in enumerate(legs):
+        leg = dict(leg)
+        t0 = leg.get("t_start_s")
+        if leg["kind"] != "goto" or t0 is None:
+            out.append(leg)
+            continue
+        t1 = legs[k + 1]["t_start_s"] if k + 1 < len(legs) and legs[k + 1].get("t_start_s") is not None else math.inf
+        sel = (t >= t0 - 1e-9) & (t < t1 - 1e-9) & ((ph == PHASE_CODE["step"]) | (ph == PHASE_CODE["hold"]))
+        if not sel.any():
+            out.append(leg)
+            continue
+        p = log[sel][:, ix]
+        n, e, d = leg["target_ned_m"]
+        tgt = np.array(res.start_xyz) + np.array((n, -e, -d))          # NED -> paper (x N, y W, z up)
+        p0 = p[0]
+        seg = tgt - p0
+        length = float(np.linalg.norm(seg))
+        if length < 1e-6:
+            out.append(leg)
+            continue
+        u = seg / length
+        along = (p - p0) @ u
+        cross = np.linalg.norm((p - p0) - np.outer(along, u), axis=1)
+        leg["overshoot_m"] = round(max(float(along.max()) - length, 0.0), 4)
+        leg["cross_track_max_m"] = round(float(cross.max()), 4)
+        out.append(leg)
+    return out
 
 
 def _path_plot(t, rows, res, out: Path) -> None:
