@@ -115,9 +115,9 @@ def moving_average(t, y, window_s: float):
     n = int(round(window_s / dt)) if dt > 0 else 1
     if n < 2:
         return y
-    k = np.ones(n) / n
-    pad = np.concatenate([np.full(n // 2, y[0]), y, np.full(n - 1 - n // 2, y[-1])])
-    return np.convolve(pad, k, mode="valid")
+    k = np.ones(min(n, y.size))
+    # the window shrinks at both ends (mean of the samples it covers), so the ends are not pulled to one value
+    return np.convolve(y, k, mode="same") / np.convolve(np.ones_like(y), k, mode="same")
 
 
 AVERAGE_WINDOW_S = 0.1      # the controls' moving average: a chattering switch shows as a band, its mean as a line
@@ -144,7 +144,9 @@ def plot_controls(path, t, U, w=None, omega_max=None, title=None):
     if wv is not None:
         ax = axs[4]
         for i in range(4):
-            ax.plot(t, wv[:, i], lw=0.7, color=_COLORS[i], label=f"$\\omega_{i + 1}$")
+            ax.plot(t, wv[:, i], lw=0.4, alpha=0.25, color=_COLORS[i])
+            ax.plot(t, moving_average(t, wv[:, i], AVERAGE_WINDOW_S), lw=0.9, color=_COLORS[i],
+                    label=f"$\\omega_{i + 1}$ ({AVERAGE_WINDOW_S * 1e3:.0f} ms average)")
         if omega_max is not None:
             ax.axhline(float(omega_max), ls="--", color="gray", lw=1, label="$\\omega_{max}$")
         ax.set_ylabel("rotor speed [rad/s]", fontsize=8)
