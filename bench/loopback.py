@@ -66,18 +66,27 @@ def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
     def _hook(rx, tx):
         if "t0" not in marks and f.phase == "step":
             marks["t0"] = (time.process_time(), proc_cpu_s(veh.pid), os.times())
+            marks["n"] = 0
+        elif "t0" in marks:
+            # CPU up to the last control tick (not the flight's end-of-run work): every tick here, every 256th
+            # tick on the vehicle (a /proc read)
+            n = marks["n"] = marks["n"] + 1
+            marks["c1"] = (time.process_time(), os.times(), n)
+            if n % 256 == 0:
+                marks["v1"] = (proc_cpu_s(veh.pid), n)
         if hook is not None:
             hook(rx, tx)
 
     f.tick_hook = _hook
     try:
         res = f.run()
-        if cpu is not None and "t0" in marks:
+        if cpu is not None and "v1" in marks:
             c0, v0, t0 = marks["t0"]
-            t1 = os.times()
-            cpu["controller_s"] = time.process_time() - c0
-            cpu["controller_sys_s"] = t1.system - t0.system
-            cpu["vehicle_s"] = proc_cpu_s(veh.pid) - v0
+            c1, t1, n = marks["c1"]
+            v1, nv = marks["v1"]
+            cpu["controller_s_per_tick"] = (c1 - c0) / n
+            cpu["controller_sys_s_per_tick"] = (t1.system - t0.system) / n
+            cpu["vehicle_s_per_tick"] = (v1 - v0) / nv
     finally:
         stop(veh)
     if res.code != 0:
@@ -148,10 +157,10 @@ def main(argv=None) -> int:
               f"{wall_s / max(res.stats['ticks'], 1) * 1e6:.0f} us per lockstep round trip)")
         if cpu:
             n = max(res.stats["ticks"], 1)
-            cc, vc = cpu["controller_s"], cpu["vehicle_s"]
-            print(f"    CPU per step: controller {cc / n * 1e6:.0f} us (of which kernel "
-                  f"{cpu['controller_sys_s'] / n * 1e6:.0f} us), vehicle {vc / n * 1e6:.0f} us -> "
-                  f"CPU-only bound on this machine now (serial lockstep): {20.0 / (cc + vc):.1f}x")
+            cc, vc = cpu["controller_s_per_tick"], cpu["vehicle_s_per_tick"]
+            print(f"    CPU per step: controller {cc * 1e6:.0f} us (of which kernel "
+                  f"{cpu['controller_sys_s_per_tick'] * 1e6:.0f} us), vehicle {vc * 1e6:.0f} us -> "
+                  f"CPU-only bound on this machine now (serial lockstep): {20.0 / ((cc + vc) * n):.1f}x")
     print(f"LOCKSTEP real-time factor (20 s step): best {max(rtfs):.1f}x, median {float(np.median(rtfs)):.1f}x "
           f"(target >= 20x)")
     off = offline_rtf(args.runs)
