@@ -215,7 +215,8 @@ def test_quadlink_persists_its_signing_timestamp(tmp_path):
     rx = MavConnection(f"udpin:127.0.0.1:{port}", 1, 1)           # stands in for a vehicle: hears fly's heartbeat
     rx.setup_signing(KEY, link_id=2)
     fly = FlyProc(tmp_path, port, "--connect", f"udpout:127.0.0.1:{port}", "--signing-key", KEY_HEX,
-                  "--signing-timestamp-file", ts_file, "--heartbeat-timeout", "2.5", report=False)
+                  "--signing-timestamp-file", ts_file, "--heartbeat-timeout", "2.5", "--target", "0", "0", "1",
+                  report=False)              # fly needs a target (issue 13); it never gets to fly one here
     try:
         hb = rx.wait_message("HEARTBEAT", 20.0)
         rc = fly.wait(30)

@@ -176,16 +176,6 @@ def config_from_args(args):
         raise ValueError(f"--accept-radius must be a finite number > 0, got {args.accept_radius!r}")
     from quadlink.link.endpoint import parse_endpoint
     parse_endpoint(args.connect)            # LinkError (a ValueError): exit 2 before anything is opened
-    wps, traj, traj_label = _paths(args)
-    target = tuple(args.target) if args.target is not None else (0.0, 0.0, 0.0)
-    yaw = None if args.yaw is None else math.radians(args.yaw)
-    if args.frame == "ned":
-        target = flip_vec(target)
-        yaw = None if yaw is None else yaw_paper_from_ned(yaw)
-    if traj is not None and args.target is not None:
-        # --target then --trajectory: the target is the first leg (e.g. the climb), the path starts there
-        wps = wps + (Waypoint(*flip_vec(target), yaw_deg=None if yaw is None else
-                              math.degrees(yaw_ned_from_paper(yaw)), hold_s=args.hold),)
     if args.telemetry_hz is not None and not (math.isfinite(args.telemetry_hz) and args.telemetry_hz > 0):
         raise ValueError(f"--telemetry-hz must be a finite number > 0, got {args.telemetry_hz!r}")
     if not 0 <= args.rt_priority <= 99:
@@ -207,6 +197,17 @@ def config_from_args(args):
         raise ValueError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
     if not (math.isfinite(args.max_rtt_ms) and args.max_rtt_ms >= 0):
         raise ValueError(f"--max-rtt-ms must be a finite number >= 0, got {args.max_rtt_ms!r}")
+    # the target or path last: an option's own error names that option first
+    wps, traj, traj_label = _paths(args)
+    target = tuple(args.target) if args.target is not None else (0.0, 0.0, 0.0)
+    yaw = None if args.yaw is None else math.radians(args.yaw)
+    if args.frame == "ned":
+        target = flip_vec(target)
+        yaw = None if yaw is None else yaw_paper_from_ned(yaw)
+    if traj is not None and args.target is not None:
+        # --target then --trajectory: the target is the first leg (e.g. the climb), the path starts there
+        wps = wps + (Waypoint(*flip_vec(target), yaw_deg=None if yaw is None else
+                              math.degrees(yaw_ned_from_paper(yaw)), hold_s=args.hold),)
     return FlyConfig(signing_key=key, signing_link_id=args.signing_link_id, require_signing=args.require_signing,
                      signing_timestamp_file=args.signing_timestamp_file,
                      resume=args.resume, max_rtt_s=args.max_rtt_ms / 1000.0,
