@@ -50,11 +50,12 @@ def test_three_vehicles_fly_at_once_and_one_gcs_sees_them_all(proc, tmp_path):
             assert code == 0, f"vehicle {n}: quadlink fly exited {code}:\n{err.text()}"
     finally:
         gcs.close()
-    # each flew its own step: every axis that moves settled (metrics in the paper frame: x N, y W, z up)
+    # each flew its own step: every axis ended at its own target, without overshoot to speak of
+    # (metrics in the paper frame: x N, y W, z up)
     for n, tgt in targets.items():
         m = json.loads((tmp_path / f"v{n}" / "metrics.json").read_text())
         north, east, down = (float(v) for v in tgt)
         for ax, d in (("x", north), ("y", -east), ("z", -down)):
+            assert abs(m["final_offset"][ax] - d) <= 0.1, f"vehicle {n} axis {ax}: ended {m['final_offset'][ax]} for {d}"
             if abs(d) > 0.5:
-                assert m[ax]["settling_time_s"] is not None, f"vehicle {n} axis {ax} did not settle: {m[ax]}"
                 assert m[ax]["overshoot_pct"] < 10.0, f"vehicle {n} axis {ax}: {m[ax]}"
