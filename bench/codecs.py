@@ -47,6 +47,17 @@ def main(argv=None) -> int:
         dc = per_call_us(lambda: c.decode(bytearray(frame)), args.n)
         print(f"  {msg.get_type():28s} pack {pp:6.2f} -> {pc:5.2f} us ({pp / pc:.1f}x), "
               f"decode {dp:6.2f} -> {dc:5.2f} us ({dp / dc:.1f}x)")
+    # one lockstep frame datagram as quadlink receives it: pymavlink's parser vs parse_datagram (codecs)
+    from quadlink.link.parser import LinkStats, new_parser, parse_datagram
+    data = b"".join(bytes(x.pack(m)) for x in (
+        m.attitude_quaternion_encode(1, 1.0, 0.0, 0.0, 0.0, 0.1, 0.2, 0.3, [0.0] * 4), msgs[0], msgs[1], msgs[2]))
+    pm = mavlink.MAVLink(None, 2, 1)
+    pm.robust_parsing = True
+    par, st = new_parser(2, 1, None), LinkStats()
+    a = per_call_us(lambda: pm.parse_buffer(data), args.n)
+    b = per_call_us(lambda: parse_datagram(par, data, [], st, None, ("127.0.0.1", 1)), args.n)
+    print(f"  one frame datagram ({len(data)} bytes, 4 messages): pymavlink parse_buffer {a:.2f} us, "
+          f"parse_datagram {b:.2f} us ({a / b:.1f}x)")
     return 0
 
 

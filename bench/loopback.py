@@ -68,11 +68,11 @@ def fly(autopilot, output, lockstep, rate_hz, record_s, hook=None, cpu=None):
             marks["t0"] = (time.process_time(), proc_cpu_s(veh.pid), os.times())
             marks["n"] = 0
         elif "t0" in marks:
-            # CPU up to the last control tick (not the flight's end-of-run work): every tick here, every 256th
-            # tick on the vehicle (a /proc read)
+            # CPU up to (about) the last control tick, not the flight's end-of-run work: read every 256th tick
+            # (the clocks are system calls; reading them every tick added its own cost to the figure)
             n = marks["n"] = marks["n"] + 1
-            marks["c1"] = (time.process_time(), os.times(), n)
             if n % 256 == 0:
+                marks["c1"] = (time.process_time(), os.times(), n)
                 marks["v1"] = (proc_cpu_s(veh.pid), n)
         if hook is not None:
             hook(rx, tx)

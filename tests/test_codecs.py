@@ -212,3 +212,42 @@ def test_batched_frames_arrive_in_one_datagram():
     finally:
         cli.close()
         srv.close()
+
+
+def test_parse_datagram_on_hostile_input_same_with_and_without_codecs(monkeypatch):
+    """Random datagrams of valid hot/other frames, junk, bit flips and truncation: the codec path gives the same
+    messages (bytes and fields) and the same counters as pymavlink decoding every frame."""
+    import quadlink.link.parser as parser_mod
+    rng = random.Random(99)
+    ref = mavlink.MAVLink(None, 1, 1)
+    datagrams = []
+    for _ in range(400):
+        parts = []
+        for _ in range(rng.randint(1, 6)):
+            kind = rng.random()
+            if kind < 0.6:
+                parts.append(bytearray(random_message(rng.choice(_classes()), rng).pack(ref)))
+            elif kind < 0.75:
+                parts.append(bytearray(ref.statustext_encode(6, b"x" * rng.randint(0, 49)).pack(ref)))
+            else:
+                parts.append(bytearray(rng.randbytes(rng.randint(1, 30))))
+            if rng.random() < 0.2:
+                p = parts[-1]
+                p[rng.randrange(len(p))] ^= 1 << rng.randint(0, 7)
+        data = b"".join(parts)
+        if rng.random() < 0.2:
+            data = data[:rng.randint(0, len(data))]
+        datagrams.append(data)
+
+    def run():
+        par, st, out = new_parser(2, 1, None), LinkStats(), []
+        goods = [parse_datagram(par, d, out, st, None, ("127.0.0.1", 1)) for d in datagrams]
+        return goods, [(m.get_type(), bytes(m.get_msgbuf())) for m in out], st.as_dict(), out
+
+    g1, m1, s1, o1 = run()
+    monkeypatch.setattr(parser_mod, "_CODECS", {})
+    g2, m2, s2, o2 = run()
+    assert g1 == g2 and m1 == m2 and s1 == s2
+    assert sum(1 for a, b in zip(o1, o2) if not _same(a.to_dict(), b.to_dict())) <= \
+        sum(1 for b in o2 if any(isinstance(v, float) and math.isnan(v) for v in b.to_dict().values()))
+    assert s1["rx_packets"] > 500 and s1["rx_bad"] > 50

@@ -104,14 +104,13 @@ class Codec:
         if frame[0] != _V2 or frame[2] != 0 or mlen != len(frame) - 12:
             return None
         crc = frame[-2] | (frame[-1] << 8)
-        mv = memoryview(frame)
-        if mcrf4xx(self._cextra, mcrf4xx(mv[1:-2])) != crc:
+        if mcrf4xx(self._cextra, mcrf4xx(frame[1:-2])) != crc:
             return None
         size = self.size
         if mlen >= size:
             t = self._struct.unpack_from(frame, 10)
         else:
-            t = self._struct.unpack(bytes(mv[10:-2]) + bytes(size - mlen))
+            t = self._struct.unpack(frame[10:-2] + bytes(size - mlen))
         h = _new(_Header)
         h.__dict__ = {"mlen": mlen, "seq": frame[4], "srcSystem": frame[5], "srcComponent": frame[6],
                       "msgId": self.msg_id, "incompat_flags": 0, "compat_flags": frame[3]}

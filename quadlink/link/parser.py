@@ -127,6 +127,7 @@ def parse_into(parser, data, out: list, st: LinkStats, tlog, addr, datagram: boo
 
 
 _V1, _V2 = mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2
+_HLEN_V1, _HLEN_V2, _SIG_LEN = mavlink.HEADER_LEN_V1, mavlink.HEADER_LEN_V2, mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 _SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
 _MSG_MAP = mavlink.mavlink_map
 
@@ -151,41 +152,54 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
     i = 0
     good = False
     find = buf.find
+    fast = parser.signing.secret_key is None      # unsigned link: hot messages through their codecs
+    codecs = _CODECS
     while i < n:
-        j2, j1 = find(b"\xfd", i), find(b"\xfe", i)
-        j = j2 if j1 < 0 or (0 <= j2 < j1) else j1
-        if j < 0:
-            st.rx_bad += 1
-            st.rx_parse_errors += 1              # junk without a start marker (pymavlink: "Bad prefix")
-            return good
-        if j > i:
-            st.rx_bad += 1
+        j = i
+        if buf[i] != _V2 and buf[i] != _V1:     # back-to-back frames need no search
+            j2, j1 = find(b"\xfd", i), find(b"\xfe", i)
+            j = j2 if j1 < 0 or (0 <= j2 < j1) else j1
+            if j < 0:
+                st.rx_bad += 1
+                st.rx_parse_errors += 1          # junk without a start marker (pymavlink: "Bad prefix")
+                break
+            st.rx_bad += 1                        # junk before the marker
             st.rx_parse_errors += 1
         if buf[j] == _V2:
             if n - j < 3:
+                i = -1
                 break
             flags = buf[j + 2]
-            total = mavlink.HEADER_LEN_V2 + buf[j + 1] + 2 + (mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if flags & _SIGNED else 0)
+            total = _HLEN_V2 + buf[j + 1] + 2 + (_SIG_LEN if flags & _SIGNED else 0)
         else:
             if n - j < 2:
+                i = -1
                 break
             flags = 0
-            total = mavlink.HEADER_LEN_V1 + buf[j + 1] + 2
+            total = _HLEN_V1 + buf[j + 1] + 2
         if j + total > n:
+            i = -1
             break                                 # truncated: counted below
         i = j + total
-        if flags & ~_SIGNED:
-            _count_error(st, "invalid incompat_flags")
-            continue
-        m = None
-        if flags == 0 and buf[j] == _V2 and parser.signing.secret_key is None:
+        if flags:
+            if flags & ~_SIGNED:
+                _count_error(st, "invalid incompat_flags")
+                continue
+        elif fast and buf[j] == _V2:
             # the precompiled codec of a hot message (quadlink.link.codecs); None: let pymavlink say what is wrong
-            c = _CODECS.get(buf[j + 7] | (buf[j + 8] << 8) | (buf[j + 9] << 16))
+            c = codecs.get(buf[j + 7] | (buf[j + 8] << 8) | (buf[j + 9] << 16))
             if c is not None:
                 m = c.decode(bytearray(buf[j:i]))
+                if m is not None:
+                    good = True
+                    st.rx_packets += 1
+                    m._addr = addr
+                    if tlog is not None:
+                        tlog.write(m._msgbuf)
+                    out.append(m)
+                    continue
         try:
-            if m is None:
-                m = parser.decode(bytearray(buf[j:i]))
+            m = parser.decode(bytearray(buf[j:i]))
         except mavlink.MAVError as e:
             _count_error(st, e.message)
             continue
@@ -202,7 +216,7 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
         if tlog is not None:
             tlog.write(m._msgbuf)
         out.append(m)
-    else:
+    if i >= 0:
         return good
     st.rx_truncated += 1                          # the datagram ended inside a packet
     st.rx_bad += 1
