@@ -60,6 +60,8 @@ class ArduPilot(AutopilotProfile):
             | ml.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
     home = (-35.363261, 149.165230, 584.0)
     mission_home_at_seq0 = True       # ArduPilot keeps home as mission item 0 (AP_Mission)
+    inner_response_model = "ardupilot"  # AC_AttitudeControl input shaping + sqrt controller (offboard/inner.py)
+    thrust_target_boosted_by_lean = True  # GUIDED: set_throttle_out(thrust, apply_angle_boost=true) (ATC_ANGLE_BOOST)
     param_bytewise = False
     param_column = "ap"
     hover_thrust_param = "MOT_THST_HOVER"

@@ -91,6 +91,8 @@ class AutopilotProfile:
     boot_mode = "HOLD"
     after_takeoff_mode = "HOLD"
     mission_home_at_seq0 = False  # the mission list's item 0 is the home position (ArduPilot), sim_vehicle/missions.py
+    inner_response_model = ""    # quadlink.offboard.inner model of its attitude/rate response ("" = generic defaults)
+    thrust_target_boosted_by_lean = False   # it divides an attitude target's thrust by cos(lean) itself
     arm_mode_switch: dict[str, str] = {}   # arming in this mode first switches to that one (PX4: LAND/RTL -> HOLD)
     armable_modes: tuple[str, ...] | None = None   # None = any mode
     stream_modes: tuple[str, ...] = ()   # modes that can be entered or armed in only while setpoints stream (PX4 OFFBOARD)

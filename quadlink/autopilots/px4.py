@@ -80,6 +80,7 @@ class PX4(AutopilotProfile):
             | ml.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
             | ml.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
             | ml.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | ml.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+    inner_response_model = "px4"        # mc_att_control P + mc_rate_control PID (quadlink/offboard/inner.py)
     home = (47.397742, 8.545594, 488.0)
     param_bytewise = True
     param_column = "px4"

@@ -16,7 +16,7 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
-from quadlink.offboard import detect, inner
+from quadlink.offboard import inner
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
 from quadlink.offboard.predict import Predictor
 
@@ -70,14 +70,14 @@ def configure(f, t_max_N: float) -> None:
     if cfg.output == "actuator":
         return
     hover_u = f.airframe.weight_N / t_max_N
-    ap = v.autopilot if v.autopilot in (detect.PX4, detect.ARDUPILOT) else "other"
+    model = v.profile.inner_response_model or "other"
     values = {}
     if cfg.inner_model != "off":
-        values = _read_many(f, inner.param_names(ap) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL"))
-    resp = inner.response_from_params(ap, values, f.airframe)
+        values = _read_many(f, inner.param_names(model) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL"))
+    resp = inner.response_from_params(model, values, f.airframe)
     # ArduPilot's GUIDED applies its angle boost to a thrust target too (set_throttle_out(thrust, true, ...));
     # the bundled twin's paper inner loop does not (it has no ATC_ANGLE_BOOST)
-    f.autopilot_boosts = ap == "ardupilot" and resp.kind != "paper twin" and \
+    f.autopilot_boosts = v.profile.thrust_target_boosted_by_lean and resp.kind != "paper twin" and \
         (values.get("ATC_ANGLE_BOOST") is None or float(values["ATC_ANGLE_BOOST"]) >= 0.5)
     if resp.kind == "paper twin" and values.get("SMC_ALPHA_ROLL") is not None:
         a, k = float(values["SMC_ALPHA_ROLL"]), float(values.get("SMC_KLIN_ROLL") or 2.0)

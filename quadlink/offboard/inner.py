@@ -79,8 +79,11 @@ def _bounded_rate_tau(k_total: float, torque_max_N_m: float, inertia_kg_m2: floa
     return min(hi, max(lo, inertia_kg_m2 / (k_total * torque_max_N_m)))
 
 
-def response_from_params(autopilot: str, values: dict, airframe) -> InnerResponse:
-    """InnerResponse from the parameters the vehicle reported (`values`: name -> value, missing = default)."""
+def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
+    """InnerResponse from the parameters the vehicle reported (`values`: name -> value, missing = default).
+
+    `model` is the autopilot profile's inner_response_model ("px4", "ardupilot"; "twin" for the bundled paper
+    inner loop; anything else: the generic defaults)."""
     tq, ixx = airframe.torque_max_roll_N_m, airframe.ixx_kg_m2
     motor = max(airframe.motor_tau_s, 0.01)
     src = {}
@@ -92,15 +95,15 @@ def response_from_params(autopilot: str, values: dict, airframe) -> InnerRespons
         src[name] = "default"
         return float(defaults[name])
 
-    if autopilot == "twin" or (values.get("SMC_ATT_WN") is not None and all(values.get(n) is None for n in
+    if model == "twin" or (values.get("SMC_ATT_WN") is not None and all(values.get(n) is None for n in
                                                                             PX4_NAMES + AP_NAMES)):
         wn = float(values.get("SMC_ATT_WN") or 25.0)
         src["SMC_ATT_WN"] = "vehicle" if values.get("SMC_ATT_WN") is not None else "default"
         return InnerResponse(tau_att_s=2.0 / wn, tau_yaw_s=2.0 / wn, tau_rate_s=0.02, tau_thrust_s=motor,
                              kind="paper twin", sources=src)
-    if autopilot not in ("px4", "ardupilot"):
+    if model not in MODEL_PARAMS:
         return InnerResponse(tau_thrust_s=motor, kind="generic (defaults)", sources=src)
-    if autopilot == "px4":
+    if model == "px4":
         p, py = get("MC_ROLL_P", PX4_DEFAULTS), get("MC_YAW_P", PX4_DEFAULTS)
         get("MC_PITCH_P", PX4_DEFAULTS)
         kr = get("MC_ROLLRATE_K", PX4_DEFAULTS) * get("MC_ROLLRATE_P", PX4_DEFAULTS)
@@ -123,9 +126,11 @@ def response_from_params(autopilot: str, values: dict, airframe) -> InnerRespons
                          kind="ardupilot", sources=src)
 
 
-def param_names(autopilot: str) -> tuple:
-    names = {"px4": PX4_NAMES, "ardupilot": AP_NAMES}.get(autopilot, ())
-    return names + TWIN_NAMES
+MODEL_PARAMS = {"px4": PX4_NAMES, "ardupilot": AP_NAMES}     # the response models and the parameters they read
+
+
+def param_names(model: str) -> tuple:
+    return MODEL_PARAMS.get(model, ()) + TWIN_NAMES
 
 
 def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_att_1_s: float,
