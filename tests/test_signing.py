@@ -195,10 +195,13 @@ def test_require_signing_refuses_an_unsigned_vehicle(tmp_path):
 def test_fly_bad_key_is_one_line_error_without_the_value():
     import subprocess
     bad = KEY_HEX[:40] + "xyz"
-    r = subprocess.run([PYTHON, "-m", "quadlink", "fly", "--signing-key", bad], capture_output=True, text=True,
+    # fly needs a target (issue 13): give it one so the key is what gets refused
+    r = subprocess.run([PYTHON, "-m", "quadlink", "fly", "--target", "0", "0", "-3", "--signing-key", bad],
+                       capture_output=True, text=True,
                        cwd=REPO, timeout=30)
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0 and "64 hex" in r.stderr, r.stderr
     assert bad[:16] not in r.stderr
-    r = subprocess.run([PYTHON, "-m", "quadlink", "fly", "--require-signing"], capture_output=True, text=True,
+    r = subprocess.run([PYTHON, "-m", "quadlink", "fly", "--target", "0", "0", "-3", "--require-signing"],
+                       capture_output=True, text=True,
                        cwd=REPO, timeout=30)
     assert r.returncode == 2 and "--require-signing needs --signing-key" in r.stderr
