@@ -427,7 +427,9 @@ def test_restarted_controller_takes_over_without_a_thrust_jump(tmp_path, procs):
           f"first controller's steady hover steps <= {steady_a:.4f}; largest position deviation {max(devs):.3f} m")
     # B comes back before COM_OF_LOSS_T (1 s: the vehicle never left OFFBOARD, B simply continues the stream)
     # or after it (the vehicle held by itself in AUTO.LOITER; B streams 1 s, then asks for OFFBOARD again)
-    assert 0.2 <= gap < 5.0, gap
+    # the gap is a second quadlink process starting, connecting and resuming: seconds of wall time that a loaded
+    # machine stretches (5.9 s seen with two suites on 2 cores), so the bound only says it came back at all
+    assert 0.2 <= gap < 20.0, gap
     assert (gap > 1.0) == ("offboard setpoints lost" in veh.text()), (gap, veh.text())
     assert abs(b[0] - a_last) <= THRUST_STEP_BOUND and max(steps_b) <= THRUST_STEP_BOUND
     assert max(devs) < 1.0, max(devs)
