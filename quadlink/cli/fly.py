@@ -79,8 +79,10 @@ def add_arguments(p) -> None:
     p.add_argument("--no-plots", action="store_true", help="with --out: metrics and internals only, no figures")
     p.add_argument("--airframe", metavar="TOML", help="airframe file (default: the bundled OS4)")
     p.add_argument("--gains", metavar="TOML|NAME", default=None,
-                   help="gains file, or a bundled set by name: paper, tuned, robust (default robust: the most "
-                        "robust law, tuned for the perturbed population; docs/control.md)")
+                   help="gains file, or a bundled set by name: paper, tuned, robust (default: robust, the most "
+                        "robust law tuned for the perturbed population, for --output actuator; paper + the "
+                        "inner-loop model and hover-thrust estimate for attitude/rates, which robust.toml is not "
+                        "yet tuned for; docs/control.md)")
     p.add_argument("--law", metavar="NAME", default=None,
                    help="sliding law (default: the gains file's): paper | integral | st | eso | integral-eso | st-eso")
     p.add_argument("--source-system", type=int, default=245, help="our MAVLink system id (default 245)")
