@@ -356,12 +356,16 @@ def test_paper_step_converges_through_20pct_loss_and_20ms_delay(tmp_path, procs)
 
     try:
         fly, veh, gcs = start_pair(tmp_path, procs, via=via,
-                                   fly_args=["--target", "10", "10", "10", "--hold", "2.5", "--no-land"])
+                                   # the RTT guard off: the 40 ms added round trip plus a loaded machine's
+                                   # scheduling can pass its 150 ms limit; the guard has its own tests
+                                   fly_args=["--target", "10", "10", "10", "--hold", "2.5", "--no-land",
+                                             "--max-rtt-ms", "0"])
         rc = fly.wait(60.0)
     finally:
         stats = [r.stop() for r in relays]
     text = fly.text()
     st = stats[0]
+    assert rc == 0 and "step -> hold" in text, text[-3000:]
     m = fly.metrics()
     print(f"20 %/20 ms: fly exit {rc}; relay up {st['up']} down {st['down']}; settling "
           f"{[m[a]['settling_time_s'] for a in 'xyz']}")
