@@ -15,6 +15,9 @@ SIM = [PYTHON, "-m", "sim_vehicle"]
 def _listen(conns, wall_s):
     """Collect ATTITUDE per connection for wall_s; rate in vehicle time from time_boot_ms."""
     stamps = [[] for _ in conns]
+    # the window starts when the vehicle is up (a loaded machine can take seconds to start the process)
+    for c in conns:
+        assert c.wait_message("HEARTBEAT", 60.0) is not None, "no HEARTBEAT: the vehicle did not start"
     end = time.monotonic() + wall_s
     while time.monotonic() < end:
         for k, c in enumerate(conns):
