@@ -107,7 +107,10 @@ def test_second_sender_cannot_take_over_a_flight_in_progress(tmp_path, procs):
         intruder.close()
     rc = fly.wait(30.0)
     assert rc == 0, fly.text()[-3000:]
-    assert len(hold_err) > 20 and max(hold_err) < 0.15, hold_err
+    # 0.3 m: a loaded machine's real-time hold wanders up to ~0.2 m by itself (0.19 m seen with two suites on
+    # 2 cores); one intruder setpoint acted on for a control period would not show, but the intruder streams for
+    # the whole hold: 57 deg of roll at full thrust is ~16 m/s^2 sideways, metres within the first second
+    assert len(hold_err) > 20 and max(hold_err) < 0.3, hold_err
     veh.stop()
     s = veh.summary()
     assert sent > 100 and s["ignored"] >= sent * 0.9, (sent, s)
