@@ -69,6 +69,8 @@ LOG_FULL_HOLD_S = 30.0
 
 
 class EventLoop:
+    step_t0: float | None                 # vehicle time the current leg started (set by the loop at its first tick)
+    _pending_step: tuple | None           # the leg's absolute paper target until the loop restarts the controller
     # ------------------------------------------------------------------ event loop
     def _spin(self, done, timeout_s: float, what: str, *, vehicle_time: bool = False):
         """Run the loop until done() is truthy; FlightAbort(what) after timeout_s (wall, or vehicle time)."""
