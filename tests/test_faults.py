@@ -11,6 +11,7 @@ import os
 import re
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -297,6 +298,43 @@ def fuzz_proc(tmp, name, port, *args):
     return p
 
 
+def udp_drops(port: int) -> int:
+    """Datagrams the kernel dropped at the UDP socket bound to 127.0.0.1:port because its owner did not read in
+    time (Linux /proc/net/udp, last column; 0 where that is not available)."""
+    try:
+        with open("/proc/net/udp") as f:
+            rows = f.read().splitlines()[1:]
+    except OSError:
+        return 0
+    for row in rows:
+        cols = row.split()
+        if len(cols) >= 13 and cols[1].rsplit(":", 1)[-1] == f"{port:04X}":
+            return int(cols[-1])
+    return 0
+
+
+class DropWatch:
+    """Samples udp_drops of some ports in a thread until stopped (the socket disappears when its process exits,
+    so the largest value seen is kept). On a loaded machine a 2500/s flood overflows a busy receiver's buffer:
+    what the kernel drops never reached the program, so it is neither accepted nor refused by it."""
+
+    def __init__(self, *ports):
+        self.ports, self.max = ports, {p: 0 for p in ports}
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.wait(0.1):
+            for p in self.ports:
+                self.max[p] = max(self.max[p], udp_drops(p))
+
+    def stop(self) -> dict:
+        self._stop.set()
+        self._t.join(2.0)
+        return self.max
+
+
 def fuzz_report(tmp, name) -> dict:
     text = (tmp / f"{name}.log").read_text()
     return json.loads(text.split("fuzz: report ", 1)[1])
@@ -316,12 +354,15 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     fz_v = fuzz_proc(tmp_path, "fuzz_vehicle", veh.local_ports[0], "--seed", "11", "--role", "vehicle",
                      "--controller", "245:191", "--takeover", "--spoof-controller")
     fz_c = fuzz_proc(tmp_path, "fuzz_fly", fly_port, "--seed", "12", "--role", "controller")
+    drops = DropWatch(veh.local_ports[0], fly_port)
     try:
         rc = fly.wait(60.0)
         assert fz_v.wait(60) == 0 and fz_c.wait(60) == 0
     finally:
         stop_process(fz_v)
         stop_process(fz_c)
+        dropped = drops.stop()
+    drop_v, drop_c = dropped[veh.local_ports[0]], dropped[fly_port]
     rep_v, rep_c = fuzz_report(tmp_path, "fuzz_vehicle"), fuzz_report(tmp_path, "fuzz_fly")
     text = fly.text()
     assert rc == 0 and "step -> hold" in text and "hold -> done" in text, text[-3000:]
@@ -335,10 +376,10 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     assert rep_v["sent"] == FUZZ_COUNT and rep_c["sent"] == FUZZ_COUNT
     assert s["handler_errors"] == 0
     framing_v = rep_v["by_expect"].get("parse", 0)
-    assert s["rx_bad"] >= framing_v, (s, rep_v["by_expect"])
+    assert s["rx_bad"] >= framing_v - drop_v, (s, rep_v["by_expect"], drop_v)
     assert s["setpoints_rejected"] >= 0.3 * rep_v["by_kind"]["bad_setpoint"], (s, rep_v["by_kind"])
     assert s["ignored"] >= 0.5 * (rep_v["by_kind"]["other_target"] + rep_v["by_kind"]["takeover"]), s
-    assert link["rx_bad"] >= rep_c["by_expect"].get("parse", 0)
+    assert link["rx_bad"] >= rep_c["by_expect"].get("parse", 0) - drop_c, (link, drop_c)
     assert link["telemetry_rejected"] >= 0.2 * rep_c["by_kind"]["bad_telemetry"], link
     assert link["handler_errors"] == 0
     assert "Traceback" not in veh.text() and "Traceback" not in text
@@ -492,12 +533,15 @@ def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
                      "--controller", "245:191", "--categories", cats, "--signing-key", key)
     fz_c = fuzz_proc(tmp_path, "fuzz_fly", fly.port, "--seed", "22", "--role", "controller",
                      "--categories", "unsigned_valid,wrong_key,stale_signed,bad_telemetry", "--signing-key", key)
+    drops = DropWatch(veh.local_ports[0], fly.port)
     try:
         rc = fly.wait(60.0)
         assert fz_v.wait(60) == 0 and fz_c.wait(60) == 0
     finally:
         stop_process(fz_v)
         stop_process(fz_c)
+        dropped = drops.stop()
+    drop_v, drop_c = dropped[veh.local_ports[0]], dropped[fly.port]
     rep_v, rep_c = fuzz_report(tmp_path, "fuzz_vehicle"), fuzz_report(tmp_path, "fuzz_fly")
     assert rc == 0 and "step -> hold" in fly.text(), fly.text()[-3000:]
     veh.stop()
@@ -508,10 +552,10 @@ def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
     print(f"signed fuzz: vehicle refused {s['signature']} of {well_formed_v} well-formed datagrams, "
           f"setpoints rejected {s['setpoints_rejected']}; fly refused {link['rx_sig_rejected']} of "
           f"{rep_c['sent']}, telemetry refused {link['telemetry_rejected']}")
-    # Each side counts what reached its socket: on a loaded machine the kernel drops some of a 5000-datagram
-    # burst before the receiver reads it (a clean clone's suite beside another: fly counted 4746 of 5000, all
-    # refused). A dropped datagram is not an accepted one; acceptance is excluded by the checks after these.
-    assert s["signature"] >= 0.9 * well_formed_v, (s, rep_v["by_kind"])
+    # Each side counts what reached its socket: on a loaded machine the kernel drops part of the flood before the
+    # receiver reads it (three suites on 2 cores: quadlink saw 2549 of 5000, refusing every one). DropWatch counts
+    # those drops at the socket; every datagram that did arrive must have been refused.
+    assert s["signature"] >= 0.99 * (well_formed_v - drop_v), (s, rep_v["by_kind"], drop_v)
     assert s["setpoints_rejected"] == 0          # nothing unsigned even reached validation
-    assert link["rx_sig_rejected"] >= 0.9 * rep_c["sent"], link
+    assert link["rx_sig_rejected"] >= 0.99 * (rep_c["sent"] - drop_c), (link, drop_c)
     assert link["telemetry_rejected"] == 0 and s["handler_errors"] == 0 and link["handler_errors"] == 0
