@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import math
 
-from quadlink.autopilots.base import AutopilotProfile, CommandRefused, pymavlink_mavutil, register
+from quadlink.autopilots.base import AutopilotProfile, CommandRefused, PymavlinkModes, register
 from quadlink.link import mavlink as ml
 
-mavutil = pymavlink_mavutil()
+mavutil = PymavlinkModes      # pymavlink.mavutil's mode tables (base.py)
 
 NAMES = dict(mavutil.mode_mapping_acm)                  # Copter mode number -> name (pymavlink)
 NUMBERS = {name: n for n, name in NAMES.items()}

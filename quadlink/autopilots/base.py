@@ -6,8 +6,8 @@ per autopilot (quadlink/autopilots/px4.py, ardupilot.py) defines one and calls `
 imports every module in it, so a new autopilot is one new file (docs/sim_vehicle.md, "Adding an autopilot").
 
 Two vocabularies meet here:
-- the autopilot's own: HEARTBEAT.custom_mode numbers and mode names, taken from pymavlink's tables
-  (pymavlink.mavutil: mode_mapping_acm, px4_map, PX4_CUSTOM_*_MODE_*) rather than written by hand;
+- the autopilot's own: HEARTBEAT.custom_mode numbers and mode names, pymavlink's tables (pymavlink.mavutil:
+  mode_mapping_acm, px4_map, PX4_CUSTOM_*_MODE_*; copied in PymavlinkModes, checked against mavutil by tests);
 - sim_vehicle's internal behaviour names (one per onboard behaviour, sim_vehicle/modes.py): IDLE, HOLD,
   TAKEOFF, LAND, RTL, OFFBOARD, GUIDED, GUIDED_NOGPS, ALT_HOLD, POSHOLD, BRAKE, POSCTL, ALTCTL.
   `custom_mode(behaviour)` / `decode_mode(...)` translate between them.
@@ -17,8 +17,6 @@ since both sides need it and it is the same in every personality.
 """
 from __future__ import annotations
 
-import importlib
-import os
 import struct
 
 from quadlink.link import mavlink as ml
@@ -204,12 +202,36 @@ class AutopilotProfile:
         raise NotImplementedError
 
 
-def pymavlink_mavutil():
-    """pymavlink.mavutil, the source of the mode tables. It picks its wire dialect from MAVLINK20 once, at
-    import; quadlink speaks MAVLink 2 only (quadlink.link), so a process that loads the profiles first must not
-    leave mavutil on the MAVLink 1 dialect for later mavutil connections: MAVLINK20 defaults to 1 here."""
-    os.environ.setdefault("MAVLINK20", "1")
-    return importlib.import_module("pymavlink.mavutil")
+class PymavlinkModes:
+    """pymavlink.mavutil's mode tables (mode_mapping_acm, px4_map, PX4_CUSTOM_*_MODE_*), copied: importing
+    mavutil for them cost every quadlink and sim_vehicle process ~0.1-0.3 s (it loads both full dialects, ssl
+    and numpy). tests/test_mode_tables.py checks every entry, both ways, against the installed mavutil."""
+    mode_mapping_acm = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL",
+                        7: "CIRCLE", 8: "POSITION", 9: "LAND", 10: "OF_LOITER", 11: "DRIFT", 13: "SPORT",
+                        14: "FLIP", 15: "AUTOTUNE", 16: "POSHOLD", 17: "BRAKE", 18: "THROW", 19: "AVOID_ADSB",
+                        20: "GUIDED_NOGPS", 21: "SMART_RTL", 22: "FLOWHOLD", 23: "FOLLOW", 24: "ZIGZAG",
+                        25: "SYSTEMID", 26: "AUTOROTATE", 27: "AUTO_RTL", 28: "TURTLE", 29: "RATE_ACRO"}
+    px4_map = {"MANUAL": (81, 1, 0), "STABILIZED": (81, 7, 0), "ACRO": (65, 5, 0), "RATTITUDE": (65, 8, 0),
+               "ALTCTL": (81, 2, 0), "POSCTL": (81, 3, 0), "LOITER": (29, 4, 3), "MISSION": (29, 4, 4),
+               "RTL": (29, 4, 5), "LAND": (29, 4, 6), "RTGS": (29, 4, 7), "FOLLOWME": (29, 4, 8),
+               "OFFBOARD": (29, 6, 0), "TAKEOFF": (29, 4, 2)}
+    PX4_CUSTOM_MAIN_MODE_MANUAL = 1
+    PX4_CUSTOM_MAIN_MODE_ALTCTL = 2
+    PX4_CUSTOM_MAIN_MODE_POSCTL = 3
+    PX4_CUSTOM_MAIN_MODE_AUTO = 4
+    PX4_CUSTOM_MAIN_MODE_ACRO = 5
+    PX4_CUSTOM_MAIN_MODE_OFFBOARD = 6
+    PX4_CUSTOM_MAIN_MODE_STABILIZED = 7
+    PX4_CUSTOM_MAIN_MODE_RATTITUDE = 8
+    PX4_CUSTOM_SUB_MODE_OFFBOARD = 0
+    PX4_CUSTOM_SUB_MODE_AUTO_READY = 1
+    PX4_CUSTOM_SUB_MODE_AUTO_TAKEOFF = 2
+    PX4_CUSTOM_SUB_MODE_AUTO_LOITER = 3
+    PX4_CUSTOM_SUB_MODE_AUTO_MISSION = 4
+    PX4_CUSTOM_SUB_MODE_AUTO_RTL = 5
+    PX4_CUSTOM_SUB_MODE_AUTO_LAND = 6
+    PX4_CUSTOM_SUB_MODE_AUTO_RTGS = 7
+    PX4_CUSTOM_SUB_MODE_AUTO_FOLLOW_TARGET = 8
 
 
 def version_tuple(flight_sw_version: int) -> tuple:

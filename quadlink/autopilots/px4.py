@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import math
 
-from quadlink.autopilots.base import AutopilotProfile, pymavlink_mavutil, register
+from quadlink.autopilots.base import AutopilotProfile, PymavlinkModes, register
 from quadlink.link import mavlink as ml
 
-mavutil = pymavlink_mavutil()
+mavutil = PymavlinkModes      # pymavlink.mavutil's mode tables (base.py)
 
 AUTO = mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
 # pymavlink's numbers -> names (main modes, and AUTO's sub modes)
