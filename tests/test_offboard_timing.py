@@ -35,6 +35,28 @@ def test_vehicle_clock_measures_a_speed_up():
     assert c.now(2.0) == pytest.approx(8.0, abs=1e-6)
 
 
+def test_vehicle_clock_ratio_survives_a_stall_of_this_process():
+    """quadlink stopped for 0.6 s while a real-time vehicle streams at 250 Hz: on SIGCONT the 150 queued samples
+    come out at once with the same wall stamp, then fresh ones arrive. The ratio stays 1 through the next spans
+    (before the fix a span starting on a queued sample measured F ~1.5 and the clock ran 50 % fast for 1 s)."""
+    c = VehicleClock()
+    t, w = 0.0, 100.0
+    for _ in range(200):                                 # 0.8 s of normal arrivals, 3 ms delay
+        t += 0.004
+        w += 0.004
+        c.observe(t, w + 0.003)
+    t_stop, w_resume = t, w + 0.6
+    for k in range(150):                                 # the queue, read at w_resume
+        c.observe(t_stop + (k + 1) * 0.004, w_resume)
+    t, w = t_stop + 0.6, w_resume
+    for _ in range(1000):                                # 4 s of fresh arrivals
+        t += 0.004
+        w += 0.004
+        c.observe(t, w + 0.003)
+        assert c.ratio == 1.0
+        assert c.now(w + 0.003) == pytest.approx(t, abs=0.01)
+
+
 def test_schedule_never_catches_up_after_a_stall():
     c = VehicleClock()
     _feed(c, 0.0, 0.0, 10, 0.004, 0.004)

@@ -34,6 +34,8 @@ OFFSET_BLOCK_S = 0.25       # the offset envelope is kept as maxima of blocks of
 OFFSET_BLOCKS = 4           # ... over the last this many blocks (1 s: a vehicle clock that slips is followed)
 STATS_MAX = 100_000          # scheduler figures are kept for this many ticks
 RATIO_SPAN_S = 1.0          # the ratio is measured over spans of at least this much wall time
+ARRIVAL_GAP_S = 0.2         # no arrival for this long (we were stopped, or the link was): the ratio span starts
+SETTLE_S = 0.1              # over, on the first sample this long after the arrivals resumed (the queue is out)
 
 
 class VehicleClock:
@@ -44,14 +46,23 @@ class VehicleClock:
         self._blocks: list = []        # [(block start wall, max offset)]
         self._span0 = None             # (wall, t) at the start of the current ratio span
         self._last = None              # (wall, t) of the last observation
+        self._settle_until = -math.inf   # no ratio span starts before this wall time (after an arrival gap)
         self.n = 0
 
     def observe(self, t_s: float, w_rx: float) -> None:
         if self._last is not None and t_s < self._last[1] - 1.0:
             self.__init__()  # type: ignore[misc]  # the vehicle's clock went back (reboot, sim reset): start over
         self.n += 1
+        gap = self._last is not None and w_rx - self._last[0] > ARRIVAL_GAP_S
         self._last = (w_rx, t_s)
-        if self._span0 is None:
+        # after a stall of this process the queue comes out with fresh wall stamps on old samples: a ratio span
+        # from one of them measured F ~1.5 for the next second (the clock ran fast, the propagation horizon
+        # grew to 0.6 s; issue 14 freezes). The span starts over once the queue is out.
+        if gap:
+            self._span0, self._settle_until = None, w_rx + SETTLE_S
+        if w_rx < self._settle_until:
+            pass
+        elif self._span0 is None:
             self._span0 = (w_rx, t_s)
         elif w_rx - self._span0[0] >= RATIO_SPAN_S:
             dw, dt = w_rx - self._span0[0], t_s - self._span0[1]
