@@ -117,6 +117,12 @@ def add_arguments(p) -> None:
                         "delay the position reference by it; off: assume the paper's attitude loop")
     p.add_argument("--no-hover-estimate", action="store_true",
                    help="do not correct the thrust scale in flight (default: estimate it, like PX4's MPC_USE_HTE)")
+    p.add_argument("--freeze-hold", type=float, default=None, metavar="S",
+                   help="attitude/rates: keep every setpoint safe to hold S seconds (a freeze of quadlink; the "
+                        "autopilot flies the last one) and still stop within --freeze-margin of the target "
+                        "(default 0.6 for attitude/rates, 0 = off)")
+    p.add_argument("--freeze-margin", type=float, default=0.5, metavar="M",
+                   help="the distance past the target a held setpoint may carry the vehicle (default 0.5 m)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")
@@ -182,6 +188,10 @@ def config_from_args(args):
         raise ValueError(f"--telemetry-hz must be a finite number > 0, got {args.telemetry_hz!r}")
     if not 0 <= args.rt_priority <= 99:
         raise ValueError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
+    if args.freeze_hold is not None and not (math.isfinite(args.freeze_hold) and 0 <= args.freeze_hold <= 5):
+        raise ValueError(f"--freeze-hold must be in 0..5 s, got {args.freeze_hold!r}")
+    if not (math.isfinite(args.freeze_margin) and args.freeze_margin > 0):
+        raise ValueError(f"--freeze-margin must be > 0 m, got {args.freeze_margin!r}")
     if not (math.isfinite(args.min_tick_ratio) and 0 <= args.min_tick_ratio <= 1):
         raise ValueError(f"--min-tick-ratio must be in 0..1, got {args.min_tick_ratio!r}")
     for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s)):
@@ -223,7 +233,8 @@ def config_from_args(args):
                      airframe=load_airframe(args.airframe), gains=_gains(args), quiet=args.quiet,
                      clock=args.clock, telemetry_hz=args.telemetry_hz, min_tick_ratio=args.min_tick_ratio,
                      inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate,
-                     rt_priority=args.rt_priority, waypoints=wps, trajectory=traj, trajectory_label=traj_label,
+                     rt_priority=args.rt_priority, freeze_hold_s=args.freeze_hold,
+                     freeze_margin_m=args.freeze_margin, waypoints=wps, trajectory=traj, trajectory_label=traj_label,
                      mission=args.mission, arrive_tol_m=args.accept_radius)
 
 

@@ -82,6 +82,10 @@ class FlyConfig:
     inner_model: str = "auto"                 # auto: model the autopilot's inner loop from its parameters; off
     hover_estimate: bool = True               # estimate the thrust scale in flight (wrong hover throttle)
     rt_priority: int = 0                      # SCHED_FIFO priority of the wall-clocked loop (0 = normal)
+    # freezes of quadlink (issue 14; offboard/freeze.py): the setpoints may be held this long [s] by the
+    # autopilot and still stop within freeze_margin_m of the target; None = 0.6 with attitude/rates, 0 = off
+    freeze_hold_s: float | None = None
+    freeze_margin_m: float = 0.5
     # paths (issue 13; quadlink.paths: NED relative to the start). Waypoints replace `target`; a trajectory is
     # flown after them (or alone)
     waypoints: tuple = ()                     # quadlink.paths.Waypoint, flown in order
@@ -188,6 +192,7 @@ class Flight(LegsMixin, EventLoop):
         self._track_err = [0.0, 0, 0.0]
         self.lockstep = False              # the vehicle's time waits for our answers (compensate.choose_clock)
         compensate.init(self)              # control clock, predictor, inner-loop model (compensate.py)
+        self.freeze = None                 # offboard/freeze.py FreezeGovernor (attitude/rates, after configure)
 
     # ------------------------------------------------------------------ logging
     def say(self, text: str) -> None:
@@ -311,6 +316,8 @@ class Flight(LegsMixin, EventLoop):
         if self.guard is not None:
             stats.update(self.guard.as_dict())
         stats.update(compensate.stats(self))
+        if self.freeze is not None:
+            stats.update(self.freeze.as_dict())
         return FlightResult(code, reason, self.vehicle, log, self.first_step_t0, self.start_xyz, self.target_abs,
                             self.transitions, stats, list(self.legs))
 
@@ -421,6 +428,7 @@ class Flight(LegsMixin, EventLoop):
         t_max = self._thrust_scaling()
         self.encoder = SetpointEncoder(cfg.output, self.conn.mav, v.system, v.component, self.airframe, t_max)
         compensate.configure(self, t_max)
+        self.freeze = make_freeze_governor(self)
         self._request_telemetry()
         # 4. fresh attitude + local position
         self.goto("wait_telemetry")
@@ -599,3 +607,28 @@ class Flight(LegsMixin, EventLoop):
                              fatal=False, timeout_s=3.0)
             if not c.accepted:
                 self.say(f"warning: {c.describe()} (relying on the vehicle's default streams)")
+
+
+FREEZE_HOLD_DEFAULT_S = 0.6     # attitude/rates: the freeze the setpoints are kept safe to hold (issue 14)
+
+
+def make_freeze_governor(f):
+    """The flight's FreezeGovernor (offboard/freeze.py), or None (actuator output, a controller without the
+    SMC's shaped references, or freeze_hold_s = 0)."""
+    from quadlink.offboard.freeze import FreezeGovernor
+    cfg, ctl = f.cfg, f.ctl
+    hold = cfg.freeze_hold_s
+    if hold is None:
+        hold = FREEZE_HOLD_DEFAULT_S if cfg.output in ("attitude", "rates") else 0.0
+    if hold <= 0.0 or not (hasattr(ctl, "shape_z") and hasattr(ctl, "shape_xy")):
+        return None
+    g = f.gains
+    # after a freeze the x/y braking reaches the vehicle through the inner loop's lag (FreezeGovernor.recover
+    # puts the plan's braking in front of the reference's smoothing and delay)
+    lag_xy = f.reference_lag_s + 5.0 * ctl.dt
+    gov = FreezeGovernor(ctl, hold_s=hold, margin_m=cfg.freeze_margin_m, lag_xy_s=lag_xy,
+                         tilt_max_rad=math.radians(g.tilt_max_deg))
+    f.say(f"freeze guard: setpoints safe to hold for {hold:g} s (stop within {cfg.freeze_margin_m:g} m of the "
+          f"target), x/y reaction {lag_xy * 1e3:.0f} ms" + ("; rates bounded to stay under "
+          f"{math.degrees(gov.tilt_safe):.0f} deg" if cfg.output == "rates" else ""))
+    return gov

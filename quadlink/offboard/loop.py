@@ -313,6 +313,8 @@ class EventLoop:
             self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
             ctl = self.ctl
             restart(ctl, self._pstate, ctl.target, ctl.yaw_target)
+            if self.freeze is not None:                      # consistent references, envelope braking
+                self.freeze.recover(ctl, self._pstate)
             self.n_stalls += 1
             self.max_stall_s = max(self.max_stall_s, t_eff - last)
             if self.n_stalls <= 3:
@@ -350,6 +352,8 @@ class EventLoop:
             msg = enc.actuator(t_ms * 1000, u)
             pc = (0.0, 0.0, 0.0)
         else:
+            if self.freeze is not None and ref is None:      # setpoints safe to hold through a freeze
+                self.freeze.apply(ctl)
             phi_d, th_d, psi_d, u1 = ctl.update_position(st)
             u = ctl.update_attitude(st, 0.0, phi_d, th_d, psi_d, u1)   # the filter + eq (25) rates
             w = mix(u[0], u[1], u[2], u[3], self.coeffs)
@@ -377,6 +381,8 @@ class EventLoop:
                 pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
                       rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
                       rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
+                if self.freeze is not None:                  # a held rate must not tip the vehicle
+                    pc = self.freeze.rate_bound(pc[0], pc[1], st[0], st[2]) + (pc[2],)
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             if tm is not None:

@@ -1,0 +1,226 @@
+"""Setpoints that are safe to hold through a freeze of quadlink, and the recovery after one (issue 14).
+
+A real autopilot keeps flying the last attitude (or rate) setpoint and thrust it got until its offboard timeout
+(PX4 `COM_OF_LOSS_T`, 1 s by default: mc_att_control tracks the last vehicle_attitude_setpoint; ArduPilot
+`GUID_TIMEOUT`, 3 s: ModeGuided::angle_control_run keeps the last target, then levels). quadlink cannot act
+while it is frozen (SIGSTOP, a swapped-out process), so whatever it sent last is flown for the whole freeze:
+a 0.6 s freeze in the 6 m/s^2 climb of a 5 m step added 3.8 m/s and 3.3 m, and no braking from there stops
+within 1 m of the target.
+
+`FreezeGovernor` bounds the shaped reference so that at every tick the command it leads to can be held for
+`hold_s` and then braked from:
+
+* along the direction to the target (z, and the x/y plane as a vector), with d the distance left, v the speed
+  toward the target and a the acceleration toward it, holding a for T = hold_s, reacting after L = lag_s and
+  braking at b stops after  v T + a T^2/2 + (v + a T) L + (v + a T)^2 / (2 b);  that must be <= d + margin_m.
+  The largest such a is the acceleration limit toward the target this tick (negative: the reference must
+  already slow down); braking (the shaper's own curve) is never limited. The cost is a slower approach near
+  the target (measured in docs/flying-real-vehicles.md section 11).
+* `recover()` after a stall: the controller restarts from the measured state (loop.py); if the measured
+  speed cannot be braked with the reference's nominal deceleration before the target, the reference brakes
+  with the physical envelope (`brake_boost`) until it can, instead of overshooting with its nominal curve.
+
+Rates output: a held body-rate setpoint integrates into attitude (both autopilots, and ArduPilot's
+input_quaternion also advances an attitude target by its rate feed-forward every loop), so `rate_bound`
+clips each roll/pitch rate so that holding it for hold_s cannot tilt past `tilt_safe_rad`.
+"""
+from __future__ import annotations
+
+import math
+
+RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() puts the plan's braking in front)
+RESUME_DETECT_S = 0.05      # a freeze is over a little after the autopilot's last setpoint was held hold_s
+RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
+
+
+def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s2: float, margin_m: float):
+    """Largest acceleration toward the target that can be held for hold_s (module docstring), m/s^2."""
+    # with u = v + a T:  u^2/(2b) + u (T/2 + L) + v T/2 - (d + margin) <= 0
+    A, B, C = 0.5 / brake_m_s2, 0.5 * hold_s + lag_s, 0.5 * v_m_s * hold_s - (d_m + margin_m)
+    disc = B * B - 4.0 * A * C
+    if disc < 0.0:
+        return -math.inf
+    u = (-B + math.sqrt(disc)) / (2.0 * A)
+    return (u - v_m_s) / hold_s
+
+
+class FreezeGovernor:
+    """Per-tick limits on an SMC cascade's shapers (shape_z: StepShaper, shape_xy: PlanarShaper, possibly
+    wrapped by offboard/inner.py's LaggedReference, which passes attributes through)."""
+
+    def __init__(self, ctl, *, hold_s: float, margin_m: float, lag_xy_s: float, tilt_max_rad: float,
+                 tilt_safe_rad: float | None = None, brake_boost: float = 1.4):
+        if not (hold_s > 0 and math.isfinite(hold_s)):
+            raise ValueError(f"hold_s must be a finite number > 0, got {hold_s!r}")
+        if not (margin_m > 0 and math.isfinite(margin_m)):
+            raise ValueError(f"margin_m must be a finite number > 0, got {margin_m!r}")
+        self.hold_s, self.margin_m, self.lag_xy_s = hold_s, margin_m, lag_xy_s
+        self.T = hold_s + RESUME_DETECT_S
+        sz, sxy = ctl.shape_z, ctl.shape_xy
+        self.z0 = (sz.a_max, sz.a_neg)                  # up, down acceleration limits as built
+        self.xy0 = sxy.a_max
+        self.accel_z_up0 = getattr(ctl, "accel_z_up", None)
+        self.tilt_safe = tilt_safe_rad if tilt_safe_rad is not None else tilt_max_rad + math.radians(10.0)
+        g = ctl.c.gravity_m_s2
+        f_max = ctl.f_max
+        # the physical envelope a recovery may brake with: z up-braking (a descent) f_max - g, down-braking
+        # (a climb) g - 0.1 g (controller.py's floor on the vertical force); x/y the full tilt at hover
+        self.z_phys = (max(f_max - g, self.z0[0]), 0.9 * g)
+        self.xy_phys = g * math.tan(tilt_max_rad)
+        self.boost = brake_boost
+        self.recovering = False
+        self.n_limited = 0                              # ticks where the hold limit was below the nominal one
+        self.n_recover_ticks = 0
+
+    # ------------------------------------------------------------------ per tick
+    def apply(self, ctl) -> None:
+        """Set this tick's shaper limits (call right before ctl.update_position)."""
+        sz, sxy = ctl.shape_z, ctl.shape_xy
+        tx, ty, tz = ctl.target
+        up0, dn0 = self.z0
+        limited = False
+        # --- z: toward-target acceleration (climb: a_max, descent: a_neg); the braking one stays
+        d = tz - sz.r
+        s = 1.0 if d >= 0.0 else -1.0
+        v_t = s * sz.v
+        brake = dn0 if s > 0 else up0
+        if self.recovering:
+            brake = min(brake * self.boost, self.z_phys[1] if s > 0 else self.z_phys[0])
+        a = accel_limit(abs(d), v_t, self.T, RESUME_LAG_Z_S, brake, self.margin_m)
+        toward0 = up0 if s > 0 else dn0
+        toward = max(min(a, toward0), -brake)
+        limited |= toward < toward0
+        if s > 0:
+            sz.a_max, sz.a_neg = toward, brake
+        else:
+            sz.a_max, sz.a_neg = brake, toward
+        if self.accel_z_up0 is not None and getattr(ctl, "observe", False):
+            ctl.accel_z_up = sz.a_max                   # the observer law re-caps shape_z.a_max with this
+        # --- x/y as a vector: the planar shaper has one norm limit for accelerating and braking, so the hold
+        # limit applies only while it is not braking on its own curve; a speed above what may be held at a = 0
+        # is taken away through v_max
+        ex, ey = tx - sxy.rx, ty - sxy.ry
+        dist = math.hypot(ex, ey)
+        a0 = self.xy0
+        b = min(a0, ctl._envelope_float(ctl.c.gravity_m_s2)) if hasattr(ctl, "_envelope_float") else a0
+        if self.recovering:
+            b = min(b * self.boost, self.xy_phys)
+        if dist > 1e-6:
+            v_t = (sxy.vx * ex + sxy.vy * ey) / dist
+            a = accel_limit(dist, v_t, self.T, self.lag_xy_s, b, self.margin_m)
+            lin = b / (sxy.k * sxy.k)
+            curve = sxy.k * dist if dist <= lin else math.sqrt(2.0 * b * (dist - 0.5 * lin))
+            braking = v_t >= curve
+            if self.recovering or braking or a < 0.0:
+                sxy.a_max = max(a0, b) if self.recovering else a0
+            else:
+                sxy.a_max = max(min(a, a0), 0.3)
+                limited |= a < a0
+        else:
+            sxy.a_max = a0
+        if limited:
+            self.n_limited += 1
+        if self.recovering:
+            self.n_recover_ticks += 1
+            # done once the nominal braking curve can stop both axes again
+            ok_z = (sz.v * s) <= 0.0 or (sz.v * sz.v) / (2.0 * (dn0 if s > 0 else up0)) <= abs(d)
+            vxy = math.hypot(sxy.vx, sxy.vy)
+            ok_xy = vxy * vxy / (2.0 * a0) <= dist + 0.05
+            if ok_z and ok_xy:
+                self.recovering = False
+
+    def recover(self, ctl, state) -> None:
+        """The controller was just restarted at the measured `state` after a stall (its shapers reset there):
+        make the references the feedback and the feed-forward see start *at the vehicle, on the new plan*.
+
+        The raw shaper leads what the vehicle is asked to fly by the smoothing's half window and, under a
+        LaggedReference (offboard/inner.py), by the inner-loop lag; reset, those stages would hold the restart
+        point for ~0.3-0.5 s while the vehicle moves on at its measured speed, and the braking would reach it
+        only that much later. So the raw shaper is rolled forward on the new plan (from the measured state, the
+        braking limits of the recovery) by that lead, and the stages' buffers are filled with what they would
+        hold had the reference always been on that plan."""
+        self.recovering = True
+        _preroll(self, ctl, "z", state)
+        _preroll(self, ctl, "xy", state)
+
+    def rate_bound(self, p: float, q: float, phi: float, theta: float):
+        """(p, q) clipped so that p held for hold_s keeps |phi| <= tilt_safe, q likewise for theta."""
+        T, lim = self.hold_s, self.tilt_safe
+        lo_p, hi_p = (-lim - phi) / T, (lim - phi) / T
+        lo_q, hi_q = (-lim - theta) / T, (lim - theta) / T
+        f = RATE_FLOOR_RAD_S
+        return (min(max(p, min(lo_p, -f)), max(hi_p, f)), min(max(q, min(lo_q, -f)), max(hi_q, f)))
+
+    def as_dict(self) -> dict:
+        return {"freeze_hold_s": self.hold_s, "freeze_margin_m": self.margin_m,
+                "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks}
+
+
+def _stages(shaper):
+    """(raw shaper, LaggedReference delay lines or None, accel delay line or None)."""
+    if "_s" in shaper.__dict__:
+        return shaper.__dict__["_s"], shaper.__dict__["_d"], shaper.__dict__["_da"]
+    return shaper, None, None
+
+
+def _preroll(gov, ctl, which: str, state) -> None:
+    sh = ctl.shape_z if which == "z" else ctl.shape_xy
+    raw, delays, dacc = _stages(sh)
+    mas = [raw.smooth] if which == "z" else [raw.smooth_x, raw.smooth_y]
+    if any(ma is not None and getattr(ma, "per_vehicle", False) for ma in mas):
+        return
+    dt = raw.dt
+    n_w = mas[0].n if mas[0] is not None else 1
+    n_d = delays[0].n if delays is not None else 0
+    n_a = dacc.n if dacc is not None else 0
+    lead = n_d + (n_w - 1) // 2                      # ticks the raw shaper leads the reference flown
+    axes = ((state[6], state[7]),) if which == "z" else ((state[8], state[9]), (state[10], state[11]))
+    # the raw trajectory P[k], k = -n_w - n_a .. lead: before now extrapolated at the measured speed, after
+    # now rolled forward on the plan (smoothing off while rolling)
+    back = n_w + n_a + 1
+    hist = [[(r + (k - back) * dt * v, v) for k in range(back)] for r, v in axes]
+    saved = [ma for ma in mas]
+    if which == "z":
+        raw.smooth = None
+    else:
+        raw.smooth_x = raw.smooth_y = None
+    try:
+        tx, ty, tz = ctl.target
+        for _ in range(lead + 1):
+            if which == "z":
+                hist[0].append((raw.r, raw.v))
+            else:
+                hist[0].append((raw.rx, raw.vx))
+                hist[1].append((raw.ry, raw.vy))
+            gov.apply(ctl)
+            if which == "z":
+                raw.step(tz)
+            else:
+                raw.step(tx, ty)
+    finally:
+        if which == "z":
+            raw.smooth = saved[0]
+        else:
+            raw.smooth_x, raw.smooth_y = saved
+    # hist[i][back + k] = P[k] for k = 0 .. lead; the raw shaper is now at P[lead + 1] (its next step writes it)
+    nxt = lead + 1
+    for i, ma in enumerate(mas):
+        P = hist[i]
+        idx = lambda k: back + k                     # noqa: E731
+        if ma is not None:
+            seg = P[idx(nxt - n_w):idx(nxt)]
+            ma.buf_r = [p[0] for p in seg]
+            ma.buf_v = [p[1] for p in seg]
+            ma.sum_r, ma.sum_v, ma.i = sum(ma.buf_r), sum(ma.buf_v), 0
+
+        def smoothed(m):                             # the moving average's output at tick m
+            seg = P[idx(m - n_w + 1):idx(m + 1)]
+            n = len(seg)
+            return (sum(p[0] for p in seg) / n, sum(p[1] for p in seg) / n,
+                    (P[idx(m)][1] - P[idx(m - n_w)][1]) / (n_w * dt))
+        if delays is not None and delays[i].n:
+            delays[i].buf = [smoothed(m)[:2] for m in range(nxt - n_d, nxt)]
+            delays[i].i = 0
+        if dacc is not None and dacc.n and i == 0:
+            dacc.buf = [(smoothed(m)[2], 0.0) for m in range(nxt - n_a, nxt)]
+            dacc.i = 0
