@@ -27,31 +27,50 @@ NAN = float("nan")
 
 
 class Telemetry:
-    """Builds messages from the vehicle's state. `build(name)` -> message object or None."""
+    """Builds messages from the vehicle's state. `build(name)` -> message object or None; `fields(name)` ->
+    (message class, its constructor's arguments) or None, which MavConnection.send_args packs without building
+    the object (the per-step frame: quadlink.link.codecs, the same bytes)."""
 
     def __init__(self, vehicle):
         self.v = vehicle
-        self.builders = {n: getattr(self, "_" + n.lower()) for n in DEFAULT_HZ}
-        self.builders["AUTOPILOT_VERSION"] = self._autopilot_version
+        names = (*DEFAULT_HZ, "AUTOPILOT_VERSION")
+        # name -> (class, builder returning the class's constructor arguments)
+        self.builders = {n: (getattr(ml, f"MAVLink_{n.lower()}_message"), getattr(self, "_" + n.lower()))
+                         for n in names}
         cfg = vehicle.cfg
         self.est = Estimator(vehicle.physics, getattr(cfg, "latency_ms", 0.0), getattr(cfg, "noise_sigmas", ()))
 
     def build(self, name: str):
         b = self.builders.get(name)
-        return b() if b else None
+        return b[0](*b[1]()) if b else None
+
+    def fields(self, name: str):
+        b = self.builders.get(name)
+        return (b[0], b[1]()) if b else None
 
     # -- helpers
     def _est(self):
         """(x, world acceleration) as the estimator reports them now (sim_vehicle.estimator)."""
         return self.est.state(self.v.t_us)
 
+    _frames_t = None
+
+    def _frames(self):
+        """(position, velocity) NED and ((roll, pitch, yaw), body rates FRD) of the estimate now, converted once
+        per vehicle time (the estimator's own cache has the same key), for all the messages built at it."""
+        t = self.v.t_us
+        if self._frames_t != t:
+            x = self._est()[0]
+            self._frames_c = ((flip_vec((x[X], x[Y], x[Z])), flip_vec((x[VX], x[VY], x[VZ]))),
+                              (flip_euler(x[PHI], x[THETA], x[PSI]), flip_vec((x[P], x[Q], x[R]))))
+            self._frames_t = t
+        return self._frames_c
+
     def _ned(self):
-        x = self._est()[0]
-        return flip_vec((x[X], x[Y], x[Z])), flip_vec((x[VX], x[VY], x[VZ]))
+        return self._frames()[0]
 
     def _euler(self):
-        x = self._est()[0]
-        return flip_euler(x[PHI], x[THETA], x[PSI]), flip_vec((x[P], x[Q], x[R]))
+        return self._frames()[1]
 
     def _ms(self):
         return (self.v.t_us // 1000) & 0xFFFFFFFF
@@ -66,18 +85,18 @@ class Telemetry:
     # -- builders
     def _heartbeat(self):
         v, fc = self.v, self.v.fc
-        return ml.MAVLink_heartbeat_message(
+        return (
             ml.MAV_TYPE_QUADROTOR, v.pers.mav_autopilot, v.pers.base_mode(fc.mode, fc.armed),
             v.pers.custom_mode(fc.mode), v.pers.system_status(fc.armed, v.physics.landed, fc.failsafe), 3)
 
     def _attitude(self):
         (r, p, y), (pr, qr, rr) = self._euler()
-        return ml.MAVLink_attitude_message(self._ms(), r, p, y, pr, qr, rr)
+        return (self._ms(), r, p, y, pr, qr, rr)
 
     def _attitude_quaternion(self):
         (r, p, y), (pr, qr, rr) = self._euler()
         q = euler_to_quat(r, p, y)
-        return ml.MAVLink_attitude_quaternion_message(self._ms(), q[0], q[1], q[2], q[3], pr, qr, rr, (0, 0, 0, 0))
+        return (self._ms(), q[0], q[1], q[2], q[3], pr, qr, rr, (0, 0, 0, 0))
 
     def _attitude_target(self):
         """What the inner loop tracks (PX4's vehicle_attitude_setpoint / vehicle_rates_setpoint): with an
@@ -95,19 +114,19 @@ class Telemetry:
             else:
                 mask = ml.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
             rates, thrust = loop.ctl.last_rate_sp, loop.thrust
-        return ml.MAVLink_attitude_target_message(self._ms(), mask, q, rates[0], rates[1], rates[2], thrust)
+        return (self._ms(), mask, q, rates[0], rates[1], rates[2], thrust)
 
     def _local_position_ned(self):
         (n, e, d), (vn, ve, vd) = self._ned()
-        return ml.MAVLink_local_position_ned_message(self._ms(), n, e, d, vn, ve, vd)
+        return (self._ms(), n, e, d, vn, ve, vd)
 
     def _global_position_int(self):
         lat, lon, alt = self._latlon()
         (_, _, d), (vn, ve, vd) = self._ned()
         (_, _, yaw), _ = self._euler()
         hdg = int(round(math.degrees(yaw) * 100)) % 36000
-        return ml.MAVLink_global_position_int_message(self._ms(), lat, lon, int(alt * 1000), int(up_from_down(d) * 1000),
-                                                      _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg)
+        return (self._ms(), lat, lon, int(alt * 1000), int(up_from_down(d) * 1000),
+                _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), hdg)
 
     def _odometry(self):
         (n, e, d), (vn, ve, vd) = self._ned()
@@ -119,8 +138,8 @@ class Telemetry:
         by = (sr * sp_ * cy - cr * sy) * vn + (sr * sp_ * sy + cr * cy) * ve + sr * cp * vd
         bz = (cr * sp_ * cy + sr * sy) * vn + (cr * sp_ * sy - sr * cy) * ve + cr * cp * vd
         cov = [NAN] + [0.0] * 20
-        return ml.MAVLink_odometry_message(self.v.t_us, ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_BODY_FRD, n, e, d, q,
-                                           bx, by, bz, pr, qr, rr, cov, cov, 0, ml.MAV_ESTIMATOR_TYPE_NAIVE, 100)
+        return (self.v.t_us, ml.MAV_FRAME_LOCAL_NED, ml.MAV_FRAME_BODY_FRD, n, e, d, q,
+                bx, by, bz, pr, qr, rr, cov, cov, 0, ml.MAV_ESTIMATOR_TYPE_NAIVE, 100)
 
     def _highres_imu(self):
         ph = self.v.physics
@@ -129,7 +148,7 @@ class Telemetry:
         _, (pr, qr, rr) = self._euler()
         alt = self.v.home[2] + x[Z]
         press = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-        return ml.MAVLink_highres_imu_message(
+        return (
             self.v.t_us, ph.noisy(f[0], 0.05), ph.noisy(f[1], 0.05), ph.noisy(f[2], 0.05),
             pr, qr, rr, 0.21, 0.0, 0.42,
             ph.noisy(press, 0.01), 0.0, alt, 25.0, 0x1FFF, 0)
@@ -142,34 +161,34 @@ class Telemetry:
         health |= v.pers.extra_sensor_health    # ArduPilot: the fence healthy (not breached) even when absent
         b = v.battery
         st = v.link_stats_total()
-        return ml.MAVLink_sys_status_message(
+        return (
             SENSORS, SENSORS, health, int(v.load_permille), int(b.voltage_v * 1000), int(b.current_a * 100),
             int(b.remaining_pct), 0, min(st, 65535), min(v.rejected_setpoints, 65535),
             min(v.ignored_messages, 65535), 0, 0)
 
     def _extended_sys_state(self):
-        return ml.MAVLink_extended_sys_state_message(ml.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
+        return (ml.MAV_VTOL_STATE_UNDEFINED, self.v.landed_state())
 
     def _home_position(self):
         lat0, lon0, alt0 = self.v.home
-        return ml.MAVLink_home_position_message(int(round(lat0 * 1e7)), int(round(lon0 * 1e7)), int(alt0 * 1000),
-                                                0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self.v.t_us)
+        return (int(round(lat0 * 1e7)), int(round(lon0 * 1e7)), int(alt0 * 1000),
+                0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, self.v.t_us)
 
     def _gps_raw_int(self):
         lat, lon, alt = self._latlon()
         _, (vn, ve, _vd) = self._ned()
         gs = math.hypot(vn, ve)
         cog = int(round(math.degrees(math.atan2(ve, vn)) * 100)) % 36000 if gs > 0.2 else 65535
-        return ml.MAVLink_gps_raw_int_message(self.v.t_us, ml.GPS_FIX_TYPE_3D_FIX, lat, lon, int(alt * 1000),
-                                              80, 120, int(gs * 100), cog, 14)
+        return (self.v.t_us, ml.GPS_FIX_TYPE_3D_FIX, lat, lon, int(alt * 1000),
+                80, 120, int(gs * 100), cog, 14)
 
     def _battery_status(self):
         b = self.v.battery
         cell = int(b.voltage_v * 1000 / 4)
         volts = [cell] * 4 + [65535] * 6
-        return ml.MAVLink_battery_status_message(0, ml.MAV_BATTERY_FUNCTION_ALL, ml.MAV_BATTERY_TYPE_LIPO, 2500,
-                                                 volts, int(b.current_a * 100), int(b.consumed_mah),
-                                                 int(b.consumed_mah * 3.6 * 14.8 / 100), int(b.remaining_pct))
+        return (0, ml.MAV_BATTERY_FUNCTION_ALL, ml.MAV_BATTERY_TYPE_LIPO, 2500,
+                volts, int(b.current_a * 100), int(b.consumed_mah),
+                int(b.consumed_mah * 3.6 * 14.8 / 100), int(b.remaining_pct))
 
     def _vfr_hud(self):
         (_, _, d), (vn, ve, vd) = self._ned()
@@ -177,22 +196,22 @@ class Telemetry:
         ph = self.v.physics
         thr = int(round(100 * ph.thrust_N / ph.airframe.thrust_max_N))
         gs = math.hypot(vn, ve)
-        return ml.MAVLink_vfr_hud_message(gs, gs, int(round(math.degrees(yaw))) % 360, thr,
-                                          self.v.home[2] + up_from_down(d), up_from_down(vd))
+        return (gs, gs, int(round(math.degrees(yaw))) % 360, thr,
+                self.v.home[2] + up_from_down(d), up_from_down(vd))
 
     def _servo_output_raw(self):
         ph = self.v.physics
         wm = ph.c.omega_max_rad_s
         pwm = [int(1000 + 1000 * w / wm) if self.v.fc.armed else 900 for w in ph.w]
-        return ml.MAVLink_servo_output_raw_message(self.v.t_us & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0)
+        return (self.v.t_us & 0xFFFFFFFF, 0, *pwm, 0, 0, 0, 0)
 
     def _actuator_output_status(self):
         w = self.v.physics.w
-        return ml.MAVLink_actuator_output_status_message(self.v.t_us, 4, list(w) + [0.0] * 28)
+        return (self.v.t_us, 4, list(w) + [0.0] * 28)
 
     def _autopilot_version(self):
         v = self.v
-        return ml.MAVLink_autopilot_version_message(
+        return (
             v.pers.caps, v.pers.flight_sw_version(), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, SIM_VENDOR_ID, SIM_PRODUCT_ID,
             0x5155414400000000 | v.sysid, [0] * 18)
 

@@ -391,19 +391,22 @@ class Vehicle:
         try:
             if self._pending_heartbeat:
                 self.send_heartbeat()
-            built: dict = {}
+            built: dict = {}                    # name -> (class, constructor arguments), built once for all links
             t = self.t_us
-            build = self.telemetry.build
+            fields = self.telemetry.fields
             for ln in links:
                 mine = only is None or ln is only
+                send = ln.send_args
                 for name in self._streams[id(ln)].due(t, skip_due if mine else ()):
-                    msg = built.get(name) or built.setdefault(name, build(name))
-                    ln.send(msg)
+                    f = built.get(name) or built.setdefault(name, fields(name))
+                    if f is not None:
+                        send(*f)
                 if not mine:
                     continue
                 for name in always:
-                    msg = built.get(name) or built.setdefault(name, build(name))
-                    ln.send(msg)
+                    f = built.get(name) or built.setdefault(name, fields(name))
+                    if f is not None:
+                        send(*f)
         finally:
             for ln in links:
                 ln.end_batch()

@@ -1,5 +1,6 @@
 """quadlink.link.codecs: the precompiled hot-message codecs are byte-identical to pymavlink, on every field of
 every hot message, on random values, and on the wire (real UDP on 127.0.0.1); signed links keep pymavlink."""
+import inspect
 import math
 import random
 import struct
@@ -35,6 +36,11 @@ def _value(rng: random.Random, ftype: str, zero: bool):
 def random_message(cls, rng: random.Random, zero_tail: bool = False):
     """A message of class cls with random field values; zero_tail: the last wire fields zero (MAVLink 2 then
     truncates the payload, the decoder must zero-pad it)."""
+    return cls(*random_args(cls, rng, zero_tail))
+
+
+def random_args(cls, rng: random.Random, zero_tail: bool = False) -> list:
+    """Random constructor arguments of cls (see random_message)."""
     args = []
     wire_tail = set(cls.ordered_fieldnames[len(cls.ordered_fieldnames) // 2:]) if zero_tail else set()
     for name, ftype in zip(cls.fieldnames, cls.fieldtypes):
@@ -44,7 +50,7 @@ def random_message(cls, rng: random.Random, zero_tail: bool = False):
             args.append([_value(rng, ftype, z or rng.random() < 0.1) for _ in range(n)])
         else:
             args.append(_value(rng, ftype, z))
-    return cls(*args)
+    return args
 
 
 def _same(a, b) -> bool:
@@ -70,6 +76,30 @@ def test_pack_is_byte_identical_to_pymavlink_on_random_values(cls):
         ref.seq, ref.srcSystem, ref.srcComponent = seq, sysid, comp
         want = bytes(m.pack(ref))
         assert codec.pack(m, seq, sysid, comp) == want, (cls.msgname, k)
+
+
+@pytest.mark.parametrize("cls", _classes(), ids=HOT_MESSAGES)
+def test_pack_args_is_byte_identical_to_pymavlink_on_random_values(cls):
+    """pack_args (the message's constructor arguments, no message object: sim_vehicle's per-step telemetry)
+    gives pymavlink's frame of cls(*args), arrays as lists or tuples."""
+    rng = random.Random(cls.id + 7)
+    ref = mavlink.MAVLink(None, 1, 1)
+    codec = CODEC_BY_CLASS[cls]
+    for k in range(300):
+        args = random_args(cls, rng, zero_tail=k % 3 == 0)
+        seq, sysid, comp = rng.randint(0, 255), rng.randint(1, 255), rng.randint(0, 255)
+        ref.seq, ref.srcSystem, ref.srcComponent = seq, sysid, comp
+        want = bytes(cls(*args).pack(ref))
+        if k % 2:
+            args = [tuple(a) if isinstance(a, list) else a for a in args]
+        assert codec.pack_args(args, seq, sysid, comp) == want, (cls.msgname, k)
+    # arguments that stop before the extension fields: the constructor's defaults, as cls(*args) has them
+    defaults = [p.default for p in inspect.signature(cls.__init__).parameters.values()][1:]
+    for cut in range(len(defaults), 0, -1):
+        if defaults[cut - 1] is inspect.Parameter.empty:
+            break
+        args = random_args(cls, rng)[:cut - 1]
+        assert codec.pack_args(args, 9, 1, 1) == codec.pack(cls(*args), 9, 1, 1), (cls.msgname, cut)
 
 
 @pytest.mark.parametrize("cls", _classes(), ids=HOT_MESSAGES)
@@ -169,10 +199,13 @@ def test_hot_messages_over_udp_plain_and_signed(signed):
         sent = [random_message(rng.choice(_classes()), rng) for _ in range(40)]
         ref = mavlink.MAVLink(None, 255, 190)
         want = []
-        for m in sent:
+        for k, m in enumerate(sent):
             want.append(bytes(m.pack(ref)))       # pymavlink's frame with the seq the link will use
             ref.seq = (ref.seq + 1) % 256
-            cli.send(m)
+            if k % 2:                             # send_args: the same frame without the message object
+                cli.send_args(type(m), [getattr(m, f) for f in m.fieldnames])
+            else:
+                cli.send(m)
         got = []
         for _ in range(100):
             got.extend(srv.poll(0.02))

@@ -18,6 +18,7 @@ one that is reviewed.
 """
 from __future__ import annotations
 
+import inspect
 import struct
 
 from fastcrc.crc16 import mcrf4xx
@@ -52,16 +53,19 @@ class Codec:
         self.size = cls.unpacker.size
         self._struct = cls.unpacker
         self._cextra = bytes((cls.crc_extra,))
-        args, fields = [], []
+        args, fields, by_arg = [], [], []
         for k, name in enumerate(cls.ordered_fieldnames):
             n = cls.lengths[k]
-            ftype = cls.fieldtypes[cls.fieldnames.index(name)]
+            a = cls.fieldnames.index(name)              # its place among the constructor's arguments
+            ftype = cls.fieldtypes[a]
             if ftype == "char":
                 raise ValueError(f"{cls.msgname}: string field {name} has no fast codec")
             if n > 1:
                 args.extend(f"m.{name}[{i}]" for i in range(n))
+                by_arg.extend(f"a[{a}][{i}]" for i in range(n))
             else:
                 args.append(f"m.{name}")
+                by_arg.append(f"a[{a}]")
             fields.append((name, n))
         # the constructor arguments in field order, from the wire-order tuple t
         starts, pos = {}, 0
@@ -84,13 +88,29 @@ class Codec:
         ns = {"S": self._struct, "new": object.__new__, "C": cls, "H": _Header}
         ns.update({f"K_{k}": v for k, v in proto.__dict__.items() if k not in starts and k not in _DECODED})
         exec(f"def payload(m):\n    return S.pack({', '.join(args)})\n"          # noqa: S102 (our own text)
+             f"def payload_args(a):\n    return S.pack({', '.join(by_arg)})\n"
              f"def build(t, frame, crc, h):\n    m = new(C)\n    m.__dict__ = {{{', '.join(items)}}}\n"
              f"    return m\n", ns)
         self._payload = ns["payload"]
+        self._payload_args = ns["payload_args"]
+        # the constructor's defaults (MAVLink 2 extension fields), for argument lists that stop before them
+        params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        self._nargs = len(params)
+        self._defaults = tuple(p.default for p in params)
         self._build = ns["build"]
 
     def pack(self, m, seq: int, src_system: int, src_component: int) -> bytes:
-        p = self._payload(m)
+        return self._frame(self._payload(m), seq, src_system, src_component)
+
+    def pack_args(self, args, seq: int, src_system: int, src_component: int) -> bytes:
+        """The frame of cls(*args) without building the message object (args in the constructor's order, arrays
+        as sequences of their full length; omitted trailing ones take the constructor's defaults): the same
+        bytes as pack(cls(*args), ...)."""
+        if len(args) < self._nargs:
+            args = (*args, *self._defaults[len(args):])
+        return self._frame(self._payload_args(args), seq, src_system, src_component)
+
+    def _frame(self, p: bytes, seq: int, src_system: int, src_component: int) -> bytes:
         q = p.rstrip(b"\x00") or p[:1]            # MAVLink 2 truncates trailing zero bytes (at least one stays)
         mid = self.msg_id
         head = _HEADER.pack(_V2, len(q), 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16)

@@ -262,6 +262,20 @@ class MavConnection:
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
 
+    def send_args(self, cls, args) -> None:
+        """send(cls(*args)) without building the message object when cls has a codec and the link is unsigned
+        (the per-step telemetry: quadlink.link.codecs.Codec.pack_args, the same bytes); else through send()."""
+        mav = self.mav
+        c = CODEC_BY_CLASS.get(cls)
+        if c is None or mav.signing.sign_outgoing or mav.send_callback is not None:
+            self.send(cls(*args))
+            return
+        buf = c.pack_args(args, mav.seq, mav.srcSystem, mav.srcComponent)
+        self.write(buf)
+        mav.seq = (mav.seq + 1) % 256
+        mav.total_packets_sent += 1
+        mav.total_bytes_sent += len(buf)
+
     def write(self, buf) -> None:
         """File-like sink used by `mav.send`: sends one packed packet. Counts failures instead of raising."""
         if self._closed:
