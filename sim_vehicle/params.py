@@ -113,7 +113,17 @@ def _model_defs(cls, names, group):
 # the autopilots' inner-loop gains (sim_vehicle.inner.params: their names, shipped defaults, ranges, own units)
 INNER_PARAMS = [_d("inner." + k, px4, ap, INT if integer else REAL, default, lo, hi, unit, doc, group="inner")
                 for k, px4, ap, integer, default, lo, hi, unit, doc in inner_param_rows(None)]
-ALL_PARAMS = (VEHICLE_PARAMS + INNER_PARAMS + _model_defs(Airframe, _AF_NAMES, "airframe")
+# a plant with its own inner loop (RotorPy, sim_vehicle/physics_rotorpy.py) reports *its* low-level gains instead of
+# the autopilots' (it does not run them): read-only, set with --rotorpy-param; quadlink's inner-loop model reads them
+ROTORPY_PARAMS = [
+    _d("rotorpy.kp_att", "RPY_KP_ATT", "RPY_KP_ATT", REAL, 0.0, 0.0, math.inf, "1/s^2",
+       "RotorPy attitude P (cmd_ctatt: angular accel = -kp_att e_R - kd_att w)", readonly=True, group="rotorpy"),
+    _d("rotorpy.kd_att", "RPY_KD_ATT", "RPY_KD_ATT", REAL, 0.0, 0.0, math.inf, "1/s",
+       "RotorPy attitude D (cmd_ctatt)", readonly=True, group="rotorpy"),
+    _d("rotorpy.k_w", "RPY_K_W", "RPY_K_W", REAL, 0.0, 0.0, math.inf, "1/s",
+       "RotorPy body-rate P (cmd_ctbr: angular accel = -k_w (w - w_cmd))", readonly=True, group="rotorpy"),
+]
+ALL_PARAMS = (VEHICLE_PARAMS + INNER_PARAMS + ROTORPY_PARAMS + _model_defs(Airframe, _AF_NAMES, "airframe")
               + _model_defs(Gains, _GAIN_NAMES, "gains"))
 assert all(len(n) <= 16 for p in ALL_PARAMS for n in (p.px4, p.ap) if n), "MAVLink param ids are at most 16 chars"
 
@@ -139,11 +149,22 @@ class ParamTable:
         self.airframe, self.gains = airframe, gains
         self.on_change = on_change          # callable(key, table) after a successful set; may raise ValueError
         name = personality.param_name       # this autopilot's name of a ParamDef (None: not shown there)
-        self.defs = sorted((p for p in ALL_PARAMS if name(p)), key=name)
         self._attr = personality.param_column
+        self._show(("rotorpy",))
+        self._refresh_derived()
+
+    def _show(self, hidden_groups) -> None:
+        name = self.pers.param_name
+        self.defs = sorted((p for p in ALL_PARAMS if name(p) and p.group not in hidden_groups), key=name)
         self.by_name = {name(p): p for p in self.defs}
         self.index = {name(p): i for i, p in enumerate(self.defs)}
-        self._refresh_derived()
+
+    def use_own_inner_loop(self, gains: dict) -> None:
+        """The plant runs its own attitude/rate controllers (RotorPy): show their gains (`gains`: kp_att, kd_att,
+        k_w) and not the autopilots' inner-loop parameters, which it does not use."""
+        for k, v in gains.items():
+            self.values["rotorpy." + k] = float(v)
+        self._show(("inner",))
 
     def __getitem__(self, key):
         return self.values[key]

@@ -186,6 +186,13 @@ class RotorPyPhysics(Physics):
         self.landed = False
         self._still_s = 0.0
 
+    def low_level_gains(self) -> dict:
+        """The gains RotorPy's controllers run with (after --rotorpy-param and Multirotor's own defaults): attitude
+        PD kp_att [1/s^2], kd_att [1/s] (cmd_ctatt), rate P k_w [1/s] (cmd_ctbr). Reported as RPY_KP_ATT, RPY_KD_ATT,
+        RPY_K_W (sim_vehicle.params.ROTORPY_PARAMS) so quadlink models this inner loop, not an autopilot's."""
+        mr = self.mr
+        return {"kp_att": float(mr.kp_att), "kd_att": float(mr.kd_att), "k_w": float(mr.k_w)}
+
     def rotorpy_state(self) -> dict:
         """RotorPy's own state dict (ENU / FLU, quaternion x, y, z, w), a copy."""
         return {k: v.copy() for k, v in self._s.items()}

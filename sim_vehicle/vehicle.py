@@ -86,6 +86,8 @@ class Vehicle:
         self.params = ParamTable(self.pers, af, cfg.gains or load_gains(), on_change=self._param_changed)
         self.params.values["sysid"] = float(cfg.sysid)
         self.physics = backend.make_physics(cfg, af, self.step_us * 1e-6)
+        if hasattr(self.physics, "low_level_gains"):   # RotorPy: report its controllers' gains, not MC_* / ATC_*
+            self.params.use_own_inner_loop(self.physics.low_level_gains())
         inner.attach(self)                        # PX4 / ArduPilot attitude+rate loops, allocator, motors
         self.battery = Battery(self.params["batt_mah"])
         self.fc = FlightControl(self)

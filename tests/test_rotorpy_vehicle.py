@@ -252,3 +252,35 @@ def test_ardupilot_rates_flight_over_udp(tmp_path):
     ArduPilot's ATC_INPUT_TC shaping and a rate loop of time constant 1/k_w = 50 ms), so the bound is 4.5x."""
     _fly_step(tmp_path, "ardupilot", "rates", ("--rotorpy-param", "k_w=20", "--rotorpy-hz", "250"),
               ("--param", "GUID_OPTIONS=8"), "MOT_THST_HOVER", settle_factor=4.5)
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_the_vehicle_reports_rotorpy_gains_not_an_autopilots(autopilot):
+    """A RotorPy vehicle runs RotorPy's controllers, not PX4's or ArduPilot's: its parameter table shows RPY_KP_ATT,
+    RPY_KD_ATT, RPY_K_W (the gains RotorPy runs with, --rotorpy-param applied) and none of the MC_* / ATC_* inner-
+    loop parameters; quadlink's inner-loop model reads them and models RotorPy's response: the attitude PD
+    w' = -kp e - kd w as its first-order equivalent kd / kp (hummingbird 544 / 46.64: 86 ms, not PX4's 154 ms),
+    the rate loop as 1 / k_w (the hummingbird ships k_w = 1: a 1 s rate loop, which is what quadlink must know)."""
+    from quadlink.core.params import load_gains
+    from quadlink.offboard import inner
+    from sim_vehicle.params import ParamTable
+    from sim_vehicle.personality import personality
+    for over, k_w in (((), 1.0), ((("k_w", 20.0),), 20.0)):
+        cfg = Config(physics="rotorpy", rotorpy_params=over)
+        af = backend.default_airframe(cfg)
+        ph = backend.make_physics(cfg, af, STEP_S)
+        assert ph.low_level_gains() == {"kp_att": 544.0, "kd_att": 46.64, "k_w": k_w}
+        table = ParamTable(personality(autopilot), af, load_gains())
+        assert "RPY_K_W" not in table.by_name          # the paper plant shows the autopilot's inner-loop names
+        table.use_own_inner_loop(ph.low_level_gains())
+        names = set(table.by_name)
+        assert {"RPY_KP_ATT", "RPY_KD_ATT", "RPY_K_W"} <= names
+        assert not names & {"MC_ROLL_P", "MC_ROLLRATE_P", "MC_YAWRATE_MAX", "ATC_ANG_RLL_P", "ATC_INPUT_TC",
+                            "ATC_ANGLE_BOOST", "ATC_ACCEL_Y_MAX", "THR_MDL_FAC", "MOT_THST_EXPO"}
+        values = {n: table.wire(table.by_name[n])[0] for n in inner.ROTORPY_NAMES}
+        assert values["RPY_K_W"] == k_w and table.by_name["RPY_K_W"].readonly
+        model = "px4" if autopilot == "px4" else "ardupilot"
+        resp = inner.response_from_params(model, values, af)
+        assert resp.kind == "rotorpy"
+        assert resp.tau_att_s == pytest.approx(46.64 / 544.0) and resp.tau_rate_s == pytest.approx(1.0 / k_w)
+        assert all(resp.sources[n] == "vehicle" for n in inner.ROTORPY_NAMES)

@@ -16,7 +16,7 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
-from quadlink.offboard import inner
+from quadlink.offboard import inner, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
 from quadlink.offboard.predict import Predictor
 
@@ -50,6 +50,7 @@ def init(f) -> None:
     f.xy_gain_scale = 1.0
     f.k_att = f.gains.alpha_roll_1_s
     f.k_yaw = f.gains.alpha_yaw_1_s
+    f.yaw_limits = None            # (rate [rad/s], accel [rad/s^2]) of the shaped heading (yaw.py)
 
 
 def _read_many(f, names, timeout_s: float = 1.5) -> dict:
@@ -73,11 +74,11 @@ def configure(f, t_max_N: float) -> None:
     model = v.profile.inner_response_model or "other"
     values = {}
     if cfg.inner_model != "off":
-        values = _read_many(f, inner.param_names(model) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL"))
+        values = _read_many(f, inner.param_names(model) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL") + yaw.param_names(model))
     resp = inner.response_from_params(model, values, f.airframe)
     # ArduPilot's GUIDED applies its angle boost to a thrust target too (set_throttle_out(thrust, true, ...));
     # the bundled twin's paper inner loop does not (it has no ATC_ANGLE_BOOST)
-    f.autopilot_boosts = v.profile.thrust_target_boosted_by_lean and resp.kind != "paper twin" and \
+    f.autopilot_boosts = v.profile.thrust_target_boosted_by_lean and resp.kind not in ("paper twin", "rotorpy") and \
         (values.get("ATC_ANGLE_BOOST") is None or float(values["ATC_ANGLE_BOOST"]) >= 0.5)
     if resp.kind == "paper twin" and values.get("SMC_ALPHA_ROLL") is not None:
         a, k = float(values["SMC_ALPHA_ROLL"]), float(values.get("SMC_KLIN_ROLL") or 2.0)
@@ -109,10 +110,16 @@ def configure(f, t_max_N: float) -> None:
             ctl.gains = g.replace(alpha_xy_1_s=g.alpha_xy_1_s * sigma, k_linear_xy_1_s=g.k_linear_xy_1_s * sigma)
         f.xy_gain_scale = sigma
         f.reference_lag_s = lag
+    if hasattr(f.ctl, "filt_psi"):           # the heading turns as the autopilot and the rotors can (yaw.py)
+        rate, acc, _ = yaw.limits(f.airframe, values)
+        f.ctl.filt_psi = yaw.YawShaper(rate, acc, f.ctl.dt)
+        f.yaw_limits = (rate, acc)
     f.say(f"inner loop: {resp.kind}, attitude response {resp.tau_att_s * 1e3:.0f} ms, rate {resp.tau_rate_s * 1e3:.0f}"
           f" ms (parameters: {', '.join(k for k, s in resp.sources.items() if s == 'vehicle') or 'none, defaults'});"
           f" x/y reference lag {f.reference_lag_s * 1e3:.0f} ms, x/y gains x{f.xy_gain_scale:.2f}"
-          + (f"; rates P gain {f.k_att:.2f}/s" if cfg.output == "rates" else ""))
+          + (f"; rates P gain {f.k_att:.2f}/s" if cfg.output == "rates" else "")
+          + (f"; heading turns at <= {math.degrees(f.yaw_limits[0]):.0f} deg/s, {math.degrees(f.yaw_limits[1]):.0f}"
+             " deg/s^2" if f.yaw_limits else ""))
 
 
 def choose_clock(f) -> None:
@@ -172,7 +179,8 @@ def stats(f) -> dict:
          "max_stall_s": f.max_stall_s, "backlog_skips": f.n_backlog_skips,
          "vehicle_time_ratio": f.vclock.ratio, "watchdog_worst_ratio": f.watchdog.worst_ratio,
          "inner_response": f.response.as_dict(), "reference_lag_s": f.reference_lag_s, "xy_gain_scale": f.xy_gain_scale,
-         "autopilot_angle_boost": f.autopilot_boosts}
+         "autopilot_angle_boost": f.autopilot_boosts,
+         "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]}}
     if f.wall_clocked:
         d.update(f.sched.as_dict(f.cfg.rate_hz))
     if f.tmap is not None:

@@ -46,6 +46,10 @@ LARGE_TILT_RAD = 0.3          # a typical tilt change of a step (17 deg), for th
 PX4_NAMES = tuple(PX4_DEFAULTS)
 AP_NAMES = tuple(AP_DEFAULTS) + ("ATC_ANGLE_BOOST",)
 TWIN_NAMES = ("SMC_ATT_WN",)
+# a plant with its own low-level controllers (sim-vehicle --physics rotorpy) reports their gains instead of an
+# autopilot's (sim_vehicle.params.ROTORPY_PARAMS): attitude PD on SO(3) (w' = -kp e_R - kd w) and rate P
+# (w' = -k_w (w - w_cmd)) -> tau_att = kd / kp (the PD's equivalent first-order lag, 2 zeta / wn), tau_rate = 1 / k_w
+ROTORPY_NAMES = ("RPY_KP_ATT", "RPY_KD_ATT", "RPY_K_W")
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,13 @@ def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
         src[name] = "default"
         return float(defaults[name])
 
+    if values.get("RPY_KP_ATT") is not None and values.get("RPY_KD_ATT") is not None:
+        kp, kd = float(values["RPY_KP_ATT"]), float(values["RPY_KD_ATT"])
+        kw = float(values.get("RPY_K_W") or 0.0)
+        src.update({n: "vehicle" for n in ROTORPY_NAMES if values.get(n) is not None})
+        ta = min(2.0, max(0.005, kd / kp)) if kp > 0 else 2.0
+        return InnerResponse(tau_att_s=ta, tau_yaw_s=ta, tau_rate_s=min(2.0, 1.0 / kw) if kw > 0.5 else 2.0,
+                             tau_thrust_s=motor, kind="rotorpy", sources=src)
     if model == "twin" or (values.get("SMC_ATT_WN") is not None and all(values.get(n) is None for n in
                                                                             PX4_NAMES + AP_NAMES)):
         wn = float(values.get("SMC_ATT_WN") or 25.0)
@@ -130,7 +141,7 @@ MODEL_PARAMS = {"px4": PX4_NAMES, "ardupilot": AP_NAMES}     # the response mode
 
 
 def param_names(model: str) -> tuple:
-    return MODEL_PARAMS.get(model, ()) + TWIN_NAMES
+    return MODEL_PARAMS.get(model, ()) + TWIN_NAMES + ROTORPY_NAMES
 
 
 def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_att_1_s: float,

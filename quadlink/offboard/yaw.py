@@ -1,0 +1,112 @@
+"""The heading reference sent to an autopilot (attitude / rates outputs): a turn the autopilot and the rotors can
+follow while the position loop flies (issue 14, the 90-degree yaw steps).
+
+Why. The paper's cascade filters the yaw command with the same critically damped filter as roll and pitch
+(25 rad/s): a 90-degree yaw step becomes a turn of ~0.2 s that asks for ~140 rad/s^2. The paper's own attitude
+SMC cannot give that (its rotors are saturated by the climb) and turns the heading after the translation, which
+is what the offline `simulate` settling is. A real autopilot does turn: PX4 (MC_YAW_P, MC_YAWRATE_MAX) and
+ArduPilot (ATC_ACCEL_Y_MAX 270 deg/s^2, its square-root yaw controller) turn at their own limits, and the yaw
+torque of that turn comes out of the collective thrust at high throttle (PX4's allocator keeps yaw inside a 15 %
+margin above the top and then lowers the thrust; ArduPilot's AP_MotorsMatrix lowers the throttle to fit
+roll + pitch + yaw under the top). During a climb quadlink asks for ~85 % thrust: the turn steals the climb, the
+z loop saturates the thrust, and the tilt budget that is left for x/y (controller.update_position: the tilt
+may only use the thrust above the vertical force) is zero -- the step settles 1.5-2.5x offline.
+
+What. `YawShaper` replaces the yaw command filter of the controller (`ctl.filt_psi`, same step/reset interface:
+step(command) -> (r, r', r'')): the reference turns the shortest way round (wrapped at +-180 deg) with
+|r''| <= accel_max and |r'| <= rate_max, time-optimally (the square-root profile of ArduPilot's
+sqrt_controller: speed = sqrt(2 a (|e| - d/2)) far from the target, k e within d = a / k^2), so its rate and
+acceleration are exact feed-forward. `limits()` picks them:
+
+    rate_max   the autopilot's own yaw-rate limit (PX4 MC_YAWRATE_MAX, ArduPilot ATC_RATE_Y_MAX when > 0),
+               capped at RATE_MAX_RAD_S
+    accel_max  YAW_TORQUE_SHARE of the airframe's yaw authority (4 d w_max^2 / Izz: the yaw torque of all
+               four rotors' full differential range), capped by ArduPilot's ATC_ACCEL_Y_MAX when reported:
+               the turn's torque then fits in the thrust headroom the climb leaves, so it costs no lift
+
+The vehicle's heading follows the shaped reference, so the heading in which the position loop tilts (the
+measured one) and the heading the autopilot builds its thrust direction from (the one sent) stay close.
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.core.ops import wrap_angle
+
+YAW_TORQUE_SHARE = 0.08         # of the rotors' full differential yaw range a turn may use
+RATE_MAX_RAD_S = math.radians(120.0)
+ACCEL_MIN_RAD_S2 = math.radians(30.0)
+K_LINEAR_1_S = 4.0              # the approach's time constant near the target: 1 / K_LINEAR_1_S
+PARAM_NAMES = {"px4": ("MC_YAWRATE_MAX",), "ardupilot": ("ATC_RATE_Y_MAX", "ATC_ACCEL_Y_MAX")}
+
+
+def param_names(model: str) -> tuple:
+    """The yaw-limit parameters of an autopilot's inner-response model (profile.inner_response_model)."""
+    return PARAM_NAMES.get(model, ())
+
+
+def limits(airframe, values: dict | None = None) -> tuple[float, float, dict]:
+    """(rate_max [rad/s], accel_max [rad/s^2], sources) from the airframe and the parameters the autopilot
+    reported (`values`: name -> value or None)."""
+    values = values or {}
+    src = {}
+    authority = 4.0 * airframe.drag_coeff_N_m_s2 * airframe.omega_max_rad_s ** 2 / airframe.izz_kg_m2
+    accel = max(ACCEL_MIN_RAD_S2, YAW_TORQUE_SHARE * authority)
+    src["accel"] = f"{YAW_TORQUE_SHARE:g} x yaw authority {authority:.1f} rad/s^2"
+    rate = RATE_MAX_RAD_S
+    src["rate"] = "default"
+    for name in ("MC_YAWRATE_MAX", "ATC_RATE_Y_MAX"):          # deg/s; ArduPilot 0 = no limit
+        v = values.get(name)
+        if v is not None and math.isfinite(float(v)) and float(v) > 0.0 and math.radians(float(v)) < rate:
+            rate, src["rate"] = math.radians(float(v)), name
+    v = values.get("ATC_ACCEL_Y_MAX")                          # cdeg/s^2; 0 = no shaping
+    if v is not None and math.isfinite(float(v)) and float(v) > 0.0 and math.radians(float(v) / 100.0) < accel:
+        accel, src["accel"] = math.radians(float(v) / 100.0), "ATC_ACCEL_Y_MAX"
+    return rate, accel, src
+
+
+def sqrt_speed(err: float, accel: float, k: float) -> float:
+    """Speed toward a target `err` away that can still stop on it at deceleration `accel`: k err within
+    accel / k^2 of it, sqrt(2 accel (|err| - accel / (2 k^2))) beyond (continuous, ArduPilot's sqrt_controller)."""
+    d = accel / (k * k)
+    a = abs(err)
+    if a <= d:
+        return k * err
+    return math.copysign(math.sqrt(2.0 * accel * (a - 0.5 * d)), err)
+
+
+class YawShaper:
+    """Drop-in for the controller's yaw CommandFilter: step(command) -> (r, r', r'') of a heading reference
+    turning the shortest way to `command` with |r'| <= rate_max, |r''| <= accel_max. r is not wrapped (like
+    the filter's; the controller wraps the error)."""
+
+    def __init__(self, rate_max_rad_s: float, accel_max_rad_s2: float, dt: float, k_1_s: float = K_LINEAR_1_S):
+        for name, v in (("rate_max_rad_s", rate_max_rad_s), ("accel_max_rad_s2", accel_max_rad_s2), ("dt", dt),
+                        ("k_1_s", k_1_s)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"YawShaper {name} must be finite and > 0, got {v!r}")
+        self.rate_max, self.accel_max, self.dt, self.k = rate_max_rad_s, accel_max_rad_s2, dt, k_1_s
+        self.r = self.v = 0.0
+        self._cmd = None
+
+    def reset(self, r, v=0.0):
+        self.r, self.v = float(r), max(-self.rate_max, min(self.rate_max, float(v)))
+        self._cmd = None
+
+    def step(self, command):
+        r, v, dt, am = self.r, self.v, self.dt, self.accel_max
+        e = wrap_angle(command - r)
+        # a command that moves (a path's heading) is fed forward at its own rate; a jump (a step) is not
+        prev, self._cmd = self._cmd, command
+        ff = 0.0 if prev is None else wrap_angle(command - prev) / dt
+        if abs(ff) > self.rate_max:
+            ff = 0.0
+        # the speed that still stops on the target, one step ahead (the semi-implicit update below moves r by the
+        # new speed), within the rate limit
+        want = ff + sqrt_speed(e - (v - ff) * dt, am, self.k)
+        want = max(-self.rate_max, min(self.rate_max, want))
+        a = (want - v) / dt
+        a = am if a > am else -am if a < -am else a
+        self.v = v + a * dt
+        self.r = r + self.v * dt
+        return r, v, a

@@ -1,0 +1,106 @@
+"""Unit tests of the shaped heading reference (quadlink/offboard/yaw.py): limits respected, the shortest way round
+through +-180 deg, time-optimal within a margin, exact derivatives, and the limits taken from the airframe and
+the autopilot's parameters."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from quadlink.core.ops import wrap_angle
+from quadlink.core.params import load_airframe
+from quadlink.offboard import yaw
+
+DT = 0.004
+
+
+def _run(shaper, start, command, t_s):
+    shaper.reset(start)
+    out = [shaper.step(command) for _ in range(int(round(t_s / DT)))]
+    return out
+
+
+@pytest.mark.parametrize("start_deg,cmd_deg", [(0, 90), (0, -135), (170, -170), (-179, 179), (0, 179),
+                                               (90, -90.5), (-30, 200), (45, 45)])
+def test_turns_the_shortest_way_within_its_limits_and_arrives(start_deg, cmd_deg):
+    rate, acc = math.radians(120), math.radians(108)
+    s = yaw.YawShaper(rate, acc, DT)
+    start, cmd = math.radians(start_deg), math.radians(cmd_deg)
+    out = _run(s, start, cmd, 6.0)
+    turn = wrap_angle(cmd - start)
+    travelled = out[-1][0] - start
+    assert travelled == pytest.approx(turn, abs=math.radians(0.2))        # arrived, the short way
+    assert abs(wrap_angle(out[-1][0] - cmd)) < math.radians(0.2)
+    for r, v, a in out:
+        assert abs(v) <= rate + 1e-9 and abs(a) <= acc + 1e-9
+        # never beyond the target (no overshoot of the reference), never the wrong way
+        assert -1e-9 <= (r - start) * math.copysign(1.0, turn or 1.0) <= abs(turn) + 1e-6
+
+
+def test_derivatives_are_exact():
+    """r' is the difference quotient of r and r'' that of r' (semi-implicit Euler, as the command filter)."""
+    s = yaw.YawShaper(math.radians(120), math.radians(108), DT)
+    out = _run(s, 0.0, math.radians(90), 3.0)
+    for (r0, v0, a0), (r1, v1, _) in zip(out, out[1:]):
+        assert v1 == pytest.approx(v0 + a0 * DT, abs=1e-12)
+        assert r1 == pytest.approx(r0 + v1 * DT, abs=1e-12)
+
+
+def test_close_to_the_time_optimal_turn():
+    """Bang-bang with a rate limit: a 90 deg turn at 108 deg/s^2 (peak 98.6 deg/s < 120) takes 2 sqrt(90/108)
+    = 1.83 s; the linear approach of the last few degrees costs a little more."""
+    acc = math.radians(108)
+    s = yaw.YawShaper(math.radians(120), acc, DT)
+    out = _run(s, 0.0, math.radians(90), 4.0)
+    t98 = next(i for i, o in enumerate(out) if o[0] >= math.radians(88.2)) * DT
+    t_opt = 2.0 * math.sqrt(math.radians(90) / acc)
+    assert t_opt * 0.98 < t98 < t_opt * 1.15
+    # rate-limited: a 180 deg turn at 60 deg/s cruises at the limit
+    s = yaw.YawShaper(math.radians(60), math.radians(300), DT)
+    out = _run(s, 0.0, math.radians(179), 5.0)
+    assert max(abs(o[1]) for o in out) == pytest.approx(math.radians(60), rel=1e-9)
+
+
+def test_a_moving_command_is_followed_without_a_jump():
+    """A command that itself turns (a path's heading) through +-180: the reference follows continuously."""
+    s = yaw.YawShaper(math.radians(120), math.radians(108), DT)
+    s.reset(math.radians(170))
+    prev = None
+    for k in range(1500):
+        cmd = wrap_angle(math.radians(170) + math.radians(40) * k * DT)     # 40 deg/s through 180
+        r, v, a = s.step(cmd)
+        if prev is not None:
+            assert abs(r - prev) < math.radians(120) * DT + 1e-9
+        prev = r
+    assert abs(wrap_angle(r - cmd)) < math.radians(3.0)
+    assert v == pytest.approx(math.radians(40), abs=math.radians(1.0))
+
+
+def test_sqrt_speed_is_continuous_and_stops_on_target():
+    acc, k = 2.0, 4.0
+    d = acc / k ** 2
+    assert yaw.sqrt_speed(d, acc, k) == pytest.approx(k * d)
+    assert yaw.sqrt_speed(d * (1 + 1e-9), acc, k) == pytest.approx(k * d, rel=1e-6)
+    assert yaw.sqrt_speed(-1.0, acc, k) == -yaw.sqrt_speed(1.0, acc, k)
+    # far away: the speed from which a constant deceleration acc stops at the target (minus the linear part)
+    assert yaw.sqrt_speed(10.0, acc, k) == pytest.approx(math.sqrt(2 * acc * (10.0 - d / 2)))
+
+
+def test_limits_from_the_airframe_and_the_autopilot():
+    af = load_airframe()
+    authority = 4 * af.drag_coeff_N_m_s2 * af.omega_max_rad_s ** 2 / af.izz_kg_m2       # 23.6 rad/s^2 (OS4)
+    rate, acc, _ = yaw.limits(af, {})
+    assert acc == pytest.approx(yaw.YAW_TORQUE_SHARE * authority)
+    assert rate == pytest.approx(yaw.RATE_MAX_RAD_S)
+    rate, acc, src = yaw.limits(af, {"MC_YAWRATE_MAX": 45.0})
+    assert rate == pytest.approx(math.radians(45.0)) and src["rate"] == "MC_YAWRATE_MAX"
+    rate, acc, src = yaw.limits(af, {"ATC_RATE_Y_MAX": 0.0, "ATC_ACCEL_Y_MAX": 5000.0})   # 0 = no rate limit
+    assert rate == pytest.approx(yaw.RATE_MAX_RAD_S)
+    assert acc == pytest.approx(math.radians(50.0)) and src["accel"] == "ATC_ACCEL_Y_MAX"
+    assert yaw.param_names("px4") == ("MC_YAWRATE_MAX",) and yaw.param_names("other") == ()
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan])
+def test_refuses_bad_limits(bad):
+    with pytest.raises(ValueError, match="rate_max_rad_s"):
+        yaw.YawShaper(bad, 1.0, DT)
