@@ -32,7 +32,7 @@ from quadlink.cli.main import CliError
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import Gains, load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
-from quadlink.studies.tuning import OBJECTIVES, TuneSet, _value, cem, gains_of, gains_toml, space_for
+from quadlink.studies.tuning import OBJECTIVES, POPULATION_QUANTILE, TuneSet, _value, cem, gains_of, gains_toml, space_for
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.control.registry import SELECTABLE, flown_gains
 from quadlink.cli.montecarlo import parse_float, parse_int, parse_vary, parse_wind, run_sweep
@@ -49,6 +49,8 @@ def add_parser(subparsers) -> None:
                    help="population (default: max(nominal settling/bound / 1.3, the set's settling / nominal bound "
                         "/ 1.6), the issue's goals) | settling (worst settling/own bound over the set) | "
                         "nominal-settling (vehicle 0 only)")
+    p.add_argument("--quantile", default=None, metavar="Q",
+                   help="objective population: the set's quantile of settling / nominal bound (default 0.9)")
     p.add_argument("--max-overshoot", default="1", metavar="PCT", help="overshoot bound [%%] (default 1)")
     p.add_argument("--max-overshoot-set", default=None, metavar="PCT",
                    help="overshoot bound [%%] for the perturbed vehicles of the set (default: --max-overshoot)")
@@ -146,6 +148,9 @@ def run(args) -> int:
     vruns = parse_int("--validate-runs", args.validate_runs, 0)
     seed = parse_int("--seed", args.seed, 0)
     sigma0 = parse_float("--sigma", args.sigma, 0.0, strict=True)
+    quantile = POPULATION_QUANTILE if args.quantile is None else parse_float("--quantile", args.quantile, 0.0)
+    if not 0.0 < quantile <= 1.0:
+        raise CliError(f"--quantile {args.quantile!r}: must be in (0, 1]")
     duration = parse_float("--duration", args.duration, 0.0, strict=True)
     if duration <= 1.0:
         raise CliError(f"--duration {args.duration!r}: must be > 1 s (a run converges only if settled 1 s before the end)")
@@ -186,7 +191,7 @@ def run(args) -> int:
         with bar:
             best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
                        duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0,
-                       max_overshoot_set_pct=max_os_set, space=space)
+                       max_overshoot_set_pct=max_os_set, space=space, quantile=quantile)
         tuned = gains_of(start, best["theta"], space)
         t_search = time.perf_counter() - t0
         vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
@@ -229,13 +234,15 @@ def run(args) -> int:
                 f"overshoot p95 {_fmt(v[a]['overshoot_p95_pct'])} max {_fmt(v[a]['overshoot_max_pct'])} %"
                 for a in AXES) + f"; diverged {v['diverged']}")
     out.mkdir(parents=True, exist_ok=True)
-    header = (f"Tuned by `quadlink tune` (objective {args.objective}, max overshoot {max_os:g} %, {m} vehicles, "
+    header = (f"Tuned by `quadlink tune` (objective {args.objective}, quantile {quantile:g}, "
+              f"max overshoot {max_os:g} %, {m} vehicles, "
               f"vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s, seed {seed}).\n"
               f"Nominal settling / bang-bang bound: " + ", ".join(
                   f"{a} {_fmt(ratios[a]['tuned'])}" for a in AXES) + "\n"
               f"Use: quadlink simulate --gains {out / 'gains.toml'}")
     (out / "gains.toml").write_text(gains_toml(tuned, header))
-    report = {"objective": args.objective, "max_overshoot_pct": max_os, "max_overshoot_set_pct": max_os_set, "tuning_set_vehicles": m,
+    report = {"objective": args.objective, "quantile": quantile,
+              "max_overshoot_pct": max_os, "max_overshoot_set_pct": max_os_set, "tuning_set_vehicles": m,
               "population": pop, "generations": gens, "seed": seed, "sigma0": sigma0, "vary": dict(sc.vary),
               "wind_mean_m_s": mean, "wind_gust_m_s": gust, "drag_N_s_m": sc.drag, "switch": args.switch,
               "search_wall_s": t_search, "vehicle_steps": best["vehicle_steps"],

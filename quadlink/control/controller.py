@@ -171,6 +171,14 @@ class SMCController:
                                 self._envelope(gz + shz.a_max, f_max))
             z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
             a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
+            k_lag = g.z_lag_priority_1_s
+            if not (isinstance(k_lag, float) and k_lag == 0.0):
+                # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the
+                # vertical specific force the z feedback needs to catch up, fz_r - k s8 (last tick's s8 < 0:
+                # below / behind the reference) -- never more than at fz_r, and never less than the braking
+                # curve counted on (a_brake), so the x/y reference keeps its no-overshoot plan
+                lag = ops.maximum(self._envelope(fz_r - k_lag * self.s[3], f_max) - reserve, 0.1)
+                budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(a_brake, budget))
         elif ops is SCALAR:                      # same values as the ops path below, fewer calls
             budget = self._envelope_float(fz_r)
             a_brake = self.budget_worst if (abs(shz.v) > 1e-3 or abs(tz - shz.r) > 1e-3) else budget

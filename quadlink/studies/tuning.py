@@ -67,6 +67,7 @@ OBSERVER_SPACE = (
     ("reserve_z", ("reserve_z_m_s2",), 0.01, 5.0),
     ("reserve_z_fraction", ("reserve_z_fraction",), 0.01, 0.5),
     ("reserve_disturbance", ("reserve_disturbance_fraction",), 0.1, 2.0),
+    ("z_lag_priority", ("z_lag_priority_1_s",), 0.05, 20.0),
 )
 INTEGRAL_SPACE = (
     ("k_integral_z", ("k_integral_z_1_s",), 0.2, 20.0),
@@ -184,13 +185,13 @@ NOMINAL_GOAL, POPULATION_GOAL, POPULATION_QUANTILE = 1.3, 1.6, 0.9
 
 
 def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
-          max_overshoot_set_pct: float | None = None) -> tuple:
+          max_overshoot_set_pct: float | None = None, quantile: float = POPULATION_QUANTILE) -> tuple:
     """(score (P,), feasible (P,), objective value (P,), nominal ratios (P, 3)) -- see the module docstring.
 
     objective "settling": worst settling/bound over every vehicle and axis of the set;
     "nominal-settling": worst axis of vehicle 0 (nominal, calm) only -- the set then only constrains.
     max_overshoot_set_pct (default: max_overshoot_pct) bounds the overshoot of vehicles 1.. (perturbed, in
-    wind); vehicle 0 always has max_overshoot_pct."""
+    wind); vehicle 0 always has max_overshoot_pct. quantile: the set's quantile objective "population" takes."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     ratio = ev["settling"] / bounds[None, :, :]
@@ -199,7 +200,7 @@ def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str
         # 1.6x the nominal bound at all, and a max would tune the gains for them alone
         pop = ev["settling"][:, 1:, :] / bounds[None, :1, :]
         pop = np.where(np.isfinite(pop), pop, np.inf)
-        q = np.quantile(pop, POPULATION_QUANTILE, axis=1, method="higher")[:, None, :] if pop.shape[1] else \
+        q = np.quantile(pop, quantile, axis=1, method="higher")[:, None, :] if pop.shape[1] else \
             np.zeros_like(ratio[:, :1, :])
         r = np.concatenate([ratio[:, :1, :] / NOMINAL_GOAL, q / POPULATION_GOAL], axis=1)
     else:
@@ -232,7 +233,7 @@ def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float, spa
 def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generations: int = 15,
         max_overshoot_pct: float = 1.0, duration_s: float = 8.0, seed: int = 0, sigma0: float = 0.6,
         elite_frac: float = 0.25, on_generation=None, objective: str = "settling",
-        max_overshoot_set_pct: float | None = None, space=SPACE) -> dict:
+        max_overshoot_set_pct: float | None = None, space=SPACE, quantile: float = POPULATION_QUANTILE) -> dict:
     """Cross-entropy search from `start`; returns the best candidate with its per-vehicle results."""
     rng = np.random.default_rng([seed, 0x7E5E])
     bounds = tset.bounds()
@@ -249,7 +250,7 @@ def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generati
         cand = np.clip(cand, lo, hi)
         ev = evaluate(executor, tset, cand, duration_s, space)
         steps += ev["vehicle_steps"]
-        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective, max_overshoot_set_pct)
+        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective, max_overshoot_set_pct, quantile)
         order = np.argsort(s, kind="stable")
         i0 = int(order[0])
         if s[i0] < best["score"]:
