@@ -25,10 +25,12 @@ import random
 from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
 from quadlink.core.frames import paper_from_ned
 from quadlink.core.mixer import mix
-from quadlink.core.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_step
+from quadlink.core.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_steps
 from quadlink.core.params import Airframe
 
 FORCE_EPS = 1e-6
+_CALM = (0.0, 0.0, 0.0)
+_PI = math.pi
 MAX_RATE = 200.0            # rad/s: beyond this the vehicle is considered destroyed
 MAX_POS = 100_000.0         # m
 
@@ -131,29 +133,33 @@ class Physics:
     def step(self) -> None:
         """Advance one physics step."""
         h = self.step_s
-        if self.inner is not None and self.inner.active:
-            self.set_rotor_command_speeds(self.inner.step(self))
-        if self._lag < 1.0:
-            lag = self._lag
-            self.w = [a + lag * (b - a) for a, b in zip(self.w, self.w_cmd)]
+        inner = self.inner
+        if inner is not None and inner.active:
+            self.set_rotor_command_speeds(inner.step(self))
+        lag = self._lag
+        if lag < 1.0:
+            (a0, a1, a2, a3), (b0, b1, b2, b3) = self.w, self.w_cmd
+            self.w = w = [a0 + lag * (b0 - a0), a1 + lag * (b1 - a1), a2 + lag * (b2 - a2), a3 + lag * (b3 - a3)]
         else:
-            self.w = list(self.w_cmd)
+            self.w = w = list(self.w_cmd)
         x0 = self.x
         vx0, vy0, vz0 = x0[VX], x0[VY], x0[VZ]
-        wind = self._wind_paper() if (self.gust_std > 0.0 or self.wind_ned != (0.0, 0.0, 0.0)) else (0.0, 0.0, 0.0)
-        x = rk4_step(self.t, x0, self.w, self.c, h, wind)
+        wind = self._wind_paper() if (self.gust_std > 0.0 or self.wind_ned != _CALM) else _CALM
+        x = rk4_steps(self.t, x0, w, self.c, h, 1, wind)
         self.t += h
-        if not (abs(x[P]) < MAX_RATE and abs(x[Q]) < MAX_RATE and abs(x[R]) < MAX_RATE
-                and abs(x[Z]) < MAX_POS and abs(x[X]) < MAX_POS and abs(x[Y]) < MAX_POS):
+        if not (-MAX_RATE < x[P] < MAX_RATE and -MAX_RATE < x[Q] < MAX_RATE and -MAX_RATE < x[R] < MAX_RATE
+                and -MAX_POS < x[Z] < MAX_POS and -MAX_POS < x[X] < MAX_POS and -MAX_POS < x[Y] < MAX_POS):
             # tumbling out of any sense (also catches NaN: comparisons are False): the model is outside its
             # validity; the vehicle reports a crash and is put back on the ground where it was
             self.crashed = True
             self.reset_on_ground(x0[X], x0[Y], x0[PSI])
             return
-        for i in (PHI, THETA, PSI):     # keep Euler angles in (-pi, pi]; the model uses them via sin/cos only
-            a = x[i]
-            if a > math.pi or a <= -math.pi:
-                x[i] = math.atan2(math.sin(a), math.cos(a))
+        # keep Euler angles in (-pi, pi]; the model uses them via sin/cos only
+        if not (-_PI < x[PHI] <= _PI and -_PI < x[THETA] <= _PI and -_PI < x[PSI] <= _PI):
+            for i in (PHI, THETA, PSI):
+                a = x[i]
+                if a > _PI or a <= -_PI:
+                    x[i] = math.atan2(math.sin(a), math.cos(a))
         # ground contact
         if x[Z] <= 0.0:
             x[Z] = 0.0

@@ -40,6 +40,7 @@ class Streams:
         self.defaults_hz = dict(PX4_ONBOARD_HZ if defaults_hz is None else defaults_hz)
         self.interval_us = {n: self._default_us(n) for n in STREAMABLE}
         self.next_us = {n: 0 for n in STREAMABLE}
+        self._quiet_until: dict = {}       # skip tuple -> no stream due before this time (due(); reset on change)
 
     def _default_us(self, name: str) -> int:
         hz = self.defaults_hz.get(name, 0.0)
@@ -51,18 +52,30 @@ class Streams:
             interval_us = self._default_us(name)
         self.interval_us[name] = interval_us
         self.next_us[name] = now_us
+        self._quiet_until.clear()
 
     def get_interval(self, name: str) -> int:
         return self.interval_us.get(name, -1)
 
     def due(self, now_us: int, skip=()):
+        quiet = self._quiet_until
+        key = skip if type(skip) is tuple else tuple(skip)
+        if now_us < quiet.get(key, -1):
+            return []                      # nothing due before then (most lockstep steps)
         out = []
         nxt = self.next_us
+        first = None                       # the earliest next time among the streams not skipped
         for name, iv in self.interval_us.items():
             if iv <= 0 or name in skip:
                 continue
-            if now_us >= nxt.get(name, 0):
+            t = nxt.get(name, 0)
+            if now_us >= t:
                 out.append(name)
-                n = nxt.get(name, 0) + iv
-                nxt[name] = n if n > now_us else now_us + iv
+                n = t + iv
+                nxt[name] = t = n if n > now_us else now_us + iv
+            if first is None or t < first:
+                first = t
+        if len(quiet) > 8:
+            quiet.clear()
+        quiet[key] = now_us + 1 if first is None else first
         return out

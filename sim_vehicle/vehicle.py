@@ -346,9 +346,11 @@ class Vehicle:
             busy = False
             for ln in self.links:
                 msgs = ln.poll(0.0, POLL_CHUNK)
-                if ln.stats.rx_datagrams != self._rx_seen.get(id(ln)):
-                    self._rx_seen[id(ln)] = ln.stats.rx_datagrams
-                    busy = True
+                n = ln.stats.rx_datagrams
+                k = n - self._rx_seen.get(id(ln), 0)
+                if k >= POLL_CHUNK or (k and not ln.is_udp):
+                    busy = True          # more may be queued (a UDP poll short of a full chunk drained the socket)
+                self._rx_seen[id(ln)] = n
                 for m in msgs:
                     if tlog is not None:
                         ln.log_rx(m)     # logged as handled, so lockstep logs don't depend on batching

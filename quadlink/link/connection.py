@@ -395,6 +395,11 @@ class MavConnection:
         return sum(len(q) for q in self._txq.values())
 
     # ------------------------------------------------------------------ receive
+    @property
+    def is_udp(self) -> bool:
+        """A datagram link (udpin / udpout): poll() reads until the socket is empty or the chunk is full."""
+        return self.endpoint.kind in ("udpin", "udpout")
+
     def fileno(self) -> int:
         s = self._listen if self._listen is not None else self._sock
         return s.fileno() if s is not None else -1
