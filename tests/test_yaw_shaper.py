@@ -104,3 +104,32 @@ def test_limits_from_the_airframe_and_the_autopilot():
 def test_refuses_bad_limits(bad):
     with pytest.raises(ValueError, match="rate_max_rad_s"):
         yaw.YawShaper(bad, 1.0, DT)
+
+
+class _Filt:
+    def __init__(self, r, v):
+        self.r, self.v = r, v
+
+
+class _Ctl:
+    def __init__(self, phi, theta, p=0.0, q=0.0):
+        self.filt_phi, self.filt_theta = _Filt(phi, p), _Filt(theta, q)
+
+
+@pytest.mark.parametrize("psi0_deg,psi1_deg", [(0, 30), (179, -179), (-170, 160), (45, 45)])
+def test_tilt_filters_follow_the_heading(psi0_deg, psi1_deg):
+    """A world-fixed thrust direction stays world-fixed in the filters when the heading turns: their state after
+    follow_heading is the tilt the same direction has in the new heading (loop.tilt_for_heading, exact, agrees to
+    second order at 3 deg of tilt), turned the short way through +-180."""
+    from quadlink.offboard.loop import tilt_for_heading
+    phi, theta = math.radians(2.0), math.radians(-2.5)
+    ctl = _Ctl(phi, theta, 0.1, -0.2)
+    psi0, psi1 = math.radians(psi0_deg), math.radians(psi1_deg)
+    yaw.follow_heading(ctl, psi0)                     # first call: remembers the heading only
+    assert (ctl.filt_phi.r, ctl.filt_theta.r) == (phi, theta)
+    yaw.follow_heading(ctl, psi1)
+    want = tilt_for_heading(phi, theta, wrap_angle(psi0 - psi1))
+    assert ctl.filt_phi.r == pytest.approx(want[0], abs=2e-4)
+    assert ctl.filt_theta.r == pytest.approx(want[1], abs=2e-4)
+    # the rates turn with the same rotation (length kept)
+    assert math.hypot(ctl.filt_phi.v, ctl.filt_theta.v) == pytest.approx(math.hypot(0.1, -0.2))

@@ -16,6 +16,7 @@ from quadlink.core.state import VehicleState
 from quadlink.sim.monitor import EXIT_INTERRUPTED
 from quadlink.core.model import PSI, VZ, Z
 from quadlink.offboard.safety import FlightAbort
+from quadlink.offboard.yaw import follow_heading
 
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
@@ -354,6 +355,8 @@ class EventLoop:
         else:
             if self.freeze is not None and ref is None:      # setpoints safe to hold through a freeze
                 self.freeze.apply(ctl)
+            if hasattr(ctl, "filt_phi"):                     # the tilt filters turn with the heading (yaw.py)
+                follow_heading(ctl, st[PSI])
             phi_d, th_d, psi_d, u1 = ctl.update_position(st)
             u = ctl.update_attitude(st, 0.0, phi_d, th_d, psi_d, u1)   # the filter + eq (25) rates
             w = mix(u[0], u[1], u[2], u[3], self.coeffs)

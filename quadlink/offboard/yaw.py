@@ -110,3 +110,23 @@ class YawShaper:
         self.v = v + a * dt
         self.r = r + self.v * dt
         return r, v, a
+
+
+def follow_heading(ctl, psi_rad: float) -> None:
+    """Keep the controller's roll/pitch command filters (ctl.filt_phi, ctl.filt_theta) in the frame of the measured
+    heading. The position loop expresses its tilt in the heading it measures each tick; while the heading turns,
+    the filters' state (a tilt and its rate, in the heading frame of earlier ticks) is stale: a world-fixed
+    thrust direction then shows up as a ramp the filter lags (wrong direction) and as a filter rate (which the
+    rates output would add to its own heading-turn term). When the heading has turned by d since the last call,
+    the state is turned by -d: the heading-frame tilt vector (theta, -phi) rotated, small-angle like the filters."""
+    prev = getattr(ctl, "_filter_heading_rad", None)
+    ctl._filter_heading_rad = psi_rad
+    if prev is None:
+        return
+    d = wrap_angle(psi_rad - prev)
+    if d == 0.0:
+        return
+    c, s = math.cos(d), math.sin(d)
+    fp, ft = ctl.filt_phi, ctl.filt_theta
+    fp.r, ft.r = s * ft.r + c * fp.r, c * ft.r - s * fp.r
+    fp.v, ft.v = s * ft.v + c * fp.v, c * ft.v - s * fp.v
