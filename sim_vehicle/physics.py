@@ -25,7 +25,8 @@ import random
 from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
 from quadlink.core.frames import paper_from_ned
 from quadlink.core.mixer import mix
-from quadlink.core.model import PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, coefficients, hover_state, rk4_steps
+from quadlink.core.model import (PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, accel_of, coefficients, hover_state,
+                                 rk4_steps_with)
 from quadlink.core.params import Airframe
 
 FORCE_EPS = 1e-6
@@ -59,6 +60,8 @@ class Physics:
         self.crashed = False                # set by step() when the state left the model's domain
         self.inner = None                   # sim_vehicle.inner.InnerLoop when an autopilot inner loop is attached
         self.history = None                 # deque of (t_us, x, accel) per step, kept for sim_vehicle.estimator
+        self._accel_key = (None, None, None)  # (w, wind, coefficients) the cached eq (21) rows were built for
+        self._accel = None
         self.set_airframe(airframe)
 
     def attach_inner(self, inner) -> None:
@@ -145,7 +148,14 @@ class Physics:
         x0 = self.x
         vx0, vy0, vz0 = x0[VX], x0[VY], x0[VZ]
         wind = self._wind_paper() if (self.gust_std > 0.0 or self.wind_ned != _CALM) else _CALM
-        x = rk4_steps(self.t, x0, w, self.c, h, 1, wind)
+        c = self.c
+        key = self._accel_key
+        if w != key[0] or wind != key[1] or c is not key[2]:
+            # eqs (19)-(20) for these rotor speeds: built once while they are held (ideal motors, a control
+            # period of physics steps), as rk4_steps builds them once for its n steps
+            self._accel = accel_of(w, c, wind)
+            self._accel_key = (list(w), wind, c)           # a copy: the key must not change with w
+        x = rk4_steps_with(x0, self._accel, h, 1)
         self.t += h
         if not (-MAX_RATE < x[P] < MAX_RATE and -MAX_RATE < x[Q] < MAX_RATE and -MAX_RATE < x[R] < MAX_RATE
                 and -MAX_POS < x[Z] < MAX_POS and -MAX_POS < x[X] < MAX_POS and -MAX_POS < x[Y] < MAX_POS):

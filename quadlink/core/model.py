@@ -129,7 +129,17 @@ def rk4_steps(t, x, w, c: Coefficients, h, n: int, wind=(0.0, 0.0, 0.0), trig=ma
     Same arithmetic as the textbook RK4 over derivative() (rk4_step_reference; tests/test_model.py checks
     they agree), arranged for speed: eqs (19)-(20) and the coefficients are evaluated once for all n steps,
     and the stages carry only what they need, because the kinematic rows of eq (21) are x_(2i-1)' = x_(2i)."""
-    accel = _eq21(c, rotor_inputs(w, c), wind, trig)
+    return rk4_steps_with(x, _eq21(c, rotor_inputs(w, c), wind, trig), h, n)
+
+
+def accel_of(w, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
+    """The dynamic rows of eq (21) for rotor speeds w held: the `accel` rk4_steps_with integrates (a caller that
+    holds w over several calls builds it once)."""
+    return _eq21(c, rotor_inputs(w, c), wind, trig)
+
+
+def rk4_steps_with(x, accel, h, n: int = 1):
+    """rk4_steps with the rotor inputs already in `accel` (accel_of): the same arithmetic."""
     hh = 0.5 * h
     h6 = h / 6.0
     for _ in range(n):

@@ -32,7 +32,8 @@ HOT_MESSAGES = ("ATTITUDE", "LOCAL_POSITION_NED", "ACTUATOR_OUTPUT_STATUS", "ATT
                 "SYS_STATUS", "EXTENDED_SYS_STATE", "GPS_RAW_INT", "TIMESYNC", "HEARTBEAT",
                 "SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET", "SET_POSITION_TARGET_LOCAL_NED")
 
-_HEADER = struct.Struct("<BBBBBBBHB")
+_HEADER9 = struct.Struct("<BBBBBBHB")    # a MAVLink 2 header after the magic byte
+_MAGIC = bytes((mavlink.PROTOCOL_MARKER_V2,))
 _CRC = struct.Struct("<H")
 _V2 = mavlink.PROTOCOL_MARKER_V2
 _Header = mavlink.MAVLink_header
@@ -113,10 +114,9 @@ class Codec:
     def _frame(self, p: bytes, seq: int, src_system: int, src_component: int) -> bytes:
         q = p.rstrip(b"\x00") or p[:1]            # MAVLink 2 truncates trailing zero bytes (at least one stays)
         mid = self.msg_id
-        head = _HEADER.pack(_V2, len(q), 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16)
-        body = head + q
-        crc = mcrf4xx(self._cextra, mcrf4xx(memoryview(body)[1:]))
-        return body + _CRC.pack(crc)
+        head = _HEADER9.pack(len(q), 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16)
+        crc = mcrf4xx(self._cextra, mcrf4xx(q, mcrf4xx(head)))   # CRC over header (without the magic) + payload
+        return _MAGIC + head + q + _CRC.pack(crc)
 
     def decode(self, frame: bytearray):
         """An unsigned MAVLink 2 frame (whole, incompat_flags 0) of this message, as MAVLink.decode returns it."""

@@ -97,6 +97,7 @@ class MavConnection:
         self._tlog_rx = self._tlog if tlog_rx else None
         self._closed = False
         ep = self.endpoint
+        self._dgram = ep.kind in ("udpin", "udpout")
         try:
             if ep.kind in ("udpin", "udpout"):
                 self._open_udp(ep, rcvbuf_bytes)
@@ -271,7 +272,13 @@ class MavConnection:
             self.send(cls(*args))
             return
         buf = c.pack_args(args, mav.seq, mav.srcSystem, mav.srcComponent)
-        self.write(buf)
+        b = self._batch
+        if (b is not None and self._tlog is None and self._dgram and not self._closed
+                and len(b) + len(buf) <= BATCH_MAX_BYTES):
+            b += buf                              # write()'s batch path, for the per-step frame (unchanged)
+            self._batch_n += 1
+        else:
+            self.write(buf)
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
@@ -398,7 +405,7 @@ class MavConnection:
     @property
     def is_udp(self) -> bool:
         """A datagram link (udpin / udpout): poll() reads until the socket is empty or the chunk is full."""
-        return self.endpoint.kind in ("udpin", "udpout")
+        return self._dgram
 
     def fileno(self) -> int:
         s = self._listen if self._listen is not None else self._sock
