@@ -10,7 +10,9 @@ table (and optionally JSON). Nothing is asserted here; tests/test_fly_matrix.py 
 Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair),
 stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts).
 Steps: NED N,E,D[@YAW_DEG]. Pass criteria (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis,
-settling <= --max-settling-ratio x offline, exit 0 (landed, disarmed); stalls: within 1 m of the target path.
+settling <= --max-settling-ratio x offline, exit 0 (landed, disarmed); stalls: within 1 m of the target path
+(the path the same case flies without the freeze: its lockstep flight; "vs offline m" is the distance to the
+offline trajectory, for reference). Several freeze moments: --conditions stall:0.6@0.2,stall:0.6@0.5,stall:0.6@0.8.
 """
 from __future__ import annotations
 
@@ -32,13 +34,15 @@ def _fmt(v, f="{:.2f}"):
 
 
 def table(rows) -> str:
-    out = ["| case | ok | x os % | x ts/off | y os % | y ts/off | z os % | z ts/off | flips/s | path dev m | note |",
-           "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    out = ["| case | ok | x os % | x ts/off | y os % | y ts/off | z os % | z ts/off | flips/s | path dev m | "
+           "vs offline m | note |",
+           "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         cells = [r["case"], "yes" if r["ok"] else "NO"]
         for a in "xyz":
             cells += [_fmt(r.get(f"{a}_os")), _fmt(r.get(f"{a}_ratio"))]
-        cells += [_fmt(r.get("flips"), "{:.1f}"), _fmt(r.get("path_dev_m")), "; ".join(r["failures"])[:90]]
+        cells += [_fmt(r.get("flips"), "{:.1f}"), _fmt(r.get("path_dev_m")), _fmt(r.get("path_dev_offline_m")),
+                  "; ".join(r["failures"])[:90]]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 

@@ -10,8 +10,11 @@ Conditions
                 after the step starts, then SIGCONT
 Judgement (`judge`)
     overshoot <= 5 % on every axis that moves (|step| >= 0.5 m), settling <= ratio x the offline settling of the
-    same step (axes that move), exit 0 (landed and disarmed), and for stalls: every flown point after the
-    stall within 1 m of the target path (the offline trajectory of the same step, as a curve).
+    same step (axes that move), exit 0 (landed and disarmed), and for stalls: every flown point from the step
+    start to the end within 1 m of the target path, the path the same case flies *without* the freeze (its
+    lockstep nominal flight, as a curve; flown once per case and cached). The distance to the offline
+    trajectory is reported too (`path_dev_offline_m`), but it is no freeze figure: undisturbed flights through
+    an autopilot's inner loop already differ from the offline curve by up to ~1.1 m (ArduPilot, 10 m step).
 """
 from __future__ import annotations
 
@@ -39,8 +42,16 @@ FAST_LAND = {"px4": ("--param", "MPC_LAND_SPEED=3", "--param", "COM_DISARM_LAND=
              "ardupilot": ("--param", "LAND_SPEED=300")}
 
 
+def start_height(text: str) -> float:
+    """'STEP^H': the step starts H m above the take-off point (a descent when D > 0); 0 without ^."""
+    _, _, h = text.partition("^")
+    return float(h) if h else 0.0
+
+
 def parse_step(text: str):
-    """'N,E,D' or 'N,E,D@YAWDEG' (NED, yaw clockwise from North) -> ((n, e, d), yaw_deg | None)."""
+    """'N,E,D' or 'N,E,D@YAWDEG' (NED, yaw clockwise from North) -> ((n, e, d), yaw_deg | None); a '^H' suffix
+    (the step starts H m up: fly climbs there first, then flies the step; see start_height) is ignored here."""
+    text = text.partition("^")[0]
     if text in STEPS_NED:
         return STEPS_NED[text]
     pos, _, yaw = text.partition("@")
@@ -70,7 +81,8 @@ class Outcome:
     rc: int | None
     metrics: dict = field(default_factory=dict)
     offline: dict = field(default_factory=dict)
-    path_dev_m: float | None = None
+    path_dev_m: float | None = None            # stalls: from the undisturbed flight's path
+    path_dev_offline_m: float | None = None    # stalls: from the offline trajectory
     wall_s: float = 0.0
     failures: list = field(default_factory=list)
     log_tail: str = ""
@@ -146,11 +158,22 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     py = sys.executable
     vargv = [py, "-m", "sim_vehicle", "--autopilot", case.autopilot, "--quiet", *FAST_LAND[case.autopilot],
              *case.vehicle_args]
-    fargv = [py, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned",
-             "--target", *(f"{v:g}" for v in ned), "--output", case.output, "--hold", "2", "--out", str(out_dir),
-             *case.fly_args]
-    if yaw is not None:
-        fargv += ["--yaw", f"{yaw:g}"]
+    h = start_height(case.step)
+    if h > 0:
+        # a step from altitude (e.g. a descent): climb to h, hold 1.5 s, then the step (the judged leg)
+        wps = out_dir / "waypoints.csv"
+        if yaw is None:
+            wps.write_text("north_m,east_m,down_m,hold_s\n" f"0,0,{-h:g},1.5\n"
+                           f"{ned[0]:g},{ned[1]:g},{ned[2] - h:g},2\n")
+        else:
+            wps.write_text("north_m,east_m,down_m,yaw_deg,hold_s\n" f"0,0,{-h:g},0,1.5\n"
+                           f"{ned[0]:g},{ned[1]:g},{ned[2] - h:g},{yaw:g},2\n")
+        where = ["--waypoints", str(wps)]
+    else:
+        where = ["--target", *(f"{v:g}" for v in ned), "--hold", "2"] + (["--yaw", f"{yaw:g}"] if yaw is not None
+                                                                           else [])
+    fargv = [py, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned", *where,
+             "--output", case.output, "--out", str(out_dir), *case.fly_args]
     for name, value in outputs.thrust_setup_params(case.output, autopilots.by_name(case.autopilot)):
         fargv += ["--param", f"{name}={value:g}"]             # what makes thrust mean thrust (ArduPilot)
     if lockstep:
@@ -192,9 +215,36 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     except (OSError, ValueError):
         o.metrics = {}
     o.log_tail = "\n".join(err_path.read_text(errors="replace").splitlines()[-8:]) if err_path.exists() else ""
+    if lockstep and o.rc == 0:
+        pts = _flown_path(out_dir)
+        if pts is not None:
+            _NOMINAL_PATHS[_path_key(case)] = pts
     if stall is not None:
-        o.path_dev_m = _stall_deviation(out_dir, case, stall)
+        pts = _flown_path(out_dir)
+        if pts is not None:
+            _, traj = offline(case.step)
+            o.path_dev_offline_m = path_deviation(pts, traj - traj[0])
+            ref = nominal_path(case, out_dir / "undisturbed", timeout_s)
+            if ref is not None:
+                o.path_dev_m = path_deviation(pts, ref)
     return o
+
+
+_NOMINAL_PATHS: dict = {}
+
+
+def _path_key(case: Case):
+    return (case.autopilot, case.output, case.step, case.vehicle_args, case.fly_args)
+
+
+def nominal_path(case: Case, out_dir: Path, timeout_s: float = 180.0):
+    """The (n, 3) path (relative to the step start) the case flies without a freeze: its lockstep nominal
+    flight (cached; flown here if the matrix did not fly it already)."""
+    key = _path_key(case)
+    if key not in _NOMINAL_PATHS:
+        run_case(Case(case.autopilot, case.output, case.step, "nominal", case.vehicle_args, case.fly_args),
+                 out_dir, timeout_s)
+    return _NOMINAL_PATHS.get(key)
 
 
 def _stall_when_stepping(fly, err_path: Path, case: Case, stall, timeout_s: float) -> None:
@@ -204,8 +254,9 @@ def _stall_when_stepping(fly, err_path: Path, case: Case, stall, timeout_s: floa
     ts = [m[a]["settling_time_s"] for a in "xyz" if m[a].get("settling_time_s") and abs(m[a]["step"]) >= MOVING_M]
     delay = frac * (max(ts) if ts else 3.0)
     deadline = time.monotonic() + timeout_s
+    legs = 2 if start_height(case.step) > 0 else 1       # the judged step is the last leg
     while time.monotonic() < deadline and fly.poll() is None:
-        if "-> step" in err_path.read_text(errors="replace"):
+        if err_path.read_text(errors="replace").count("-> step") >= legs:
             break
         time.sleep(0.01)
     else:
@@ -217,8 +268,8 @@ def _stall_when_stepping(fly, err_path: Path, case: Case, stall, timeout_s: floa
         os.kill(fly.pid, signal.SIGCONT)
 
 
-def _stall_deviation(out_dir: Path, case: Case, stall) -> float | None:
-    """Max distance of the flown (telemetry) positions from the target path, step start to the end."""
+def _flown_path(out_dir: Path):
+    """The flown (telemetry) positions from the step start to the end of the hold, relative to the first."""
     try:
         z = np.load(out_dir / "internals.npz")
     except OSError:
@@ -229,14 +280,15 @@ def _stall_deviation(out_dir: Path, case: Case, stall) -> float | None:
         return None
     ph = log[:, cols.index("phase")]
     from quadlink.offboard.loop import PHASE_CODE
+    starts = np.flatnonzero((ph[1:] == PHASE_CODE["step"]) & (ph[:-1] != PHASE_CODE["step"])) + 1
+    if starts.size:                                      # the last leg (a step from altitude: the second)
+        t_step = max(t_step, float(log[starts[-1], 0]))
     keep = (log[:, 0] >= t_step) & np.isin(ph, [PHASE_CODE["step"], PHASE_CODE["hold"]])
     rows = log[keep]
     if rows.shape[0] == 0:
         return None
     start = rows[0, [cols.index("x"), cols.index("y"), cols.index("z")]]
-    pts = rows[:, [cols.index("x"), cols.index("y"), cols.index("z")]] - start
-    _, traj = offline(case.step)
-    return path_deviation(pts, traj - traj[0])
+    return rows[:, [cols.index("x"), cols.index("y"), cols.index("z")]] - start
 
 
 def judge(o: Outcome, *, max_overshoot_pct: float = 5.0, max_settling_ratio: float = 1.6,
@@ -281,6 +333,7 @@ def row(o: Outcome) -> dict:
         d[f"{a}_ratio"] = (ts / to) if ts and to else None
     d["flips"] = m.get("max_flips_per_s")
     d["path_dev_m"] = o.path_dev_m
+    d["path_dev_offline_m"] = o.path_dev_offline_m
     d["failures"] = o.failures
     return d
 

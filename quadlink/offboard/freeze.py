@@ -71,6 +71,7 @@ class FreezeGovernor:
         self.recovering = False
         self.n_limited = 0                              # ticks where the hold limit was below the nominal one
         self.n_recover_ticks = 0
+        self.n_rate_limited = 0                         # rates output: ticks whose toward-target rate was cut
 
     # ------------------------------------------------------------------ per tick
     def apply(self, ctl) -> None:
@@ -102,9 +103,7 @@ class FreezeGovernor:
         ex, ey = tx - sxy.rx, ty - sxy.ry
         dist = math.hypot(ex, ey)
         a0 = self.xy0
-        b = min(a0, ctl._envelope_float(ctl.c.gravity_m_s2)) if hasattr(ctl, "_envelope_float") else a0
-        if self.recovering:
-            b = min(b * self.boost, self.xy_phys)
+        b = self.xy_brake(ctl)
         if dist > 1e-6:
             v_t = (sxy.vx * ex + sxy.vy * ey) / dist
             a = accel_limit(dist, v_t, self.T, self.lag_xy_s, b, self.margin_m)
@@ -129,6 +128,19 @@ class FreezeGovernor:
             if ok_z and ok_xy:
                 self.recovering = False
 
+    def xy_brake(self, ctl) -> float:
+        """The horizontal deceleration a recovery can count on [m/s^2]: what the reference's braking curve counts
+        on (controller.update_position: the worst-case tilt room while z still moves -- braking a climb leaves
+        little thrust to tilt -- else the envelope at hover), boosted while recovering."""
+        a0 = self.xy0
+        if hasattr(ctl, "_envelope_float"):
+            sz, tz = ctl.shape_z, ctl.target[2]
+            z_moving = abs(sz.v) > 1e-3 or abs(tz - sz.r) > 1e-3
+            b = min(a0, ctl.budget_worst if z_moving else ctl._envelope_float(ctl.c.gravity_m_s2))
+        else:
+            b = a0
+        return min(b * self.boost, self.xy_phys) if self.recovering else b
+
     def recover(self, ctl, state) -> None:
         """The controller was just restarted at the measured `state` after a stall (its shapers reset there):
         make the references the feedback and the feed-forward see start *at the vehicle, on the new plan*.
@@ -143,6 +155,30 @@ class FreezeGovernor:
         _preroll(self, ctl, "z", state)
         _preroll(self, ctl, "xy", state)
 
+    def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2: float):
+        """(p, q) with the part that turns the thrust *toward the target* limited: held for the freeze, a roll or
+        pitch rate ramps the horizontal acceleration by g x rate per second. The acceleration held on average
+        over the freeze, a0 + g w T / 2 (w: the toward-target tilt rate, a0: the toward-target acceleration of
+        the measured tilt), may not exceed what accel_limit allows at the measured distance and speed; rates
+        that turn away from the target (braking) are left to rate_bound."""
+        g = 9.81
+        ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
+        dist = math.hypot(ex, ey)
+        if dist < 0.05:
+            return p, q
+        c, s = math.cos(st[4]), math.sin(st[4])
+        ux, uy = (c * ex + s * ey) / dist, (-s * ex + c * ey) / dist      # toward the target, heading frame
+        v_t = (st[9] * ex + st[11] * ey) / dist
+        a_safe = accel_limit(dist, v_t, self.T, self.lag_xy_s, b_m_s2, self.margin_m)
+        # heading frame: a_x = g tan(theta), a_y = -g tan(phi) (controller.update_position's inversion)
+        a0 = g * (math.tan(st[2]) * ux - math.tan(st[0]) * uy)
+        w = q * ux - p * uy
+        w_max = max(2.0 * (a_safe - a0) / (g * self.T), 0.0)
+        if w > w_max:
+            p, q = p + (w - w_max) * uy, q - (w - w_max) * ux
+            self.n_rate_limited += 1
+        return p, q
+
     def rate_bound(self, p: float, q: float, phi: float, theta: float):
         """(p, q) clipped so that p held for hold_s keeps |phi| <= tilt_safe, q likewise for theta."""
         T, lim = self.hold_s, self.tilt_safe
@@ -153,7 +189,8 @@ class FreezeGovernor:
 
     def as_dict(self) -> dict:
         return {"freeze_hold_s": self.hold_s, "freeze_margin_m": self.margin_m,
-                "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks}
+                "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
+                "freeze_rate_limited_ticks": self.n_rate_limited}
 
 
 def _stages(shaper):

@@ -384,8 +384,10 @@ class EventLoop:
                 pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
                       rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
                       rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
-                if self.freeze is not None:                  # a held rate must not tip the vehicle
-                    pc = self.freeze.rate_bound(pc[0], pc[1], st[0], st[2]) + (pc[2],)
+                if self.freeze is not None:                  # a held rate must not carry it off or tip it
+                    fz = self.freeze
+                    pq = fz.rate_bound_xy(pc[0], pc[1], st, ctl.target, fz.xy_brake(ctl)) if ref is None else pc
+                    pc = fz.rate_bound(pq[0], pq[1], st[0], st[2]) + (pc[2],)
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             if tm is not None:
