@@ -14,6 +14,12 @@ TEST := $(VENV)/.installed-test-$(HASH)
 # install's CPU; Python compiles what is imported on first use instead.
 # pytest-xdist workers: 2 (the machine has 2 cores; every port is picked free, so tests may run side by side)
 WORKERS ?= 2
+# Every test process imports pymavlink's generated dialect (a 2.4 MB module, ~0.5 s of CPU to compile) and our
+# sources. pip installs with --no-compile, so that Python writes each .pyc on first import: with
+# PYTHONDONTWRITEBYTECODE set in the caller's environment nothing is ever written and every one of the suite's
+# several hundred processes compiles them again (measured 0.85-0.95 s of CPU per `quadlink fly` start instead of
+# 0.30-0.35 s). The suite's processes write their .pyc (into .venv and the checkout, both git-ignored).
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: demo test check lint bench soak clean
 

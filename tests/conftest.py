@@ -14,11 +14,15 @@ guess is checked while the test runs: a `unit` test that creates a socket or sta
 from __future__ import annotations
 
 import ast
+import json
 import multiprocessing.process
+import os
+import resource
 import socket
 import subprocess
 import sys
 import threading
+import time
 import warnings
 from pathlib import Path
 
@@ -230,3 +234,62 @@ def _unit_tests_stay_in_process(request, monkeypatch):
                         refuse("started a process", multiprocessing.process.BaseProcess.start))
     yield
 
+
+
+# ---------------------------------------------------------------------------------------------- test costs
+# `pytest --test-costs FILE` appends one JSON line per test: wall seconds (setup + call + teardown) and CPU
+# seconds of the test process and of the children it reaped (every process the test started and stopped), so
+# wait-dominated tests (wall >> CPU) and CPU-heavy ones can be told apart; the end of the run prints the sums
+# and the 15 longest. docs/testing.md has the figures and the command.
+def pytest_addoption(parser):
+    parser.addoption("--test-costs", metavar="FILE", default=None,
+                     help="append per-test wall / own CPU / children CPU seconds as JSON lines to FILE")
+
+
+def _cpu_s() -> tuple:
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime, kids.ru_utime + kids.ru_stime
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    path = item.config.getoption("test_costs")
+    if not path:
+        yield
+        return
+    t0, (own0, kids0) = time.monotonic(), _cpu_s()
+    yield
+    t1, (own1, kids1) = time.monotonic(), _cpu_s()
+    kind = next((m.name for m in item.iter_markers() if m.name in _KINDS), "?")
+    row = {"test": item.nodeid, "kind": kind, "outcome": getattr(item, "_cost_outcome", "?"),
+           "wall_s": round(t1 - t0, 3), "cpu_s": round(own1 - own0, 3),
+           "children_cpu_s": round(kids1 - kids0, 3), "worker": os.environ.get("PYTEST_XDIST_WORKER", "-"),
+           "load1": round(os.getloadavg()[0], 2)}
+    with open(path, "a") as f:                  # one short write per line: workers append side by side
+        f.write(json.dumps(row) + "\n")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    rep = (yield).get_result()
+    if rep.when == "call" or not rep.passed:
+        item._cost_outcome = rep.outcome if rep.when == "call" else f"{rep.outcome} in {rep.when}"
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    path = config.getoption("test_costs")
+    if not path or os.environ.get("PYTEST_XDIST_WORKER") or not os.path.exists(path):
+        return
+    with open(path) as f:
+        rows = [json.loads(line) for line in f if line.strip()]
+    if not rows:
+        return
+    tr = terminalreporter
+    tr.section(f"test costs ({path}: {len(rows)} tests)")
+    for kind in _KINDS:
+        rs = [r for r in rows if r["kind"] == kind]
+        tr.write_line(f"{kind:8s} {len(rs):4d} tests: wall {sum(r['wall_s'] for r in rs):7.1f} s, CPU "
+                      f"{sum(r['cpu_s'] for r in rs):6.1f} s own + {sum(r['children_cpu_s'] for r in rs):6.1f} s "
+                      "children")
+    for r in sorted(rows, key=lambda r: -r["wall_s"])[:15]:
+        tr.write_line(f"{r['wall_s']:7.2f} s wall {r['cpu_s'] + r['children_cpu_s']:6.2f} s CPU  {r['test']}")

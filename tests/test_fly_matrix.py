@@ -14,6 +14,7 @@ import pytest
 from testkit import flightmatrix as fm
 
 LOCKSTEP = [("px4", "attitude", "3,-2,-4"), ("ardupilot", "attitude", "0,0,-5"), ("px4", "rates", "10,-10,-10")]
+NO_PLOTS = ("--no-plots",)      # judged on metrics.json and internals.npz; the figures cost ~1.3 s of CPU a flight
 
 
 def _fly(tmp_path, case: fm.Case, **judge_kw) -> fm.Outcome:
@@ -24,7 +25,7 @@ def _fly(tmp_path, case: fm.Case, **judge_kw) -> fm.Outcome:
 
 @pytest.mark.parametrize("autopilot,output,step", LOCKSTEP)
 def test_step_with_the_autopilots_inner_loop(tmp_path, autopilot, output, step):
-    o = _fly(tmp_path, fm.Case(autopilot, output, step))
+    o = _fly(tmp_path, fm.Case(autopilot, output, step, fly_args=NO_PLOTS))
     assert o.metrics["link"]["control_clock"] == "frames"
     assert o.metrics["link"]["inner_response"]["kind"] == autopilot
     # smooth on real motors: the switching of the loops that act flips a few times per second, not ~248
@@ -35,18 +36,18 @@ def test_freeze_of_quadlink_mid_step_ends_on_the_path(tmp_path):
     """Mid-way through the 10 m step (cruise: the held setpoint is near hover thrust). A freeze during a strong
     vertical acceleration cannot end within 1 m: the autopilot holds the last thrust for the whole freeze
     (docs/flying-real-vehicles.md §11)."""
-    o = _fly(tmp_path, fm.Case("px4", "attitude", "10,-10,-10", "stall:0.6@0.5"))
+    o = _fly(tmp_path, fm.Case("px4", "attitude", "10,-10,-10", "stall:0.6@0.5", fly_args=NO_PLOTS))
     link = o.metrics["link"]
     assert link["control_clock"] == "wall" and link["stalls"] >= 1 and link["max_stall_s"] >= 0.5
 
 
 def test_slow_telemetry_with_latency(tmp_path):
-    o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", "slow"))
+    o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", "slow", fly_args=NO_PLOTS))
     assert o.metrics["link"]["control_clock"] == "wall"
 
 
 def test_wrong_hover_throttle_still_converges_without_overshoot(tmp_path):
     """MPC_THR_HOVER overridden 20 % high: the in-flight thrust-scale estimate takes it up."""
-    o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", fly_args=("--hover-throttle", "0.597")),
+    o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", fly_args=("--hover-throttle", "0.597", *NO_PLOTS)),
              max_settling_ratio=2.0)
     assert 1.1 < o.metrics["link"]["thrust_scale_estimate"] < 1.3      # 0.597 / 0.497: 20 % more force per unit

@@ -31,7 +31,7 @@ def test_three_vehicles_fly_at_once_and_one_gcs_sees_them_all(proc, tmp_path):
         for n, tgt in targets.items():
             port = free_udp_port()
             f = proc([PYTHON, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned",
-                      "--target", *tgt, "--hold", "1", "--out", str(tmp_path / f"v{n}")],
+                      "--target", *tgt, "--hold", "1", "--out", str(tmp_path / f"v{n}"), "--no-plots"],
                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
             flights[n] = (f, LineReader(f.stderr))
             time.sleep(0.2)
