@@ -33,6 +33,15 @@ from quadlink.cli import procs
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
 
+# The suite starts several hundred Python processes, each importing pymavlink's 2.4 MB generated dialect and our
+# sources: without .pyc files that is ~0.55 s of compiling per start (0.85-0.95 s of CPU for a `quadlink fly`
+# that exits at once, 0.30-0.35 s with them). pip installs with --no-compile, so the .pyc are written on first
+# import -- unless PYTHONDONTWRITEBYTECODE is set, as it is in some shells: then they never are. The tests and
+# their children write them (into .venv and the checkout's __pycache__/, both git-ignored). The Makefile
+# unexports it for `make test` / `make check` too.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
+
 _lock = threading.Lock()
 _handed_out: set = set()
 
