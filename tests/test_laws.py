@@ -130,6 +130,7 @@ def test_batch_equals_scalar_for_every_law_with_per_vehicle_gains(law):
     gs = [G.replace(law=law, function="sat", thrust_ceiling_fraction=0.85),
           G.replace(law=law, function="sat", k_integral_z_1_s=3.0, k_twist_xy_m_s3=8.0, observer_z_rad_s=6.0,
                     thrust_ceiling_fraction=0.8, reserve_z_m_s2=1.0, z_lag_priority_1_s=2.0,
+                    xy_brake_after_z_fraction=0.5,
                     observer_xy_rad_s=9.0, observer_att_rad_s=20.0, k_switch_z_m_s2=2.0)]
     target = (6.0, -4.0, 5.0)
     res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=3.0, yaw_rad=0.3, record=True)

@@ -5,6 +5,8 @@
   T/W - 1 g and brakes at g, a descent the reverse).
 * The x/y tilt budget with the priority never exceeds the budget without it, and never drops below the braking
   acceleration the x/y reference's braking curve counted on (its no-overshoot plan).
+* The x/y braking plan while z brakes (Gains.xy_brake_after_z_fraction): the equivalent constant deceleration of
+  a stop that brakes at a1 until the vertical reference stops and at a2 afterwards, against an integration.
 * Closed loop: a heavy, weak-rotored vehicle (T/W 1.45) behind its climb -- the priority lets the z feedback
   take the thrust it needs, so the vehicle lags its vertical reference less and settles in z sooner, without
   x/y overshoot.
@@ -16,6 +18,8 @@ import pytest
 
 from quadlink.analysis import bangbang
 from quadlink.control.controller import SMCController
+from quadlink.control.reference import two_stage_braking
+from quadlink.core.ops import ARRAY
 from quadlink.core.params import load_airframe, load_gains
 from quadlink.sim.batch import Stacked, simulate_batch
 from quadlink.sim.closedloop import LOG_COLUMNS
@@ -123,3 +127,31 @@ def test_priority_off_is_bit_identical():
     b = _budgets(0.0, 0.0, state)
     assert a == b
     assert np.isfinite(a[0])
+
+
+def _stop_distance(v, t1, a1, a2, dt=1e-5):
+    """Integrate a stop from v: decelerate at a1 until t1, then at a2."""
+    x = t = 0.0
+    while v > 0.0:
+        a = a1 if t < t1 else a2
+        step = min(dt, v / a)
+        x, v, t = x + v * step - 0.5 * a * step * step, v - a * step, t + step
+    return x
+
+
+@pytest.mark.parametrize("v, t1, a1, a2", [(6.0, 0.8, 3.0, 6.5), (2.0, 1.0, 3.0, 6.5), (6.0, 0.0, 3.0, 6.5),
+                                           (8.0, 2.5, 1.2, 6.9), (5.0, 0.4, 4.0, 4.0)])
+def test_two_stage_braking_is_the_constant_deceleration_with_the_same_stopping_distance(v, t1, a1, a2):
+    """v^2 / (2 a_eq) equals the stopping distance of 'a1 for t1, then a2' (integrated), a_eq lies in [a1, a2],
+    is a1 when the stop ends before t1 and a2 when t1 = 0."""
+    a_eq = two_stage_braking(v, t1, a1, a2)
+    assert v * v / (2.0 * a_eq) == pytest.approx(_stop_distance(v, t1, a1, a2), rel=1e-4)
+    assert a1 - 1e-12 <= a_eq <= a2 + 1e-12
+    if v <= a1 * t1:
+        assert a_eq == pytest.approx(a1)
+    if t1 == 0.0:
+        assert a_eq == pytest.approx(a2)
+    arr = two_stage_braking(np.array([v, 0.0]), np.array([t1, t1]), np.array([a1, a1]), np.array([a2, a2]),
+                            ARRAY)
+    assert arr[0] == pytest.approx(a_eq, rel=1e-15)
+    assert arr[1] == pytest.approx(a1)

@@ -30,7 +30,7 @@ from quadlink.core.params import Airframe, Gains
 from quadlink.control import laws, smc
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.protocol import OUTPUT_STAGES, Reference, ThrustAttitude, ThrustRates, wrench
-from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper
+from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper, two_stage_braking
 from quadlink.core.state import StateBatch, VehicleState
 
 # The fraction of the tilt/thrust envelope the *reference* may use (the rest is left to the feedback terms),
@@ -171,6 +171,9 @@ class SMCController:
                                 self._envelope(gz + shz.a_max, f_max))
             z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
             a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
+            lam = g.xy_brake_after_z_fraction
+            if not (isinstance(lam, float) and lam == 0.0):
+                a_brake = ops.where(z_moving, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake), a_brake)
             k_lag = g.z_lag_priority_1_s
             if not (isinstance(k_lag, float) and k_lag == 0.0):
                 # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the
@@ -252,6 +255,26 @@ class SMCController:
         self.s = (s_[0], s_[1], s_[2], s8, sx, sy)
         self.sw = (w_[0], w_[1], w_[2], sw8, swx, swy)
         return phi_c, th_c, self.yaw_target, u1
+
+    def _brake_after_z(self, shz, tz, f_max, reserve, lam, a_brake):
+        """The x/y braking plan while the vertical reference brakes (docs/control.md 11.3): tilt room a1 (the
+        envelope at z's braking specific force) until the vertical reference stops, t_z from now, then
+        a1 + lam (a2 - a1) with a2 the envelope at hover; while z still accelerates, the worst case a_brake."""
+        ops, gz = self.ops, self.c.gravity_m_s2
+        ez = tz - shz.r
+        up = ez > 0.0
+        a_zb = ops.where(up, self.accel_z_down, shz.a_max)               # the vertical reference's braking
+        vz = ops.fabs(shz.v)
+        # time until the vertical reference is at rest: cruise (if any) + braking
+        t_z = vz / a_zb + ops.maximum(ops.fabs(ez) - vz * vz / (2.0 * a_zb), 0.0) / ops.maximum(vz, 0.5)
+        a_max = self.shape_xy.a_max
+        a1 = ops.minimum(ops.maximum(ops.where(up, self._envelope(gz - self.accel_z_down, f_max),
+                                               self._envelope(gz + shz.a_max, f_max)) - reserve, 0.1), a_max)
+        a2 = ops.minimum(ops.maximum(self._envelope(gz, f_max) - reserve, a1), a_max)
+        sxy = self.shape_xy
+        vh = ops.sqrt(sxy.vx * sxy.vx + sxy.vy * sxy.vy)
+        plan = two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops)
+        return ops.where(shz.a * ez > 0.0, a_brake, ops.minimum(plan, a_max))
 
     def _envelope(self, fz, f_max=None):
         """Horizontal specific force the reference may use at vertical specific force fz [m/s^2] (f_max:

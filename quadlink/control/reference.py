@@ -281,3 +281,15 @@ class CommandFilter:
         self.v = v + a * self.dt
         self.r = r + self.v * self.dt
         return r, v, a
+
+
+def two_stage_braking(v, t1, a1, a2, ops=SCALAR):
+    """Equivalent constant deceleration of a stop from speed v [m/s] that may brake at a1 for the next t1 seconds
+    and at a2 >= a1 afterwards [m/s^2]: a_eq = v^2 / (2 D) with D the stopping distance of that profile,
+        D = v^2 / (2 a1)                                        if v <= a1 t1 (stopped before t1)
+        D = v t1 - a1 t1^2 / 2 + (v - a1 t1)^2 / (2 a2)         otherwise.
+    A braking curve sqrt(2 a_eq d) therefore stops exactly at the target on that profile (the x/y reference while
+    the vertical reference brakes a climb: little thrust, so little tilt, until z stops; docs/control.md 11.3)."""
+    stop1 = a1 * t1
+    d = ops.where(v <= stop1, v * v / (2.0 * a1), v * t1 - 0.5 * a1 * t1 * t1 + (v - stop1) * (v - stop1) / (2.0 * a2))
+    return ops.where(v > 1e-6, v * v / (2.0 * ops.maximum(d, 1e-12)), a1)

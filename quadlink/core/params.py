@@ -146,6 +146,11 @@ class Gains:
     # specific force g + a_z,ref - k s8 (s8 < 0: the vehicle behind its climb), i.e. the z feedback's catch-up
     # comes before new x/y acceleration (never below the x/y braking plan); 0 = off
     z_lag_priority_1_s: float = _spec("reference", _non_negative, default=0.0)
+    # x/y braking plan while the vertical reference brakes [share]: with an observer the x/y braking curve counts on
+    # the tilt room of z's braking until z stops, then on this share of the extra room at hover (0 = the worst case
+    # over the whole vertical move, as before)
+    xy_brake_after_z_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
+                                             f"{n} must be in [0, 1], got {v!r}", default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else

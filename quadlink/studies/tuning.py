@@ -68,6 +68,7 @@ OBSERVER_SPACE = (
     ("reserve_z_fraction", ("reserve_z_fraction",), 0.01, 0.5),
     ("reserve_disturbance", ("reserve_disturbance_fraction",), 0.1, 2.0),
     ("z_lag_priority", ("z_lag_priority_1_s",), 0.05, 20.0),
+    ("xy_brake_after_z", ("xy_brake_after_z_fraction",), 0.02, 1.0),
 )
 INTEGRAL_SPACE = (
     ("k_integral_z", ("k_integral_z_1_s",), 0.2, 20.0),
