@@ -180,6 +180,46 @@ def test_parse_datagram_with_codecs_equals_pymavlink_parse():
     assert st.rx_packets == 60 and st.rx_bad == 0
 
 
+class _Log:
+    def __init__(self):
+        self.frames = []
+
+    def write(self, b):
+        self.frames.append(bytes(b))
+
+
+def test_parse_datagram_skip_decode_counts_and_logs_but_does_not_decode():
+    """skip (MavConnection.skip_decode): valid frames of those ids are counted and logged, not returned; every
+    other message, the counters and the log are as without it; a skipped id with a bad CRC is refused as before."""
+    from quadlink.offboard.telemetry import UNREAD_STREAMS
+    rng = random.Random(5)
+    ref = mavlink.MAVLink(None, 1, 1)
+    classes = _classes() + [mavlink.MAVLink_statustext_message]
+    parts = []
+    for k in range(120):
+        cls = rng.choice(classes)
+        m = ref.statustext_encode(6, b"hi") if cls is mavlink.MAVLink_statustext_message else random_message(cls, rng)
+        b = bytearray(m.pack(ref))
+        ref.seq = (ref.seq + 1) % 256
+        if k % 7 == 3:
+            b[-1] ^= 0x5A                                  # a bad CRC, skipped id or not
+        parts.append(bytes(b))
+    data = b"".join(parts)
+    skip = frozenset(UNREAD_STREAMS)
+    runs = {}
+    for name, sk in (("all", frozenset()), ("skip", skip)):
+        out, st, log = [], LinkStats(), _Log()
+        parse_datagram(new_parser(2, 1, None), data, out, st, log, ("127.0.0.1", 1), sk)
+        runs[name] = (out, st, log)
+    (oa, sa, la), (ob, sb, lb) = runs["all"], runs["skip"]
+    assert [bytes(m.get_msgbuf()) for m in oa if m._header.msgId not in skip] == [bytes(m.get_msgbuf()) for m in ob]
+    assert sb.rx_not_decoded == sum(1 for m in oa if m._header.msgId in skip) > 10
+    assert all(m._header.msgId not in skip for m in ob)
+    assert la.frames == lb.frames                          # the log holds every valid frame either way
+    da, db = sa.as_dict(), sb.as_dict()
+    assert da.pop("rx_not_decoded") == 0 and db.pop("rx_not_decoded") > 0 and da == db and sa.rx_crc_errors > 10
+
+
 def test_string_fields_have_no_fast_codec():
     with pytest.raises(ValueError, match="STATUSTEXT: string field text"):
         Codec(mavlink.MAVLink_statustext_message)

@@ -527,9 +527,13 @@ class MavConnection:
         if c is self._sock:
             self._sock = None
 
+    # message ids the owner never reads (e.g. quadlink.offboard.telemetry.UNREAD_STREAMS): on unsigned UDP links
+    # their valid frames are counted and logged but not decoded (quadlink.link.parser.parse_datagram)
+    skip_decode: frozenset = frozenset()
+
     def _parse(self, parser, data, out: list, addr, datagram: bool) -> bool:
         if datagram:
-            return parse_datagram(parser, data, out, self.stats, self._tlog_rx, addr)
+            return parse_datagram(parser, data, out, self.stats, self._tlog_rx, addr, self.skip_decode)
         return parse_into(parser, data, out, self.stats, self._tlog_rx, addr, datagram)
 
     def log_rx(self, msg) -> None:

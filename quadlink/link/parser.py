@@ -28,7 +28,7 @@ MAX_DATAGRAM_BYTES = 8192
 @dataclass
 class LinkStats:
     rx_datagrams: int = 0
-    rx_packets: int = 0          # valid messages returned by poll
+    rx_packets: int = 0          # valid messages: returned by poll, or counted in rx_not_decoded
     rx_bad: int = 0              # all rejected input below, summed
     rx_parse_errors: int = 0     # bad prefix / length / header / payload
     rx_crc_errors: int = 0
@@ -36,6 +36,7 @@ class LinkStats:
     rx_truncated: int = 0        # datagram ended inside a packet
     rx_unknown: int = 0          # valid header, message id not in the dialect
     rx_oversize: int = 0         # UDP datagram longer than MAX_DATAGRAM_BYTES, dropped unparsed
+    rx_not_decoded: int = 0      # valid (CRC checked) but of a type the receiver does not read (skip_decode)
     tx_packets: int = 0
     tx_errors: int = 0           # send failed (no route, buffer full, peer gone)
     tx_queue_dropped: int = 0    # tcp client link: packets dropped because the send queue was full
@@ -142,11 +143,13 @@ def _count_error(st: LinkStats, reason: str) -> None:
         st.rx_parse_errors += 1
 
 
-def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
+def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr, skip=frozenset()) -> bool:
     """Parse one UDP datagram (any number of whole packets). Same results and counters as `parse_into`, but
     framed here: junk is skipped with bytes.find (C speed) instead of pymavlink's byte-at-a-time resync loop,
     and each frame goes straight to `parser.decode` (CRC, signature, payload). A frame that fails is skipped
-    whole, as pymavlink's robust parser does. True if any message was valid."""
+    whole, as pymavlink's robust parser does. True if any message was valid.
+    skip: message ids the receiver never reads; an unsigned MAVLink 2 frame of one whose CRC is right is counted
+    (rx_packets, rx_not_decoded) and logged but not decoded (no message object); any other goes the usual way."""
     buf = bytes(data)
     n = len(buf)
     i = 0
@@ -186,8 +189,18 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
                 _count_error(st, "invalid incompat_flags")
                 continue
         elif fast and buf[j] == _V2:
+            mid = buf[j + 7] | (buf[j + 8] << 8) | (buf[j + 9] << 16)
+            if mid in skip:
+                cx = _CRC_EXTRA.get(mid)
+                if cx is not None and mcrf4xx(cx, mcrf4xx(buf[j + 1:i - 2])) == buf[i - 2] | (buf[i - 1] << 8):
+                    good = True
+                    st.rx_packets += 1
+                    st.rx_not_decoded += 1
+                    if tlog is not None:
+                        tlog.write(buf[j:i])
+                    continue
             # the precompiled codec of a hot message (quadlink.link.codecs); None: let pymavlink say what is wrong
-            c = codecs.get(buf[j + 7] | (buf[j + 8] << 8) | (buf[j + 9] << 16))
+            c = codecs.get(mid)
             if c is not None:
                 m = c.decode(bytearray(buf[j:i]))
                 if m is not None:
@@ -225,3 +238,6 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr) -> bool:
 
 # the hot messages' codecs (codecs.py builds them from this module's dialect, hence imported last)
 from quadlink.link.codecs import CODEC_BY_ID as _CODECS  # noqa: E402
+from fastcrc.crc16 import mcrf4xx  # noqa: E402
+
+_CRC_EXTRA = {mid: bytes((cls.crc_extra,)) for mid, cls in _MSG_MAP.items()}

@@ -36,7 +36,7 @@ from quadlink.offboard.offboard import SetpointEncoder
 from quadlink.offboard.params import ParamClient
 from quadlink.offboard.sources import SourceWatch
 from quadlink.offboard.safety import Fence, FlightAbort, Interrupt, prearm_refusal
-from quadlink.offboard.telemetry import Telemetry
+from quadlink.offboard.telemetry import UNREAD_STREAMS, Telemetry
 from quadlink.sim.monitor import EXIT_ABORTED, EXIT_INTERRUPTED, EXIT_OK, EXIT_REFUSED
 
 @dataclass
@@ -273,6 +273,7 @@ class Flight(LegsMixin, EventLoop):
         if self.conn is None:
             self.conn = MavConnection(cfg.connect, cfg.source_system, cfg.source_component, tlog=cfg.log,
                                       tlog_clock_us=self.tlog_clock_us)
+        self.conn.skip_decode = UNREAD_STREAMS    # counted and logged, not decoded (issue 12: parse what is read)
         # tcpin accepts several clients (fileno is the listening socket): let the link layer wait there
         self._select_fd = None if self.conn.endpoint.kind == "tcpin" else (self.conn.fileno(),)
         self._hb_msg = self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,

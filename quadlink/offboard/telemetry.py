@@ -196,6 +196,14 @@ class Telemetry:
         return LANDED_NAMES.get(self.landed_state, "UNKNOWN") if self.landed_state is not None else "UNKNOWN"
 
 
+# The telemetry streams an autopilot sends on its offboard link that no part of a flight reads (PX4 ONBOARD:
+# ~230 messages/s beside the lockstep frame, sim_vehicle too): the flight's link counts and logs them but does not
+# decode them (MavConnection.skip_decode). HOME_POSITION, read before streaming, is not among them.
+UNREAD_STREAMS = frozenset(getattr(mavlink, "MAVLINK_MSG_ID_" + n) for n in (
+    "ATTITUDE_QUATERNION", "GLOBAL_POSITION_INT", "ODOMETRY", "HIGHRES_IMU", "VFR_HUD", "SERVO_OUTPUT_RAW",
+    "ATTITUDE_TARGET", "GPS_RAW_INT", "SYS_STATUS", "BATTERY_STATUS"))
+
+
 # Plausibility limits for telemetry from the vehicle (docs/reliability.md): a message outside them is refused
 # whole (its timestamp too), counted in `Telemetry.rejected`, and the previous sample stays in use; if only
 # refused messages arrive the staleness limit ends the flight. (Added for issue 5: hostile/bad input.)
