@@ -124,11 +124,11 @@ class FlightControl:
         if not ph.on_ground:
             self.left_ground = True
             self.touchdown_t_us = None
-        idle = (getattr(getattr(ph, "inner", None), "idle_rotor_speed_rad_s", None)   # ArduPilot: MOT_SPIN_ARM
-                or IDLE_FRACTION * v.params.airframe.omega_hover_rad_s)
         mode = self.mode
         # landed logic
         if ph.landed and self._wants_ground(mode):
+            idle = (getattr(getattr(ph, "inner", None), "idle_rotor_speed_rad_s", None)   # ArduPilot: MOT_SPIN_ARM
+                    or IDLE_FRACTION * v.params.airframe.omega_hover_rad_s)
             if self.left_ground or mode in ("LAND", "RTL"):
                 if self.touchdown_t_us is None:
                     self.touchdown_t_us = t_us
