@@ -52,7 +52,11 @@ def _clip01(v):
 
 
 def _finite(*vals):
-    return all(math.isfinite(v) for v in vals)
+    isfinite = math.isfinite
+    for v in vals:
+        if not isfinite(v):
+            return False
+    return True
 
 
 @dataclass(frozen=True)

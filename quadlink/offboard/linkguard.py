@@ -78,10 +78,15 @@ class LinkGuard:
 
     @property
     def rtt_s(self):
-        """Median of the recent round trips, None before 3 replies."""
-        if len(self.rtts) < 3:
-            return None
-        return sorted(self.rtts)[len(self.rtts) // 2]
+        """Median of the recent round trips, None before 3 replies (sorted once per reply, not per loop pass)."""
+        key = (self.replies, len(self.rtts))
+        if key != self._rtt_key:
+            self._rtt_key = key
+            self._rtt = sorted(self.rtts)[len(self.rtts) // 2] if len(self.rtts) >= 3 else None
+        return self._rtt
+
+    _rtt_key = None
+    _rtt = None
 
     def link_problem(self) -> str | None:
         r = self.rtt_s

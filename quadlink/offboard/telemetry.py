@@ -215,6 +215,11 @@ MAX_ABS_VEL_M_S = 1.0e3
 
 def _bad_sample(name, a, b, lim_a, lim_b):
     """None if a (angles/positions) and b (rates/velocities) are finite and within their limits, else why not."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    if (-lim_a <= a0 <= lim_a and -lim_a <= a1 <= lim_a and -lim_a <= a2 <= lim_a
+            and -lim_b <= b0 <= lim_b and -lim_b <= b1 <= lim_b and -lim_b <= b2 <= lim_b):
+        return None                  # every sample of a flight (NaN and inf fail these comparisons)
     if not all(math.isfinite(v) for v in a + b):
         return f"{name} not finite"
     if max(abs(v) for v in a) > lim_a or max(abs(v) for v in b) > lim_b:
