@@ -204,7 +204,8 @@ class EventLoop:
             raise FlightAbort("interrupted (Ctrl-C)", code=EXIT_INTERRUPTED)
         if self.in_control:
             hb = tel.heartbeat
-            if hb.seq > self._mode_cmd_seq:
+            done = self._hb_passed                     # checked once per heartbeat, not on every loop pass
+            if hb.seq > self._mode_cmd_seq and (done is None or done[0] is not hb or done[1] != self.offboard):
                 v = self.vehicle
                 if not v.in_mode(hb.custom_mode, self.offboard):
                     self.in_control = False
@@ -214,6 +215,9 @@ class EventLoop:
                 if not hb.armed:
                     self.in_control = False
                     raise FlightAbort("the vehicle disarmed in flight", land=False)
+                self._hb_passed = (hb, self.offboard)
+
+    _hb_passed = None          # (heartbeat, offboard mode) that passed the in-control checks of _iterate
 
     def tlog_clock_us(self) -> int:
         """.tlog timestamps on the vehicle's clock (anchored at our start time), so a lockstep flight replays in
