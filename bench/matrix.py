@@ -6,6 +6,9 @@ table (and optionally JSON). Nothing is asserted here; tests/test_fly_matrix.py 
     .venv/bin/python bench/matrix.py --autopilots px4 --outputs attitude --steps 3,-2,-4 --conditions nominal
     .venv/bin/python bench/matrix.py --vehicle-arg=--inner-loop --vehicle-arg=paper   # today's twin
     .venv/bin/python bench/matrix.py --vehicle-arg=--physics --vehicle-arg=rotorpy --max-settling-ratio 2
+    .venv/bin/python bench/matrix.py --vehicle-arg=--physics --vehicle-arg=rotorpy --vehicle-arg=--rotorpy-param \
+        --vehicle-arg=k_w=46.64 --outputs rates --max-settling-ratio 2   # RotorPy ships k_w = 1 (a 1 s rate loop)
+    .venv/bin/python bench/matrix.py --steps "2,0,-2@179;3,-2,-4@-135;10,-10,-10@90" --conditions nominal  # other turns
 
 Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair),
 stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts).

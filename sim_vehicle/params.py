@@ -148,9 +148,8 @@ class ParamTable:
         self.hover_model = None             # callable(table) -> hover throttle of the inner loop, or None (linear)
         self.airframe, self.gains = airframe, gains
         self.on_change = on_change          # callable(key, table) after a successful set; may raise ValueError
-        name = personality.param_name       # this autopilot's name of a ParamDef (None: not shown there)
         self._attr = personality.param_column
-        self._show(("rotorpy",))
+        self._show(("rotorpy",))            # personality.param_name: None = not shown there
         self._refresh_derived()
 
     def _show(self, hidden_groups) -> None:

@@ -248,8 +248,9 @@ def test_px4_attitude_flight_over_udp(tmp_path):
 def test_ardupilot_rates_flight_over_udp(tmp_path):
     """The other personality and output: ArduPilot (GUID_OPTIONS=8: thrust is thrust, MOT_THST_HOVER) + `--output
     rates` through RotorPy's rate loop with k_w = 20 (the hummingbird ships 1: 22 % overshoot), RotorPy stepped
-    once per control period (--rotorpy-hz 250). Measured 4.72 s into the 0.1 m ball (3.2x offline: quadlink models
-    ArduPilot's ATC_INPUT_TC shaping and a rate loop of time constant 1/k_w = 50 ms), so the bound is 4.5x."""
+    once per control period (--rotorpy-hz 250). The vehicle reports RPY_K_W = 20 and quadlink models RotorPy's rate
+    loop (time constant 1/k_w = 50 ms) and attitude PD, not ArduPilot's; the bound stays 4.5x (measured 4.72 s into
+    the 0.1 m ball, 3.2x offline, when quadlink still modelled ArduPilot's ATC_INPUT_TC shaping)."""
     _fly_step(tmp_path, "ardupilot", "rates", ("--rotorpy-param", "k_w=20", "--rotorpy-hz", "250"),
               ("--param", "GUID_OPTIONS=8"), "MOT_THST_HOVER", settle_factor=4.5)
 

@@ -16,7 +16,8 @@ What. `YawShaper` replaces the yaw command filter of the controller (`ctl.filt_p
 step(command) -> (r, r', r'')): the reference turns the shortest way round (wrapped at +-180 deg) with
 |r''| <= accel_max and |r'| <= rate_max, time-optimally (the square-root profile of ArduPilot's
 sqrt_controller: speed = sqrt(2 a (|e| - d/2)) far from the target, k e within d = a / k^2), so its rate and
-acceleration are exact feed-forward. `limits()` picks them:
+acceleration are exact feed-forward; a command that itself moves (a path's heading) is fed forward at its own rate
+(a jump, i.e. a step, is not). `limits()` picks the limits:
 
     rate_max   the autopilot's own yaw-rate limit (PX4 MC_YAWRATE_MAX, ArduPilot ATC_RATE_Y_MAX when > 0),
                capped at RATE_MAX_RAD_S
