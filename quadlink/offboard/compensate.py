@@ -122,6 +122,25 @@ def configure(f, t_max_N: float) -> None:
              " deg/s^2" if f.yaw_limits else ""))
 
 
+def probe_ratio(samples) -> float:
+    """Vehicle-time / wall-time ratio over a probe's (t_sample, wall arrival) pairs, from the least-delayed samples
+    of its first and second half (the upper envelope of t - w, as clock.VehicleClock): on a loaded machine a sample
+    that waited in a queue makes the plain (t_last - t_first) / wall of 0.3 s look like a speed-up of 1.3-1.6 and a
+    real-time vehicle was clocked by frames (no stall recovery; issue 14 freezes: 3 of 64 matrix flights at load 10).
+    A half without a prompt sample can only make the ratio look smaller (toward wall clocking, safe for any vehicle)."""
+    if len(samples) < 4:
+        return 1.0
+    w_mid = 0.5 * (samples[0][1] + samples[-1][1])
+    first = [s for s in samples if s[1] < w_mid]
+    second = [s for s in samples if s[1] >= w_mid]
+    if not first or not second:
+        return 1.0
+    a = max(first, key=lambda s: s[0] - s[1])
+    b = max(second, key=lambda s: s[0] - s[1])
+    dw = b[1] - a[1]
+    return (b[0] - a[0]) / dw if dw > 0.05 else 1.0
+
+
 def choose_clock(f) -> None:
     cfg, v, tel = f.cfg, f.vehicle, f.tel
     mode = cfg.clock
@@ -133,13 +152,19 @@ def choose_clock(f) -> None:
             # the bundled simulator: lockstep (its clock waits for us: no new sample before our first setpoint)
             # or a free-running speed-up (its frames are its control periods, faster than we could tick on a
             # busy machine: answer each frame, as in lockstep) -> frames; real time -> wall, like a real vehicle
-            n0, t0, w0 = tel.n_samples, tel.t_s, f.clock()
+            n0, w0 = tel.n_samples, f.clock()
             t_end = w0 + LOCKSTEP_PROBE_S
+            seen: list = []                    # (t_sample, wall arrival) of the samples of the probe
+
+            def probe_done():
+                if tel.n_samples > n0 and (not seen or seen[-1][0] != tel.t_s):
+                    seen.append((tel.t_s, tel.rx_wall))
+                return f.clock() >= t_end
             try:
-                f._spin(lambda: f.clock() >= t_end, LOCKSTEP_PROBE_S + 1.0, "probe the vehicle's clock")
+                f._spin(probe_done, LOCKSTEP_PROBE_S + 1.0, "probe the vehicle's clock")
             except Exception:                  # noqa: BLE001
                 pass
-            ratio = (tel.t_s - t0) / max(f.clock() - w0, 1e-3)
+            ratio = probe_ratio(seen)
             if tel.n_samples <= n0 + 1 or ratio > SPEEDUP_FRAMES:
                 mode = "frames"
                 f.lockstep = tel.n_samples <= n0 + 1
