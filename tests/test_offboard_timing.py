@@ -185,3 +185,20 @@ def test_hover_estimator_finds_a_wrong_hover_throttle():
         t += 0.004
         est.observe(t, vz, 1.0)
     assert tm.scale == pytest.approx(true_scale, rel=0.01)
+
+
+def test_clock_probe_ratio_is_not_fooled_by_a_queue():
+    """The 0.3 s probe that tells a sped-up bundled simulator (clocked by frames) from a real-time vehicle: on a
+    loaded machine the probe's first samples came out of a 0.15 s queue, the plain span ratio read 1.5 and a
+    real-time vehicle was clocked by frames (no stall recovery). The least-delayed samples give 1; a 3x speed-up
+    still reads 3."""
+    from quadlink.offboard.compensate import SPEEDUP_FRAMES, probe_ratio
+    queued = [(10.0 + k * 0.004, 100.15) for k in range(38)]                  # 0.15 s of samples, read at once
+    fresh = [(10.152 + k * 0.004, 100.152 + k * 0.004 + 0.002) for k in range(37)]
+    samples = queued + fresh
+    naive = (samples[-1][0] - samples[0][0]) / (samples[-1][1] - samples[0][1])
+    assert naive > SPEEDUP_FRAMES                                             # what fooled the old probe
+    assert probe_ratio(samples) == pytest.approx(1.0, abs=0.05)
+    sped = [(3.0 * k * 0.004, k * 0.004 + (0.03 if k % 5 == 0 else 0.001)) for k in range(75)]
+    assert probe_ratio(sped) == pytest.approx(3.0, rel=0.05)
+    assert probe_ratio(samples[:3]) == 1.0                                    # too few: real time (wall)
