@@ -125,3 +125,10 @@ def test_population_objective_is_nominal_over_1_3_or_the_sets_p90_over_1_6_of_th
     p90 = np.quantile(settle[1:, 0] / 2.0, 0.9, method="higher")
     assert feas[0] and s[0] == pytest.approx(max(1.2 / NOMINAL_GOAL, p90 / POPULATION_GOAL))
     assert s[0] < 30.0 / 2.0 / POPULATION_GOAL
+    # the nominal goal is hard: 1.32x nominal with a better set scores worse than 1.29x with a set at 1.55x
+    two = np.stack([settle, settle])
+    two[0, 0, 0], two[0, 1:, 0] = 1.32 * 2.0, 1.5 * 2.0
+    two[1, 0, 0], two[1, 1:, 0] = 1.29 * 2.0, 1.55 * 2.0
+    ev2 = {"settling": two, "overshoot": np.zeros((2, m, 3)), "converged": np.ones((2, m), bool)}
+    s2 = score(ev2, bounds, 1.0, "population")[0]
+    assert s2[1] == pytest.approx(1.29 / NOMINAL_GOAL) and s2[0] > s2[1] + 0.05

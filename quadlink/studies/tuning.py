@@ -183,6 +183,7 @@ OBJECTIVES = ("settling", "nominal-settling", "population")
 # objective "population": the goals -- nominal settling <= 1.3x its bound, the set's settling <= 1.6x the
 # *nominal* vehicle's bound -- as one score max(nominal ratio / 1.3, set p90 of settling / nominal bound / 1.6)
 NOMINAL_GOAL, POPULATION_GOAL, POPULATION_QUANTILE = 1.3, 1.6, 0.9
+NOMINAL_PENALTY = 4.0
 
 
 def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
@@ -207,6 +208,11 @@ def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str
     else:
         r = ratio if objective == "settling" else ratio[:, :1, :]
     worst = np.where(np.isfinite(r), r, np.inf).max(axis=(1, 2))
+    if objective == "population":
+        # the nominal goal is a hard one: above 1.3x the score grows NOMINAL_PENALTY times faster, so a set quantile
+        # that cannot reach 1.6x does not buy its last percent with the nominal step
+        over = np.nan_to_num(ratio[:, 0, :].max(axis=1) / NOMINAL_GOAL - 1.0, nan=np.inf)
+        worst = worst + NOMINAL_PENALTY * np.maximum(over, 0.0)
     n_fail = (~ev["converged"]).sum(axis=1)
     m = ev["overshoot"].shape[1]
     lim = np.full((1, m, 1), max_overshoot_pct if max_overshoot_set_pct is None else max_overshoot_set_pct)
