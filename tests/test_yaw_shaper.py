@@ -48,13 +48,13 @@ def test_derivatives_are_exact():
 
 def test_close_to_the_time_optimal_turn():
     """Bang-bang with a rate limit: a 90 deg turn at 108 deg/s^2 (peak 98.6 deg/s < 120) takes 2 sqrt(90/108)
-    = 1.83 s; the linear approach of the last few degrees costs a little more."""
+    = 1.83 s to the target; within 0.5 deg of it the linear approach of the last degree lands within 5 % of that."""
     acc = math.radians(108)
     s = yaw.YawShaper(math.radians(120), acc, DT)
     out = _run(s, 0.0, math.radians(90), 4.0)
-    t98 = next(i for i, o in enumerate(out) if o[0] >= math.radians(88.2)) * DT
+    t_in = next(i for i, o in enumerate(out) if o[0] >= math.radians(89.5)) * DT      # within 0.5 deg
     t_opt = 2.0 * math.sqrt(math.radians(90) / acc)
-    assert t_opt * 0.98 < t98 < t_opt * 1.15
+    assert t_opt * 0.95 < t_in < t_opt * 1.05
     # rate-limited: a 180 deg turn at 60 deg/s cruises at the limit
     s = yaw.YawShaper(math.radians(60), math.radians(300), DT)
     out = _run(s, 0.0, math.radians(179), 5.0)
@@ -133,3 +133,27 @@ def test_tilt_filters_follow_the_heading(psi0_deg, psi1_deg):
     assert ctl.filt_theta.r == pytest.approx(want[1], abs=2e-4)
     # the rates turn with the same rotation (length kept)
     assert math.hypot(ctl.filt_phi.v, ctl.filt_theta.v) == pytest.approx(math.hypot(0.1, -0.2))
+
+
+def test_lead_makes_a_lagging_autopilot_fly_the_shaped_turn():
+    """Attitude output: the heading is sent lead_s ahead (r + lead r'); an autopilot whose heading follows its setpoint
+    as a first-order lag of lead_s (PX4: 1 / MC_YAW_P = 0.36 s) then flies the shaped turn r itself: within 0.5 deg
+    of it all the way, no overshoot of the target, where without the lead it trails by up to ~30 deg."""
+    lead = 1.0 / 2.8
+    worst = {}
+    for name, lead_s in (("lead", lead), ("none", 0.0)):
+        s = yaw.YawShaper(math.radians(120), math.radians(108), DT, lead_s=lead_s)
+        ref = yaw.YawShaper(math.radians(120), math.radians(108), DT)
+        s.reset(0.0)
+        ref.reset(0.0)
+        psi, w = 0.0, 0.0
+        for _ in range(int(4.0 / DT)):
+            sent = s.step(math.radians(90))[0]
+            r = ref.step(math.radians(90))[0]
+            psi += (sent - psi) / lead * DT          # the autopilot's heading: first-order lag of `lead`
+            w = max(w, abs(psi - r))
+            assert psi <= math.radians(90.3)
+        worst[name] = math.degrees(w)
+    assert worst["lead"] < 0.5 and worst["none"] > 10.0, worst
+    with pytest.raises(ValueError, match="lead_s"):
+        yaw.YawShaper(1.0, 1.0, DT, lead_s=-0.1)

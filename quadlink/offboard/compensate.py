@@ -112,7 +112,8 @@ def configure(f, t_max_N: float) -> None:
         f.reference_lag_s = lag
     if hasattr(f.ctl, "filt_psi"):           # the heading turns as the autopilot and the rotors can (yaw.py)
         rate, acc, _ = yaw.limits(f.airframe, values)
-        f.ctl.filt_psi = yaw.YawShaper(rate, acc, f.ctl.dt)
+        lead = resp.tau_yaw_s if cfg.output == "attitude" else 0.0     # the autopilot's own heading lag
+        f.ctl.filt_psi = yaw.YawShaper(rate, acc, f.ctl.dt, lead_s=min(lead, 1.0))
         f.yaw_limits = (rate, acc)
     f.say(f"inner loop: {resp.kind}, attitude response {resp.tau_att_s * 1e3:.0f} ms, rate {resp.tau_rate_s * 1e3:.0f}"
           f" ms (parameters: {', '.join(k for k, s in resp.sources.items() if s == 'vehicle') or 'none, defaults'});"

@@ -37,7 +37,7 @@ from quadlink.core.ops import wrap_angle
 YAW_TORQUE_SHARE = 0.08         # of the rotors' full differential yaw range a turn may use
 RATE_MAX_RAD_S = math.radians(120.0)
 ACCEL_MIN_RAD_S2 = math.radians(30.0)
-K_LINEAR_1_S = 4.0              # the approach's time constant near the target: 1 / K_LINEAR_1_S
+K_LINEAR_1_S = 10.0             # the approach's time constant near the target: 1 / K_LINEAR_1_S
 PARAM_NAMES = {"px4": ("MC_YAWRATE_MAX",), "ardupilot": ("ATC_RATE_Y_MAX", "ATC_ACCEL_Y_MAX")}
 
 
@@ -81,12 +81,19 @@ class YawShaper:
     turning the shortest way to `command` with |r'| <= rate_max, |r''| <= accel_max. r is not wrapped (like
     the filter's; the controller wraps the error)."""
 
-    def __init__(self, rate_max_rad_s: float, accel_max_rad_s2: float, dt: float, k_1_s: float = K_LINEAR_1_S):
+    def __init__(self, rate_max_rad_s: float, accel_max_rad_s2: float, dt: float, k_1_s: float = K_LINEAR_1_S,
+                 lead_s: float = 0.0):
         for name, v in (("rate_max_rad_s", rate_max_rad_s), ("accel_max_rad_s2", accel_max_rad_s2), ("dt", dt),
                         ("k_1_s", k_1_s)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
                 raise ValueError(f"YawShaper {name} must be finite and > 0, got {v!r}")
+        if not (isinstance(lead_s, (int, float)) and math.isfinite(lead_s) and 0.0 <= lead_s <= 1.0):
+            raise ValueError(f"YawShaper lead_s must be in [0, 1] s, got {lead_s!r}")
         self.rate_max, self.accel_max, self.dt, self.k = rate_max_rad_s, accel_max_rad_s2, dt, k_1_s
+        # attitude output: the heading is sent this far ahead along the shaped turn (r + lead r', r' + lead r''), so
+        # an autopilot whose heading follows its setpoint as a first-order lag of lead_s (PX4 1 / MC_YAW_P) flies
+        # the shaped turn itself; 0 for the rates output (its yaw rate is fed forward instead)
+        self.lead_s = lead_s
         self.r = self.v = 0.0
         self._cmd = None
 
@@ -110,6 +117,9 @@ class YawShaper:
         a = am if a > am else -am if a < -am else a
         self.v = v + a * dt
         self.r = r + self.v * dt
+        lead = self.lead_s
+        if lead:
+            return r + lead * v, v + lead * a, a
         return r, v, a
 
 
