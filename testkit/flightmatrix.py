@@ -302,7 +302,15 @@ def judge(o: Outcome, *, max_overshoot_pct: float = 5.0, max_settling_ratio: flo
     if not m:
         o.failures.append("no metrics.json")
         return o
-    for a in "xyz":
+    if start_height(o.case.step) > 0:
+        # a step from altitude is the flight's second leg: metrics.json's per-axis figures are of the whole
+        # flight, its legs[] has the leg's overshoot (no per-axis settling)
+        leg = (m.get("legs") or [{}])[-1]
+        size = math.sqrt(sum(v * v for v in parse_step(o.case.step)[0]))
+        os_m = leg.get("overshoot_m")
+        if not o.case.condition.startswith("stall:") and (os_m is None or os_m > max_overshoot_pct / 100 * size):
+            o.failures.append(f"leg overshoot {os_m} m > {max_overshoot_pct:g} % of {size:.2f} m")
+    for a in "xyz" if start_height(o.case.step) == 0 else ():
         fa, oa = m.get(a) or {}, off[a]
         if abs(oa.get("step") or 0.0) < MOVING_M:
             continue

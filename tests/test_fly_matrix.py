@@ -3,8 +3,8 @@ against the bundled vehicle with the autopilots' own inner loops, two real proce
 
 Judged as the issue asks (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis and settling <= 1.6 x
 the offline closed loop of the same step (lockstep: vehicle time, so the machine's load does not enter), landed
-and disarmed; a 0.6 s SIGSTOP of quadlink in the middle of the 10 m step ends within 1 m of the target path (real
-time; measured 0.67 m at load 10); 50 Hz telemetry with 20 ms each
+and disarmed; a 0.6 s SIGSTOP of quadlink in the middle of the 10 m step ends within 1 m of the path the same case
+flies without the freeze (real time; 0.36 m at load 10); 50 Hz telemetry with 20 ms each
 way; a hover throttle 20 % off still converges without overshoot.
 """
 from __future__ import annotations
@@ -33,9 +33,10 @@ def test_step_with_the_autopilots_inner_loop(tmp_path, autopilot, output, step):
 
 
 def test_freeze_of_quadlink_mid_step_ends_on_the_path(tmp_path):
-    """Mid-way through the 10 m step (cruise: the held setpoint is near hover thrust). A freeze during a strong
-    vertical acceleration cannot end within 1 m: the autopilot holds the last thrust for the whole freeze
-    (docs/flying-real-vehicles.md §11)."""
+    """Mid-way through the 10 m step; judged against the path the same case flies without the freeze (its lockstep
+    flight). The autopilot holds the last setpoint for the whole freeze: quadlink's freeze guard keeps it safe to
+    hold (offboard/freeze.py; a freeze in a climb: tests/test_lockstep_freeze.py; docs/flying-real-vehicles.md
+    §11.2)."""
     o = _fly(tmp_path, fm.Case("px4", "attitude", "10,-10,-10", "stall:0.6@0.5", fly_args=NO_PLOTS))
     link = o.metrics["link"]
     assert link["control_clock"] == "wall" and link["stalls"] >= 1 and link["max_stall_s"] >= 0.5

@@ -31,6 +31,8 @@ import math
 RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() puts the plan's braking in front)
 RESUME_DETECT_S = 0.05      # a freeze is over a little after the autopilot's last setpoint was held hold_s
 RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
+A_FLOOR_M_S2 = 0.3           # the shapers' acceleration limits never go below this ...
+V_FLOOR_M_S = 0.3            # ... nor their speed limits
 
 
 def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s2: float, margin_m: float):
@@ -42,6 +44,12 @@ def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s
         return -math.inf
     u = (-B + math.sqrt(disc)) / (2.0 * A)
     return (u - v_m_s) / hold_s
+
+
+def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2: float, margin_m: float) -> float:
+    """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + v^2/(2b) <= d + margin."""
+    tl = hold_s + lag_s
+    return brake_m_s2 * (-tl + math.sqrt(tl * tl + 2.0 * (max(d_m, 0.0) + margin_m) / brake_m_s2))
 
 
 class FreezeGovernor:
@@ -59,6 +67,7 @@ class FreezeGovernor:
         sz, sxy = ctl.shape_z, ctl.shape_xy
         self.z0 = (sz.a_max, sz.a_neg)                  # up, down acceleration limits as built
         self.xy0 = sxy.a_max
+        self.vz0, self.vxy0 = sz.v_max, sxy.v_max
         self.accel_z_up0 = getattr(ctl, "accel_z_up", None)
         self.tilt_safe = tilt_safe_rad if tilt_safe_rad is not None else tilt_max_rad + math.radians(10.0)
         g = ctl.c.gravity_m_s2
@@ -72,6 +81,7 @@ class FreezeGovernor:
         self.n_limited = 0                              # ticks where the hold limit was below the nominal one
         self.n_recover_ticks = 0
         self.n_rate_limited = 0                         # rates output: ticks whose toward-target rate was cut
+        self.n_cmd_limited = 0                          # ticks whose sent acceleration toward the target was cut
 
     # ------------------------------------------------------------------ per tick
     def apply(self, ctl) -> None:
@@ -89,7 +99,12 @@ class FreezeGovernor:
             brake = min(brake * self.boost, self.z_phys[1] if s > 0 else self.z_phys[0])
         a = accel_limit(abs(d), v_t, self.T, RESUME_LAG_Z_S, brake, self.margin_m)
         toward0 = up0 if s > 0 else dn0
-        toward = max(min(a, toward0), -brake)
+        # never a limit <= 0: the shaper brakes with the *other* limit when its look-ahead crosses the target
+        # (a negative one would be a braking curve of sqrt(negative)); a speed that may not be held is taken
+        # away through v_max instead (the shaper then brakes on its own)
+        toward = max(min(a, toward0), A_FLOOR_M_S2)
+        sz.v_max = min(self.vz0, max(speed_limit(abs(d), self.T, RESUME_LAG_Z_S, brake, self.margin_m),
+                                     V_FLOOR_M_S))
         limited |= toward < toward0
         if s > 0:
             sz.a_max, sz.a_neg = toward, brake
@@ -113,10 +128,12 @@ class FreezeGovernor:
             if self.recovering or braking or a < 0.0:
                 sxy.a_max = max(a0, b) if self.recovering else a0
             else:
-                sxy.a_max = max(min(a, a0), 0.3)
+                sxy.a_max = max(min(a, a0), A_FLOOR_M_S2)
                 limited |= a < a0
+            sxy.v_max = min(self.vxy0, max(speed_limit(dist, self.T, self.lag_xy_s, b, self.margin_m),
+                                           V_FLOOR_M_S))
         else:
-            sxy.a_max = a0
+            sxy.a_max, sxy.v_max = a0, self.vxy0
         if limited:
             self.n_limited += 1
         if self.recovering:
@@ -137,6 +154,7 @@ class FreezeGovernor:
             sz, tz = ctl.shape_z, ctl.target[2]
             z_moving = abs(sz.v) > 1e-3 or abs(tz - sz.r) > 1e-3
             b = min(a0, ctl.budget_worst if z_moving else ctl._envelope_float(ctl.c.gravity_m_s2))
+            b = max(b, 0.1)     # as update_position floors its braking plan: 0 with accel_max_z > g (robust.toml)
         else:
             b = a0
         return min(b * self.boost, self.xy_phys) if self.recovering else b
@@ -154,6 +172,54 @@ class FreezeGovernor:
         self.recovering = True
         _preroll(self, ctl, "z", state)
         _preroll(self, ctl, "xy", state)
+
+    def _z_limit(self, ctl, st):
+        """(sign toward the target, largest vertical acceleration toward it) at the measured state."""
+        up0, dn0 = self.z0
+        d = ctl.target[2] - st[6]
+        s = 1.0 if d >= 0.0 else -1.0
+        brake = dn0 if s > 0 else up0
+        if self.recovering:
+            brake = min(brake * self.boost, self.z_phys[1] if s > 0 else self.z_phys[0])
+        return s, max(accel_limit(abs(d), s * st[7], self.T, RESUME_LAG_Z_S, brake, self.margin_m), 0.0)
+
+    def clamp_command(self, ctl, st, phi: float, theta: float, u1: float, tilt: bool = True):
+        """The setpoint as sent, (phi, theta, U1 [N]) in the measured heading, with the acceleration it asks
+        *toward the target* (vertical; horizontal with tilt=True) cut to what may be held for the freeze at the
+        measured distance and speed: the reference is limited (apply), but the feedback on a tracking error
+        can still ask for more (a PX4 attitude freeze at 0.8 of the (3, -2, -4) step: the held 10 deg tilt
+        toward a target 1.3 m away carried it 0.9 m past). Braking is never cut. With tilt=False (rates
+        output) only the thrust, at the measured tilt."""
+        c = ctl.c
+        m, g = c.mass_kg, c.gravity_m_s2
+        f = u1 / m
+        cp, sp, ct, stt = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+        axb, ayb, fz = f * cp * stt, -f * sp, f * cp * ct
+        changed = False
+        s, a_z = self._z_limit(ctl, st)
+        if s * (fz - g) > a_z:
+            fz = g + s * a_z
+            changed = True
+        if tilt:
+            ex, ey = ctl.target[0] - st[8], ctl.target[1] - st[10]
+            dist = math.hypot(ex, ey)
+            if dist > 0.05:
+                cps, sps = math.cos(st[4]), math.sin(st[4])
+                ux, uy = (cps * ex + sps * ey) / dist, (-sps * ex + cps * ey) / dist
+                v_t = (st[9] * ex + st[11] * ey) / dist
+                lim = max(accel_limit(dist, v_t, self.T, self.lag_xy_s, self.xy_brake(ctl), self.margin_m), 0.0)
+                a_t = axb * ux + ayb * uy
+                if a_t > lim:
+                    axb, ayb = axb - (a_t - lim) * ux, ayb - (a_t - lim) * uy
+                    changed = True
+        if not changed:
+            return phi, theta, u1
+        self.n_cmd_limited += 1
+        if not tilt:                                     # rates: thrust along the measured body axis
+            return phi, theta, m * fz / max(cp * ct, 0.1)
+        fz = max(fz, 0.05 * g)
+        fn = math.sqrt(axb * axb + ayb * ayb + fz * fz)
+        return math.asin(max(-1.0, min(1.0, -ayb / fn))), math.atan2(axb, fz), m * fn
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2: float):
         """(p, q) with the part that turns the thrust *toward the target* limited: held for the freeze, a roll or
@@ -190,7 +256,7 @@ class FreezeGovernor:
     def as_dict(self) -> dict:
         return {"freeze_hold_s": self.hold_s, "freeze_margin_m": self.margin_m,
                 "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
-                "freeze_rate_limited_ticks": self.n_rate_limited}
+                "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_command_limited_ticks": self.n_cmd_limited}
 
 
 def _stages(shaper):

@@ -368,12 +368,20 @@ class EventLoop:
             # an autopilot that divides the thrust by cos(lean) itself (ArduPilot ATC_ANGLE_BOOST) gets the
             # thrust before that division (U1 of eq (41) already has it)
             boost = max(math.cos(st[0]) * math.cos(st[2]), 0.1) if self.autopilot_boosts else 1.0
-            u1_wire = tm.setpoint(u1 * boost) / enc.inv_thrust_max if tm is not None else u1
+            fz_guard = self.freeze if ref is None else None
             if out == "attitude":
                 ar = ctl.attitude_ref
+                tilt = (ar[0], ar[1])
+                if fz_guard is not None:                     # what is sent must be safe to hold (freeze.py)
+                    ph_c, th_c, u1 = fz_guard.clamp_command(ctl, st, ar[0], ar[1], u1)
+                    tilt = (ph_c, th_c)
+            elif fz_guard is not None:
+                u1 = fz_guard.clamp_command(ctl, st, st[0], st[2], u1, tilt=False)[2]
+            u1_wire = tm.setpoint(u1 * boost) / enc.inv_thrust_max if tm is not None else u1
+            if out == "attitude":
                 # the position loop tilts in the heading it measured; the autopilot builds the thrust direction
                 # from the whole quaternion, i.e. with the yaw we send: re-express the tilt for that yaw
-                phi_s, th_s = tilt_for_heading(ar[0], ar[1], st[PSI] - ar[2])
+                phi_s, th_s = tilt_for_heading(tilt[0], tilt[1], st[PSI] - ar[2])
                 msg = enc.attitude(t_ms, phi_s, th_s, ar[2], u1_wire)
                 sp = (phi_s, th_s, ar[2])
                 pc = ctl.rate_command
