@@ -5,7 +5,8 @@ two real processes over loopback UDP, lockstep (judged in vehicle time).
 The NED (10, -10, -10) step with a 90-degree turn, attitude output: overshoot <= 5 % and settling <= 1.6 x the
 offline closed loop of the same step on every axis, landed and disarmed (testkit/flightmatrix.py). Before the
 heading was shaped (quadlink/offboard/yaw.py) the turn took ~0.5 s at ArduPilot's limits during the climb, its
-yaw torque came out of the collective thrust, and x / y settled 1.88 / 1.90 x offline; shaped: 1.30 / 1.34 x.
+yaw torque came out of the collective thrust, and x / y settled 1.88 / 1.90 x offline (1.64 / 1.66 x with the
+shaping switched off on a later tree); shaped: 1.29-1.37 / 1.30-1.40 x.
 """
 from __future__ import annotations
 
