@@ -44,6 +44,9 @@ def ap_torque_scale(af):
 
 def _gain(vec, sp, lo, hi):
     """ControlAllocationSequentialDesaturation::computeDesaturationGain."""
+    s0, s1, s2, s3 = sp
+    if lo <= s0 <= hi and lo <= s1 <= hi and lo <= s2 <= hi and lo <= s3 <= hi:
+        return 0.0                   # nothing saturated (the usual case; NaN fails these and goes below)
     k_min = k_max = 0.0
     for i in range(4):
         d = vec[i]
