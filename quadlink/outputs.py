@@ -175,8 +175,9 @@ def _decode_actuator(m, airframe, thrust) -> BodyWrench:
         u = actuator.denormalize(m.controls, airframe)
     except ValueError as e:
         raise Rejected(str(e)) from None
-    if any(v != 0.0 and not math.isfinite(v) for v in m.controls[4:]):
-        raise Rejected("controls[4..7] must be finite")
+    for v in m.controls[4:]:
+        if v != 0.0 and not math.isfinite(v):
+            raise Rejected("controls[4..7] must be finite")
     return BodyWrench(u[0], (u[1], u[2], u[3]))
 
 

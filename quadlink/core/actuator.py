@@ -40,10 +40,11 @@ def denormalize(controls, airframe: Airframe):
     Raises ValueError if a value is not finite or out of range (torques -1..1, throttle 0..1)."""
     if len(controls) < 4:
         raise ValueError(f"need 4 controls (roll, pitch, yaw, throttle), got {len(controls)}")
-    roll, pitch, yaw, thr = (float(c) for c in controls[:4])
-    for name, v, lo in (("roll", roll, -1.0), ("pitch", pitch, -1.0), ("yaw", yaw, -1.0), ("throttle", thr, 0.0)):
-        if not math.isfinite(v) or not lo <= v <= 1.0:
-            raise ValueError(f"actuator control {name} must be a finite number in [{lo:g}, 1], got {v!r}")
+    roll, pitch, yaw, thr = float(controls[0]), float(controls[1]), float(controls[2]), float(controls[3])
+    if not (-1.0 <= roll <= 1.0 and -1.0 <= pitch <= 1.0 and -1.0 <= yaw <= 1.0 and 0.0 <= thr <= 1.0):
+        for name, v, lo in (("roll", roll, -1.0), ("pitch", pitch, -1.0), ("yaw", yaw, -1.0), ("throttle", thr, 0.0)):
+            if not math.isfinite(v) or not lo <= v <= 1.0:
+                raise ValueError(f"actuator control {name} must be a finite number in [{lo:g}, 1], got {v!r}")
     tr, ty = airframe.torque_max_roll_N_m, airframe.torque_max_yaw_N_m
     u2, u3, u4 = flip_vec((roll * tr, pitch * tr, yaw * ty))
     return (thr * airframe.thrust_max_N, u2, u3, u4)
