@@ -62,10 +62,8 @@ def connect(url: str = "udpin:0.0.0.0:14540", *, output: str = "attitude", contr
                     ceiling_m=ceiling_m), arrive_tol_m=accept_radius_m, heartbeat_timeout_s=heartbeat_timeout_s,
                     quiet=quiet, hold_s=0.0, **config)
     if cfg.gains is None and output != "actuator":
-        from quadlink.cli.fly import DEFAULT_GAINS_INNER
-        from quadlink.core.params import load_gains
-        g = load_gains(DEFAULT_GAINS_INNER)        # the CLI's default for attitude/rates (smooth switching)
-        cfg = replace(cfg, gains=g if g.function != "sign" else g.replace(function="sat"))
+        from quadlink.cli.fly import default_gains
+        cfg = replace(cfg, gains=default_gains(output))      # the CLI's default for attitude/rates
     v = Vehicle(cfg)
     v._open()
     return v

@@ -79,10 +79,10 @@ def add_arguments(p) -> None:
     p.add_argument("--no-plots", action="store_true", help="with --out: metrics and internals only, no figures")
     p.add_argument("--airframe", metavar="TOML", help="airframe file (default: the bundled OS4)")
     p.add_argument("--gains", metavar="TOML|NAME", default=None,
-                   help="gains file, or a bundled set by name: paper, tuned, robust (default: robust, the most "
-                        "robust law tuned for the perturbed population, for --output actuator; paper + the "
-                        "inner-loop model and hover-thrust estimate for attitude/rates, which robust.toml is not "
-                        "yet tuned for; docs/control.md)")
+                   help="gains file, or a bundled set by name: paper, tuned, robust, robust_inner (default: the "
+                        "robust law (eso) tuned for the population of what is between it and the rotors: robust "
+                        "for --output actuator (perturbed vehicles), robust_inner for attitude/rates (also tuned "
+                        "through PX4/ArduPilot inner loops, fast and slow); docs/control.md)")
     p.add_argument("--law", metavar="NAME", default=None,
                    help="sliding law (default: the gains file's): paper | integral | st | eso | integral-eso | st-eso")
     p.add_argument("--source-system", type=int, default=245, help="our MAVLink system id (default 245)")
@@ -131,8 +131,17 @@ def add_arguments(p) -> None:
                         "(smooth, no sign chatter on real motors) for attitude/rates")
 
 
-DEFAULT_GAINS = "robust"      # quadlink/gains/robust.toml
-DEFAULT_GAINS_INNER = "paper"  # attitude/rates with --inner-model auto (see _gains)
+# the default gains per output: the robust law tuned for the population it flies (quadlink/gains/NAME.toml):
+# actuator -- perturbed vehicles with the paper's attitude SMC; attitude/rates -- the same plus the population
+# of autopilot inner loops between the setpoint and the rotors (quadlink/studies/innergains.py)
+DEFAULT_GAINS = {"actuator": "robust", "attitude": "robust_inner", "rates": "robust_inner"}
+
+
+def default_gains(output: str):
+    """The Gains `quadlink fly --output OUTPUT` flies without --gains (smooth switching for attitude/rates)."""
+    from quadlink.core.params import load_gains
+    g = load_gains(DEFAULT_GAINS[output])
+    return g if output == "actuator" or g.function != "sign" else g.replace(function="sat")
 
 
 def argparse_suppress():
@@ -241,13 +250,7 @@ def config_from_args(args):
 def _gains(args):
     """The gains file, with the switching function of --switch (auto: smooth for attitude/rates)."""
     from quadlink.core.params import load_gains
-    name = args.gains
-    if name is None:
-        # attitude/rates through a real autopilot's inner loop: the gains the inner-loop model (offboard/inner.py)
-        # was measured with (bench/matrix.py, docs/flying-real-vehicles.md); the robust set's observer is not yet
-        # tuned against an inner-loop lag (its x/y settling was 1.4-1.9x offline there, paper 1.0-1.1x)
-        name = DEFAULT_GAINS_INNER if args.output != "actuator" and args.inner_model == "auto" else DEFAULT_GAINS
-    g = load_gains(name)
+    g = load_gains(args.gains if args.gains is not None else DEFAULT_GAINS[args.output])
     if args.law is not None:
         from quadlink.control.laws import check_law
         g = g.replace(law=check_law(args.law))

@@ -24,6 +24,12 @@ _REGISTRY = {
     "pid": "quadlink.control.pid:PIDController",
 }
 CONTROLLERS = tuple(_REGISTRY)
+# Offline-plant controllers (output wrench only, not a Controller for every stage, not selectable): the SMC's
+# attitude/rates output through a model of an autopilot's inner loop (options inner=InnerLoopModel,
+# inner_output=attitude|rates), which the batch engine and the tuning fly with the inner-loop lag in the loop.
+_OFFLINE_PLANT = {
+    "smc-inner": "quadlink.sim.innerlag:ThroughInnerLoop",
+}
 # A controller with a gains type of its own (name -> "module:Class", built with no arguments for its defaults);
 # the others take quadlink.core.params.Gains, the SMC's.
 _OWN_GAINS = {
@@ -35,7 +41,7 @@ SELECTABLE = tuple(n for n in CONTROLLERS if n != "smc-as-printed")
 def _classes():
     import importlib
     out = {}
-    for name, spec in _REGISTRY.items():
+    for name, spec in (_REGISTRY | _OFFLINE_PLANT).items():
         mod, cls = spec.split(":")
         out[name] = getattr(importlib.import_module(mod), cls)
     return out
@@ -64,7 +70,7 @@ def flown_gains(name: str, gains=None):
 def make_controller(name: str, airframe, gains=None, rate_hz: float = 250.0, *, output: str = "wrench",
                     ops=SCALAR, coeffs=None, **options):
     """Build controller `name` for `airframe` with `gains`, ticking at rate_hz, stopping at stage `output`."""
-    if name not in CONTROLLERS:
+    if name not in CONTROLLERS and name not in _OFFLINE_PLANT:
         raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
     cls = _classes()[name]
     if name == "smc-as-printed" and "as_printed" in options:

@@ -254,7 +254,7 @@ def load_airframe(path: str | Path | None = None) -> Airframe:
     return _from_toml(Airframe, path, "os4.toml", "airframes", "airframe")
 
 
-BUNDLED_GAINS = ("paper", "tuned", "robust")    # quadlink/gains/NAME.toml, selectable by name
+BUNDLED_GAINS = ("paper", "tuned", "robust", "robust_inner")    # quadlink/gains/NAME.toml, selectable by name
 
 
 def load_gains(path: str | Path | None = None) -> Gains:

@@ -24,8 +24,6 @@ CLOCKS = ("auto", "frames", "wall")
 INNER_MODELS = ("auto", "off")
 SPEEDUP_FRAMES = 1.2          # a bundled simulator running this much faster than real time is clocked by frames
 LOCKSTEP_PROBE_S = 0.3        # no new sample for this long before our first setpoint = a lockstep vehicle
-K_ATT_MAX_1_S = 6.5           # rates output: our attitude P gain at most this (PX4's MC_ROLL_P default) ...
-K_YAW_MAX_1_S = 2.8           # ... and MC_YAW_P for yaw
 
 
 def init(f) -> None:
@@ -89,27 +87,9 @@ def configure(f, t_max_N: float) -> None:
     f.tmap = inner.ThrustMap(hover_u, f.airframe.weight_N, fac)
     if cfg.hover_estimate:
         f.hover_est = inner.HoverEstimator(f.tmap, f.airframe.mass_kg, f.airframe.gravity_m_s2)
-    g = f.gains
-    if resp.kind == "paper twin":
-        f.k_att, f.k_yaw = g.alpha_roll_1_s, g.alpha_yaw_1_s          # eq (25) as designed for the twin
-    else:
-        f.k_att = min(K_ATT_MAX_1_S, 1.0 / (2.0 * resp.tau_rate_s))   # damping ~0.7 on a first-order rate loop
-        f.k_yaw = min(K_YAW_MAX_1_S, f.k_att)
-    if cfg.inner_model != "off" and hasattr(f.ctl, "shape_xy"):     # the SMC's shaped references (not the PID)
-        lag = inner.reference_lag_s(resp, cfg.output, g.attitude_filter_wn_rad_s, f.k_att, large=True)
-        lag_small = inner.reference_lag_s(resp, cfg.output, g.attitude_filter_wn_rad_s, f.k_att)
-        ctl = f.ctl
-        ctl.shape_xy = inner.LaggedReference(ctl.shape_xy, lag, ctl.dt, 2)
-        # z: the thrust acts at once, the tilt ~lag later: the whole z reference (feed-forward too) is delayed
-        # by the lag, so that at every moment both axes fly the reference of the same instant; the tilt is
-        # computed for the vertical force of when it will be reached (lead_accel_m_s2, controller.py)
-        ctl.shape_z = inner.LaggedReference(ctl.shape_z, lag, ctl.dt, 1, accel_lag_s=lag - resp.tau_thrust_s)
-        # the x/y feedback loop sees the whole lag: keep its phase margin (bandwidth limit, inner.py)
-        sigma = inner.bandwidth_scale(g.alpha_xy_1_s, g.k_linear_xy_1_s, lag_small)
-        if sigma < 1.0 and hasattr(ctl, "gains"):
-            ctl.gains = g.replace(alpha_xy_1_s=g.alpha_xy_1_s * sigma, k_linear_xy_1_s=g.k_linear_xy_1_s * sigma)
-        f.xy_gain_scale = sigma
-        f.reference_lag_s = lag
+    ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output, model=cfg.inner_model != "off")
+    f.k_att, f.k_yaw = ad.k_att_1_s, ad.k_yaw_1_s
+    f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
     if hasattr(f.ctl, "filt_psi"):           # the heading turns as the autopilot and the rotors can (yaw.py)
         rate, acc, _ = yaw.limits(f.airframe, values)
         lead = resp.tau_yaw_s if cfg.output == "attitude" else 0.0     # the autopilot's own heading lag

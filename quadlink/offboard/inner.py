@@ -164,8 +164,17 @@ def bandwidth_scale(alpha_1_s: float, k_1_s: float, lag_s: float, pm_rad: float 
     delay of lag_s. Near the target the backstepping-SMC law is a PD on the error, a = kd e' + kp e with
     kd = alpha + k, kp = alpha k, acting on a double integrator: L(s) = (kd s + kp) / s^2 e^(-s lag). Scaling
     alpha and k by sigma scales the crossover by sigma and leaves the PD phase atan(kd w / kp) unchanged, so
-    PM = atan(kd w_c / kp) - sigma w_c lag; solve for sigma."""
+    PM = atan(kd w_c / kp) - sigma w_c lag; solve for sigma. Floats, or (N,) arrays of gains (a batch)."""
     kd, kp = alpha_1_s + k_1_s, alpha_1_s * k_1_s
+    if not isinstance(kd, float | int):
+        import numpy as np
+        kd, kp = np.asarray(kd, dtype=float), np.asarray(kp, dtype=float)
+        if lag_s <= 0:
+            return np.ones_like(kd)
+        wc = np.sqrt((kd * kd + np.sqrt(kd ** 4 + 4.0 * kp * kp)) / 2.0)
+        room = np.arctan2(kd * wc, kp) - pm_rad
+        return np.where((room <= 0) | (kp <= 0), np.where(kp <= 0, 1.0, 0.25),
+                        np.clip(room / (wc * lag_s), 0.25, 1.0))
     if lag_s <= 0 or kp <= 0:
         return 1.0
     w2 = (kd * kd + math.sqrt(kd ** 4 + 4.0 * kp * kp)) / 2.0     # |kd j w + kp| = w^2
@@ -174,6 +183,56 @@ def bandwidth_scale(alpha_1_s: float, k_1_s: float, lag_s: float, pm_rad: float 
     if room <= 0:
         return 0.25
     return max(0.25, min(1.0, room / (wc * lag_s)))
+
+
+K_ATT_MAX_1_S = 6.5           # rates output: our attitude P gain at most this (PX4's MC_ROLL_P default) ...
+K_YAW_MAX_1_S = 2.8           # ... and MC_YAW_P for yaw
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """What adapt_outer_loop did to a controller (figures for the log and metrics.json)."""
+    k_att_1_s: float             # rates output: quadlink's attitude P gain (attitude output: eq (25)'s alpha)
+    k_yaw_1_s: float
+    reference_lag_s: float = 0.0  # the x/y and z references are delayed by this (0: not wrapped)
+    xy_gain_scale: float = 1.0    # sigma on the x/y loop's alpha and k (bandwidth_scale)
+
+
+def adapt_outer_loop(ctl, gains, resp: InnerResponse, output: str, *, model: bool = True) -> Adaptation:
+    """Fit the SMC cascade `ctl` (built for `output` attitude or rates with the SMC `gains`, floats or a
+    batch's per-vehicle Stacked) to the autopilot's inner response:
+    quadlink's attitude P gain for the rates output, the lagged references and the x/y bandwidth limit
+    (module docstring). The one place this happens: `quadlink fly` (offboard/compensate.py) and the offline
+    model of a flight through an inner loop (quadlink/sim/innerlag.py) both call it. model=False: only the
+    gains (the paper's attitude loop assumed, --inner-model off)."""
+    g = gains
+    if resp.kind == "paper twin":
+        k_att, k_yaw = g.alpha_roll_1_s, g.alpha_yaw_1_s           # eq (25) as designed for the twin
+    else:
+        k_att = min(K_ATT_MAX_1_S, 1.0 / (2.0 * resp.tau_rate_s))   # damping ~0.7 on a first-order rate loop
+        k_yaw = min(K_YAW_MAX_1_S, k_att)
+    if not model or not hasattr(ctl, "shape_xy"):                   # the SMC's shaped references (not the PID)
+        return Adaptation(k_att, k_yaw)
+    lag = reference_lag_s(resp, output, g.attitude_filter_wn_rad_s, k_att, large=True)
+    lag_small = reference_lag_s(resp, output, g.attitude_filter_wn_rad_s, k_att)
+    ctl.shape_xy = LaggedReference(ctl.shape_xy, lag, ctl.dt, 2)
+    # z: the thrust acts at once, the tilt ~lag later: the whole z reference (feed-forward too) is delayed
+    # by the lag, so that at every moment both axes fly the reference of the same instant; the tilt is
+    # computed for the vertical force of when it will be reached (lead_accel_m_s2, controller.py)
+    ctl.shape_z = LaggedReference(ctl.shape_z, lag, ctl.dt, 1, accel_lag_s=lag - resp.tau_thrust_s)
+    # the x/y feedback loop sees the whole lag: keep its phase margin (bandwidth limit)
+    sigma = bandwidth_scale(g.alpha_xy_1_s, g.k_linear_xy_1_s, lag_small)
+    if (sigma < 1.0) if isinstance(sigma, float) else bool((sigma < 1.0).any()):
+        ctl.gains = scaled(g, alpha_xy_1_s=sigma, k_linear_xy_1_s=sigma)
+    return Adaptation(k_att, k_yaw, lag, sigma)
+
+
+def scaled(g, **factors):
+    """Gains (or a batch's Stacked gains) with the named fields multiplied by the factors."""
+    if hasattr(g, "replace"):
+        return g.replace(**{k: getattr(g, k) * f for k, f in factors.items()})
+    from quadlink.sim.batch import replace_columns
+    return replace_columns(g, **{k: getattr(g, k) * f for k, f in factors.items()})
 
 
 class _Delay:
