@@ -150,13 +150,15 @@ def echo():
 
 def test_delay_is_added_each_way_and_jitter_spreads_it(echo, client):
     with Relay(echo.getsockname()) as r0:
-        base = statistics.median(echo_rtts(40, r0, client))
+        base = min(echo_rtts(40, r0, client))
     with Relay(echo.getsockname(), delay_ms=20.0) as r:
         rtts = echo_rtts(40, r, client)
-    added = statistics.median(rtts) - base
-    # 2 x 20 ms (once each way, not once or three times); above it only the relay's timed wake-ups, which a
-    # loaded machine delays by a few ms (48.04 ms was seen at load 8 on 2 cores)
-    assert 0.038 <= added <= 0.055, added
+    # 2 x 20 ms (once each way, not once or three times). Every round trip carries at least the delay (the relay
+    # only adds): once each way is min >= 40 ms, once would be ~20 ms, three times >= 60 ms. The fastest of 40
+    # round trips is judged, not the median: a loaded machine adds its scheduling delays to most of them (the
+    # median read 48 ms at load 8, 57 ms at load 12, 73 ms at load 14), to the fastest one hardly at all.
+    added = min(rtts) - base
+    assert 0.038 <= added <= 0.055, (added, sorted(rtts)[:5])
     assert min(rtts) >= 0.040
     with Relay(echo.getsockname(), delay_ms=20.0, jitter_ms=10.0, seed=2) as rj:
         rtts_j = echo_rtts(80, rj, client)
@@ -178,8 +180,10 @@ def test_per_direction_settings_and_client_address_remembered(echo):
     a, b = udp(), udp()
     try:
         with Relay(echo.getsockname(), up=up, down=down) as r:
-            rtt = statistics.median(echo_rtts(10, r, a))
-            assert 0.029 <= rtt <= 0.040, rtt                      # only the up direction is delayed
+            # only the up direction is delayed (both: >= 60 ms); the fastest of 10 round trips, as above (the
+            # median read 40.3 ms at load 12)
+            rtt = min(echo_rtts(10, r, a))
+            assert 0.029 <= rtt <= 0.040, rtt
             # a second client gets its own upstream socket and only its own replies
             b.sendto(b"from-b", r.listen_address)
             b.settimeout(1.0)
