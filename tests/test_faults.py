@@ -287,6 +287,11 @@ def test_invalid_setpoints_keep_nothing_alive_last_valid_holds_until_failsafe(tm
 # ---------------------------------------------------------------------- hostile input during a flight
 FUZZ_COUNT = int(os.environ.get("QUADLINK_FUZZ_COUNT", "5000"))
 FUZZ_RATE = 2500
+# The flights under fuzz hold this long, so that both fuzzers (started at 'arm -> offboard', 2 s of sending plus
+# a process start that a loaded machine stretches to seconds) finish while the receivers are still there: with a
+# 2 s hold, quadlink had exited after reading 1412 of 5000 datagrams (no kernel drop: nobody was listening any
+# more) and the vehicle, out of OFFBOARD, ignored instead of rejecting late bad setpoints -- at load 6 and above.
+FUZZ_HOLD_S = 8
 
 
 def fuzz_proc(tmp, name, port, *args):
@@ -347,7 +352,7 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     # a measure of how busy the machine is (~180 ms on a quiet 2-core box, 460 ms with a second suite beside it),
     # and the guard would then (correctly) land the vehicle; the guard has its own test
     # (test_link_too_slow_mid_flight_fails_safe, below), so here it is off rather than at a guessed margin.
-    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "2", "--no-land",
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", FUZZ_HOLD_S, "--no-land",
                                                           "--max-rtt-ms", "0"])
     fly.wait_for(r"arm -> offboard", 30.0)
     fly_port = int(re.search(r"udpin:127\.0\.0\.1:(\d+)", fly.text()).group(1))
@@ -525,7 +530,7 @@ def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
     endpoints during a flight are all refused and counted; the flight completes."""
     key = "5a" * 32
     fly, veh, gcs = start_pair(tmp_path, procs, veh_args=["--signing-key", key],
-                               fly_args=["--target", 1, 1, 2, "--hold", 2, "--no-land", "--signing-key", key,
+                               fly_args=["--target", 1, 1, 2, "--hold", FUZZ_HOLD_S, "--no-land", "--signing-key", key,
                                          "--require-signing", "--max-rtt-ms", "400"])
     fly.wait_for(r"arm -> offboard", 30.0)
     cats = "unsigned_valid,wrong_key,stale_signed,bad_setpoint,random_magic"
