@@ -15,7 +15,8 @@ TEST := $(VENV)/.installed-test-$(HASH)
 # pytest-xdist workers for `make test`: 4 on the 2-core machine. The process tests wait more than they compute
 # (real-time flights, failsafe timeouts, start-ups: summed over the suite their wall time is several times their
 # CPU time), so 2 workers left the cores idle; every port is picked free, so tests may run side by side.
-# `make check` (CPU-bound unit tests) keeps 2. docs/testing.md has the measurements.
+# `make check` (CPU-bound unit tests) keeps 2. --dist loadgroup: tests sharing an expensive module fixture run on
+# one worker (tests/conftest.py SHARED_FIXTURE_GROUPS). docs/testing.md has the measurements.
 WORKERS ?= 4
 CHECK_WORKERS ?= 2
 # Every test process imports pymavlink's generated dialect (a 2.4 MB module, ~0.5 s of CPU to compile) and our
@@ -43,10 +44,10 @@ demo: $(BASE)
 	$(BIN)/quadlink demo --out out/demo
 
 test: $(TEST)
-	$(BIN)/python -m pytest -q -n $(WORKERS) $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 check: $(TEST)
-	$(BIN)/python -m pytest -q -n $(CHECK_WORKERS) -m "unit and not slow" $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n $(CHECK_WORKERS) --dist loadgroup -m "unit and not slow" $(PYTEST_ARGS)
 
 lint: $(TEST)
 	$(BIN)/ruff check .

@@ -202,6 +202,23 @@ def pytest_collection_modifyitems(config, items):
     if both:          # `-m unit` would select them and the guard below would skip them: neither is true
         raise pytest.UsageError("marked both unit and process (a module-level pytestmark counts): "
                                 + ", ".join(both))
+    _schedule(items)
+
+
+# Module-scoped fixtures that cost seconds (a wheel build, a 20 s simulate with figures, a batch run): the tests
+# that share one go to one xdist worker (`--dist loadgroup`, as the Makefile runs), so it is built once, not once
+# per worker that happens to get one of them (the wheel was built twice, at the very end of the run).
+SHARED_FIXTURE_GROUPS = ("wheel", "paper_run", "fleet")
+
+
+def _schedule(items) -> None:
+    """xdist groups for the tests sharing an expensive module fixture, and the `slow` tests first: xdist hands
+    tests out in this order, so the long ones start early instead of being the run's tail."""
+    for item in items:
+        for name in SHARED_FIXTURE_GROUPS:
+            if name in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.{name}"))
+    items.sort(key=lambda it: it.get_closest_marker("slow") is None)      # stable: the order within is kept
 
 
 class _NotInUnitTest(AssertionError):
