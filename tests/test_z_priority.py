@@ -103,12 +103,14 @@ def test_priority_budget_is_below_the_plain_budget_and_above_the_braking_plan(s8
 @pytest.mark.slow          # ~3 s of CPU: `make check` skips it, `make test` runs it
 def test_priority_lets_a_weak_vehicle_catch_up_its_climb_without_xy_overshoot():
     """A vehicle 30 % heavier with rotors 5 % short of the model's w_max (T/W 1.40 believed 2.01) and 15 ms motor
-    lag climbs [10, 10, 10]: with the priority its largest lag behind the vertical reference is smaller, z settles
-    sooner, and x/y still does not overshoot (the x/y reference keeps its braking plan)."""
+    lag climbs [10, 10, 10] on robust.toml with and without its priority: with it the largest lag behind the
+    vertical reference is smaller, z settles sooner, and x/y overshoots less, not more (the x/y reference keeps
+    its braking plan; without the priority the x/y feedback is starved while z catches up, then overshoots)."""
     plant = Stacked.broadcast(AF, 2, mass_kg=AF.mass_kg * 1.3, omega_max_rad_s=AF.omega_max_rad_s * 0.95,
                               motor_tau_s=0.015)
     assert plant.row(0).thrust_to_weight == pytest.approx(1.40, abs=0.01)
-    gains = Stacked.of([ROBUST.replace(z_lag_priority_1_s=0.0), ROBUST.replace(z_lag_priority_1_s=2.0)])
+    assert ROBUST.z_lag_priority_1_s > 0
+    gains = Stacked.of([ROBUST.replace(z_lag_priority_1_s=0.0), ROBUST])
     res = simulate_batch(plant, gains, (10.0, 10.0, 10.0), 8.0, model=AF, hold_s=1.0, record=True)
     cols = {c: i for i, c in enumerate(LOG_COLUMNS)}
     lag = (res.log[:, cols["zr"], :] - res.log[:, cols["z"], :]).max(axis=0)
@@ -117,6 +119,7 @@ def test_priority_lets_a_weak_vehicle_catch_up_its_climb_without_xy_overshoot():
     assert res.settling_s["z"][1] < res.settling_s["z"][0] - 0.1
     for a in "xy":
         assert res.overshoot_pct[a][1] < 2.0
+        assert res.overshoot_pct[a][1] <= res.overshoot_pct[a][0]
     assert math.isfinite(res.settling_s["x"][1])
 
 
