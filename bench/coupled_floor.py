@@ -6,6 +6,7 @@ circle, here as an outer polygon of NF tangents -- a relaxation, so the floor st
 discretisation) and |a_h| <= (g + a_z) tan(tilt_max). Rest to rest, z over 10 m arriving by T_z and x/y over
 14.14 m arriving by T_xy is a linear feasibility problem; bisection on T_xy gives the least x/y arrival for a z
 arrival. Usage: python bench/coupled_floor.py [TW ...]   (default 2.01 1.6 1.46 1.35)
+Needs scipy (installed with the `rotorpy` and `test` extras).
 """
 import sys
 
@@ -22,16 +23,31 @@ def feasible(tw: float, t_z: float, t_xy: float) -> bool:
     rows, rhs = [], []
     for k in range(n):
         for a in th:                                  # (g + a_z) cos a + a_h sin a <= f
-            r = np.zeros(2 * n); r[k], r[n + k] = np.cos(a), np.sin(a); rows.append(r); rhs.append(f - G * np.cos(a))
+            r = np.zeros(2 * n)
+            r[k], r[n + k] = np.cos(a), np.sin(a)
+            rows.append(r)
+            rhs.append(f - G * np.cos(a))
         for sg in (1.0, -1.0):                        # +-a_h <= (g + a_z) tan(tilt)
-            r = np.zeros(2 * n); r[n + k], r[k] = sg, -tt; rows.append(r); rhs.append(G * tt)
+            r = np.zeros(2 * n)
+            r[n + k], r[k] = sg, -tt
+            rows.append(r)
+            rhs.append(G * tt)
     eq, beq = [], []
     for off, m, d in ((0, int(round(t_z / DT)), 10.0), (n, int(round(t_xy / DT)), float(np.hypot(10.0, 10.0)))):
         ks = np.arange(m)
-        p = np.zeros(2 * n); p[off + ks] = DT * DT * (m - ks - 0.5); eq.append(p); beq.append(d)
-        v = np.zeros(2 * n); v[off + ks] = DT; eq.append(v); beq.append(0.0)
+        p = np.zeros(2 * n)
+        p[off + ks] = DT * DT * (m - ks - 0.5)          # position at arrival = d
+        eq.append(p)
+        beq.append(d)
+        v = np.zeros(2 * n)
+        v[off + ks] = DT                                # velocity at arrival = 0
+        eq.append(v)
+        beq.append(0.0)
         for k in range(m, n):
-            z = np.zeros(2 * n); z[off + k] = 1.0; eq.append(z); beq.append(0.0)
+            z = np.zeros(2 * n)
+            z[off + k] = 1.0                            # at rest after arrival
+            eq.append(z)
+            beq.append(0.0)
     res = linprog(np.zeros(2 * n), A_ub=np.array(rows), b_ub=np.array(rhs), A_eq=np.array(eq), b_eq=np.array(beq),
                   bounds=[(-G, None)] * n + [(None, None)] * n, method="highs")
     return res.status == 0
