@@ -99,12 +99,12 @@ class FreezeGovernor:
             brake = min(brake * self.boost, self.z_phys[1] if s > 0 else self.z_phys[0])
         a = accel_limit(abs(d), v_t, self.T, RESUME_LAG_Z_S, brake, self.margin_m)
         toward0 = up0 if s > 0 else dn0
-        # never a limit <= 0: the shaper brakes with the *other* limit when its look-ahead crosses the target
-        # (a negative one would be a braking curve of sqrt(negative)); a speed that may not be held is taken
-        # away through v_max instead (the shaper then brakes on its own)
-        toward = max(min(a, toward0), A_FLOOR_M_S2)
-        sz.v_max = min(self.vz0, max(speed_limit(abs(d), self.T, RESUME_LAG_Z_S, brake, self.margin_m),
-                                     V_FLOOR_M_S))
+        # a negative limit (the reference must already slow down) only while the shaper's look-ahead is on this
+        # side of the target: beyond it the shaper brakes with *this* limit, and a negative one would be a
+        # braking curve of sqrt(negative) (math domain error); there the floor
+        e_la = d - sz.v * sz.tau
+        lo = -brake if (e_la >= 0.0) == (s > 0) and e_la != 0.0 else A_FLOOR_M_S2
+        toward = max(min(a, toward0), lo)
         limited |= toward < toward0
         if s > 0:
             sz.a_max, sz.a_neg = toward, brake
@@ -130,6 +130,8 @@ class FreezeGovernor:
             else:
                 sxy.a_max = max(min(a, a0), A_FLOOR_M_S2)
                 limited |= a < a0
+            # a horizontal speed that may not be held is taken away through v_max (the planar shaper has no
+            # negative limit to brake with)
             sxy.v_max = min(self.vxy0, max(speed_limit(dist, self.T, self.lag_xy_s, b, self.margin_m),
                                            V_FLOOR_M_S))
         else:
