@@ -318,7 +318,7 @@ def _preroll(gov, ctl, which: str, state) -> None:
             ma.buf_v = [p[1] for p in seg]
             ma.sum_r, ma.sum_v, ma.i = sum(ma.buf_r), sum(ma.buf_v), 0
 
-        def smoothed(m):                             # the moving average's output at tick m
+        def smoothed(m, P=P, idx=idx):               # the moving average's output at tick m (this P)
             seg = P[idx(m - n_w + 1):idx(m + 1)]
             n = len(seg)
             return (sum(p[0] for p in seg) / n, sum(p[1] for p in seg) / n,
