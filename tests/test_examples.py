@@ -94,3 +94,39 @@ def test_no_vehicle_is_a_flight_error_with_the_cli_exit_code():
     with pytest.raises(quadlink.FlightError) as ei:
         quadlink.connect(f"udpin:127.0.0.1:{free_udp_port()}", heartbeat_timeout_s=0.5)
     assert ei.value.code == EXIT_ABORTED and "14540" in str(ei.value)
+
+
+def test_a_bug_in_the_control_tick_aborts_and_lands(proc):
+    """A fault inside quadlink (here the controller raising in the middle of a move) is an abort like any other:
+    FlightError naming the phase and the exception, and a land request at once, instead of the exception escaping
+    while the autopilot flies the last setpoint until its offboard timeout. Real-time vehicle; a second link
+    watches it land and disarm."""
+    import time
+
+    import quadlink
+    from quadlink.link import MavConnection, mavlink
+    port, watch = free_udp_port(), free_udp_port()
+    proc(vehicle_argv("px4", [port, watch], lockstep=False, extra=FAST), stdout=subprocess.DEVNULL,
+         stderr=subprocess.DEVNULL)
+    mon = MavConnection(f"udpin:127.0.0.1:{watch}", 250, 191)
+    try:
+        v = quadlink.connect(f"udpin:127.0.0.1:{port}")
+        v.takeoff(1.5)
+        assert v.armed and not v.landed
+
+        def broken(*_a, **_k):
+            raise ZeroDivisionError("float division by zero")
+        v._f.ctl.update_position = broken          # what the loop calls for the SMC (the protocol: update)
+        with pytest.raises(quadlink.FlightError, match=r"internal error in phase \w+: ZeroDivisionError"):
+            v.goto(2.0, 0.0, -1.5)
+        res = v.close()
+        assert res.code == 1 and "abort" in [to for _, _, to, _, _ in res.transitions]
+        # the vehicle lands and disarms (1.5 m at MPC_LAND_SPEED 3 m/s, COM_DISARM_LAND 0.5 s), judged on its link
+        armed, t_end = True, time.monotonic() + 30.0
+        while armed and time.monotonic() < t_end:
+            for m in mon.poll(0.2):
+                if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    armed = bool(m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert not armed, "the vehicle did not land and disarm after the abort"
+    finally:
+        mon.close()

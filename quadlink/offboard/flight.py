@@ -303,6 +303,14 @@ class Flight(LegsMixin, EventLoop):
             reason = "interrupted twice (Ctrl-C): left the vehicle to its failsafe"
             self.say(reason)
             return EXIT_INTERRUPTED, reason
+        except Exception as e:          # noqa: BLE001 - a bug in a phase (the control tick, a handler) must not
+            # leave the autopilot flying the last setpoint until its offboard timeout: abort as for a fault, land
+            # if we had control, and say what broke (the traceback goes to the log at debug level)
+            _log.debug("internal error in phase %s", self.phase, exc_info=True)
+            abort = FlightAbort(f"internal error in phase {self.phase}: {type(e).__name__}: {e}", code=EXIT_ABORTED)
+            self.say(f"ABORT: {abort}")
+            self._emergency(abort)
+            return abort.code, str(abort)
 
     def result(self, code: int, reason: str) -> FlightResult:
         """The FlightResult of what has been flown so far (log, link statistics, legs)."""
