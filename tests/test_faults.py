@@ -121,6 +121,7 @@ class Gcs:
             self.conn.setup_signing(key, link_id=7)
         self.heartbeats = []            # (wall, base_mode, custom_mode, system_status)
         self.pos = None                 # last LOCAL_POSITION_NED (x, y, z)
+        self.n_pos = 0                  # LOCAL_POSITION_NED messages received (the GCS link streams it slowly)
         self.start = None               # first one
         self.msgs = []
 
@@ -135,6 +136,7 @@ class Gcs:
                     self.heartbeats.append((time.monotonic(), m.base_mode, m.custom_mode, m.system_status))
                 elif t == "LOCAL_POSITION_NED":
                     self.pos = (m.x, m.y, m.z)
+                    self.n_pos += 1
                     if self.start is None:
                         self.start = self.pos
                 self.msgs.append(m)

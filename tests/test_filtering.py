@@ -92,6 +92,7 @@ def test_second_sender_cannot_take_over_a_flight_in_progress(tmp_path, procs):
     intruder = MavConnection(f"udpout:127.0.0.1:{veh.local_ports[0]}", 200, 1)
     sent = 0
     hold_err = []                                 # distance to the target while fly holds there
+    n_pos_at_hold = None                          # positions heard on the GCS link before the hold began
     try:
         q = _q_from_euler(1.0, 0.0, 0.0)          # 57 degrees of roll, full thrust
         t_end = time.monotonic() + 8.0
@@ -101,7 +102,11 @@ def test_second_sender_cannot_take_over_a_flight_in_progress(tmp_path, procs):
                                                                             0, 0, 0, 0, 0, 0, 0, 0))
             sent += 2
             gcs.pump(0.02)
-            if "step -> hold" in fly.text():
+            if n_pos_at_hold is None and "step -> hold" in fly.text():
+                n_pos_at_hold = gcs.n_pos
+            # only positions sent after the hold began: the GCS link streams LOCAL_POSITION_NED at a GCS rate, so
+            # the last one before it can be a metre or two back along the step (1.79 m seen)
+            if n_pos_at_hold is not None and gcs.n_pos > n_pos_at_hold:
                 hold_err.append(math.dist(gcs.pos, ned_target(gcs, target)))
     finally:
         intruder.close()
