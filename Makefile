@@ -44,7 +44,8 @@ demo: $(BASE)
 	$(BIN)/quadlink demo --out out/demo
 
 test: $(TEST)
-	$(BIN)/python -m pytest -q -n $(WORKERS) --dist loadgroup $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n $(WORKERS) --dist loadgroup -m "not realtime" $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -m realtime $(PYTEST_ARGS)
 
 check: $(TEST)
 	$(BIN)/python -m pytest -q -n $(CHECK_WORKERS) --dist loadgroup -m "unit and not slow" $(PYTEST_ARGS)

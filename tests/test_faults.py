@@ -347,6 +347,7 @@ def fuzz_report(tmp, name) -> dict:
     return json.loads(text.split("fuzz: report ", 1)[1])
 
 
+@pytest.mark.realtime
 def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     """CI-sized fuzz: FUZZ_COUNT hostile datagrams at each endpoint while the vehicle flies to its target."""
     target = (2.0, -2.0, 3.0)
@@ -526,6 +527,7 @@ def test_link_too_slow_mid_flight_fails_safe(tmp_path, procs):
     assert max(devs) < 1.5 and max(hdev) < 1.0, (max(devs), max(hdev))
 
 
+@pytest.mark.realtime
 def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
     """Both sides sign (--require-signing on quadlink): unsigned, wrongly keyed and stale signed copies of
     *harmful* content (force disarm, land, mode changes, 60-degree setpoints, spoofed telemetry) at both

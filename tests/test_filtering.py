@@ -83,6 +83,7 @@ def test_commands_params_and_modes_for_others_are_not_acted_on_broadcasts_are(tm
     assert s["handler_errors"] == 0
 
 
+@pytest.mark.realtime
 def test_second_sender_cannot_take_over_a_flight_in_progress(tmp_path, procs):
     target = (0.0, 0.0, 3.0)
     fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *target, "--hold", "2", "--no-land"],

@@ -137,6 +137,7 @@ def test_other_link_kinds(tmp_path, link):
     assert rows[-1][2] == "0"
 
 
+@pytest.mark.realtime
 def test_free_running_vehicle_at_speedup(tmp_path):
     """Not lockstep: the vehicle runs on its own clock at 4x wall speed. All phase timing uses the vehicle's
     time_boot_ms, so the 1 s hold is 1 s of vehicle time and the flight is the same as in lockstep."""

@@ -17,6 +17,8 @@ import signal
 import threading
 import time
 
+import pytest
+
 from flyhelpers import Flight
 
 
@@ -121,6 +123,7 @@ def test_controller_killed_mid_flight_vehicle_failsafe_within_com_of_loss_t(tmp_
     assert modes_after and modes_after[-1] == (4 << 16) | (6 << 24), modes_after
 
 
+@pytest.mark.realtime
 def test_ctrl_c_lands_then_exits(tmp_path):
     with Flight(tmp_path, "ardupilot", "rates", fly_extra=("--param", "GUID_OPTIONS=8", "--min-step-s", "20")) as f:
         assert f.err.wait_for("offboard -> step", 60) is not None, f.err.text()

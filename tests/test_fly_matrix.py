@@ -32,6 +32,7 @@ def test_step_with_the_autopilots_inner_loop(tmp_path, autopilot, output, step):
     assert o.metrics["max_flips_per_s"] < 25.0
 
 
+@pytest.mark.realtime
 def test_freeze_of_quadlink_mid_step_ends_on_the_path(tmp_path):
     """Mid-way through the 10 m step; judged against the path the same case flies without the freeze (its lockstep
     flight). The autopilot holds the last setpoint for the whole freeze: quadlink's freeze guard keeps it safe to
@@ -42,6 +43,7 @@ def test_freeze_of_quadlink_mid_step_ends_on_the_path(tmp_path):
     assert link["control_clock"] == "wall" and link["stalls"] >= 1 and link["max_stall_s"] >= 0.5
 
 
+@pytest.mark.realtime
 def test_slow_telemetry_with_latency(tmp_path):
     o = _fly(tmp_path, fm.Case("px4", "attitude", "3,-2,-4", "slow", fly_args=NO_PLOTS))
     assert o.metrics["link"]["control_clock"] == "wall"

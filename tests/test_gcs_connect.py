@@ -22,6 +22,7 @@ def recv(conn, type_, timeout_s=10.0, cond=None):
     raise AssertionError(f"no {type_} within {timeout_s} s")
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_qgc_connect_sequence(proc, autopilot):
     port = free_udp_port()

@@ -148,6 +148,7 @@ def echo():
     s.close()
 
 
+@pytest.mark.realtime
 def test_delay_is_added_each_way_and_jitter_spreads_it(echo, client):
     with Relay(echo.getsockname()) as r0:
         base = min(echo_rtts(40, r0, client))

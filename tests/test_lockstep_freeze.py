@@ -80,6 +80,7 @@ class _Altitude:
         self.t.join(2)
 
 
+@pytest.mark.realtime
 def test_freeze_in_a_climb_ends_within_1_m_of_the_target(tmp_path):
     """issue 14: a real-time PX4 vehicle (its own inner loops) and `quadlink fly --output attitude`, a 4 m climb;
     quadlink is SIGSTOPped when the vehicle climbs through 1 m (still accelerating) and SIGCONTed after 0.6 s of
