@@ -151,6 +151,7 @@ def test_two_flights_in_a_row_on_one_vehicle(tmp_path, proc):
             assert "on the ground in AUTO.LAND: switching to AUTO.LOITER before arming" in r.stderr, r.stderr
 
 
+@pytest.mark.realtime
 def test_no_setpoints_after_land_on_a_wall_clocked_link(tmp_path):
     """ArduPilot logs every setpoint it ignores in LAND: once LAND is accepted, quadlink sends none to a vehicle
     that is not in lockstep (here the bundled ArduPilot free-running at 4x). Judged on quadlink's own .tlog:
