@@ -454,6 +454,9 @@ class Flight(LegsMixin, EventLoop):
         tel = self.tel
         self.in_control = False
         self.goto("land")
+        if not self.lockstep:
+            # the HEARTBEAT showing the land mode can arrive before the COMMAND_ACK: stop on whichever comes first
+            self.stop_stream_in_mode = self.vehicle.profile.land_mode()
         self._request_land()
         if not self.lockstep:
             # the autopilot lands by itself: no more setpoints (ArduPilot logs every one it ignores in LAND). A

@@ -99,6 +99,10 @@ class EventLoop:
             elif now - start_wall > timeout_s:
                 raise FlightAbort(f"{what}: not done after {timeout_s:g} s")
             self._iterate(0.0 if self._backlog else 0.002 if tel._att_new else 0.05)
+            if self.stop_stream_in_mode is not None and self.streaming:
+                hb = tel.heartbeat
+                if hb is not None and self.vehicle.in_mode(hb.custom_mode, self.stop_stream_in_mode):
+                    self.streaming = False     # the vehicle shows it is landing: the ACK may still be on its way
             if self.wall_clocked and self.streaming:
                 self._wall_tick()
 
@@ -217,6 +221,7 @@ class EventLoop:
                     raise FlightAbort("the vehicle disarmed in flight", land=False)
                 self._hb_passed = (hb, self.offboard)
 
+    stop_stream_in_mode: int | None = None    # custom_mode whose HEARTBEAT ends the setpoint stream (landing)
     _hb_passed = None          # (heartbeat, offboard mode) that passed the in-control checks of _iterate
 
     def tlog_clock_us(self) -> int:
