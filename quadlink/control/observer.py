@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from quadlink.core.ops import SCALAR
 
 KAPPA_MIN, KAPPA_MAX = 0.5, 2.0        # thrust-scale estimate clamp (T/W 2 believed: 1.0 .. 4.0 real)
@@ -33,7 +31,11 @@ KAPPA_MIN, KAPPA_MAX = 0.5, 2.0        # thrust-scale estimate clamp (T/W 2 beli
 
 def observer_gains(omega, dt: float):
     """(l1, l2) for the double pole exp(-omega dt); omega = 0 gives (0, 0): the observer is off."""
-    p = math.exp(-omega * dt) if isinstance(omega, (int, float)) else np.exp(-np.asarray(omega) * dt)
+    if isinstance(omega, (int, float)):
+        p = math.exp(-omega * dt)
+    else:
+        import numpy as np                 # arrays only (batch): numpy costs every process ~50 ms to import
+        p = np.exp(-np.asarray(omega) * dt)
     return 2.0 * (1.0 - p), (1.0 - p) * (1.0 - p) / dt
 
 

@@ -27,8 +27,6 @@ from __future__ import annotations
 
 from math import sqrt
 
-import numpy as np
-
 from quadlink.core.ops import SCALAR, wrap_angle
 
 SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
@@ -39,6 +37,7 @@ def _window_ticks(smooth_s, dt):
     """Moving-average length in ticks: an int, or an (N,) int array for per-vehicle windows."""
     if isinstance(smooth_s, (int, float)):
         return round(smooth_s / dt)
+    import numpy as np                    # arrays only (batch): numpy costs every process ~50 ms to import
     s = np.asarray(smooth_s, dtype=float)
     if np.any(s > 0) and not np.all(s > 0):
         raise ValueError("jerk_filter_s: a batch may not mix 0 (no filter) with windows > 0")
@@ -46,6 +45,9 @@ def _window_ticks(smooth_s, dt):
 
 
 def _on(shaped, smooth_s) -> bool:
+    if isinstance(smooth_s, (int, float)):
+        return bool(shaped) and smooth_s > 0
+    import numpy as np
     return bool(shaped) and bool(np.all(np.asarray(smooth_s) > 0))
 
 
@@ -66,6 +68,7 @@ class MovingAverage:
         if isinstance(n, (int, float)):
             self.n, self.per_vehicle = max(int(n), 1), False
         else:
+            import numpy as np
             n = np.maximum(np.asarray(n, dtype=int), 1)
             self.n, self.per_vehicle = n, True
             self.n_buf, self.cols = int(n.max()), np.arange(n.size)
@@ -74,6 +77,7 @@ class MovingAverage:
     def reset(self, r, v):
         n = self.n
         if self.per_vehicle:
+            import numpy as np
             shape = (self.n_buf, self.n.size)
             self.buf_r, self.buf_v = np.broadcast_to(r, shape).copy(), np.broadcast_to(v, shape).copy()
             self.inv = 1.0 / n

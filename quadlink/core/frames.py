@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from quadlink.core.model import N_STATE, P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
 
 
@@ -174,6 +172,7 @@ def up_from_down(d):
 def _flip_state(s, frame):
     from quadlink.core.state import StateBatch, VehicleState
     if isinstance(s, StateBatch):
+        import numpy as np                     # only for batches (numpy costs a process ~50 ms to import)
         sign = np.array([1.0, -1.0, -1.0])
         att = s.attitude_rad * sign
         a = np.fmod(att[:, 2] + math.pi, 2.0 * math.pi)

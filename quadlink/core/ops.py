@@ -6,8 +6,6 @@ with the same lines of code (issue 6: "one implementation that works on arrays")
 """
 import math
 
-import numpy as np
-
 
 def _sign(v):
     return 1.0 if v > 0.0 else -1.0 if v < 0.0 else 0.0 * v    # float, also for numpy scalars
@@ -29,10 +27,25 @@ class SCALAR:
         return a if cond else b
 
 
-class ARRAY:
-    sin, cos, tan, sqrt, asin, atan2, tanh, fabs = (np.sin, np.cos, np.tan, np.sqrt, np.arcsin, np.arctan2,
-                                                   np.tanh, np.abs)
-    minimum, maximum, sign, clip, where = np.minimum, np.maximum, np.sign, np.clip, np.where
+def _array_ops():
+    import numpy as np
+
+    class ARRAY:
+        sin, cos, tan, sqrt, asin, atan2, tanh, fabs = (np.sin, np.cos, np.tan, np.sqrt, np.arcsin, np.arctan2,
+                                                       np.tanh, np.abs)
+        minimum, maximum, sign, clip, where = np.minimum, np.maximum, np.sign, np.clip, np.where
+    ARRAY.__qualname__ = "ARRAY"
+    return ARRAY
+
+
+def __getattr__(name):
+    """ARRAY is built on first use: numpy costs every process ~50 ms to import, and one vehicle (the flight, the
+    bundled vehicle) never needs it."""
+    if name == "ARRAY":
+        global ARRAY
+        ARRAY = _array_ops()
+        return ARRAY
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def wrap_angle(e, ops=SCALAR):
@@ -40,4 +53,5 @@ def wrap_angle(e, ops=SCALAR):
     two_pi = 2.0 * math.pi
     if ops is SCALAR:
         return e - two_pi * round(e / two_pi)
+    import numpy as np
     return e - two_pi * np.round(e / two_pi)

@@ -20,12 +20,14 @@ modifies a state list in place (rk4_steps returns a new one), and nobody may mod
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Literal
-
-import numpy as np
+from typing import TYPE_CHECKING, Literal
 
 from quadlink.core.model import N_STATE, P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
+
+if TYPE_CHECKING:                 # numpy only where a batch is built: `import numpy` costs every process ~50 ms
+    import numpy as np
 
 Frame = Literal["paper", "mavlink"]
 FRAMES = ("paper", "mavlink")
@@ -82,8 +84,8 @@ class VehicleState:
         return x
 
     def is_finite(self) -> bool:
-        return bool(np.isfinite(self.position_m + self.velocity_m_s + self.attitude_rad + self.rates_rad_s
-                                + (self.t_s,)).all())
+        return all(math.isfinite(v) for v in self.position_m + self.velocity_m_s + self.attitude_rad
+                   + self.rates_rad_s + (self.t_s,))
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,6 +101,7 @@ class StateBatch:
     _model: list | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
+        import numpy as np
         if self.frame not in FRAMES:
             raise ValueError(f"frame must be one of {', '.join(FRAMES)}, got {self.frame!r}")
         n = np.shape(self.position_m)[0]
@@ -107,11 +110,13 @@ class StateBatch:
                 raise ValueError(f"StateBatch.{name} must have shape ({n}, 3), got {np.shape(getattr(self, name))}")
 
     def __len__(self) -> int:
+        import numpy as np
         return int(np.shape(self.position_m)[0])
 
     @classmethod
     def from_model(cls, x, t_s=0.0, omega_rel_rad_s=0.0) -> StateBatch:
         """From the batch engine's state: a sequence of 12 (N,) arrays in quadlink.core.model order (kept)."""
+        import numpy as np
         return cls(np.stack([x[X], x[Y], x[Z]], 1), np.stack([x[VX], x[VY], x[VZ]], 1),
                    np.stack([x[PHI], x[THETA], x[PSI]], 1), np.stack([x[P], x[Q], x[R]], 1), t_s, "paper",
                    omega_rel_rad_s, x)
@@ -131,6 +136,7 @@ class StateBatch:
         return x
 
     def vehicle(self, i: int) -> VehicleState:
+        import numpy as np
         t = self.t_s if np.ndim(self.t_s) == 0 else self.t_s[i]
         om = self.omega_rel_rad_s if np.ndim(self.omega_rel_rad_s) == 0 else self.omega_rel_rad_s[i]
         return VehicleState(tuple(map(float, self.position_m[i])), tuple(map(float, self.velocity_m_s[i])),

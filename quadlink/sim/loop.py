@@ -16,12 +16,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from quadlink.control.protocol import BodyWrench
 from quadlink.core import model as _model
 from quadlink.core.mixer import mix
-from quadlink.core.ops import ARRAY, SCALAR
+from quadlink.core.ops import SCALAR
 from quadlink.core.state import StateBatch, VehicleState
 
 
@@ -64,6 +62,7 @@ class Plant:
         self.wind_step = wind_step
         self.omega_limit = omega_limit
         tau = motor_tau_s
+        import numpy as np             # not at module level: numpy costs every process ~50 ms to import
         self.lag = not (np.isscalar(tau) and tau == 0.0)
         if self.lag:
             with np.errstate(divide="ignore"):
@@ -75,6 +74,7 @@ class Plant:
         """(x, w) one control tick later, for commanded rotor speeds w_cmd."""
         c, h, n_sub, trig = self.c, self.h, self.n_sub, self.trig
         if self.omega_limit is not None:
+            import numpy as np
             w_cmd = [np.minimum(v, self.omega_limit) for v in w_cmd]
         wind = self.wind_step() if self.wind_step is not None else (0.0, 0.0, 0.0)
         if not self.lag:
@@ -122,4 +122,11 @@ def run(ctl, reference, plant: Plant, x, w, n_ticks: int, rate_hz: float, *, coe
     return x, i + 1
 
 
-__all__ = ["Plant", "allocate", "check_rates", "control_step", "run", "ARRAY", "SCALAR"]
+__all__ = ["Plant", "allocate", "check_rates", "control_step", "run", "SCALAR"]   # ARRAY: __getattr__
+
+
+def __getattr__(name):
+    if name == "ARRAY":                 # re-exported, built on first use (quadlink.core.ops: numpy)
+        from quadlink.core.ops import ARRAY
+        return ARRAY
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

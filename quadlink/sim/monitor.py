@@ -19,8 +19,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from quadlink.core.model import PHI, THETA, X, Y, Z
 
 EXIT_OK, EXIT_ABORTED, EXIT_REFUSED, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -79,6 +77,7 @@ class Monitor:
         tilt = self.tilt
         if isinstance(ex, float):
             return abs(x[PHI]) <= tilt and abs(x[THETA]) <= tilt and ex * ex + ey * ey + ez * ez <= self.err_max2
+        import numpy as np                     # arrays only (batch): numpy costs a process ~50 ms to import
         ok = (np.abs(x[PHI]) <= tilt) & (np.abs(x[THETA]) <= tilt) & (ex * ex + ey * ey + ez * ez <= self.err_max2)
         if check_finite:
             ok &= np.isfinite(sum(x))
