@@ -69,6 +69,15 @@ PHASE_CODE = {p: i for i, p in enumerate(PHASES)}
 LOG_FULL_HOLD_S = 30.0
 
 
+def _last_of(msgs, mid: int, i: int):
+    """The last message with id mid in msgs after index i, or None (looked up only when a sample completes)."""
+    for k in range(len(msgs) - 1, i, -1):
+        m = msgs[k]
+        if m._header.msgId == mid:
+            return m
+    return None
+
+
 class EventLoop:
     step_t0: float | None                 # vehicle time the current leg started (set by the loop at its first tick)
     _pending_step: tuple | None           # the leg's absolute paper target until the loop restarts the controller
@@ -114,6 +123,20 @@ class EventLoop:
             # logic has looked at that sample (see _spin), without waiting
             msgs, now = self._backlog, self._backlog_now
             self._backlog = None
+        elif self._select_fd is not None and not self.wall_clocked and self._recv_first:
+            # lockstep / frame-driven: read first, wait only if nothing is queued. The answer to a frame usually
+            # finds the next frame already queued (the vehicle ran on this core while our sendto returned), so
+            # the select of every step was a system call that could only say "readable"
+            msgs = conn.poll(0.0)
+            if not msgs:
+                try:
+                    r, _, _ = select.select(self._select_fd, (), (), wait_s)
+                except (OSError, ValueError):          # TCP peer gone (fileno -1): staleness will end it
+                    time.sleep(wait_s)
+                    r = ()
+                if r:
+                    msgs = conn.poll(0.0)
+            now = self.clock()
         elif self._select_fd is not None:
             if self.wall_clocked and self.streaming:
                 # sleep only until just before the next tick's deadline (_wall_tick spins the rest)
@@ -143,9 +166,6 @@ class EventLoop:
         sampled = False
         if msgs:
             cmds, params = self.cmds, self.params
-            last = {}                                  # msg id -> index of its last copy in this batch
-            for j, b in enumerate(msgs):
-                last[b._header.msgId] = j
             for i, m in enumerate(msgs):
                 mid = m._header.msgId
                 if mid == 0:
@@ -163,7 +183,8 @@ class EventLoop:
                     if self.handler_errors <= 3:
                         self.say(f"warning: {m.get_type()} handler error {type(e).__name__}: {e}")
                 if (mid == 32 or mid == 30) and tel.take_sample(now):
-                    if last[mid] > i and msgs[last[mid]].time_boot_ms > m.time_boot_ms and \
+                    newest = _last_of(msgs, mid, i)            # the batch's last copy of this message, if later
+                    if newest is not None and newest.time_boot_ms > m.time_boot_ms and \
                             not getattr(self, "wall_clocked", False):
                         # a newer frame is already here (we were behind): answer only the newest one; a
                         # lockstep vehicle ignores answers to any frame but its current one (docs/sim_vehicle.md)
@@ -221,6 +242,7 @@ class EventLoop:
                     raise FlightAbort("the vehicle disarmed in flight", land=False)
                 self._hb_passed = (hb, self.offboard)
 
+    _recv_first = True         # frame-driven links: poll before select (_iterate); off: select first as before
     stop_stream_in_mode: int | None = None    # custom_mode whose HEARTBEAT ends the setpoint stream (landing)
     _hb_passed = None          # (heartbeat, offboard mode) that passed the in-control checks of _iterate
 
