@@ -114,9 +114,9 @@ class Codec:
     def _frame(self, p: bytes, seq: int, src_system: int, src_component: int) -> bytes:
         q = p.rstrip(b"\x00") or p[:1]            # MAVLink 2 truncates trailing zero bytes (at least one stays)
         mid = self.msg_id
-        head = _HEADER9.pack(len(q), 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16)
-        crc = mcrf4xx(self._cextra, mcrf4xx(q, mcrf4xx(head)))   # CRC over header (without the magic) + payload
-        return _MAGIC + head + q + _CRC.pack(crc)
+        hq = _HEADER9.pack(len(q), 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16) + q
+        crc = mcrf4xx(self._cextra, mcrf4xx(hq))  # CRC over header (without the magic) + payload + CRC extra
+        return _MAGIC + hq + _CRC.pack(crc)
 
     def decode(self, frame: bytearray):
         """An unsigned MAVLink 2 frame (whole, incompat_flags 0) of this message, as MAVLink.decode returns it."""

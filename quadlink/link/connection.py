@@ -427,7 +427,7 @@ class MavConnection:
             return []
         if self.signing_state is not None and self.signing_state.timestamp_file:
             self.signing_state.maybe_save(time.monotonic())
-        if self.endpoint.kind in ("udpin", "udpout"):
+        if self._dgram:                              # udpin / udpout
             if timeout_s > 0.0:
                 r, _, _ = select.select((self._sock,), (), (), timeout_s)
                 if not r:
@@ -438,13 +438,14 @@ class MavConnection:
     def _poll_udp(self, max_datagrams: int) -> list:
         out: list = []
         recv = self._sock.recvfrom_into
-        view = self._rview
+        rbuf = self._rbuf
         st = self.stats
         mav = self.mav
         peers = self._peers
+        tlog, skip = self._tlog_rx, self.skip_decode
         for _ in range(max_datagrams):
             try:
-                n, addr = recv(self._rbuf)
+                n, addr = recv(rbuf)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
@@ -456,7 +457,7 @@ class MavConnection:
                 st.rx_bad += 1
                 continue
             k = len(out)
-            if self._parse(mav, view[:n], out, addr, datagram=True) and (
+            if parse_datagram(mav, rbuf[:n], out, st, tlog, addr, skip) and (
                     not self._peers_need_sig or any(m._signed for m in out[k:])):
                 if addr not in peers and len(peers) >= self.max_peers:
                     oldest = min(peers, key=peers.get)

@@ -150,7 +150,7 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr, skip=froz
     whole, as pymavlink's robust parser does. True if any message was valid.
     skip: message ids the receiver never reads; an unsigned MAVLink 2 frame of one whose CRC is right is counted
     (rx_packets, rx_not_decoded) and logged but not decoded (no message object); any other goes the usual way."""
-    buf = bytes(data)
+    buf = data if type(data) is bytearray else bytearray(data)   # read only; its slices are the frames' bytearrays
     n = len(buf)
     i = 0
     good = False
@@ -202,7 +202,7 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr, skip=froz
             # the precompiled codec of a hot message (quadlink.link.codecs); None: let pymavlink say what is wrong
             c = codecs.get(mid)
             if c is not None:
-                m = c.decode(bytearray(buf[j:i]))
+                m = c.decode(buf[j:i])
                 if m is not None:
                     good = True
                     st.rx_packets += 1
@@ -212,7 +212,7 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr, skip=froz
                     out.append(m)
                     continue
         try:
-            m = parser.decode(bytearray(buf[j:i]))
+            m = parser.decode(buf[j:i])
         except mavlink.MAVError as e:
             _count_error(st, e.message)
             continue

@@ -104,28 +104,37 @@ class Telemetry:
             return
         self.last_rx_wall = now
         if mid == MSG_ATTITUDE:
-            why = _bad_attitude(m)
-            if why:
-                self._reject(why)
-                return
+            a0, a1, a2, b0, b1, b2 = r = (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
+            # within the limits (every sample of a flight: NaN and inf fail these), else _bad_attitude says why
+            if not (-MAX_ABS_ANGLE_RAD <= a0 <= MAX_ABS_ANGLE_RAD and -MAX_ABS_ANGLE_RAD <= a1 <= MAX_ABS_ANGLE_RAD
+                    and -MAX_ABS_ANGLE_RAD <= a2 <= MAX_ABS_ANGLE_RAD and -MAX_ABS_RATE_RAD_S <= b0 <= MAX_ABS_RATE_RAD_S
+                    and -MAX_ABS_RATE_RAD_S <= b1 <= MAX_ABS_RATE_RAD_S and -MAX_ABS_RATE_RAD_S <= b2 <= MAX_ABS_RATE_RAD_S):
+                why = _bad_attitude(m)
+                if why:
+                    self._reject(why)
+                    return
             t = m.time_boot_ms
             if t == self.att_ms:
                 return                                   # duplicate (e.g. two routes)
             if t < self.att_ms:
                 self.time_resets += 1                    # vehicle rebooted / sim reset: accept the new clock
             self.att_ms = t
-            self._att = (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
+            self._att = r
             self.last_att_wall = now
             if not self._att_new:
                 self._att_new_wall = now
             self._att_new = True
         elif mid == MSG_LOCAL_POSITION_NED:
-            why = _bad_position(m)
-            if why:
-                self._reject(why)
-                return
+            a0, a1, a2, b0, b1, b2 = r = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+            if not (-MAX_ABS_POS_M <= a0 <= MAX_ABS_POS_M and -MAX_ABS_POS_M <= a1 <= MAX_ABS_POS_M
+                    and -MAX_ABS_POS_M <= a2 <= MAX_ABS_POS_M and -MAX_ABS_VEL_M_S <= b0 <= MAX_ABS_VEL_M_S
+                    and -MAX_ABS_VEL_M_S <= b1 <= MAX_ABS_VEL_M_S and -MAX_ABS_VEL_M_S <= b2 <= MAX_ABS_VEL_M_S):
+                why = _bad_position(m)
+                if why:
+                    self._reject(why)
+                    return
             self.pos_ms = m.time_boot_ms
-            self._pos = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
+            self._pos = r
             self.last_pos_wall = now
         elif mid == MSG_ACTUATOR_OUTPUT_STATUS:
             if self.rotor_speeds and m.active >= 4:
