@@ -161,8 +161,9 @@ class EventLoop:
                 if not more:
                     break
                 msgs = msgs + more
-        if self.clock() >= self._next_heartbeat:
-            self._send_heartbeat(self.clock())
+        t_hb = self.clock()
+        if t_hb >= self._next_heartbeat:
+            self._send_heartbeat(t_hb)
         sampled = False
         if msgs:
             cmds, params = self.cmds, self.params
@@ -444,14 +445,11 @@ class EventLoop:
                 t_sample - max(self.arrived_t + LOG_FULL_HOLD_S, self.step_t0 + self.cfg.min_step_s) > 0:
             return                  # long holds (soak): no rows after the first LOG_FULL_HOLD_S of the hold
         ms = tel.state              # the log holds the *measured* sample (metrics come from telemetry)
-        self.buf.append(t_sample)
-        self.buf.extend(ms)
-        self.buf.extend(u)
-        self.buf.extend(w)
         # s2..sy, z1..ey, phi_ref..psi_ref, xr yr zr: the first 18 of the SMC's internals (the log columns'
-        # order, quadlink.control.controller.SMC_INTERNALS), not its attributes
-        self.buf.extend(ctl.internals_values()[:18])
-        self.buf.extend((pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase], lat, t_eff, t_eff - t_sample))
+        # order, quadlink.control.controller.SMC_INTERNALS), not its attributes; the row in one extend
+        iv = ctl.internals_values()
+        self.buf.extend((t_sample, *ms, *u, *w, *iv[:18], pc[0], pc[1], pc[2], enc.thrust, PHASE_CODE[self.phase],
+                         lat, t_eff, t_eff - t_sample))
 
     def _control_protocol(self, st, t_sample: float, t_eff: float, rx_wall: float, ref=None) -> None:
         """One tick of a Controller (quadlink.control.protocol, e.g. the PID) whose output stage is the flight's
