@@ -16,7 +16,7 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
-from quadlink.offboard import inner, yaw
+from quadlink.offboard import inner, ratecmd, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
 from quadlink.offboard.predict import Predictor
 
@@ -49,6 +49,7 @@ def init(f) -> None:
     f.k_att = f.gains.alpha_roll_1_s
     f.k_yaw = f.gains.alpha_yaw_1_s
     f.yaw_limits = None            # (rate [rad/s], accel [rad/s^2]) of the shaped heading (yaw.py)
+    f.rate_inv = None              # rates output to a known P rate loop (RotorPy): ratecmd.RateLoopInversion
 
 
 def _read_many(f, names, timeout_s: float = 1.5) -> dict:
@@ -87,7 +88,14 @@ def configure(f, t_max_N: float) -> None:
     f.tmap = inner.ThrustMap(hover_u, f.airframe.weight_N, fac)
     if cfg.hover_estimate:
         f.hover_est = inner.HoverEstimator(f.tmap, f.airframe.mass_kg, f.airframe.gravity_m_s2)
-    ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output, model=cfg.inner_model != "off")
+    kw = values.get("RPY_K_W")
+    if cfg.output == "rates" and resp.kind == "rotorpy" and kw is not None and float(kw) > 0.0:
+        # RotorPy's rate loop is M = I k_w (w_cmd - w): a torque interface; send the rates that give the attitude
+        # SMC's angular acceleration, so the outer loop flies as offline (no inner-loop lag to model)
+        c = f.coeffs
+        f.rate_inv = ratecmd.RateLoopInversion(float(kw), (c.b1, c.b2, c.b3))
+    ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output,
+                                model=cfg.inner_model != "off" and f.rate_inv is None)
     f.k_att, f.k_yaw = ad.k_att_1_s, ad.k_yaw_1_s
     f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
     if hasattr(f.ctl, "filt_psi"):           # the heading turns as the autopilot and the rotors can (yaw.py)
@@ -98,7 +106,8 @@ def configure(f, t_max_N: float) -> None:
     f.say(f"inner loop: {resp.kind}, attitude response {resp.tau_att_s * 1e3:.0f} ms, rate {resp.tau_rate_s * 1e3:.0f}"
           f" ms (parameters: {', '.join(k for k, s in resp.sources.items() if s == 'vehicle') or 'none, defaults'});"
           f" x/y reference lag {f.reference_lag_s * 1e3:.0f} ms, x/y gains x{f.xy_gain_scale:.2f}"
-          + (f"; rates P gain {f.k_att:.2f}/s" if cfg.output == "rates" else "")
+          + (f"; rates P gain {f.k_att:.2f}/s" if cfg.output == "rates" and f.rate_inv is None else "")
+          + (f"; rates sent as w + a/k_w through its rate P k_w {f.rate_inv.k_w:g}/s" if f.rate_inv else "")
           + (f"; heading turns at <= {math.degrees(f.yaw_limits[0]):.0f} deg/s, {math.degrees(f.yaw_limits[1]):.0f}"
              " deg/s^2" if f.yaw_limits else ""))
 
@@ -189,6 +198,8 @@ def stats(f) -> dict:
          "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]}}
     if f.wall_clocked:
         d.update(f.sched.as_dict(f.cfg.rate_hz))
+    if f.rate_inv is not None:
+        d.update(f.rate_inv.as_dict())
     if f.tmap is not None:
         d["thrust_hover_setpoint"] = f.tmap.hover_u
         d["thrust_scale_estimate"] = f.tmap.scale

@@ -413,6 +413,14 @@ class EventLoop:
                 msg = enc.attitude(t_ms, phi_s, th_s, ar[2], u1_wire)
                 sp = (phi_s, th_s, ar[2])
                 pc = ctl.rate_command
+            elif self.rate_inv is not None:
+                # a known P rate loop (RotorPy): the rates that give the attitude SMC's angular acceleration
+                inv, fz = self.rate_inv, self.freeze
+                if fz is not None and inv.hold_s != fz.hold_s:
+                    inv.set_freeze(fz.hold_s, fz.tilt_safe)
+                pc = inv.command(st, (u[1], u[2], u[3]))
+                msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
+                sp = pc
             else:
                 # the filtered reference's rates plus our attitude P loop (k_att, not eq (25)'s alpha: the
                 # autopilot's rate loop, not the paper's SMC, follows these)
