@@ -87,10 +87,15 @@ def _eq21(c: Coefficients, u, wind, trig):
     kd = c.linear_drag_N_s_m / c.mass_kg               # translational drag per mass [1/s] (0 = the paper)
     wx, wy, wz = wind
     sin, cos = trig.sin, trig.cos
+    cos_tilt = getattr(trig, "cos_tilt", None)      # arrays: cos of roll/pitch from their sine (ops.cos_from_sin)
 
     def accel(phi, p, th, q, psi, r, vz, vx, vy):
-        sphi, cphi = sin(phi), cos(phi)
-        sth, cth = sin(th), cos(th)
+        sphi = sin(phi)
+        sth = sin(th)
+        if cos_tilt is None:
+            cphi, cth = cos(phi), cos(th)
+        else:
+            cphi, cth = cos_tilt(phi, sphi), cos_tilt(th, sth)
         spsi, cpsi = sin(psi), cos(psi)
         cf = cphi * f_m
         sf = sphi * f_m

@@ -30,10 +30,23 @@ class SCALAR:
 def _array_ops():
     import numpy as np
 
+    def cos_from_sin(x, s):
+        """cos(x) given s = sin(x), for angles that are mostly small (a vehicle's roll and pitch): sqrt(1 - s^2),
+        within an ulp or two of cos(x) for |x| <= 1 rad, and cos(x) itself for any element outside that (a
+        tumbling vehicle), element by element, so each value depends only on its own x. np.cos is ~15 ns per
+        float64 element here, the identity ~2 ns: the batch engine's physics spends most of its time in trig
+        (bench/batch.py, docs/batch.md "Throughput")."""
+        c = np.sqrt(1.0 - s * s)
+        big = np.abs(x) > 1.0
+        if big.any():
+            c = np.where(big, np.cos(x), c)
+        return c
+
     class ARRAY:
         sin, cos, tan, sqrt, asin, atan2, tanh, fabs = (np.sin, np.cos, np.tan, np.sqrt, np.arcsin, np.arctan2,
                                                        np.tanh, np.abs)
         minimum, maximum, sign, clip, where = np.minimum, np.maximum, np.sign, np.clip, np.where
+        cos_tilt = staticmethod(cos_from_sin)
     ARRAY.__qualname__ = "ARRAY"
     return ARRAY
 

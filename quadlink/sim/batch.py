@@ -317,7 +317,7 @@ def simulate_batch(plant, gains, target=(10.0, 10.0, 10.0), duration_s: float = 
     phys = loop.Plant(pc, physics_hz, n_sub, plant.motor_tau_s,
                       wind_step=wind.start(dt) if wind is not None else None,
                       omega_limit=plant.omega_max_rad_s if model is not None else None,
-                      trig=trig if trig is not None else np)
+                      trig=trig if trig is not None else ARRAY)   # numpy's sin/cos, plus ops.cos_from_sin
     n_ticks = int(round(duration_s * rate_hz)) + 1
     rec = _BatchRecorder(n, n_ticks, x, tgt, band, dt, mc, ctl.internals_names, record)
     monitor = Monitor(OFFLINE, (x[8], x[10], x[6]), tgt)
