@@ -68,7 +68,7 @@ def fly_argv(port: int, output: str, out_dir=None, *extra, connect=None):
             "--frame", "paper", "--target", "10", "10", "10",
             "--output", output, "--hold", "2"]
     if out_dir:
-        argv += ["--out", str(out_dir), "--no-plots"]     # figures cost ~1.3 s of CPU; test_demo checks them
+        argv += ["--out", str(out_dir), "--no-plots"]     # figures cost ~1.3 s of CPU; test_wheel (the demo) checks them
     return argv + list(extra)
 
 
