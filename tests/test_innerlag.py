@@ -159,7 +159,11 @@ def test_inner_lag_aware_gains_and_adaptation_are_what_settle_the_step(model):
     for a in off:
         assert good.overshoot_pct[a][0] <= 6.0
         assert good.settling_s[a][0] <= 1.6 * off[a]
-    fixed = simulate_through(model, "attitude", default_gains("attitude"), tgt, 10.0, adapt=False)
+    # The two controls fly 6 s, not 10: a run that settles by 3.8 s (1.6x) and stays settled gives the same
+    # settling time cut at 6 s, so a 6 s run passes these "> 1.6x" / "not all settled" checks only where the 10 s
+    # run does (measured: the same 4.18 / 3.86 s unadapted x settling at 6 and 10 s, px4 / ardupilot; robust.toml
+    # unsettled or later than 5.2 s in both). ~1 s of CPU each.
+    fixed = simulate_through(model, "attitude", default_gains("attitude"), tgt, 6.0, adapt=False)
     assert max(fixed.settling_s[a][0] / off[a] for a in off) > 1.6
-    bad = simulate_through(model, "attitude", load_gains("robust").replace(function="sat"), tgt, 10.0)
+    bad = simulate_through(model, "attitude", load_gains("robust").replace(function="sat"), tgt, 6.0)
     assert not all(np.isfinite(bad.settling_s[a][0]) and bad.settling_s[a][0] <= 1.6 * off[a] for a in off)

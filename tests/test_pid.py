@@ -89,9 +89,10 @@ def test_velocity_integrator_removes_the_steady_state_error_of_a_heavier_vehicle
     """Believed mass m, true mass 1.2 m: hover needs a_z = g (M/m - 1); with I off the P cascade settles where
     K_v K_p e_z = g (M/m - 1), i.e. e_z = 0.4905 m; PX4's velocity integrator (MPC_Z_VEL_I_ACC) removes it."""
     plant = dataclasses.replace(AF, mass_kg=1.2 * AF.mass_kg)
-    # 10 s: the P cascade on the heavier plant is z'' = (K_v/1.2)(K_p e - z'), decaying at zeta omega_n = 1.67 /s
-    # (its transient is ~1e-7 m by then); the integrator's slowest pole is ~0.45 /s, hence 20 s for that run
-    no_i = simulate_batch(plant, PD_ONLY, (0.0, 0.0, 1.0), 10.0, model=AF, controller="pid")
+    # 6 s: the P cascade on the heavier plant is z'' = (K_v/1.2)(K_p e - z'), decaying at zeta omega_n = 1.67 /s
+    # (its transient is ~5e-5 m by then, 1e-4 of e_z: the 1e-3 check below holds); the integrator's slowest pole
+    # is ~0.45 /s, hence 20 s for that run
+    no_i = simulate_batch(plant, PD_ONLY, (0.0, 0.0, 1.0), 6.0, model=AF, controller="pid")
     e_pred = AF.gravity_m_s2 * 0.2 / (PD_ONLY.vel_p_z_1_s * PD_ONLY.pos_p_z_1_s)
     assert no_i.final_error_m[0, 2] == pytest.approx(e_pred, rel=1e-3)
     with_i = simulate_batch(plant, PIDGains(), (0.0, 0.0, 1.0), 20.0, model=AF, controller="pid")
