@@ -60,6 +60,7 @@ class Lockstep:
         self._resend = False
         vehicle.setpoint_gate = self._gate
         vehicle.on_setpoint_message = self._on_setpoint
+        vehicle.poll_chunk = 1         # one datagram per read: poll_links stops at a step (Vehicle.step_done)
 
     @property
     def frame_ms(self) -> int:
@@ -109,6 +110,7 @@ class Lockstep:
         v.advance_period()
         self.steps += 1
         self.send_frame()
+        v.step_done = True
 
     def run(self) -> None:
         v = self.v

@@ -333,8 +333,13 @@ class Vehicle:
     def poll_links(self, timeout_s: float) -> None:
         import select
         if timeout_s > 0:
+            socks = self._wait_socks
+            if socks is None:
+                socks = [s for ln in self.links for s in ln.wait_sockets()]
+                if all(ln.is_udp for ln in self.links):
+                    self._wait_socks = socks       # UDP links: one socket each for their lifetime
             try:
-                select.select([s for ln in self.links for s in ln.wait_sockets()], (), (), timeout_s)
+                select.select(socks, (), (), timeout_s)
             except (OSError, ValueError):
                 time.sleep(timeout_s)
         # Handle what has arrived, but for at most POLL_BUDGET_S of CPU: under a flood the rest stays queued in
@@ -342,13 +347,14 @@ class Vehicle:
         tlog = self._tlog
         deadline = time.monotonic() + POLL_BUDGET_S
         busy = True
+        chunk = self.poll_chunk
         while busy:
             busy = False
             for ln in self.links:
-                msgs = ln.poll(0.0, POLL_CHUNK)
+                msgs = ln.poll(0.0, chunk)
                 n = ln.stats.rx_datagrams
                 k = n - self._rx_seen.get(id(ln), 0)
-                if k >= POLL_CHUNK or (k and not ln.is_udp):
+                if k >= chunk or (k and not ln.is_udp):
                     busy = True          # more may be queued (a UDP poll short of a full chunk drained the socket)
                 self._rx_seen[id(ln)] = n
                 for m in msgs:
@@ -357,8 +363,19 @@ class Vehicle:
                     self.dispatch(ln, m)
                     if self.stop_requested:
                         return
+                if self.step_done:
+                    # lockstep: a setpoint advanced time and the next frame is out; its answer cannot be queued
+                    # yet, so wait in select (which returns at once if anything is) instead of reading the socket
+                    # to EAGAIN: one recvfrom and one exception fewer per step. Lockstep reads one datagram
+                    # per poll (poll_chunk 1), so nothing read is left unhandled.
+                    self.step_done = False
+                    return
             if time.monotonic() >= deadline:
                 return
+
+    _wait_socks: list | None = None            # poll_links: the sockets of UDP-only links, built once
+    poll_chunk = POLL_CHUNK                    # datagrams per link per round (sim_vehicle.lockstep: 1)
+    step_done = False                          # set by sim_vehicle.lockstep after each lockstep step
 
     def advance_period(self) -> None:
         """One control tick, then `period_steps` physics steps; t_us advances by period_us."""
@@ -420,6 +437,7 @@ class Vehicle:
         run_realtime(self)
 
     def close(self) -> None:
+        self._wait_socks = None
         for ln in self.links:
             ln.close()
         if self._tlog:
