@@ -85,6 +85,9 @@ def _eq21(c: Coefficients, u, wind, trig):
     f_m = u1 / c.mass_kg                               # specific thrust U1/m [m/s^2]
     g = c.gravity_m_s2
     kd = c.linear_drag_N_s_m / c.mass_kg               # translational drag per mass [1/s] (0 = the paper)
+    # no drag on any vehicle: the drag rows are skipped (x - 0 (v - w) is x for every finite v, so the result is the
+    # same bits; the batch engine saves 9 of its ~30 array operations per evaluation)
+    drag = bool(kd.any()) if hasattr(kd, "any") else kd != 0.0
     wx, wy, wz = wind
     sin, cos = trig.sin, trig.cos
     cos_tilt = getattr(trig, "cos_tilt", None)      # arrays: cos of roll/pitch from their sine (ops.cos_from_sin)
@@ -99,12 +102,15 @@ def _eq21(c: Coefficients, u, wind, trig):
         spsi, cpsi = sin(psi), cos(psi)
         cf = cphi * f_m
         sf = sphi * f_m
+        az = cf * cth - g                                          # x8'  row 8 = (15) row 3
+        ax = cf * sth * cpsi + sf * spsi                           # x10' row 10: u_x U1/m, u_x = (R e3)_x (E3)
+        ay = cf * sth * spsi - sf * cpsi                           # x12' row 12: u_y U1/m
+        if drag:                                                   # - kd (v - wind) on each axis
+            az, ax, ay = az - kd * (vz - wz), ax - kd * (vx - wx), ay - kd * (vy - wy)
         return (q * (r * a1 + a2om) + t2,                          # x2'  row 2 = (17) row 1 (E8)
                 p * (r * a3 + a4om) + t4,                          # x4'  row 4 corrected (E11)
                 p * q * a5 + t6,                                   # x6'  row 6
-                cf * cth - g - kd * (vz - wz),                     # x8'  row 8 = (15) row 3
-                cf * sth * cpsi + sf * spsi - kd * (vx - wx),      # x10' row 10: u_x U1/m, u_x = (R e3)_x (E3)
-                cf * sth * spsi - sf * cpsi - kd * (vy - wy))      # x12' row 12: u_y U1/m
+                az, ax, ay)
     return accel
 
 
