@@ -23,6 +23,7 @@ WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tic
 STALL_PERIODS = 5          # a gap of more than this many control periods between ticks ...
 STALL_WAIT_MAX_S = 0.3     # after a stall, wait at most this long [s, wall] for a fresh sample
 STALL_MIN_S = 0.1          # ... and more than this [s of vehicle time] is a stall (a busy machine's hiccup is not)
+RECV_FIRST_S = 20e-6       # a select that returned within this found its frame queued: read first next time
 
 
 
@@ -123,20 +124,24 @@ class EventLoop:
             # logic has looked at that sample (see _spin), without waiting
             msgs, now = self._backlog, self._backlog_now
             self._backlog = None
-        elif self._select_fd is not None and not self.wall_clocked and self._recv_first:
-            # lockstep / frame-driven: read first, wait only if nothing is queued. The answer to a frame usually
-            # finds the next frame already queued (the vehicle ran on this core while our sendto returned), so
-            # the select of every step was a system call that could only say "readable"
-            msgs = conn.poll(0.0)
-            if not msgs:
+        elif self._select_fd is not None and not self.wall_clocked:
+            # lockstep / frame-driven: when the last frame was already queued as we came to wait for it (the
+            # vehicle ran on this core while our sendto returned), read first and wait only if nothing is: the
+            # select could only have said "readable". When frames come later (the vehicle on the other core),
+            # select first, as before: a read first would be one failed recvfrom more per step.
+            msgs = conn.poll(0.0) if self._recv_first else ()
+            if msgs:
+                now = self.clock()
+            else:
+                t0 = self.clock()
                 try:
                     r, _, _ = select.select(self._select_fd, (), (), wait_s)
                 except (OSError, ValueError):          # TCP peer gone (fileno -1): staleness will end it
                     time.sleep(wait_s)
                     r = ()
-                if r:
-                    msgs = conn.poll(0.0)
-            now = self.clock()
+                now = self.clock()
+                self._recv_first = now - t0 < RECV_FIRST_S
+                msgs = conn.poll(0.0) if r else ()
         elif self._select_fd is not None:
             if self.wall_clocked and self.streaming:
                 # sleep only until just before the next tick's deadline (_wall_tick spins the rest)
@@ -243,7 +248,7 @@ class EventLoop:
                     raise FlightAbort("the vehicle disarmed in flight", land=False)
                 self._hb_passed = (hb, self.offboard)
 
-    _recv_first = True         # frame-driven links: poll before select (_iterate); off: select first as before
+    _recv_first = True         # frame-driven links: poll before select (_iterate) while frames are found queued
     stop_stream_in_mode: int | None = None    # custom_mode whose HEARTBEAT ends the setpoint stream (landing)
     _hb_passed = None          # (heartbeat, offboard mode) that passed the in-control checks of _iterate
 
