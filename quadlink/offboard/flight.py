@@ -463,7 +463,11 @@ class Flight(LegsMixin, EventLoop):
             # lockstep bundled vehicle keeps getting its frame answers: they are only its clock ticks there
             self.streaming = False
         self.goto("wait_landed")
-        self._spin(lambda: tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND or not tel.armed,
+        # only a landed state reported after the LAND request counts: the last one may be from before lift-off
+        # (EXTENDED_SYS_STATE comes at a few Hz), and a Ctrl-C just after take-off would disarm in the air
+        n_reports = tel.n_landed_reports
+        self._spin(lambda: (tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND and
+                            tel.n_landed_reports > n_reports) or not tel.armed,
                    self.cfg.land_timeout_s, "wait for landed", vehicle_time=True)
         self.say(f"landed at z={tel.state[Z]:.2f} m (landed_state {tel.landed_name})")
         if tel.armed:

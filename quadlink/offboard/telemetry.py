@@ -64,6 +64,7 @@ class Telemetry:
         self.pair_wait_s = self.PAIR_WAIT_S
         self.version = None                          # AUTOPILOT_VERSION message, when received
         self.landed_state: int | None = None
+        self.n_landed_reports = 0                    # EXTENDED_SYS_STATEs handled (a landed state is only as fresh)
         self.state = [0.0] * N_STATE                 # paper frame, updated in place
         self.t_s = -1.0                              # vehicle time of `state` [s]
         self.n_samples = 0
@@ -145,6 +146,7 @@ class Telemetry:
             self.heartbeat = Heartbeat(m, now, self.n_heartbeats)
         elif mid == MSG_EXTENDED_SYS_STATE:
             self.landed_state = m.landed_state
+            self.n_landed_reports += 1
         elif mid == MSG_AUTOPILOT_VERSION:
             self.version = m
         elif mid == MSG_STATUSTEXT:
