@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_VEHICLE = "hummingbird"          # RotorPy's own default (Multirotor imports hummingbird_params)
 GRAVITY_M_S2 = 9.81                      # RotorPy's Multirotor.g (fixed in its source)
+GROUND_Z_M = 0.001                       # RotorPy's Multirotor._on_ground: z <= 1 mm is on the ground
 _VECTOR = {BodyWrench: "torque_N_m", ThrustAttitude: "attitude_rad", ThrustRates: "rates_rad_s"}
 
 
@@ -130,6 +131,7 @@ class RotorPyPhysics(Physics):
         self.mr: Any = None                     # rotorpy.vehicles.multirotor.Multirotor
         self._s: Any = None                     # RotorPy's state dict
         self._cmd: Any = (0.0, 0.0, 0.0, 0.0)   # rotor speeds or a protocol Command, held over a step
+        self._lift_m = 0.0                      # the climb RotorPy's ground clamp dropped (_carry_lift_off)
         super().__init__(airframe, step_s, seed)
         self.reset_on_ground(0.0, 0.0, 0.0)
 
@@ -171,6 +173,7 @@ class RotorPyPhysics(Physics):
             return
         self._s = self._rest_state(x_m, y_m, psi_rad)
         self._cmd = (0.0, 0.0, 0.0, 0.0)
+        self._lift_m = 0.0
         self.x = hover_state(0.0, x_m, y_m, psi_rad)
 
     def set_state(self, x, rotor_speeds_rad_s=(0.0, 0.0, 0.0, 0.0)) -> None:
@@ -227,6 +230,22 @@ class RotorPyPhysics(Physics):
         return "cmd_ctbr", {"cmd_thrust": thrust, "cmd_w": np.array(cmd.rates_rad_s, dtype=float)}
 
     # ------------------------------------------------------------------ one step
+    def _carry_lift_off(self, s, h: float) -> None:
+        """RotorPy's ground contact (Multirotor.step: `_on_ground` is z <= 1 mm, then `_handle_vehicle_on_ground`
+        sets z = 0 and keeps an upward v_z) pins a climbing vehicle to z = 0 until one step moves it more than
+        1 mm: at our 1 ms step that is v_z > 1 m/s (measured: 0.55 s on the ground at 1.3 g, v_z growing to
+        1 m/s while z stayed 0), at RotorPy's usual 10 ms step v_z > 0.1 m/s. The climb it drops is carried
+        here and handed back once it is above that 1 mm, so a vehicle with thrust above its weight leaves the
+        ground as z = a t^2 / 2 (tests/test_rotorpy_vehicle.py), whatever the step; on the ground otherwise
+        nothing changes (z = 0, flat, still)."""
+        if not self.mr._enable_ground or s["x"][2] != 0.0 or s["v"][2] <= 0.0:
+            self._lift_m = 0.0
+            return
+        self._lift_m += float(s["v"][2]) * h
+        if self._lift_m > GROUND_Z_M:
+            s["x"][2] = self._lift_m
+            self._lift_m = 0.0
+
     def step(self) -> None:
         h, np = self.step_s, self.np
         s0 = self._s
@@ -240,6 +259,7 @@ class RotorPyPhysics(Physics):
         self.mr.control_abstraction = abstraction
         s = self.mr.step(s0, control, h)
         self.t += h
+        self._carry_lift_off(s, h)
         x = paper_state_from_rotorpy(s["x"], s["v"], s["q"], s["w"])
         if not (all(math.isfinite(v) for v in x) and max(abs(x[1]), abs(x[3]), abs(x[5])) < MAX_RATE
                 and max(abs(x[X]), abs(x[Y]), abs(x[Z])) < MAX_POS):

@@ -285,3 +285,22 @@ def test_the_vehicle_reports_rotorpy_gains_not_an_autopilots(autopilot):
         assert resp.kind == "rotorpy"
         assert resp.tau_att_s == pytest.approx(46.64 / 544.0) and resp.tau_rate_s == pytest.approx(1.0 / k_w)
         assert all(resp.sources[n] == "vehicle" for n in inner.ROTORPY_NAMES)
+
+
+def test_thrust_above_weight_lifts_off_at_once():
+    """From rest on the ground (rotors at hover speed) with the collective thrust 1.3 x the weight (level, no torque,
+    aerodynamics off) the vehicle climbs from the first step as z = a (t - tau_m)^2 / 2, v_z = a (t - tau_m),
+    a = 0.3 g (the rotors reach the new speed with RotorPy's first-order tau_m = 5 ms) -- not pinned at z = 0 until
+    v_z > 1 m/s by RotorPy's ground clamp at our 1 ms step (before: z = 0 at 0.3 s with v_z = 0.87 m/s)."""
+    cfg = Config(physics="rotorpy")
+    af = backend.default_airframe(cfg)
+    ph = backend.make_physics(cfg, af, STEP_S)
+    ph.aero = False
+    ph.set_airframe(af)                                  # rebuilt without RotorPy's drag
+    ph.set_state(hover_state(0.0, 0.0, 0.0, 0.0), (af.omega_hover_rad_s,) * 4)
+    t = 0.3
+    _run(ph, BodyWrench(1.3 * af.weight_N, (0.0, 0.0, 0.0)), t)
+    a, tau = 0.3 * af.gravity_m_s2, af.motor_tau_s
+    assert ph.x[VZ] == pytest.approx(a * (t - tau), rel=0.02)
+    assert ph.x[Z] == pytest.approx(0.5 * a * (t - tau) ** 2, rel=0.02)
+    assert not ph.on_ground
