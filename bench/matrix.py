@@ -37,13 +37,16 @@ def _fmt(v, f="{:.2f}"):
 
 
 def table(rows) -> str:
-    out = ["| case | ok | x os % | x ts/off | y os % | y ts/off | z os % | z ts/off | flips/s | path dev m | "
-           "vs offline m | note |",
-           "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+    # ts/off: settling / `quadlink simulate`'s (paper gains; what the pass criterion uses), ts/own x/y/z:
+    # settling / the same step offline with the gains the flight flew (robust_inner by default)
+    out = ["| case | ok | x os % | x ts/off | y os % | y ts/off | z os % | z ts/off | ts/own x/y/z | flips/s | "
+           "path dev m | vs offline m | note |",
+           "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|"]
     for r in rows:
         cells = [r["case"], "yes" if r["ok"] else "NO"]
         for a in "xyz":
             cells += [_fmt(r.get(f"{a}_os")), _fmt(r.get(f"{a}_ratio"))]
+        cells.append(" / ".join(_fmt(r.get(f"{a}_ratio_own")) for a in "xyz"))
         cells += [_fmt(r.get("flips"), "{:.1f}"), _fmt(r.get("path_dev_m")), _fmt(r.get("path_dev_offline_m")),
                   "; ".join(r["failures"])[:90]]
         out.append("| " + " | ".join(cells) + " |")

@@ -81,6 +81,7 @@ class Outcome:
     rc: int | None
     metrics: dict = field(default_factory=dict)
     offline: dict = field(default_factory=dict)
+    offline_own: dict = field(default_factory=dict)   # the same step offline with the gains the flight flew
     path_dev_m: float | None = None            # stalls: from the undisturbed flight's path
     path_dev_offline_m: float | None = None    # stalls: from the offline trajectory
     wall_s: float = 0.0
@@ -96,12 +97,13 @@ _OFFLINE_CACHE: dict = {}
 
 
 def offline(step: str, gains=None):
-    """(per-axis metrics, (n,3) paper-frame trajectory) of `quadlink simulate` for this step, fly's gains."""
+    """(per-axis metrics, (n,3) paper-frame trajectory) of `quadlink simulate` for this step: its default gains
+    (the paper's) or `gains`, sat switching (what `quadlink fly` flies attitude/rates with)."""
     from quadlink.analysis import metrics
     from quadlink.core.frames import flip_vec
     from quadlink.core.params import load_airframe, load_gains
     from quadlink.sim.closedloop import simulate
-    key = (step, None if gains is None else id(gains))
+    key = (step, None if gains is None else repr(gains))
     if key in _OFFLINE_CACHE:
         return _OFFLINE_CACHE[key]
     ned, yaw = parse_step(step)
@@ -114,6 +116,31 @@ def offline(step: str, gains=None):
     traj = np.column_stack([res.col("x"), res.col("y"), res.col("z")])
     _OFFLINE_CACHE[key] = (m, traj)
     return m, traj
+
+
+def flown_gains(case: Case):
+    """The Gains `quadlink fly` flew in this case: --gains NAME|FILE from its fly_args, else fly's default for
+    the output (robust_inner for attitude/rates), --law applied, sat for a sign file (fly's --switch auto)."""
+    from quadlink.cli.fly import DEFAULT_GAINS
+    from quadlink.core.params import load_gains
+    args = list(case.fly_args)
+    name = args[args.index("--gains") + 1] if "--gains" in args[:-1] else DEFAULT_GAINS[case.output]
+    g = load_gains(name)
+    if "--law" in args[:-1]:
+        g = g.replace(law=args[args.index("--law") + 1])
+    return g.replace(function="sat") if g.function == "sign" else g
+
+
+_OWN: dict = {}
+
+
+def offline_own(case: Case):
+    """offline() of the case's step with the gains the flight flew (flown_gains), cached per gains set."""
+    g = flown_gains(case)
+    key = (case.step, repr(g))
+    if key not in _OWN:
+        _OWN[key] = offline(case.step, g)
+    return _OWN[key]
 
 
 def path_deviation(points, path) -> float:
@@ -293,10 +320,20 @@ def _flown_path(out_dir: Path):
 
 def judge(o: Outcome, *, max_overshoot_pct: float = 5.0, max_settling_ratio: float = 1.6,
           max_path_dev_m: float = 1.0) -> Outcome:
-    """Fill o.failures (empty = pass) and o.offline."""
+    """Fill o.failures (empty = pass), o.offline and o.offline_own.
+
+    The settling yardstick is `quadlink simulate`'s own default (the paper's gains, sat): the issue's "1.6 x the
+    offline quadlink simulate settling of the same step", one fixed reference for every gain set a flight may
+    fly (a yardstick that moved with the flown gains would pass a slower gain set more easily). The ratio to the
+    same step offline with the flown gains (robust_inner by default) is reported beside it (row(): *_ratio_own)."""
     m = o.metrics
     off, _ = offline(o.case.step)
     o.offline = {a: off[a] for a in "xyz"}
+    try:
+        own, _ = offline_own(o.case)
+        o.offline_own = {a: own[a] for a in "xyz"}
+    except (ValueError, OSError, KeyError):          # a gains file the offline loop cannot load: not reported
+        o.offline_own = {}
     if o.rc != 0:
         o.failures.append(f"exit {o.rc}: {m.get('reason') if m else o.log_tail[-300:]}")
     if not m:
@@ -339,6 +376,8 @@ def row(o: Outcome) -> dict:
         ts, to = fa.get("settling_time_s"), oa.get("settling_time_s")
         d[f"{a}_ts"] = ts
         d[f"{a}_ratio"] = (ts / to) if ts and to else None
+        too = (o.offline_own.get(a) or {}).get("settling_time_s")
+        d[f"{a}_ratio_own"] = (ts / too) if ts and too else None
     d["flips"] = m.get("max_flips_per_s")
     d["path_dev_m"] = o.path_dev_m
     d["path_dev_offline_m"] = o.path_dev_offline_m

@@ -95,7 +95,7 @@ def configure(f, t_max_N: float) -> None:
         c = f.coeffs
         f.rate_inv = ratecmd.RateLoopInversion(float(kw), (c.b1, c.b2, c.b3))
     ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output,
-                                model=cfg.inner_model != "off" and f.rate_inv is None)
+                                model=cfg.inner_model != "off" and f.rate_inv is None, z_lag="step")
     f.k_att, f.k_yaw = ad.k_att_1_s, ad.k_yaw_1_s
     f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
     if hasattr(f.ctl, "filt_psi"):           # the heading turns as the autopilot and the rotors can (yaw.py)

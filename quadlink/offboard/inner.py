@@ -198,13 +198,29 @@ class Adaptation:
     xy_gain_scale: float = 1.0    # sigma on the x/y loop's alpha and k (bandwidth_scale)
 
 
-def adapt_outer_loop(ctl, gains, resp: InnerResponse, output: str, *, model: bool = True) -> Adaptation:
+Z_LAG_SHARE = 0.5             # z_lag="step": share of the x/y lag the z reference is delayed by in a step that moves ...
+Z_LAG_FULL_XY_M = 1.0         # ... at least this far horizontally (less: proportionally less; a vertical step: none)
+
+
+def z_lag_share(d_xy_m: float) -> float:
+    """Share of the x/y reference lag the z reference is delayed by in a step that moves d_xy_m horizontally
+    (z_lag="step"). The delay makes the tilt meet the vertical force of the same reference instant (the thrust
+    acts at once, the tilt a lag later); that matters in proportion to the tilt, i.e. to the horizontal move, and
+    the delay costs the step that much z settling and lift-off: a vertical step needs none, half the lag keeps the
+    x/y figures of the whole lag (measured: docs/flying-real-vehicles.md 11.4)."""
+    return Z_LAG_SHARE * min(1.0, max(d_xy_m, 0.0) / Z_LAG_FULL_XY_M)
+
+
+def adapt_outer_loop(ctl, gains, resp: InnerResponse, output: str, *, model: bool = True,
+                     z_lag: str = "full") -> Adaptation:
     """Fit the SMC cascade `ctl` (built for `output` attitude or rates with the SMC `gains`, floats or a
     batch's per-vehicle Stacked) to the autopilot's inner response:
     quadlink's attitude P gain for the rates output, the lagged references and the x/y bandwidth limit
     (module docstring). The one place this happens: `quadlink fly` (offboard/compensate.py) and the offline
     model of a flight through an inner loop (quadlink/sim/innerlag.py) both call it. model=False: only the
-    gains (the paper's attitude loop assumed, --inner-model off)."""
+    gains (the paper's attitude loop assumed, --inner-model off). z_lag "full": the z reference is delayed by the
+    whole x/y lag (the offline model, quadlink/sim/innerlag.py); "step": by z_lag_share of it, chosen at each
+    new target from its horizontal distance (a flight; floats only)."""
     g = gains
     if resp.kind == "paper twin":
         k_att, k_yaw = g.alpha_roll_1_s, g.alpha_yaw_1_s           # eq (25) as designed for the twin
@@ -220,6 +236,10 @@ def adapt_outer_loop(ctl, gains, resp: InnerResponse, output: str, *, model: boo
     # by the lag, so that at every moment both axes fly the reference of the same instant; the tilt is
     # computed for the vertical force of when it will be reached (lead_accel_m_s2, controller.py)
     ctl.shape_z = LaggedReference(ctl.shape_z, lag, ctl.dt, 1, accel_lag_s=lag - resp.tau_thrust_s)
+    if z_lag == "step":
+        ctl.shape_z.__dict__["_per_target"] = (ctl, lag, resp.tau_thrust_s)
+    elif z_lag != "full":
+        raise ValueError(f"z_lag must be 'full' or 'step', got {z_lag!r}")
     # the x/y feedback loop sees the whole lag: keep its phase margin (bandwidth limit)
     sigma = bandwidth_scale(g.alpha_xy_1_s, g.k_linear_xy_1_s, lag_small)
     if (sigma < 1.0) if isinstance(sigma, float) else bool((sigma < 1.0).any()):
@@ -268,6 +288,9 @@ class LaggedReference:
         self.__dict__["_da"] = _Delay(round(accel_lag_s / dt)) if axes == 1 else None
         self.__dict__["lag_s"] = round(lag_s / dt) * dt
         self.__dict__["lead_accel_m_s2"] = 0.0      # the undelayed reference acceleration of the last step
+        self.__dict__["_per_target"] = None         # z_lag="step": (ctl, full lag, thrust lag)
+        self.__dict__["_lag_target"] = None         # the target the current z delay was chosen for
+        self.__dict__["_rest"] = (0.0, 0.0)         # (r, v) of the last reset
 
     def __getattr__(self, name):
         return getattr(self.__dict__["_s"], name)
@@ -278,6 +301,7 @@ class LaggedReference:
     def reset(self, *a):
         self._s.reset(*a)
         if self._axes == 1:
+            self.__dict__["_rest"] = (a[0], a[1] if len(a) > 1 else 0.0)
             self._d[0].reset(a[0], a[1] if len(a) > 1 else 0.0)
             self._da.reset(0.0, 0.0)
             self.__dict__["lead_accel_m_s2"] = 0.0
@@ -287,7 +311,28 @@ class LaggedReference:
             self._d[0].reset(a[0], vx)
             self._d[1].reset(a[1], vy)
 
+    def _choose_z_lag(self) -> None:
+        """z_lag="step", at a new target (a step or leg start: the controller was just reset, its delay lines hold
+        the reset point): delay z by z_lag_share(horizontal distance) of the full lag. A restart toward the same
+        target (after a stall: freeze.recover has filled the delay lines) keeps the delay."""
+        ctl, lag, tau_thrust = self._per_target
+        tgt = tuple(ctl.target)
+        if tgt == self._lag_target:
+            return
+        self.__dict__["_lag_target"] = tgt
+        sxy = ctl.shape_xy
+        zl = lag * z_lag_share(math.hypot(tgt[0] - sxy.rx, tgt[1] - sxy.ry))
+        dt = self._s.dt
+        r, v = self._rest
+        self.__dict__["_d"] = [_Delay(round(zl / dt))]
+        self.__dict__["_da"] = _Delay(round(max(zl - tau_thrust, 0.0) / dt))
+        self._d[0].reset(r, v)
+        self._da.reset(0.0, 0.0)
+        self.__dict__["lag_s"] = round(zl / dt) * dt
+
     def step(self, *a):
+        if self._per_target is not None:
+            self._choose_z_lag()
         out = self._s.step(*a)
         if self._axes == 1:
             r, v = self._d[0].step(out[0], out[1])
