@@ -16,7 +16,7 @@ from quadlink.core.state import VehicleState
 from quadlink.sim.monitor import EXIT_INTERRUPTED
 from quadlink.core.model import PSI, VZ, Z
 from quadlink.offboard.safety import FlightAbort
-from quadlink.offboard.yaw import follow_heading
+from quadlink.offboard.yaw import follow_heading, restart_heading
 
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
@@ -32,6 +32,7 @@ def restart(ctl, state, target_xyz, yaw_rad) -> None:
     through the protocol, reset(VehicleState, Reference)."""
     if hasattr(ctl, "start"):
         ctl.start(state, target_xyz, yaw_rad)
+        restart_heading(ctl, state)                  # a shaped heading restarts at the measured yaw rate (yaw.py)
     else:
         ctl.reset(VehicleState.from_model(state), Reference(tuple(target_xyz), yaw_rad=yaw_rad))
 

@@ -123,6 +123,17 @@ class YawShaper:
         return r, v, a
 
 
+def restart_heading(ctl, state) -> None:
+    """After the controller restarted at the model 12-list `state` (a step or leg start, the resume after a stall:
+    offboard/loop.restart), a shaped heading (YawShaper as ctl.filt_psi) restarts at the measured heading *and
+    yaw rate* (state[4], state[5]; capped at rate_max), not at rest: the controller's start() resets the filter
+    with the heading only, so a vehicle turning at r when quadlink froze was sent a heading that stopped at once
+    (a rate step of -r the autopilot flies at its own yaw limits) and then started the turn again."""
+    fp = getattr(ctl, "filt_psi", None)
+    if isinstance(fp, YawShaper):
+        fp.reset(state[4], state[5])
+
+
 def follow_heading(ctl, psi_rad: float) -> None:
     """Keep the controller's roll/pitch command filters (ctl.filt_phi, ctl.filt_theta) in the frame of the measured
     heading. The position loop expresses its tilt in the heading it measures each tick; while the heading turns,
