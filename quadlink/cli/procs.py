@@ -25,6 +25,22 @@ def _die_with_parent() -> None:      # runs in the child between fork and exec
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):
         pass                          # not Linux: the parent's finally/stop() is the only guard
+    _keep_niceness()
+
+
+def _keep_niceness() -> None:
+    """The new session puts the child in a new autogroup (Linux with CONFIG_SCHED_AUTOGROUP), scheduled as one
+    nice-0 group whatever the parent's nice: carry the nice over to it, so a run at another priority stays there
+    (`make test` runs its real-time flights at a higher priority than the rest: tests/run_suite.py). Best effort:
+    a negative nice needs the privilege the parent had, and the kernel limits unprivileged changes to ten a
+    second."""
+    try:
+        nice = os.getpriority(os.PRIO_PROCESS, 0)
+        if nice != 0:
+            with open("/proc/self/autogroup", "w") as f:
+                f.write(str(nice))
+    except (OSError, AttributeError):
+        pass
 
 
 def _site_dirs() -> set:

@@ -1,0 +1,145 @@
+"""`make test`: the suite's two pytest runs, side by side (docs/testing.md, "The two parts side by side").
+
+    realtime  the flights judged on real-time figures (marker `realtime`): one at a time, at a higher priority
+              (nice -PRIORITY), output to out/realtime.log, printed when both parts have finished
+    parallel  everything else on --workers pytest-xdist workers (--dist loadgroup), at the caller's priority
+
+The flights a part starts inherit its priority (quadlink/cli/procs.py carries the nice into each child's
+session), so the real-time flights get the CPU they ask for (~0.35 of a core on average) before anything else
+on the machine, and the parallel part -- lockstep flights judged in vehicle time, unit tests, failsafe timeouts
+with margins -- competes with the rest as before. Each part runs in a session of its own, so on Linux each is
+its own autogroup (CONFIG_SCHED_AUTOGROUP schedules a session as one group): the real-time part's test
+process does not share a group with the workers. Raising a priority needs CAP_SYS_NICE (root) or an
+RLIMIT_NICE; without it the parallel part is lowered instead (nice +PRIORITY), which does the same on a
+machine that runs only this suite, but starves the parallel part's wall-clock tests on a machine busy with
+other work (measured: failsafe-timeout tests failed at load 11): there use --serial. A Ctrl-C (or SIGTERM) stops both parts.
+
+    python tests/run_suite.py [--workers N] [--priority N] [--serial] [-- PYTEST_ARGS...]
+
+--serial runs the parallel part, then the real-time part, in the foreground, at the caller's priority (the
+old `make test`). The exit code is the parallel part's if it failed, else the real-time part's.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+PYTEST = [sys.executable, "-m", "pytest", "-q"]
+
+
+def _parts(workers: int, extra: list) -> tuple:
+    parallel = PYTEST + ["-n", str(workers), "--dist", "loadgroup", "-m", "not realtime", *extra]
+    realtime = PYTEST + ["-m", "realtime", *extra]
+    return parallel, realtime
+
+
+def _session(nice: int):
+    """preexec_fn: die with this runner (SIGTERM), and run at `nice` (relative to the runner), the new session's
+    autogroup included."""
+    def pre():
+        try:
+            import ctypes
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)       # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+        if nice:
+            os.setpriority(os.PRIO_PROCESS, 0, os.getpriority(os.PRIO_PROCESS, 0) + nice)
+            try:
+                with open("/proc/self/autogroup", "w") as f:
+                    f.write(str(os.getpriority(os.PRIO_PROCESS, 0)))
+            except OSError:
+                pass
+    return pre
+
+
+def can_raise_priority(by: int) -> bool:
+    """Whether this process may lower its nice value by `by` (tried, then undone: raising it is always allowed)."""
+    now = os.getpriority(os.PRIO_PROCESS, 0)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, now - by)
+    except PermissionError:
+        return False
+    os.setpriority(os.PRIO_PROCESS, 0, now)
+    return True
+
+
+def _stop(procs: list) -> None:
+    for p in procs:
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + 15.0
+    for p in procs:
+        try:
+            p.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+
+def _interrupt(*_):
+    raise KeyboardInterrupt
+
+
+def run_side_by_side(workers: int, priority: int, extra: list, log: Path) -> int:
+    parallel, realtime = _parts(workers, extra)
+    rt_nice, par_nice = (-priority, 0) if can_raise_priority(priority) else (0, priority)
+    log.parent.mkdir(parents=True, exist_ok=True)
+    started: list = []
+    old_term = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        with open(log, "wb") as f:
+            rt = subprocess.Popen(realtime, stdin=subprocess.DEVNULL, stdout=f, stderr=subprocess.STDOUT,
+                                  start_new_session=True, preexec_fn=_session(rt_nice))
+        started.append(rt)
+        print(f"realtime part (nice {rt_nice:+d}, beside the parallel part, output in {log}): "
+              f"{shlex.join(realtime[1:])}", flush=True)
+        print(f"parallel part (nice {par_nice:+d}): {shlex.join(parallel[1:])}", flush=True)
+        par = subprocess.Popen(parallel, stdin=subprocess.DEVNULL, start_new_session=True,
+                               preexec_fn=_session(par_nice))
+        started.append(par)
+        par_rc = par.wait()
+        if rt.poll() is None:
+            print("parallel part done; waiting for the realtime part", flush=True)
+        rt_rc = rt.wait()
+    except KeyboardInterrupt:
+        print("\ninterrupted: stopping both parts", file=sys.stderr, flush=True)
+        _stop(started)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+    print(f"== realtime part ({log}):", flush=True)
+    sys.stdout.write(log.read_text(errors="replace"))
+    sys.stdout.flush()
+    return par_rc if par_rc != 0 else rt_rc
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--workers", type=int, default=6)
+    ap.add_argument("--priority", type=int, default=10, metavar="N",
+                    help="the realtime part runs at nice -N (or, without the privilege, the parallel part at +N)")
+    ap.add_argument("--serial", action="store_true", help="the parallel part, then the realtime part")
+    ap.add_argument("--log", type=Path, default=Path("out/realtime.log"))
+    ap.add_argument("pytest_args", nargs="*", help="after --: passed to both pytest runs")
+    a = ap.parse_args(argv)
+    if a.workers < 1 or not 0 <= a.priority <= 19:
+        ap.error(f"--workers must be >= 1 and --priority in 0..19, got {a.workers} and {a.priority}")
+    if a.serial:
+        parallel, realtime = _parts(a.workers, a.pytest_args)
+        rc = subprocess.call(parallel)
+        rc2 = subprocess.call(realtime)
+        return rc if rc != 0 else rc2
+    return run_side_by_side(a.workers, a.priority, a.pytest_args, a.log)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
