@@ -185,15 +185,18 @@ class FreezeGovernor:
             brake = min(brake * self.boost, self.z_phys[1] if s > 0 else self.z_phys[0])
         return s, max(accel_limit(abs(d), s * st[7], self.T, RESUME_LAG_Z_S, brake, self.margin_m), 0.0)
 
-    def clamp_command(self, ctl, st, phi: float, theta: float, u1: float, tilt: bool = True):
+    def clamp_command(self, ctl, st, phi: float, theta: float, u1: float, tilt: bool = True, scale: float = 1.0):
         """The setpoint as sent, (phi, theta, U1 [N]) in the measured heading, with the acceleration it asks
         *toward the target* (vertical; horizontal with tilt=True) cut to what may be held for the freeze at the
         measured distance and speed: the reference is limited (apply), but the feedback on a tracking error
         can still ask for more (a PX4 attitude freeze at 0.8 of the (3, -2, -4) step: the held 10 deg tilt
         toward a target 1.3 m away carried it 0.9 m past). Braking is never cut. With tilt=False (rates
-        output) only the thrust, at the measured tilt."""
+        output) only the thrust, at the measured tilt. scale: the controller's thrust-scale estimate (the eso
+        laws' kappa_hat: real thrust = scale x the model's), so the limit is on the acceleration the vehicle
+        will really get, not on the model's; a U1 raised by 1/kappa_hat for a weak vehicle is not cut back."""
         c = ctl.c
-        m, g = c.mass_kg, c.gravity_m_s2
+        g = c.gravity_m_s2
+        m = c.mass_kg / scale                            # U1 [N] -> real specific force: f = scale U1 / mass
         f = u1 / m
         cp, sp, ct, stt = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
         axb, ayb, fz = f * cp * stt, -f * sp, f * cp * ct

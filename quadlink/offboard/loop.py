@@ -403,14 +403,16 @@ class EventLoop:
             # thrust before that division (U1 of eq (41) already has it)
             boost = max(math.cos(st[0]) * math.cos(st[2]), 0.1) if self.autopilot_boosts else 1.0
             fz_guard = self.freeze if ref is None else None
+            obs = ctl.obs_tr if getattr(ctl, "observe", False) else None   # eso laws: thrust scale kappa_hat
+            kap = obs.kappa if obs is not None else 1.0
             if out == "attitude":
                 ar = ctl.attitude_ref
                 tilt = (ar[0], ar[1])
                 if fz_guard is not None:                     # what is sent must be safe to hold (freeze.py)
-                    ph_c, th_c, u1 = fz_guard.clamp_command(ctl, st, ar[0], ar[1], u1)
+                    ph_c, th_c, u1 = fz_guard.clamp_command(ctl, st, ar[0], ar[1], u1, scale=kap)
                     tilt = (ph_c, th_c)
             elif fz_guard is not None:
-                u1 = fz_guard.clamp_command(ctl, st, st[0], st[2], u1, tilt=False)[2]
+                u1 = fz_guard.clamp_command(ctl, st, st[0], st[2], u1, tilt=False, scale=kap)[2]
             u1_wire = tm.setpoint(u1 * boost) / enc.inv_thrust_max if tm is not None else u1
             if out == "attitude":
                 # the position loop tilts in the heading it measured; the autopilot builds the thrust direction
@@ -445,9 +447,16 @@ class EventLoop:
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             if tm is not None:
-                self.predictor.record(t_eff, sp, tm.force(enc.thrust) / boost)
+                u1_sent = tm.force(enc.thrust) / boost      # the U1 [N] the setpoint as sent stands for
+                self.predictor.record(t_eff, sp, u1_sent)
                 if self.hover_est is not None:
                     self.hover_est.command(enc.thrust)
+                if obs is not None:
+                    # the observer must predict with the thrust that went out (after the freeze guard and the
+                    # 0..1 clip), not the law's: told the unclipped U1 it reads the missing thrust as a weak vehicle
+                    # and walks kappa_hat down to its bound (a -20 % hover throttle without the hover estimate
+                    # diverged that way); same attitude as the controller's predict of this tick
+                    obs.predict(st, u1_sent)
         self.last_msg = msg
         self.conn.send(msg)
         tx = self.clock()
