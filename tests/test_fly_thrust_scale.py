@@ -2,7 +2,7 @@
 thrust-scale estimate (kappa_hat) alone takes the error up (docs/control.md 11.6, "the two estimators").
 
 The observer must predict with the thrust that went out, after the freeze guard and the 0..1 clip, and the freeze
-guard must limit the acceleration the vehicle really gets (kappa_hat U1 / m). Before both (e3f7f1f), the guard cut
+guard must limit the acceleration the vehicle really gets (kappa_hat U1 / m). Before both (c94fefc), the guard cut
 the U1 raised by 1/kappa_hat back to the model's hover-plus-margin, the observer was told the uncut U1 and read the
 missing thrust as an ever weaker vehicle: kappa_hat walked to its bound 0.5, the vehicle hung 0.4 m low with no tilt
 authority left and drifted off (PX4: aborted 'diverging' at 49 s; ArduPilot: 127 % overshoot, no settling in 120 s).
