@@ -10,9 +10,11 @@ on the machine, and the parallel part -- lockstep flights judged in vehicle time
 with margins -- competes with the rest as before. Each part runs in a session of its own, so on Linux each is
 its own autogroup (CONFIG_SCHED_AUTOGROUP schedules a session as one group): the real-time part's test
 process does not share a group with the workers. Raising a priority needs CAP_SYS_NICE (root) or an
-RLIMIT_NICE; without it the parallel part is lowered instead (nice +PRIORITY), which does the same on a
-machine that runs only this suite, but starves the parallel part's wall-clock tests on a machine busy with
-other work (measured: failsafe-timeout tests failed at load 11): there use --serial. A Ctrl-C (or SIGTERM) stops both parts.
+RLIMIT_NICE (`ulimit -e`); without it the two parts run one after the other (--fallback serial, the default),
+or with --fallback lower side by side with the parallel part lowered (nice +PRIORITY) instead: the same on a
+machine that runs only this suite, but on a machine busy with other work that starves the parallel part's
+wall-clock tests (measured: six failsafe-timeout tests failed at load 11). A Ctrl-C (or SIGTERM) stops both
+parts.
 
     python tests/run_suite.py [--workers N] [--priority N] [--serial] [-- PYTEST_ARGS...]
 
@@ -89,9 +91,23 @@ def _interrupt(*_):
     raise KeyboardInterrupt
 
 
-def run_side_by_side(workers: int, priority: int, extra: list, log: Path) -> int:
+def run_serial(workers: int, extra: list) -> int:
     parallel, realtime = _parts(workers, extra)
-    rt_nice, par_nice = (-priority, 0) if can_raise_priority(priority) else (0, priority)
+    rc = subprocess.call(parallel)
+    rc2 = subprocess.call(realtime)
+    return rc if rc != 0 else rc2
+
+
+def run_side_by_side(workers: int, priority: int, extra: list, log: Path, fallback: str = "serial") -> int:
+    parallel, realtime = _parts(workers, extra)
+    if can_raise_priority(priority):
+        rt_nice, par_nice = -priority, 0
+    elif fallback == "lower":
+        rt_nice, par_nice = 0, priority
+    else:
+        print(f"cannot raise the realtime part's priority (nice -{priority}: needs CAP_SYS_NICE or RLIMIT_NICE): "
+              "running the two parts one after the other", flush=True)
+        return run_serial(workers, extra)
     log.parent.mkdir(parents=True, exist_ok=True)
     started: list = []
     old_term = signal.signal(signal.SIGTERM, _interrupt)
@@ -128,17 +144,16 @@ def main(argv=None) -> int:
     ap.add_argument("--priority", type=int, default=10, metavar="N",
                     help="the realtime part runs at nice -N (or, without the privilege, the parallel part at +N)")
     ap.add_argument("--serial", action="store_true", help="the parallel part, then the realtime part")
+    ap.add_argument("--fallback", choices=("serial", "lower"), default="serial",
+                    help="without the privilege to raise a priority: run serially, or lower the parallel part")
     ap.add_argument("--log", type=Path, default=Path("out/realtime.log"))
     ap.add_argument("pytest_args", nargs="*", help="after --: passed to both pytest runs")
     a = ap.parse_args(argv)
     if a.workers < 1 or not 0 <= a.priority <= 19:
         ap.error(f"--workers must be >= 1 and --priority in 0..19, got {a.workers} and {a.priority}")
     if a.serial:
-        parallel, realtime = _parts(a.workers, a.pytest_args)
-        rc = subprocess.call(parallel)
-        rc2 = subprocess.call(realtime)
-        return rc if rc != 0 else rc2
-    return run_side_by_side(a.workers, a.priority, a.pytest_args, a.log)
+        return run_serial(a.workers, a.pytest_args)
+    return run_side_by_side(a.workers, a.priority, a.pytest_args, a.log, a.fallback)
 
 
 if __name__ == "__main__":
