@@ -82,6 +82,8 @@ def _last_of(msgs, mid: int, i: int):
 
 class EventLoop:
     step_t0: float | None                 # vehicle time the current leg started (set by the loop at its first tick)
+    in_control: bool                      # quadlink holds the vehicle in its offboard mode (Flight sets it)
+    streaming: bool                       # setpoints go out every tick
     _pending_step: tuple | None           # the leg's absolute paper target until the loop restarts the controller
     # ------------------------------------------------------------------ event loop
     def _spin(self, done, timeout_s: float, what: str, *, vehicle_time: bool = False):
