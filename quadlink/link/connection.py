@@ -442,7 +442,7 @@ class MavConnection:
         st = self.stats
         mav = self.mav
         peers = self._peers
-        tlog, skip = self._tlog_rx, self.skip_decode
+        tlog, skip, light = self._tlog_rx, self.skip_decode, self.light_decode
         for _ in range(max_datagrams):
             try:
                 n, addr = recv(rbuf)
@@ -457,7 +457,7 @@ class MavConnection:
                 st.rx_bad += 1
                 continue
             k = len(out)
-            if parse_datagram(mav, rbuf[:n], out, st, tlog, addr, skip) and (
+            if parse_datagram(mav, rbuf[:n], out, st, tlog, addr, skip, light) and (
                     not self._peers_need_sig or any(m._signed for m in out[k:])):
                 if addr not in peers and len(peers) >= self.max_peers:
                     oldest = min(peers, key=peers.get)
@@ -531,10 +531,14 @@ class MavConnection:
     # message ids the owner never reads (e.g. quadlink.offboard.telemetry.UNREAD_STREAMS): on unsigned UDP links
     # their valid frames are counted and logged but not decoded (quadlink.link.parser.parse_datagram)
     skip_decode: frozenset = frozenset()
+    # {message id: decode} of quadlink.link.light: on unsigned UDP links those frames become light messages
+    # (fields, ids, buffer; not pymavlink objects), for an owner that reads only their fields (the flight)
+    light_decode: dict | None = None
 
     def _parse(self, parser, data, out: list, addr, datagram: bool) -> bool:
         if datagram:
-            return parse_datagram(parser, data, out, self.stats, self._tlog_rx, addr, self.skip_decode)
+            return parse_datagram(parser, data, out, self.stats, self._tlog_rx, addr, self.skip_decode,
+                                  self.light_decode)
         return parse_into(parser, data, out, self.stats, self._tlog_rx, addr, datagram)
 
     def log_rx(self, msg) -> None:

@@ -143,13 +143,15 @@ def _count_error(st: LinkStats, reason: str) -> None:
         st.rx_parse_errors += 1
 
 
-def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr, skip=frozenset()) -> bool:
+def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr, skip=frozenset(), light=None) -> bool:
     """Parse one UDP datagram (any number of whole packets). Same results and counters as `parse_into`, but
     framed here: junk is skipped with bytes.find (C speed) instead of pymavlink's byte-at-a-time resync loop,
     and each frame goes straight to `parser.decode` (CRC, signature, payload). A frame that fails is skipped
     whole, as pymavlink's robust parser does. True if any message was valid.
     skip: message ids the receiver never reads; an unsigned MAVLink 2 frame of one whose CRC is right is counted
-    (rx_packets, rx_not_decoded) and logged but not decoded (no message object); any other goes the usual way."""
+    (rx_packets, rx_not_decoded) and logged but not decoded (no message object); any other goes the usual way.
+    light: {message id: decode(frame)} (quadlink.link.light): unsigned MAVLink 2 frames of those ids become light
+    messages; a frame their decoder refuses goes the usual way (codec, then pymavlink, which says why)."""
     buf = data if type(data) is bytearray else bytearray(data)   # read only; its slices are the frames' bytearrays
     n = len(buf)
     i = 0
@@ -199,6 +201,18 @@ def parse_datagram(parser, data, out: list, st: LinkStats, tlog, addr, skip=froz
                     if tlog is not None:
                         tlog.write(buf[j:i])
                     continue
+            if light is not None:
+                d = light.get(mid)
+                if d is not None:
+                    m = d(buf[j:i])
+                    if m is not None:
+                        good = True
+                        st.rx_packets += 1
+                        m._addr = addr
+                        if tlog is not None:
+                            tlog.write(m._msgbuf)
+                        out.append(m)
+                        continue
             # the precompiled codec of a hot message (quadlink.link.codecs); None: let pymavlink say what is wrong
             c = codecs.get(mid)
             if c is not None:
