@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from quadlink.link import MavConnection, SigningState, TlogWriter
 from quadlink.link import mavlink as ml
+from quadlink.link.light import SETPOINT_LIGHT_DECODE
 from quadlink.core.params import Airframe, Gains
 
 from sim_vehicle import setpoints as spm
@@ -117,6 +118,7 @@ class Vehicle:
             for url in cfg.outs:
                 self.links.append(MavConnection(url, cfg.sysid, 1, tlog=self._tlog, tlog_rx=False,
                                                 max_tcp_clients=cfg.max_tcp_clients))
+                self.links[-1].light_decode = SETPOINT_LIGHT_DECODE   # setpoints as light messages (link/light.py)
         except Exception:
             self.close()
             raise

@@ -7,14 +7,17 @@ import pytest
 
 from quadlink.link import mavlink
 from quadlink.link.codecs import CODEC_BY_ID
-from quadlink.link.light import LIGHT_DECODE, LIGHT_MESSAGES, LightMessage
+from quadlink.link.light import (LIGHT_DECODE, LIGHT_MESSAGES, SETPOINT_LIGHT_DECODE, SETPOINT_LIGHT_MESSAGES,
+                                 LightMessage)
 from quadlink.link.parser import LinkStats, new_parser, parse_datagram
 from test_codecs import _classes, _Log, _same, random_message
 
-LIGHT_CLASSES = [getattr(mavlink, "MAVLink_" + n.lower() + "_message") for n in LIGHT_MESSAGES]
+NAMES = LIGHT_MESSAGES + SETPOINT_LIGHT_MESSAGES
+LIGHT_CLASSES = [getattr(mavlink, "MAVLink_" + n.lower() + "_message") for n in NAMES]
+DECODE = {**LIGHT_DECODE, **SETPOINT_LIGHT_DECODE}
 
 
-@pytest.mark.parametrize("cls", LIGHT_CLASSES, ids=LIGHT_MESSAGES)
+@pytest.mark.parametrize("cls", LIGHT_CLASSES, ids=NAMES)
 def test_light_decode_matches_pymavlink_on_every_field(cls):
     rng = random.Random(4000 + cls.id)
     ref = mavlink.MAVLink(None, 1, 1)
@@ -24,7 +27,7 @@ def test_light_decode_matches_pymavlink_on_every_field(cls):
         ref.seq = k % 256
         frame = bytes(m.pack(ref))
         want = par.decode(bytearray(frame))
-        got = LIGHT_DECODE[cls.id](bytearray(frame))
+        got = DECODE[cls.id](bytearray(frame))
         assert isinstance(got, LightMessage) and got.get_type() == want.get_type()
         for f in cls.fieldnames:
             assert _same(getattr(got, f), getattr(want, f)), (cls.msgname, f, getattr(got, f), getattr(want, f))
@@ -38,13 +41,13 @@ def test_light_decode_matches_pymavlink_on_every_field(cls):
         assert list(got.to_dict()) == list(want.to_dict())
 
 
-@pytest.mark.parametrize("cls", LIGHT_CLASSES, ids=LIGHT_MESSAGES)
+@pytest.mark.parametrize("cls", LIGHT_CLASSES, ids=NAMES)
 def test_light_decode_refuses_what_the_codec_refuses(cls):
     """A flipped bit anywhere in the frame, or a signed frame: None exactly when the codec (checked against
     pymavlink in test_codecs) returns None."""
     rng = random.Random(5000 + cls.id)
     ref = mavlink.MAVLink(None, 1, 1)
-    light, codec = LIGHT_DECODE[cls.id], CODEC_BY_ID[cls.id]
+    light, codec = DECODE[cls.id], CODEC_BY_ID[cls.id]
     for _ in range(20):
         frame = bytearray(random_message(cls, rng).pack(ref))
         for i in range(len(frame)):
@@ -81,7 +84,7 @@ def test_parse_datagram_with_light_messages_equals_without():
     rng = random.Random(11)
     runs = {}
     data = list(_hostile_datagrams(rng, 1500))
-    for name, light in (("objects", None), ("light", LIGHT_DECODE)):
+    for name, light in (("objects", None), ("light", DECODE)):
         par, st, log, out = new_parser(245, 191, None), LinkStats(), _Log(), []
         results = [parse_datagram(par, d, out, st, log, ("127.0.0.1", 1), frozenset(), light) for d in data]
         runs[name] = (results, out, st, log)

@@ -6,7 +6,8 @@ precompiled codec's copy of one, quadlink.link.codecs) carries a header object, 
 attribute dict; the objects here carry the fields, a header with the ids, the frame (`_msgbuf`, for the .tlog)
 and the sender's address, and are built in one generated function: 0.8 against 1.8 us per ATTITUDE (thread
 CPU, hot loop). Only a link whose owner opts in gets them (MavConnection.light_decode, set by the flight for
-these three ids); every other receiver gets pymavlink messages as before.
+these three ids, and by sim_vehicle for the three setpoint messages it is answered with); every other receiver
+gets pymavlink messages as before.
 
 Field values are those of pymavlink's decode (same struct, same zero padding of a truncated payload; arrays
 as lists); a frame that is not a valid unsigned MAVLink 2 frame of the message gives None, and the parser
@@ -19,6 +20,8 @@ from fastcrc.crc16 import mcrf4xx
 from quadlink.link.parser import mavlink
 
 LIGHT_MESSAGES = ("ATTITUDE", "LOCAL_POSITION_NED", "ACTUATOR_OUTPUT_STATUS")
+# the vehicle's side: the setpoint of every lockstep step (sim_vehicle reads their fields, ids and buffer only)
+SETPOINT_LIGHT_MESSAGES = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET", "SET_POSITION_TARGET_LOCAL_NED")
 
 
 class LightHeader:
@@ -107,12 +110,13 @@ def _decoder(cls):
     return light, ns["decode"]
 
 
-def _table() -> dict:
+def _table(names) -> dict:
     out = {}
-    for name in LIGHT_MESSAGES:
+    for name in names:
         cls = getattr(mavlink, "MAVLink_" + name.lower() + "_message")
         out[cls.id] = _decoder(cls)[1]
     return out
 
 
-LIGHT_DECODE = _table()      # msg id -> decode(frame): MavConnection.light_decode for the flight's link
+LIGHT_DECODE = _table(LIGHT_MESSAGES)      # msg id -> decode(frame): MavConnection.light_decode of the flight
+SETPOINT_LIGHT_DECODE = _table(SETPOINT_LIGHT_MESSAGES)      # ... of the bundled vehicle's links
