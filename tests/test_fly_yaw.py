@@ -20,7 +20,7 @@ from testkit import flightmatrix as fm
 
 
 def test_yaw_step_through_px4s_inner_loop(tmp_path):
-    case = fm.Case("px4", "attitude", "10,-10,-10@90")
+    case = fm.Case("px4", "attitude", "10,-10,-10@90", fly_args=("--no-plots",))   # judged on metrics + internals
     o = fm.judge(fm.run_case(case, tmp_path / "flight"))
     assert o.ok, f"{case.name}: {o.failures}\n{o.log_tail}"
     link = o.metrics["link"]
