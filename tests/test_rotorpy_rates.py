@@ -77,8 +77,8 @@ def test_tilt_after_a_held_command_is_the_rate_loops_closed_form(k_w):
 
 def test_rates_output_flies_rotorpys_own_rate_loop_within_2x_offline(tmp_path):
     """`sim-vehicle --physics rotorpy` (hummingbird, k_w = 1 as RotorPy ships it), lockstep (vehicle time), the
-    (3, -2, -4) step with --output rates: measured 1.82 / 1.79 / 1.42 x offline, overshoot <= 0.05 % (before
-    ratecmd.py: 5.34 / 5.95 / 3.02 x)."""
+    (3, -2, -4) step with --output rates: measured 1.49 / 1.49 / 1.39 x offline, overshoot <= 0.11 % (before
+    ratecmd.py: 5.34 / 5.95 / 3.02 x; with ratecmd.py but before the lift-off fix of physics_rotorpy.py 1.82 x)."""
     case = fm.Case("px4", "rates", "3,-2,-4", vehicle_args=("--physics", "rotorpy"), fly_args=("--no-plots",))
     o = fm.judge(fm.run_case(case, tmp_path / "flight"), max_settling_ratio=2.0)
     assert o.ok, f"{case.name}: {o.failures}\n{o.log_tail}"
