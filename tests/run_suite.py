@@ -19,7 +19,8 @@ parts.
     python tests/run_suite.py [--workers N] [--priority N] [--serial] [-- PYTEST_ARGS...]
 
 --serial runs the parallel part, then the real-time part, in the foreground, at the caller's priority (the
-old `make test`). The exit code is the parallel part's if it failed, else the real-time part's.
+old `make test`). The exit code is the parallel part's if it failed, else the real-time part's; a part that
+selected no test (PYTEST_ARGS naming a file without realtime tests) does not fail the run unless both did.
 """
 from __future__ import annotations
 
@@ -91,11 +92,23 @@ def _interrupt(*_):
     raise KeyboardInterrupt
 
 
+NO_TESTS = 5          # pytest's exit code when nothing was collected / selected
+
+
+def combined(par_rc: int, rt_rc: int) -> int:
+    """One exit code for the two parts: a part that selected nothing (a -k or a file that has no realtime test)
+    is fine if the other ran tests; both selecting nothing is still pytest's 5 (.ci/run: a suite that runs
+    nothing is not a pass); otherwise the parallel part's failure first, then the realtime part's."""
+    if par_rc in (0, NO_TESTS) and rt_rc in (0, NO_TESTS):
+        return NO_TESTS if par_rc == rt_rc == NO_TESTS else 0
+    return par_rc if par_rc not in (0, NO_TESTS) else rt_rc
+
+
 def run_serial(workers: int, extra: list) -> int:
     parallel, realtime = _parts(workers, extra)
     rc = subprocess.call(parallel)
     rc2 = subprocess.call(realtime)
-    return rc if rc != 0 else rc2
+    return combined(rc, rc2)
 
 
 def run_side_by_side(workers: int, priority: int, extra: list, log: Path, fallback: str = "serial") -> int:
@@ -135,7 +148,7 @@ def run_side_by_side(workers: int, priority: int, extra: list, log: Path, fallba
     print(f"== realtime part ({log}):", flush=True)
     sys.stdout.write(log.read_text(errors="replace"))
     sys.stdout.flush()
-    return par_rc if par_rc != 0 else rt_rc
+    return combined(par_rc, rt_rc)
 
 
 def main(argv=None) -> int:
