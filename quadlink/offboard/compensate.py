@@ -50,6 +50,8 @@ def init(f) -> None:
     f.k_yaw = f.gains.alpha_yaw_1_s
     f.yaw_limits = None            # (rate [rad/s], accel [rad/s^2]) of the shaped heading (yaw.py)
     f.rate_inv = None              # rates output to a known P rate loop (RotorPy): ratecmd.RateLoopInversion
+    f.liftoff_z = None             # a step started on the ground: height of lift-off (loop._start_step) ...
+    f.ground_tilt = (0.0, 0.0)     # ... and until then the (roll, pitch) target the rates sent integrate to
 
 
 def _read_many(f, names, timeout_s: float = 1.5) -> dict:

@@ -46,6 +46,21 @@ def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s
     return (u - v_m_s) / hold_s
 
 
+def held_rate_stop_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: float, lag_s: float,
+                     brake_m_s2: float) -> float:
+    """Distance [m] a held tilt rate carries the vehicle toward the target before it stops: for hold_s the
+    acceleration ramps from a0 by jerk (g x the rate), then over the reaction lag_s the tilt turns to braking (the
+    acceleration ramps linearly from the end-of-hold value a1 to -brake: a tilt reached in the freeze still
+    accelerates while the autopilot turns it back), then it brakes at brake."""
+    T, L, b = hold_s, lag_s, brake_m_s2
+    x1 = v_m_s * T + 0.5 * a0_m_s2 * T * T + jerk_m_s3 * T ** 3 / 6.0
+    v1 = v_m_s + a0_m_s2 * T + 0.5 * jerk_m_s3 * T * T
+    a1 = a0_m_s2 + jerk_m_s3 * T
+    x2 = v1 * L + L * L * (a1 / 3.0 - b / 6.0)
+    v2 = v1 + 0.5 * (a1 - b) * L
+    return x1 + x2 + (v2 * v2 / (2.0 * b) if v2 > 0.0 else 0.0)
+
+
 def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2: float, margin_m: float) -> float:
     """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + v^2/(2b) <= d + margin."""
     tl = hold_s + lag_s
@@ -228,10 +243,13 @@ class FreezeGovernor:
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2: float):
         """(p, q) with the part that turns the thrust *toward the target* limited: held for the freeze, a roll or
-        pitch rate ramps the horizontal acceleration by g x rate per second. The acceleration held on average
-        over the freeze, a0 + g w T / 2 (w: the toward-target tilt rate, a0: the toward-target acceleration of
-        the measured tilt), may not exceed what accel_limit allows at the measured distance and speed; rates
-        that turn away from the target (braking) are left to rate_bound."""
+        pitch rate ramps the horizontal acceleration by g sec^2(tilt) x rate per second. w (the toward-target tilt
+        rate) is cut to the largest one whose stop (held_rate_stop_m: the ramp through the hold, the tilt turned
+        back over the reaction lag, then braking) ends within the margin past the target at the measured distance,
+        speed and tilt (a0: the toward-target acceleration of st's tilt). Before, the acceleration held *on
+        average* was judged as if it stopped at the resume: a 1.1 rad/s pitch rate held from a 7 deg lift-off tilt
+        was allowed, reached 25 deg and went on accelerating while ArduPilot turned it back (0.95 m past the
+        (3, -2, -4) target). Rates that turn away from the target (braking) are left to rate_bound."""
         g = 9.81
         ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
         dist = math.hypot(ex, ey)
@@ -240,11 +258,28 @@ class FreezeGovernor:
         c, s = math.cos(st[4]), math.sin(st[4])
         ux, uy = (c * ex + s * ey) / dist, (-s * ex + c * ey) / dist      # toward the target, heading frame
         v_t = (st[9] * ex + st[11] * ey) / dist
-        a_safe = accel_limit(dist, v_t, self.T, self.lag_xy_s, b_m_s2, self.margin_m)
         # heading frame: a_x = g tan(theta), a_y = -g tan(phi) (controller.update_position's inversion)
-        a0 = g * (math.tan(st[2]) * ux - math.tan(st[0]) * uy)
+        tt, tp = math.tan(st[2]), math.tan(st[0])
+        a0 = g * (tt * ux - tp * uy)
         w = q * ux - p * uy
-        w_max = max(2.0 * (a_safe - a0) / (g * self.T), 0.0)
+        if w <= 0.0:
+            return p, q
+        sec2 = 1.0 + tt * tt + tp * tp                  # d tan / d angle at the measured tilt
+        room = dist + self.margin_m
+        T, L = self.T, self.lag_xy_s
+
+        def stop(wr):
+            return held_rate_stop_m(v_t, a0, g * sec2 * wr, T, L, b_m_s2)
+        if stop(w) <= room:
+            return p, q
+        lo, hi = 0.0, w                                 # stop() grows with the rate: bisect for the largest one
+        if stop(lo) > room:
+            hi = 0.0
+        else:
+            for _ in range(24):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if stop(mid) <= room else (lo, mid)
+        w_max = lo if hi > 0.0 else 0.0
         if w > w_max:
             p, q = p + (w - w_max) * uy, q - (w - w_max) * ux
             self.n_rate_limited += 1

@@ -18,6 +18,8 @@ from quadlink.core.model import PSI, VZ, Z
 from quadlink.offboard.safety import FlightAbort
 from quadlink.offboard.yaw import follow_heading, restart_heading
 
+LIFTOFF_M = 0.05           # a step that started on the ground has lifted off this far above its start
+LANDED_ON_GROUND = 1       # MAV_LANDED_STATE_ON_GROUND
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
 STALL_PERIODS = 5          # a gap of more than this many control periods between ticks ...
@@ -310,6 +312,10 @@ class EventLoop:
         restart(self.ctl, st, self._pending_step, st[PSI] if self.yaw_ref is None else self.yaw_ref)
         self._pending_step = None
         self.step_t0 = t
+        # a step that starts on the ground: until lift-off (LIFTOFF_M up) the rates output steers the autopilot's
+        # integrated attitude target, not the measured attitude (the rates branch of _control)
+        self.liftoff_z = st[Z] + LIFTOFF_M if self.tel.landed_state == LANDED_ON_GROUND else None
+        self.ground_tilt = (st[0], st[2])          # rates output on the ground: the autopilot's integrated target
 
     def _wall_tick(self) -> None:
         """Wall-clocked (real-time vehicles): make the tick that is due, on the freshest sample, propagated to
@@ -439,13 +445,33 @@ class EventLoop:
                 # + the heading's turn: a world-fixed thrust direction seen from a heading turning at r moves as
                 # phi' = r theta, theta' = -r phi (the filtered reference only follows it with its lag)
                 ar, r_now = ctl.attitude_ref, st[5]
-                pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
-                      rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
-                      rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
+                # a step that started on the ground, until lift-off: the vehicle cannot tilt there and the autopilot
+                # integrates the rates sent into its attitude target (ArduPilot input_rate_bf_roll_pitch_yaw), which
+                # it flies at lift-off: our P loop on the measured (level) tilt wound that target up beyond the
+                # reference, and a freeze at lift-off held it (45 deg, 5 m off the path). There quadlink integrates
+                # what it sent (ground_tilt), steers *that* to the reference tilt, and the freeze bounds see it
+                gt = None
+                if self.liftoff_z is not None:
+                    if st[Z] < self.liftoff_z:
+                        gt = self.ground_tilt
+                    else:
+                        self.liftoff_z = None
+                sb = st
+                if gt is None:
+                    pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
+                          rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
+                          rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
+                else:
+                    pc = (rc[0] + ka * (ar[0] - gt[0]), rc[1] + ka * (ar[1] - gt[1]),
+                          rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
+                    sb = list(st)
+                    sb[0], sb[2] = gt
                 if self.freeze is not None:                  # a held rate must not carry it off or tip it
                     fz = self.freeze
-                    pq = fz.rate_bound_xy(pc[0], pc[1], st, ctl.target, fz.xy_brake(ctl)) if ref is None else pc
-                    pc = fz.rate_bound(pq[0], pq[1], st[0], st[2]) + (pc[2],)
+                    pq = fz.rate_bound_xy(pc[0], pc[1], sb, ctl.target, fz.xy_brake(ctl)) if ref is None else pc
+                    pc = fz.rate_bound(pq[0], pq[1], sb[0], sb[2]) + (pc[2],)
+                if gt is not None:
+                    self.ground_tilt = (gt[0] + pc[0] * self.dt, gt[1] + pc[1] * self.dt)
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             if tm is not None:
