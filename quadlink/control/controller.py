@@ -156,6 +156,11 @@ class SMCController:
             kappa, dxh, dyh = self.obs_tr.correct(state)
             f_max = kappa * f_max
             margin = (1.0 - g.reserve_z_fraction) * (f_max - gz) - g.reserve_z_m_s2
+            a_c = g.coupled_xy_accel_m_s2
+            coupled = not (isinstance(a_c, float) and a_c == 0.0)
+            if coupled:       # the coupled plan (docs/control.md 11.3): the climb on the thrust circle that leaves
+                fz_up = gz + ops.maximum(margin, 0.5)                  # x/y the horizontal acceleration a_c
+                margin = ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz
             self.shape_z.a_max = ops.minimum(self.accel_z_up, ops.maximum(margin, 0.5))
         # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
         rz, vzr, azr = self.shape_z.step(tz)
@@ -172,8 +177,9 @@ class SMCController:
             z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
             a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
             lam = g.xy_brake_after_z_fraction
-            if not (isinstance(lam, float) and lam == 0.0):
-                a_brake = ops.where(z_moving, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake), a_brake)
+            if coupled or not (isinstance(lam, float) and lam == 0.0):
+                a_brake = ops.where(z_moving, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake, coupled),
+                                    a_brake)
             k_lag = g.z_lag_priority_1_s
             if not (isinstance(k_lag, float) and k_lag == 0.0):
                 # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the
@@ -181,7 +187,10 @@ class SMCController:
                 # below / behind the reference) -- never more than at fz_r, and never less than the braking
                 # curve counted on (a_brake), so the x/y reference keeps its no-overshoot plan
                 lag = ops.maximum(self._envelope(fz_r - k_lag * self.s[3], f_max) - reserve, 0.1)
-                budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(a_brake, budget))
+                floor = a_brake
+                if coupled:                     # ... and, while z accelerates up, never below the coupled share
+                    floor = ops.where((shz.a > 0.0) & (tz - shz.r > 0.0), ops.maximum(a_brake, a_c), a_brake)
+                budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(floor, budget))
         elif ops is SCALAR:                      # same values as the ops path below, fewer calls
             budget = self._envelope_float(fz_r)
             a_brake = self.budget_worst if (abs(shz.v) > 1e-3 or abs(tz - shz.r) > 1e-3) else budget
@@ -256,10 +265,11 @@ class SMCController:
         self.sw = (w_[0], w_[1], w_[2], sw8, swx, swy)
         return phi_c, th_c, self.yaw_target, u1
 
-    def _brake_after_z(self, shz, tz, f_max, reserve, lam, a_brake):
+    def _brake_after_z(self, shz, tz, f_max, reserve, lam, a_brake, coupled=False):
         """The x/y braking plan while the vertical reference brakes (docs/control.md 11.3): tilt room a1 (the
         envelope at z's braking specific force) until the vertical reference stops, t_z from now, then
-        a1 + lam (a2 - a1) with a2 the envelope at hover; while z still accelerates, the worst case a_brake."""
+        a1 + lam (a2 - a1) with a2 the envelope at hover; while z still accelerates, the worst case a_brake
+        (coupled: the same plan, t_z counting the rest of the climb as a cruise at today's speed: longer, safe)."""
         ops, gz = self.ops, self.c.gravity_m_s2
         ez = tz - shz.r
         up = ez > 0.0
@@ -274,6 +284,8 @@ class SMCController:
         sxy = self.shape_xy
         vh = ops.sqrt(sxy.vx * sxy.vx + sxy.vy * sxy.vy)
         plan = two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops)
+        if coupled:
+            return ops.minimum(plan, a_max)
         return ops.where(shz.a * ez > 0.0, a_brake, ops.minimum(plan, a_max))
 
     def _envelope(self, fz, f_max=None):

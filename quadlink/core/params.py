@@ -151,6 +151,11 @@ class Gains:
     # over the whole vertical move, as before)
     xy_brake_after_z_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
                                              f"{n} must be in [0, 1], got {v!r}", default=0.0)
+    # coupled z-x/y plan [m/s^2] (docs/control.md 11.3): with an observer the vertical reference's climb is capped on
+    # the thrust circle so the x/y reference keeps this horizontal acceleration while z accelerates up (a small loss
+    # of vertical acceleration buys a large horizontal one), the z lag priority never cuts x/y below it then, and the
+    # x/y braking curve counts on the after-z plan during the climb too; 0 = off (the references as before)
+    coupled_xy_accel_m_s2: float = _spec("reference", _non_negative, default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
