@@ -1,11 +1,4 @@
 """quadlink: the paper's backstepping sliding-mode controller as a MAVLink offboard controller."""
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("quadlink")      # the one version source: pyproject.toml's [project] version
-except PackageNotFoundError:               # imported from a source tree that was never installed
-    __version__ = "0+unknown"
-
 __all__ = ["FenceError", "FlightError", "Vehicle", "__version__", "connect"]
 
 
@@ -15,4 +8,12 @@ def __getattr__(name):
     if name in ("connect", "Vehicle", "FlightError", "FenceError"):
         from quadlink import api
         return getattr(api, name)
+    if name == "__version__":     # read on first use: importlib.metadata costs ~25 ms of CPU at every start
+        from importlib.metadata import PackageNotFoundError, version
+        try:
+            v = version("quadlink")            # the one version source: pyproject.toml's [project] version
+        except PackageNotFoundError:           # imported from a source tree that was never installed
+            v = "0+unknown"
+        globals()["__version__"] = v
+        return v
     raise AttributeError(f"module 'quadlink' has no attribute {name!r}")

@@ -33,11 +33,6 @@ def _home(text: str):
     return lat, lon, alt
 
 
-def _version() -> str:
-    from quadlink.cli.main import version_string
-    return version_string("sim-vehicle")
-
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message):          # one line, exit 2 (argparse prints the whole usage otherwise)
         self.exit(2, f"sim-vehicle: {message} (see --help)\n")
@@ -91,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", metavar="NAME=VALUE", help="set a parameter at start (repeatable)")
     p.add_argument("-q", "--quiet", action="store_true", help="no log lines on stderr")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log detail (debug: -v)")
-    p.add_argument("--version", action="version", version=_version())
+    from quadlink.cli.main import LazyVersion          # the version read only when asked (~25 ms a start)
+    p.add_argument("--version", action=LazyVersion, prog="sim-vehicle")
     p.add_argument("--physics", choices=backend.BACKENDS, default="paper",
                    help="the plant: paper (the paper's model, default) or rotorpy (RotorPy's Multirotor and "
                         "its attitude/rate controllers; pip install quadlink[rotorpy]; docs/sim_vehicle.md)")

@@ -71,6 +71,19 @@ def version_string(prog: str) -> str:
     return f"{prog} {__version__} (Python {sys.version.split()[0]})"
 
 
+class LazyVersion(argparse._VersionAction):
+    """--version with its text built when asked: the version comes from the package metadata, whose import
+    costs ~25 ms of CPU at every start otherwise. add_argument("--version", action=LazyVersion, prog=NAME)."""
+
+    def __init__(self, option_strings, prog: str = "quadlink", **kw):
+        super().__init__(option_strings, **kw)
+        self._prog = prog
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        self.version = version_string(self._prog)
+        super().__call__(parser, namespace, values, option_string)
+
+
 def add_verbosity(p: argparse.ArgumentParser) -> None:
     """-v/--verbose (repeatable) and -q/--quiet on one parser; an existing --quiet gains the -q spelling."""
     have = p._option_string_actions          # argparse keeps no public view of the registered options
@@ -103,7 +116,7 @@ def setup_logging(verbose: int = 0, quiet: bool = False, stream=None) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="quadlink", description=DESCRIPTION, epilog=EXAMPLES,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version", version=version_string("quadlink"))
+    parser.add_argument("--version", action=LazyVersion, prog="quadlink")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name, modname in SUBCOMMANDS.items():
         try:
