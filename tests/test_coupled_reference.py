@@ -6,8 +6,7 @@
 * The z lag priority never cuts the x/y budget below a_c while the vertical reference accelerates up (and never
   gives x/y more than the envelope at the vertical reference's specific force).
 * batch == scalar with per-vehicle shares (one vehicle off, one on) in one batch.
-* Closed loop: a weak vehicle (T/W 1.45 believed 2.01) climbing [10, 10, 10] with the share covers more horizontal
-  distance while z climbs, and its x/y reference arrives sooner.
+The plan's population figures (it is not a default) are in docs/batch.md, "The coupled plan".
 """
 import math
 
