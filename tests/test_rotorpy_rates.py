@@ -75,11 +75,25 @@ def test_tilt_after_a_held_command_is_the_rate_loops_closed_form(k_w):
     assert inv.tilt_after_hold(phi0, w0, p) == pytest.approx(safe, abs=1e-9)
 
 
+def test_held_rates_are_the_constant_rates_that_tilt_as_far():
+    """held_rates (what the freeze guard's toward-target bound reasons about) and command_for_held are inverses, and
+    angle + T x held rate is the closed-form tilt after the hold."""
+    inv = RateLoopInversion(1.0, (1.0, 1.0, 1.0))
+    inv.set_freeze(0.6, math.radians(45.0))
+    st = [0.1, 0.8, -0.2, -0.5, 0.0, 0.0] + [0.0] * 6
+    cmd = (2.0, -3.0)
+    held = inv.held_rates(st, cmd)
+    assert 0.1 + 0.6 * held[0] == pytest.approx(inv.tilt_after_hold(0.1, 0.8, 2.0))
+    assert -0.2 + 0.6 * held[1] == pytest.approx(inv.tilt_after_hold(-0.2, -0.5, -3.0))
+    assert inv.command_for_held(st, held) == pytest.approx(cmd)
+
+
 def test_rates_output_flies_rotorpys_own_rate_loop_within_2x_offline(tmp_path):
     """`sim-vehicle --physics rotorpy` (hummingbird, k_w = 1 as RotorPy ships it), lockstep (vehicle time), the
-    (3, -2, -4) step with --output rates: measured 1.49 / 1.49 / 1.39 x offline, overshoot <= 0.11 % (before
-    ratecmd.py: 5.34 / 5.95 / 3.02 x; with ratecmd.py but before the lift-off fix of physics_rotorpy.py 1.82 x)."""
-    case = fm.Case("px4", "rates", "3,-2,-4", vehicle_args=("--physics", "rotorpy"), fly_args=("--no-plots",))
+    (2, 0, -2) step with a 90 deg turn, --output rates: measured 1.29 / - / 1.29 x offline, overshoot 1.4 % (before
+    ratecmd.py: x not settled within the hold, z 3.57 x; with ratecmd.py but before the lift-off fix of
+    physics_rotorpy.py 2.53 x)."""
+    case = fm.Case("px4", "rates", "2,0,-2@90", vehicle_args=("--physics", "rotorpy"), fly_args=("--no-plots",))
     o = fm.judge(fm.run_case(case, tmp_path / "flight"), max_settling_ratio=2.0)
     assert o.ok, f"{case.name}: {o.failures}\n{o.log_tail}"
     link = o.metrics["link"]

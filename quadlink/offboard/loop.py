@@ -435,6 +435,11 @@ class EventLoop:
                 if fz is not None and inv.hold_s != fz.hold_s:
                     inv.set_freeze(fz.hold_s, fz.tilt_safe)
                 pc = inv.command(st, (u[1], u[2], u[3]))
+                if fz is not None and ref is None:           # held through a freeze: not carried off (ratecmd.py)
+                    we = inv.held_rates(st, pc)
+                    wb = fz.rate_bound_xy(we[0], we[1], st, ctl.target, fz.xy_brake(ctl))
+                    if wb != we:
+                        pc = inv.command_for_held(st, wb) + (pc[2],)
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             else:

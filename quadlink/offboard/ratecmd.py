@@ -36,7 +36,10 @@ Limits, both physical, applied to w_cmd:
 * a freeze of quadlink (offboard/freeze.py holds the setpoints safe for hold_s): a rate command held for T
   through this loop gives  phi(T) = phi0 + g w0 + b w_cmd,  g = (1 - e^(-k_w T)) / k_w,  b = T - g
   (k_w -> inf: g -> 0, b -> T, the fast-loop bound of FreezeGovernor.rate_bound); w_cmd is clipped so that
-  |phi(T)| <= tilt_safe (roll and pitch).
+  |phi(T)| <= tilt_safe (roll and pitch); and the part of it that tilts toward the target is limited as the guard
+  limits a held fast-loop rate (FreezeGovernor.rate_bound_xy), applied to the constant rate that tilts as far over
+  T (held_rates / command_for_held): without it a 0.6 s freeze mid-way through the (3, -2, -4) step pitched the
+  vehicle to 29 deg toward the target at 2.2 m/s, 6.8 m past the path.
 """
 from __future__ import annotations
 
@@ -101,6 +104,18 @@ class RateLoopInversion:
                 c = m if c > m else -m
             out.append(c)
         return tuple(out)
+
+    def held_rates(self, st, cmd) -> tuple:
+        """(p, q) of the constant rates that tilt as far over hold_s as holding cmd does through this loop:
+        ((phi(T) - phi0) / T, (theta(T) - theta0) / T) -- what FreezeGovernor.rate_bound_xy reasons about."""
+        t = self.hold_s
+        return ((self._g * st[1] + self._beta * cmd[0]) / t, (self._g * st[3] + self._beta * cmd[1]) / t)
+
+    def command_for_held(self, st, held) -> tuple:
+        """The inverse of held_rates: the (p, q) commands whose hold tilts as far as the constant rates `held`."""
+        t, m = self.hold_s, self.rate_max
+        out = ((held[0] * t - self._g * st[1]) / self._beta, (held[1] * t - self._g * st[3]) / self._beta)
+        return tuple(m if v > m else -m if v < -m else v for v in out)
 
     def as_dict(self) -> dict:
         return {"rate_inversion_k_w_1_s": self.k_w, "rate_inversion_link_limited_ticks": self.n_link_limited,
