@@ -8,7 +8,6 @@
 * batch == scalar with per-vehicle shares (one vehicle off, one on) in one batch.
 The plan's population figures (it is not a default) are in docs/batch.md, "The coupled plan".
 """
-import math
 
 import numpy as np
 import pytest
