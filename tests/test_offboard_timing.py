@@ -71,6 +71,46 @@ def test_schedule_never_catches_up_after_a_stall():
     assert s.next_wall > 0.640
 
 
+def _ticks_against_arrivals(arrival_phase_s: float, n: int, arrivals_every: int = 1):
+    """A 250 Hz schedule started at wall 0 against a real-time vehicle whose samples arrive at
+    arrival_phase_s + k * 4 ms (every arrivals_every-th period): the sample ages at the ticks, last 50 ticks."""
+    from quadlink.offboard.clock import ALIGN_LEAD_S, ALIGN_STEP_S
+    c = VehicleClock()
+    _feed(c, 0.0, arrival_phase_s, 10, 0.004, 0.004)
+    s = TickSchedule(250.0)
+    s.restart(0.0)
+    last_rx, ages, starts = None, [], []
+    k_arr = 0
+    for _ in range(n):
+        t_tick = s.next_wall
+        while arrival_phase_s + k_arr * 0.004 * arrivals_every <= t_tick:   # samples that arrived before it
+            last_rx = arrival_phase_s + k_arr * 0.004 * arrivals_every
+            s.align(last_rx, c)
+            k_arr += 1
+        t_tick = s.next_wall
+        s.started(t_tick, c)
+        starts.append(t_tick)
+        ages.append(t_tick - last_rx if last_rx is not None else None)
+    steps = [abs((b - a) - 0.004) for a, b in zip(starts, starts[1:])]
+    return ages[-50:], max(steps), ALIGN_LEAD_S, ALIGN_STEP_S
+
+
+@pytest.mark.parametrize("phase_ms", [0.1, 1.0, 2.0, 3.5, 3.9])
+def test_tick_phase_settles_just_after_the_samples(phase_ms):
+    """Whatever the phase of the vehicle's stream, the ticks move (a bounded nudge per sample, the rate kept) to
+    ALIGN_LEAD_S after the arrivals: the sample a tick acts on is ~0.3 ms old, not up to a period (clock.align)."""
+    ages, max_step, lead, step = _ticks_against_arrivals(phase_ms * 1e-3, 600)
+    assert all(a == pytest.approx(lead, abs=2e-5) for a in ages), ages[:5]
+    assert max_step <= step + 1e-12                  # never more than ALIGN_STEP_S off one period per tick
+
+
+def test_tick_phase_with_telemetry_slower_than_the_control_rate():
+    """50 Hz samples against 250 Hz ticks: the tick after each sample comes ALIGN_LEAD_S after it."""
+    ages, _, lead, _ = _ticks_against_arrivals(2.7e-3, 1500, arrivals_every=5)
+    assert min(ages) == pytest.approx(lead, abs=2e-5)
+    assert max(ages) == pytest.approx(lead + 0.016, abs=2e-5)     # four ticks later, the same sample
+
+
 def test_watchdog_rides_out_a_stall_but_lands_a_starved_loop():
     w = TickWatchdog(250.0)
     t = 0.0

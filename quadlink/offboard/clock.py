@@ -105,6 +105,11 @@ class VehicleClock:
         return self.now(w_rx) - t_s
 
 
+ALIGN_LEAD_S = 0.0003      # ticks are pulled toward this long after a telemetry sample arrives [s wall] ...
+ALIGN_GAIN = 0.1           # ... by this fraction of the phase error per sample ...
+ALIGN_STEP_S = 0.00005     # ... and never more than this per tick (it shows in the jitter figure)
+
+
 class TickSchedule:
     """Fixed-rate ticks on the vehicle's time base, no catch-up; jitter/latency statistics of the sends."""
 
@@ -118,6 +123,7 @@ class TickSchedule:
         self.lateness = array("d")           # wall seconds a tick started after its deadline
         self._last_start = None
         self.compute = array("d")            # wall seconds from a tick's start to its setpoint's send
+        self._aligned_at = -1                # self.made when align() last moved the phase
 
     def period_wall(self, clock: VehicleClock) -> float:
         return self.period_s / clock.ratio
@@ -129,6 +135,23 @@ class TickSchedule:
 
     def due_in(self, wall: float) -> float:
         return 0.0 if self.next_wall is None else self.next_wall - wall
+
+    def align(self, rx_wall: float, clock: VehicleClock) -> None:
+        """A telemetry sample completed at `rx_wall`: move the tick phase a little toward ALIGN_LEAD_S after the
+        arrivals. The rate stays fixed (each tick still one period of vehicle time after the last, to within
+        ALIGN_STEP_S), but a tick no longer tends to fall just *before* a sample arrives and act on one almost a
+        period old: the sample's age at the tick (what the predictor has to bridge, and the loop's telemetry ->
+        setpoint latency) drops from up to a period to about ALIGN_LEAD_S. With telemetry slower than the
+        control rate (50 Hz against 250 Hz) the phase is the same modulo a period; at a rate that is not a
+        multiple of it the nudges average out (each is bounded)."""
+        if self.next_wall is None or self._aligned_at == self.made:
+            return                                                 # one nudge per tick at most
+        self._aligned_at = self.made
+        pw = self.period_wall(clock)
+        e = (self.next_wall - rx_wall - ALIGN_LEAD_S) % pw        # [0, pw): the wait after the lead
+        if e > 0.5 * pw:
+            e -= pw                                                # the tick comes before the arrival + lead
+        self.next_wall -= max(-ALIGN_STEP_S, min(ALIGN_STEP_S, ALIGN_GAIN * e))
 
     def started(self, wall: float, clock: VehicleClock) -> None:
         """A tick started at `wall`: book it and schedule the next one (one period later; a tick late by more

@@ -285,6 +285,8 @@ class EventLoop:
                                    math.cos(st[0]) * math.cos(st[2]))
         if self.wall_clocked:
             self.vclock.observe(tel.t_s, tel.rx_wall)
+            if self.vclock.ready:
+                self.sched.align(tel.rx_wall, self.vclock)     # tick phase just after the arrivals (clock.py)
             return
         if not self.streaming:
             return
