@@ -96,6 +96,7 @@ def test_no_vehicle_is_a_flight_error_with_the_cli_exit_code():
     assert ei.value.code == EXIT_ABORTED and "14540" in str(ei.value)
 
 
+@pytest.mark.realtime
 def test_a_bug_in_the_control_tick_aborts_and_lands(proc):
     """A fault inside quadlink (here the controller raising in the middle of a move) is an abort like any other:
     FlightError naming the phase and the exception, and a land request at once, instead of the exception escaping

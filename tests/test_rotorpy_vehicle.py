@@ -213,7 +213,10 @@ def _fly_step(tmp_path, autopilot, output, vehicle_extra=(), fly_extra=(), hover
     from quadlink.sim.closedloop import simulate
     n, e, d = FLIGHT_NED
     target = np.array(frames.flip_vec(FLIGHT_NED))       # paper (x N, y W, z up), relative to the start (origin)
-    fly_extra = ("--frame", "ned", "--target", str(n), str(e), str(d)) + tuple(fly_extra)
+    # --stale-s 2: RotorPy's physics is the costliest vehicle step of the suite, and on a loaded CI machine one
+    # lockstep frame took > 0.5 s of wall time (the vehicle's clock waits: nothing flies meanwhile); the 0.5 s
+    # limit itself is tested in test_fly_faults / test_faults
+    fly_extra = ("--frame", "ned", "--target", str(n), str(e), str(d), "--stale-s", "2") + tuple(fly_extra)
     with Flight(tmp_path, autopilot, output, fly_extra=fly_extra,
                 vehicle_extra=("--physics", "rotorpy") + tuple(vehicle_extra)) as f:
         rc = f.wait()
