@@ -121,6 +121,14 @@ class EventLoop:
             if self.wall_clocked and self.streaming:
                 self._wall_tick()
 
+    def _readable(self, wait_s: float):
+        """select() on the link for up to wait_s: the readable fds, () on a timeout."""
+        try:
+            return select.select(self._select_fd, (), (), wait_s)[0]
+        except (OSError, ValueError):              # TCP peer gone (fileno -1): staleness will end it
+            time.sleep(wait_s)
+            return ()
+
     def _iterate(self, wait_s: float) -> None:
         tel = self.tel
         conn = self.conn
@@ -139,11 +147,7 @@ class EventLoop:
                 now = self.clock()
             else:
                 t0 = self.clock()
-                try:
-                    r, _, _ = select.select(self._select_fd, (), (), wait_s)
-                except (OSError, ValueError):          # TCP peer gone (fileno -1): staleness will end it
-                    time.sleep(wait_s)
-                    r = ()
+                r = self._readable(wait_s)
                 now = self.clock()
                 self._recv_first = now - t0 < RECV_FIRST_S
                 msgs = conn.poll(0.0) if r else ()
@@ -152,11 +156,7 @@ class EventLoop:
                 # sleep only until just before the next tick's deadline (_wall_tick spins the rest)
                 wait_s = min(wait_s, max(0.0, self.sched.due_in(self.clock()) - SPIN_S))
             # wait here, then stamp the arrival *before* parsing, so the latency figures include the parse
-            try:
-                r, _, _ = select.select(self._select_fd, (), (), wait_s)
-            except (OSError, ValueError):              # TCP peer gone (fileno -1): staleness will end it
-                time.sleep(wait_s)
-                r = ()
+            r = self._readable(wait_s)
             now = self.clock()
             msgs = conn.poll(0.0) if r else ()
         else:
