@@ -49,7 +49,7 @@ def test_local_processes_give_the_serial_results(serial):
 def test_dask_localcluster_gives_the_serial_results(serial):
     distributed = pytest.importorskip("distributed", reason="dask[distributed] not installed (extra quadlink[cluster])")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp://",
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:   # a free port: parallel runs
         host_port = cluster.scheduler_address.replace("tcp://", "")
         with make_executor(f"dask://{host_port}") as ex:      # the --executor dask://HOST:PORT path
             assert isinstance(ex, DaskExecutor) and ex.workers == 2
