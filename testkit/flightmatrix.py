@@ -199,8 +199,11 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     else:
         where = ["--target", *(f"{v:g}" for v in ned), "--hold", "2"] + (["--yaw", f"{yaw:g}"] if yaw is not None
                                                                            else [])
+    # lockstep: the vehicle's clock waits for us, so a frame slowed by a loaded machine is no danger; 3 s of wall
+    # time instead of fly's 0.5 s default (a case's own --stale-s comes later and wins)
+    stale = ["--stale-s", "3"] if lockstep else []
     fargv = [py, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned", *where,
-             "--output", case.output, "--out", str(out_dir), *case.fly_args]
+             "--output", case.output, "--out", str(out_dir), *stale, *case.fly_args]
     for name, value in outputs.thrust_setup_params(case.output, autopilots.by_name(case.autopilot)):
         fargv += ["--param", f"{name}={value:g}"]             # what makes thrust mean thrust (ArduPilot)
     if lockstep:

@@ -72,6 +72,9 @@ def fly_argv(port: int, output: str, out_dir=None, *extra, connect=None):
     return argv + list(extra)
 
 
+LOCKSTEP_STALE_S = "3"         # --stale-s of Flight's lockstep flights [s of wall time]
+
+
 class Flight:
     """A vehicle + a `quadlink fly` process. Use as a context manager; both are stopped on exit."""
 
@@ -86,6 +89,12 @@ class Flight:
         first) or tcp (vehicle tcpin server, we connect)."""
         if fast_land:
             vehicle_extra = tuple(vehicle_extra) + self.FAST_LAND[autopilot]
+        if lockstep:
+            # a lockstep vehicle's clock waits for us, so a slow frame on a loaded CI machine is no danger, but the
+            # default 0.5 s wall-clock staleness limit aborted such flights (two suites side by side, load 13: one
+            # frame took 0.55 s). The limit itself is tested where a test passes it (test_fly_faults, test_faults);
+            # a test's own --stale-s comes later on the command line and wins
+            fly_extra = ("--stale-s", LOCKSTEP_STALE_S) + tuple(fly_extra)
         self.tmp = Path(tmp)
         self.tmp.mkdir(parents=True, exist_ok=True)
         self.port = free_udp_port()

@@ -30,7 +30,7 @@ def _kill9(p):
 
 
 def test_vehicle_killed_mid_flight_controller_exits_with_reason(tmp_path):
-    with Flight(tmp_path, "px4", "attitude", fly_extra=("--min-step-s", "20")) as f:
+    with Flight(tmp_path, "px4", "attitude", fly_extra=("--min-step-s", "20", "--stale-s", "0.5")) as f:
         assert f.err.wait_for("offboard -> step", 60) is not None, f.err.text()
         time.sleep(0.2)                               # well inside the 20 s step (lockstep: a few s of sim time)
         _kill9(f.vehicle)
