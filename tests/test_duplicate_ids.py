@@ -10,7 +10,7 @@ import time
 import pytest
 
 from conftest import free_udp_port
-from test_faults import FlyProc, Gcs, VehicleProc
+from faultkit import FlyProc, Gcs, VehicleProc
 
 pytestmark = pytest.mark.process
 PX4_LAND = (4 << 16) | (6 << 24)

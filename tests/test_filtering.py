@@ -15,7 +15,7 @@ import pytest
 from conftest import free_udp_port
 from testkit.fuzz import _q_from_euler
 from quadlink.link import MavConnection, mavlink
-from test_faults import PX4_OFFBOARD, Gcs, VehicleProc, ned_target, procs, start_pair  # noqa: F401 (fixture)
+from faultkit import PX4_OFFBOARD, Gcs, VehicleProc, ned_target, procs, start_pair  # noqa: F401 (fixture)
 
 
 def arm(conn, ts, tc, value=1.0):

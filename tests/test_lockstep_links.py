@@ -8,7 +8,7 @@ import time
 
 from conftest import free_udp_port
 from quadlink.link import MavConnection
-from test_faults import VehicleProc
+from faultkit import VehicleProc
 from test_security_vehicle import FrameController
 
 

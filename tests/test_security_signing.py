@@ -13,7 +13,7 @@ import pytest
 from conftest import free_udp_port
 from quadlink.link import MavConnection, SigningState, mavlink, signing_timestamp_now
 from quadlink.link.signing import SIGNING_TICKS_PER_S
-from test_faults import FlyProc, Gcs, VehicleProc
+from faultkit import FlyProc, Gcs, VehicleProc
 
 KEY_HEX = "5e1f0c9a7b3d2e4f60718293a4b5c6d7" "e8f90a1b2c3d4e5f60718293a4b5c6d7"
 KEY = bytes.fromhex(KEY_HEX)

@@ -17,7 +17,7 @@ import pytest
 
 from conftest import free_tcp_port, free_udp_port
 from quadlink.link import MavConnection, mavlink as ml
-from test_faults import Gcs, VehicleProc
+from faultkit import Gcs, VehicleProc
 
 pytestmark = pytest.mark.process
 EXTRA_RE = re.compile(r"tcp clients dropped (\d+) refused (\d+), params refused (\d+)")

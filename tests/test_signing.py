@@ -11,7 +11,7 @@ import pytest
 
 from conftest import PYTHON, REPO
 from quadlink.link import MavConnection, mavlink, signing_timestamp_now
-from test_faults import Gcs, VehicleProc
+from faultkit import Gcs, VehicleProc
 
 KEY_HEX = "a1b2c3d4e5f60718293a4b5c6d7e8f90" "0f1e2d3c4b5a69788796a5b4c3d2e1f0"
 KEY = bytes.fromhex(KEY_HEX)
@@ -149,7 +149,7 @@ def test_bad_key_is_one_line_error_without_the_value(bad):
 
 # ---------------------------------------------------------------------- quadlink fly with signing
 def test_signed_flight_end_to_end(tmp_path):
-    from test_faults import start_pair
+    from faultkit import start_pair
     procs = []
     try:
         fly, veh, gcs = start_pair(tmp_path, procs, report=True,
