@@ -102,8 +102,12 @@ class Relay:
     Impairment keywords apply to both directions; `up=`/`down=` (Impairment) override per direction."""
 
     def __init__(self, forward, listen=("127.0.0.1", 0), *, seed: int = 0, up: Impairment | None = None,
-                 down: Impairment | None = None, max_clients: int = 8, rcvbuf_bytes: int = 1 << 22, **kw):
+                 down: Impairment | None = None, max_clients: int = 8, rcvbuf_bytes: int = 1 << 22,
+                 frame_filter=None, **kw):
         both = Impairment(**kw)
+        # frame_filter(direction, datagram) -> datagram or None: a test's scalpel after the random draws (drop
+        # or rewrite chosen messages, e.g. every COMMAND_ACK of one command); None = dropped, counted as such
+        self.frame_filter = frame_filter
         self.forward = (socket.gethostbyname(forward[0]), int(forward[1]))
         self.seed = int(seed)
         self._dirs = {
@@ -214,6 +218,11 @@ class Relay:
         if r_loss * 100.0 < imp.loss_pct:
             st.dropped += 1
             return
+        if self.frame_filter is not None:
+            data = self.frame_filter(d.name, data)
+            if not data:
+                st.dropped += 1
+                return
         delay = max(0.0, imp.delay_ms + (2.0 * r_jit - 1.0) * imp.jitter_ms) / 1000.0
         release = now + delay
         copies = 2 if r_dup * 100.0 < imp.dup_pct else 1

@@ -383,3 +383,56 @@ def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
     assert s["setpoints_rejected"] == 0          # nothing unsigned even reached validation
     assert link["rx_sig_rejected"] >= 0.99 * (rep_c["sent"] - drop_c), (link, drop_c)
     assert link["telemetry_rejected"] == 0 and s["handler_errors"] == 0 and link["handler_errors"] == 0
+
+
+# ---------------------------------------------------------------------- lost COMMAND_ACKs
+def strip_command_acks(commands, stripped: dict):
+    """A Relay frame_filter: remove every COMMAND_ACK (MAVLink 1 or 2, signed or not) whose command is in
+    `commands` from a datagram, keeping the other frames of it; stripped[command] counts them."""
+    def filt(_direction, data: bytes):
+        out, i = bytearray(), 0
+        while i < len(data):
+            if data[i] == 0xFD and i + 10 <= len(data):
+                n = 10 + data[i + 1] + 2 + (13 if data[i + 2] & 1 else 0)
+                msgid, payload = int.from_bytes(data[i + 7:i + 10], "little"), i + 10
+            elif data[i] == 0xFE and i + 6 <= len(data):
+                n, msgid, payload = 6 + data[i + 1] + 2, data[i + 5], i + 6
+            else:
+                return bytes(out) + data[i:]        # not a frame start: pass the rest on untouched
+            frame = data[i:i + n]
+            # COMMAND_ACK's payload starts with the uint16 command (MAVLink 2 may truncate trailing zeros only)
+            cmd = int.from_bytes(data[payload:payload + 2], "little") if msgid == 77 else None
+            if cmd in commands:
+                stripped[cmd] = stripped.get(cmd, 0) + 1
+            else:
+                out += frame
+            i += n
+        return bytes(out)
+    return filt
+
+
+def test_arm_and_mode_change_count_when_the_heartbeat_shows_them_and_every_ack_is_lost(tmp_path, procs):
+    """Every COMMAND_ACK for arm/disarm (400) and set mode (176) is lost on the way to quadlink; the vehicle
+    did arm and switch mode, which its HEARTBEAT shows. fly goes on from the HEARTBEAT (as it waits for it
+    anyway) instead of aborting an armed vehicle's flight with 'no COMMAND_ACK after 4 tries'."""
+    from testkit.impair import Relay
+    relays, stripped = [], {}
+
+    def via(fly_port):
+        r = Relay(("127.0.0.1", fly_port), frame_filter=strip_command_acks({400, 176}, stripped)).start()
+        relays.append(r)
+        return r.listen_address[1]
+
+    try:
+        fly, veh, _ = start_pair(tmp_path, procs, via=via, gcs=False, report=False, veh_args=["--lockstep"],
+                                 fly_args=["--target", "1", "0", "1", "--hold", "0.5", "--stale-s", "3"])
+        rc = fly.wait(90.0)
+    finally:
+        stats = [r.stop() for r in relays]
+    text = fly.text()
+    assert rc == 0, text[-3000:]
+    assert stripped.get(400, 0) >= 2 and stripped.get(176, 0) >= 1, (stripped, stats)   # arm + disarm, mode
+    assert re.search(r"arm: no COMMAND_ACK after \d+ tries, but the HEARTBEAT shows it done", text), text[-3000:]
+    assert re.search(r"set mode \S+: no COMMAND_ACK after \d+ tries, but the HEARTBEAT shows it done", text), \
+        text[-3000:]
+    assert "disarm: no COMMAND_ACK" in text and "landed at" in text, text[-3000:]

@@ -96,6 +96,13 @@ class CommandClient:
         del self.pending[m.command]
         self.log.append(c)
 
+    def settle(self, c: Command, result: int) -> None:
+        """End an outstanding command with `result` (its effect was seen another way): no more retries."""
+        if self.pending.get(c.command) is c:
+            del self.pending[c.command]
+        c.result, c.done = result, True
+        self.log.append(c)
+
     def service(self, now: float) -> None:
         """Retry or give up on commands whose ACK is overdue."""
         for cmd, c in list(self.pending.items()):

@@ -31,7 +31,7 @@ from quadlink.link.light import LIGHT_DECODE
 from quadlink.core.model import Z, coefficients
 from quadlink.core.params import load_airframe, load_gains
 from quadlink.offboard import compensate, detect
-from quadlink.offboard.commands import CommandClient
+from quadlink.offboard.commands import ACCEPTED, CommandClient
 from quadlink.offboard.config import FlightResult, FlyConfig  # noqa: F401  (re-exported)
 from quadlink.offboard.legs import LegsMixin
 from quadlink.offboard.phases import FREEZE_HOLD_DEFAULT_S, NO_VEHICLE_HINT, SetupMixin, make_freeze_governor  # noqa: F401  (re-exported)
@@ -135,10 +135,18 @@ class Flight(SetupMixin, LegsMixin, EventLoop):
         self.say(f"{old} -> {phase}" + (f": {why}" if why else ""))
 
     # ------------------------------------------------------------------ commands
-    def command(self, cmd: int, *params: float, what: str, timeout_s: float = 5.0, fatal: bool = True):
+    def command(self, cmd: int, *params: float, what: str, timeout_s: float = 5.0, fatal: bool = True,
+                achieved=None):
+        """COMMAND_LONG and its ACK. `achieved()`: the command's effect seen in a HEARTBEAT handled after the
+        send (armed, in the mode). It counts as success when every ACK was lost on a lossy link: the vehicle
+        did it; retrying or aborting a flight the vehicle already started helps no one."""
         n_text = len(self.tel.statustexts)
         c = self.cmds.send(cmd, *params, now=self.clock())
-        self._spin(lambda: c.done, timeout_s, what)
+        self._spin(lambda: c.done or (achieved is not None and achieved()), timeout_s, what)
+        if not c.accepted and achieved is not None and achieved():
+            self.cmds.settle(c, ACCEPTED)
+            self.say(f"{what}: no COMMAND_ACK after {c.tries} tries, but the HEARTBEAT shows it done")
+            return c
         if not c.accepted and fatal:
             if not c.timed_out:          # give the vehicle's STATUSTEXT explaining a denial a moment to arrive
                 t_end = self.clock() + 0.2
@@ -155,7 +163,12 @@ class Flight(SetupMixin, LegsMixin, EventLoop):
         if self.tel.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         return self.command(mavlink.MAV_CMD_DO_SET_MODE, base, *v.profile.set_mode_params(mode), what=what,
-                            fatal=fatal)
+                            fatal=fatal, achieved=self._heartbeat_shows(lambda hb: v.in_mode(hb.custom_mode, mode)))
+
+    def _heartbeat_shows(self, pred):
+        """A predicate true once a HEARTBEAT handled after now satisfies `pred` (for command(achieved=))."""
+        tel, n0 = self.tel, self.tel.n_heartbeats
+        return lambda: tel.heartbeat is not None and tel.heartbeat.seq > n0 and pred(tel.heartbeat)
 
     def read_param(self, name: str, timeout_s: float = 3.0):
         r = self.params.read(name, self.clock())
@@ -327,7 +340,8 @@ class Flight(SetupMixin, LegsMixin, EventLoop):
         self.say(f"landed at z={tel.state[Z]:.2f} m (landed_state {tel.landed_name})")
         if tel.armed:
             self.goto("disarm")
-            c = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, what="disarm", fatal=False)
+            c = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, what="disarm", fatal=False,
+                             achieved=self._heartbeat_shows(lambda hb: not hb.armed))
             if c.accepted:
                 self._spin(lambda: not tel.armed, 5.0, "wait for the disarmed HEARTBEAT")
             elif not tel.armed:

@@ -167,7 +167,8 @@ class SetupMixin:
         # 7. arm, then the offboard mode
         if not cfg.resume:
             self.goto("arm")
-            self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
+            self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm",
+                         achieved=self._heartbeat_shows(lambda hb: hb.armed))
             self._spin(lambda: tel.armed, 3.0, "wait for the armed HEARTBEAT")
         mode = v.offboard_mode(cfg.gps)
         self.goto("offboard", f"request {v.mode_name(mode)}")
