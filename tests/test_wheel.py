@@ -58,7 +58,29 @@ def test_wheel_holds_the_two_packages_and_their_data_only(wheel):
     assert "License: MIT" in text or "License-Expression: MIT" in text
     required = {line.split(":", 1)[1].strip().split(">")[0].split("=")[0].split(";")[0].strip().lower()
                 for line in text.splitlines() if line.startswith("Requires-Dist:") and "extra ==" not in line}
-    assert required == {"pymavlink", "numpy", "matplotlib"}, required      # the test tools are extras only
+    assert required == {"pymavlink", "fastcrc", "numpy", "matplotlib"}, required   # the test tools are extras only
+    # and every third-party module the two packages import is declared: fastcrc (quadlink/link's CRC) came only
+    # through pymavlink's own dependencies until 15 Dec 2026
+    assert _third_party_imports() - OPTIONAL_IMPORTS == required, _third_party_imports()
+
+
+# imported only by the optional parts, each declared in an extra of pyproject.toml (cluster, rotorpy)
+OPTIONAL_IMPORTS = {"distributed", "rotorpy"}
+
+
+def _third_party_imports() -> set:
+    """Top-level modules imported anywhere in quadlink/ and sim_vehicle/ that are neither stdlib nor ours."""
+    import ast
+    import sys
+    found = set()
+    for pkg in ("quadlink", "sim_vehicle"):
+        for path in (REPO / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    found.update(a.name.split(".")[0] for a in node.names)
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    found.add(node.module.split(".")[0])
+    return found - set(sys.stdlib_module_names) - {"quadlink", "sim_vehicle"}
 
 
 @pytest.fixture(scope="module")
