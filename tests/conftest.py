@@ -70,6 +70,26 @@ def free_tcp_port() -> int:
     return _free_port(socket.SOCK_STREAM)
 
 
+def wait_tcp_listening(port: int, timeout_s: float = 30.0) -> bool:
+    """True once a TCP socket listens on `port` (read from /proc/net/tcp, so no connection is made and the
+    server sees no client), False after timeout_s. A `tcp:` client is refused at once while nothing listens
+    (quadlink.link.connection), so a test starts it only after the server it talks to has come up."""
+    want = f":{port:04X}"
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with open("/proc/net/tcp") as f:
+                for line in f.readlines()[1:]:
+                    fields = line.split()
+                    if fields[1].endswith(want) and fields[3] == "0A":      # local address, state LISTEN
+                        return True
+        except OSError:
+            return False
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+
+
 def start_process(argv, *, env=None, cwd=None, **kw) -> subprocess.Popen:
     """Start a child in its own process group (quadlink.cli.procs: dies with this test process if it is killed);
     stdin DEVNULL, output as given in kw (default DEVNULL)."""

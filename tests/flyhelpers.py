@@ -134,7 +134,13 @@ class Flight:
 
         first, second = (start_fly, start_vehicle) if self.link == "udp" else (start_vehicle, start_fly)
         first()
-        time.sleep(0.3 if self.link == "udp" else 1.0)
+        if self.link == "tcp":
+            # a refused TCP connect fails at once (quadlink.link.connection): start quadlink once the vehicle's
+            # tcpin server listens, however long its start takes on a loaded machine
+            from conftest import wait_tcp_listening
+            wait_tcp_listening(self.port)
+        else:
+            time.sleep(0.3 if self.link == "udp" else 1.0)
         second()
         return self
 

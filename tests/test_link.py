@@ -134,6 +134,67 @@ def test_tcp_round_trip():
         srv.close()
 
 
+def _closed_tcp_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()                                  # nothing listens there now: a connect is refused (RST)
+    return port
+
+
+def _count_connects(monkeypatch) -> list:
+    """Record every connect() of the link layer's TCP sockets (the attempts, not the time they take)."""
+    calls: list = []
+    real = socket.socket.connect
+
+    class Counting(socket.socket):
+        def connect(self, addr):
+            calls.append(addr)
+            return real(self, addr)
+
+    import quadlink.link.connection as lc
+    monkeypatch.setattr(lc.socket, "socket", Counting)
+    return calls
+
+
+def test_refused_tcp_connection_fails_at_the_first_attempt(monkeypatch):
+    """ECONNREFUSED is the peer's answer "nothing listens here": one attempt, not retries until
+    connect_timeout_s (which used to cost every refused `quadlink fly --connect tcp:...` 5 s)."""
+    calls = _count_connects(monkeypatch)
+    port = _closed_tcp_port()
+    from quadlink.link.endpoint import LinkUnreachable
+    with pytest.raises(LinkUnreachable, match=f"connection refused: nothing listens on 127.0.0.1:{port}"):
+        MavConnection(f"tcp:127.0.0.1:{port}", 255, 190, connect_timeout_s=60)
+    assert len(calls) == 1, calls
+
+
+def test_wait_for_server_retries_a_refused_connection_until_it_listens(monkeypatch):
+    """wait_for_server_s: a server that is still starting (refused at first) is connected once it listens."""
+    calls = _count_connects(monkeypatch)
+    port = _closed_tcp_port()
+    srv = []
+    import quadlink.link.connection as lc
+    real_sleep = lc.time.sleep
+
+    def sleep(s):                              # the server comes up after the link's second refused attempt
+        if len(calls) == 2 and not srv:
+            srv.append(MavConnection(f"tcpin:127.0.0.1:{port}"))
+        real_sleep(s)
+    monkeypatch.setattr(lc.time, "sleep", sleep)
+    cli = MavConnection(f"tcp:127.0.0.1:{port}", 255, 190, wait_for_server_s=60)
+    try:
+        assert len(calls) == 3 and srv, calls
+        cli.send(hb(cli))
+        deadline = time.monotonic() + 3
+        while not srv[0].peers and time.monotonic() < deadline:
+            srv[0].poll(0.05)
+        assert srv[0].peers
+    finally:
+        cli.close()
+        for s in srv:
+            s.close()
+
+
 def test_malformed_datagrams_are_counted_not_raised(pair):
     srv, cli = pair
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

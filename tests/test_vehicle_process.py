@@ -152,7 +152,7 @@ def test_tcp_server_link():
     port = free_tcp_port()
     p = start_process(SIM + ["--quiet", "--out", f"tcpin:127.0.0.1:{port}"])
     try:
-        c = MavConnection(f"tcp:127.0.0.1:{port}", 255, 190, connect_timeout_s=20)
+        c = MavConnection(f"tcp:127.0.0.1:{port}", 255, 190, wait_for_server_s=20)    # the vehicle is starting
         try:
             assert c.wait_message("HEARTBEAT", 10) is not None
             c.send(c.mav.command_long_encode(1, 1, ml.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0))

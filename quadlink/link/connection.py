@@ -14,7 +14,9 @@ Semantics
          `max_peers` peers, the least recently heard one is dropped first.
 - udpout sends to HOST:PORT from an ephemeral port (bound to 127.0.0.1 when HOST is loopback, so nothing
          listens on other interfaces); replies are read on the same socket.
-- tcp    client; connects at construction (retrying until connect_timeout_s).
+- tcp    client; connects at construction. A refused connection (nothing listens there: the peer's RST) fails at
+         once, unless `wait_for_server_s` > 0 (a server that is still starting: retried that long); a connection
+         attempt that gets no answer is retried until `connect_timeout_s`.
 - tcpin  server; accepts up to `max_tcp_clients` clients (default 8; more are accepted and closed at once,
          counted `tcp_refused`), sends to all, one parser per client.
 - TCP writes never block: each connection has a send queue of at most `max_tx_queue_bytes` (default 256 KiB),
@@ -75,7 +77,8 @@ class MavConnection:
     def __init__(self, url: str | Endpoint, source_system: int = 1, source_component: int = 1, *,
                  tlog=None, tlog_clock_us: Callable[[], int] | None = None, max_peers: int = 16,
                  connect_timeout_s: float = 5.0, rcvbuf_bytes: int = 1 << 22, tlog_rx: bool = True,
-                 max_tcp_clients: int = MAX_TCP_CLIENTS, max_tx_queue_bytes: int = MAX_TX_QUEUE_BYTES):
+                 max_tcp_clients: int = MAX_TCP_CLIENTS, max_tx_queue_bytes: int = MAX_TX_QUEUE_BYTES,
+                 wait_for_server_s: float = 0.0):
         self.endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
         self.stats = LinkStats()
         self.mav = new_parser(source_system, source_component, self)
@@ -104,7 +107,7 @@ class MavConnection:
             elif ep.kind == "tcpin":
                 self._open_tcpin(ep)
             else:
-                self._open_tcp(ep, connect_timeout_s)
+                self._open_tcp(ep, connect_timeout_s, wait_for_server_s)
         except BaseException:
             self.close()
             raise
@@ -146,8 +149,9 @@ class MavConnection:
         s.listen(8)
         s.setblocking(False)
 
-    def _open_tcp(self, ep: Endpoint, timeout_s: float) -> None:
-        deadline = time.monotonic() + timeout_s
+    def _open_tcp(self, ep: Endpoint, timeout_s: float, wait_for_server_s: float = 0.0) -> None:
+        t0 = time.monotonic()
+        deadline = t0 + timeout_s
         while True:
             s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             s.settimeout(max(0.1, deadline - time.monotonic()))
@@ -156,7 +160,12 @@ class MavConnection:
                 break
             except OSError as e:
                 s.close()
-                if time.monotonic() >= deadline:
+                now = time.monotonic()
+                if e.errno == errno.ECONNREFUSED and now - t0 >= wait_for_server_s:
+                    # the peer answered "nothing listens here": waiting out connect_timeout_s changes nothing
+                    raise LinkUnreachable(f"{ep}: cannot connect (connection refused: nothing listens on "
+                                          f"{ep.host}:{ep.port})") from None
+                if now >= deadline and now - t0 >= wait_for_server_s:
                     raise LinkUnreachable(f"{ep}: cannot connect ({e.strerror or e})") from None
                 time.sleep(0.1)
         s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
