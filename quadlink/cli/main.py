@@ -113,12 +113,17 @@ def setup_logging(verbose: int = 0, quiet: bool = False, stream=None) -> None:
         log.setLevel(level)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole CLI, or with `only` just that subcommand's parser: a `quadlink fly` start does not import the
+    other subcommands' modules (montecarlo's numpy, batch engine and executors: ~60 ms of CPU at each of the
+    suite's several hundred `quadlink fly` starts)."""
     parser = OneLineParser(prog="quadlink", description=DESCRIPTION, epilog=EXAMPLES,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action=LazyVersion, prog="quadlink")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name, modname in SUBCOMMANDS.items():
+        if only is not None and name != only:
+            continue
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as e:
@@ -142,8 +147,8 @@ def _subparser(parser: argparse.ArgumentParser, name: str | None):
 
 def main(argv=None) -> int:
     from quadlink.core.params import ParamError
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv and argv[0] in SUBCOMMANDS else None)
     if argv and not argv[0].startswith("-") and argv[0] not in SUBCOMMANDS:
         close = difflib.get_close_matches(argv[0], list(SUBCOMMANDS), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
