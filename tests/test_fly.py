@@ -65,8 +65,27 @@ def test_flies_step_and_lands(tmp_path, autopilot, output, offline):
     assert (f.out_dir / "internals.npz").exists() and (f.out_dir / "internals.csv").exists()
     if output == "actuator":
         _assert_matches_offline(m, offline)
+    if (autopilot, output) == MATRIX_CASE:
+        _assert_passes_the_matrix_judge(m, autopilot, output)
     if tlog.exists():
         _assert_tlog_readable(tlog)
+
+
+# This flight (paper (10, 10, 10) = NED (10, -10, -10) from the start, hold 2 s, lockstep) is also the flight matrix's
+# (px4, rates, 10,-10,-10) case: flown once, judged here both ways (it was flown twice, here and in
+# test_fly_matrix, ~2.8 s of CPU each).
+MATRIX_CASE = ("px4", "rates")
+
+
+def _assert_passes_the_matrix_judge(m, autopilot, output):
+    """The issue-14 criteria (testkit/flightmatrix.judge: overshoot <= 5 %, settling <= 1.6 x offline per moving
+    axis), the control clock and inner-loop model of test_fly_matrix's lockstep steps, and smooth switching."""
+    from testkit import flightmatrix as fm
+    o = fm.judge(fm.Outcome(fm.Case(autopilot, output, "10,-10,-10"), 0, metrics=m))
+    assert o.ok, o.failures
+    assert m["link"]["control_clock"] == "frames"
+    assert m["link"]["inner_response"]["kind"] == autopilot
+    assert m["max_flips_per_s"] < 25.0
 
 
 def _assert_matches_offline(flown, offline):

@@ -13,7 +13,9 @@ import pytest
 
 from testkit import flightmatrix as fm
 
-LOCKSTEP = [("px4", "attitude", "3,-2,-4"), ("ardupilot", "attitude", "0,0,-5"), ("px4", "rates", "10,-10,-10")]
+# the third lockstep step, (px4, rates, 10,-10,-10), is test_fly's px4-rates flight (the same flight): judged there by
+# the same criteria (test_fly._assert_passes_the_matrix_judge) instead of being flown twice
+LOCKSTEP = [("px4", "attitude", "3,-2,-4"), ("ardupilot", "attitude", "0,0,-5")]
 NO_PLOTS = ("--no-plots",)      # judged on metrics.json and internals.npz; the figures cost ~1.3 s of CPU a flight
 
 
