@@ -101,11 +101,13 @@ def test_bad_airframe_file_is_rejected_naming_the_field(tmp_path, capsys):
 
 
 def test_console_script_runs_as_a_process(tmp_path):
-    """The real entry point (python -m quadlink), exit code and files, for a short run."""
+    """The real entry point (python -m quadlink), exit code and files, for a short run. --no-plots: the figures
+    are checked on the in-process run above (test_writes_the_three_figures); drawing them again here cost ~1.3 s
+    of CPU (matplotlib's import and three figures)."""
     p = subprocess.run([sys.executable, "-m", "quadlink", "simulate", "--target", "1", "-1", "2",
-                        "--duration", "4", "--switch", "sat", "--out", str(tmp_path)],
+                        "--duration", "4", "--switch", "sat", "--out", str(tmp_path), "--no-plots"],
                        cwd=REPO, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     doc = json.loads((tmp_path / "metrics.json").read_text())
     assert doc["config"]["switch"] == "sat" and doc["y"]["settling_time_s"] is not None
-    assert (tmp_path / "controls.png").exists()
+    assert not (tmp_path / "controls.png").exists()          # --no-plots honoured
