@@ -16,7 +16,7 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
-from quadlink.offboard import inner, ratecmd, yaw
+from quadlink.offboard import inner, ratecmd, thrustmap, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
 from quadlink.offboard.predict import Predictor
 
@@ -42,6 +42,7 @@ def init(f) -> None:
     f.response = inner.InnerResponse()
     f.predictor = Predictor(f.response, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
     f.tmap = None
+    f.motor_factor = None          # the motors' k fitted to the hover point (thrustmap.force_curve), None: a line
     f.hover_est = None
     f.reference_lag_s = 0.0
     f.autopilot_boosts = False     # the autopilot divides the thrust setpoint by cos(lean) (ATC_ANGLE_BOOST)
@@ -86,8 +87,13 @@ def configure(f, t_max_N: float) -> None:
         resp = dataclasses.replace(resp, tau_rate_s=1.0 / max(a + k, 0.5))
     f.response = resp
     f.predictor = Predictor(resp, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
-    fac = 0.0
-    f.tmap = inner.ThrustMap(hover_u, f.airframe.weight_N, fac)
+    # the setpoint -> force curve through the autopilot's output stage and the motors fitted to the hover point
+    # (thrustmap.py); the bundled twin and RotorPy take a thrust linear in force (the line through hover)
+    force = None
+    if resp.kind in ("px4", "ardupilot") and cfg.inner_model != "off":
+        chain = thrustmap.chain_from_params(resp.kind, values)
+        force, f.motor_factor = thrustmap.force_curve(chain, hover_u, f.airframe.weight_N, f.airframe.thrust_max_N)
+    f.tmap = inner.ThrustMap(hover_u, f.airframe.weight_N, 0.0, force=force)
     if cfg.hover_estimate:
         f.hover_est = inner.HoverEstimator(f.tmap, f.airframe.mass_kg, f.airframe.gravity_m_s2)
     kw = values.get("RPY_K_W")
@@ -99,6 +105,13 @@ def configure(f, t_max_N: float) -> None:
     ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output,
                                 model=cfg.inner_model != "off" and f.rate_inv is None, z_lag="step")
     f.k_att, f.k_yaw = ad.k_att_1_s, ad.k_yaw_1_s
+    if cfg.inner_model != "off" and resp.kind != "paper twin":
+        # the autopilot's own mixer arbitrates attitude against thrust (ArduPilot ATC_THR_MIX_*, PX4's
+        # desaturation): quadlink's attitude-priority ceiling reads its s2/s4 -- here the inner loop's lag behind
+        # the filtered command, not a torque shortage -- and capped U1 at 0.76-0.96 of the top in the climbs
+        # (docs/flying-real-vehicles.md 11.6)
+        f.ctl.gains = f.ctl.gains.replace(  # after adapt_outer_loop (it replaces the gains)
+            ceiling_attitude_gain_s_rad=0.0)
     f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
     if hasattr(f.ctl, "filt_psi"):           # the heading turns as the autopilot and the rotors can (yaw.py)
         rate, acc, _ = yaw.limits(f.airframe, values)
@@ -205,6 +218,8 @@ def stats(f) -> dict:
     if f.tmap is not None:
         d["thrust_hover_setpoint"] = f.tmap.hover_u
         d["thrust_scale_estimate"] = f.tmap.scale
+        d["thrust_force_range_N"] = [f.tmap.force_min_N, f.tmap.force(1.0)]
+        d["thrust_motor_factor"] = f.motor_factor
     if math.isfinite(f.predictor.last_horizon_s):
         d["last_horizon_s"] = f.predictor.last_horizon_s
     return d

@@ -23,18 +23,15 @@ acceleration is fed forward undelayed: the vehicle's acceleration is the command
 follows r(t - lag) exactly when nothing disturbs it, instead of lagging a reference that does not know about
 the inner loop (which is what overshoots). The flight then takes `lag` longer; the feedback loop is unchanged.
 
-`ThrustMap` -- normalized thrust setpoint <-> force. PX4's output stage inverts THR_MDL_FAC
-(rel_thrust = f s^2 + (1 - f) s, FunctionMotors) and ArduPilot's inverts MOT_THST_EXPO
-(AP_Motors thrust_to_actuator), so the setpoint each accepts is linear in force *if those parameters match
-the motors*; `curve_fac` models an autopilot that does not linearize (rel_thrust = fac u^2 + (1 - fac) u).
-`HoverEstimator` takes up what is left (a wrong hover throttle, a mismatched curve, a payload): it
-estimates the force per unit setpoint in flight from the vertical acceleration, like PX4's hover thrust
-estimator (MPC_USE_HTE), and the map uses the estimate.
+`ThrustMap`, `HoverEstimator` (normalized thrust setpoint <-> force through the autopilot's output stage and the
+motors, and its in-flight correction) live in thrustmap.py and are re-exported here.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+from quadlink.offboard.thrustmap import HoverEstimator, ThrustMap  # noqa: F401  (thrustmap.py; re-exported)
 
 TAU_RATE_BOUNDS_S = (0.01, 0.1)
 
@@ -44,7 +41,7 @@ AP_DEFAULTS = {"ATC_INPUT_TC": 0.15, "ATC_ANG_RLL_P": 4.5, "ATC_ANG_YAW_P": 4.5,
                "ATC_RATE_FF_ENAB": 1.0, "MOT_THST_EXPO": 0.65, "ATC_ACCEL_R_MAX": 110000.0}
 LARGE_TILT_RAD = 0.3          # a typical tilt change of a step (17 deg), for the acceleration-limit lag
 PX4_NAMES = tuple(PX4_DEFAULTS)
-AP_NAMES = tuple(AP_DEFAULTS) + ("ATC_ANGLE_BOOST",)
+AP_NAMES = tuple(AP_DEFAULTS) + ("ATC_ANGLE_BOOST", "MOT_SPIN_MIN", "MOT_SPIN_MAX")   # the last two: thrustmap.py
 TWIN_NAMES = ("SMC_ATT_WN",)
 # a plant with its own low-level controllers (sim-vehicle --physics rotorpy) reports their gains instead of an
 # autopilot's (sim_vehicle.params.ROTORPY_PARAMS): attitude PD on SO(3) (w' = -kp e_R - kd w) and rate P
@@ -343,90 +340,3 @@ class LaggedReference:
         ry, vy = self._d[1].step(out[3], out[4])
         return rx, vx, out[2], ry, vy, out[5]
 
-
-class ThrustMap:
-    """Collective force [N] <-> the normalized thrust setpoint the autopilot accepts."""
-
-    def __init__(self, hover_u: float, weight_N: float, curve_fac: float = 0.0):
-        if not 0.05 <= hover_u <= 0.95:
-            raise ValueError(f"hover throttle {hover_u!r} is outside 0.05..0.95")
-        if not 0.0 <= curve_fac <= 1.0:
-            raise ValueError(f"thrust curve factor must be in 0..1, got {curve_fac!r}")
-        self.fac, self.weight_N = curve_fac, weight_N
-        self.hover_u0 = hover_u
-        self.force_max_N = weight_N / self._rel(hover_u)     # force at setpoint 1 [N]
-        self.scale = 1.0            # in-flight correction (HoverEstimator): true force / modelled force
-
-    def _rel(self, u):
-        return self.fac * u * u + (1.0 - self.fac) * u
-
-    def force(self, u: float) -> float:
-        return self.scale * self.force_max_N * self._rel(u)
-
-    def setpoint(self, force_N: float) -> float:
-        rel = force_N / (self.scale * self.force_max_N)
-        rel = 0.0 if rel < 0.0 else 1.0 if rel > 1.0 else rel
-        f = self.fac
-        if f <= 1e-9:
-            return rel
-        b = 1.0 - f
-        return (-b + math.sqrt(b * b + 4.0 * f * rel)) / (2.0 * f)
-
-    @property
-    def hover_u(self) -> float:
-        return self.setpoint(self.weight_N)
-
-
-class HoverEstimator:
-    """In-flight estimate of ThrustMap.scale from the vertical acceleration (the velocity's finite difference
-    over >= span_s of vehicle time): a_z + g = cos(phi) cos(theta) * force / m, with force the map's force of
-    the mean setpoint sent over the span, low-passed with tau_s, updated only while airborne (the caller's
-    decision) and away from the thrust limits."""
-
-    def __init__(self, tmap: ThrustMap, mass_kg: float, gravity_m_s2: float, *, tau_s: float = 0.8,
-                 span_s: float = 0.05, bounds=(0.6, 1.6)):
-        self.tmap, self.m, self.g = tmap, mass_kg, gravity_m_s2
-        self.tau_s, self.span_s, self.bounds = tau_s, span_s, bounds
-        self._prev = None           # (t, vz) at the start of the span
-        self._sum_rel, self._n = 0.0, 0
-        self.updates = 0
-        self.az_max = 1.5           # [m/s^2] vertical accelerations beyond this are not used
-
-    def reset(self):
-        self._prev = None
-        self._sum_rel, self._n = 0.0, 0
-
-    def command(self, u: float) -> None:
-        """A setpoint u was sent (every tick)."""
-        if 0.05 < u < 0.95:
-            self._sum_rel += self.tmap._rel(u)
-            self._n += 1
-        else:
-            self._n = -10 ** 9           # near a limit: this span is not used
-
-    def observe(self, t: float, vz: float, cc: float) -> None:
-        """A measured sample: vehicle time t, vertical speed vz (up), cc = cos(phi) cos(theta)."""
-        p = self._prev
-        if p is None or t < p[0]:
-            self._prev = (t, vz)
-            self._sum_rel, self._n = 0.0, 0
-            return
-        dt = t - p[0]
-        if dt < self.span_s:
-            return
-        n, s = self._n, self._sum_rel
-        self._prev = (t, vz)
-        self._sum_rel, self._n = 0.0, 0
-        if dt > 0.5 or cc < 0.7 or n <= 0:
-            return
-        modelled = cc * self.tmap.force_max_N * (s / n) / self.m
-        if modelled <= 0.1:
-            return
-        az = (vz - p[1]) / dt
-        if abs(az) > self.az_max:
-            return                  # only near hover: a thrust curve that is not a straight line must not bias
-        target = (az + self.g) / modelled   # the scale at hover with what it does at full climb or braking
-        a = min(1.0, dt / self.tau_s)
-        sc = self.tmap.scale + a * (target - self.tmap.scale)
-        self.tmap.scale = min(self.bounds[1], max(self.bounds[0], sc))
-        self.updates += 1

@@ -83,7 +83,8 @@ class ControlTick:
             w = mix(u[0], u[1], u[2], u[3], self.coeffs)
             tm = self.tmap
             # an autopilot that divides the thrust by cos(lean) itself (ArduPilot ATC_ANGLE_BOOST) gets the
-            # thrust before that division (U1 of eq (41) already has it)
+            # setpoint before that division (U1 of eq (41) already has it): its output stage then sees
+            # setpoint(U1) (thrustmap.py: not linear in force on ArduPilot, so not setpoint(U1 cos) / cos)
             boost = max(math.cos(st[0]) * math.cos(st[2]), 0.1) if self.autopilot_boosts else 1.0
             fz_guard = self.freeze if ref is None else None
             obs = ctl.obs_tr if getattr(ctl, "observe", False) else None   # eso laws: thrust scale kappa_hat
@@ -96,7 +97,7 @@ class ControlTick:
                     tilt = (ph_c, th_c)
             elif fz_guard is not None:
                 u1 = fz_guard.clamp_command(ctl, st, st[0], st[2], u1, tilt=False, scale=kap)[2]
-            u1_wire = tm.setpoint(u1 * boost) / enc.inv_thrust_max if tm is not None else u1
+            u1_wire = tm.setpoint(u1) * boost / enc.inv_thrust_max if tm is not None else u1
             if out == "attitude":
                 # the position loop tilts in the heading it measured; the autopilot builds the thrust direction
                 # from the whole quaternion, i.e. with the yaw we send: re-express the tilt for that yaw
@@ -155,10 +156,10 @@ class ControlTick:
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             if tm is not None:
-                u1_sent = tm.force(enc.thrust) / boost      # the U1 [N] the setpoint as sent stands for
+                u1_sent = tm.force(enc.thrust / boost)      # the U1 [N] the setpoint as sent stands for
                 self.predictor.record(t_eff, sp, u1_sent)
                 if self.hover_est is not None:
-                    self.hover_est.command(enc.thrust)
+                    self.hover_est.command(enc.thrust / boost)      # what the output stage sees after the boost
                 if obs is not None:
                     # the observer must predict with the thrust that went out (after the freeze guard and the
                     # 0..1 clip), not the law's: told the unclipped U1 it reads the missing thrust as a weak vehicle
