@@ -5,7 +5,9 @@
 2. Real time at 250 Hz (vehicle at speed-up 1): latency from a telemetry datagram's receipt (the one that
    completes a sample) to the setpoint's send, and loop jitter = |interval between setpoint sends - 4 ms|;
    p50 / p99 (target p99 < 1 ms).
-Figures are printed, never asserted.
+Figures are printed, never asserted. Both processes wait for each other's datagram in select(); the same flight
+with spinning waits instead, side by side, is bench/lockstep_spin.py (measured, not kept: docs/flying-real-vehicles.md
+"Fourth pass").
 
     .venv/bin/python bench/loopback.py [--output actuator|attitude|rates] [--autopilot px4|ardupilot]
                                        [--realtime-s 10] [--skip-realtime]
