@@ -19,6 +19,7 @@ Semantics
          attempt that gets no answer is retried until `connect_timeout_s`.
 - tcpin  server; accepts up to `max_tcp_clients` clients (default 8; more are accepted and closed at once,
          counted `tcp_refused`), sends to all, one parser per client.
+(TCP connect, accept and send queues: quadlink/link/tcp.py, the TcpTransport mixin.)
 - TCP writes never block: each connection has a send queue of at most `max_tx_queue_bytes` (default 256 KiB),
   flushed from `poll` and `send` (accepted clients also get a fixed 64 KiB kernel send buffer, so a client that
   stops reading is noticed within ~320 KiB rather than after Linux has autotuned ~4 MB); a tcpin client whose queue overflows (it does not read, or reads slower than
@@ -49,21 +50,19 @@ import time
 from typing import Callable
 
 os.environ["MAVLINK20"] = "1"
-from quadlink.link.endpoint import Endpoint, LinkError, LinkUnreachable, parse_endpoint  # noqa: E402
+from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint  # noqa: E402
 from quadlink.link.signing import KEY_LEN, SIGNING_EPOCH_UNIX_S, SIGNING_TICKS_PER_S, LinkSigning, SigningState  # noqa: E402
 from quadlink.link.parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
 from quadlink.link.tlog import TlogWriter  # noqa: E402
 from quadlink.link.codecs import CODEC_BY_CLASS  # noqa: E402
+from quadlink.link.tcp import MAX_TCP_CLIENTS, MAX_TX_QUEUE_BYTES, TCP_SNDBUF_BYTES, TcpTransport  # noqa: E402,F401
 
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
-MAX_TCP_CLIENTS = 8                  # tcpin default cap (sim-vehicle --max-tcp-clients)
-MAX_TX_QUEUE_BYTES = 256 * 1024      # per TCP connection: seconds of the bundled vehicle's default telemetry
-TCP_SNDBUF_BYTES = 64 * 1024         # kernel send buffer of an accepted client (fixed: no autotuning to 4 MB)
 BATCH_MAX_BYTES = 1400              # begin_batch(): one datagram stays within an Ethernet MTU
 
 
-class MavConnection:
+class MavConnection(TcpTransport):
     """A MAVLink 2 link: `send(msg)`, `poll(timeout_s) -> [msg]`, `fileno()`, `close()`.
 
     `mav` is the pymavlink MAVLink object used to pack (so `conn.mav.heartbeat_send(...)` works and goes
@@ -140,38 +139,6 @@ class MavConnection:
             if e.errno == errno.EADDRNOTAVAIL:
                 raise LinkError(f"{self.endpoint}: {host} is not an address of this machine") from None
             raise LinkError(f"{self.endpoint}: cannot bind {host}:{port} ({e.strerror})") from None
-
-    def _open_tcpin(self, ep: Endpoint) -> None:
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self._listen = s
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self._bind(s, ep.host, ep.port)
-        s.listen(8)
-        s.setblocking(False)
-
-    def _open_tcp(self, ep: Endpoint, timeout_s: float, wait_for_server_s: float = 0.0) -> None:
-        t0 = time.monotonic()
-        deadline = t0 + timeout_s
-        while True:
-            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            s.settimeout(max(0.1, deadline - time.monotonic()))
-            try:
-                s.connect((ep.host, ep.port))
-                break
-            except OSError as e:
-                s.close()
-                now = time.monotonic()
-                if e.errno == errno.ECONNREFUSED and now - t0 >= wait_for_server_s:
-                    # the peer answered "nothing listens here": waiting out connect_timeout_s changes nothing
-                    raise LinkUnreachable(f"{ep}: cannot connect (connection refused: nothing listens on "
-                                          f"{ep.host}:{ep.port})") from None
-                if now >= deadline and now - t0 >= wait_for_server_s:
-                    raise LinkUnreachable(f"{ep}: cannot connect ({e.strerror or e})") from None
-                time.sleep(0.1)
-        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        s.setblocking(False)   # sends are queued (_tcp_send/_flush), receives gated by select
-        self._sock = s
-        self._clients[s] = self.mav
 
     # ------------------------------------------------------------------ ids
     @property
@@ -358,58 +325,6 @@ class MavConnection:
             except OSError:
                 st.tx_errors += n
 
-    def _tcp_send(self, c, buf) -> None:
-        """Send one packet on a TCP connection without blocking, or queue it (see the module docstring)."""
-        st = self.stats
-        q = self._txq.get(c)
-        if q:                                       # keep packet order: behind what is already waiting
-            if len(q) + len(buf) > self.max_tx_queue_bytes:
-                self._overflow(c)
-                return
-            q += buf
-            st.tx_packets += 1
-            self._flush(c)
-            return
-        try:
-            n = c.send(buf)
-        except (BlockingIOError, InterruptedError):
-            n = 0
-        except OSError:
-            st.tx_errors += 1
-            self._drop_client(c)
-            return
-        st.tx_packets += 1
-        if n < len(buf):
-            self._txq[c] = bytearray(buf[n:])
-
-    def _overflow(self, c) -> None:
-        if self.endpoint.kind == "tcpin":
-            self.stats.tcp_slow_dropped += 1
-            self._drop_client(c)
-        else:
-            self.stats.tx_queue_dropped += 1
-
-    def _flush(self, c) -> None:
-        q = self._txq.get(c)
-        if not q:
-            return
-        try:
-            n = c.send(q)
-        except (BlockingIOError, InterruptedError):
-            return
-        except OSError:
-            self.stats.tx_errors += 1
-            self._drop_client(c)
-            return
-        del q[:n]
-        if not q:
-            del self._txq[c]
-
-    @property
-    def tx_queued_bytes(self) -> int:
-        """Bytes waiting in the TCP send queues."""
-        return sum(len(q) for q in self._txq.values())
-
     # ------------------------------------------------------------------ receive
     @property
     def is_udp(self) -> bool:
@@ -473,69 +388,6 @@ class MavConnection:
                     del peers[oldest]
                 peers[addr] = time.monotonic()
         return out
-
-    def _poll_tcp(self, timeout_s: float) -> list:
-        out: list = []
-        for c in list(self._txq):
-            self._flush(c)
-        socks = list(self._clients)
-        if self._listen is not None:
-            socks.append(self._listen)
-        if not socks:
-            if timeout_s > 0:
-                time.sleep(timeout_s)
-            return out
-        r, _, _ = select.select(socks, (), (), max(0.0, timeout_s))
-        for s in r:
-            if s is self._listen:
-                self._accept()
-                continue
-            try:
-                n = s.recv_into(self._rbuf)
-            except (TimeoutError, BlockingIOError, InterruptedError):
-                continue
-            except OSError:
-                n = 0
-            if n == 0:
-                self._drop_client(s)
-                continue
-            self.stats.rx_datagrams += 1
-            self._parse(self._clients[s], self._rview[:n], out, self._addrs.get(s), datagram=False)
-        return out
-
-    def _accept(self) -> None:
-        try:
-            c, _addr = self._listen.accept()
-        except OSError:
-            return
-        if len(self._clients) >= self.max_tcp_clients:
-            self.stats.tcp_refused += 1               # over the cap: closed at once (documented default)
-            try:
-                c.close()
-            except OSError:
-                pass
-            return
-        c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        try:
-            c.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, TCP_SNDBUF_BYTES)
-        except OSError:
-            pass
-        c.setblocking(False)
-        parser = new_parser(self.mav.srcSystem, self.mav.srcComponent, None)
-        parser.signing = self.mav.signing
-        self._clients[c] = parser
-        self._addrs[c] = _addr
-
-    def _drop_client(self, c) -> None:
-        self._clients.pop(c, None)
-        self._txq.pop(c, None)
-        self._addrs.pop(c, None)
-        try:
-            c.close()
-        except OSError:
-            pass
-        if c is self._sock:
-            self._sock = None
 
     # message ids the owner never reads (e.g. quadlink.offboard.telemetry.UNREAD_STREAMS): on unsigned UDP links
     # their valid frames are counted and logged but not decoded (quadlink.link.parser.parse_datagram)
