@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import time
 
-FRAME = ("ATTITUDE", "ACTUATOR_OUTPUT_STATUS", "LOCAL_POSITION_NED")
+from sim_vehicle.telemetry import FRAME  # noqa: F401  (ATTITUDE, ACTUATOR_OUTPUT_STATUS, LOCAL_POSITION_NED)
 
 
 def answered_frame_ms(m) -> int | None:

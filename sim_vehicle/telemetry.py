@@ -7,11 +7,14 @@ sim_vehicle.estimator (the true state, or delayed and noisy with --latency-ms / 
 from __future__ import annotations
 
 import math
+import struct
 
 from quadlink.autopilots import SIM_PRODUCT_ID, SIM_VENDOR_ID
 from quadlink.core.frames import euler_to_quat, flip_euler, flip_vec, up_from_down
 from quadlink.link import mavlink as ml
 from quadlink.core.model import P, PHI, PSI, Q, R, THETA, VX, VY, VZ, X, Y, Z
+
+from quadlink.link.codecs import CODEC_BY_CLASS
 
 from sim_vehicle.estimator import Estimator
 from sim_vehicle.streams import AP_STREAMS, STREAMABLE, Streams  # noqa: F401  (re-exported)
@@ -24,6 +27,13 @@ SENSORS = (ml.MAV_SYS_STATUS_SENSOR_3D_GYRO | ml.MAV_SYS_STATUS_SENSOR_3D_ACCEL 
            | ml.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | ml.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | ml.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | ml.MAV_SYS_STATUS_AHRS | ml.MAV_SYS_STATUS_SENSOR_BATTERY)
 NAN = float("nan")
+# the lockstep frame (sim_vehicle.lockstep), in the order it is sent; LOCAL_POSITION_NED last = end of frame
+FRAME = ("ATTITUDE", "ACTUATOR_OUTPUT_STATUS", "LOCAL_POSITION_NED")
+_ATT = CODEC_BY_CLASS[ml.MAVLink_attitude_message]
+_AOS = CODEC_BY_CLASS[ml.MAVLink_actuator_output_status_message]
+_LPN = CODEC_BY_CLASS[ml.MAVLink_local_position_ned_message]
+_ATT_PACK, _LPN_PACK = _ATT._struct.pack, _LPN._struct.pack
+_AOS4_PACK = struct.Struct(_AOS._struct.format.replace("32f", "4f")).pack   # its first 4 actuators only
 
 
 class Telemetry:
@@ -47,6 +57,21 @@ class Telemetry:
     def fields(self, name: str):
         b = self.builders.get(name)
         return (b[0], b[1]()) if b else None
+
+    def frame_payloads(self):
+        """FRAME as (codec, payload) pairs for MavConnection.send_payloads, built and packed in one call: the
+        fields of _attitude(), _actuator_output_status() (4 actuators: the 28 zeros after them are cut from a
+        MAVLink 2 payload anyway) and _local_position_ned(), so the same packets as send_args of fields(name)
+        for each (tests/test_vehicle.py). The per-step frame of every lockstep step."""
+        v = self.v
+        t = v.t_us
+        if self._frames_t != t:
+            self._frames()
+        (ned, vel), (eul, rates) = self._frames_c
+        ms = (t // 1000) & 0xFFFFFFFF
+        w = v.physics.w
+        aos = _AOS4_PACK(t, 4, *w) if len(w) == 4 else _AOS._struct.pack(t, 4, *w, *[0.0] * (32 - len(w)))
+        return ((_ATT, _ATT_PACK(ms, *eul, *rates)), (_AOS, aos), (_LPN, _LPN_PACK(ms, *ned, *vel)))
 
     # -- helpers
     def _est(self):

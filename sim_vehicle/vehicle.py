@@ -26,7 +26,7 @@ from sim_vehicle import backend, inner
 from sim_vehicle.missions import MissionServer
 from sim_vehicle.services import Services
 from sim_vehicle.streams import default_rates
-from sim_vehicle.telemetry import DEFAULT_HZ, Streams, Telemetry
+from sim_vehicle.telemetry import DEFAULT_HZ, FRAME, Streams, Telemetry
 
 DEFAULT_OUTS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 _log = logging.getLogger("sim_vehicle")
@@ -415,6 +415,7 @@ class Vehicle:
             if self._pending_heartbeat:
                 self.send_heartbeat()
             built: dict = {}                    # name -> (class, constructor arguments), built once for all links
+            frame = None                        # the lockstep frame's payloads, built once for all links
             t = self.t_us
             fields = self.telemetry.fields
             for ln in links:
@@ -425,6 +426,12 @@ class Vehicle:
                     if f is not None:
                         send(*f)
                 if not mine:
+                    continue
+                if always == FRAME and ln.packs_payloads():
+                    # the lockstep frame: built and packed in one call each (the same bytes as below)
+                    if frame is None:
+                        frame = self.telemetry.frame_payloads()
+                    ln.send_payloads(frame)
                     continue
                 for name in always:
                     f = built.get(name) or built.setdefault(name, fields(name))

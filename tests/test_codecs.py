@@ -8,7 +8,7 @@ import struct
 import pytest
 
 from quadlink.link import MavConnection, mavlink
-from quadlink.link.codecs import CODEC_BY_CLASS, CODEC_BY_ID, HOT_MESSAGES, Codec
+from quadlink.link.codecs import CODEC_BY_CLASS, CODEC_BY_ID, HOT_MESSAGES, Codec, pack_payloads
 from quadlink.link.parser import LinkStats, new_parser, parse_datagram
 
 KEY = bytes(range(32))
@@ -100,6 +100,74 @@ def test_pack_args_is_byte_identical_to_pymavlink_on_random_values(cls):
             break
         args = random_args(cls, rng)[:cut - 1]
         assert codec.pack_args(args, 9, 1, 1) == codec.pack(cls(*args), 9, 1, 1), (cls.msgname, cut)
+
+
+def test_pack_payloads_equals_pack_args_per_message():
+    """pack_payloads (several packed payloads framed in one call: the vehicle's lockstep frame) gives the packets
+    of pack_args, one per message, numbered on from seq (wrapping at 256), also for a payload given without some
+    of its trailing zero bytes (MAVLink 2 cuts them anyway; an all-zero payload keeps one byte)."""
+    rng = random.Random(11)
+    classes = _classes()
+    for k in range(300):
+        picked = [rng.choice(classes) for _ in range(rng.randint(1, 5))]
+        arglists = [random_args(cls, rng, zero_tail=rng.random() < 0.5) for cls in picked]
+        if k % 10 == 0:                                  # all-zero payloads
+            arglists = [[[0] * len(a) if isinstance(a, list) else 0 for a in args] for args in arglists]
+        items = []
+        for cls, args in zip(picked, arglists):
+            c = CODEC_BY_CLASS[cls]
+            p = c._payload_args(args)
+            z = len(p) - len(p.rstrip(b"\x00"))
+            items.append((c, p[:len(p) - rng.randint(0, min(z, len(p) - 1))]))
+        seq, sysid, comp = rng.randint(0, 255), rng.randint(1, 255), rng.randint(0, 255)
+        want = [CODEC_BY_CLASS[cls].pack_args(args, (seq + i) % 256, sysid, comp)
+                for i, (cls, args) in enumerate(zip(picked, arglists))]
+        assert pack_payloads(items, seq, sysid, comp) == want, k
+
+
+def test_send_payloads_sends_what_send_args_sends():
+    """MavConnection.send_payloads: the same datagram, sequence numbers and counters as send_args per message,
+    batched or not."""
+    rng = random.Random(5)
+    msgs = [(mavlink.MAVLink_attitude_message, random_args(mavlink.MAVLink_attitude_message, rng)),
+            (mavlink.MAVLink_actuator_output_status_message,
+             random_args(mavlink.MAVLink_actuator_output_status_message, rng, zero_tail=True)),
+            (mavlink.MAVLink_local_position_ned_message, random_args(mavlink.MAVLink_local_position_ned_message, rng))]
+    items = [(CODEC_BY_CLASS[cls], CODEC_BY_CLASS[cls]._payload_args(args)) for cls, args in msgs]
+    srv = MavConnection("udpin:127.0.0.1:0", 1, 1)
+    port = srv.local_address[1]
+    got = {}
+    for how in ("send_args", "send_payloads"):
+        for batch in (True, False):
+            cli = MavConnection(f"udpout:127.0.0.1:{port}", 7, 1)
+            try:
+                cli.mav.seq = 254
+                assert cli.packs_payloads()
+                if batch:
+                    cli.begin_batch()
+                if how == "send_args":
+                    for cls, args in msgs:
+                        cli.send_args(cls, args)
+                else:
+                    cli.send_payloads(items)
+                if batch:
+                    cli.end_batch()
+                dgrams = []
+                for _ in range(50):
+                    try:
+                        dgrams.append(srv._sock.recv(4096))
+                    except BlockingIOError:
+                        if len(dgrams) == (1 if batch else 3):
+                            break
+                        srv.poll(0.02, 0)
+                got[how, batch] = (dgrams, cli.mav.seq, cli.mav.total_packets_sent, cli.mav.total_bytes_sent,
+                                   cli.stats.tx_packets)
+            finally:
+                cli.close()
+    srv.close()
+    for batch in (True, False):
+        assert got["send_args", batch] == got["send_payloads", batch]
+        assert len(got["send_args", batch][0]) == (1 if batch else 3) and got["send_args", batch][1] == 1
 
 
 @pytest.mark.parametrize("cls", _classes(), ids=HOT_MESSAGES)

@@ -411,6 +411,39 @@ def test_telemetry_in_ned_frd(px4):
     assert acts[-1].active == 4 and all(abs(w - px4.v.params.airframe.omega_hover_rad_s) < 15 for w in mean)
 
 
+def test_lockstep_frame_payloads_are_the_frame_messages_bytes(px4, ap):
+    """Telemetry.frame_payloads (the lockstep frame built and packed in one call) gives the packets of the three
+    frame messages' builders through their codecs (MavConnection.send_args), on random states, rotor speeds and
+    times (zeros too: MAVLink 2 cuts trailing zero bytes), and with --latency-ms / --noise estimates."""
+    import random
+    from quadlink.link.codecs import CODEC_BY_CLASS, pack_payloads
+    from sim_vehicle.telemetry import FRAME
+    rng = random.Random(4)
+    lagged = Vehicle(Config(outs=("udpin:127.0.0.1:0",), quiet=True, latency_ms=8.0,
+                            noise_sigmas=(0.1, 0.1, 0.01, 0.01)))
+    try:
+        for v in (px4.v, ap.v, lagged):
+            for k in range(200):
+                ph = v.physics
+                if k % 7:
+                    ph.x = [rng.uniform(-50, 50) for _ in range(12)]
+                    ph.w = [rng.uniform(0, 900) for _ in range(4)]
+                else:
+                    ph.x, ph.w = [0.0] * 12, [0.0] * 4
+                if k % 3 == 0:
+                    v.advance_period()
+                v.t_us = rng.choice((0, rng.randint(0, 2**40), v.t_us + 4000))
+                seq = rng.randint(0, 255)
+                got = pack_payloads(v.telemetry.frame_payloads(), seq, 1, 1)
+                want = []
+                for i, name in enumerate(FRAME):
+                    cls, args = v.telemetry.fields(name)
+                    want.append(CODEC_BY_CLASS[cls].pack_args(args, (seq + i) % 256, 1, 1))
+                assert got == want, (v.cfg.autopilot, k)
+    finally:
+        lagged.close()
+
+
 def test_wind_and_noise_params(px4):
     for name, val in ((b"SIM_DRAG", 0.3), (b"SIM_WIND_N", 5.0), (b"SIM_NOISE", 1.0)):
         px4.send(px4.c.mav.param_set_encode(1, 1, name, val, ml.MAV_PARAM_TYPE_REAL32))

@@ -137,6 +137,23 @@ class Codec:
         return self._build(t, frame, crc, h)
 
 
+def pack_payloads(items, seq: int, src_system: int, src_component: int) -> list:
+    """Frame (codec, payload) pairs in one call (the vehicle's lockstep frame: sim_vehicle.telemetry.frame_payloads):
+    the packets, numbered seq, seq + 1, ... (mod 256). A payload is the codec's struct packed with the message's
+    fields in wire order, or that with some of its trailing zero bytes left off (MAVLink 2 cuts them anyway; at
+    least one byte stays), so each packet is the same bytes as `codec.pack_args(args, ...)` of those fields
+    (tests/test_codecs.py)."""
+    out = []
+    hpack, cpack = _HEADER9.pack, _CRC.pack
+    for c, p in items:
+        q = p.rstrip(b"\x00") or p[:1]
+        mid = c.msg_id
+        hq = hpack(len(q), 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16) + q
+        out.append(_MAGIC + hq + cpack(mcrf4xx(c._cextra, mcrf4xx(hq))))
+        seq = (seq + 1) & 0xFF
+    return out
+
+
 def _table():
     by_class, by_id = {}, {}
     for name in HOT_MESSAGES:

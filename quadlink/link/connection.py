@@ -54,7 +54,7 @@ from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint  # noqa: 
 from quadlink.link.signing import KEY_LEN, SIGNING_EPOCH_UNIX_S, SIGNING_TICKS_PER_S, LinkSigning, SigningState  # noqa: E402
 from quadlink.link.parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
 from quadlink.link.tlog import TlogWriter  # noqa: E402
-from quadlink.link.codecs import CODEC_BY_CLASS  # noqa: E402
+from quadlink.link.codecs import CODEC_BY_CLASS, pack_payloads  # noqa: E402
 from quadlink.link.tcp import MAX_TCP_CLIENTS, MAX_TX_QUEUE_BYTES, TCP_SNDBUF_BYTES, TcpTransport  # noqa: E402,F401
 
 _MAX_DATAGRAMS_PER_POLL = 2048
@@ -258,6 +258,31 @@ class MavConnection(TcpTransport):
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(buf)
+
+    def packs_payloads(self) -> bool:
+        """True if send_payloads may be used: an unsigned link without a send callback (as send_args' codec path)."""
+        mav = self.mav
+        return not mav.signing.sign_outgoing and mav.send_callback is None
+
+    def send_payloads(self, items) -> None:
+        """send_args for several messages whose payloads are already packed ((codec, payload) pairs, see
+        quadlink.link.codecs.pack_payloads): the same packets, sequence numbers, batching, .tlog and counters as
+        one send_args per message, in one call. Only where packs_payloads() is True."""
+        mav = self.mav
+        bufs = pack_payloads(items, mav.seq, mav.srcSystem, mav.srcComponent)
+        fast = self._tlog is None and self._dgram and not self._closed
+        nbytes = 0
+        for buf in bufs:
+            b = self._batch
+            if fast and b is not None and len(b) + len(buf) <= BATCH_MAX_BYTES:
+                b += buf
+                self._batch_n += 1
+            else:
+                self.write(buf)
+            nbytes += len(buf)
+        mav.seq = (mav.seq + len(bufs)) % 256
+        mav.total_packets_sent += len(bufs)
+        mav.total_bytes_sent += nbytes
 
     def write(self, buf) -> None:
         """File-like sink used by `mav.send`: sends one packed packet. Counts failures instead of raising."""
