@@ -42,6 +42,17 @@ REFERENCES = ("shaped", "step")
 CEILING_MIN = 0.5       # the attitude-priority ceiling never drops below half the thrust ceiling
 
 
+def stop_time(e, v, a_brake, ops=SCALAR):
+    """Time [s] to come to rest at a target e [m] ahead (signed, as v [m/s]) braking at a_brake [m/s^2]: the braking
+    time |v|/a_brake plus, if the stop falls short of the target, the rest of the distance at max(|v|, 0.5 m/s) --
+    the vertical reference's t_z of _brake_after_z, for any state (the vehicle's own). Moving away from the target
+    (e v < 0) adds the way back at the same pace: a longer time, the safe side for the x/y plan that waits on it."""
+    ae, av = ops.fabs(e), ops.fabs(v)
+    away = e * v < 0.0
+    d = ops.where(away, ae + av * av / a_brake, ops.maximum(ae - av * av / (2.0 * a_brake), 0.0))
+    return av / a_brake + d / ops.maximum(av, 0.5)
+
+
 class SMCController:
     """The paper's corrected SMC cascade as a Controller (quadlink.control.protocol)."""
     name = "smc"
@@ -85,7 +96,8 @@ class SMCController:
         az_dn = (dn if dn > 0 else az_up) if isinstance(dn, (int, float)) else ops.where(dn > 0, dn, az_up)
         self.shape_xy = PlanarShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped,
                                      g.jerk_filter_s)
-        self.shape_z = StepShaper(g.speed_max_z_m_s, az_up, self.dt, ops, shaped, g.jerk_filter_s, az_dn)
+        self.shape_z = StepShaper(g.speed_max_z_m_s, az_up, self.dt, ops, shaped, g.jerk_filter_s, az_dn,
+                                  g.shaper_gain_z_1_s)
         self.accel_z_up, self.accel_z_down = az_up, az_dn
         self.ceiling = 1.0                   # attitude-priority share of the thrust ceiling (update_position)
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
@@ -178,8 +190,8 @@ class SMCController:
             a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
             lam = g.xy_brake_after_z_fraction
             if coupled or not (isinstance(lam, float) and lam == 0.0):
-                a_brake = ops.where(z_moving, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake, coupled),
-                                    a_brake)
+                a_brake = ops.where(z_moving, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake, coupled,
+                                                                  state), a_brake)
             k_lag = g.z_lag_priority_1_s
             if not (isinstance(k_lag, float) and k_lag == 0.0):
                 # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the
@@ -265,11 +277,13 @@ class SMCController:
         self.sw = (w_[0], w_[1], w_[2], sw8, swx, swy)
         return phi_c, th_c, self.yaw_target, u1
 
-    def _brake_after_z(self, shz, tz, f_max, reserve, lam, a_brake, coupled=False):
+    def _brake_after_z(self, shz, tz, f_max, reserve, lam, a_brake, coupled=False, state=None):
         """The x/y braking plan while the vertical reference brakes (docs/control.md 11.3): tilt room a1 (the
         envelope at z's braking specific force) until the vertical reference stops, t_z from now, then
         a1 + lam (a2 - a1) with a2 the envelope at hover; while z still accelerates, the worst case a_brake
-        (coupled: the same plan, t_z counting the rest of the climb as a cruise at today's speed: longer, safe)."""
+        (coupled: the same plan, t_z counting the rest of the climb as a cruise at today's speed: longer, safe).
+        With xy_brake_vehicle_z_factor f > 0, t_z is at least f x the same stop time of the vehicle itself
+        (measured z, v_z of `state`): a vehicle behind its vertical reference brakes z later than the reference."""
         ops, gz = self.ops, self.c.gravity_m_s2
         ez = tz - shz.r
         up = ez > 0.0
@@ -277,6 +291,9 @@ class SMCController:
         vz = ops.fabs(shz.v)
         # time until the vertical reference is at rest: cruise (if any) + braking
         t_z = vz / a_zb + ops.maximum(ops.fabs(ez) - vz * vz / (2.0 * a_zb), 0.0) / ops.maximum(vz, 0.5)
+        f_v = self.gains.xy_brake_vehicle_z_factor
+        if state is not None and not (isinstance(f_v, float) and f_v == 0.0):
+            t_z = ops.maximum(t_z, f_v * stop_time(tz - state[6], state[7], a_zb, ops))
         a_max = self.shape_xy.a_max
         a1 = ops.minimum(ops.maximum(ops.where(up, self._envelope(gz - self.accel_z_down, f_max),
                                                self._envelope(gz + shz.a_max, f_max)) - reserve, 0.1), a_max)

@@ -115,8 +115,9 @@ class StepShaper:
     |r_ddot| <= a_max, stopping on the bang-bang braking curve (a 'sqrt controller', as in ArduPilot)."""
 
     def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S,
-                 a_max_neg=None):
-        # a_max limits r_ddot > 0 (z: up), a_max_neg r_ddot < 0 (z: down, i.e. braking a climb); default symmetric
+                 a_max_neg=None, gain_1_s=None):
+        # a_max limits r_ddot > 0 (z: up), a_max_neg r_ddot < 0 (z: down, i.e. braking a climb); default symmetric;
+        # gain_1_s: the final linear region's slope k (default SHAPER_GAIN_1_S; 0 or None = the default)
         a_neg = a_max if a_max_neg is None else a_max_neg
         self.v_max, self.a_max, self.a_neg, self.dt, self.ops, self.shaped = v_max, a_max, a_neg, dt, ops, shaped
         n = _window_ticks(smooth_s, dt)
@@ -124,7 +125,11 @@ class StepShaper:
         self.tau = max(2.0 * dt, 0.02)        # velocity-tracking time constant [s]
         # linear-region gain [1/s]: at least the value where the curve meets v_max/2, and k*tau <= 0.25
         # so the discrete velocity loop stays well damped
-        self.k = ops.minimum(ops.maximum(2.0 * ops.maximum(a_max, a_neg) / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
+        k0 = SHAPER_GAIN_1_S
+        if gain_1_s is not None:
+            k0 = (gain_1_s if gain_1_s > 0 else k0) if isinstance(gain_1_s, (int, float)) else \
+                ops.where(gain_1_s > 0, gain_1_s, k0)
+        self.k = ops.minimum(ops.maximum(2.0 * ops.maximum(a_max, a_neg) / v_max, k0), 0.25 / self.tau)
         self.r = self.v = self.a = 0.0
 
     def reset(self, r, v=0.0):

@@ -156,6 +156,15 @@ class Gains:
     # of vertical acceleration buys a large horizontal one), the z lag priority never cuts x/y below it then, and the
     # x/y braking curve counts on the after-z plan during the climb too; 0 = off (the references as before)
     coupled_xy_accel_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    # the x/y braking plan's vertical stop time from the vehicle too [share] (docs/control.md 11.3): with an observer
+    # and the after-z plan, t_z = max(t_z of the vertical reference, this x the vehicle's own time to rest at the
+    # target at z's braking deceleration): a vehicle that lags its climb brakes z later than its reference, and the
+    # hover tilt room comes only then; 0 = off (t_z from the vertical reference alone, as before)
+    xy_brake_vehicle_z_factor: float = _spec("reference", _non_negative, default=0.0)
+    # slope of the vertical reference's final linear braking region [1/s] (reference.StepShaper, docs/control.md 4):
+    # the sqrt braking curve hands over to v = k e within a/k^2 of the target; 0 = the shapers' common 6/s
+    # (reference.SHAPER_GAIN_1_S). Capped at 0.25/tau (12.5/s at 250 Hz) by the shaper
+    shaper_gain_z_1_s: float = _spec("reference", _non_negative, default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
