@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from quadlink.control.protocol import BodyWrench, Command, ThrustAttitude, ThrustRates
+from quadlink.control.protocol import BodyWrench, Command, ThrustAttitude, ThrustRates, wrench
 from quadlink.core import actuator
 from quadlink.core.frames import euler_to_quat, flip_euler, flip_quat, flip_vec, quat_to_euler
 from quadlink.link import mavlink
@@ -178,7 +178,7 @@ def _decode_actuator(m, airframe, thrust) -> BodyWrench:
     for v in m.controls[4:]:
         if v != 0.0 and not math.isfinite(v):
             raise Rejected("controls[4..7] must be finite")
-    return BodyWrench(u[0], (u[1], u[2], u[3]))
+    return wrench(u[0], (u[1], u[2], u[3]))
 
 
 OUTPUTS: dict = {s.name: s for s in (

@@ -30,7 +30,7 @@ import math
 
 from quadlink.control import make_controller
 from quadlink.control.controller import SMCController
-from quadlink.control.protocol import BodyWrench, Reference, ThrustAttitude, ThrustRates
+from quadlink.control.protocol import BodyWrench, Reference, ThrustAttitude, ThrustRates, wrench
 from quadlink.core.state import VehicleState
 from quadlink.sim.loop import allocate
 
@@ -147,7 +147,7 @@ class FlightControl:
         self._t_s = t_us * 1e-6
         u = self._control(mode, VehicleState.from_model(x, self._t_s, ph.omega_rel), t_us)
         if not isinstance(u, (BodyWrench, ThrustAttitude, ThrustRates)):
-            u = BodyWrench(u[0], (u[1], u[2], u[3]))
+            u = wrench(u[0], (u[1], u[2], u[3]))
         if v.physics.own_inner_loop:     # the backend allocates (sim_vehicle.backend): wrench, or its own inner loop
             return u
         return allocate(u, self.c)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+from operator import mul as _mul
 
 from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
 from quadlink.core.frames import paper_from_ned
@@ -118,8 +119,8 @@ class Physics:
 
     @property
     def thrust_N(self) -> float:
-        b = self.c.thrust_coeff_N_s2
-        return b * sum(v * v for v in self.w)
+        w = self.w
+        return self.c.thrust_coeff_N_s2 * sum(map(_mul, w, w))
 
     def _wind_paper(self):
         n, e, d = self.wind_ned
@@ -146,7 +147,6 @@ class Physics:
         else:
             self.w = w = list(self.w_cmd)
         x0 = self.x
-        vx0, vy0, vz0 = x0[VX], x0[VY], x0[VZ]
         wind = self._wind_paper() if (self.gust_std > 0.0 or self.wind_ned != _CALM) else _CALM
         c = self.c
         key = self._accel_key
@@ -157,21 +157,22 @@ class Physics:
             self._accel_key = (list(w), wind, c)           # a copy: the key must not change with w
         x = rk4_steps_with(x0, self._accel, h, 1)
         self.t += h
-        if not (-MAX_RATE < x[P] < MAX_RATE and -MAX_RATE < x[Q] < MAX_RATE and -MAX_RATE < x[R] < MAX_RATE
-                and -MAX_POS < x[Z] < MAX_POS and -MAX_POS < x[X] < MAX_POS and -MAX_POS < x[Y] < MAX_POS):
+        phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x        # read once (locals: the checks below are hot)
+        if not (-MAX_RATE < p < MAX_RATE and -MAX_RATE < q < MAX_RATE and -MAX_RATE < r < MAX_RATE
+                and -MAX_POS < z < MAX_POS and -MAX_POS < xx < MAX_POS and -MAX_POS < y < MAX_POS):
             # tumbling out of any sense (also catches NaN: comparisons are False): the model is outside its
             # validity; the vehicle reports a crash and is put back on the ground where it was
             self.crashed = True
             self.reset_on_ground(x0[X], x0[Y], x0[PSI])
             return
         # keep Euler angles in (-pi, pi]; the model uses them via sin/cos only
-        if not (-_PI < x[PHI] <= _PI and -_PI < x[THETA] <= _PI and -_PI < x[PSI] <= _PI):
+        if not (-_PI < phi <= _PI and -_PI < th <= _PI and -_PI < psi <= _PI):
             for i in (PHI, THETA, PSI):
                 a = x[i]
                 if a > _PI or a <= -_PI:
                     x[i] = math.atan2(math.sin(a), math.cos(a))
-        # ground contact
-        if x[Z] <= 0.0:
+        if z <= 0.0:
+            # ground contact
             x[Z] = 0.0
             if x[VZ] < 0.0:
                 x[VZ] = 0.0
@@ -183,14 +184,16 @@ class Physics:
                 x[PHI] = x[THETA] = 0.0
                 x[P] = x[Q] = x[R] = 0.0
             self.on_ground = True
+            vz, vx, vy = x[VZ], x[VX], x[VY]
+            if abs(vz) < 0.05 and abs(vx) < 0.2 and abs(vy) < 0.2:
+                self._still_s += h
+            else:
+                self._still_s = 0.0
         else:
             self.on_ground = False
-        if self.on_ground and abs(x[VZ]) < 0.05 and abs(x[VX]) < 0.2 and abs(x[VY]) < 0.2:
-            self._still_s += h
-        else:
             self._still_s = 0.0
         self.landed = self._still_s >= self.landed_after_s
-        self.accel_paper = ((x[VX] - vx0) / h, (x[VY] - vy0) / h, (x[VZ] - vz0) / h)
+        self.accel_paper = ((vx - x0[VX]) / h, (vy - x0[VY]) / h, (vz - x0[VZ]) / h)
         self.x = x
         if self.history is not None:
             self.history.append((int(round(self.t * 1e6)), tuple(x), self.accel_paper))

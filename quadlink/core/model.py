@@ -87,10 +87,13 @@ def _eq21(c: Coefficients, u, wind, trig):
     kd = c.linear_drag_N_s_m / c.mass_kg               # translational drag per mass [1/s] (0 = the paper)
     # no drag on any vehicle: the drag rows are skipped (x - 0 (v - w) is x for every finite v, so the result is the
     # same bits; the batch engine saves 9 of its ~30 array operations per evaluation)
-    drag = bool(kd.any()) if hasattr(kd, "any") else kd != 0.0
+    # (a float kd and the math module are tested first: a missed hasattr / getattr costs more than the test, and
+    # sim_vehicle builds this once per control period)
+    drag = kd != 0.0 if type(kd) is float else bool(kd.any()) if hasattr(kd, "any") else kd != 0.0
     wx, wy, wz = wind
     sin, cos = trig.sin, trig.cos
-    cos_tilt = getattr(trig, "cos_tilt", None)      # arrays: cos of roll/pitch from their sine (ops.cos_from_sin)
+    # arrays: cos of roll/pitch from their sine (ops.cos_from_sin)
+    cos_tilt = None if trig is math else getattr(trig, "cos_tilt", None)
 
     def accel(phi, p, th, q, psi, r, vz, vx, vy):
         sphi = sin(phi)
