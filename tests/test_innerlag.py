@@ -37,7 +37,7 @@ def test_reported_response_is_what_fly_builds_from_the_same_parameters():
     m = ardupilot_inner()
     r = m.response(AF)
     assert r.kind == "ardupilot" and all(s == "vehicle" for s in r.sources.values())
-    assert r.tau_att_s == pytest.approx(0.15 + 1.0 / (4 * 4.5))
+    assert r.tau_att_s == pytest.approx(0.15)                     # ATC_INPUT_TC (offboard/inner.py)
     p = px4_inner(roll_p=4.0).response(AF)
     assert p.tau_att_s == pytest.approx(0.25) and p.sources["MC_ROLL_P"] == "vehicle"
 

@@ -123,13 +123,21 @@ def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
     ff = get("ATC_RATE_FF_ENAB", AP_DEFAULTS)
     tr = _bounded_rate_tau(get("ATC_RAT_RLL_P", AP_DEFAULTS), tq, ixx)
     if ff:
-        ta, ty = tc + 1.0 / (4.0 * max(kp, 0.5)), tc + 1.0 / (4.0 * max(kpy, 0.5))
+        # the target follows the input through sqrt_controller(error, 1 / ATC_INPUT_TC, ATC_ACCEL_R_MAX): linear
+        # (a first-order lag of ATC_INPUT_TC) for errors below its linear_dist ATC_ACCEL_R_MAX ATC_INPUT_TC^2
+        # (0.43 rad with the defaults); the rate feed-forward flies the target and the angle P only corrects what
+        # is left, so the vehicle follows the target closely: tau_att = ATC_INPUT_TC for roll/pitch. Measured on the
+        # bundled ArduPilot (filtered command -> attitude in the matrix steps): 0.15-0.16 s, as PX4's 0.15 s
+        # (docs/flying-real-vehicles.md 11.6; before: ATC_INPUT_TC + 1 / (4 ATC_ANG_RLL_P) + 0.125 s = 0.33 s).
+        # Yaw keeps its 1 / (4 ATC_ANG_YAW_P): not re-measured.
+        ta, ty = tc, tc + 1.0 / (4.0 * max(kpy, 0.5))
     else:
         ta, ty = 1.0 / max(kp, 0.5), 1.0 / max(kpy, 0.5)
-    # the input shaping limits the angular acceleration: a tilt change d takes >= 2 sqrt(d / a_max), i.e. about
-    # sqrt(d / a_max) more than the linear response for a step's typical tilt change
+    # beyond the linear region the shaping's acceleration limit slows a tilt change d by about
+    # sqrt((d - linear_dist) / a_max): none for a step's typical tilt change with the defaults
     acc = math.radians(get("ATC_ACCEL_R_MAX", AP_DEFAULTS) / 100.0)
-    extra = math.sqrt(LARGE_TILT_RAD / acc) if ff and acc > 0 else 0.0
+    lin = acc * tc * tc
+    extra = math.sqrt(max(LARGE_TILT_RAD - lin, 0.0) / acc) if ff and acc > 0 else 0.0
     return InnerResponse(tau_att_s=ta, tau_yaw_s=ty, tau_rate_s=tr, tau_thrust_s=motor, extra_large_s=extra,
                          kind="ardupilot", sources=src)
 
