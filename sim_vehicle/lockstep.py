@@ -38,6 +38,8 @@ from sim_vehicle.telemetry import FRAME  # noqa: F401  (ATTITUDE, ACTUATOR_OUTPU
 
 def answered_frame_ms(m) -> int | None:
     """The frame (time_boot_ms) a setpoint message answers."""
+    if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET":   # stamped time_usec (tested first: a missed getattr costs)
+        return int(m.time_usec) // 1000
     t = getattr(m, "time_boot_ms", None)
     if t is not None:
         return int(t)

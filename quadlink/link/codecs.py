@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import inspect
 import struct
+from collections.abc import Callable, Sequence
 
 from fastcrc.crc16 import mcrf4xx
 
@@ -86,37 +87,35 @@ class Codec:
                 items.append(f"{key!r}: {_DECODED[key]}")
             else:
                 items.append(f"{key!r}: K_{key}")
-        ns = {"S": self._struct, "new": object.__new__, "C": cls, "H": _Header}
-        ns.update({f"K_{k}": v for k, v in proto.__dict__.items() if k not in starts and k not in _DECODED})
-        exec(f"def payload(m):\n    return S.pack({', '.join(args)})\n"          # noqa: S102 (our own text)
-             f"def payload_args(a):\n    return S.pack({', '.join(by_arg)})\n"
-             f"def build(t, frame, crc, h):\n    m = new(C)\n    m.__dict__ = {{{', '.join(items)}}}\n"
-             f"    return m\n", ns)
-        self._payload = ns["payload"]
-        self._payload_args = ns["payload_args"]
         # the constructor's defaults (MAVLink 2 extension fields), for argument lists that stop before them
         params = list(inspect.signature(cls.__init__).parameters.values())[1:]
         self._nargs = len(params)
         self._defaults = tuple(p.default for p in params)
+        ns = {"S": self._struct, "new": object.__new__, "C": cls, "H": _Header, "H9": _HEADER9.pack,
+              "CRCP": _CRC.pack, "crc": mcrf4xx, "CX": self._cextra, "MAGIC": _MAGIC, "N": self._nargs,
+              "D": self._defaults, "MLO": self.msg_id & 0xFFFF, "MHI": self.msg_id >> 16}
+        ns.update({f"K_{k}": v for k, v in proto.__dict__.items() if k not in starts and k not in _DECODED})
+        # the frame of payload p: MAVLink 2 cuts trailing zero bytes (at least one stays); the CRC runs over the
+        # header without the magic byte, the payload and the CRC extra
+        frame = ("    q = p.rstrip(b'\\x00') or p[:1]\n"
+                 "    hq = H9(len(q), 0, 0, seq, src_system, src_component, MLO, MHI) + q\n"
+                 "    return MAGIC + hq + CRCP(crc(CX, crc(hq)))\n")
+        exec(f"def payload(m):\n    return S.pack({', '.join(args)})\n"          # noqa: S102 (our own text)
+             f"def payload_args(a):\n    return S.pack({', '.join(by_arg)})\n"
+             f"def pack(m, seq, src_system, src_component):\n    p = S.pack({', '.join(args)})\n{frame}"
+             f"def pack_args(a, seq, src_system, src_component):\n    if len(a) < N:\n"
+             f"        a = (*a, *D[len(a):])\n    p = S.pack({', '.join(by_arg)})\n{frame}"
+             f"def build(t, frame, crc, h):\n    m = new(C)\n    m.__dict__ = {{{', '.join(items)}}}\n"
+             f"    return m\n", ns)
+        self._payload = ns["payload"]
+        self._payload_args = ns["payload_args"]
+        # pack(msg, seq, src_system, src_component) -> the frame's bytes, one generated function (struct pack,
+        # MAVLink 2 truncation, header, CRC); pack_args(args, ...): the frame of cls(*args) without building the
+        # message object (args in the constructor's order, arrays as sequences of their full length; omitted
+        # trailing ones take the constructor's defaults): the same bytes as pack(cls(*args), ...)
+        self.pack: Callable[[object, int, int, int], bytes] = ns["pack"]
+        self.pack_args: Callable[[Sequence, int, int, int], bytes] = ns["pack_args"]
         self._build = ns["build"]
-
-    def pack(self, m, seq: int, src_system: int, src_component: int) -> bytes:
-        return self._frame(self._payload(m), seq, src_system, src_component)
-
-    def pack_args(self, args, seq: int, src_system: int, src_component: int) -> bytes:
-        """The frame of cls(*args) without building the message object (args in the constructor's order, arrays
-        as sequences of their full length; omitted trailing ones take the constructor's defaults): the same
-        bytes as pack(cls(*args), ...)."""
-        if len(args) < self._nargs:
-            args = (*args, *self._defaults[len(args):])
-        return self._frame(self._payload_args(args), seq, src_system, src_component)
-
-    def _frame(self, p: bytes, seq: int, src_system: int, src_component: int) -> bytes:
-        q = p.rstrip(b"\x00") or p[:1]            # MAVLink 2 truncates trailing zero bytes (at least one stays)
-        mid = self.msg_id
-        hq = _HEADER9.pack(len(q), 0, 0, seq, src_system, src_component, mid & 0xFFFF, mid >> 16) + q
-        crc = mcrf4xx(self._cextra, mcrf4xx(hq))  # CRC over header (without the magic) + payload + CRC extra
-        return _MAGIC + hq + _CRC.pack(crc)
 
     def decode(self, frame: bytearray):
         """An unsigned MAVLink 2 frame (whole, incompat_flags 0) of this message, as MAVLink.decode returns it."""
