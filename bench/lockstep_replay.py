@@ -73,8 +73,10 @@ PARTS = (  # (object path, attribute, label): the parts --split times
     ("ph", "step", "physics (1 kHz RK4 steps)"),
     ("v.fc", "tick", "flight control tick (mode logic, failsafes)"),
     ("ph", "set_rotor_command", "rotor command (mixer / inner loop)"),
-    ("v.telemetry", "fields", "telemetry build"),
-    ("ln", "send_args", "pack + batch (codecs)"),
+    ("v.telemetry", "fields", "telemetry build (streams)"),
+    ("ln", "send_args", "pack + batch (codecs; streams)"),
+    ("v.telemetry", "frame_payloads", "frame build + pack (trees since 7e6dd99)"),
+    ("ln", "send_payloads", "frame framing + batch (trees since 7e6dd99)"),
     ("ln", "end_batch", "sendto of the frame"),
     ("ln", "poll", "recvfrom + parse + decode"),
     ("v", "_apply_setpoint", "setpoint checks + decode + accept"),
@@ -99,6 +101,8 @@ def replay(packets: list, split: bool = False):
         for path, name, label in PARTS:
             obj = objs[path]
             if not hasattr(obj, name):
+                if name not in older:
+                    continue                                 # a part this tree does not have
                 name = older[name]
             f = getattr(obj, name)
 
