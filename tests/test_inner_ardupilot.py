@@ -147,3 +147,71 @@ def test_input_tc_changes_the_response():
     ph, loop = hovering("ardupilot", atc_input_tc=0.5)
     slow = crossing_time(fly(ph, lambda t: hover_cmd(loop, (step, 0.0, 0.0)), 2.0), PHI, 0.9 * step)
     assert slow > 1.8 * fast
+
+
+def _ap_mix_loops(roll, pitch, yaw, throttle, throttle_avg_max, yaw_headroom):
+    """AP_MotorsMatrix::output_armed_stabilizing as loops over the motors: the readable form ap_mix is written out from."""
+    lim_r = lim_p = lim_y = upper = False
+    if throttle <= 0.0:
+        throttle = 0.0
+    if throttle >= 1.0:
+        throttle, upper = 1.0, True
+    avg_max = min(max(throttle_avg_max, throttle), 1.0)
+    best = min(0.5, avg_max)
+    rp = [roll * AP_ROLL[i] + pitch * AP_PITCH[i] for i in range(4)]
+    rp_low, rp_high = min(rp), max(rp)
+    yaw_allowed = 1.0
+    for i in range(4):
+        f = AP_YAW[i]
+        t = best + rp[i]
+        room = 1.0 - t if f > 0.0 else t
+        yaw_allowed = min(yaw_allowed, max(room, 0.0) / abs(f))
+    if rp_high - rp_low > 1.0 or avg_max < -rp_low:
+        lim_r = lim_p = True
+    yaw_allowed = max(yaw_allowed, yaw_headroom * 0.001)
+    if abs(yaw) > yaw_allowed:
+        yaw = max(-yaw_allowed, min(yaw_allowed, yaw))
+        lim_y = True
+    rpy = [rp[i] + yaw * AP_YAW[i] for i in range(4)]
+    lo, hi = min(rpy), max(rpy)
+    scale = 1.0
+    if hi - lo > 1.0:
+        scale = 1.0 / (hi - lo)
+    if avg_max + lo < 0.0:
+        scale = min(scale, -avg_max / lo)
+    hi, lo = hi * scale, lo * scale
+    best = -lo
+    adj = throttle - best
+    if scale < 1.0:
+        lim_r = lim_p = lim_y = True
+        upper = upper or adj > 0.0
+        adj = 0.0
+    elif adj < 0.0:
+        adj = 0.0
+    elif adj > 1.0 - (best + hi):
+        adj = 1.0 - (best + hi)
+        upper = True
+    base = best + adj
+    out = [min(max(base + scale * v, 0.0), 1.0) for v in rpy]
+    return out, (lim_r, lim_p, lim_y), upper
+
+
+def test_ap_mix_written_out_equals_the_loop_form_bit_for_bit():
+    """ap_mix is unrolled over the 4 motors for speed: on 40 000 random inputs (saturating ones, exact ties, signed
+    zeros, NaN and infinities among them) every demand has the loop form's bits, and the limit flags agree."""
+    import struct
+    rng = random.Random(12)
+    special = (0.0, -0.0, 1.0, -1.0, 0.5, -0.5, 1e-300, math.inf, -math.inf, math.nan, 2.0, 0.999999, 1e308)
+
+    def val(scale):
+        c = rng.random()
+        if c < 0.15:
+            return rng.choice(special)
+        return round(rng.uniform(-scale, scale), 2) if c < 0.3 else rng.uniform(-scale, scale)
+
+    for k in range(40000):
+        s = rng.choice((0.01, 0.3, 1.0, 3.0))
+        a = (val(s), val(s), val(s), val(1.5), val(1.5), rng.choice((0.0, 200.0, val(2000.0))))
+        (m1, lim1, up1), (m2, lim2, up2) = ap_mix(*a), _ap_mix_loops(*a)
+        assert [struct.pack("<d", v) for v in m1] == [struct.pack("<d", v) for v in m2], (k, a)
+        assert (lim1, up1) == (lim2, up2), (k, a)

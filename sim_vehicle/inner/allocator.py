@@ -99,38 +99,80 @@ def px4_achieved(m):
     return (0.5 * (m[3] - m[1]), 0.5 * (m[0] - m[2]), 0.25 * (m[1] + m[3] - m[0] - m[2]))
 
 
+_R0, _R1, _R2, _R3 = AP_ROLL           # ap_mix's factors, one name each (it is written out over the motors)
+_P0, _P1, _P2, _P3 = AP_PITCH
+_Y0, _Y1, _Y2, _Y3 = AP_YAW
+_AY0, _AY1, _AY2, _AY3 = (abs(f) for f in AP_YAW)
+
+
 def ap_mix(roll, pitch, yaw, throttle, throttle_avg_max, yaw_headroom):
     """AP_MotorsMatrix::output_armed_stabilizing (no compensation gain, no thrust boost).
 
-    Returns (thrust demands x4 in [0, 1], limit_rpy (roll, pitch, yaw), throttle_upper)."""
+    Returns (thrust demands x4 in [0, 1], limit_rpy (roll, pitch, yaw), throttle_upper).
+    Written out over the 4 motors (it runs every physics step of an ArduPilot flight: 5.1 -> 1.8 us a call): the
+    same comparisons and float operations as the loop form, min/max as CPython evaluates them (first of equals
+    kept; tests/test_inner_ardupilot.py checks it bit for bit against that form, NaN and infinities included)."""
     lim_r = lim_p = lim_y = upper = False
     if throttle <= 0.0:
         throttle = 0.0
     if throttle >= 1.0:
         throttle, upper = 1.0, True
-    avg_max = min(max(throttle_avg_max, throttle), 1.0)
-    best = min(0.5, avg_max)
-    rp = [roll * AP_ROLL[i] + pitch * AP_PITCH[i] for i in range(4)]
-    rp_low, rp_high = min(rp), max(rp)
+    avg_max = throttle if throttle > throttle_avg_max else throttle_avg_max        # min(max(., .), 1.0)
+    if 1.0 < avg_max:
+        avg_max = 1.0
+    best = avg_max if avg_max < 0.5 else 0.5
+    rp0 = roll * _R0 + pitch * _P0
+    rp1 = roll * _R1 + pitch * _P1
+    rp2 = roll * _R2 + pitch * _P2
+    rp3 = roll * _R3 + pitch * _P3
+    rp_low = rp0
+    if rp1 < rp_low:
+        rp_low = rp1
+    if rp2 < rp_low:
+        rp_low = rp2
+    if rp3 < rp_low:
+        rp_low = rp3
+    rp_high = rp0
+    if rp1 > rp_high:
+        rp_high = rp1
+    if rp2 > rp_high:
+        rp_high = rp2
+    if rp3 > rp_high:
+        rp_high = rp3
     yaw_allowed = 1.0
-    for i in range(4):
-        f = AP_YAW[i]
-        t = best + rp[i]
+    for f, af, rp in ((_Y0, _AY0, rp0), (_Y1, _AY1, rp1), (_Y2, _AY2, rp2), (_Y3, _AY3, rp3)):
+        t = best + rp
         room = 1.0 - t if f > 0.0 else t
-        yaw_allowed = min(yaw_allowed, max(room, 0.0) / abs(f))
+        v = (0.0 if 0.0 > room else room) / af
+        if v < yaw_allowed:
+            yaw_allowed = v
     if rp_high - rp_low > 1.0 or avg_max < -rp_low:
         lim_r = lim_p = True
-    yaw_allowed = max(yaw_allowed, yaw_headroom * 0.001)
+    h = yaw_headroom * 0.001
+    if h > yaw_allowed:
+        yaw_allowed = h
     if abs(yaw) > yaw_allowed:
-        yaw = max(-yaw_allowed, min(yaw_allowed, yaw))
+        m = yaw if yaw < yaw_allowed else yaw_allowed
+        yaw = m if m > -yaw_allowed else -yaw_allowed
         lim_y = True
-    rpy = [rp[i] + yaw * AP_YAW[i] for i in range(4)]
-    lo, hi = min(rpy), max(rpy)
+    r0 = rp0 + yaw * _Y0
+    r1 = rp1 + yaw * _Y1
+    r2 = rp2 + yaw * _Y2
+    r3 = rp3 + yaw * _Y3
+    lo = hi = r0
+    for v in (r1, r2, r3):
+        if v < lo:
+            lo = v
+    for v in (r1, r2, r3):
+        if v > hi:
+            hi = v
     scale = 1.0
     if hi - lo > 1.0:
         scale = 1.0 / (hi - lo)
     if avg_max + lo < 0.0:
-        scale = min(scale, -avg_max / lo)
+        v = -avg_max / lo
+        if v < scale:
+            scale = v
     hi, lo = hi * scale, lo * scale
     best = -lo
     adj = throttle - best
@@ -144,5 +186,12 @@ def ap_mix(roll, pitch, yaw, throttle, throttle_avg_max, yaw_headroom):
         adj = 1.0 - (best + hi)
         upper = True
     base = best + adj
-    out = [min(max(base + scale * v, 0.0), 1.0) for v in rpy]
+    out = []
+    for v in (r0, r1, r2, r3):
+        x = base + scale * v
+        if 0.0 > x:
+            x = 0.0
+        if 1.0 < x:
+            x = 1.0
+        out.append(x)
     return out, (lim_r, lim_p, lim_y), upper
