@@ -164,3 +164,41 @@ def test_mc_roll_p_changes_the_response():
     trace = fly(ph, lambda t: hover_cmd(loop, (step, 0.0, 0.0)), 1.5)
     slow = crossing_time(trace, PHI, 0.632 * step)
     assert 0.9 / 3.0 < slow < 1.4 / 3.0 and slow > 1.8 * (1.0 / 6.5)
+
+
+def _px4_allocate_loops(roll, pitch, yaw, thrust):
+    """px4_allocate with its sums and flags as loops over the motors: the readable form it is written out from."""
+    from sim_vehicle.inner.allocator import MINIMUM_YAW_MARGIN, PX4_PITCH, PX4_ROLL, PX4_YAW, _THRUST_DOWN, _desaturate
+    sp = [thrust + roll * PX4_ROLL[i] + pitch * PX4_PITCH[i] for i in range(4)]
+    _desaturate(sp, _THRUST_DOWN, True)
+    _desaturate(sp, PX4_ROLL)
+    _desaturate(sp, PX4_PITCH)
+    for i in range(4):
+        sp[i] += yaw * PX4_YAW[i]
+    _desaturate(sp, PX4_YAW, hi=1.0 + MINIMUM_YAW_MARGIN)
+    _desaturate(sp, _THRUST_DOWN, True)
+    out = [0.0 if not v > 0.0 else 1.0 if v > 1.0 else v for v in sp]
+    got = px4_achieved(out)
+    want = (roll, pitch, yaw)
+    return (out, tuple(want[a] - got[a] > 1e-6 for a in range(3)), tuple(want[a] - got[a] < -1e-6 for a in range(3)))
+
+
+def test_px4_allocate_written_out_equals_the_loop_form_bit_for_bit():
+    """On 30 000 random inputs (saturating ones, ties, signed zeros, NaN, infinities among them) every demand has
+    the loop form's bits and the saturation flags agree."""
+    import struct
+    rng = random.Random(13)
+    special = (0.0, -0.0, 1.0, -1.0, 0.5, 1e-300, math.inf, -math.inf, math.nan, 2.0, 1.15, 1e308)
+
+    def val(scale):
+        c = rng.random()
+        if c < 0.15:
+            return rng.choice(special)
+        return round(rng.uniform(-scale, scale), 2) if c < 0.3 else rng.uniform(-scale, scale)
+
+    for k in range(30000):
+        s = rng.choice((0.01, 0.3, 1.0, 3.0))
+        a = (val(s), val(s), val(s), val(1.5))
+        (m1, p1, n1), (m2, p2, n2) = px4_allocate(*a), _px4_allocate_loops(*a)
+        assert [struct.pack("<d", v) for v in m1] == [struct.pack("<d", v) for v in m2], (k, a)
+        assert (p1, n1) == (p2, n2), (k, a)

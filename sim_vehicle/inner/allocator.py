@@ -75,23 +75,31 @@ def _desaturate(sp, vec, increase_only=False, lo=0.0, hi=1.0):
         sp[i] += g * vec[i]
 
 
+_XR0, _XR1, _XR2, _XR3 = PX4_ROLL          # px4_allocate's factors, one name each
+_XP0, _XP1, _XP2, _XP3 = PX4_PITCH
+_XY0, _XY1, _XY2, _XY3 = PX4_YAW
+_YAW_HI = 1.0 + MINIMUM_YAW_MARGIN
+
+
 def px4_allocate(roll, pitch, yaw, thrust):
     """(demands x4 in [0, 1], saturation_positive x3, saturation_negative x3) for normalized FRD torques and
-    collective thrust (0..1)."""
-    sp = [thrust + roll * PX4_ROLL[i] + pitch * PX4_PITCH[i] for i in range(4)]
+    collective thrust (0..1). The 4 motors' sums and the saturation flags written out (the same operations as
+    loops over PX4_ROLL / PX4_PITCH / PX4_YAW; every controller step of a PX4 flight: 3.0 -> 1.5 us a call)."""
+    sp = [thrust + roll * _XR0 + pitch * _XP0, thrust + roll * _XR1 + pitch * _XP1,
+          thrust + roll * _XR2 + pitch * _XP2, thrust + roll * _XR3 + pitch * _XP3]
     _desaturate(sp, _THRUST_DOWN, True)
     _desaturate(sp, PX4_ROLL)
     _desaturate(sp, PX4_PITCH)
-    for i in range(4):
-        sp[i] += yaw * PX4_YAW[i]
-    _desaturate(sp, PX4_YAW, hi=1.0 + MINIMUM_YAW_MARGIN)
+    sp[0] += yaw * _XY0
+    sp[1] += yaw * _XY1
+    sp[2] += yaw * _XY2
+    sp[3] += yaw * _XY3
+    _desaturate(sp, PX4_YAW, hi=_YAW_HI)
     _desaturate(sp, _THRUST_DOWN, True)
     out = [0.0 if not v > 0.0 else 1.0 if v > 1.0 else v for v in sp]
-    got = px4_achieved(out)
-    want = (roll, pitch, yaw)
-    pos = tuple(want[a] - got[a] > 1e-6 for a in range(3))
-    neg = tuple(want[a] - got[a] < -1e-6 for a in range(3))
-    return out, pos, neg
+    g0, g1, g2 = px4_achieved(out)
+    d0, d1, d2 = roll - g0, pitch - g1, yaw - g2
+    return out, (d0 > 1e-6, d1 > 1e-6, d2 > 1e-6), (d0 < -1e-6, d1 < -1e-6, d2 < -1e-6)
 
 
 def px4_achieved(m):
@@ -109,7 +117,7 @@ def ap_mix(roll, pitch, yaw, throttle, throttle_avg_max, yaw_headroom):
     """AP_MotorsMatrix::output_armed_stabilizing (no compensation gain, no thrust boost).
 
     Returns (thrust demands x4 in [0, 1], limit_rpy (roll, pitch, yaw), throttle_upper).
-    Written out over the 4 motors (it runs every physics step of an ArduPilot flight: 5.1 -> 1.8 us a call): the
+    Written out over the 4 motors (every controller step of an ArduPilot flight, 500 Hz: 5.1 -> 1.8 us a call): the
     same comparisons and float operations as the loop form, min/max as CPython evaluates them (first of equals
     kept; tests/test_inner_ardupilot.py checks it bit for bit against that form, NaN and infinities included)."""
     lim_r = lim_p = lim_y = upper = False
