@@ -93,7 +93,8 @@ def test_cli_writes_gains_that_simulate_reproduces(tmp_path, capsys):
 def test_tune_rejects_bad_arguments(capsys):
     for argv, needle in ((["--objective", "speed"], "speed"), (["--max-overshoot", "-1"], "-1"),
                          (["--switch", "relay"], "relay"), (["--runs", "x"], "'x'"), (["--sigma", "0"], "--sigma"),
-                         (["--controller", "pid"], "PIDGains")):
+                         (["--controller", "pid"], "PIDGains"), (["--targets", "1,2;3,3,3"], "'1,2'"),
+                         (["--targets", "0,0,0"], "--targets")):
         assert cli.main(["tune"] + argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], err
@@ -132,3 +133,55 @@ def test_population_objective_is_nominal_over_1_3_or_the_sets_p90_over_1_6_of_th
     ev2 = {"settling": two, "overshoot": np.zeros((2, m, 3)), "converged": np.ones((2, m), bool)}
     s2 = score(ev2, bounds, 1.0, "population")[0]
     assert s2[1] == pytest.approx(1.29 / NOMINAL_GOAL) and s2[0] > s2[1] + 0.05
+
+
+def test_score_constrains_the_extra_targets_and_ignores_their_still_axes():
+    """n_set=2 vehicles of the set + 1 extra target (x still): the extra vehicle's overshoot is held to
+    max_overshoot_targets_pct, its still axis (NaN settling / overshoot) is ignored, and objective population adds
+    its mean settling / own bound over TARGETS_GOAL."""
+    from quadlink.studies.tuning import NOMINAL_GOAL, TARGETS_GOAL
+    bounds = np.array([[2.0, 2.0, 1.0], [2.0, 2.0, 1.0], [0.0, 1.5, 1.0]])
+    moving = np.array([[True] * 3, [True] * 3, [False, True, True]])
+    settle = np.array([[[2.4, 2.4, 1.2], [2.4, 2.4, 1.2], [np.nan, 4.5, 1.2]]])
+    over = np.array([[[0.5] * 3, [0.5] * 3, [np.nan, 3.0, 0.5]]])
+    ev = {"settling": settle, "overshoot": over, "converged": np.ones((1, 3), bool)}
+    kw = dict(n_set=2, moving=moving)
+    s, feas, worst, _ = score(ev, bounds, 1.0, "settling", **kw)
+    assert not feas[0] and s[0] == pytest.approx(1000.0 + 2.0)          # only the y excess 3 - 1 counts
+    s, feas, worst, _ = score(ev, bounds, 1.0, "settling", max_overshoot_targets_pct=3.5, **kw)
+    assert feas[0] and worst[0] == pytest.approx(3.0)                   # 4.5 / 1.5, the target's own bound
+    s, feas, worst, _ = score(ev, bounds, 1.0, "population", max_overshoot_targets_pct=3.5, **kw)
+    assert feas[0] and worst[0] == pytest.approx(max(1.2 / NOMINAL_GOAL, 3.0 / TARGETS_GOAL))
+    # without n_set the extra vehicle is a member of the set and its 3 % is held to the set's bound
+    assert not score(ev, bounds, 1.0, "settling", max_overshoot_set_pct=2.0, moving=moving)[1][0]
+
+
+@pytest.mark.slow          # > ~2 s of CPU: `make check` skips it, `make test` runs it
+def test_the_objective_sees_the_overshoot_flown_on_an_extra_target():
+    """TuneSet.targets: the nominal vehicle flown to (4, 0, -8) (y still) in the tuning batch overshoots exactly as
+    it does flown alone by simulate_batch, and that overshoot, above the targets' bound, is what makes the score
+    infeasible (tuned.toml, tuned on [10,10,10] alone, overshoots this descent by tens of %)."""
+    from quadlink.sim.batch import simulate_batch
+    g = load_gains("tuned")
+    sc = Scenario(AF, g, vary=(("mass", 0.2),), duration_s=6.0, seed=3)
+    ts = TuneSet(sc, 2, ((4.0, 0.0, -8.0),))
+    th = theta_of(g, SPACE)[None]
+    ev = evaluate_chunk((ts, th, 6.0))
+    alone = simulate_batch(AF, gains_of(g, th[0]), (4.0, 0.0, -8.0), 6.0, model=AF, hold_s=sc.hold_s)
+    got = ev["overshoot"][0, 2]
+    want = np.array([alone.overshoot_pct[a][0] for a in "xyz"])
+    np.testing.assert_allclose(got, want, rtol=1e-9)                   # NaN on the still y axis in both
+    assert np.isnan(want[1])
+    want = np.nan_to_num(want)
+    worst_os = float(want.max())
+    assert worst_os > 5.0
+    lim = worst_os / 2.0
+    s, feas, _, _ = score(ev, ts.bounds(), 100.0, "settling", n_set=2, moving=ts.moving(),
+                          max_overshoot_targets_pct=lim)
+    n_fail = int((~ev["converged"][0]).sum())
+    assert not feas[0] and s[0] == pytest.approx(1000.0 + 10.0 * n_fail + np.maximum(want - lim, 0.0).sum())
+    s2, feas2, _, _ = score(ev, ts.bounds(), 100.0, "settling", n_set=2, moving=ts.moving(),
+                            max_overshoot_targets_pct=2.0 * worst_os)
+    assert feas2[0] == bool(ev["converged"][0].all())
+    with pytest.raises(ValueError, match="target"):
+        TuneSet(sc, 2, ((0.0, 0.0, 0.0),))

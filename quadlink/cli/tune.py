@@ -4,10 +4,14 @@ envelope_fraction, accel_max_z_down_m_s2, jerk_filter_s) toward the time-optimal
     quadlink tune [--objective settling] [--max-overshoot 1] [--max-overshoot-set PCT] [--runs N] [--population P] [--generations G]
                   [--vary mass=0.3,inertia=0.3] [--wind 3,1] [--switch sat|tanh|sign] [--gains START]
                   [--validate-runs V] [--executor SPEC] [--seed S] [--sigma S] [--out DIR]
+                  [--targets "X,Y,Z;X,Y,Z;..."] [--max-overshoot-targets PCT]
 
 Minimises the worst settling time / bang-bang bound over a Monte Carlo set of N vehicles (vehicle 0 is
 the nominal airframe in calm air, T/W ~ 2; the others are perturbed and in wind, flown by the nominal
 controller), subject to every vehicle converging and every overshoot <= --max-overshoot % (quadlink.studies.tuning).
+--targets adds the nominal vehicle, calm, once to each further step: they must converge with overshoot
+<= --max-overshoot-targets % on every moving axis and enter the objective (population: their mean settling / own
+bound / 2.0), so the gains are not tuned for the [10,10,10] step alone.
 Then checks the result independently: the nominal step with the scalar loop (quadlink.sim.closedloop), printed as
 tuned vs paper gains vs the bang-bang bound per axis with chattering figures, and a fresh Monte Carlo
 validation set (another seed). Writes DIR/gains.toml (usable as `quadlink simulate --gains DIR/gains.toml`)
@@ -73,6 +77,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--airframe", default=None, metavar="FILE", help="nominal airframe (default: OS4)")
     p.add_argument("--target", nargs=3, default=("10", "10", "10"), metavar=("X", "Y", "Z"),
                    help="step target [m], paper frame (z up)")
+    p.add_argument("--targets", default=None, metavar="X,Y,Z;...",
+                   help="more steps [m], paper frame, flown by the nominal vehicle, e.g. \"5,5,0;-3,-3,-3\"")
+    p.add_argument("--max-overshoot-targets", default=None, metavar="PCT",
+                   help="overshoot bound [%%] on the --targets steps (default: --max-overshoot)")
     p.add_argument("--duration", default="8", metavar="S", help="simulated seconds per candidate run (default 8)")
     p.add_argument("--validate-runs", default="200", metavar="V",
                    help="fresh Monte Carlo runs to validate tuned and paper gains (default 200; 0 = skip)")
@@ -83,6 +91,27 @@ def add_parser(subparsers) -> None:
     p.add_argument("--out", default="out/tune", metavar="DIR", help="writes gains.toml and tune.json here")
     p.add_argument("--quiet", action="store_true", help="no per-generation lines")
     p.set_defaults(run=run)
+
+
+def parse_targets(text: str | None) -> tuple:
+    """'X,Y,Z;X,Y,Z' -> ((x, y, z), ...); one-line CliError naming the bad entry."""
+    if text is None:
+        return ()
+    out = []
+    for item in text.split(";"):
+        if not item.strip():
+            continue
+        parts = item.split(",")
+        try:
+            t = tuple(float(v) for v in parts)
+        except ValueError:
+            t = ()
+        if len(t) != 3 or not all(math.isfinite(c) for c in t) or not any(t):
+            raise CliError(f"--targets {item.strip()!r}: must be X,Y,Z (three finite numbers [m], not all 0)")
+        out.append(t)
+    if not out:
+        raise CliError(f"--targets {text!r}: no target given")
+    return tuple(out)
 
 
 def _num(v):
@@ -142,6 +171,9 @@ def run(args) -> int:
     max_os = parse_float("--max-overshoot", args.max_overshoot, 0.0)
     max_os_set = None if args.max_overshoot_set is None else parse_float("--max-overshoot-set",
                                                                           args.max_overshoot_set, 0.0)
+    max_os_tg = None if args.max_overshoot_targets is None else parse_float("--max-overshoot-targets",
+                                                                            args.max_overshoot_targets, 0.0)
+    targets = parse_targets(args.targets)
     m = parse_int("--runs", args.runs, 1)
     pop = parse_int("--population", args.population, 4)
     gens = parse_int("--generations", args.generations, 1)
@@ -184,14 +216,15 @@ def run(args) -> int:
                   f"{time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
 
     with executor:
-        print(f"tune: {pop} candidates x {m} vehicles x {gens} generations on {executor.describe()}; starting from "
+        print(f"tune: {pop} candidates x {m} vehicles (+ {len(targets)} targets) x {gens} generations on {executor.describe()}; starting from "
               f"{args.start or args.gains or 'the paper'} gains, law {start.law}, switch {start.function}",
               file=sys.stderr)
-        tset = TuneSet(sc, m)
+        tset = TuneSet(sc, m, targets)
         with bar:
             best = cem(executor, tset, start, population=pop, generations=gens, max_overshoot_pct=max_os,
                        duration_s=duration, seed=seed, on_generation=show, objective=args.objective, sigma0=sigma0,
-                       max_overshoot_set_pct=max_os_set, space=space, quantile=quantile)
+                       max_overshoot_set_pct=max_os_set, space=space, quantile=quantile,
+                       max_overshoot_targets_pct=max_os_tg)
         tuned = gains_of(start, best["theta"], space)
         t_search = time.perf_counter() - t0
         vsc = Scenario(airframe=af, gains=tuned, vary=sc.vary, wind_mean_m_s=mean, wind_gust_m_s=gust,
@@ -224,6 +257,9 @@ def run(args) -> int:
               + ("" if len(flds) == 1 else f"   (also {', '.join(flds[1:])})"))
     print(f"  {'function':<26} {paper.function:>9}  {tuned.function:>11}")
     print(f"  {'law':<26} {paper.law:>9}  {tuned.law:>11}")
+    if targets:
+        print("tuning targets (nominal vehicle), worst overshoot over moving axes: " + ", ".join(
+            f"({','.join(f'{c:g}' for c in t)}) {np.nanmax(o):.2f} %" for t, o in zip(targets, best["overshoot"][m:])))
     if validation:
         print(f"validation: {vruns} fresh runs (seed {vsc.seed}), vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s:")
         for k in ("paper", "tuned"):
@@ -234,8 +270,12 @@ def run(args) -> int:
                 f"overshoot p95 {_fmt(v[a]['overshoot_p95_pct'])} max {_fmt(v[a]['overshoot_max_pct'])} %"
                 for a in AXES) + f"; diverged {v['diverged']}")
     out.mkdir(parents=True, exist_ok=True)
+    targets_text = "" if not targets else (
+        f"{len(targets)} more targets (max overshoot {max_os if max_os_tg is None else max_os_tg:g} %): "
+        + ";".join(",".join(f"{c:g}" for c in t) for t in targets) + ", ")
     header = (f"Tuned by `quadlink tune` (objective {args.objective}, quantile {quantile:g}, "
               f"max overshoot {max_os:g} %, {m} vehicles, "
+              + targets_text +
               f"vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s, seed {seed}).\n"
               f"Nominal settling / bang-bang bound: " + ", ".join(
                   f"{a} {_fmt(ratios[a]['tuned'])}" for a in AXES) + "\n"
@@ -243,13 +283,15 @@ def run(args) -> int:
     (out / "gains.toml").write_text(gains_toml(tuned, header))
     report = {"objective": args.objective, "quantile": quantile,
               "max_overshoot_pct": max_os, "max_overshoot_set_pct": max_os_set, "tuning_set_vehicles": m,
+              "targets": [list(t) for t in targets], "max_overshoot_targets_pct": max_os_tg,
               "population": pop, "generations": gens, "seed": seed, "sigma0": sigma0, "vary": dict(sc.vary),
               "wind_mean_m_s": mean, "wind_gust_m_s": gust, "drag_N_s_m": sc.drag, "switch": args.switch,
               "search_wall_s": t_search, "vehicle_steps": best["vehicle_steps"],
               "best": {"score": best["score"], "feasible": best["feasible"], "worst_ratio": best["worst_ratio"],
                        "generation": best["generation"],
                        "set_converged": [bool(c) for c in best["converged"]],
-                       "set_overshoot_max_pct": _num(np.nanmax(best["overshoot"]))},
+                       "set_overshoot_max_pct": _num(np.nanmax(best["overshoot"][:m])),
+                       "targets_overshoot_max_pct": [_num(np.nanmax(o)) for o in best["overshoot"][m:]]},
               "history": best["history"], "bang_bang": {a: bound[a] for a in AXES},
               "nominal": {"paper": {a: m_paper[a] for a in AXES}, "tuned": {a: m_tuned[a] for a in AXES},
                           "ratio": ratios, "chattering": {"paper": m_paper["chattering"],

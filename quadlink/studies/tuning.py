@@ -13,6 +13,10 @@ max_(m,a) r_ma. ("nominal-settling": max_a r_0a, vehicle 0 only; the rest of the
 overshoot is <= max_overshoot_pct; infeasible candidates rank after all feasible ones, by violation.
 Vehicle 0 of the set is the nominal airframe in calm air (T/W ~ 2, the issue's reference case); the
 others are Monte Carlo draws (mass, inertia, wind, ...) with the controller believing the nominal model.
+TuneSet.targets adds more steps: the nominal vehicle, calm, flown once to each of them (after the set). They
+must converge and keep overshoot <= max_overshoot_targets_pct on every axis that moves; in the objectives they
+count as nominal vehicles (settling against their own bound), and "population" adds the term
+mean over the targets of (worst moving axis settling / its bound) / TARGETS_GOAL.
 
 Search: the cross-entropy method -- sample a population around the mean, keep the best quarter, move the
 mean and shrink the spread toward them -- with each generation's population x set flown as ONE batch
@@ -126,35 +130,56 @@ def stacked_gains(base: Gains, thetas: np.ndarray, m: int, space=SPACE) -> Stack
 
 @dataclass(frozen=True)
 class TuneSet:
-    """The Monte Carlo set every candidate flies: vehicle 0 nominal and calm, then runs 0..m-2 of `scenario`."""
+    """The Monte Carlo set every candidate flies: vehicle 0 nominal and calm, then runs 0..m-2 of `scenario`
+    (all to scenario.target), then the nominal vehicle, calm, once to each of `targets` ((x, y, z) [m])."""
     scenario: Scenario
     m: int
+    targets: tuple = ()
+
+    def __post_init__(self):
+        for t in self.targets:
+            if len(t) != 3 or not all(math.isfinite(float(c)) for c in t) or not any(float(c) for c in t):
+                raise ValueError(f"TuneSet target must be 3 finite numbers, not all 0, got {t!r}")
+
+    @property
+    def n(self) -> int:
+        """Vehicles a candidate flies: the set plus one per extra target."""
+        return self.m + len(self.targets)
 
     def plants(self):
         sc = self.scenario
         plant, wind, _ = sample(sc, 0, self.m - 1) if self.m > 1 else (None, None, None)
-        # vehicle 0: the nominal airframe exactly as given (calm air, its own drag), the case the
-        # bang-bang bound and `quadlink simulate` describe
-        rows = [sc.airframe] + ([plant.row(i) for i in range(self.m - 1)] if plant is not None else [])
+        # vehicle 0 (and the extra targets' vehicles): the nominal airframe exactly as given (calm air, its own
+        # drag), the case the bang-bang bound and `quadlink simulate` describe
+        rows = [sc.airframe] + ([plant.row(i) for i in range(self.m - 1)] if plant is not None else []) \
+            + [sc.airframe] * len(self.targets)
         return rows, wind
 
+    def target_rows(self) -> np.ndarray:
+        """(n, 3) step target of each vehicle."""
+        return np.array([self.scenario.target] * self.m + [tuple(t) for t in self.targets], dtype=float)
+
+    def moving(self) -> np.ndarray:
+        """(n, 3) True where the vehicle's axis has a step (the others have no settling or overshoot)."""
+        return self.target_rows() != 0.0
+
     def bounds(self) -> np.ndarray:
-        """(m, 3) bang-bang settling bounds of each vehicle of the set (its own mass and thrust)."""
+        """(n, 3) bang-bang settling bounds of each vehicle (its own mass, thrust and target)."""
         rows, _ = self.plants()
         tilt = self.scenario.gains.tilt_max_deg
-        return np.array([[bangbang.bounds(r, tilt, self.scenario.target)[a]["settling_time_s"] for a in AXES]
-                         for r in rows])
+        return np.array([[bangbang.bounds(r, tilt, t)[a]["settling_time_s"] for a in AXES]
+                         for r, t in zip(rows, self.target_rows())])
 
 
-def _wind_for(wind, p: int, m: int):
-    """Wind of the set (vehicle 0 calm) tiled for p candidates."""
+def _wind_for(wind, p: int, m: int, extra: int = 0):
+    """Wind of the set (vehicle 0 and the `extra` target vehicles after the set calm) tiled for p candidates."""
     from quadlink.sim.batch import Wind
     if wind is None:
         return None
-    mean = np.concatenate([np.zeros((3, 1)), wind.mean], axis=1)
+    mean = np.concatenate([np.zeros((3, 1)), wind.mean, np.zeros((3, extra))], axis=1)
     k = wind.amp.shape[1]
-    pad = np.zeros((3, k, 1))
-    amp, freq, phase = (np.concatenate([pad, a], axis=2) for a in (wind.amp, wind.freq_hz, wind.phase))
+    pad, tail = np.zeros((3, k, 1)), np.zeros((3, k, extra))
+    amp, freq, phase = (np.concatenate([pad, a, tail], axis=2) for a in (wind.amp, wind.freq_hz, wind.phase))
     return Wind(np.tile(mean, p), np.tile(amp, p), np.tile(freq, p), np.tile(phase, p))
 
 
@@ -164,12 +189,14 @@ def evaluate_chunk(item) -> dict:
     space = item[3] if len(item) > 3 else SPACE
     sc = tset.scenario
     thetas = np.atleast_2d(thetas)
-    p, m = thetas.shape[0], tset.m
+    p, m, extra = thetas.shape[0], tset.n, len(tset.targets)
     rows, wind = tset.plants()
     plant = Stacked.of([r for _ in range(p) for r in rows])
     gains = stacked_gains(sc.gains, thetas, m, space)
-    res = simulate_batch(plant, gains, sc.target, duration_s, model=sc.airframe, rate_hz=sc.rate_hz,
-                         physics_hz=sc.physics_hz, wind=_wind_for(wind, p, m), hold_s=sc.hold_s)
+    tg = np.tile(tset.target_rows(), (p, 1))
+    target = (tg[:, 0], tg[:, 1], tg[:, 2]) if extra else sc.target
+    res = simulate_batch(plant, gains, target, duration_s, model=sc.airframe, rate_hz=sc.rate_hz,
+                         physics_hz=sc.physics_hz, wind=_wind_for(wind, p, tset.m, extra), hold_s=sc.hold_s)
     shape = (p, m, 3)
     return {"settling": np.stack([res.settling_s[a] for a in AXES], axis=1).reshape(shape),
             "overshoot": np.stack([res.overshoot_pct[a] for a in AXES], axis=1).reshape(shape),
@@ -184,29 +211,46 @@ OBJECTIVES = ("settling", "nominal-settling", "population")
 # *nominal* vehicle's bound -- as one score max(nominal ratio / 1.3, set p90 of settling / nominal bound / 1.6)
 NOMINAL_GOAL, POPULATION_GOAL, POPULATION_QUANTILE = 1.3, 1.6, 0.9
 NOMINAL_PENALTY = 4.0
+# the extra targets' term of "population": their mean settling / own bound over 2.0 (the paper's gains reach
+# 1.2-2.8x on other steps: a small step's bound is short, the linear tail is not)
+TARGETS_GOAL = 2.0
 
 
 def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
-          max_overshoot_set_pct: float | None = None, quantile: float = POPULATION_QUANTILE) -> tuple:
+          max_overshoot_set_pct: float | None = None, quantile: float = POPULATION_QUANTILE, *,
+          n_set: int | None = None, moving: np.ndarray | None = None,
+          max_overshoot_targets_pct: float | None = None) -> tuple:
     """(score (P,), feasible (P,), objective value (P,), nominal ratios (P, 3)) -- see the module docstring.
 
     objective "settling": worst settling/bound over every vehicle and axis of the set;
     "nominal-settling": worst axis of vehicle 0 (nominal, calm) only -- the set then only constrains.
     max_overshoot_set_pct (default: max_overshoot_pct) bounds the overshoot of vehicles 1.. (perturbed, in
-    wind); vehicle 0 always has max_overshoot_pct. quantile: the set's quantile objective "population" takes."""
+    wind); vehicle 0 always has max_overshoot_pct. quantile: the set's quantile objective "population" takes.
+    n_set: vehicles 0..n_set-1 are the set, n_set.. the nominal vehicle on TuneSet.targets (default: all are the
+    set); their overshoot bound is max_overshoot_targets_pct (default max_overshoot_pct). moving (n, 3): the axes
+    that have a step (default all); the others' settling and overshoot (NaN) are ignored."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
-    ratio = ev["settling"] / bounds[None, :, :]
+    n_all = ev["settling"].shape[1]
+    n_set = n_all if n_set is None else n_set
+    mv = np.ones((n_all, 3), bool) if moving is None else np.asarray(moving, bool)
+    settling = np.where(mv[None], ev["settling"], 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(mv[None], settling / np.where(mv, bounds, 1.0)[None], 0.0)
     if objective == "population":
         # the set's p90 per axis, not its worst vehicle: the heaviest, weakest draws (T/W ~ 1.3) cannot reach
         # 1.6x the nominal bound at all, and a max would tune the gains for them alone
-        pop = ev["settling"][:, 1:, :] / bounds[None, :1, :]
+        pop = settling[:, 1:n_set, :] / bounds[None, :1, :]
         pop = np.where(np.isfinite(pop), pop, np.inf)
         q = np.quantile(pop, quantile, axis=1, method="higher")[:, None, :] if pop.shape[1] else \
             np.zeros_like(ratio[:, :1, :])
-        r = np.concatenate([ratio[:, :1, :] / NOMINAL_GOAL, q / POPULATION_GOAL], axis=1)
+        parts = [ratio[:, :1, :] / NOMINAL_GOAL, q / POPULATION_GOAL]
+        if n_all > n_set:
+            ext = np.where(np.isfinite(ratio[:, n_set:, :]), ratio[:, n_set:, :], np.inf).max(axis=2).mean(axis=1)
+            parts.append(np.broadcast_to((ext / TARGETS_GOAL)[:, None, None], (ratio.shape[0], 1, 3)))
+        r = np.concatenate(parts, axis=1)
     else:
-        r = ratio if objective == "settling" else ratio[:, :1, :]
+        r = ratio if objective == "settling" else np.concatenate([ratio[:, :1, :], ratio[:, n_set:, :]], axis=1)
     worst = np.where(np.isfinite(r), r, np.inf).max(axis=(1, 2))
     if objective == "population":
         # the nominal goal is a hard one: above 1.3x the score grows NOMINAL_PENALTY times faster, so a set quantile
@@ -217,7 +261,9 @@ def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str
     m = ev["overshoot"].shape[1]
     lim = np.full((1, m, 1), max_overshoot_pct if max_overshoot_set_pct is None else max_overshoot_set_pct)
     lim[0, 0, 0] = max_overshoot_pct
-    excess = np.nan_to_num(np.maximum(ev["overshoot"] - lim, 0.0), nan=100.0).sum(axis=(1, 2))
+    lim[0, n_set:, 0] = max_overshoot_pct if max_overshoot_targets_pct is None else max_overshoot_targets_pct
+    excess = np.nan_to_num(np.maximum(ev["overshoot"] - lim, 0.0), nan=100.0)
+    excess = np.where(mv[None], excess, 0.0).sum(axis=(1, 2))
     feasible = (n_fail == 0) & (excess == 0)
     s = np.where(feasible, worst, 1000.0 + 10.0 * n_fail + excess)
     return s, feasible, worst, ratio[:, 0, :]
@@ -240,7 +286,8 @@ def evaluate(executor, tset: TuneSet, thetas: np.ndarray, duration_s: float, spa
 def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generations: int = 15,
         max_overshoot_pct: float = 1.0, duration_s: float = 8.0, seed: int = 0, sigma0: float = 0.6,
         elite_frac: float = 0.25, on_generation=None, objective: str = "settling",
-        max_overshoot_set_pct: float | None = None, space=SPACE, quantile: float = POPULATION_QUANTILE) -> dict:
+        max_overshoot_set_pct: float | None = None, space=SPACE, quantile: float = POPULATION_QUANTILE,
+        max_overshoot_targets_pct: float | None = None) -> dict:
     """Cross-entropy search from `start`; returns the best candidate with its per-vehicle results."""
     rng = np.random.default_rng([seed, 0x7E5E])
     bounds = tset.bounds()
@@ -257,7 +304,9 @@ def cem(executor, tset: TuneSet, start: Gains, *, population: int = 32, generati
         cand = np.clip(cand, lo, hi)
         ev = evaluate(executor, tset, cand, duration_s, space)
         steps += ev["vehicle_steps"]
-        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective, max_overshoot_set_pct, quantile)
+        s, feas, worst, nom = score(ev, bounds, max_overshoot_pct, objective, max_overshoot_set_pct, quantile,
+                                    n_set=tset.m, moving=tset.moving(),
+                                    max_overshoot_targets_pct=max_overshoot_targets_pct)
         order = np.argsort(s, kind="stable")
         i0 = int(order[0])
         if s[i0] < best["score"]:
