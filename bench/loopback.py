@@ -9,8 +9,13 @@ Figures are printed, never asserted. Both processes wait for each other's datagr
 with spinning waits instead, side by side, is bench/lockstep_spin.py (measured, not kept: docs/flying-real-vehicles.md
 "Fourth pass").
 
+Each lockstep run is flown twice, alternating: with the scheduler's placement, and with the pair (this process, the
+controller, and the vehicle it starts) on one CPU (`--pair-cpu`, os.sched_setaffinity; what `taskset -c N` does).
+A serial lockstep pair gains nothing from two cores, and on an otherwise idle machine the scheduler wakes each
+process on the idle core: a cross-core wake-up per datagram (docs/flying-real-vehicles.md, "Sixth pass").
+
     .venv/bin/python bench/loopback.py [--output actuator|attitude|rates] [--autopilot px4|ardupilot]
-                                       [--realtime-s 10] [--skip-realtime]
+                                       [--realtime-s 10] [--skip-realtime] [--pair-cpu N|none]
 """
 from __future__ import annotations
 
@@ -136,39 +141,59 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=3, help="lockstep runs (best and median printed)")
     ap.add_argument("--realtime-s", type=float, default=10.0, help="real-time flight length (vehicle s)")
     ap.add_argument("--skip-realtime", action="store_true")
+    ap.add_argument("--pair-cpu", default="0", metavar="N|none",
+                    help="also fly each lockstep run with controller and vehicle on CPU N (default 0; none: only the "
+                         "scheduler's placement)")
     args = ap.parse_args(argv)
+    allowed = os.sched_getaffinity(0)
+    pair_cpu = None if args.pair_cpu == "none" else int(args.pair_cpu)
+    if pair_cpu is not None and pair_cpu not in allowed:
+        raise SystemExit(f"bench/loopback.py: --pair-cpu {pair_cpu}: not one of this process's CPUs {sorted(allowed)}")
     print(f"loopback bench: {args.autopilot} personality, {args.output} output, {args.rate_hz:g} Hz, "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     cal = calibration_us()
     print(f"machine speed now: one ATTITUDE parse = {cal:.1f} us (reference §7.2, idle: ~6 us -> this run is "
           f"~{cal / 6.2:.1f}x slower than an idle machine)")
 
-    # 1. lockstep real-time factor of the 20 s step
-    rtfs, lat_all = [], []
+    # 1. lockstep real-time factor of the 20 s step, each run with the scheduler's placement and with the pair on one CPU
+    modes = [("scheduler", None)] + ([("one CPU", pair_cpu)] if pair_cpu is not None else [])
+    rtfs = {name: [] for name, _ in modes}
+    lat_all = []
     for i in range(args.runs):
-        lat = []
-        cpu = {}
-        res = fly(args.autopilot, args.output, True, args.rate_hz, 20.0,
-                  hook=lambda rx, tx: lat.append(tx - rx), cpu=cpu)
-        sim_s = res.vehicle_between("step", "done") or res.vehicle_between("step", "hold")
-        wall_s = res.wall_between("step", "done")
-        rtfs.append(sim_s / wall_s)
-        lat_all.extend(lat)
-        print(f"  lockstep run {i + 1}: {sim_s:.2f} s of vehicle time in {wall_s:.3f} s wall = "
-              f"{sim_s / wall_s:.1f}x real time ({res.stats['ticks']} ticks, "
-              f"{wall_s / max(res.stats['ticks'], 1) * 1e6:.0f} us per lockstep round trip)")
-        if cpu:
-            n = max(res.stats["ticks"], 1)
-            cc, vc = cpu["controller_s_per_tick"], cpu["vehicle_s_per_tick"]
-            print(f"    CPU per step: controller {cc * 1e6:.0f} us (of which kernel "
-                  f"{cpu['controller_sys_s_per_tick'] * 1e6:.0f} us), vehicle {vc * 1e6:.0f} us -> "
-                  f"CPU-only bound on this machine now (serial lockstep): {20.0 / ((cc + vc) * n):.1f}x")
-    print(f"LOCKSTEP real-time factor (20 s step): best {max(rtfs):.1f}x, median {float(np.median(rtfs)):.1f}x "
-          f"(target >= 20x)")
+        for name, cpu_n in modes:
+            lat = []
+            cpu = {}
+            os.sched_setaffinity(0, {cpu_n} if cpu_n is not None else allowed)   # the vehicle inherits it
+            try:
+                res = fly(args.autopilot, args.output, True, args.rate_hz, 20.0,
+                          hook=lambda rx, tx: lat.append(tx - rx), cpu=cpu)
+            finally:
+                os.sched_setaffinity(0, allowed)
+            sim_s = res.vehicle_between("step", "done") or res.vehicle_between("step", "hold")
+            wall_s = res.wall_between("step", "done")
+            rtfs[name].append(sim_s / wall_s)
+            if cpu_n is None:
+                lat_all.extend(lat)
+            print(f"  lockstep run {i + 1} ({name}): {sim_s:.2f} s of vehicle time in {wall_s:.3f} s wall = "
+                  f"{sim_s / wall_s:.1f}x real time ({res.stats['ticks']} ticks, "
+                  f"{wall_s / max(res.stats['ticks'], 1) * 1e6:.0f} us per lockstep round trip), load "
+                  f"{os.getloadavg()[0]:.2f}")
+            if cpu:
+                n = max(res.stats["ticks"], 1)
+                cc, vc = cpu["controller_s_per_tick"], cpu["vehicle_s_per_tick"]
+                print(f"    CPU per step: controller {cc * 1e6:.0f} us (of which kernel "
+                      f"{cpu['controller_sys_s_per_tick'] * 1e6:.0f} us), vehicle {vc * 1e6:.0f} us -> "
+                      f"CPU-only bound on this machine now (serial lockstep): {20.0 / ((cc + vc) * n):.1f}x")
+    for name, _ in modes:
+        r = rtfs[name]
+        print(f"LOCKSTEP real-time factor (20 s step, {name}): best {max(r):.1f}x, median "
+              f"{float(np.median(r)):.1f}x (target >= 20x)")
     off = offline_rtf(args.runs)
     print(f"OFFLINE real-time factor (same 20 s step, quadlink.sim.closedloop.simulate, this run): best {off:.1f}x")
-    print(f"lockstep/offline real-time ratio: {max(rtfs) / off:.2f} (best against best; median "
-          f"{float(np.median(rtfs)) / off:.2f}) (issue 12 target: >= 0.6)")
+    for name, _ in modes:
+        r = rtfs[name]
+        print(f"lockstep/offline real-time ratio ({name}): {max(r) / off:.2f} (best against best; median "
+              f"{float(np.median(r)) / off:.2f}) (issue 12 target: >= 0.6)")
     print(f"  controller share per step (telemetry receipt -> setpoint send): p50 {pct(lat_all, 50) * 1e6:.0f} us, "
           f"p99 {pct(lat_all, 99) * 1e6:.0f} us")
 
