@@ -9,9 +9,9 @@ steps that `quadlink tune --targets` did not see). Nominal OS4 in calm air, 12 s
 Prints one line per variant: the worst overshoot and its step, the [10,10,10] overshoot and x / z settling with their
 ratio to the bang-bang bound (quadlink.analysis.bangbang), the mean settling and every step's overshoot [%].
 docs/batch.md ("Other steps") has the figures.
-Caveat (seen at 23baedd): do not mix coupled_xy_accel_m_s2 = 0 and > 0 in one call -- the controller turns the
-coupled plan on for the whole batch when any vehicle has it (E1 on (4, 0, -8): 0.6 % alone, 8.1 % beside a
-vehicle with 2.5), so the 0 variants are not what they fly alone.
+(At 23baedd the controller turned the coupled plan and the after-z plan on for the whole batch when any vehicle had
+it -- E1 on (4, 0, -8): 0.6 % alone, 8.1 % beside a vehicle with coupled_xy_accel_m_s2 2.5; per vehicle since the
+fix, tests/test_coupled_reference.py::test_batch_equals_scalar_with_per_vehicle_shares.)
 """
 from __future__ import annotations
 

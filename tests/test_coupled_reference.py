@@ -75,13 +75,16 @@ def test_lag_priority_keeps_the_coupled_share_while_z_climbs(s8):
         assert lim > lim_off + 0.5
 
 
-def test_batch_equals_scalar_with_per_vehicle_shares():
+@pytest.mark.parametrize("target, lam_off", [((6.0, -4.0, 5.0), 0.25), ((4.0, 0.0, -8.0), 0.25),
+                                             ((4.0, 0.0, -8.0), 0.0)])
+def test_batch_equals_scalar_with_per_vehicle_shares(target, lam_off):
     """Two vehicles, one off and one on (and a different airframe), in one batch reproduce each scalar
-    quadlink.sim.closedloop.simulate log (the tolerance of tests/test_laws.py)."""
+    quadlink.sim.closedloop.simulate log (the tolerance of tests/test_laws.py). The descent and the vehicle
+    without the after-z plan (lambda 0) catch a plan switched on for the whole batch because one vehicle asks for it
+    (before: the off vehicle flew the coupled plan beside an on one, x overshoot 0.03 -> 8.1 % on (4, 0, -8))."""
     afs = [AF, HEAVY.__class__(**{**HEAVY.__dict__, "motor_tau_s": 0.01})]
-    gs = [ROBUST.replace(thrust_ceiling_fraction=0.85),
+    gs = [ROBUST.replace(thrust_ceiling_fraction=0.85, xy_brake_after_z_fraction=lam_off),
           ROBUST.replace(coupled_xy_accel_m_s2=3.5, accel_max_z_down_m_s2=6.4, thrust_ceiling_fraction=0.85)]
-    target = (6.0, -4.0, 5.0)
     res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=3.0, yaw_rad=0.3, record=True)
     for i, (af, g) in enumerate(zip(afs, gs)):
         ref = simulate(af, g, target, 3.0, yaw_rad=0.3).log

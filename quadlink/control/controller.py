@@ -169,10 +169,13 @@ class SMCController:
             f_max = kappa * f_max
             margin = (1.0 - g.reserve_z_fraction) * (f_max - gz) - g.reserve_z_m_s2
             a_c = g.coupled_xy_accel_m_s2
+            # per vehicle (a batch's Stacked gains hold arrays): `coupled` runs the coupled arithmetic if any vehicle
+            # has it, `c_on` selects it per vehicle (a vehicle with a_c = 0 gets exactly the plan without it)
             coupled = not (isinstance(a_c, float) and a_c == 0.0)
+            c_on = a_c != 0.0
             if coupled:       # the coupled plan (docs/control.md 11.3): the climb on the thrust circle that leaves
                 fz_up = gz + ops.maximum(margin, 0.5)                  # x/y the horizontal acceleration a_c
-                margin = ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz
+                margin = ops.where(c_on, ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz, margin)
             self.shape_z.a_max = ops.minimum(self.accel_z_up, ops.maximum(margin, 0.5))
         # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
         rz, vzr, azr = self.shape_z.step(tz)
@@ -190,8 +193,9 @@ class SMCController:
             a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
             lam = g.xy_brake_after_z_fraction
             if coupled or not (isinstance(lam, float) and lam == 0.0):
-                a_brake = ops.where(z_moving, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake, coupled,
-                                                                  state), a_brake)
+                on = c_on | (lam != 0.0)              # per vehicle: the plan only where a_c or lambda asks for it
+                a_brake = ops.where(z_moving & on, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake, c_on,
+                                                                       state), a_brake)
             k_lag = g.z_lag_priority_1_s
             if not (isinstance(k_lag, float) and k_lag == 0.0):
                 # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the
@@ -300,10 +304,8 @@ class SMCController:
         a2 = ops.minimum(ops.maximum(self._envelope(gz, f_max) - reserve, a1), a_max)
         sxy = self.shape_xy
         vh = ops.sqrt(sxy.vx * sxy.vx + sxy.vy * sxy.vy)
-        plan = two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops)
-        if coupled:
-            return ops.minimum(plan, a_max)
-        return ops.where(shz.a * ez > 0.0, a_brake, ops.minimum(plan, a_max))
+        plan = ops.minimum(two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops), a_max)
+        return ops.where(coupled, plan, ops.where(shz.a * ez > 0.0, a_brake, plan))   # coupled: per vehicle
 
     def _envelope(self, fz, f_max=None):
         """Horizontal specific force the reference may use at vertical specific force fz [m/s^2] (f_max:
