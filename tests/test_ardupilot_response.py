@@ -50,3 +50,38 @@ def test_measured_lag_matches_the_model(tmp_path):
         ref, meas = log[keep, cols.index(a + "_ref")], log[keep, cols.index(a)]
         err = [np.sqrt(np.mean((ref[:ref.size - k] - meas[k:]) ** 2)) for k in range(100)]
         assert abs(int(np.argmin(err)) * dt - tau) < 0.05, (a, int(np.argmin(err)) * dt, tau)
+
+
+def test_rates_output_small_signal_lag_is_the_rate_loop_alone():
+    """With the rates output quadlink sends the filtered command's own rates plus k_att x the error: near the target
+    the vehicle follows the command through the rate loop alone, so the lag the x/y gains keep their phase margin
+    against is the command filter + tau_rate (it was + 1 / k_att too: 0.30 s for PX4 where 0.02-0.04 s is
+    measured); k_att does not enter. The reference's timing (large=True) keeps 1 / k_att (offboard/inner.py: the
+    lift-off freezes)."""
+    f = 2.0 / 25.0
+    for model in ("px4", "ardupilot"):
+        r = inner.response_from_params(model, {}, AF)
+        for k_att in (3.0, 6.5):
+            assert inner.reference_lag_s(r, "rates", 25.0, k_att) == pytest.approx(f + r.tau_rate_s)
+            assert inner.reference_lag_s(r, "rates", 25.0, k_att, large=True) == pytest.approx(
+                f + 1.0 / k_att + r.tau_rate_s + r.extra_large_s)
+
+
+def test_rates_yaw_step_settles(tmp_path):
+    """Lockstep (vehicle time): the ArduPilot rates (2, 0, -2) @ 90 deg step, one of the issue's, passes the judge
+    (x 1.64 x offline with the 1 / k_att small-signal lag: fails; 1.55 x now), and the attitude follows the
+    filtered command within tau_rate + 0.05 s."""
+    import numpy as np
+    case = fm.Case("ardupilot", "rates", "2,0,-2@90", fly_args=("--no-plots",))
+    o = fm.judge(fm.run_case(case, tmp_path / "flight"))
+    assert o.ok, f"{case.name}: {o.failures}\n{o.log_tail}"
+    assert o.metrics["link"]["xy_gain_scale"] > 0.8                     # 0.73 with the 1 / k_att lag
+    tau_rate = o.metrics["link"]["inner_response"]["tau_rate_s"]
+    z = np.load(tmp_path / "flight" / "internals.npz")
+    log, cols, t0 = z["log"], list(z["columns"]), float(z["t_step_s"])
+    t = log[:, 0]
+    keep = (t > t0 + 0.6) & (t < t0 + 4.0)
+    dt = float(np.median(np.diff(t[keep])))
+    ref, meas = log[keep, cols.index("phi_ref")], log[keep, cols.index("phi")]
+    err = [np.sqrt(np.mean((ref[:ref.size - k] - meas[k:]) ** 2)) for k in range(100)]
+    assert int(np.argmin(err)) * dt <= tau_rate + 0.05

@@ -17,7 +17,8 @@ response, its thrust curve, and how the position loop accounts for them.
 
 `reference_lag_s(output)` is what the position loop must allow for: quadlink's own attitude command filter
 (2 / attitude_filter_wn) plus the autopilot's attitude response (attitude output), or plus quadlink's
-attitude-to-rate gain 1/k_att and the rate loop (rates output). `LaggedReference` wraps the controller's
+attitude-to-rate gain 1/k_att and the rate loop (rates output; small-signal: the rate loop alone, the command's
+rates being fed forward). `LaggedReference` wraps the controller's
 step shapers so that the feedback terms track the reference *delayed by that lag* while the reference
 acceleration is fed forward undelayed: the vehicle's acceleration is the commanded one ~lag later, so it
 follows r(t - lag) exactly when nothing disturbs it, instead of lagging a reference that does not know about
@@ -157,7 +158,16 @@ def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_
     if output == "attitude":
         return f + resp.tau_att_s + (resp.extra_large_s if large else 0.0)
     if output == "rates":
-        return f + 1.0 / k_att_1_s + resp.tau_rate_s + (resp.extra_large_s if large else 0.0)
+        # the rates sent are the filtered command's own rates plus k_att x the error (tick.py): near the target the
+        # vehicle follows the command through the rate loop alone (measured 0.02-0.04 s from the filtered command
+        # to the attitude on both personalities, where f + 1 / k_att + tau_rate said 0.30 s); 1 / k_att is how fast
+        # an error decays. So the small-signal lag (the x/y gains' phase margin) is f + tau_rate. The reference's
+        # timing (large) keeps 1 / k_att: delayed by the rate loop alone the step lifted off so early that a 0.6 s
+        # freeze at lift-off of ArduPilot's rates 10 m step ended 2.4-4.7 m off the path
+        # (docs/flying-real-vehicles.md 11.6)
+        if not large:
+            return f + resp.tau_rate_s
+        return f + 1.0 / k_att_1_s + resp.tau_rate_s + resp.extra_large_s
     return 0.0
 
 
