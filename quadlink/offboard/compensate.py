@@ -105,11 +105,12 @@ def configure(f, t_max_N: float) -> None:
     ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output,
                                 model=cfg.inner_model != "off" and f.rate_inv is None, z_lag="step")
     f.k_att, f.k_yaw = ad.k_att_1_s, ad.k_yaw_1_s
-    if cfg.inner_model != "off" and resp.kind != "paper twin":
+    if cfg.inner_model != "off" and resp.kind in ("px4", "ardupilot"):
         # the autopilot's own mixer arbitrates attitude against thrust (ArduPilot ATC_THR_MIX_*, PX4's
         # desaturation): quadlink's attitude-priority ceiling reads its s2/s4 -- here the inner loop's lag behind
         # the filtered command, not a torque shortage -- and capped U1 at 0.76-0.96 of the top in the climbs
-        # (docs/flying-real-vehicles.md 11.6)
+        # (docs/flying-real-vehicles.md 11.6). RotorPy's controllers have no such arbitration (its rotor speeds are
+        # clipped): the ceiling stays (off, its rates (2,0,-2)@90 step went 1.29 -> 1.69 x)
         f.ctl.gains = f.ctl.gains.replace(  # after adapt_outer_loop (it replaces the gains)
             ceiling_attitude_gain_s_rad=0.0)
     f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
