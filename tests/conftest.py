@@ -44,22 +44,75 @@ sys.dont_write_bytecode = False
 
 _lock = threading.Lock()
 _handed_out: set = set()
+# Test ports come from below the kernel's ephemeral range, so no socket that binds port 0 (every udpout link, every
+# process of another suite) can take one between our check and the bind, and every suite on this machine shares one
+# registry of ports handed out (a file per port, created with O_EXCL): a port is not handed out again, by any suite,
+# for PORT_QUARANTINE_S, so a vehicle of a test that is still being stopped cannot send into a later test's
+# controller. Two clean-clone suites side by side failed on both: 'port ... is already in use' (a port taken between
+# check and bind) and 'system 1 component 1 is heard from two addresses' (another suite's vehicle on a reused port).
+PORT_QUARANTINE_S = 900.0
+_PORT_DIR = Path(os.environ.get("QUADLINK_TEST_PORT_DIR", f"/tmp/quadlink-test-ports-{os.getuid()}"))
+
+
+def _port_range() -> tuple:
+    """[lo, hi) below the ephemeral range (Linux: /proc/sys/net/ipv4/ip_local_port_range, default 32768-60999)."""
+    try:
+        lo_eph = int(open("/proc/sys/net/ipv4/ip_local_port_range").read().split()[0])
+    except (OSError, ValueError, IndexError):
+        lo_eph = 32768
+    hi = min(lo_eph, 32768)
+    return (max(hi - 12000, 10000), hi)
+
+
+def _claim(port: int) -> bool:
+    """Register `port` for this suite unless another one holds it (a registry file younger than the quarantine)."""
+    path = _PORT_DIR / str(port)
+    for _ in range(2):
+        try:
+            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+            return True
+        except FileExistsError:
+            try:
+                if time.time() - path.stat().st_mtime < PORT_QUARANTINE_S:
+                    return False
+                path.unlink()                         # an old claim: free again (retry the exclusive create once)
+            except FileNotFoundError:
+                pass
+        except OSError:
+            return True                               # no registry (read-only /tmp): the in-process set still holds
+    return False
 
 
 def _free_port(kind: int) -> int:
-    """A port that is free right now on 127.0.0.1 and not handed out before in this process."""
+    """A port free right now on 127.0.0.1 (UDP and TCP), below the ephemeral range, not handed out before by this
+    process nor by another suite on this machine within PORT_QUARANTINE_S."""
+    import random
+    lo, hi = _port_range()
     with _lock:
-        for _ in range(200):
-            s = socket.socket(socket.AF_INET, kind)
-            try:
-                s.bind(("127.0.0.1", 0))
-                port = s.getsockname()[1]
-            finally:
-                s.close()
-            if port not in _handed_out:
-                _handed_out.add(port)
-                return port
-    raise RuntimeError("no free port found")
+        try:
+            _PORT_DIR.mkdir(mode=0o700, exist_ok=True)
+        except OSError:
+            pass
+        rng = random.Random()
+        for _ in range(2000):
+            port = rng.randrange(lo, hi)
+            if port in _handed_out or not _bind_free(port) or not _claim(port):
+                continue
+            _handed_out.add(port)
+            return port
+    raise RuntimeError(f"no free port found in {lo}..{hi - 1}")
+
+
+def _bind_free(port: int) -> bool:
+    for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+        s = socket.socket(socket.AF_INET, kind)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+        finally:
+            s.close()
+    return True
 
 
 def free_udp_port() -> int:
