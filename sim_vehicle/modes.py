@@ -326,6 +326,8 @@ class FlightControl:
             act = int(v.params["obl_act"])
             self.failsafe = True
             v.statustext(4, f"Failsafe: offboard setpoints lost for > {v.params['of_loss_t']:g} s")
+            gap_s = (t_us - self.setpoint_t_us) / 1e6 if self.setpoint is not None else float("nan")
+            v.log(f"offboard loss: last setpoint {gap_s:.3f} s of vehicle time before the failsafe", key="of_loss")
             if act in (6, 7):
                 self.disarm("offboard loss")
                 self.set_mode("HOLD", "offboard loss")

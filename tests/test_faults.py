@@ -61,7 +61,11 @@ def test_controller_killed_vehicle_fails_safe_within_com_of_loss_t(tmp_path, pro
     drop = max(z - z_hold for z in zs)             # NED: down is +
     print(f"controller kill -9: vehicle left OFFBOARD after {dt:.3f} s for main {main} sub {sub}; "
           f"largest drop in the next 2 s {drop:.3f} m; armed {gcs.armed}")
-    assert 0.9 <= dt <= 1.0 + 0.4, dt              # COM_OF_LOSS_T = 1.0 s (PX4 default) + scheduling slack
+    # COM_OF_LOSS_T = 1.0 s (PX4 default), judged in vehicle time from the last setpoint the vehicle got: on a loaded
+    # machine quadlink may have sent its last one well before the kill (kill -> failsafe 0.78 s in one CI at load 13)
+    gap = float(re.search(r"last setpoint ([0-9.]+) s of vehicle time before the failsafe", veh.text()).group(1))
+    assert 1.0 < gap <= 1.0 + 0.25, gap            # the first control tick past the timeout (+ a stalled vehicle loop)
+    assert dt <= 1.0 + 0.4, dt                     # and from the kill, wall time: the timeout + scheduling slack
     assert (main, sub) == (4, 3) and gcs.armed     # COM_OBL_RC_ACT 0 -> hold position (AUTO.LOITER)
     assert "offboard setpoints lost" in veh.text()
     assert drop < 1.0, drop
