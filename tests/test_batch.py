@@ -7,7 +7,7 @@ import pytest
 
 from quadlink.sim.batch import Stacked, Wind, simulate_batch
 from quadlink.core.params import ParamError, load_airframe, load_gains
-from quadlink.sim.closedloop import LOG_COLUMNS, simulate
+from quadlink.sim.closedloop import LOG_COLUMNS
 
 AF = load_airframe()
 G = load_gains()
@@ -26,7 +26,7 @@ def _af(**kw):
 # seen with `sign` on one of them). 1e-6 (10 um on a 10 m step) sits two orders above that and
 # six below any real defect (a wrong term moves columns by > 1e-3). Identical floating-point paths are held to
 # bit equality below (test_identical_vehicles_in_any_batch_are_bit_identical).
-BATCH_VS_SCALAR_REL = 1e-6
+from batchcheck import BATCH_VS_SCALAR_REL, assert_batch_equals_scalar  # noqa: E402,F401 (the tolerance, re-exported)
 
 
 @pytest.mark.parametrize("function", ["sign", "sat"])
@@ -40,16 +40,8 @@ def test_batch_equals_scalar_loop_per_vehicle(function):
           G.replace(alpha_roll_1_s=5.0, alpha_pitch_1_s=4.0, speed_max_xy_m_s=4.0)]
     gs = [g.replace(function=function) for g in gs]
     target = (10.0, -5.0, 8.0)
-    res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=5.0, yaw_rad=0.3, record=True)
-    assert res.log.shape[1] == len(LOG_COLUMNS)
-    for i, (af, g) in enumerate(zip(afs, gs)):
-        ref = simulate(af, g, target, duration_s=5.0, yaw_rad=0.3).log
-        got = res.log[:, :, i]
-        assert got.shape == ref.shape
-        scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
-        err = (np.abs(got - ref) / scale).max(axis=0)
-        worst = int(np.argmax(err))
-        assert err.max() < BATCH_VS_SCALAR_REL, f"vehicle {i}: column {LOG_COLUMNS[worst]} differs by {err.max():.2e}"
+    res = assert_batch_equals_scalar(afs, gs, target, 5.0)
+    for i in range(len(afs)):
         # the vehicles really are different (a batch of copies would pass trivially)
         if i:
             assert np.abs(res.log[:, 1:13, i] - res.log[:, 1:13, 0]).max() > 1e-3

@@ -12,10 +12,9 @@ The plan's population figures (it is not a default) are in docs/batch.md, "The c
 import numpy as np
 import pytest
 
+from batchcheck import assert_batch_equals_scalar
 from quadlink.control.controller import SMCController
 from quadlink.core.params import Gains, load_airframe, load_gains
-from quadlink.sim.batch import Stacked, simulate_batch
-from quadlink.sim.closedloop import LOG_COLUMNS, simulate
 
 AF = load_airframe()
 ROBUST = load_gains("robust")
@@ -85,11 +84,5 @@ def test_batch_equals_scalar_with_per_vehicle_shares(target, lam_off):
     afs = [AF, HEAVY.__class__(**{**HEAVY.__dict__, "motor_tau_s": 0.01})]
     gs = [ROBUST.replace(thrust_ceiling_fraction=0.85, xy_brake_after_z_fraction=lam_off),
           ROBUST.replace(coupled_xy_accel_m_s2=3.5, accel_max_z_down_m_s2=6.4, thrust_ceiling_fraction=0.85)]
-    res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=3.0, yaw_rad=0.3, record=True)
-    for i, (af, g) in enumerate(zip(afs, gs)):
-        ref = simulate(af, g, target, 3.0, yaw_rad=0.3).log
-        got = res.log[:, :, i]
-        scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
-        err = (np.abs(got - ref) / scale).max(axis=0)
-        assert err.max() < 1e-6, f"vehicle {i}: {LOG_COLUMNS[int(np.argmax(err))]} differs by {err.max():.2e}"
+    res = assert_batch_equals_scalar(afs, gs, target, 3.0)
     assert np.abs(res.log[:, 1:13, 1] - res.log[:, 1:13, 0]).max() > 1e-3

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
+from batchcheck import assert_batch_equals_scalar
 from quadlink import cli
 from quadlink.control import laws, smc
 from quadlink.control.observer import ESO, ThrustScaleObserver, observer_gains
 from quadlink.core.ops import SCALAR
 from quadlink.core.params import LAW_CHOICES, ParamError, load_airframe, load_gains
 from quadlink.sim.batch import Stacked, simulate_batch
-from quadlink.sim.closedloop import LOG_COLUMNS, simulate
 
 AF = load_airframe()
 G = load_gains()
@@ -133,17 +133,10 @@ def test_batch_equals_scalar_for_every_law_with_per_vehicle_gains(law):
                     xy_brake_after_z_fraction=0.5,
                     observer_xy_rad_s=9.0, observer_att_rad_s=20.0, k_switch_z_m_s2=2.0)]
     target = (6.0, -4.0, 5.0)
-    res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=3.0, yaw_rad=0.3, record=True)
-    for i, (af, g) in enumerate(zip(afs, gs)):
-        ref = simulate(af, g, target, 3.0, yaw_rad=0.3).log
-        got = res.log[:, :, i]
-        scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
-        err = (np.abs(got - ref) / scale).max(axis=0)
-        # the tolerance of tests/test_batch.py. Both gain sets keep a thrust ceiling: a vehicle whose rotors sit at
-        # w_max under an observer law is a locally sensitive loop (an ulp grows x10 every ~4 ticks, measured), so
-        # there the float and numpy paths part at ~1e-4 -- a property of the saturated loop, not of the paths
-        tol = 1e-6
-        assert err.max() < tol, f"{law} vehicle {i}: {LOG_COLUMNS[int(np.argmax(err))]} differs by {err.max():.2e}"
+    # the tolerance of tests/test_batch.py. Both gain sets keep a thrust ceiling: a vehicle whose rotors sit at
+    # w_max under an observer law is a locally sensitive loop (an ulp grows x10 every ~4 ticks, measured), so
+    # there the float and numpy paths part at ~1e-4 -- a property of the saturated loop, not of the paths
+    res = assert_batch_equals_scalar(afs, gs, target, 3.0, tol=1e-6, what=f"{law} ")
     assert np.abs(res.log[:, 1:13, 1] - res.log[:, 1:13, 0]).max() > 1e-3
 
 

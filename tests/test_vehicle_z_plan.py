@@ -16,12 +16,12 @@ import math
 import numpy as np
 import pytest
 
+from batchcheck import assert_batch_equals_scalar
 from quadlink.control.controller import stop_time
 from quadlink.control.reference import SHAPER_GAIN_1_S, StepShaper
 from quadlink.core.ops import ARRAY
 from quadlink.core.params import Gains, load_airframe, load_gains
 from quadlink.sim.batch import Stacked, simulate_batch
-from quadlink.sim.closedloop import LOG_COLUMNS, simulate
 
 AF = load_airframe()
 ROBUST = load_gains("robust")
@@ -116,11 +116,5 @@ def test_batch_equals_scalar_with_per_vehicle_values():
           ROBUST.replace(xy_brake_after_z_fraction=0.6, xy_brake_vehicle_z_factor=1.5, shaper_gain_z_1_s=12.0,
                          thrust_ceiling_fraction=0.85)]
     target = (6.0, -4.0, 5.0)
-    res = simulate_batch(Stacked.of(afs), Stacked.of(gs), target, duration_s=3.0, yaw_rad=0.3, record=True)
-    for i, (af, g) in enumerate(zip(afs, gs)):
-        ref = simulate(af, g, target, 3.0, yaw_rad=0.3).log
-        got = res.log[:, :, i]
-        scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
-        err = (np.abs(got - ref) / scale).max(axis=0)
-        assert err.max() < 1e-6, f"vehicle {i}: {LOG_COLUMNS[int(np.argmax(err))]} differs by {err.max():.2e}"
+    res = assert_batch_equals_scalar(afs, gs, target, 3.0)
     assert math.isfinite(float(res.log[-1, 7, 1]))
