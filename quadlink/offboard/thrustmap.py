@@ -35,13 +35,15 @@ TABLE_POINTS = 257
 OUTPUT_CHAINS = ("linear", "px4", "ardupilot")
 
 
-def quadratic_inverse(t: float, k: float) -> float:
-    """The c in [0, 1] with k c^2 + (1 - k) c = t (t clipped to [0, 1])."""
+def quadratic_inverse(t: float, k: float, k_linear: float = 1e-9) -> float:
+    """The c in [0, 1] with k c^2 + (1 - k) c = t (t clipped to [0, 1]; k in -1..1, |k| <= k_linear: the line).
+    PX4's THR_MDL_FAC and ArduPilot's MOT_THST_EXPO are both this curve."""
     t = 0.0 if not t > 0.0 else 1.0 if t > 1.0 else t
-    if k <= 1e-9:
+    if abs(k) <= k_linear:
         return t
     b = 1.0 - k
-    return (-b + math.sqrt(b * b + 4.0 * k * t)) / (2.0 * k)
+    c = (-b + math.sqrt(max(0.0, b * b + 4.0 * k * t))) / (2.0 * k)
+    return 0.0 if c < 0.0 else 1.0 if c > 1.0 else c
 
 
 @dataclass(frozen=True)
@@ -69,13 +71,7 @@ class OutputChain:
         if self.kind == "px4":
             return quadratic_inverse(u, self.thr_mdl_fac)
         if self.kind == "ardupilot":
-            e = self.expo
-            u = 0.0 if not u > 0.0 else 1.0 if u > 1.0 else u
-            if abs(e) < 1e-6:
-                r = u
-            else:
-                r = ((e - 1.0) + math.sqrt(max(0.0, (1.0 - e) ** 2 + 4.0 * e * u))) / (2.0 * e)
-                r = 0.0 if r < 0.0 else 1.0 if r > 1.0 else r
+            r = quadratic_inverse(u, self.expo, k_linear=1e-6)
             return self.spin_min + (self.spin_max - self.spin_min) * r
         return 0.0 if not u > 0.0 else 1.0 if u > 1.0 else u
 
