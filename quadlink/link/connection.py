@@ -19,7 +19,8 @@ Semantics
          attempt that gets no answer is retried until `connect_timeout_s`.
 - tcpin  server; accepts up to `max_tcp_clients` clients (default 8; more are accepted and closed at once,
          counted `tcp_refused`), sends to all, one parser per client.
-(TCP connect, accept and send queues: quadlink/link/tcp.py, the TcpTransport mixin.)
+(TCP connect, accept and send queues: quadlink/link/tcp.py, the TcpTransport mixin; packing, writes and
+batching: quadlink/link/sendpath.py, the SendPath mixin.)
 - TCP writes never block: each connection has a send queue of at most `max_tx_queue_bytes` (default 256 KiB),
   flushed from `poll` and `send` (accepted clients also get a fixed 64 KiB kernel send buffer, so a client that
   stops reading is noticed within ~320 KiB rather than after Linux has autotuned ~4 MB); a tcpin client whose queue overflows (it does not read, or reads slower than
@@ -54,15 +55,14 @@ from quadlink.link.endpoint import Endpoint, LinkError, parse_endpoint  # noqa: 
 from quadlink.link.signing import KEY_LEN, SIGNING_EPOCH_UNIX_S, SIGNING_TICKS_PER_S, LinkSigning, SigningState  # noqa: E402
 from quadlink.link.parser import MAX_DATAGRAM_BYTES, LinkStats, mavlink, new_parser, parse_datagram, parse_into  # noqa: E402,F401
 from quadlink.link.tlog import TlogWriter  # noqa: E402
-from quadlink.link.codecs import CODEC_BY_CLASS, pack_payloads  # noqa: E402
+from quadlink.link.sendpath import BATCH_MAX_BYTES, SendPath  # noqa: E402,F401
 from quadlink.link.tcp import MAX_TCP_CLIENTS, MAX_TX_QUEUE_BYTES, TCP_SNDBUF_BYTES, TcpTransport  # noqa: E402,F401
 
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
-BATCH_MAX_BYTES = 1400              # begin_batch(): one datagram stays within an Ethernet MTU
 
 
-class MavConnection(TcpTransport):
+class MavConnection(SendPath, TcpTransport):
     """A MAVLink 2 link: `send(msg)`, `poll(timeout_s) -> [msg]`, `fileno()`, `close()`.
 
     `mav` is the pymavlink MAVLink object used to pack (so `conn.mav.heartbeat_send(...)` works and goes
@@ -222,133 +222,6 @@ class MavConnection(TcpTransport):
         return self.mav.signing.secret_key is not None
 
     signing_state: SigningState | None = None
-
-    # ------------------------------------------------------------------ send
-    def send(self, msg) -> None:
-        """Pack msg (seq, ids, signature) and send it to the peer(s). Never raises on a network error.
-        Unsigned hot messages are packed by their precompiled codec (quadlink.link.codecs: the same bytes)."""
-        mav = self.mav
-        c = CODEC_BY_CLASS.get(type(msg))
-        if c is None or mav.signing.sign_outgoing or mav.send_callback is not None:
-            mav.send(msg)
-            return
-        buf = c.pack(msg, mav.seq, mav.srcSystem, mav.srcComponent)
-        msg._msgbuf = buf
-        self.write(buf)
-        mav.seq = (mav.seq + 1) % 256
-        mav.total_packets_sent += 1
-        mav.total_bytes_sent += len(buf)
-
-    def send_args(self, cls, args) -> None:
-        """send(cls(*args)) without building the message object when cls has a codec and the link is unsigned
-        (the per-step telemetry: quadlink.link.codecs.Codec.pack_args, the same bytes); else through send()."""
-        mav = self.mav
-        c = CODEC_BY_CLASS.get(cls)
-        if c is None or mav.signing.sign_outgoing or mav.send_callback is not None:
-            self.send(cls(*args))
-            return
-        buf = c.pack_args(args, mav.seq, mav.srcSystem, mav.srcComponent)
-        b = self._batch
-        if (b is not None and self._tlog is None and self._dgram and not self._closed
-                and len(b) + len(buf) <= BATCH_MAX_BYTES):
-            b += buf                              # write()'s batch path, for the per-step frame (unchanged)
-            self._batch_n += 1
-        else:
-            self.write(buf)
-        mav.seq = (mav.seq + 1) % 256
-        mav.total_packets_sent += 1
-        mav.total_bytes_sent += len(buf)
-
-    def packs_payloads(self) -> bool:
-        """True if send_payloads may be used: an unsigned link without a send callback (as send_args' codec path)."""
-        mav = self.mav
-        return not mav.signing.sign_outgoing and mav.send_callback is None
-
-    def send_payloads(self, items) -> None:
-        """send_args for several messages whose payloads are already packed ((codec, payload) pairs, see
-        quadlink.link.codecs.pack_payloads): the same packets, sequence numbers, batching, .tlog and counters as
-        one send_args per message, in one call. Only where packs_payloads() is True."""
-        mav = self.mav
-        bufs = pack_payloads(items, mav.seq, mav.srcSystem, mav.srcComponent)
-        fast = self._tlog is None and self._dgram and not self._closed
-        nbytes = 0
-        for buf in bufs:
-            b = self._batch
-            if fast and b is not None and len(b) + len(buf) <= BATCH_MAX_BYTES:
-                b += buf
-                self._batch_n += 1
-            else:
-                self.write(buf)
-            nbytes += len(buf)
-        mav.seq = (mav.seq + len(bufs)) % 256
-        mav.total_packets_sent += len(bufs)
-        mav.total_bytes_sent += nbytes
-
-    def write(self, buf) -> None:
-        """File-like sink used by `mav.send`: sends one packed packet. Counts failures instead of raising."""
-        if self._closed:
-            return
-        if self._tlog is not None:
-            self._tlog.write(buf)
-        kind = self.endpoint.kind
-        st = self.stats
-        if self._batch is not None and kind != "tcpin" and kind != "tcp":
-            # begin_batch(): whole packets collected into one datagram (ArduPilot's packetised UDP)
-            if len(self._batch) + len(buf) > BATCH_MAX_BYTES:
-                self._send_batch()
-            self._batch += buf
-            self._batch_n += 1
-            return
-        if kind == "udpout":
-            targets = (self._dest,)
-        elif kind == "udpin":
-            targets = self._peers
-        else:
-            for c in list(self._clients):
-                self._tcp_send(c, buf)
-            return
-        sendto = self._sock.sendto
-        for addr in targets:
-            try:
-                sendto(buf, addr)
-                st.tx_packets += 1
-            except OSError:
-                st.tx_errors += 1
-
-    _batch: bytearray | None = None
-    _batch_n = 0
-
-    def begin_batch(self) -> None:
-        """Collect the packets sent until end_batch() into one UDP datagram (several whole MAVLink packets, at
-        most BATCH_MAX_BYTES; a longer batch goes out in several), as ArduPilot sends UDP on packet boundaries:
-        one sendto and one wake-up of the receiver per lockstep frame instead of one per message. TCP links
-        are a byte stream and send as before."""
-        if self._batch is None:
-            self._batch = bytearray()
-            self._batch_n = 0
-
-    def end_batch(self) -> None:
-        """Send what begin_batch() collected."""
-        if self._batch is not None:
-            self._send_batch()
-            self._batch = None
-
-    def _send_batch(self) -> None:
-        buf, n = self._batch, self._batch_n
-        if not buf or self._closed:
-            self._batch_n = 0
-            return
-        self._batch = bytearray()
-        self._batch_n = 0
-        st = self.stats
-        targets = (self._dest,) if self.endpoint.kind == "udpout" else self._peers
-        sendto = self._sock.sendto
-        for addr in targets:
-            try:
-                sendto(buf, addr)
-                st.tx_packets += n
-            except OSError:
-                st.tx_errors += n
 
     # ------------------------------------------------------------------ receive
     @property
