@@ -5,7 +5,7 @@ import math
 import pytest
 
 from quadlink.link import MavConnection, mavlink as ml
-from test_vehicle import Harness
+from vehicle_harness import Harness
 
 from sim_vehicle.inner import hover_for
 from sim_vehicle.vehicle import Config, Vehicle
