@@ -39,6 +39,8 @@ def _fly(*args, timeout_s=60):
     (("--trajectory", "circle:radius=-1,period=8"), ("radius",)),
     (("--waypoints", "/nonexistent.csv"), ("cannot read",)),
     (("--target", 0, 0, -2, "--waypoints", "/x.csv"), ("exclude each other",)),
+    (("--target", 0, 0, -2, "--fence-box", "nan"), ("--fence-box", "nan")),
+    (("--target", 0, 0, -2, "--hover-throttle", "1.5"), ("--hover-throttle", "0.05..0.95", "1.5")),
 ])
 def test_bad_arguments_are_refused_before_connecting(args, words):
     r = _fly(*args)
@@ -67,3 +69,44 @@ def test_no_vehicle_says_the_px4_hint_once():
     text = r.stdout + r.stderr
     assert text.count("PX4 sends to udp 14540") == 1, text
     assert text.count("not done after") == 1, text
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("args, words", [
+    # a NaN geofence compares False against every target: the fence would be off without a word
+    (("--fence-box", "nan"), ("--fence-box", "nan")),
+    (("--fence-box", "-1"), ("--fence-box", "> 0")),
+    (("--ceiling", "nan"), ("--ceiling", "nan")),
+    (("--ceiling", "-3"), ("--ceiling", ">= 0")),
+    (("--hover-throttle", "nan"), ("--hover-throttle", "nan")),
+    (("--hover-throttle", "0"), ("--hover-throttle", "0.05..0.95")),
+    (("--hover-throttle", "2"), ("--hover-throttle", "2.0")),
+    (("--source-system", "0"), ("--source-system", "1..255")),
+    (("--source-system", "300"), ("--source-system", "300")),     # was: 'ubyte format requires ...' mid-flight
+    (("--heartbeat-timeout", "nan"), ("--heartbeat-timeout", "nan")),
+    (("--heartbeat-timeout", "0"), ("--heartbeat-timeout", "> 0")),
+    (("--min-step-s", "inf"), ("--min-step-s", "inf")),
+])
+def test_every_number_is_checked_before_anything_opens(args, words):
+    """config_from_args (what `quadlink fly` runs before opening a socket) names the bad value in one line."""
+    import argparse
+
+    from quadlink.cli.fly import add_arguments, config_from_args
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    with pytest.raises(ValueError) as ei:
+        config_from_args(p.parse_args(["--target", "0", "0", "-2", *args]))
+    msg = str(ei.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+@pytest.mark.unit
+def test_the_limits_themselves_are_accepted():
+    import argparse
+
+    from quadlink.cli.fly import add_arguments, config_from_args
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    cfg = config_from_args(p.parse_args(["--target", "0", "0", "-2", "--ceiling", "0", "--hover-throttle", "0.05",
+                                         "--source-system", "255", "--min-step-s", "0", "--hold", "0"]))
+    assert cfg.fence.ceiling_m == 0.0 and cfg.hover_throttle == 0.05 and cfg.source_system == 255

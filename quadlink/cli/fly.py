@@ -203,9 +203,19 @@ def config_from_args(args):
         raise ValueError(f"--freeze-margin must be > 0 m, got {args.freeze_margin!r}")
     if not (math.isfinite(args.min_tick_ratio) and 0 <= args.min_tick_ratio <= 1):
         raise ValueError(f"--min-tick-ratio must be in 0..1, got {args.min_tick_ratio!r}")
-    for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s)):
-        if not (math.isfinite(v) and v >= 0) or (name != "--hold" and v == 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s),
+                    ("--fence-box", args.fence_box), ("--ceiling", args.ceiling),
+                    ("--heartbeat-timeout", args.heartbeat_timeout), ("--min-step-s", args.min_step_s)):
+        # a NaN geofence would compare False against every target: the fence would silently be off
+        zero_ok = name in ("--hold", "--min-step-s", "--ceiling")
+        if not (math.isfinite(v) and v >= 0) or (not zero_ok and v == 0):
+            raise ValueError(f"{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {v!r}")
+    if args.hover_throttle is not None and not (math.isfinite(args.hover_throttle)
+                                                and 0.05 <= args.hover_throttle <= 0.95):
+        raise ValueError(f"--hover-throttle must be in 0.05..0.95 (normalized thrust at hover), "
+                         f"got {args.hover_throttle!r}")
+    if not 1 <= args.source_system <= 255:
+        raise ValueError(f"--source-system must be a MAVLink system id in 1..255, got {args.source_system}")
     key = None
     if args.signing_key:
         from quadlink.link import parse_signing_key
