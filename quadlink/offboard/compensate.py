@@ -55,16 +55,46 @@ def init(f) -> None:
     f.ground_tilt = (0.0, 0.0)     # ... and until then the (roll, pitch) target the rates sent integrate to
 
 
-def _read_many(f, names, timeout_s: float = 1.5) -> dict:
-    """PARAM_REQUEST_READ for all names at once; {name: value or None}."""
+def _read_many(f, names, timeout_s: float = 1.5, rounds: int = 3) -> dict:
+    """PARAM_REQUEST_READ for all names at once; {name: value or None}.
+
+    PX4 and ArduPilot never answer a request for a name they do not have, and answer requests in the order they
+    arrive. So once a name is answered, the unanswered ones are asked again, followed by a probe (an answered
+    name): the probe's answer back without theirs is one round in which the vehicle saw them and said nothing. A
+    name is missing after `rounds` such rounds (a request or answer lost on the link costs a round, not the
+    verdict; a stalled vehicle delays the probe too). timeout_s bounds it all; no answer at all: all missing.
+    Before, every read waited the full timeout_s for the names the vehicle's personality does not have."""
     p = f.params
     reqs = {n: p.read(n, f.clock()) for n in names}
+    probe: list = [None, 0]                # [the probe's request, rounds done]
+
+    def settled() -> bool:
+        pending = [n for n, r in reqs.items() if not r.done]
+        if not pending:
+            return True
+        if probe[0] is not None and not probe[0].done:
+            return False
+        if probe[0] is not None:
+            probe[1] += 1
+        if probe[1] >= rounds:
+            return True
+        answered = [n for n, r in reqs.items() if r.done and not r.timed_out]
+        if not answered:
+            return False
+        now = f.clock()
+        for n in pending:
+            reqs[n] = p.read(n, now)
+        probe[0] = p.read(answered[0], now)
+        return False
     try:
-        f._spin(lambda: all(r.done for r in reqs.values()), timeout_s, "read the inner-loop parameters")
+        f._spin(settled, timeout_s, "read the inner-loop parameters")
     except Exception:                      # noqa: BLE001 - missing parameters are defaults, not an error
         pass
     for n, r in reqs.items():              # do not leave unanswered requests retrying forever
-        p.pending.pop(n, None)
+        if not r.done:
+            p.pending.pop(n, None)
+    if probe[0] is not None and not probe[0].done:
+        p.pending.pop(probe[0].name, None)
     return {n: (r.value if r.done and not r.timed_out else None) for n, r in reqs.items()}
 
 
