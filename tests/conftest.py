@@ -41,6 +41,11 @@ PYTHON = sys.executable
 # unexports it for `make test` / `make check` too.
 os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 sys.dont_write_bytecode = False
+# numpy's OpenBLAS starts a thread per core at import and spins it up: 0.13 -> 0.085 s of CPU per `import numpy`
+# with one thread (6 alternating starts each, load ~3), in each of the suite's several hundred processes (every
+# quadlink and sim_vehicle start). Their arrays are a few to a few thousand floats: no BLAS call here gains from
+# threads. Set before any test process or child imports numpy (xdist workers and flights inherit it).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 _lock = threading.Lock()
 _handed_out: set = set()
@@ -206,10 +211,14 @@ def _module_defs(path: Path) -> dict:
         return defs
 
     def refs_of(node) -> set:
-        refs = {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}
-        refs |= {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
-        refs |= {a.arg for n in ast.walk(node) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
-                 for a in n.args.args + n.args.kwonlyargs}          # fixtures requested by parameter
+        refs: set = set()
+        for n in ast.walk(node):                   # one walk (three took ~1/3 of a worker's collection)
+            if isinstance(n, ast.Name):
+                refs.add(n.id)
+            elif isinstance(n, ast.Attribute):
+                refs.add(n.attr)
+            elif isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                refs.update(a.arg for a in n.args.args + n.args.kwonlyargs)   # fixtures requested by parameter
         return refs
 
     for node in tree.body:
@@ -243,14 +252,31 @@ def _module_defs(path: Path) -> dict:
     return defs
 
 
+_uses_cache: dict = {}        # (module path, start names) -> bool
+_merged_defs: dict = {}       # module path -> its defs with the helper modules' names
+
+
 def _uses_processes(item) -> bool:
-    defs: dict = dict(_module_defs(Path(str(item.fspath))))
-    for helper in _HELPER_MODULES:
-        for k, v in _module_defs(REPO / "tests" / f"{helper}.py").items():
-            defs.setdefault(k, v)
+    """Whether the test's function (or class) or a fixture it requests reaches a PROCESS_NAMES name. Cached per
+    module and start names: the parametrized cases of one test are walked once (every xdist worker collects
+    all ~800 tests: this walk was ~0.5 s of each one's collection)."""
+    path = Path(str(item.fspath))
     fn = getattr(item, "originalname", None) or item.name.split("[")[0]
     start = [item.cls.__name__] if getattr(item, "cls", None) is not None else [fn]
     start += [f for f in getattr(item, "fixturenames", ()) if f != "_unit_tests_stay_in_process"]
+    key = (path, tuple(start))
+    if key not in _uses_cache:
+        _uses_cache[key] = _reaches_processes(path, start)
+    return _uses_cache[key]
+
+
+def _reaches_processes(path: Path, start: list) -> bool:
+    defs = _merged_defs.get(path)
+    if defs is None:
+        defs = _merged_defs[path] = dict(_module_defs(path))
+        for helper in _HELPER_MODULES:
+            for k, v in _module_defs(REPO / "tests" / f"{helper}.py").items():
+                defs.setdefault(k, v)
     seen: set = set()
     todo = list(start)
     while todo:

@@ -16,8 +16,6 @@ import pytest
 
 pytest.importorskip("rotorpy", reason="RotorPy not installed: pip install 'quadlink[rotorpy]' (in the test extra)")
 
-from scipy.spatial.transform import Rotation  # noqa: E402  (a RotorPy dependency)
-
 from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates  # noqa: E402
 from quadlink.core import actuator, frames  # noqa: E402
 from quadlink.core.model import PHI, PSI, THETA, VX, VY, VZ, X, Y, Z, hover_state  # noqa: E402
@@ -79,7 +77,8 @@ def test_airframe_is_the_rotorpy_vehicle(name):
 
 # ---------------------------------------------------------------------------------------------- frames
 def test_frame_converter_round_trip_and_against_scipy():
-    rng = random.Random(3)
+    from scipy.spatial.transform import Rotation       # a RotorPy dependency; here, not at collection (~0.25 s of
+    rng = random.Random(3)                             # CPU in every xdist worker, which all collect this module)
     enu_to_nwu = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     for _ in range(200):
         x = [rng.uniform(-3, 3) for _ in range(12)]
