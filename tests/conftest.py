@@ -128,24 +128,39 @@ def free_tcp_port() -> int:
     return _free_port(socket.SOCK_STREAM)
 
 
-def wait_tcp_listening(port: int, timeout_s: float = 30.0) -> bool:
+def wait_tcp_listening(port: int, timeout_s: float = 30.0, alive=None) -> bool:
     """True once a TCP socket listens on `port` (read from /proc/net/tcp, so no connection is made and the
-    server sees no client), False after timeout_s. A `tcp:` client is refused at once while nothing listens
-    (quadlink.link.connection), so a test starts it only after the server it talks to has come up."""
+    server sees no client), False after timeout_s or once alive() is false. A `tcp:` client is refused at once
+    while nothing listens (quadlink.link.connection), so a test starts it only after the server it talks to has
+    come up."""
+    return _wait_socket(("/proc/net/tcp", "/proc/net/tcp6"), port, "0A", timeout_s, alive)      # 0A: LISTEN
+
+
+def wait_udp_bound(port: int, timeout_s: float = 30.0, alive=None) -> bool:
+    """True once a UDP socket is bound to `port` (/proc/net/udp: nothing is sent to it), False after timeout_s
+    or once alive() is false (the process that should bind it has exited). A sender started before its peer's
+    udpin socket exists loses its first datagrams (the vehicle's first HEARTBEAT: the controller then waits a
+    second for the next); a fixed sleep before starting it was too long on a quiet machine (0.3 s per flight,
+    the bind takes ~0.15 s) and could be too short on a loaded one."""
+    return _wait_socket(("/proc/net/udp", "/proc/net/udp6"), port, None, timeout_s, alive)
+
+
+def _wait_socket(tables, port: int, state, timeout_s: float, alive) -> bool:
     want = f":{port:04X}"
     deadline = time.monotonic() + timeout_s
     while True:
-        try:
-            with open("/proc/net/tcp") as f:
-                for line in f.readlines()[1:]:
-                    fields = line.split()
-                    if fields[1].endswith(want) and fields[3] == "0A":      # local address, state LISTEN
-                        return True
-        except OSError:
+        for table in tables:
+            try:
+                with open(table) as f:
+                    for line in f.readlines()[1:]:
+                        fields = line.split()
+                        if fields[1].endswith(want) and (state is None or fields[3] == state):
+                            return True
+            except OSError:
+                continue
+        if time.monotonic() >= deadline or (alive is not None and not alive()):
             return False
-        if time.monotonic() >= deadline:
-            return False
-        time.sleep(0.02)
+        time.sleep(0.01)
 
 
 def start_process(argv, *, env=None, cwd=None, **kw) -> subprocess.Popen:

@@ -134,13 +134,16 @@ class Flight:
 
         first, second = (start_fly, start_vehicle) if self.link == "udp" else (start_vehicle, start_fly)
         first()
+        from conftest import wait_tcp_listening, wait_udp_bound
         if self.link == "tcp":
             # a refused TCP connect fails at once (quadlink.link.connection): start quadlink once the vehicle's
             # tcpin server listens, however long its start takes on a loaded machine
-            from conftest import wait_tcp_listening
-            wait_tcp_listening(self.port)
+            wait_tcp_listening(self.port, alive=lambda: self.vehicle.poll() is None)
         else:
-            time.sleep(0.3 if self.link == "udp" else 1.0)
+            # udp: quadlink's udpin socket, udpout: the vehicle's, bound before the other side starts sending
+            # (was a fixed 0.3 s / 1.0 s sleep)
+            starter = self.fly if self.link == "udp" else self.vehicle
+            wait_udp_bound(self.port, alive=lambda: starter.poll() is None)
         second()
         return self
 
