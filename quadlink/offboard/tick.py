@@ -11,7 +11,7 @@ from quadlink.control.protocol import BodyWrench, Reference
 from quadlink.core.mixer import mix
 from quadlink.core.model import PSI, Z
 from quadlink.core.state import VehicleState
-from quadlink.offboard.yaw import follow_heading
+from quadlink.offboard.yaw import follow_heading, hold_heading
 
 
 def tilt_for_heading(phi: float, theta: float, dpsi: float):
@@ -78,6 +78,8 @@ class ControlTick:
                 self.freeze.apply(ctl)
             if hasattr(ctl, "filt_phi"):                     # the tilt filters turn with the heading (yaw.py)
                 follow_heading(ctl, st[PSI])
+                # no heading turn before lift-off (yaw.hold_heading; liftoff_z: loop._start_step)
+                hold_heading(ctl, self.liftoff_z is not None and st[Z] < self.liftoff_z, st[PSI])
             phi_d, th_d, psi_d, u1 = ctl.update_position(st)
             u = ctl.update_attitude(st, 0.0, phi_d, th_d, psi_d, u1)   # the filter + eq (25) rates
             w = mix(u[0], u[1], u[2], u[3], self.coeffs)

@@ -96,12 +96,17 @@ class YawShaper:
         self.lead_s = lead_s
         self.r = self.v = 0.0
         self._cmd = None
+        # a step that starts on the ground holds the heading it has until lift-off (hold_heading)
+        self.held = False
 
     def reset(self, r, v=0.0):
         self.r, self.v = float(r), max(-self.rate_max, min(self.rate_max, float(v)))
         self._cmd = None
 
     def step(self, command):
+        if self.held:                              # on the ground: the heading the vehicle has, not turning
+            self.v, self._cmd = 0.0, None
+            return self.r, 0.0, 0.0
         r, v, dt, am = self.r, self.v, self.dt, self.accel_max
         e = wrap_angle(command - r)
         # a command that moves (a path's heading) is fed forward at its own rate; a jump (a step) is not
@@ -132,6 +137,21 @@ def restart_heading(ctl, state) -> None:
     fp = getattr(ctl, "filt_psi", None)
     if isinstance(fp, YawShaper):
         fp.reset(state[4], state[5])
+
+
+def hold_heading(ctl, on_ground: bool, psi_rad: float) -> None:
+    """A step that starts on the ground turns its heading only once it has lifted off, as the autopilots' own
+    take-offs do (ArduPilot keeps the yaw target at the current heading while landed, PX4's take-off holds it).
+    The vehicle cannot turn on its skids, so the autopilot's yaw error grows with the shaped turn and its yaw torque
+    saturates; both mixers then lower the collective to fit the yaw (ArduPilot's AP_MotorsMatrix throttle
+    adjustment, PX4's yaw margin): measured, a vehicle with MOT_THST_HOVER 0.62 and 20 ms motors never left the
+    ground on a 60-degree (-4, 5, -1) step (120 s timeout, attitude and rates outputs). While on_ground the shaped
+    heading stays at the measured one (psi_rad: the skids may let it creep) and does not turn."""
+    fp = getattr(ctl, "filt_psi", None)
+    if isinstance(fp, YawShaper):
+        if on_ground:
+            fp.r = fp.r + wrap_angle(psi_rad - fp.r)
+        fp.held = on_ground
 
 
 def follow_heading(ctl, psi_rad: float) -> None:
