@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import PYTHON, free_udp_port, start_process, stop_process
+from conftest import PYTHON, free_udp_port, start_process, stop_process, wait_udp_bound
 from quadlink.link import MavConnection, mavlink
 
 PX4_OFFBOARD = 6 << 16
@@ -185,7 +185,8 @@ def start_pair(tmp, procs, *, veh_args=(), fly_args=(), gcs=True, via=None, repo
     fly = FlyProc(tmp, port, *fly_args, report=report)
     fly.port = port
     procs.append(fly)
-    time.sleep(0.6)            # fly binds its port before the vehicle starts sending
+    # fly binds its port before the vehicle starts sending (was a fixed 0.6 s sleep; the bind takes ~0.3 s at load 9)
+    wait_udp_bound(port, alive=lambda: fly.p.poll() is None)
     outs = ["--out", f"udpout:127.0.0.1:{via(port) if via else port}"]
     if g is not None:
         outs += ["--out", f"udpout:127.0.0.1:{g.port}"]
