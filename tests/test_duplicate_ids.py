@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from conftest import free_udp_port
+from conftest import free_udp_port, wait_udp_bound
 from faultkit import FlyProc, Gcs, VehicleProc
 
 pytestmark = pytest.mark.process
@@ -19,7 +19,7 @@ PX4_LAND = (4 << 16) | (6 << 24)
 def test_two_vehicles_with_one_system_id_are_refused_before_arming(tmp_path):
     port = free_udp_port()
     fly = FlyProc(tmp_path, port, "--target", "0", "0", "1", "--hold", "0", report=False)
-    time.sleep(0.5)
+    wait_udp_bound(port, alive=lambda: fly.p.poll() is None)     # fly's udpin first (was a 0.5 s sleep)
     g1, g2 = Gcs(), Gcs()
     v1 = VehicleProc(tmp_path, "--out", f"udpout:127.0.0.1:{port}", "--out", f"udpout:127.0.0.1:{g1.port}",
                      name="v1")
@@ -45,7 +45,7 @@ def test_two_vehicles_with_one_system_id_are_refused_before_arming(tmp_path):
 def test_second_vehicle_with_our_system_id_in_flight_aborts_and_lands(tmp_path):
     port = free_udp_port()
     fly = FlyProc(tmp_path, port, "--target", "0", "0", "2", "--hold", "60", report=False)
-    time.sleep(0.5)
+    wait_udp_bound(port, alive=lambda: fly.p.poll() is None)     # fly's udpin first (was a 0.5 s sleep)
     g1 = Gcs()
     v1 = VehicleProc(tmp_path, "--out", f"udpout:127.0.0.1:{port}", "--out", f"udpout:127.0.0.1:{g1.port}",
                      name="v1")

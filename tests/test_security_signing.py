@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from conftest import free_udp_port
+from conftest import free_udp_port, wait_udp_bound
 from quadlink.link import MavConnection, SigningState, mavlink, signing_timestamp_now
 from quadlink.link.signing import SIGNING_TICKS_PER_S
 from faultkit import FlyProc, Gcs, VehicleProc
@@ -192,7 +192,7 @@ def test_keyed_quadlink_refuses_badly_signed_vehicle_without_require_signing(tmp
     port = free_udp_port()
     fly = FlyProc(tmp_path, port, "--signing-key", KEY_HEX, "--target", "0", "0", "1", "--hold", "0",
                   "--heartbeat-timeout", "4", report=False)
-    time.sleep(0.5)
+    wait_udp_bound(port, alive=lambda: fly.p.poll() is None)     # fly's udpin first (was a 0.5 s sleep)
     veh = VehicleProc(tmp_path, "--signing-key", WRONG_HEX, "--out", f"udpout:127.0.0.1:{port}")
     try:
         veh.wait_started()
