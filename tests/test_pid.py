@@ -142,6 +142,7 @@ def test_yaw_weight_gives_roll_and_pitch_priority():
     assert abs(r[0]) < 1e-12 and abs(r[1]) < 1e-12
 
 
+@pytest.mark.slow          # 1.7-2.2 s of CPU in `make check` at load ~4 (three 6 s flights and one batch of them)
 def test_batch_equals_scalar():
     masses = [0.55, 0.65, 0.8]
     plant = Stacked.broadcast(AF, 3, mass_kg=masses)
