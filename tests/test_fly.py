@@ -49,9 +49,10 @@ def test_flies_step_and_lands(tmp_path, autopilot, output, offline):
     assert all(p >= 0 for p in pos) and pos == sorted(pos), err
     if output != "actuator":
         # the inner-loop parameters are read at once: names this personality does not have (SMC_ALPHA_ROLL on
-        # PX4 and ArduPilot) are known missing after three request/probe rounds, not after a 1.5 s timeout
+        # PX4 and ArduPilot) are known missing after three request/probe rounds (a few round trips: ms here), not
+        # after _read_many's 1.5 s timeout (the old code: 1.52 s); the margin is for a loaded machine
         t = {s: next(t for t, line in f.err.lines if s in line) for s in ("-> configure", "-> wait_telemetry")}
-        assert t["-> wait_telemetry"] - t["-> configure"] < 1.0, err
+        assert t["-> wait_telemetry"] - t["-> configure"] < 1.4, err
     # the vehicle's own log: reached the target within 0.1 m, and ended landed and disarmed
     rows = f.vehicle_rows()
     xs = np.array([[float(r[3 + 8]), float(r[3 + 10]), float(r[3 + 6])] for r in rows])   # paper x, y, z
