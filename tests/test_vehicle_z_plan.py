@@ -13,6 +13,8 @@
 
 import math
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -50,11 +52,16 @@ def test_stop_time_closed_form(e, v, a, want):
 HEAVY = ((1.3, 0.97, 0.01), (1.2, 0.92, 0.0))
 
 
+# the mechanism was measured on R11 (robust.toml before session 6): the session-6 reference (tilt reserve, lagged x/y
+# feedback) removes the overshoot this plan fixes, so the test keeps R11's gains
+R11 = load_gains(Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "R11.toml")
+
+
 def _heavy_batch(factor):
     plant = Stacked.broadcast(AF, len(HEAVY), mass_kg=np.array([AF.mass_kg * m for m, _, _ in HEAVY]),
                               omega_max_rad_s=np.array([AF.omega_max_rad_s * w for _, w, _ in HEAVY]),
                               motor_tau_s=np.array([AF.motor_tau_s + t for _, _, t in HEAVY]))
-    g = ROBUST.replace(xy_brake_after_z_fraction=1.0, xy_brake_vehicle_z_factor=factor)
+    g = R11.replace(xy_brake_after_z_fraction=1.0, xy_brake_vehicle_z_factor=factor)
     return simulate_batch(plant, g, (10.0, 10.0, 10.0), 8.0, model=AF)
 
 

@@ -27,30 +27,18 @@ import math
 from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
 from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
-from quadlink.control import laws, smc
+from quadlink.control import budget as budgets, laws, smc
+from quadlink.control.budget import stop_time  # noqa: F401  (re-exported: tests, docs)
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.protocol import OUTPUT_STAGES, Reference, ThrustAttitude, ThrustRates, wrench
-from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper, two_stage_braking
+from quadlink.control.reference import CommandFilter, DelayLine, PlanarShaper, StepShaper
 from quadlink.core.state import StateBatch, VehicleState
 
-# The fraction of the tilt/thrust envelope the *reference* may use (the rest is left to the feedback terms),
-# the vertical reference's down limit and the jerk filter are gains: Gains.envelope_fraction,
-# accel_max_z_down_m_s2, jerk_filter_s (docs/control.md, "Reference").
+# What the references may take of the envelope and what the feedback keeps: quadlink/control/budget.py.
 AS_PRINTED = (False, True, "altitude", "attitude")
 
 REFERENCES = ("shaped", "step")
 CEILING_MIN = 0.5       # the attitude-priority ceiling never drops below half the thrust ceiling
-
-
-def stop_time(e, v, a_brake, ops=SCALAR):
-    """Time [s] to come to rest at a target e [m] ahead (signed, as v [m/s]) braking at a_brake [m/s^2]: the braking
-    time |v|/a_brake plus, if the stop falls short of the target, the rest of the distance at max(|v|, 0.5 m/s) --
-    the vertical reference's t_z of _brake_after_z, for any state (the vehicle's own). Moving away from the target
-    (e v < 0) adds the way back at the same pace: a longer time, the safe side for the x/y plan that waits on it."""
-    ae, av = ops.fabs(e), ops.fabs(v)
-    away = e * v < 0.0
-    d = ops.where(away, ae + av * av / a_brake, ops.maximum(ae - av * av / (2.0 * a_brake), 0.0))
-    return av / a_brake + d / ops.maximum(av, 0.5)
 
 
 class SMCController:
@@ -96,9 +84,16 @@ class SMCController:
         az_dn = (dn if dn > 0 else az_up) if isinstance(dn, (int, float)) else ops.where(dn > 0, dn, az_up)
         self.shape_xy = PlanarShaper(g.speed_max_xy_m_s, g.accel_max_xy_m_s2, self.dt, ops, shaped,
                                      g.jerk_filter_s)
+        bd = g.accel_max_z_brake_descent_m_s2          # 0 = the up limit (None)
+        bd = (bd if bd > 0 else None) if isinstance(bd, float) else ops.where(bd > 0, bd, az_up)
         self.shape_z = StepShaper(g.speed_max_z_m_s, az_up, self.dt, ops, shaped, g.jerk_filter_s, az_dn,
-                                  g.shaper_gain_z_1_s)
+                                  g.shaper_gain_z_1_s, bd)
         self.accel_z_up, self.accel_z_down = az_up, az_dn
+        d = g.xy_feedback_delay_s       # the x/y feedback's lagged reference (r, v); None = off
+        self.delay_xy = None if isinstance(d, float) and d == 0.0 else tuple(
+DelayLine(d * rate_hz) for _ in "xy")
+        if self.observe:        # a_max changes with kappa_hat: braking a descent keeps the deceleration it planned on
+            self.shape_z.hold_brake_up()
         self.ceiling = 1.0                   # attitude-priority share of the thrust ceiling (update_position)
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
         self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
@@ -106,6 +101,9 @@ class SMCController:
         self.filt_psi = CommandFilter(wn, zeta, self.dt, wrap=True, ops=ops)
         self.tan_tilt = math.tan(math.radians(g.tilt_max_deg)) if ops is SCALAR else ops.tan(
             g.tilt_max_deg * (math.pi / 180.0))
+        # the feedback's reserve in the reference envelope (budget.py): a tilt angle and a thrust-circle radius
+        self.tan_ref = budgets.reference_tilt(g, ops, ops is SCALAR)
+        self.reserve_thrust = g.reserve_thrust_m_s2
         # max specific thrust the controller may ask for [m/s^2]: the model's, times the thrust ceiling
         self.f_max = self.airframe_thrust_max() / self.c.mass_kg
         if not (isinstance(g.thrust_ceiling_fraction, float) and g.thrust_ceiling_fraction == 1.0):
@@ -134,6 +132,9 @@ class SMCController:
         """Start from the model's 12-list `state` (paper frame): references at the current pose, filters at rest."""
         self.shape_xy.reset(state[8], state[10], state[9], state[11])
         self.shape_z.reset(state[6], state[7])
+        if self.delay_xy is not None:
+            self.delay_xy[0].reset(state[8], state[9])
+            self.delay_xy[1].reset(state[10], state[11])
         self.filt_phi.reset(state[PHI])
         self.filt_theta.reset(state[THETA])
         self.filt_psi.reset(state[PSI])
@@ -167,16 +168,7 @@ class SMCController:
             # reference gets the *estimated* envelope minus the feedback reserve (docs/control.md, "Reserve")
             kappa, dxh, dyh = self.obs_tr.correct(state)
             f_max = kappa * f_max
-            margin = (1.0 - g.reserve_z_fraction) * (f_max - gz) - g.reserve_z_m_s2
-            a_c = g.coupled_xy_accel_m_s2
-            # per vehicle (a batch's Stacked gains hold arrays): `coupled` runs the coupled arithmetic if any vehicle
-            # has it, `c_on` selects it per vehicle (a vehicle with a_c = 0 gets exactly the plan without it)
-            coupled = not (isinstance(a_c, float) and a_c == 0.0)
-            c_on = a_c != 0.0
-            if coupled:       # the coupled plan (docs/control.md 11.3): the climb on the thrust circle that leaves
-                fz_up = gz + ops.maximum(margin, 0.5)                  # x/y the horizontal acceleration a_c
-                margin = ops.where(c_on, ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz, margin)
-            self.shape_z.a_max = ops.minimum(self.accel_z_up, ops.maximum(margin, 0.5))
+            coupled, c_on = budgets.cap_climb(self, f_max)
         # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
         rz, vzr, azr = self.shape_z.step(tz)
         shz = self.shape_z
@@ -185,28 +177,7 @@ class SMCController:
         fz_r = gz + shz.a
         # while z still moves, the horizontal braking curve may only count on the worst-case budget
         if observe:
-            reserve = g.reserve_disturbance_fraction * ops.sqrt(dxh * dxh + dyh * dyh)
-            budget = ops.maximum(self._envelope(fz_r, f_max) - reserve, 0.1)
-            worst = ops.minimum(self._envelope(gz - self.accel_z_down, f_max),
-                                self._envelope(gz + shz.a_max, f_max))
-            z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
-            a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
-            lam = g.xy_brake_after_z_fraction
-            if coupled or not (isinstance(lam, float) and lam == 0.0):
-                on = c_on | (lam != 0.0)              # per vehicle: the plan only where a_c or lambda asks for it
-                a_brake = ops.where(z_moving & on, self._brake_after_z(shz, tz, f_max, reserve, lam, a_brake, c_on,
-                                                                       state), a_brake)
-            k_lag = g.z_lag_priority_1_s
-            if not (isinstance(k_lag, float) and k_lag == 0.0):
-                # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the
-                # vertical specific force the z feedback needs to catch up, fz_r - k s8 (last tick's s8 < 0:
-                # below / behind the reference) -- never more than at fz_r, and never less than the braking
-                # curve counted on (a_brake), so the x/y reference keeps its no-overshoot plan
-                lag = ops.maximum(self._envelope(fz_r - k_lag * self.s[3], f_max) - reserve, 0.1)
-                floor = a_brake
-                if coupled:                     # ... and, while z accelerates up, never below the coupled share
-                    floor = ops.where((shz.a > 0.0) & (tz - shz.r > 0.0), ops.maximum(a_brake, a_c), a_brake)
-                budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(floor, budget))
+            budget, a_brake = budgets.observer_budget(self, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state)
         elif ops is SCALAR:                      # same values as the ops path below, fewer calls
             budget = self._envelope_float(fz_r)
             a_brake = self.budget_worst if (abs(shz.v) > 1e-3 or abs(tz - shz.r) > 1e-3) else budget
@@ -215,6 +186,8 @@ class SMCController:
             z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
             a_brake = ops.where(z_moving, self.budget_worst, budget)
         rx, vxr, axr, ry, vyr, ayr = self.shape_xy.step(tx, ty, budget, a_brake)
+        if self.delay_xy is not None:                            # the feedback's reference lags, the feedforward not
+            (rx, vxr), (ry, vyr) = self.delay_xy[0].step(rx, vxr), self.delay_xy[1].step(ry, vyr)
         trk = self.track
         if trk is not None:                                      # the paper's laws take the reference's
             (rx, ry, rz), (vxr, vyr, vzr), (axr, ayr, azr) = trk  # derivatives: a trajectory's, exact
@@ -281,46 +254,12 @@ class SMCController:
         self.sw = (w_[0], w_[1], w_[2], sw8, swx, swy)
         return phi_c, th_c, self.yaw_target, u1
 
-    def _brake_after_z(self, shz, tz, f_max, reserve, lam, a_brake, coupled=False, state=None):
-        """The x/y braking plan while the vertical reference brakes (docs/control.md 11.3): tilt room a1 (the
-        envelope at z's braking specific force) until the vertical reference stops, t_z from now, then
-        a1 + lam (a2 - a1) with a2 the envelope at hover; while z still accelerates, the worst case a_brake
-        (coupled: the same plan, t_z counting the rest of the climb as a cruise at today's speed: longer, safe).
-        With xy_brake_vehicle_z_factor f > 0, t_z is at least f x the same stop time of the vehicle itself
-        (measured z, v_z of `state`): a vehicle behind its vertical reference brakes z later than the reference."""
-        ops, gz = self.ops, self.c.gravity_m_s2
-        ez = tz - shz.r
-        up = ez > 0.0
-        a_zb = ops.where(up, self.accel_z_down, shz.a_max)               # the vertical reference's braking
-        vz = ops.fabs(shz.v)
-        # time until the vertical reference is at rest: cruise (if any) + braking
-        t_z = vz / a_zb + ops.maximum(ops.fabs(ez) - vz * vz / (2.0 * a_zb), 0.0) / ops.maximum(vz, 0.5)
-        f_v = self.gains.xy_brake_vehicle_z_factor
-        if state is not None and not (isinstance(f_v, float) and f_v == 0.0):
-            t_z = ops.maximum(t_z, f_v * stop_time(tz - state[6], state[7], a_zb, ops))
-        a_max = self.shape_xy.a_max
-        a1 = ops.minimum(ops.maximum(ops.where(up, self._envelope(gz - self.accel_z_down, f_max),
-                                               self._envelope(gz + shz.a_max, f_max)) - reserve, 0.1), a_max)
-        a2 = ops.minimum(ops.maximum(self._envelope(gz, f_max) - reserve, a1), a_max)
-        sxy = self.shape_xy
-        vh = ops.sqrt(sxy.vx * sxy.vx + sxy.vy * sxy.vy)
-        plan = ops.minimum(two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops), a_max)
-        return ops.where(coupled, plan, ops.where(shz.a * ez > 0.0, a_brake, plan))   # coupled: per vehicle
-
     def _envelope(self, fz, f_max=None):
-        """Horizontal specific force the reference may use at vertical specific force fz [m/s^2] (f_max:
-        the specific thrust available, default the model's)."""
-        ops = self.ops
-        f_max = self.f_max if f_max is None else f_max
-        return self.envelope_fraction * ops.minimum(
-            ops.maximum(fz, 0.0) * self.tan_tilt, ops.sqrt(ops.maximum(f_max * f_max - fz * fz, 0.0)))
+        """The reference envelope at vertical specific force fz [m/s^2] (budget.envelope)."""
+        return budgets.envelope(self, fz, f_max)
 
     def _envelope_float(self, fz):
-        f_max = self.f_max
-        a = (fz if fz > 0.0 else 0.0) * self.tan_tilt
-        q = f_max * f_max - fz * fz
-        b = math.sqrt(q if q > 0.0 else 0.0)
-        return self.envelope_fraction * (a if a <= b else b)
+        return budgets.envelope_float(self, fz)
 
     def airframe_thrust_max(self):
         c = self.c

@@ -110,12 +110,45 @@ class MovingAverage:
         return self.sum_r * inv, self.sum_v * inv, (v - old_v) * (inv / self.dt)
 
 
+class DelayLine:
+    """(r, v) of n ticks ago (n rounded to the nearest tick; 0: this tick's). n may be an (N,) array (per-vehicle
+    delays in a batch): the ring buffer is then max(n) + 1 long and vehicle k reads the value written n_k ticks ago."""
+
+    def __init__(self, n):
+        if isinstance(n, (int, float)):
+            n = max(int(round(n)), 0)
+            self.n, self.per_vehicle, self.size = n, False, n + 1
+        else:
+            import numpy as np
+            self.n = np.maximum(np.round(np.asarray(n, dtype=float)).astype(int), 0)
+            self.per_vehicle, self.size, self.cols = True, int(self.n.max()) + 1, np.arange(self.n.size)
+        self.reset(0.0, 0.0)
+
+    def reset(self, r, v):
+        if self.per_vehicle:
+            import numpy as np
+            shape = (self.size, self.n.size)
+            self.buf_r, self.buf_v = np.broadcast_to(r, shape).copy(), np.broadcast_to(v, shape).copy()
+        else:
+            self.buf_r, self.buf_v = [r] * self.size, [v] * self.size
+        self.i = 0
+
+    def step(self, r, v):
+        i, size = self.i, self.size
+        self.buf_r[i], self.buf_v[i] = r, v
+        src = (i - self.n) % size
+        self.i = i + 1 if i + 1 < size else 0
+        if self.per_vehicle:
+            return self.buf_r[src, self.cols], self.buf_v[src, self.cols]
+        return self.buf_r[src], self.buf_v[src]
+
+
 class StepShaper:
     """Per-axis reference (r [m], r_dot [m/s], r_ddot [m/s^2]) that moves toward a target with |r_dot| <= v_max,
     |r_ddot| <= a_max, stopping on the bang-bang braking curve (a 'sqrt controller', as in ArduPilot)."""
 
     def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S,
-                 a_max_neg=None, gain_1_s=None):
+                 a_max_neg=None, gain_1_s=None, a_brake_descent=None):
         # a_max limits r_ddot > 0 (z: up), a_max_neg r_ddot < 0 (z: down, i.e. braking a climb); default symmetric;
         # gain_1_s: the final linear region's slope k (default SHAPER_GAIN_1_S; 0 or None = the default)
         a_neg = a_max if a_max_neg is None else a_max_neg
@@ -130,9 +163,32 @@ class StepShaper:
             k0 = (gain_1_s if gain_1_s > 0 else k0) if isinstance(gain_1_s, (int, float)) else \
                 ops.where(gain_1_s > 0, gain_1_s, k0)
         self.k = ops.minimum(ops.maximum(2.0 * ops.maximum(a_max, a_neg) / v_max, k0), 0.25 / self.tau)
+        # a_brake_descent [m/s^2]: the upward deceleration that brakes a descent (None: a_max, the up limit)
+        self.a_brake_descent = a_brake_descent
+        # hold_brake_up(): for a controller that changes a_max during a move (the observer laws re-cap it with the
+        # thrust estimate every tick). While the reference moves *down*, its upward acceleration (braking the descent)
+        # may then reach a_brake_up, the largest braking deceleration of this descent so far -- the one its braking
+        # curve may have been planned on -- so the curve stops exactly at the target even when a_max drops mid-brake
+        # (without it the reference passed its target: -8.22 m on a -8 m step). Off (None): the clip as before
+        self.a_brake_up = None
         self.r = self.v = self.a = 0.0
 
+    def hold_brake_up(self):
+        """Switch on the held braking deceleration of a descent (a_brake_up, see __init__)."""
+        self.a_brake_up = self._up_brake(self.a_max)
+
+    def _up_brake(self, a_max):
+        b = self.a_brake_descent
+        return a_max if b is None else self.ops.minimum(a_max, b)
+
+    def brake_up(self):
+        """The upward deceleration the reference may brake a descent with now [m/s^2]."""
+        b = self._up_brake(self.a_max)
+        return b if self.a_brake_up is None else self.ops.maximum(self.a_brake_up, b)
+
     def reset(self, r, v=0.0):
+        if self.a_brake_up is not None:
+            self.a_brake_up = self._up_brake(self.a_max)
         self.r, self.v, self.a = r, v * (1.0 if self.shaped else 0.0), 0.0 * v
         if self.smooth is not None:
             self.smooth.reset(self.r, self.v)
@@ -148,11 +204,18 @@ class StepShaper:
         v = self.v
         e = target - self.r - v * tau                      # look-ahead by the velocity lag
         ae = ops.fabs(e)
-        ab = ops.where(e >= 0.0, a_neg, a_max)             # braking acceleration toward this target
+        up_b = self._up_brake(a_max)
+        ab = ops.where(e >= 0.0, a_neg, up_b)              # braking acceleration toward this target
         lin = ab / (k * k)
         v_sqrt = ops.sqrt(2.0 * ab * ops.maximum(ae - 0.5 * lin, 0.0))
         v_des = ops.where(ae <= lin, k * ae, v_sqrt)
         v_des = ops.sign(e) * ops.minimum(v_des, self.v_max)
+        cap = self.a_brake_up
+        if cap is not None:
+            cap = self.a_brake_up = ops.where(v < 0.0, ops.maximum(cap, up_b), up_b)
+            a_max = ops.where(v < 0.0, cap, a_max)
+        elif self.a_brake_descent is not None:
+            a_max = ops.where(v < 0.0, up_b, a_max)
         a = ops.clip((v_des - v) / tau, -a_neg, a_max)
         dt = self.dt
         r = self.r
@@ -169,7 +232,9 @@ class StepShaper:
         a_max, a_neg, k, tau, v = self.a_max, self.a_neg, self.k, self.tau, self.v
         r = self.r
         e = target - r - v * tau
-        ae, ab = (e, a_neg) if e >= 0.0 else (-e, a_max)
+        b = self.a_brake_descent
+        up_b = a_max if b is None or b >= a_max else b
+        ae, ab = (e, a_neg) if e >= 0.0 else (-e, up_b)
         lin = ab / (k * k)
         v_des = k * ae if ae <= lin else sqrt(2.0 * ab * (ae - 0.5 * lin))
         v_max = self.v_max
@@ -177,6 +242,14 @@ class StepShaper:
             v_des = v_max
         v_des = v_des if e > 0.0 else -v_des if e < 0.0 else 0.0
         a = (v_des - v) / tau
+        cap = self.a_brake_up
+        if cap is not None:
+            if v < 0.0:
+                a_max = self.a_brake_up = cap if cap >= up_b else up_b
+            else:
+                self.a_brake_up = up_b
+        elif b is not None and v < 0.0:
+            a_max = up_b
         a = -a_neg if a < -a_neg else a_max if a > a_max else a
         dt = self.dt
         self.r = r + v * dt + 0.5 * a * dt * dt

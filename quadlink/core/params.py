@@ -132,6 +132,10 @@ class Gains:
                                          f"{n} must be >= 0 (0 = same as accel_max_z_m_s2), got {v!r}",
                                          default=0.0)
     jerk_filter_s: float = _spec("reference", _non_negative, default=0.3)
+    # the vertical reference's upward deceleration when it brakes a *descent* [m/s^2] (reference.StepShaper): the
+    # descent's braking then leaves the thrust circle room for the x/y reference and the feedback; 0 = the up
+    # limit accel_max_z_m_s2 (as before)
+    accel_max_z_brake_descent_m_s2: float = _spec("reference", _non_negative, default=0.0)
     # the feedback reserve [ours] (docs/control.md, "Reserve"): with an observer law the vertical reference may
     # accelerate up at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and
     # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
@@ -165,6 +169,19 @@ class Gains:
     # the sqrt braking curve hands over to v = k e within a/k^2 of the target; 0 = the shapers' common 6/s
     # (reference.SHAPER_GAIN_1_S). Capped at 0.25/tau (12.5/s at 250 Hz) by the shaper
     shaper_gain_z_1_s: float = _spec("reference", _non_negative, default=0.0)
+    # the feedback's reserve in the x/y reference's envelope [ours] (quadlink/control/budget.py, docs/control.md 11.3):
+    # in every phase of the vertical plan (and at rest: horizontal-only steps) the x/y reference's acceleration budget
+    # is the envelope at the vertical plan's specific force f_z with the tilt limit lowered by reserve_tilt_deg and the
+    # thrust circle's radius by reserve_thrust_m_s2 (then x envelope_fraction); the vehicle's own limits are not
+    # changed, so the feedback keeps that tilt and that thrust. 0, 0 = the envelope as before
+    reserve_tilt_deg: float = _spec("reference", _non_negative, default=0.0)
+    reserve_thrust_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    # x/y feedback on the lagged reference [s]: the x/y errors compare the vehicle with the shaped reference's (r, v) of
+    # this long ago while the feedforward acceleration is this tick's, so the lag of the tilt behind the position loop's
+    # command (the attitude command filter, ~2 zeta / wn, and the attitude loop) is not an error the feedback fights
+    # (it drove the catch-up overshoot of short steps); 0 = off (the errors against this tick's reference)
+    xy_feedback_delay_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
+                                       f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
@@ -194,6 +211,9 @@ class Gains:
 
     def __post_init__(self):
         _validate(self, "gains")
+        if self.reserve_tilt_deg >= self.tilt_max_deg:
+            raise ParamError(f"gains field reserve_tilt_deg must be < tilt_max_deg ({self.tilt_max_deg!r}: the x/y "
+                             f"reference needs some tilt), got {self.reserve_tilt_deg!r}")
 
     def replace(self, **changes) -> "Gains":
         return dataclasses.replace(self, **changes)

@@ -1,0 +1,135 @@
+"""The x/y reference's acceleration budget: what the vertical plan leaves, minus the feedback's reserve [ours].
+
+Each tick the horizontal reference (reference.PlanarShaper) gets two numbers from the vertical one
+(reference.StepShaper): `budget`, the acceleration it may use this tick, and `a_brake`, the deceleration its
+braking curve may count on for the rest of the move (a_brake <= every future budget keeps it from overshooting;
+docs/control.md 4 and 11.3). Both are the *reference envelope* at a vertical specific force f_z,
+
+    env(f_z) = envelope_fraction * min(f_z tan(tilt_max - reserve_tilt),  sqrt((f_max - reserve_thrust)^2 - f_z^2)),
+
+i.e. the tilt/thrust envelope the vehicle has at f_z minus an explicit reserve for the feedback: a tilt angle
+(`reserve_tilt_deg`, the limiting side at hover and in descents, where f_z is small) and a radius of the thrust
+circle (`reserve_thrust_m_s2`, the limiting side in a fast climb), on top of the share `envelope_fraction`.
+Whatever the phase of z (accelerating, cruising or braking, up or down, or at rest: a horizontal-only step), the
+reference never plans on the tilt the feedback needs to reject its own errors. The defaults (0, 0) are the envelope
+as before (the paper's gains fly exactly as before).
+
+Everything works on floats and on (N,) arrays with per-vehicle gains (ops).
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.control.reference import two_stage_braking
+from quadlink.core.ops import SCALAR
+
+
+def stop_time(e, v, a_brake, ops=SCALAR):
+    """Time [s] to come to rest at a target e [m] ahead (signed, as v [m/s]) braking at a_brake [m/s^2]: the braking
+    time |v|/a_brake plus, if the stop falls short of the target, the rest of the distance at max(|v|, 0.5 m/s) --
+    the vertical reference's t_z of brake_after_z, for any state (the vehicle's own). Moving away from the target
+    (e v < 0) adds the way back at the same pace: a longer time, the safe side for the x/y plan that waits on it."""
+    ae, av = ops.fabs(e), ops.fabs(v)
+    away = e * v < 0.0
+    d = ops.where(away, ae + av * av / a_brake, ops.maximum(ae - av * av / (2.0 * a_brake), 0.0))
+    return av / a_brake + d / ops.maximum(av, 0.5)
+
+
+def reference_tilt(g, ops, scalar: bool):
+    """tan of the largest tilt the x/y reference may plan with: tilt_max_deg - reserve_tilt_deg."""
+    deg = g.tilt_max_deg - g.reserve_tilt_deg
+    return math.tan(math.radians(deg)) if scalar else ops.tan(deg * (math.pi / 180.0))
+
+
+def envelope(ctl, fz, f_max=None):
+    """The reference envelope env(fz) [m/s^2] (module docstring); f_max: the specific thrust available (default
+    the model's, ctl.f_max)."""
+    ops = ctl.ops
+    f_ref = (ctl.f_max if f_max is None else f_max) - ctl.reserve_thrust
+    return ctl.envelope_fraction * ops.minimum(
+        ops.maximum(fz, 0.0) * ctl.tan_ref, ops.sqrt(ops.maximum(f_ref * f_ref - fz * fz, 0.0)))
+
+
+def envelope_float(ctl, fz):
+    """envelope() for one vehicle on floats (the same values, fewer calls)."""
+    f_ref = ctl.f_max - ctl.reserve_thrust
+    a = (fz if fz > 0.0 else 0.0) * ctl.tan_ref
+    q = f_ref * f_ref - fz * fz
+    b = math.sqrt(q if q > 0.0 else 0.0)
+    return ctl.envelope_fraction * (a if a <= b else b)
+
+
+def cap_climb(ctl, f_max):
+    """The observer laws' cap on the vertical reference's climb (docs/control.md 11.3): the estimated margin f_max - g
+    less the z reserve, on the thrust circle that leaves x/y the coupled share a_c where a vehicle has one. Sets
+    ctl.shape_z.a_max; returns (coupled, c_on): whether any vehicle of a batch runs the coupled arithmetic, and which."""
+    ops, g, gz = ctl.ops, ctl.gains, ctl.c.gravity_m_s2
+    margin = (1.0 - g.reserve_z_fraction) * (f_max - gz) - g.reserve_z_m_s2
+    a_c = g.coupled_xy_accel_m_s2
+    # per vehicle (a batch's Stacked gains hold arrays): `coupled` runs the coupled arithmetic if any vehicle has it,
+    # `c_on` selects it per vehicle (a vehicle with a_c = 0 gets exactly the plan without it)
+    coupled = not (isinstance(a_c, float) and a_c == 0.0)
+    c_on = a_c != 0.0
+    if coupled:       # the climb on the thrust circle that leaves x/y the horizontal acceleration a_c
+        fz_up = gz + ops.maximum(margin, 0.5)
+        margin = ops.where(c_on, ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz, margin)
+    ctl.shape_z.a_max = ops.minimum(ctl.accel_z_up, ops.maximum(margin, 0.5))
+    return coupled, c_on
+
+
+def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
+    """(budget, a_brake) of the observer laws (docs/control.md 11.3): the envelope at the vertical reference's
+    specific force fz_r on the *estimated* thrust f_max, minus the tilt the estimated wind needs; while z moves
+    the braking curve counts on the worst case of the vertical move or on the after-z plan; the z lag priority."""
+    ops, g, gz, shz = ctl.ops, ctl.gains, ctl.c.gravity_m_s2, ctl.shape_z
+    reserve = g.reserve_disturbance_fraction * ops.sqrt(dxh * dxh + dyh * dyh)
+    budget = ops.maximum(envelope(ctl, fz_r, f_max) - reserve, 0.1)
+    worst = ops.minimum(envelope(ctl, gz - ctl.accel_z_down, f_max), envelope(ctl, gz + shz.brake_up(), f_max))
+    z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
+    a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
+    lam = g.xy_brake_after_z_fraction
+    if coupled or not (isinstance(lam, float) and lam == 0.0):
+        on = c_on | (lam != 0.0)              # per vehicle: the plan only where a_c or lambda asks for it
+        a_brake = ops.where(z_moving & on, brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, c_on, state),
+                            a_brake)
+    k_lag = g.z_lag_priority_1_s
+    if not (isinstance(k_lag, float) and k_lag == 0.0):
+        # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the vertical
+        # specific force the z feedback needs to catch up, fz_r - k s8 (last tick's s8 < 0: below / behind the
+        # reference) -- never more than at fz_r, and never less than the braking curve counted on (a_brake), so
+        # the x/y reference keeps its no-overshoot plan
+        lag = ops.maximum(envelope(ctl, fz_r - k_lag * ctl.s[3], f_max) - reserve, 0.1)
+        floor = a_brake
+        if coupled:                     # ... and, while z accelerates up, never below the coupled share
+            floor = ops.where((shz.a > 0.0) & (tz - shz.r > 0.0), ops.maximum(a_brake, g.coupled_xy_accel_m_s2),
+                              a_brake)
+        budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(floor, budget))
+    return budget, a_brake
+
+
+def brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, coupled=False, state=None):
+    """The x/y braking plan while the vertical reference brakes (docs/control.md 11.3): tilt room a1 (the
+    envelope at z's braking specific force) until the vertical reference stops, t_z from now, then
+    a1 + lam (a2 - a1) with a2 the envelope at hover; while z still accelerates, the worst case a_brake
+    (coupled: the same plan, t_z counting the rest of the climb as a cruise at today's speed: longer, safe).
+    With xy_brake_vehicle_z_factor f > 0, t_z is at least f x the same stop time of the vehicle itself
+    (measured z, v_z of `state`): a vehicle behind its vertical reference brakes z later than the reference."""
+    ops, gz, shz = ctl.ops, ctl.c.gravity_m_s2, ctl.shape_z
+    ez = tz - shz.r
+    up = ez > 0.0
+    a_zb = ops.where(up, ctl.accel_z_down, shz.brake_up())               # the vertical reference's braking
+    vz = ops.fabs(shz.v)
+    # time until the vertical reference is at rest: cruise (if any) + braking
+    t_z = vz / a_zb + ops.maximum(ops.fabs(ez) - vz * vz / (2.0 * a_zb), 0.0) / ops.maximum(vz, 0.5)
+    f_v = ctl.gains.xy_brake_vehicle_z_factor
+    if state is not None and not (isinstance(f_v, float) and f_v == 0.0):
+        t_z = ops.maximum(t_z, f_v * stop_time(tz - state[6], state[7], a_zb, ops))
+    a_max = ctl.shape_xy.a_max
+    a1 = ops.minimum(ops.maximum(ops.where(up, envelope(ctl, gz - ctl.accel_z_down, f_max),
+                                           envelope(ctl, gz + shz.brake_up(), f_max)) - reserve, 0.1), a_max)
+    a2 = ops.minimum(ops.maximum(envelope(ctl, gz, f_max) - reserve, a1), a_max)
+    sxy = ctl.shape_xy
+    vh = ops.sqrt(sxy.vx * sxy.vx + sxy.vy * sxy.vy)
+    plan = ops.minimum(two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops), a_max)
+    return ops.where(coupled, plan, ops.where(shz.a * ez > 0.0, a_brake, plan))   # coupled: per vehicle
+
