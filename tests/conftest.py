@@ -140,8 +140,8 @@ def wait_udp_bound(port: int, timeout_s: float = 30.0, alive=None) -> bool:
     """True once a UDP socket is bound to `port` (/proc/net/udp: nothing is sent to it), False after timeout_s
     or once alive() is false (the process that should bind it has exited). A sender started before its peer's
     udpin socket exists loses its first datagrams (the vehicle's first HEARTBEAT: the controller then waits a
-    second for the next); a fixed sleep before starting it was too long on a quiet machine (0.3 s per flight,
-    the bind takes ~0.15 s) and could be too short on a loaded one."""
+    second for the next); a fixed sleep before starting it (0.3 s per flight) is a guess either way: the bind took
+    0.27-0.29 s after the start at load 9 (three `quadlink fly` starts), less on a quieter machine."""
     return _wait_socket(("/proc/net/udp", "/proc/net/udp6"), port, None, timeout_s, alive)
 
 
