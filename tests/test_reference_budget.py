@@ -147,6 +147,7 @@ def _unseen(n, seed):
     return [tuple(float(round(c, 1)) for c in t) for t in np.random.default_rng(seed).uniform(-10, 10, (n, 3))]
 
 
+@pytest.mark.slow            # > ~2 s of CPU (2.5-2.8 s alone): make test, not make check
 def test_default_gains_on_steps_the_tuning_never_saw():
     steps = [(-3.0, -3.0, -3.0), (3.0, 3.0, -6.0), (0.0, 8.0, 0.0), (5.0, 5.0, 0.0)] + _unseen(8, 2026)
     tg = np.array(steps)
@@ -171,6 +172,7 @@ def test_delay_line_per_vehicle_reads_its_own_delay():
         assert list(rm) == [i, max(i - 3, 0), max(i - 5, 0)] and list(vm) == [-i, -max(i - 3, 0), -max(i - 5, 0)]
 
 
+@pytest.mark.slow            # > ~2 s of CPU (2.5-2.8 s alone): make test, not make check
 def test_batch_equals_scalar_with_per_vehicle_reserves_and_delays():
     gs = [ROBUST.replace(reserve_tilt_deg=0.0, reserve_thrust_m_s2=0.0, xy_feedback_delay_s=0.0,
                          accel_max_z_brake_descent_m_s2=0.0),
