@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from quadlink.link import mavlink as ml
 
 UPLOAD_TIMEOUT_S = 5.0
+INT32_MAX = 2**31 - 1
 MAX_ITEMS = 500
 TYPES = {ml.MAV_MISSION_TYPE_MISSION: "mission", ml.MAV_MISSION_TYPE_FENCE: "fence",
          ml.MAV_MISSION_TYPE_RALLY: "rally"}
@@ -248,6 +249,11 @@ def _validate(m, mt, as_int) -> tuple[Item | None, int]:
             return None, ml.MAV_MISSION_INVALID_PARAM5_X if not math.isfinite(m.x) else ml.MAV_MISSION_INVALID_PARAM6_Y
         lat, lon = m.x, m.y
         x, y = (int(round(m.x * 1e7)), int(round(m.y * 1e7))) if glob else (int(round(m.x * 1e4)), int(round(m.y * 1e4)))
+        # stored as MISSION_ITEM_INT's int32 x/y (local frames: 1e-4 m): beyond +-214 km it cannot be sent back
+        if not -INT32_MAX <= x <= INT32_MAX:
+            return None, ml.MAV_MISSION_INVALID_PARAM5_X
+        if not -INT32_MAX <= y <= INT32_MAX:
+            return None, ml.MAV_MISSION_INVALID_PARAM6_Y
     if glob and not -90.0 <= lat <= 90.0:
         return None, ml.MAV_MISSION_INVALID_PARAM5_X
     if glob and not -180.0 <= lon <= 180.0:

@@ -1,0 +1,43 @@
+"""Hostile input to sim_vehicle the fuzz and the security tests do not send (found by trying, session 6): each
+case is answered with the protocol's refusal and leaves the vehicle's handlers without an error. In-process
+vehicle, real UDP on 127.0.0.1 (tests/vehicle_harness.py)."""
+import pytest
+
+from quadlink.link import mavlink as ml
+from vehicle_harness import NAN, ap, px4  # noqa: F401 (fixtures px4, ap)
+
+
+def _upload_one(h, item):
+    """MISSION_COUNT(1) then `item`; the MISSION_ACK results received."""
+    h.send(h.c.mav.mission_count_encode(1, 1, 1, ml.MAV_MISSION_TYPE_MISSION))
+    h.take("MISSION_REQUEST_INT")
+    h.send(item)
+    return [a.type for a in h.take("MISSION_ACK")]
+
+
+def _local_item(h, north_m, east_m):
+    """A float MISSION_ITEM in MAV_FRAME_LOCAL_NED (stored as MISSION_ITEM_INT's int32 x/y in 1e-4 m)."""
+    return h.c.mav.mission_item_encode(1, 1, 0, ml.MAV_FRAME_LOCAL_NED, ml.MAV_CMD_NAV_WAYPOINT, 0, 1,
+                                       0, 0, 0, NAN, north_m, east_m, -3.0, ml.MAV_MISSION_TYPE_MISSION)
+
+
+@pytest.mark.parametrize("north_m,east_m,result", [
+    (1e30, 2.0, ml.MAV_MISSION_INVALID_PARAM5_X),
+    (3e5, 2.0, ml.MAV_MISSION_INVALID_PARAM5_X),          # 3e9 x 1e-4 m: beyond int32
+    (2.0, -3e5, ml.MAV_MISSION_INVALID_PARAM6_Y),
+])
+def test_local_mission_item_beyond_int32_is_refused_not_stored(px4, north_m, east_m, result):
+    # before: accepted and stored; the next MISSION_REQUEST_INT (any GCS downloading) raised struct.error in
+    # the handler (handler_errors 1, no answer), and so did every later download of that mission
+    assert _upload_one(px4, _local_item(px4, north_m, east_m)) == [result]
+    px4.send(px4.c.mav.mission_request_list_encode(1, 1, ml.MAV_MISSION_TYPE_MISSION))
+    assert [m.count for m in px4.take("MISSION_COUNT")] == [0]          # the stored (empty) mission unchanged
+    assert px4.v.handler_errors == 0
+
+
+def test_local_mission_item_within_int32_round_trips(px4):
+    assert _upload_one(px4, _local_item(px4, 2e5, -2e5)) == [ml.MAV_MISSION_ACCEPTED]
+    px4.send(px4.c.mav.mission_request_int_encode(1, 1, 0, ml.MAV_MISSION_TYPE_MISSION))
+    items = px4.take("MISSION_ITEM_INT")
+    assert [(m.x, m.y) for m in items] == [(2_000_000_000, -2_000_000_000)]
+    assert px4.v.handler_errors == 0
