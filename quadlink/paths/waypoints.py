@@ -57,10 +57,7 @@ class Waypoint:
 
 def load_waypoints_csv(path: str | Path) -> list[Waypoint]:
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise PathError(f"{p}: cannot read ({e.strerror})") from None
+    text = _read_text(p)
     rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")))
     if not rows:
         raise PathError(f"{p}: empty (expected a header north_m,east_m,down_m[,yaw_deg][,hold_s])")
@@ -121,6 +118,9 @@ def waypoints_from_mission(items: list[MissionItem], home: tuple[float, float, f
     for it in items:
         if it.frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT):
             lat, lon = (it.x / 1e7, it.y / 1e7) if abs(it.x) > 1000 or abs(it.y) > 1000 else (it.x, it.y)
+            if it.command != NAV_LAND and not (abs(lat) <= 90.0 and abs(lon) <= 180.0):   # NaN too: nowhere
+                raise PathError(f"{source}: item #{it.seq}: latitude/longitude {lat!r}, {lon!r} outside "
+                                f"[-90, 90] x [-180, 180] degrees")
             alt = it.z + (alt0 if it.frame in (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT) else 0.0)
             if it.command == NAV_LAND or (lat == 0 and lon == 0):     # "here": no horizontal position given
                 n, e = (out[-1].north_m, out[-1].east_m) if out else (0.0, 0.0)
@@ -147,9 +147,7 @@ def load_plan(path: str | Path) -> list[Waypoint]:
     """A QGroundControl .plan's mission -> waypoints relative to its planned home (= the start)."""
     p = Path(path)
     try:
-        doc = json.loads(p.read_text())
-    except OSError as e:
-        raise PathError(f"{p}: cannot read ({e.strerror})") from None
+        doc = json.loads(_read_text(p))
     except json.JSONDecodeError as e:
         raise PathError(f"{p}: not JSON (line {e.lineno}: {e.msg})") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan" or not isinstance(doc.get("mission"), dict):
@@ -158,6 +156,9 @@ def load_plan(path: str | Path) -> list[Waypoint]:
     home = mission.get("plannedHomePosition")
     if not (isinstance(home, list) and len(home) == 3 and all(isinstance(v, (int, float)) for v in home)):
         raise PathError(f"{p}: mission.plannedHomePosition must be [lat, lon, alt]")
+    if isinstance(home[0], bool) or not (abs(home[0]) <= 90 and abs(home[1]) <= 180 and math.isfinite(home[2])):
+        raise PathError(f"{p}: mission.plannedHomePosition {home!r}: latitude/longitude outside [-90, 90] x "
+                        f"[-180, 180] degrees or altitude not finite")
     items = []
     for k, it in enumerate(mission.get("items", [])):
         if not isinstance(it, dict) or it.get("type") != "SimpleItem":
@@ -166,7 +167,35 @@ def load_plan(path: str | Path) -> list[Waypoint]:
         prm = it.get("params", [])
         if not (isinstance(prm, list) and len(prm) == 7):
             raise PathError(f"{p}: mission item {k + 1}: params must be a list of 7")
-        num = [float("nan") if v is None else float(v) for v in prm]
-        items.append(MissionItem(k, int(it.get("frame", FRAME_GLOBAL_RELATIVE_ALT)), int(it.get("command", -1)),
+        where = f"{p}: mission item {k + 1}"
+        num = [_plan_number(f"{where}: params[{i}]", v) for i, v in enumerate(prm)]
+        items.append(MissionItem(k, _plan_int(f"{where}: frame", it.get("frame", FRAME_GLOBAL_RELATIVE_ALT)),
+                                 _plan_int(f"{where}: command", it.get("command", -1)),
                                  num[0], num[3], num[4], num[5], num[6]))
     return waypoints_from_mission(items, (float(home[0]), float(home[1]), float(home[2])), source=str(p))
+
+
+def _read_text(p: Path) -> str:
+    try:
+        return p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise PathError(f"{p}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise PathError(f"{p}: not a UTF-8 text file (byte {e.start}: {e.reason})") from None
+
+
+def _plan_number(where: str, v) -> float:
+    """A .plan parameter: null (QGC's 'unset') -> NaN, else a JSON number (not a string, list or boolean)."""
+    if v is None:
+        return float("nan")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isinf(v):
+        raise PathError(f"{where} must be a finite number or null, got {v!r}"[:200])
+    return float(v)
+
+
+def _plan_int(where: str, v) -> int:
+    if isinstance(v, float) and v.is_integer():         # 3.0 from a tool that writes every number as a float
+        v = int(v)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise PathError(f"{where} must be an integer, got {v!r}"[:200])
+    return v

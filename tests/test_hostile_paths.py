@@ -1,0 +1,57 @@
+"""Malformed path files (found by trying, session 6): each is a one-line PathError naming the file, the item and
+the value, never a TypeError traceback and never a flight to a point that is not on Earth."""
+import json
+
+import pytest
+
+from quadlink.paths import PathError, load_plan, load_waypoints_csv
+
+
+def _plan(items, home=(47.0, 8.0, 500.0)):
+    return {"fileType": "Plan", "version": 1, "mission": {"plannedHomePosition": list(home), "items": items}}
+
+
+def _wp(params, frame=3, cmd=16):
+    return {"type": "SimpleItem", "command": cmd, "frame": frame, "params": params}
+
+
+OK = [0, 0, 0, None, 47.00001, 8.00001, 5]
+
+
+@pytest.mark.parametrize("doc,needle", [
+    # before: TypeError tracebacks (exit 1) from int()/float() of a list
+    (_plan([_wp(OK, frame=[3])]), "mission item 1: frame must be an integer, got [3]"),
+    (_plan([_wp(OK[:6] + [[5]])]), "mission item 1: params[6] must be a finite number or null, got [5]"),
+    # before: 'could not convert string to float' naming neither file nor item
+    (_plan([_wp(OK[:6] + ["abc"])]), "mission item 1: params[6] must be a finite number or null, got 'abc'"),
+    # before: silently truncated / converted
+    (_plan([_wp(OK, frame=3.7)]), "frame must be an integer, got 3.7"),
+    (_plan([_wp([True] + OK[1:])]), "params[0] must be a finite number or null, got True"),
+    # before: accepted (a 'waypoint' 5,000 km or 1e293 m away; only the geofence after the heartbeat stopped it)
+    (_plan([_wp(OK[:4] + [95.0, 8.0, 5])]), "latitude/longitude 95.0, 8.0 outside"),
+    (_plan([_wp(OK[:4] + [1e300, 8.0, 5])]), "outside [-90, 90] x [-180, 180]"),
+    (_plan([_wp(OK)], home=(float("nan"), 8.0, 500.0)), "plannedHomePosition"),
+    (_plan([_wp(OK)], home=(47.0, 200.0, 500.0)), "plannedHomePosition"),
+])
+def test_bad_plan_is_one_line_naming_the_value(tmp_path, doc, needle):
+    f = tmp_path / "m.plan"
+    f.write_text(json.dumps(doc))
+    with pytest.raises(PathError) as e:
+        load_plan(f)
+    assert needle in str(e.value) and str(f) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_integral_float_frame_and_null_params_still_load(tmp_path):
+    f = tmp_path / "m.plan"
+    f.write_text(json.dumps(_plan([_wp(OK, frame=3.0), _wp([None] * 7, frame=3, cmd=21)])))
+    w = load_plan(f)
+    assert len(w) == 2 and w[1].land
+
+
+@pytest.mark.parametrize("loader,name", [(load_plan, "m.plan"), (load_waypoints_csv, "w.csv")])
+def test_binary_file_names_the_file(tmp_path, loader, name):
+    f = tmp_path / name
+    f.write_bytes(b"\xff\xfe\x00\x81north_m")
+    with pytest.raises(PathError) as e:       # before: "'utf-8' codec can't decode byte 0xff" naming no file
+        loader(f)
+    assert str(f) in str(e.value) and "UTF-8" in str(e.value)
