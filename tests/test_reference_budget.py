@@ -6,7 +6,9 @@
 * The x/y reference's budget keeps the explicit reserve (reserve_tilt_deg, reserve_thrust_m_s2) at every tick, in
   every phase of the vertical plan, for climbs, descents and a horizontal-only step.
 * xy_feedback_delay_s: the x/y feedback compares the vehicle with the lagged reference; it removes the catch-up
-  overshoot of a horizontal step (17.8 % on (0, 8, 0) without it).
+  overshoot of a horizontal step (17.8 % on (0, 8, 0) without it). tilt_z_lead_s: the tilt on the falling vertical
+  thrust of then -- a short move on a long climb (1.3, -1.3, 8.0) 7.8 % -> 1.2 %, and it leaves a vehicle that lags
+  its climb alone (its z settling unchanged).
 * The default gains (robust.toml) on steps the tuning never saw: overshoot <= 2 % (35 % at 0791556).
 * batch == scalar with per-vehicle reserves, delays and descent braking; the fields are validated; all default 0.
 """
@@ -27,7 +29,8 @@ from quadlink.sim.closedloop import simulate
 AF = load_airframe()
 ROBUST = load_gains("robust")
 HEAVY = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 1.3})
-NEW_FIELDS = ("reserve_tilt_deg", "reserve_thrust_m_s2", "xy_feedback_delay_s", "accel_max_z_brake_descent_m_s2")
+NEW_FIELDS = ("reserve_tilt_deg", "reserve_thrust_m_s2", "xy_feedback_delay_s", "accel_max_z_brake_descent_m_s2",
+              "tilt_z_lead_s")
 
 
 def test_new_fields_are_off_by_default_and_validated():
@@ -37,6 +40,7 @@ def test_new_fields_are_off_by_default_and_validated():
     with pytest.raises(ParamError, match="reserve_tilt_deg must be < tilt_max_deg"):
         ROBUST.replace(reserve_tilt_deg=ROBUST.tilt_max_deg)
     for name, bad in (("reserve_thrust_m_s2", -0.5), ("xy_feedback_delay_s", 1.5), ("reserve_tilt_deg", -1.0),
+                      ("tilt_z_lead_s", -0.1),
                       ("accel_max_z_brake_descent_m_s2", float("nan"))):
         with pytest.raises(ParamError, match=name):
             ROBUST.replace(**{name: bad})
@@ -143,6 +147,26 @@ def test_feedback_on_the_lagged_reference_removes_the_catch_up_overshoot():
     assert over[0.0] > 5.0 and over[2.0 / wn] < 1.0, over
 
 
+def test_tilt_lead_on_a_short_move_with_a_long_climb():
+    """The climb starts to brake: the vertical specific force falls from ~18 to ~5 m/s^2 within the jerk filter while
+    the tilt the same horizontal braking needs rises from ~9 to ~31 deg behind the command filter."""
+    over = {}
+    for lead in (0.0, ROBUST.tilt_z_lead_s or 0.126):
+        res = simulate(AF, ROBUST.replace(tilt_z_lead_s=lead), (1.3, -1.3, 8.0), 6.0)
+        over[lead] = 100.0 * (res.col("x").max() - 1.3) / 1.3
+    assert over[0.0] > 4.0 and max(over.values()) == over[0.0] and min(over.values()) < 2.0, over
+
+
+def test_tilt_lead_leaves_a_vehicle_that_lags_its_climb_alone():
+    """Heavy vehicles short of thrust lag their climb (s8 < 0): a larger tilt then would take thrust from z."""
+    m, w = np.array([1.3, 1.2]), np.array([0.93, 0.9])
+    plant = Stacked.broadcast(AF, 2, mass_kg=AF.mass_kg * m, omega_max_rad_s=AF.omega_max_rad_s * w,
+                              motor_tau_s=np.full(2, 0.015))
+    z = {lead: simulate_batch(plant, ROBUST.replace(tilt_z_lead_s=lead), duration_s=8.0, model=AF).settling_s["z"]
+         for lead in (0.0, 0.126)}
+    assert np.all(np.abs(z[0.126] - z[0.0]) < 0.03), z
+
+
 def _unseen(n, seed):
     return [tuple(float(round(c, 1)) for c in t) for t in np.random.default_rng(seed).uniform(-10, 10, (n, 3))]
 
@@ -175,10 +199,10 @@ def test_delay_line_per_vehicle_reads_its_own_delay():
 @pytest.mark.slow            # > ~2 s of CPU (2.5-2.8 s alone): make test, not make check
 def test_batch_equals_scalar_with_per_vehicle_reserves_and_delays():
     gs = [ROBUST.replace(reserve_tilt_deg=0.0, reserve_thrust_m_s2=0.0, xy_feedback_delay_s=0.0,
-                         accel_max_z_brake_descent_m_s2=0.0),
+                         accel_max_z_brake_descent_m_s2=0.0, tilt_z_lead_s=0.1),
           ROBUST.replace(reserve_tilt_deg=6.0, reserve_thrust_m_s2=1.0, xy_feedback_delay_s=0.1,
                          accel_max_z_brake_descent_m_s2=4.0),
-          ROBUST.replace(reserve_tilt_deg=2.0, xy_feedback_delay_s=0.2)]
+          ROBUST.replace(reserve_tilt_deg=2.0, xy_feedback_delay_s=0.2, tilt_z_lead_s=0.0, jerk_filter_s=0.2)]
     assert_batch_equals_scalar([AF, HEAVY, AF], gs, (4.0, -2.0, -6.0), 4.0, what="descent: ")
     assert_batch_equals_scalar([HEAVY, AF, AF], gs, (-3.0, 5.0, 6.0), 4.0, what="climb: ")
 

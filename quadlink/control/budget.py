@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from quadlink.control.reference import two_stage_braking
+from quadlink.control.reference import DelayLine, two_stage_braking
 from quadlink.core.ops import SCALAR
 
 
@@ -33,6 +33,20 @@ def stop_time(e, v, a_brake, ops=SCALAR):
     away = e * v < 0.0
     d = ops.where(away, ae + av * av / a_brake, ops.maximum(ae - av * av / (2.0 * a_brake), 0.0))
     return av / a_brake + d / ops.maximum(av, 0.5)
+
+
+def setup(ctl, g, rate_hz: float) -> None:
+    """The session-6 reference fields on a controller (after its shapers exist): the envelope's tilt and thrust
+    reserves, the x/y feedback's delay lines (None = off), the tilt lead factor (None = off), and, for observer laws
+    (their vertical limit follows kappa_hat), the descent's held braking deceleration (reference.StepShaper)."""
+    ops = ctl.ops
+    ctl.tan_ref = reference_tilt(g, ops, ops is SCALAR)
+    ctl.reserve_thrust = g.reserve_thrust_m_s2
+    d = g.xy_feedback_delay_s
+    ctl.delay_xy = None if isinstance(d, float) and d == 0.0 else (DelayLine(d * rate_hz), DelayLine(d * rate_hz))
+    ctl.tilt_lead = tilt_lead_factor(g)
+    if ctl.observe:
+        ctl.shape_z.hold_brake_up()
 
 
 def reference_tilt(g, ops, scalar: bool):
@@ -133,3 +147,30 @@ def brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, coupled=False, state=No
     plan = ops.minimum(two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops), a_max)
     return ops.where(coupled, plan, ops.where(shz.a * ez > 0.0, a_brake, plan))   # coupled: per vehicle
 
+
+
+# the tilt's vertical lead acts only while the vehicle keeps up with its vertical reference (s8 above this): a vehicle
+# behind its climb needs the thrust now, and a larger tilt would take it from z (measured: heavy vehicles' z settling
+# 3.48 -> 3.83 s without the gate, unchanged with it)
+TILT_LEAD_S8_GATE_M_S = 0.1
+
+
+def tilt_lead_factor(g):
+    """tilt_z_lead_s / (T/2), T = jerk_filter_s: the un-smoothed vertical acceleration of the shaper leads the
+    smoothed one by T/2, extrapolated to the tilt's lead; None when off (or no smoothing to lead with)."""
+    lead, t = g.tilt_z_lead_s, g.jerk_filter_s
+    if isinstance(lead, float) and lead == 0.0:
+        return None
+    if isinstance(t, float):
+        return lead / (0.5 * t) if t > 0.0 else None
+    import numpy as np
+    return np.where(np.asarray(t) > 0.0, lead / np.maximum(0.5 * np.asarray(t), 1e-9), 0.0)
+
+
+def tilt_lead(ctl, azr, s8):
+    """The vertical acceleration the thrust direction is computed with (controller.update_position adds this tick's
+    z feedback): the reference's acceleration tilt_z_lead_s ahead while it falls (a climb that starts to brake, a
+    descent that starts), this tick's while it rises or while the vehicle lags its vertical reference."""
+    ops = ctl.ops
+    fall = ops.minimum(ctl.shape_z.a - azr, 0.0)
+    return azr + ctl.tilt_lead * fall * ops.where(s8 > -TILT_LEAD_S8_GATE_M_S, 1.0, 0.0)

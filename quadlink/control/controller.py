@@ -31,7 +31,7 @@ from quadlink.control import budget as budgets, laws, smc
 from quadlink.control.budget import stop_time  # noqa: F401  (re-exported: tests, docs)
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.protocol import OUTPUT_STAGES, Reference, ThrustAttitude, ThrustRates, wrench
-from quadlink.control.reference import CommandFilter, DelayLine, PlanarShaper, StepShaper
+from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper
 from quadlink.core.state import StateBatch, VehicleState
 
 # What the references may take of the envelope and what the feedback keeps: quadlink/control/budget.py.
@@ -89,11 +89,7 @@ class SMCController:
         self.shape_z = StepShaper(g.speed_max_z_m_s, az_up, self.dt, ops, shaped, g.jerk_filter_s, az_dn,
                                   g.shaper_gain_z_1_s, bd)
         self.accel_z_up, self.accel_z_down = az_up, az_dn
-        d = g.xy_feedback_delay_s       # the x/y feedback's lagged reference (r, v); None = off
-        self.delay_xy = None if isinstance(d, float) and d == 0.0 else tuple(
-DelayLine(d * rate_hz) for _ in "xy")
-        if self.observe:        # a_max changes with kappa_hat: braking a descent keeps the deceleration it planned on
-            self.shape_z.hold_brake_up()
+        budgets.setup(self, g, rate_hz)     # reserves, x/y feedback delay, tilt lead, the descent's held braking
         self.ceiling = 1.0                   # attitude-priority share of the thrust ceiling (update_position)
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
         self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
@@ -101,9 +97,6 @@ DelayLine(d * rate_hz) for _ in "xy")
         self.filt_psi = CommandFilter(wn, zeta, self.dt, wrap=True, ops=ops)
         self.tan_tilt = math.tan(math.radians(g.tilt_max_deg)) if ops is SCALAR else ops.tan(
             g.tilt_max_deg * (math.pi / 180.0))
-        # the feedback's reserve in the reference envelope (budget.py): a tilt angle and a thrust-circle radius
-        self.tan_ref = budgets.reference_tilt(g, ops, ops is SCALAR)
-        self.reserve_thrust = g.reserve_thrust_m_s2
         # max specific thrust the controller may ask for [m/s^2]: the model's, times the thrust ceiling
         self.f_max = self.airframe_thrust_max() / self.c.mass_kg
         if not (isinstance(g.thrust_ceiling_fraction, float) and g.thrust_ceiling_fraction == 1.0):
@@ -222,6 +215,8 @@ DelayLine(d * rate_hz) for _ in "xy")
             az = ops.minimum(az, fz_top - gz)
         fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
         lead = getattr(shz, "lead_accel_m_s2", None) if trk is None else None  # offboard: z ref. delayed by the
+        if lead is None and trk is None and self.tilt_lead is not None:        # the tilt on the falling thrust ahead
+            lead = budgets.tilt_lead(self, azr, s8)
         if lead is not None:                                      # inner-loop lag (offboard/inner.py): the
             fz = ops.clip(gz + az + (lead - azr), 0.1 * gz, f_max)  # tilt meets the thrust of then
         cpsi, spsi = ops.cos(psi), ops.sin(psi)

@@ -182,6 +182,12 @@ class Gains:
     # (it drove the catch-up overshoot of short steps); 0 = off (the errors against this tick's reference)
     xy_feedback_delay_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
                                        f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
+    # the tilt's vertical lead [s] (quadlink/control/budget.py): the thrust direction is computed with the vertical
+    # reference's acceleration this far ahead while it falls (a climb that starts to brake), so the lagging tilt meets
+    # the thrust of then (~ the x/y feedback delay); needs jerk_filter_s > 0 (its un-smoothed acceleration leads by half
+    # the window); inactive while the vehicle lags its vertical reference; 0 = off
+    tilt_z_lead_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
+                                 f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
