@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -72,16 +73,19 @@ def main(argv=None) -> int:
     out = Path(a.out) if a.out else fm.tmpdir()
     print(f"{len(cases)} cases -> {out}", file=sys.stderr)
 
+    loads = {}                  # the 1-min load average when each case ended (real-time figures depend on it)
+
     def progress(o):
-        print(f"  {'ok ' if o.ok else 'NO '} {o.case.name} ({o.wall_s:.0f} s) {'; '.join(o.failures)[:120]}",
-              file=sys.stderr, flush=True)
+        loads[o.case.name] = os.getloadavg()[0]
+        print(f"  {'ok ' if o.ok else 'NO '} {o.case.name} ({o.wall_s:.0f} s, load {loads[o.case.name]:.1f}) "
+              f"{'; '.join(o.failures)[:120]}", file=sys.stderr, flush=True)
 
     results = fm.run_all(cases, out, jobs=a.jobs, progress=progress)
     rows = []
     for o in results:
         o.failures = []
         fm.judge(o, max_settling_ratio=a.max_settling_ratio)
-        rows.append(fm.row(o))
+        rows.append(dict(fm.row(o), load_1min=loads.get(o.case.name)))
     print(table(rows))
     n_ok = sum(r["ok"] for r in rows)
     print(f"\n{n_ok} of {len(rows)} cases pass")

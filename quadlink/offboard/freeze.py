@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import math
 
+from quadlink.offboard.braking import Braking, as_braking, z_rest_after_s
+
 RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() puts the plan's braking in front)
 RESUME_DETECT_S = 0.05      # a freeze is over a little after the autopilot's last setpoint was held hold_s
 RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
@@ -35,36 +37,35 @@ A_FLOOR_M_S2 = 0.3           # the shapers' acceleration limits never go below t
 V_FLOOR_M_S = 0.3            # ... nor their speed limits
 
 
-def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s2: float, margin_m: float):
-    """Largest acceleration toward the target that can be held for hold_s (module docstring), m/s^2."""
-    # with u = v + a T:  u^2/(2b) + u (T/2 + L) + v T/2 - (d + margin) <= 0
-    A, B, C = 0.5 / brake_m_s2, 0.5 * hold_s + lag_s, 0.5 * v_m_s * hold_s - (d_m + margin_m)
-    disc = B * B - 4.0 * A * C
-    if disc < 0.0:
-        return -math.inf
-    u = (-B + math.sqrt(disc)) / (2.0 * A)
+def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float):
+    """Largest acceleration toward the target that can be held for hold_s (module docstring), m/s^2. brake_m_s2:
+    a constant deceleration or a braking.Braking (two stages)."""
+    # with u = v + a T:  D(u) + u (T/2 + L) + v T/2 - (d + margin) <= 0   (D(u) = u^2/(2b) for a constant b)
+    u = as_braking(brake_m_s2).largest_speed(0.5 * v_m_s * hold_s, 0.5 * hold_s + lag_s, d_m + margin_m)
     return (u - v_m_s) / hold_s
 
 
 def held_rate_stop_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: float, lag_s: float,
-                     brake_m_s2: float) -> float:
+                     brake_m_s2) -> float:
     """Distance [m] a held tilt rate carries the vehicle toward the target before it stops: for hold_s the
     acceleration ramps from a0 by jerk (g x the rate), then over the reaction lag_s the tilt turns to braking (the
     acceleration ramps linearly from the end-of-hold value a1 to -brake: a tilt reached in the freeze still
-    accelerates while the autopilot turns it back), then it brakes at brake."""
-    T, L, b = hold_s, lag_s, brake_m_s2
+    accelerates while the autopilot turns it back), then it brakes at brake (a constant or a braking.Braking: the
+    turn-back ramps to its first stage)."""
+    brk = as_braking(brake_m_s2)
+    T, L, b = hold_s, lag_s, brk.a1
     x1 = v_m_s * T + 0.5 * a0_m_s2 * T * T + jerk_m_s3 * T ** 3 / 6.0
     v1 = v_m_s + a0_m_s2 * T + 0.5 * jerk_m_s3 * T * T
     a1 = a0_m_s2 + jerk_m_s3 * T
     x2 = v1 * L + L * L * (a1 / 3.0 - b / 6.0)
     v2 = v1 + 0.5 * (a1 - b) * L
-    return x1 + x2 + (v2 * v2 / (2.0 * b) if v2 > 0.0 else 0.0)
+    return x1 + x2 + brk.distance(v2)
 
 
-def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2: float, margin_m: float) -> float:
-    """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + v^2/(2b) <= d + margin."""
-    tl = hold_s + lag_s
-    return brake_m_s2 * (-tl + math.sqrt(tl * tl + 2.0 * (max(d_m, 0.0) + margin_m) / brake_m_s2))
+def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float) -> float:
+    """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + D(v) <= d + margin
+    (D(v) = v^2/(2b) for a constant b; brake_m_s2 may be a braking.Braking)."""
+    return as_braking(brake_m_s2).largest_speed(0.0, hold_s + lag_s, max(d_m, 0.0) + margin_m)
 
 
 class FreezeGovernor:
@@ -97,6 +98,9 @@ class FreezeGovernor:
         self.n_recover_ticks = 0
         self.n_rate_limited = 0                         # rates output: ticks whose toward-target rate was cut
         self.n_cmd_limited = 0                          # ticks whose sent acceleration toward the target was cut
+        self._z_rest_s = math.inf                       # apply(): when z is at rest at the latest after a freeze now
+        self._z_after = (1.0, 0.0)                      # apply(): (sign, speed toward the z target after the hold)
+        self._az_sent = 0.0                             # clamp_command(): vertical acceleration of the last setpoint
 
     # ------------------------------------------------------------------ per tick
     def apply(self, ctl) -> None:
@@ -127,16 +131,24 @@ class FreezeGovernor:
             sz.a_max, sz.a_neg = brake, toward
         if self.accel_z_up0 is not None and getattr(ctl, "observe", False):
             ctl.accel_z_up = sz.a_max                   # the observer law re-caps shape_z.a_max with this
+        # when the vertical reference is at rest at the latest if quadlink froze now (the x/y stop's first stage)
+        smooth = getattr(sz, "smooth", None)
+        delay = getattr(sz, "lag_s", 0.0) + (0.5 * smooth.n * sz.dt if smooth is not None else 0.0)
+        # what a freeze now holds: the vertical acceleration last sent (clamp_command), at most the limit
+        a_hold = min(s * self._az_sent, toward)
+        self._z_rest_s = z_rest_after_s(abs(d), v_t, a_hold, self.T, brake, delay)
+        self._z_after = (s, v_t + a_hold * self.T)     # speed toward the z target after a hold now
         # --- x/y as a vector: the planar shaper has one norm limit for accelerating and braking, so the hold
         # limit applies only while it is not braking on its own curve; a speed above what may be held at a = 0
         # is taken away through v_max
         ex, ey = tx - sxy.rx, ty - sxy.ry
         dist = math.hypot(ex, ey)
         a0 = self.xy0
-        b = self.xy_brake(ctl)
+        brk = self.xy_braking(ctl)                     # the stop after a freeze now
+        b = self.xy_brake(ctl)                          # what the reference's own braking curve counts on
         if dist > 1e-6:
             v_t = (sxy.vx * ex + sxy.vy * ey) / dist
-            a = accel_limit(dist, v_t, self.T, self.lag_xy_s, b, self.margin_m)
+            a = accel_limit(dist, v_t, self.T, self.lag_xy_s, brk, self.margin_m)
             lin = b / (sxy.k * sxy.k)
             curve = sxy.k * dist if dist <= lin else math.sqrt(2.0 * b * (dist - 0.5 * lin))
             braking = v_t >= curve
@@ -147,7 +159,7 @@ class FreezeGovernor:
                 limited |= a < a0
             # a horizontal speed that may not be held is taken away through v_max (the planar shaper has no
             # negative limit to brake with)
-            sxy.v_max = min(self.vxy0, max(speed_limit(dist, self.T, self.lag_xy_s, b, self.margin_m),
+            sxy.v_max = min(self.vxy0, max(speed_limit(dist, self.T, self.lag_xy_s, brk, self.margin_m),
                                            V_FLOOR_M_S))
         else:
             sxy.a_max, sxy.v_max = a0, self.vxy0
@@ -163,9 +175,9 @@ class FreezeGovernor:
                 self.recovering = False
 
     def xy_brake(self, ctl) -> float:
-        """The horizontal deceleration a recovery can count on [m/s^2]: what the reference's braking curve counts
-        on (controller.update_position: the worst-case tilt room while z still moves -- braking a climb leaves
-        little thrust to tilt -- else the envelope at hover), boosted while recovering."""
+        """The horizontal deceleration the reference's braking curve counts on [m/s^2] (controller.update_position:
+        the worst-case tilt room while z still moves -- braking a climb leaves little thrust to tilt -- else the
+        envelope at hover), boosted while recovering."""
         a0 = self.xy0
         if hasattr(ctl, "_envelope_float"):
             sz, tz = ctl.shape_z, ctl.target[2]
@@ -175,6 +187,43 @@ class FreezeGovernor:
         else:
             b = a0
         return min(b * self.boost, self.xy_phys) if self.recovering else b
+
+    def xy_braking(self, ctl) -> Braking:
+        """The horizontal stop after a freeze now (braking.py): while z still moves, the tilt room at the lowest
+        vertical force z can still ask for until it is at rest (the last apply(): the hold at the z limit, then the
+        reference's braking), the room at hover afterwards. A climb brakes at most at accel_z_down, and at most at
+        k v_z (the z shaper's final linear region) from the speed it has after the hold: at 0.05 m/s, 5 mm below
+        the target, it asks for no braking force, and the room is the hover one. Before, xy_brake's worst case
+        (a climb braked at accel_z_down: 2.08 against 4.81 m/s^2 with fly's default gains) was counted for the
+        whole stop as long as z moved at all: on NED (2, 5, -8) the x/y speed cap and acceleration limit held x/y
+        to 1.64-1.75 x offline (docs/flying-real-vehicles.md 11.7). The attitude output only (the rates output:
+        xy_brake's constant, below). Boosted while recovering."""
+        a0 = self.xy0
+        if getattr(ctl, "output", "attitude") != "attitude" or not hasattr(ctl, "_envelope_float"):
+            # the rates output keeps the constant worst case: a faster approach starts its braking at larger
+            # tilt rates, and a braking rate held through a freeze is bounded only by tilt_safe -- a 0.6 s freeze
+            # mid-way through ArduPilot's rates 10 m step tilted it 50 deg back, 1.46 m behind the path (was 0.15;
+            # docs/flying-real-vehicles.md 11.7)
+            return Braking(self.xy_brake(ctl))
+        sz, tz = ctl.shape_z, ctl.target[2]
+        g = ctl.c.gravity_m_s2
+        env = ctl._envelope_float
+        hover = max(min(a0, env(g)), 0.1)
+        if abs(sz.v) > 1e-3 or abs(tz - sz.r) > 1e-3:
+            worst = max(min(a0, ctl.budget_worst), 0.1)     # update_position's floor (robust.toml: 0)
+            s, v_after = self._z_after
+            down = getattr(ctl, "accel_z_down", None)
+            if s > 0 and down is not None:       # a climb: its braking asks for at most min(down, k v) downward
+                dec = min(down, sz.k * max(v_after, 0.0))
+                up = self.accel_z_up0 if self.accel_z_up0 is not None else sz.a_max
+                a1 = max(min(a0, env(g - dec), env(g + up)), worst)
+            else:                                # a descent: its acceleration downward, the worst case stays
+                a1 = worst
+            # the x/y stop starts hold + reaction after now; the first stage lasts until z is at rest
+            brk = Braking(a1, max(self._z_rest_s - self.T - self.lag_xy_s, 0.0), max(hover, a1))
+        else:
+            brk = Braking(hover)
+        return brk.scaled(self.boost, self.xy_phys) if self.recovering else brk
 
     def recover(self, ctl, state) -> None:
         """The controller was just restarted at the measured `state` after a stall (its shapers reset there):
@@ -227,11 +276,12 @@ class FreezeGovernor:
                 cps, sps = math.cos(st[4]), math.sin(st[4])
                 ux, uy = (cps * ex + sps * ey) / dist, (-sps * ex + cps * ey) / dist
                 v_t = (st[9] * ex + st[11] * ey) / dist
-                lim = max(accel_limit(dist, v_t, self.T, self.lag_xy_s, self.xy_brake(ctl), self.margin_m), 0.0)
+                lim = max(accel_limit(dist, v_t, self.T, self.lag_xy_s, self.xy_braking(ctl), self.margin_m), 0.0)
                 a_t = axb * ux + ayb * uy
                 if a_t > lim:
                     axb, ayb = axb - (a_t - lim) * ux, ayb - (a_t - lim) * uy
                     changed = True
+        self._az_sent = fz - g                           # the vertical acceleration a freeze now would hold
         if not changed:
             return phi, theta, u1
         self.n_cmd_limited += 1
@@ -241,7 +291,7 @@ class FreezeGovernor:
         fn = math.sqrt(axb * axb + ayb * ayb + fz * fz)
         return math.asin(max(-1.0, min(1.0, -ayb / fn))), math.atan2(axb, fz), m * fn
 
-    def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2: float):
+    def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
         """(p, q) with the part that turns the thrust *toward the target* limited: held for the freeze, a roll or
         pitch rate ramps the horizontal acceleration by g sec^2(tilt) x rate per second. w (the toward-target tilt
         rate) is cut to the largest one whose stop (held_rate_stop_m: the ramp through the hold, the tilt turned

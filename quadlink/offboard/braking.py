@@ -1,0 +1,102 @@
+"""The horizontal stop the freeze guard counts on (offboard/freeze.py): little tilt room until the vertical
+reference is at rest, the hover room afterwards.
+
+While z still moves, the x/y reference's braking curve counts on the worst-case tilt room (controller.py
+`budget_worst`: braking a climb leaves little thrust to tilt with), and the freeze guard counted on that same
+room for the *whole* of a stop after a freeze. But the vertical reference brakes for a bounded time: once it is
+at rest the vertical force is the weight again and the tilt room is the hover one (twice as much with fly's
+default gains: 2.08 against 4.81 m/s^2). On a long climb or descent with a horizontal move (NED (2, 5, -8)) z
+moves for nearly the whole step, so the guard capped the x/y speed as if the whole stop had the worst room, and
+x/y settled 1.64-1.75 x offline where the steps with a short z settle 1.4-1.5 x (docs/flying-real-vehicles.md 11.7).
+
+`Braking(a1, t1, a2)` is that two-stage stop: deceleration a1 for the first t1 seconds of braking, a2 >= a1
+afterwards (reference.two_stage_braking's profile). A constant b is Braking(b, 0, b). `z_rest_after_s` is t1's
+clock: when the vertical reference is at rest at the latest if quadlink froze now (the hold at the z guard's
+acceleration limit, then the reference's braking, plus the delays between the raw shaper and the vehicle).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Braking:
+    """A stop at a1 [m/s^2] for the first t1 [s] of braking and a2 [m/s^2] afterwards (a2 >= a1 > 0)."""
+    a1: float
+    t1: float = 0.0
+    a2: float | None = None
+
+    def __post_init__(self):
+        a2 = self.a1 if self.a2 is None else self.a2
+        if not (self.a1 > 0 and math.isfinite(self.a1) and a2 >= self.a1 and math.isfinite(a2)):
+            raise ValueError(f"braking needs 0 < a1 <= a2 (finite), got a1={self.a1!r}, a2={self.a2!r}")
+        if not (self.t1 >= 0 and math.isfinite(self.t1)):
+            raise ValueError(f"t1 must be a finite number >= 0, got {self.t1!r}")
+        object.__setattr__(self, "a2", float(a2))
+
+    @property
+    def switch_m_s(self) -> float:
+        """The speed at which a stop is still in its first stage when it ends (a1 t1)."""
+        return self.a1 * self.t1
+
+    def distance(self, v: float) -> float:
+        """Stopping distance [m] from speed v >= 0 [m/s] (v <= 0: 0)."""
+        if v <= 0.0:
+            return 0.0
+        a1, t1, a2 = self.a1, self.t1, self.a2
+        s = a1 * t1
+        if v <= s:
+            return v * v / (2.0 * a1)
+        return v * t1 - 0.5 * a1 * t1 * t1 + (v - s) * (v - s) / (2.0 * a2)
+
+    def scaled(self, factor: float, cap: float) -> "Braking":
+        """Both decelerations times factor, each at most cap (a recovery's boosted braking)."""
+        a1 = min(self.a1 * factor, cap)
+        return Braking(a1, self.t1, max(min(self.a2 * factor, cap), a1))
+
+    def largest_speed(self, c0: float, c1: float, room: float) -> float:
+        """Largest u with c0 + c1 u + D(u) <= room, D the stopping distance (c1 >= 0); -inf if none. D is
+        continued below 0 by u^2 / (2 a1) (the constant-deceleration closed form it generalizes), so that with
+        t1 = 0 and a1 = a2 this is exactly the constant-b root."""
+        a1, t1, a2 = self.a1, self.t1, self.a2
+        s = a1 * t1
+        if s > 0.0 and c0 + c1 * s + self.distance(s) <= room:
+            # second stage: u t1 - a1 t1^2/2 + (u - s)^2/(2 a2) + c1 u + c0 - room = 0
+            A, B, C = 0.5 / a2, c1 + t1 - s / a2, c0 - room + s * s / (2.0 * a2) - 0.5 * a1 * t1 * t1
+        elif s > 0.0:
+            A, B, C = 0.5 / a1, c1, c0 - room                 # first stage (u < s)
+        else:                                                 # t1 = 0: a2 for u > 0, a1 below
+            A, B, C = 0.5 / a2, c1, c0 - room
+            if c0 > room:
+                A = 0.5 / a1
+        disc = B * B - 4.0 * A * C
+        if disc < 0.0:
+            return -math.inf
+        return (-B + math.sqrt(disc)) / (2.0 * A)
+
+
+def as_braking(b) -> Braking:
+    """A Braking, or a constant deceleration [m/s^2] as one."""
+    return b if isinstance(b, Braking) else Braking(float(b))
+
+
+def stop_time_s(d_m: float, v_m_s: float, a_m_s2: float) -> float:
+    """Time [s] for a reference d_m ahead at speed v_m_s toward it to be at rest there, braking at a_m_s2: the
+    braking time plus the rest of the distance at max(v, 0.5 m/s) (controller.stop_time's pace); moving away
+    adds the way back."""
+    ad, av = abs(d_m), abs(v_m_s)
+    rest = ad + av * av / a_m_s2 if d_m * v_m_s < 0.0 else max(ad - av * av / (2.0 * a_m_s2), 0.0)
+    return av / a_m_s2 + rest / max(av, 0.5)
+
+
+def z_rest_after_s(d_m: float, v_m_s: float, a_hold_m_s2: float, hold_s: float, brake_m_s2: float,
+                   delay_s: float) -> float:
+    """When [s from now] the vertical reference is at rest at the latest if quadlink froze now: the vehicle holds
+    the acceleration a_hold toward the target (the z guard's limit, >= 0 counted) for hold_s, then the restarted
+    reference brakes at brake_m_s2 from there; delay_s is how far the flown reference lags the raw shaper (the
+    smoothing's half window, the inner-loop z delay). d_m, v_m_s: distance to the target and speed toward it."""
+    a = max(a_hold_m_s2, 0.0)
+    v1 = v_m_s + a * hold_s
+    d1 = d_m - (v_m_s * hold_s + 0.5 * a * hold_s * hold_s)
+    return hold_s + stop_time_s(d1, v1, brake_m_s2) + delay_s
