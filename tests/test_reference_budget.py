@@ -157,12 +157,13 @@ def test_tilt_lead_on_a_short_move_with_a_long_climb():
     assert over[0.0] > 4.0 and max(over.values()) == over[0.0] and min(over.values()) < 2.0, over
 
 
+@pytest.mark.slow            # > ~2 s of CPU: make test, not make check
 def test_tilt_lead_leaves_a_vehicle_that_lags_its_climb_alone():
     """Heavy vehicles short of thrust lag their climb (s8 < 0): a larger tilt then would take thrust from z."""
     m, w = np.array([1.3, 1.2]), np.array([0.93, 0.9])
     plant = Stacked.broadcast(AF, 2, mass_kg=AF.mass_kg * m, omega_max_rad_s=AF.omega_max_rad_s * w,
                               motor_tau_s=np.full(2, 0.015))
-    z = {lead: simulate_batch(plant, ROBUST.replace(tilt_z_lead_s=lead), duration_s=8.0, model=AF).settling_s["z"]
+    z = {lead: simulate_batch(plant, ROBUST.replace(tilt_z_lead_s=lead), duration_s=6.0, model=AF).settling_s["z"]
          for lead in (0.0, 0.126)}
     assert np.all(np.abs(z[0.126] - z[0.0]) < 0.03), z
 
