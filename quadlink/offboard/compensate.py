@@ -148,6 +148,9 @@ def configure(f, t_max_N: float) -> None:
         rate, acc, _ = yaw.limits(f.airframe, values)
         lead = resp.tau_yaw_s if cfg.output == "attitude" else 0.0     # the autopilot's own heading lag
         f.ctl.filt_psi = yaw.YawShaper(rate, acc, f.ctl.dt, lead_s=min(lead, 1.0))
+        if cfg.output == "rates" and f.rate_inv is None and cfg.inner_model != "off" and \
+                resp.kind in yaw.INTEGRATING_RATE_MODELS:     # its yaw target integrates the rates sent (yaw.py)
+            f.ctl.filt_psi.target = yaw.target_for(values)
         f.yaw_limits = (rate, acc)
     f.say(f"inner loop: {resp.kind}, attitude response {resp.tau_att_s * 1e3:.0f} ms, rate {resp.tau_rate_s * 1e3:.0f}"
           f" ms (parameters: {', '.join(k for k, s in resp.sources.items() if s == 'vehicle') or 'none, defaults'});"

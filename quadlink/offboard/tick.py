@@ -11,7 +11,7 @@ from quadlink.control.protocol import BodyWrench, Reference
 from quadlink.core.mixer import mix
 from quadlink.core.model import PSI, Z
 from quadlink.core.state import VehicleState
-from quadlink.offboard.yaw import follow_heading, hold_heading
+from quadlink.offboard.yaw import follow_heading, hold_heading, record_sent, target_offset
 
 
 def tilt_for_heading(phi: float, theta: float, dpsi: float):
@@ -140,13 +140,16 @@ class ControlTick:
                     else:
                         self.liftoff_z = None
                 sb = st
+                # ArduPilot integrates the yaw rate into its heading target and holds that: steer the target
+                # (estimated, yaw.HeadingTarget), not the measured heading (dy = measured - target; 0 for PX4)
+                dy = ky * target_offset(ctl, t_eff, st[PSI])
                 if gt is None:
                     pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
                           rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
-                          rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
+                          rc[2] + (ky - g.alpha_yaw_1_s) * e[2] + dy)
                 else:
                     pc = (rc[0] + ka * (ar[0] - gt[0]), rc[1] + ka * (ar[1] - gt[1]),
-                          rc[2] + (ky - g.alpha_yaw_1_s) * e[2])
+                          rc[2] + (ky - g.alpha_yaw_1_s) * e[2] + dy)
                     sb = list(st)
                     sb[0], sb[2] = gt
                 if self.freeze is not None:                  # a held rate must not carry it off or tip it
@@ -155,6 +158,7 @@ class ControlTick:
                     pc = fz.rate_bound(pq[0], pq[1], sb[0], sb[2]) + (pc[2],)
                 if gt is not None:
                     self.ground_tilt = (gt[0] + pc[0] * self.dt, gt[1] + pc[1] * self.dt)
+                record_sent(ctl, pc, st[0], st[2])
                 msg = enc.rates(t_ms, pc[0], pc[1], pc[2], u1_wire)
                 sp = pc
             if tm is not None:
