@@ -27,6 +27,33 @@ acceleration are exact feed-forward; a command that itself moves (a path's headi
 
 The vehicle's heading follows the shaped reference, so the heading in which the position loop tilts (the
 measured one) and the heading the autopilot builds its thrust direction from (the one sent) stay close.
+
+Rates output to an autopilot that integrates them (ArduPilot). ArduPilot's rate input is an attitude-holding loop:
+AC_AttitudeControl::input_rate_bf_roll_pitch_yaw slews the body rates it is sent at ATC_ACCEL_x_MAX (with
+ATC_RATE_FF_ENAB), rotates its attitude target by them every loop and flies to that target with its own angle
+loop. quadlink's yaw term, the shaped rate plus k_yaw x (shaped - *measured* heading), then closes a second
+integrating loop around it: whenever the vehicle's yaw lags (its torque comes out of the collective at the top,
+AP_MotorsMatrix), the autopilot's target runs ahead *and* quadlink asks for more rate, and the heading swings
+through the reference. Measured on a vehicle with little thrust headroom (0.85 kg on the OS4's rotors:
+MOT_THST_HOVER 0.62, 20 ms motors, drag 0.1 N s/m; lockstep, --output rates) in a climb at full thrust, NED
+(10, -10, -10)@90: the yaw rate swings +-0.5 rad/s around the shaped one (r 2.2 rad/s against 1.4 sent, then
+0.25 against 0.9), the heading crosses the reference four times; even without a turn the P loop on the
+disturbed heading (2 deg) keeps the yaw torque busy in the saturated mixer. So for such an autopilot (profile
+inner_response_model in INTEGRATING_RATE_MODELS; compensate.configure installs it as YawShaper.target) the yaw
+term steers `HeadingTarget`, quadlink's copy of the autopilot's heading target: the body rates it sent, turned
+into the heading rate of a tilted target ((q sin phi + r cos phi) / cos theta), slewed at ATC_ACCEL_Y_MAX and
+integrated over vehicle time; pulled toward the measured heading with TARGET_TC_S (what the copy cannot know:
+the autopilot's own corrections, a lost setpoint) and never more than TARGET_ERR_MAX_RAD from it (ArduPilot 4.5
+clamps its heading error to AC_ATTITUDE_YAW_MAX_ERROR_ANGLE, 45 deg, at its default gains). The sent yaw rate
+becomes the shaped rate plus k_yaw x (shaped - target): the autopilot's own loop alone closes on the measured
+heading, as it does for the attitude output. PX4's offboard body rates go to its rate controller (no target is
+integrated): the measured heading stays the feedback there. Heavy vehicle, ArduPilot rates, z settling / the
+nominal OS4's offline, before -> after: (10,-10,-10)@90 2.11 -> 1.85, @60 1.80 -> 1.76, (8,-8,-10)@90 1.98 ->
+1.82, (-10,10,-10)@120 2.00 -> 1.83, (10,-10,-10) without a turn 1.74 -> 1.53; x/y within +0.12 / -0.19; heading
+overshoot up to 3.4 deg (ArduPilot's own yaw loop on the OS4's weak yaw authority: ATC_RAT_YAW_P 0.18 gives a rate
+loop of ~2 /s under ATC_ANG_YAW_P 4.5), 0-2 deg before. What this does not cure: a turn faster than the vehicle's
+yaw can follow (a larger Izz than quadlink's airframe: the limits above come from quadlink's airframe, not the
+vehicle) winds up the autopilot's own angle loop on its own, with either output.
 """
 from __future__ import annotations
 
@@ -39,6 +66,12 @@ RATE_MAX_RAD_S = math.radians(120.0)
 ACCEL_MIN_RAD_S2 = math.radians(30.0)
 K_LINEAR_1_S = 10.0             # the approach's time constant near the target: 1 / K_LINEAR_1_S
 PARAM_NAMES = {"px4": ("MC_YAWRATE_MAX",), "ardupilot": ("ATC_RATE_Y_MAX", "ATC_ACCEL_Y_MAX")}
+# inner-response models (profile.inner_response_model) whose rate input integrates the rates into an attitude target
+# that the autopilot's own angle loop holds (ArduPilot input_rate_bf_roll_pitch_yaw); PX4's offboard body rates go
+# straight to its rate controller
+INTEGRATING_RATE_MODELS = ("ardupilot",)
+TARGET_TC_S = 1.0               # HeadingTarget: the estimate is pulled to the measured heading with this time constant
+TARGET_ERR_MAX_RAD = math.radians(45.0)   # ArduPilot's largest heading error (AC_ATTITUDE_YAW_MAX_ERROR_ANGLE)
 
 
 def param_names(model: str) -> tuple:
@@ -98,6 +131,9 @@ class YawShaper:
         self._cmd = None
         # a step that starts on the ground holds the heading it has until lift-off (hold_heading)
         self.held = False
+        # rates output to an autopilot that integrates them (ArduPilot): its heading target (HeadingTarget), which
+        # the yaw term steers instead of the measured heading; None: the measured heading
+        self.target: HeadingTarget | None = None
 
     def reset(self, r, v=0.0):
         self.r, self.v = float(r), max(-self.rate_max, min(self.rate_max, float(v)))
@@ -128,6 +164,78 @@ class YawShaper:
         return r, v, a
 
 
+class HeadingTarget:
+    """The heading target of an autopilot that integrates the yaw rates it is sent (ArduPilot), as quadlink knows it:
+    the rates it sent, slewed at the autopilot's yaw acceleration limit (ATC_ACCEL_Y_MAX with ATC_RATE_FF_ENAB;
+    accel_max 0: not slewed) and integrated over the vehicle time between ticks; pulled toward the measured heading
+    with the time constant tc_s (what the estimate cannot know: the autopilot's own error clamp, its body-frame
+    integration while tilted, a lost setpoint) and never more than err_max from it (the autopilot's clamp)."""
+
+    def __init__(self, accel_max_rad_s2: float = 0.0, tc_s: float = TARGET_TC_S, err_max_rad: float = TARGET_ERR_MAX_RAD):
+        for name, v in (("accel_max_rad_s2", accel_max_rad_s2), ("tc_s", tc_s), ("err_max_rad", err_max_rad)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"HeadingTarget {name} must be finite and >= 0, got {v!r}")
+        self.accel_max, self.tc, self.err_max = float(accel_max_rad_s2), float(tc_s), float(err_max_rad)
+        self.psi = None                # the autopilot's heading target [rad, unwrapped]; None: not started
+        self.rate = 0.0                # its (slewed) yaw-rate target
+        self.sent = 0.0                # the last yaw rate sent
+        self.t = None                  # vehicle time of the last advance
+
+    def reset(self, psi_rad: float, rate_rad_s: float = 0.0) -> None:
+        self.psi, self.rate, self.sent, self.t = float(psi_rad), float(rate_rad_s), float(rate_rad_s), None
+
+    def advance(self, t_s: float, psi_rad: float) -> float:
+        """Move the estimate to vehicle time t_s; returns wrap(measured - target) after the move."""
+        if self.psi is None:
+            self.reset(psi_rad)
+        dt = 0.0 if self.t is None else min(max(t_s - self.t, 0.0), 1.0)
+        self.t = t_s
+        if dt > 0.0:
+            # the rate target ramps to the sent rate at accel_max (or takes it at once) and is held there
+            a, dw = self.accel_max, self.sent - self.rate
+            tau = min(abs(dw) / a, dt) if a > 0.0 else 0.0
+            w = self.rate + math.copysign(a * tau, dw) if a > 0.0 else self.sent
+            self.psi += 0.5 * (self.rate + w) * tau + w * (dt - tau)
+            self.rate = w
+            if self.tc > 0.0:
+                self.psi += wrap_angle(psi_rad - self.psi) * min(1.0, dt / self.tc)
+        d = wrap_angle(psi_rad - self.psi)
+        if abs(d) > self.err_max:
+            self.psi += d - math.copysign(self.err_max, d)
+            d = math.copysign(self.err_max, d)
+        return d
+
+
+def target_for(values: dict | None = None) -> HeadingTarget:
+    """The HeadingTarget of an ArduPilot from the parameters it reported (`values`: name -> value or None; missing:
+    its defaults): the rate target slews at ATC_ACCEL_Y_MAX (cdeg/s^2) when ATC_RATE_FF_ENAB is on, else jumps."""
+    values = values or {}
+
+    def num(name, default):
+        v = values.get(name)
+        return float(v) if v is not None and math.isfinite(float(v)) else default
+    ff = num("ATC_RATE_FF_ENAB", 1.0) >= 0.5
+    acc = max(num("ATC_ACCEL_Y_MAX", 27000.0), 0.0)
+    return HeadingTarget(math.radians(acc / 100.0) if ff else 0.0)
+
+
+def target_offset(ctl, t_s: float, psi_rad: float) -> float:
+    """wrap(measured - estimated autopilot target) at t_s for the rates output's yaw term (tick.py), 0.0 when no
+    HeadingTarget is installed (the yaw error is then the measured one)."""
+    tg = getattr(getattr(ctl, "filt_psi", None), "target", None)
+    return 0.0 if tg is None else tg.advance(t_s, psi_rad)
+
+
+def record_sent(ctl, rates_rad_s, phi_rad: float, theta_rad: float) -> None:
+    """The body rates (p, q, r) that went out this tick, at the measured tilt: the autopilot rotates its target by
+    them in the body frame, so its heading turns at the Euler rate (q sin phi + r cos phi) / cos theta (integrated
+    into the HeadingTarget from the next advance)."""
+    tg = getattr(getattr(ctl, "filt_psi", None), "target", None)
+    if tg is not None:
+        c = max(math.cos(theta_rad), 0.1)
+        tg.sent = (rates_rad_s[1] * math.sin(phi_rad) + rates_rad_s[2] * math.cos(phi_rad)) / c
+
+
 def restart_heading(ctl, state) -> None:
     """After the controller restarted at the model 12-list `state` (a step or leg start, the resume after a stall:
     offboard/loop.restart), a shaped heading (YawShaper as ctl.filt_psi) restarts at the measured heading *and
@@ -137,6 +245,8 @@ def restart_heading(ctl, state) -> None:
     fp = getattr(ctl, "filt_psi", None)
     if isinstance(fp, YawShaper):
         fp.reset(state[4], state[5])
+        if fp.target is not None:
+            fp.target.reset(state[4], state[5])
 
 
 def hold_heading(ctl, on_ground: bool, psi_rad: float) -> None:
@@ -151,6 +261,8 @@ def hold_heading(ctl, on_ground: bool, psi_rad: float) -> None:
     if isinstance(fp, YawShaper):
         if on_ground:
             fp.r = fp.r + wrap_angle(psi_rad - fp.r)
+            if fp.target is not None:          # ArduPilot keeps its yaw target at the heading while landed
+                fp.target.reset(fp.r)
         fp.held = on_ground
 
 
