@@ -185,3 +185,25 @@ def test_the_objective_sees_the_overshoot_flown_on_an_extra_target():
     assert feas2[0] == bool(ev["converged"][0].all())
     with pytest.raises(ValueError, match="target"):
         TuneSet(sc, 2, ((0.0, 0.0, 0.0),))
+
+
+@pytest.mark.parametrize("law", ["eso", "st-eso", "integral"])
+def test_the_reference_budget_is_in_the_robust_laws_search_space(law):
+    """issue 10 item 2: the reserve split is tunable -- `quadlink tune` searches the budget fields for every robust
+    law (not the paper law's reproduction), each box corner is a valid gains set, and a round trip keeps the values
+    inside the box (the defaults' among them)."""
+    from quadlink.core.params import load_gains
+    from quadlink.studies.tuning import BUDGET_SPACE, space_for
+    space = space_for(law)
+    names = {f for _n, flds, _lo, _hi in space for f in flds}
+    assert {f for _n, flds, _lo, _hi in BUDGET_SPACE for f in flds} <= names
+    assert not {f for _n, flds, _lo, _hi in BUDGET_SPACE for f in flds} & \
+        {f for _n, flds, _lo, _hi in space_for("paper") for f in flds}
+    base = load_gains("robust").replace(law=law)
+    th = theta_of(base, space)
+    for corner in (-100.0, 100.0):                    # every field at its low / high edge: still valid gains
+        gains_of(base, th + corner, space)
+    back = gains_of(base, th, space)
+    for _n, flds, lo, hi in BUDGET_SPACE:
+        for f in flds:
+            assert getattr(back, f) == pytest.approx(min(max(_value(base, f), lo), hi), rel=1e-12), f

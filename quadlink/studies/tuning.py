@@ -74,6 +74,17 @@ OBSERVER_SPACE = (
     ("z_lag_priority", ("z_lag_priority_1_s",), 0.05, 20.0),
     ("xy_brake_after_z", ("xy_brake_after_z_fraction",), 0.02, 1.0),
 )
+# the reference budget (docs/batch.md "Session 6: the reference budget"; control.md 11.3): the tilt and thrust the
+# x/y reference leaves to the feedback, the x/y feedback's look-back on the reference, the tilt's look-ahead on the
+# falling vertical thrust, the gentler braking of descents. A field at 0 (off) in the start gains enters at its box's
+# low edge, i.e. nearly off
+BUDGET_SPACE = (
+    ("reserve_tilt", ("reserve_tilt_deg",), 0.1, 15.0),
+    ("reserve_thrust", ("reserve_thrust_m_s2",), 0.01, 3.0),
+    ("xy_feedback_delay", ("xy_feedback_delay_s",), 0.005, 0.3),
+    ("tilt_z_lead", ("tilt_z_lead_s",), 0.005, 0.3),
+    ("accel_max_z_brake_descent", ("accel_max_z_brake_descent_m_s2",), 1.0, 9.5),
+)
 INTEGRAL_SPACE = (
     ("k_integral_z", ("k_integral_z_1_s",), 0.2, 20.0),
     ("k_integral_xy", ("k_integral_xy_1_s",), 0.2, 20.0),
@@ -85,10 +96,11 @@ TWIST_SPACE = (
 
 
 def space_for(law: str = "paper") -> tuple:
-    """The search space for a law: SPACE, the thrust ceiling, plus the law's own parameters."""
+    """The search space for a law: SPACE, the thrust ceiling and the reference budget, plus the law's own
+    parameters (the paper law: SPACE alone)."""
     from quadlink.control.laws import LAWS, check_law
     kind, observer = LAWS[check_law(law)]
-    extra = RESERVE_SPACE + (OBSERVER_SPACE if observer else ()) + \
+    extra = RESERVE_SPACE + BUDGET_SPACE + (OBSERVER_SPACE if observer else ()) + \
         {"paper": (), "integral": INTEGRAL_SPACE, "st": TWIST_SPACE}[kind]
     return SPACE + (extra if law != "paper" else ())
 
@@ -338,5 +350,5 @@ def gains_toml(g: Gains, header: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["SPACE", "space_for", "TuneSet", "cem", "evaluate", "evaluate_chunk", "gains_of", "gains_toml", "score",
+__all__ = ["SPACE", "BUDGET_SPACE", "space_for", "TuneSet", "cem", "evaluate", "evaluate_chunk", "gains_of", "gains_toml", "score",
            "stacked_gains", "theta_of"]
