@@ -13,7 +13,6 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 from quadlink import autopilots, outputs
 from quadlink.offboard.offboard import OUTPUTS
@@ -68,8 +67,8 @@ def run(args) -> int:
     from quadlink.offboard.flight import Flight, FlyConfig
     from quadlink.offboard.report import write_report
     from quadlink.core.params import load_airframe, load_gains
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from quadlink.cli.main import output_dir
+    out = output_dir("--out", args.out)
     airframe, gains = load_airframe(), load_gains()
     lockstep = not args.realtime
     # what makes SET_ATTITUDE_TARGET.thrust mean thrust on this autopilot (ArduPilot: GUID_OPTIONS bit 3)

@@ -9,6 +9,7 @@ URLs are pymavlink's (udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HO
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 
@@ -23,11 +24,13 @@ from quadlink.control.registry import SELECTABLE
 def _param_assignment(text: str):
     name, sep, value = text.partition("=")
     if not sep or not name or len(name) > 16:
-        raise ValueError(f"--param expects NAME=VALUE with NAME <= 16 characters, got {text!r}")
+        raise argparse.ArgumentTypeError(f"--param expects NAME=VALUE with NAME <= 16 characters, got {text!r}")
     try:
         v = float(value)
     except ValueError:
-        raise ValueError(f"--param {name}: value {value!r} is not a number") from None
+        raise argparse.ArgumentTypeError(f"--param {name}: value {value!r} is not a number") from None
+    if not math.isfinite(v):          # before: sent as a NaN PARAM_SET after the heartbeat, refused by the vehicle
+        raise argparse.ArgumentTypeError(f"--param {name}: value {value!r} is not a finite number")
     return name, v
 
 
@@ -228,6 +231,15 @@ def config_from_args(args):
         raise ValueError(f"--signing-link-id must be in 0..255, got {args.signing_link_id}")
     if not (math.isfinite(args.max_rtt_ms) and args.max_rtt_ms >= 0):
         raise ValueError(f"--max-rtt-ms must be a finite number >= 0, got {args.max_rtt_ms!r}")
+    # files written during or after the flight: refused now, not by a traceback at the first packet (--log) or
+    # after the landing (--out)
+    from quadlink.cli.main import output_dir, output_file
+    if args.log:
+        output_file("--log", args.log)
+    if args.signing_timestamp_file:
+        output_file("--signing-timestamp-file", args.signing_timestamp_file)
+    if args.out:
+        output_dir("--out", args.out)
     # the target or path last: an option's own error names that option first
     wps, traj, traj_label = _paths(args)
     target = tuple(args.target) if args.target is not None else (0.0, 0.0, 0.0)

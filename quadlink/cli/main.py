@@ -44,6 +44,32 @@ class CliError(Exception):
     """A user error: printed as `quadlink: <message>` and exit code 2."""
 
 
+def output_dir(option: str, path):
+    """Create the output directory `path` (of `option`) now, before any work: a directory that cannot be made or
+    written is a one-line CliError naming it, not a traceback after the run (or the flight) it was to record."""
+    import os
+    from pathlib import Path
+    d = Path(path)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CliError(f"{option} {str(path)!r}: cannot create the directory ({e.strerror})") from None
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise CliError(f"{option} {str(path)!r}: directory not writable")
+    return d
+
+
+def output_file(option: str, path) -> None:
+    """The directory of an output file (`option FILE`) must exist and be writable; CliError naming it if not."""
+    import os
+    from pathlib import Path
+    parent = Path(path).parent
+    if Path(path).is_dir():
+        raise CliError(f"{option} {str(path)!r}: is a directory")
+    if not (parent.is_dir() and os.access(parent, os.W_OK | os.X_OK)):
+        raise CliError(f"{option} {str(path)!r}: directory {str(parent)!r} does not exist or is not writable")
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse with a one-line error (`quadlink simulate: argument --duration: invalid float value: 'x'`)
     instead of the usage block; `--help` still prints the full usage."""
@@ -165,6 +191,9 @@ def main(argv=None) -> int:
     except (CliError, ParamError, ValueError) as e:
         print(f"quadlink {args.command}: {e}", file=sys.stderr)
         return 2
+    except OSError as e:        # a file or directory the run needed (reading or writing): one line, not a traceback
+        print(f"quadlink {args.command}: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"quadlink {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -18,14 +18,13 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 from quadlink.analysis import bangbang
 from quadlink.sim.batch import AXES
 from quadlink.studies.montecarlo import (VARY_KEYS, Scenario, chunks, histograms, merge, run_chunk, summarize)
-from quadlink.cli.main import CliError
+from quadlink.cli.main import CliError, output_dir
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import load_airframe, load_gains, to_mapping
@@ -81,14 +80,28 @@ def parse_int(name, text, lo=None):
     return v
 
 
-def parse_float(name, text, lo=None, strict=False):
+MAX_DURATION_S = 3600.0         # simulated seconds per run: an hour at 250 Hz is 900,000 ticks per vehicle
+MAX_ABS_TARGET_M = 10_000.0     # as sim_vehicle's setpoints (10 km): beyond it the step overflows the float math
+
+
+def parse_float(name, text, lo=None, strict=False, hi=None):
     try:
         v = float(text)
     except (TypeError, ValueError):
         raise CliError(f"{name} {text!r}: must be a number") from None
     if not math.isfinite(v) or (lo is not None and (v <= lo if strict else v < lo)):
         raise CliError(f"{name} {text!r}: must be a finite number {'>' if strict else '>='} {lo}")
+    if hi is not None and v > hi:
+        raise CliError(f"{name} {text!r}: must be <= {hi:g}")
     return v
+
+
+def parse_target(name, values) -> tuple:
+    out = tuple(parse_float(name, v) for v in values)
+    if max(abs(v) for v in out) > MAX_ABS_TARGET_M:
+        raise CliError(f"{name} {' '.join(map(str, values))!r}: each coordinate must be within "
+                       f"+-{MAX_ABS_TARGET_M:g} m")
+    return out
 
 
 def parse_vary(text: str) -> tuple:
@@ -127,8 +140,8 @@ def scenario_from_args(args) -> Scenario:
     mean, gust = parse_wind(args.wind)
     drag = None if args.drag is None else parse_float("--drag", args.drag, 0.0)
     sc = Scenario(airframe=af, gains=gains, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
-                  drag_N_s_m=drag, target=tuple(parse_float("--target", v) for v in args.target),
-                  duration_s=parse_float("--duration", args.duration, 0.0, strict=True),
+                  drag_N_s_m=drag, target=parse_target("--target", args.target),
+                  duration_s=parse_float("--duration", args.duration, 0.0, strict=True, hi=MAX_DURATION_S),
                   seed=parse_int("--seed", args.seed, 0), hold_s=parse_float("--hold", args.hold, 0.0),
                   controller=getattr(args, "controller", "smc"))
     if sc.hold_s >= sc.duration_s:
@@ -180,7 +193,7 @@ def report_text(summary: dict, bound: dict) -> str:
 def run(args) -> int:
     runs = parse_int("--runs", args.runs, 1)
     sc = scenario_from_args(args)
-    out = Path(args.out)
+    out = output_dir("--out", args.out)
     try:
         executor = make_executor(args.executor)
     except ExecutorError as e:
@@ -210,8 +223,9 @@ def run(args) -> int:
     summary["vehicle_steps"] = r["_vehicle_steps"]
     summary["vehicle_steps_per_s_wall"] = r["_vehicle_steps"] / wall if wall > 0 else None
     summary["vehicle_steps_per_s_per_worker"] = r["_vehicle_steps"] / r["_wall_s"] if r["_wall_s"] > 0 else None
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False, default=_json_default))
+    # diverged runs (e.g. --drag 1e6) leave NaN statistics: null in the JSON, not a failure after the sweep
+    (out / "summary.json").write_text(json.dumps(_finite_or_null(summary), indent=1, allow_nan=False,
+                                                 default=_json_default))
     np.savez_compressed(out / "runs.npz", **{k: v for k, v in r.items() if not k.startswith("_")})
     histograms(r, out / "histograms.png",
                f"{runs} runs, vary {dict(sc.vary) or 'none'}, wind {sc.wind_mean_m_s:g},{sc.wind_gust_m_s:g} m/s, "
@@ -228,6 +242,19 @@ def _gains_doc(gains) -> dict:
     if all("section" in f.metadata for f in dataclasses.fields(gains)):
         return to_mapping(gains)
     return dataclasses.asdict(gains)
+
+
+def _finite_or_null(obj):
+    """NaN/inf -> None through dicts and lists (numpy scalars first become Python numbers)."""
+    if isinstance(obj, (np.floating, np.integer)):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_null(v) for v in obj]
+    return obj
 
 
 def _json_default(o):

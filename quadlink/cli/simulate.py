@@ -14,9 +14,8 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
-from quadlink.cli.main import CliError
+from quadlink.cli.main import CliError, output_dir
 from quadlink.control.registry import SELECTABLE, has_own_gains
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 
@@ -66,6 +65,11 @@ def add_parser(subparsers):
     return p
 
 
+MAX_TICKS = 1_000_000          # control steps of one run (4,000 s at 250 Hz); beyond it a typo, not a study
+MAX_SUBSTEPS = 1000            # physics steps per control step (--physics-hz / --rate-hz)
+MAX_ABS_TARGET_M = 10_000.0    # as sim_vehicle's setpoints; 1e308 overflowed the metrics ('Numerical result out of range')
+
+
 def _number(option: str, text, *, positive: bool = False) -> float:
     try:
         v = float(text)
@@ -111,9 +115,19 @@ def run(args) -> int:
     _choice("--mixer", args.mixer, MIXERS)
     _choice("--controller", args.controller, CONTROLLERS)
     _choice("--law", args.law, LAW_NAMES)
+    if max(abs(v) for v in target) > MAX_ABS_TARGET_M:
+        raise CliError(f"--target: {' '.join(map(str, args.target))!r}: each coordinate must be within "
+                       f"+-{MAX_ABS_TARGET_M:g} m")
     n_sub = physics_hz / rate_hz
     if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
         raise CliError(f"--physics-hz: {args.physics_hz!r} is not an integer multiple of --rate-hz {args.rate_hz!r}")
+    if n_sub > MAX_SUBSTEPS:
+        raise CliError(f"--physics-hz: {args.physics_hz!r} is {n_sub:g} physics steps per control step "
+                       f"(--rate-hz {args.rate_hz!r}); at most {MAX_SUBSTEPS}")
+    if duration * rate_hz > MAX_TICKS:
+        raise CliError(f"--duration: {args.duration!r} at --rate-hz {args.rate_hz!r} is {duration * rate_hz:g} "
+                       f"control steps; at most {MAX_TICKS:,} ({MAX_TICKS / rate_hz:g} s at this rate)")
+    out = output_dir("--out", args.out)
 
     af = load_airframe(args.airframe)
     g = load_gains(args.gains)
@@ -143,8 +157,6 @@ def run(args) -> int:
     bb = bangbang.bounds(af, g.tilt_max_deg, target)
     ours_label = smc_label if args.controller == "smc" else "pid"
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     doc = {ax: {k: m[ax][k] for k in ("rise_time_s", "overshoot_pct", "settling_time_s", "peak_time_s",
                                       "final_error")} for ax in "xyz"}
     doc.update({

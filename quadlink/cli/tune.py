@@ -24,7 +24,6 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -32,14 +31,15 @@ from quadlink.analysis import bangbang
 from quadlink.analysis import metrics
 from quadlink.sim.batch import AXES
 from quadlink.studies.montecarlo import Scenario
-from quadlink.cli.main import CliError
+from quadlink.cli.main import CliError, output_dir
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import Gains, load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
 from quadlink.studies.tuning import OBJECTIVES, POPULATION_QUANTILE, TuneSet, _value, cem, gains_of, gains_toml, space_for
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.control.registry import SELECTABLE, flown_gains
-from quadlink.cli.montecarlo import parse_float, parse_int, parse_vary, parse_wind, run_sweep
+from quadlink.cli.montecarlo import (MAX_DURATION_S, parse_float, parse_int, parse_target, parse_vary, parse_wind,
+                                     run_sweep)
 
 
 
@@ -183,7 +183,7 @@ def run(args) -> int:
     quantile = POPULATION_QUANTILE if args.quantile is None else parse_float("--quantile", args.quantile, 0.0)
     if not 0.0 < quantile <= 1.0:
         raise CliError(f"--quantile {args.quantile!r}: must be in (0, 1]")
-    duration = parse_float("--duration", args.duration, 0.0, strict=True)
+    duration = parse_float("--duration", args.duration, 0.0, strict=True, hi=MAX_DURATION_S)
     if duration <= 1.0:
         raise CliError(f"--duration {args.duration!r}: must be > 1 s (a run converges only if settled 1 s before the end)")
     af = load_airframe(args.airframe)
@@ -197,13 +197,13 @@ def run(args) -> int:
     mean, gust = parse_wind(args.wind)
     sc = Scenario(airframe=af, gains=start, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
                   drag_N_s_m=None if args.drag is None else parse_float("--drag", args.drag, 0.0),
-                  target=tuple(parse_float("--target", v) for v in args.target), duration_s=duration, seed=seed)
+                  target=parse_target("--target", args.target), duration_s=duration, seed=seed)
     sc.check()
     try:
         executor = make_executor(args.executor)
     except ExecutorError as e:
         raise CliError(str(e)) from None
-    out = Path(args.out)
+    out = output_dir("--out", args.out)
     t0 = time.perf_counter()
 
     bar = Progress(gens, "tune", unit="generations", enabled=not args.quiet)   # a line a second between generations
