@@ -197,6 +197,9 @@ def main(argv=None) -> int:
     except (ArgError, LinkError, ParamError, ValueError) as e:
         print(f"sim-vehicle: {e}", file=sys.stderr)
         return 2
+    except OSError as e:          # --tlog/--log in a missing or read-only directory, a port already in use
+        print(f"sim-vehicle: {e}", file=sys.stderr)
+        return 2
     try:
         _apply_params(v, args.param)
     except ArgError as e:

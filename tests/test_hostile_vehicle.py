@@ -41,3 +41,15 @@ def test_local_mission_item_within_int32_round_trips(px4):
     items = px4.take("MISSION_ITEM_INT")
     assert [(m.x, m.y) for m in items] == [(2_000_000_000, -2_000_000_000)]
     assert px4.v.handler_errors == 0
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("option", ["--tlog", "--log"])
+def test_sim_vehicle_output_file_in_a_missing_directory_is_one_line(tmp_path, option):
+    import subprocess
+    from conftest import PYTHON, free_udp_port
+    r = subprocess.run([PYTHON, "-m", "sim_vehicle", "--out", f"udpout:127.0.0.1:{free_udp_port()}", option,
+                        str(tmp_path / "missing" / "f")], capture_output=True, text=True, timeout=30)
+    # before: a FileNotFoundError traceback (exit 1)
+    err = r.stderr.strip()
+    assert r.returncode == 2 and "\n" not in err and "Traceback" not in err and "missing" in err, err
