@@ -216,6 +216,12 @@ class ParamTable:
             # denormal float. ArduPilot ignores param_type (C-cast floats either way), so it keeps converting.
             raise ParamTypeError(f"{name}: param type {ptype} does not match its type "
                                  f"{'INT32' if p.kind == INT else 'REAL32'} ({p.kind})")
+        floats = ptype in (ml.MAV_PARAM_TYPE_REAL32, ml.MAV_PARAM_TYPE_REAL64)
+        if not math.isfinite(value) and (floats or not self.pers.param_bytewise):
+            # before decoding (a bytewise INT32's bits may spell a NaN; a C-cast one may not): an integer type's
+            # NaN made decode_int raise ValueError in the handler (ArduPilot, which ignores param_type);
+            # ArduPilot's GCS_Param refuses a NaN/inf PARAM_SET too
+            raise ParamError(f"{name}: value must be finite")
         if ptype in (ml.MAV_PARAM_TYPE_REAL32, ml.MAV_PARAM_TYPE_REAL64):
             raw = float(value)
         else:

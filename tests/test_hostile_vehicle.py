@@ -53,3 +53,15 @@ def test_sim_vehicle_output_file_in_a_missing_directory_is_one_line(tmp_path, op
     # before: a FileNotFoundError traceback (exit 1)
     err = r.stderr.strip()
     assert r.returncode == 2 and "\n" not in err and "Traceback" not in err and "missing" in err, err
+
+
+@pytest.mark.parametrize("ptype", [ml.MAV_PARAM_TYPE_INT32, ml.MAV_PARAM_TYPE_UINT8, ml.MAV_PARAM_TYPE_INT16])
+@pytest.mark.parametrize("value", [NAN, float("inf")])
+def test_ardupilot_param_set_nan_as_an_integer_type_is_refused_with_the_unchanged_value(ap, ptype, value):
+    # ArduPilot ignores param_type (C-cast floats): before, an integer type with NaN raised ValueError in the
+    # PARAM_SET handler (handler_errors 1) and no PARAM_VALUE came back
+    before = ap.v.params["guid_options"]
+    ap.send(ap.c.mav.param_set_encode(1, 1, b"GUID_OPTIONS", value, ptype))
+    echo = ap.take("PARAM_VALUE")
+    assert [(m.param_id, m.param_value) for m in echo] == [("GUID_OPTIONS", float(before))]
+    assert ap.v.params["guid_options"] == before and ap.v.params_refused == 1 and ap.v.handler_errors == 0
