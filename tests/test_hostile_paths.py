@@ -55,3 +55,31 @@ def test_binary_file_names_the_file(tmp_path, loader, name):
     with pytest.raises(PathError) as e:       # before: "'utf-8' codec can't decode byte 0xff" naming no file
         loader(f)
     assert str(f) in str(e.value) and "UTF-8" in str(e.value)
+
+
+@pytest.mark.parametrize("spec,needle", [
+    # before: all accepted; laps/period 1e300 then hung in the geofence's 0.1 s sampling after the heartbeat
+    ("circle:radius=2,period=8,laps=1e300", "lasts 8e+300 s"),
+    ("circle:radius=2,period=1e300", "at most 3600 s"),
+    ("circle:radius=2,period=1e-300", "peak speed"),
+    ("circle:radius=2,period=0.01", "peak speed 1.26e+03 m/s"),
+    ("figure8:size=2,period=8,ramp=1e-300", "peak acceleration"),
+    ("circle:radius=1e300,period=8", "within 10000 m"),
+    ("circle:radius=2,period=8,down=-1e300", "within 10000 m"),
+])
+def test_trajectory_that_cannot_be_flown_is_refused_by_name(spec, needle):
+    from quadlink.paths import parse_trajectory
+    with pytest.raises(PathError) as e:
+        parse_trajectory(spec)
+    assert needle in str(e.value) and spec in str(e.value) and "\n" not in str(e.value)
+
+
+def test_trajectory_without_cruise_samples_its_midpoint():
+    # ramp = laps x period leaves no cruise: before, sample(ramp) recursed forever (RecursionError), and the
+    # geofence check samples exactly there (duration x 80/160), so `fly --trajectory circle:radius=2,period=8,
+    # ramp=8` crashed after the heartbeat
+    from quadlink.paths import parse_trajectory
+    tr = parse_trajectory("circle:radius=2,period=8,ramp=8")
+    mid = tr.sample(8.0)
+    assert mid.pos_ned_m[0] == pytest.approx(-4.0) and mid.vel_ned_m_s[1] == pytest.approx(2 * 3.141592653589793 / 4)
+    assert tr.sample(tr.duration_s).pos_ned_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)

@@ -53,7 +53,8 @@ class _Phase:
         w, tau, tc = self.omega, self.ramp_s, self.cruise_s
         if t <= 0.0:
             return 0.0, 0.0, 0.0
-        if t < tau:                                   # s(u) = 3u^2 - 2u^3, integral tau (u^3 - u^4 / 2)
+        if t <= tau:       # s(u) = 3u^2 - 2u^3, integral tau (u^3 - u^4 / 2); '<=': with no cruise (ramp = laps x
+            #                period) t = ramp fell to the mirror branch, which called itself at t again: RecursionError
             u = t / tau
             return w * tau * (u ** 3 - 0.5 * u ** 4), w * (3 * u * u - 2 * u ** 3), w * (6 * u - 6 * u * u) / tau
         if t < tau + tc:
@@ -160,4 +161,36 @@ def parse_trajectory(spec: str) -> Circle | Figure8:
     for need in (size_key, "period"):
         if _KEYS[need] not in kwargs:
             raise PathError(f"trajectory {kind}: missing {need}= (e.g. {kind}:{size_key}=2,period=8)")
-    return cls(**kwargs)        # type: ignore[call-arg, return-value]  # cls: Circle or Figure8, keys checked above
+    traj = cls(**kwargs)        # type: ignore[call-arg]  # cls: Circle or Figure8, keys checked above
+    _check_flyable(spec, traj)
+    return traj                 # type: ignore[return-value]
+
+
+MAX_DURATION_S = 3600.0        # one flight; the fence samples the path every 0.1 s before arming
+MAX_EXTENT_M = 10_000.0        # size/radius/down: as sim_vehicle's setpoint limit
+MAX_SPEED_M_S = 30.0           # no multicopter autopilot flies faster (PX4 MPC_XY_VEL_MAX <= 20, ArduPilot ~ 20-50)
+MAX_ACCEL_M_S2 = 20.0          # 2 g horizontal: a 63 deg tilt at hover thrust; beyond it the feed-forward is fiction
+
+
+def _check_flyable(spec: str, traj) -> None:
+    """Refuse a spec whose numbers are finite but not a flight: period 1e-300 (6e300 rad/s), laps 1e300 (the fence
+    sampling of its 8e300 s never ends), radius 1e300. One line naming the spec and the figure."""
+    size = traj.radius_m if isinstance(traj, Circle) else traj.size_m
+    if max(size, abs(traj.down_m)) > MAX_EXTENT_M:
+        raise PathError(f"trajectory {spec!r}: size/radius and down must be within {MAX_EXTENT_M:g} m")
+    if traj.duration_s > MAX_DURATION_S:
+        raise PathError(f"trajectory {spec!r}: lasts {traj.duration_s:g} s (laps x period + ramp); at most "
+                        f"{MAX_DURATION_S:g} s")
+    ph = traj.phase
+    n = 128
+    ts = [(ph.ramp_s + ph.period_s) * k / n for k in range(n + 1)]      # the ramp up and a cruise lap
+    ts += [ph.ramp_s * k / 16 for k in range(1, 16)]                       # the ramp's own peak (ramp 1e-300)
+    samples = [traj.sample(t) for t in ts]
+    v = max(math.hypot(*s.vel_ned_m_s[:2]) for s in samples)
+    a = max(math.hypot(*s.acc_ned_m_s2[:2]) for s in samples)
+    if not v <= MAX_SPEED_M_S:
+        raise PathError(f"trajectory {spec!r}: peak speed {v:.3g} m/s is above {MAX_SPEED_M_S:g} m/s "
+                        f"(a longer period or a smaller size)")
+    if not a <= MAX_ACCEL_M_S2:
+        raise PathError(f"trajectory {spec!r}: peak acceleration {a:.3g} m/s^2 is above {MAX_ACCEL_M_S2:g} m/s^2 "
+                        f"(a longer period or ramp, or a smaller size)")
