@@ -83,3 +83,13 @@ def test_trajectory_without_cruise_samples_its_midpoint():
     mid = tr.sample(8.0)
     assert mid.pos_ned_m[0] == pytest.approx(-4.0) and mid.vel_ned_m_s[1] == pytest.approx(2 * 3.141592653589793 / 4)
     assert tr.sample(tr.duration_s).pos_ned_m == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
+
+
+@pytest.mark.parametrize("loader", ["load_airframe", "load_gains"])
+def test_binary_airframe_or_gains_file_names_the_file(tmp_path, loader):
+    from quadlink.core import params
+    f = tmp_path / "x.toml"
+    f.write_bytes(b"\xee\x00\x81mass_kg = 1")
+    with pytest.raises(params.ParamError) as e:     # before: "'utf-8' codec can't decode byte 0xee" naming no file
+        getattr(params, loader)(str(f))
+    assert str(f) in str(e.value) and "UTF-8" in str(e.value) and "\n" not in str(e.value)

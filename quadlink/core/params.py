@@ -250,9 +250,11 @@ def _from_toml(cls, path: str | Path | None, default_name: str, package_dir: str
     else:
         label = str(path)
         try:
-            text = Path(path).read_text()
+            text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
             raise ParamError(f"{what} file '{label}': cannot read ({e.strerror})") from None
+        except UnicodeDecodeError as e:      # a binary file: name it, not just the codec's complaint
+            raise ParamError(f"{what} file '{label}': not a UTF-8 text file (byte {e.start}: {e.reason})") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
