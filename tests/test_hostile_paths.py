@@ -93,3 +93,15 @@ def test_binary_airframe_or_gains_file_names_the_file(tmp_path, loader):
     with pytest.raises(params.ParamError) as e:     # before: "'utf-8' codec can't decode byte 0xee" naming no file
         getattr(params, loader)(str(f))
     assert str(f) in str(e.value) and "UTF-8" in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("content", [bytes(range(128, 200)), "²".encode(), "١٢٣".encode()])
+def test_signing_timestamp_file_with_junk_names_the_file(tmp_path, content):
+    from quadlink.link import LinkError
+    from quadlink.link.signing import SigningState
+    f = tmp_path / "ts"
+    f.write_bytes(content)
+    # before: a UnicodeDecodeError / int() ValueError ("invalid literal for int()") naming no file
+    with pytest.raises(LinkError) as e:
+        SigningState(bytes(32), timestamp_file=str(f))
+    assert str(f) in str(e.value) and "one decimal number" in str(e.value)

@@ -125,13 +125,13 @@ class SigningState:
         if not self.timestamp_file:
             return 0
         try:
-            with open(self.timestamp_file) as f:
-                text = f.read(64).strip()
+            with open(self.timestamp_file, "rb") as f:
+                text = f.read(64).decode("ascii", "replace").strip()     # binary junk: named below, not a codec error
         except FileNotFoundError:
             return 0
         except OSError as e:
             raise LinkError(f"signing timestamp file '{self.timestamp_file}': cannot read ({e.strerror})") from None
-        if not text.isdigit() or len(text) > 15:
+        if not (text.isascii() and text.isdigit()) or len(text) > 15:     # isdigit alone admits '²' (int() fails)
             raise LinkError(f"signing timestamp file '{self.timestamp_file}' must hold one decimal number "
                             f"(10 us ticks since 2015-01-01), got {text[:20]!r}")
         return int(text)
