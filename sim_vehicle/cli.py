@@ -147,7 +147,8 @@ def make_config(args) -> Config:
     controller = None
     if args.controller:
         sys_s, sep, comp_s = args.controller.partition(":")
-        if not (sep and sys_s.isdigit() and comp_s.isdigit() and 1 <= int(sys_s) <= 255 and 0 <= int(comp_s) <= 255):
+        if not (sep and (sys_s + comp_s).isascii() and sys_s.isdigit() and comp_s.isdigit()     # not '²'
+                and 1 <= int(sys_s) <= 255 and 0 <= int(comp_s) <= 255):
             raise ArgError(f"--controller must be SYS:COMP (1..255:0..255), got {args.controller!r}")
         controller = (int(sys_s), int(comp_s))
     return Config(autopilot=args.autopilot, sysid=args.sysid, outs=outs, speedup=args.speedup,

@@ -82,3 +82,22 @@ def test_montecarlo_with_diverging_runs_writes_null_statistics(capsys, tmp_path)
     assert code == 0
     doc = json.loads((tmp_path / "summary.json").read_text())
     assert doc["convergence_rate"] == 0.0 and doc["scenario"]["drag_N_s_m"] == 1e6
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("url", ["udpin:127.0.0.1:²", "tcp:127.0.0.1:١٤٥٤٠"])
+def test_connection_url_port_must_be_ascii_digits(url):
+    # before: '²' passed str.isdigit and int() raised "invalid literal for int() with base 10" (naming no URL);
+    # Arabic-Indic digits were silently read as port 14540
+    from quadlink.link.endpoint import LinkError, parse_endpoint
+    with pytest.raises(LinkError, match="is not an integer in 0..65535") as e:
+        parse_endpoint(url)
+    assert url in str(e.value)
+
+
+@pytest.mark.process
+def test_sim_vehicle_controller_ids_must_be_ascii_digits(capsys):
+    from sim_vehicle.cli import main as sim_main
+    code = sim_main(["--out", f"udpout:127.0.0.1:{free_udp_port()}", "--controller", "²:1"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "--controller must be SYS:COMP" in err and "\n" not in err, err   # before: int() literal

@@ -1,5 +1,6 @@
-"""Malformed path files (found by trying, session 6): each is a one-line PathError naming the file, the item and
-the value, never a TypeError traceback and never a flight to a point that is not on Earth."""
+"""Malformed input files -- paths, airframe/gains TOML, signing timestamps (found by trying, session 6): each is a
+one-line error naming the file, the item and the value, never a TypeError traceback and never a flight to a point
+that is not on Earth."""
 import json
 
 import pytest

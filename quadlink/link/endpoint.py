@@ -83,7 +83,7 @@ def parse_endpoint(url: str) -> Endpoint:
                         f"{scheme}:127.0.0.1:{rest.strip()})")
     if not sep:
         raise LinkError(f"bad connection URL {url!r}: missing ':PORT'")
-    if not port_s.isdigit() or not 0 <= int(port_s) <= 65535:
+    if not (port_s.isascii() and port_s.isdigit()) or not 0 <= int(port_s) <= 65535:   # isdigit admits '²'
         raise LinkError(f"bad connection URL {url!r}: port {port_s!r} is not an integer in 0..65535")
     port = int(port_s)
     if not _HOST_RE.match(host) or ":" in host:
