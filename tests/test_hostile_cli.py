@@ -41,6 +41,9 @@ def _fly(*extra):
     # before: 4e305 physics substeps per control step: hung
     (("simulate", "--physics-hz", "1e308", "--no-plots"), ("--physics-hz", "1e308", "at most 1000")),
     # before: sent as a NaN PARAM_SET after the heartbeat
+    # before: accepted; 120 s of vehicle time without reaching the target, exit 1
+    pytest.param(_fly("--rate-hz", "0.001"), ("--rate-hz", "2..1000", "0.001"), marks=pytest.mark.process),
+    pytest.param(_fly("--rate-hz", "1e6"), ("--rate-hz", "2..1000"), marks=pytest.mark.process),
     pytest.param(_fly("--param", "MPC_XY_P=nan"), ("--param MPC_XY_P", "'nan'", "finite"), marks=pytest.mark.process),
 ])
 def test_out_of_range_values_are_one_line_naming_them(capsys, argv, words):

@@ -160,6 +160,8 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
+MIN_RATE_HZ, MAX_RATE_HZ = 2.0, 1000.0        # --rate-hz (sim-vehicle's physics runs at 1 kHz)
+
 NEEDS_TARGET = ("fly needs a target: --target N E D (NED metres from the start, e.g. 0 0 -3 is 3 m up), "
                 "--waypoints FILE.csv, --plan FILE.plan, --mission vehicle or --trajectory SPEC")
 
@@ -198,6 +200,10 @@ def config_from_args(args):
     parse_endpoint(args.connect)            # LinkError (a ValueError): exit 2 before anything is opened
     if args.telemetry_hz is not None and not (math.isfinite(args.telemetry_hz) and args.telemetry_hz > 0):
         raise ValueError(f"--telemetry-hz must be a finite number > 0, got {args.telemetry_hz!r}")
+    # 0.001 or 1e6 flew 120 s of vehicle time without reaching the target (exit 1): below ~2 Hz PX4's offboard
+    # loss (COM_OF_LOSS_T 1 s) fires between setpoints; above 1 kHz there is no telemetry to close the loop on
+    if not (math.isfinite(args.rate_hz) and MIN_RATE_HZ <= args.rate_hz <= MAX_RATE_HZ):
+        raise ValueError(f"--rate-hz must be in {MIN_RATE_HZ:g}..{MAX_RATE_HZ:g} Hz, got {args.rate_hz!r}")
     if not 0 <= args.rt_priority <= 99:
         raise ValueError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
     if args.freeze_hold is not None and not (math.isfinite(args.freeze_hold) and 0 <= args.freeze_hold <= 5):
