@@ -41,6 +41,11 @@ def _fly(*extra):
     # before: 4e305 physics substeps per control step: hung
     (("simulate", "--physics-hz", "1e308", "--no-plots"), ("--physics-hz", "1e308", "at most 1000")),
     # before: sent as a NaN PARAM_SET after the heartbeat
+    # before: an OverflowError traceback (1e308); a flight until the SMC's actuator setpoint was inf (20 Hz)
+    (("demo", "--rate-hz", "1e308"), ("--rate-hz", "100..1000", "1e+308")),
+    pytest.param(("demo", "--rate-hz", "20"), ("--rate-hz", "100..1000", "20"), marks=pytest.mark.process),
+    # before: wrote metrics.json and the figures into the current directory
+    (("simulate", "--duration", 0.1, "--no-plots", "--out", ""), ("--out ''", "empty")),
     # before: accepted; 120 s of vehicle time without reaching the target, exit 1
     pytest.param(_fly("--rate-hz", "0.001"), ("--rate-hz", "2..1000", "0.001"), marks=pytest.mark.process),
     pytest.param(_fly("--rate-hz", "1e6"), ("--rate-hz", "2..1000"), marks=pytest.mark.process),

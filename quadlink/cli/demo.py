@@ -10,6 +10,7 @@ The step is the paper's: [10, 10, 10] in the paper frame (x North, y West, z Up)
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -34,6 +35,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rate-hz", type=float, default=250.0, metavar="HZ", help="controller and telemetry rate")
     p.add_argument("--quiet", action="store_true", help="no per-transition log lines")
     p.set_defaults(run=run)
+
+
+DEMO_MIN_RATE_HZ = 100.0      # 100 and 1000 Hz measured to fly the step (flown vs offline: Table I three ways)
 
 
 def vehicle_argv(autopilot: str, controller_port: int, *, lockstep: bool, rate_hz: float = 250.0,
@@ -67,7 +71,12 @@ def run(args) -> int:
     from quadlink.offboard.flight import Flight, FlyConfig
     from quadlink.offboard.report import write_report
     from quadlink.core.params import load_airframe, load_gains
-    from quadlink.cli.main import output_dir
+    from quadlink.cli.main import CliError, output_dir
+    if not (math.isfinite(args.rate_hz) and DEMO_MIN_RATE_HZ <= args.rate_hz <= 1000.0):
+        # 1e308 crashed (OverflowError traceback); 1 and 20 Hz flew until the paper's SMC produced a non-finite
+        # actuator setpoint (the discrete-time laws need the rate), 2 Hz diverged (tilt 64 deg): exit 1 each
+        raise CliError(f"--rate-hz must be in {DEMO_MIN_RATE_HZ:g}..1000 Hz (the paper's SMC on U1..U4 in discrete "
+                       f"time; sim-vehicle's limit), got {args.rate_hz!r}")
     out = output_dir("--out", args.out)
     airframe, gains = load_airframe(), load_gains()
     lockstep = not args.realtime

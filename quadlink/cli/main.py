@@ -49,6 +49,8 @@ def output_dir(option: str, path):
     written is a one-line CliError naming it, not a traceback after the run (or the flight) it was to record."""
     import os
     from pathlib import Path
+    if not str(path).strip():        # '' is Path('.'): the run would silently write into the current directory
+        raise CliError(f"{option} {str(path)!r}: empty; give a directory")
     d = Path(path)
     try:
         d.mkdir(parents=True, exist_ok=True)
@@ -63,6 +65,8 @@ def output_file(option: str, path) -> None:
     """The directory of an output file (`option FILE`) must exist and be writable; CliError naming it if not."""
     import os
     from pathlib import Path
+    if not str(path).strip():
+        raise CliError(f"{option} {str(path)!r}: empty; give a file name")
     parent = Path(path).parent
     if Path(path).is_dir():
         raise CliError(f"{option} {str(path)!r}: is a directory")
