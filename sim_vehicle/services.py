@@ -1,7 +1,7 @@
 """Microservices other than commands and missions: parameters, TIMESYNC, REQUEST_DATA_STREAM.
 
 - Parameters (ML-DOC parameter.md, reference §4.2): PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE with
-  param_count/param_index; PARAM_REQUEST_READ by name or index; PARAM_SET -> apply, echo PARAM_VALUE on every
+  param_count/param_index (a repeat from the same requester and link within 1 s of vehicle time: ignored, counted); PARAM_REQUEST_READ by name or index; PARAM_SET -> apply, echo PARAM_VALUE on every
   link (refused: echo the unchanged value + STATUSTEXT, counted, one log line a second). INT32 values use the
   personality's encoding; PX4 refuses a param_type that is not the parameter's own (params.ParamTypeError).
 - Mission, fence and rally storage: sim_vehicle/missions.py (the mission protocol).
@@ -17,9 +17,13 @@ from sim_vehicle.params import ParamError
 from sim_vehicle.telemetry import AP_STREAMS
 
 
+LIST_REPEAT_US = 1_000_000     # a PARAM_REQUEST_LIST from the same requester and link within 1 s is not resent
+
+
 class Services:
     def __init__(self, vehicle):
         self.v = vehicle
+        self._list_sent_us: dict = {}      # (link, sysid, compid) -> vehicle time of the last full list
 
     # ------------------------------------------------------------------ parameters
     def _value_msg(self, p):
@@ -29,9 +33,20 @@ class Services:
         return ml.MAVLink_param_value_message(name.encode(), value, ptype, len(t.defs), t.index[name])
 
     def param_request_list(self, link, m):
-        if not self.v.addressed_to_me(m, "param"):
+        v = self.v
+        if not v.addressed_to_me(m, "param"):
             return
-        for p in self.v.params.defs:
+        # one request -> the whole table (~80 PARAM_VALUE): a flood of requests was a x80 amplifier (1,808
+        # requests in 1.5 s -> 138,206 replies); PX4 restarts its one list instead of sending another
+        key = (id(link), m.get_srcSystem(), m.get_srcComponent())
+        last = self._list_sent_us.get(key)
+        if last is not None and 0 <= v.t_us - last < LIST_REPEAT_US:
+            v.count_ignored("PARAM_REQUEST_LIST repeated within 1 s (the list is being sent)")
+            return
+        if len(self._list_sent_us) > 256:     # bounded: senders come and go
+            self._list_sent_us.clear()
+        self._list_sent_us[key] = v.t_us
+        for p in v.params.defs:
             link.send(self._value_msg(p))
 
     def param_request_read(self, link, m):

@@ -65,3 +65,18 @@ def test_ardupilot_param_set_nan_as_an_integer_type_is_refused_with_the_unchange
     echo = ap.take("PARAM_VALUE")
     assert [(m.param_id, m.param_value) for m in echo] == [("GUID_OPTIONS", float(before))]
     assert ap.v.params["guid_options"] == before and ap.v.params_refused == 1 and ap.v.handler_errors == 0
+
+
+def test_param_request_list_flood_is_not_an_amplifier(px4):
+    # before: every PARAM_REQUEST_LIST sent the whole table (~80 PARAM_VALUE): a real-time vehicle answered
+    # 1,808 requests in 1.5 s with 138,206 datagrams. Now one list per requester and link per second (vehicle time)
+    n = len(px4.v.params.defs)
+    for _ in range(50):
+        px4.c.send(px4.c.mav.param_request_list_encode(1, 1))
+    px4.pump(0.05)
+    px4.pump(0.05)
+    assert len(px4.take("PARAM_VALUE")) == n
+    assert px4.v.ignored_messages == 49 and px4.v.handler_errors == 0
+    px4.run(1.0)                                  # a GCS retrying after a second gets the list again
+    px4.send(px4.c.mav.param_request_list_encode(1, 1))
+    assert len(px4.take("PARAM_VALUE")) == n
