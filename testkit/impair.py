@@ -32,6 +32,7 @@ import argparse
 import heapq
 import itertools
 import json
+import math
 import random
 import select
 import signal
@@ -351,7 +352,13 @@ def main(argv=None) -> int:
     for n in ("loss", "delay", "jitter", "dup", "reorder"):
         setattr(args, "up_" + n, None)
     try:
+        # NaN would never end (now >= nan is False), a negative time ends at once, 0 s stats would spin
+        for name, v in (("--duration", args.duration), ("--stats-every", args.stats_every)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number of seconds > 0, got {v!r}")
         listen, forward = parse_hostport(args.listen), parse_hostport(args.forward)
+        if forward[1] == 0:
+            raise ValueError(f"--forward {args.forward!r}: port 0 is not an address to forward to")
         relay = Relay(forward, listen, seed=args.seed, up=_imp(args, "up_"), down=_imp(args, "down_"))
     except (ValueError, OSError) as e:
         print(f"impair: {e}", file=sys.stderr)

@@ -244,3 +244,21 @@ def test_cli_bad_argument_is_one_line_error():
                        capture_output=True, text=True, cwd=REPO, timeout=30)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "HOST:PORT" in r.stderr
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("extra, words", [
+    (("--duration", "nan"), ("--duration", "nan")),        # ran forever: now >= nan is never true
+    (("--duration", "-1"), ("--duration", "-1.0")),        # exited 0 at once
+    (("--stats-every", "0"), ("--stats-every", "0.0")),
+    (("--stats-every", "nan"), ("--stats-every", "nan")),
+    (("--forward", "127.0.0.1:0"), ("--forward", "port 0")),
+])
+def test_bad_times_and_a_port_0_destination_are_refused_before_any_socket(extra, words, capsys):
+    from testkit.impair import main
+    argv = ["--listen", "127.0.0.1:0", "--forward", "127.0.0.1:47202"]
+    if extra[0] == "--forward":
+        argv = argv[:2]
+    assert main(argv + list(extra)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(w in err[0] for w in words), err
