@@ -6,17 +6,15 @@ Loops: real time (`--speedup F`, F = 0 as fast as possible) here, lockstep in si
 """
 from __future__ import annotations
 
-import logging
-import re
 import time
-from dataclasses import dataclass
 
 from quadlink.link import MavConnection, SigningState, TlogWriter
 from quadlink.link import mavlink as ml
 from quadlink.link.light import SETPOINT_LIGHT_DECODE
-from quadlink.core.params import Airframe, Gains
 
 from sim_vehicle import setpoints as spm
+from sim_vehicle.config import DEFAULT_OUTS, Config  # noqa: F401 (re-exported: sim_vehicle.vehicle.Config)
+from sim_vehicle.reporting import LOG_LINES_PER_S, REFUSAL_TEXTS_PER_S, Reporting  # noqa: F401 (re-exported)
 from sim_vehicle.battery import Battery
 from sim_vehicle.commands import Commands
 from sim_vehicle.modes import FlightControl
@@ -28,49 +26,12 @@ from sim_vehicle.services import Services
 from sim_vehicle.streams import default_rates
 from sim_vehicle.telemetry import DEFAULT_HZ, FRAME, Streams, Telemetry
 
-DEFAULT_OUTS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
-_log = logging.getLogger("sim_vehicle")
-LOG_LINES_PER_S = 20          # stderr budget (hostile input must not turn into a log flood)
 POLL_BUDGET_S = 0.002         # at most this long handling input before physics/telemetry get their turn
 POLL_CHUNK = 32               # datagrams per link per round
 RADIO_STATUS_ID = ml.MAVLINK_MSG_ID_RADIO_STATUS
-REFUSAL_TEXTS_PER_S = 5                 # refusal STATUSTEXTs per second, all kinds together
-_DIGITS = re.compile(r"[-+]?[\d.]+(?:e[-+]?\d+)?")
 
 
-@dataclass
-class Config:
-    autopilot: str = "px4"
-    sysid: int = 1
-    outs: tuple = DEFAULT_OUTS
-    speedup: float = 1.0
-    lockstep: bool = False
-    airframe: Airframe | None = None
-    gains: Gains | None = None
-    home: tuple | None = None                    # (lat, lon, alt AMSL); None: the personality's SITL default
-    rate_hz: float = 250.0
-    physics_hz: float = 1000.0
-    physics: str = "paper"                       # sim_vehicle.backend: paper | rotorpy
-    rotorpy_vehicle: str = "hummingbird"         # --physics rotorpy: RotorPy's vehicle parameter set
-    rotorpy_params: tuple = ()                   # --rotorpy-param: ((name, value), ...) over its parameters
-    rotorpy_hz: float = 1000.0                   # --rotorpy-hz: RotorPy's step rate = its inner-loop rate
-    tlog: str | None = None
-    log: str | None = None
-    signing_key: bytes | None = None
-    signing_link_id: int = 0
-    signing_timestamp_file: str | None = None     # persisted signing timestamp (quadlink.link.signing)
-    max_tcp_clients: int = 8                     # per tcpin link (quadlink.link.connection.MAX_TCP_CLIENTS)
-    controller: tuple | None = None              # (sysid, compid): the only sender whose setpoints are used
-    position_controller: str = "smc"             # onboard position controller (quadlink.control.make_controller)
-    seed: int = 0
-    lockstep_timeout_s: float = 1.0
-    quiet: bool = False
-    inner_loop: str = "autopilot"                # sim_vehicle.inner: the personality's own inner loop | paper
-    latency_ms: float = 0.0                      # estimator latency of the telemetry (sim_vehicle.estimator)
-    noise_sigmas: tuple = ()                     # estimator noise: pos [m], vel [m/s], att [rad], rate [rad/s]
-
-
-class Vehicle:
+class Vehicle(Reporting):
     def __init__(self, cfg: Config):
         from quadlink.core.params import load_gains
         self.cfg = cfg
@@ -153,54 +114,6 @@ class Vehicle:
         self.setpoint_link = None              # the link of the last setpoint for us
 
     # ------------------------------------------------------------------ helpers used by handlers
-    def log(self, text: str, key: str | None = None) -> None:
-        """A log line on stderr, at most one per second per key (so hostile input cannot flood it)."""
-        if self.cfg.quiet:
-            return
-        k = key or _DIGITS.sub("#", text[:60])      # same message with other numbers: same key
-        now = time.monotonic()
-        if now - self._log_times.get(k, -10.0) < 1.0:
-            return
-        if now - self._log_window[0] >= 1.0:           # at most LOG_LINES_PER_S lines a second in all
-            if self._log_window[2]:
-                _log.warning("sim_vehicle: [%9.3f] (%d log lines suppressed)", self.t_us / 1e6, self._log_window[2])
-            self._log_window = [now, 0, 0]
-        if self._log_window[1] >= LOG_LINES_PER_S:
-            self._log_window[2] += 1
-            return
-        self._log_window[1] += 1
-        if len(self._log_times) > 4096:
-            self._log_times.clear()
-        self._log_times[k] = now
-        _log.info("sim_vehicle: [%9.3f] %s", self.t_us / 1e6, text)
-
-    def statustext(self, severity: int, text: str, refusal: bool = False) -> None:
-        """STATUSTEXT on every link. refusal=True (answers to requests a peer can repeat at will): at most one a
-        second per message and at most REFUSAL_TEXTS_PER_S of them in all, so hostile input (e.g. PARAM_SETs
-        with ever-new names) cannot turn into a STATUSTEXT flood on the other links."""
-        if refusal:
-            k = "st:" + _DIGITS.sub("#", text)
-            now = time.monotonic()
-            if now - self._st_times.get(k, -10.0) < 1.0:
-                return
-            sec = int(now)
-            if sec != self._st_second:
-                self._st_second, self._st_count = sec, 0
-            if self._st_count >= REFUSAL_TEXTS_PER_S:
-                return
-            self._st_count += 1
-            if len(self._st_times) > 1024:
-                self._st_times.clear()
-            self._st_times[k] = now
-        msg = ml.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0)
-        for ln in self.links:
-            ln.send(msg)
-        self.log(text, key="st:" + text)
-
-    def count_ignored(self, what: str) -> None:
-        self.ignored_messages += 1
-        self.log(f"ignored: {what} (total {self.ignored_messages})", key="ign:" + _DIGITS.sub("#", what[:40]))
-
     def addressed_to_me(self, m, what: str) -> bool:
         ts, tc = getattr(m, "target_system", 0), getattr(m, "target_component", 0)
         if m.get_srcSystem() == self.sysid and m.get_srcComponent() == 1:
