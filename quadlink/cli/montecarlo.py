@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from quadlink.analysis import bangbang
+from quadlink.analysis.jsonsafe import finite_or_null
 from quadlink.sim.batch import AXES
 from quadlink.studies.montecarlo import (VARY_KEYS, Scenario, chunks, histograms, merge, run_chunk, summarize)
 from quadlink.cli.main import CliError, output_dir
@@ -224,7 +225,7 @@ def run(args) -> int:
     summary["vehicle_steps_per_s_wall"] = r["_vehicle_steps"] / wall if wall > 0 else None
     summary["vehicle_steps_per_s_per_worker"] = r["_vehicle_steps"] / r["_wall_s"] if r["_wall_s"] > 0 else None
     # diverged runs (e.g. --drag 1e6) leave NaN statistics: null in the JSON, not a failure after the sweep
-    (out / "summary.json").write_text(json.dumps(_finite_or_null(summary), indent=1, allow_nan=False,
+    (out / "summary.json").write_text(json.dumps(finite_or_null(summary), indent=1, allow_nan=False,
                                                  default=_json_default))
     np.savez_compressed(out / "runs.npz", **{k: v for k, v in r.items() if not k.startswith("_")})
     histograms(r, out / "histograms.png",
@@ -242,19 +243,6 @@ def _gains_doc(gains) -> dict:
     if all("section" in f.metadata for f in dataclasses.fields(gains)):
         return to_mapping(gains)
     return dataclasses.asdict(gains)
-
-
-def _finite_or_null(obj):
-    """NaN/inf -> None through dicts and lists (numpy scalars first become Python numbers)."""
-    if isinstance(obj, (np.floating, np.integer)):
-        obj = obj.item()
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite_or_null(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite_or_null(v) for v in obj]
-    return obj
 
 
 def _json_default(o):

@@ -88,17 +88,6 @@ def _choice(option: str, value, choices):
     return value
 
 
-def _clean(obj):
-    """JSON-safe: NaN/inf -> null, tuples -> lists."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    return obj
-
-
 def run(args) -> int:
     from quadlink.analysis import bangbang, metrics
     from quadlink.core.params import load_airframe, load_gains
@@ -180,7 +169,8 @@ def run(args) -> int:
                    "frame": "paper (world z up, NWU; body FLU)"},
         "wall_s": wall, "real_time_factor": m["duration_s"] / wall if wall > 0 else None,
     })
-    (out / "metrics.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")
+    from quadlink.analysis.jsonsafe import finite_or_null
+    (out / "metrics.json").write_text(json.dumps(finite_or_null(doc), indent=2) + "\n")
     paths = {}
     if not args.no_plots:
         from quadlink.analysis.plots import write_sim_figures

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadlink.analysis.jsonsafe import finite_or_null
 from quadlink.offboard.flight import LOG_COLUMNS, PHASE_CODE, FlightResult
 
 AXES = ("x", "y", "z")
@@ -67,18 +68,8 @@ def flown_metrics(res: FlightResult) -> dict:
         col = rows[:, LOG_COLUMNS.index(ax)]
         y0 = res.start_xyz[i]
         tgt = res.target_xyz[i]
-        out[ax] = _clean(axis_metrics(t, col, y0, tgt))
+        out[ax] = finite_or_null(axis_metrics(t, col, y0, tgt))
     return out
-
-
-def _clean(d):
-    if isinstance(d, dict):
-        return {k: _clean(v) for k, v in d.items()}
-    if isinstance(d, float) and not math.isfinite(d):
-        return None
-    if isinstance(d, (np.floating, np.integer)):
-        return _clean(d.item())
-    return d
 
 
 def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str = "", extra: dict | None = None,
@@ -124,7 +115,7 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
     doc["max_flips_per_s_of"] = list(acting)
     if extra:
         doc.update(extra)
-    (out / "metrics.json").write_text(json.dumps(_clean(doc), indent=2) + "\n")
+    (out / "metrics.json").write_text(json.dumps(finite_or_null(doc), indent=2) + "\n")
     np.savez_compressed(out / "internals.npz", log=res.log, columns=np.array(LOG_COLUMNS),
                         t_step_s=np.nan if res.t_step_s is None else res.t_step_s)
     header = csv_header()
