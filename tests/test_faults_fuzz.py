@@ -81,6 +81,23 @@ def fuzz_report(tmp, name) -> dict:
     return json.loads(text.split("fuzz: report ", 1)[1])
 
 
+def fuzz_flight(tmp, fly, veh_port: int, fly_port: int, v_args, c_args):
+    """Both fuzzers during the flight: fuzz_vehicle at the vehicle's offboard-link port, fuzz_fly at quadlink's,
+    kernel drops sampled meanwhile. Returns (fly's exit code, (drops vehicle, drops quadlink), (report vehicle,
+    report quadlink)); both fuzzers must have sent everything."""
+    fz_v = fuzz_proc(tmp, "fuzz_vehicle", veh_port, "--role", "vehicle", *v_args)
+    fz_c = fuzz_proc(tmp, "fuzz_fly", fly_port, "--role", "controller", *c_args)
+    drops = DropWatch(veh_port, fly_port)
+    try:
+        rc = fly.wait(60.0)
+        assert fz_v.wait(60) == 0 and fz_c.wait(60) == 0
+    finally:
+        stop_process(fz_v)
+        stop_process(fz_c)
+        dropped = drops.stop()
+    return rc, (dropped[veh_port], dropped[fly_port]), (fuzz_report(tmp, "fuzz_vehicle"), fuzz_report(tmp, "fuzz_fly"))
+
+
 @pytest.mark.realtime
 def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     """CI-sized fuzz: FUZZ_COUNT hostile datagrams at each endpoint while the vehicle flies to its target."""
@@ -93,19 +110,9 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
                                                           "--max-rtt-ms", "0"])
     fly.wait_for(r"arm -> offboard", 30.0)
     fly_port = int(re.search(r"udpin:127\.0\.0\.1:(\d+)", fly.text()).group(1))
-    fz_v = fuzz_proc(tmp_path, "fuzz_vehicle", veh.local_ports[0], "--seed", "11", "--role", "vehicle",
-                     "--controller", "245:191", "--takeover", "--spoof-controller")
-    fz_c = fuzz_proc(tmp_path, "fuzz_fly", fly_port, "--seed", "12", "--role", "controller")
-    drops = DropWatch(veh.local_ports[0], fly_port)
-    try:
-        rc = fly.wait(60.0)
-        assert fz_v.wait(60) == 0 and fz_c.wait(60) == 0
-    finally:
-        stop_process(fz_v)
-        stop_process(fz_c)
-        dropped = drops.stop()
-    drop_v, drop_c = dropped[veh.local_ports[0]], dropped[fly_port]
-    rep_v, rep_c = fuzz_report(tmp_path, "fuzz_vehicle"), fuzz_report(tmp_path, "fuzz_fly")
+    rc, (drop_v, drop_c), (rep_v, rep_c) = fuzz_flight(
+        tmp_path, fly, veh.local_ports[0], fly_port,
+        ("--seed", "11", "--controller", "245:191", "--takeover", "--spoof-controller"), ("--seed", "12"))
     text = fly.text()
     assert rc == 0 and "step -> hold" in text and "hold -> done" in text, text[-3000:]
     veh.stop()
@@ -127,7 +134,6 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
     assert "Traceback" not in veh.text() and "Traceback" not in text
 
 
-
 @pytest.mark.realtime
 def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
     """Both sides sign (--require-signing on quadlink): unsigned, wrongly keyed and stale signed copies of
@@ -139,20 +145,10 @@ def test_fuzz_signed_flight_lets_no_one_in(tmp_path, procs):
                                          "--require-signing", "--max-rtt-ms", "400"])
     fly.wait_for(r"arm -> offboard", 30.0)
     cats = "unsigned_valid,wrong_key,stale_signed,bad_setpoint,random_magic"
-    fz_v = fuzz_proc(tmp_path, "fuzz_vehicle", veh.local_ports[0], "--seed", "21", "--role", "vehicle",
-                     "--controller", "245:191", "--categories", cats, "--signing-key", key)
-    fz_c = fuzz_proc(tmp_path, "fuzz_fly", fly.port, "--seed", "22", "--role", "controller",
-                     "--categories", "unsigned_valid,wrong_key,stale_signed,bad_telemetry", "--signing-key", key)
-    drops = DropWatch(veh.local_ports[0], fly.port)
-    try:
-        rc = fly.wait(60.0)
-        assert fz_v.wait(60) == 0 and fz_c.wait(60) == 0
-    finally:
-        stop_process(fz_v)
-        stop_process(fz_c)
-        dropped = drops.stop()
-    drop_v, drop_c = dropped[veh.local_ports[0]], dropped[fly.port]
-    rep_v, rep_c = fuzz_report(tmp_path, "fuzz_vehicle"), fuzz_report(tmp_path, "fuzz_fly")
+    rc, (drop_v, drop_c), (rep_v, rep_c) = fuzz_flight(
+        tmp_path, fly, veh.local_ports[0], fly.port,
+        ("--seed", "21", "--controller", "245:191", "--categories", cats, "--signing-key", key),
+        ("--seed", "22", "--categories", "unsigned_valid,wrong_key,stale_signed,bad_telemetry", "--signing-key", key))
     assert rc == 0 and "step -> hold" in fly.text(), fly.text()[-3000:]
     veh.stop()
     s = veh.summary()
