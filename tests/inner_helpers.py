@@ -54,3 +54,12 @@ def crossing_time(trace, index, level, t0=0.0):
         if t >= t0 and (x[index] >= level if level >= 0 else x[index] <= level):
             return t - t0
     return math.inf
+
+
+def hostile_float(rng, scale: float, special: tuple) -> float:
+    """A random input for the bit-for-bit checks of the written-out mixers: 15 % one of `special` (signed zeros,
+    NaN, infinities, exact ties), 15 % rounded to 0.01 (ties between motors), else uniform in +-scale."""
+    c = rng.random()
+    if c < 0.15:
+        return rng.choice(special)
+    return round(rng.uniform(-scale, scale), 2) if c < 0.3 else rng.uniform(-scale, scale)

@@ -6,7 +6,7 @@ import pytest
 
 from quadlink.core.model import PHI, PSI, THETA, VX, VY, VZ, Z
 from quadlink.core.params import load_airframe
-from inner_helpers import crossing_time, defaults, fly, hover_cmd, hovering
+from inner_helpers import crossing_time, defaults, fly, hostile_float, hover_cmd, hovering
 
 from sim_vehicle.inner import hover_for
 from sim_vehicle.inner.allocator import AP_PITCH, AP_ROLL, AP_YAW, ap_mix
@@ -204,10 +204,7 @@ def test_ap_mix_written_out_equals_the_loop_form_bit_for_bit():
     special = (0.0, -0.0, 1.0, -1.0, 0.5, -0.5, 1e-300, math.inf, -math.inf, math.nan, 2.0, 0.999999, 1e308)
 
     def val(scale):
-        c = rng.random()
-        if c < 0.15:
-            return rng.choice(special)
-        return round(rng.uniform(-scale, scale), 2) if c < 0.3 else rng.uniform(-scale, scale)
+        return hostile_float(rng, scale, special)
 
     for k in range(40000):
         s = rng.choice((0.01, 0.3, 1.0, 3.0))

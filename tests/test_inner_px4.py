@@ -8,7 +8,7 @@ from quadlink.core.frames import euler_to_quat, quat_to_euler
 from quadlink.core.mixer import mix
 from quadlink.core.model import coefficients
 from quadlink.core.params import load_airframe
-from inner_helpers import crossing_time, fly, hover_cmd, hovering
+from inner_helpers import crossing_time, fly, hostile_float, hover_cmd, hovering
 
 from sim_vehicle.inner import hover_for, quat
 from sim_vehicle.inner.allocator import px4_achieved, px4_allocate, px4_torque_scale
@@ -191,10 +191,7 @@ def test_px4_allocate_written_out_equals_the_loop_form_bit_for_bit():
     special = (0.0, -0.0, 1.0, -1.0, 0.5, 1e-300, math.inf, -math.inf, math.nan, 2.0, 1.15, 1e308)
 
     def val(scale):
-        c = rng.random()
-        if c < 0.15:
-            return rng.choice(special)
-        return round(rng.uniform(-scale, scale), 2) if c < 0.3 else rng.uniform(-scale, scale)
+        return hostile_float(rng, scale, special)
 
     for k in range(30000):
         s = rng.choice((0.01, 0.3, 1.0, 3.0))
