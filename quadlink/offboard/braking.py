@@ -100,3 +100,34 @@ def z_rest_after_s(d_m: float, v_m_s: float, a_hold_m_s2: float, hold_s: float, 
     v1 = v_m_s + a * hold_s
     d1 = d_m - (v_m_s * hold_s + 0.5 * a * hold_s * hold_s)
     return hold_s + stop_time_s(d1, v1, brake_m_s2) + delay_s
+
+
+def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float):
+    """Largest acceleration toward the target that can be held for hold_s (module docstring), m/s^2. brake_m_s2:
+    a constant deceleration or a braking.Braking (two stages)."""
+    # with u = v + a T:  D(u) + u (T/2 + L) + v T/2 - (d + margin) <= 0   (D(u) = u^2/(2b) for a constant b)
+    u = as_braking(brake_m_s2).largest_speed(0.5 * v_m_s * hold_s, 0.5 * hold_s + lag_s, d_m + margin_m)
+    return (u - v_m_s) / hold_s
+
+
+def held_rate_stop_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: float, lag_s: float,
+                     brake_m_s2) -> float:
+    """Distance [m] a held tilt rate carries the vehicle toward the target before it stops: for hold_s the
+    acceleration ramps from a0 by jerk (g x the rate), then over the reaction lag_s the tilt turns to braking (the
+    acceleration ramps linearly from the end-of-hold value a1 to -brake: a tilt reached in the freeze still
+    accelerates while the autopilot turns it back), then it brakes at brake (a constant or a braking.Braking: the
+    turn-back ramps to its first stage)."""
+    brk = as_braking(brake_m_s2)
+    T, L, b = hold_s, lag_s, brk.a1
+    x1 = v_m_s * T + 0.5 * a0_m_s2 * T * T + jerk_m_s3 * T ** 3 / 6.0
+    v1 = v_m_s + a0_m_s2 * T + 0.5 * jerk_m_s3 * T * T
+    a1 = a0_m_s2 + jerk_m_s3 * T
+    x2 = v1 * L + L * L * (a1 / 3.0 - b / 6.0)
+    v2 = v1 + 0.5 * (a1 - b) * L
+    return x1 + x2 + brk.distance(v2)
+
+
+def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float) -> float:
+    """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + D(v) <= d + margin
+    (D(v) = v^2/(2b) for a constant b; brake_m_s2 may be a braking.Braking)."""
+    return as_braking(brake_m_s2).largest_speed(0.0, hold_s + lag_s, max(d_m, 0.0) + margin_m)

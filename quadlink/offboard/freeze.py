@@ -23,49 +23,23 @@ within 1 m of the target.
 Rates output: a held body-rate setpoint integrates into attitude (both autopilots, and ArduPilot's
 input_quaternion also advances an attitude target by its rate feed-forward every loop), so `rate_bound`
 clips each roll/pitch rate so that holding it for hold_s cannot tilt past `tilt_safe_rad`.
+
+The stop kinematics (accel_limit, speed_limit, held_rate_stop_m, the two-stage Braking) are offboard/braking.py;
+the recovery's roll-forward of the references is offboard/preroll.py.
 """
 from __future__ import annotations
 
 import math
 
-from quadlink.offboard.braking import Braking, as_braking, z_rest_after_s
+from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_stop_m,  # noqa: F401 (re-exported)
+                                       speed_limit, z_rest_after_s)
+from quadlink.offboard.preroll import preroll
 
 RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() puts the plan's braking in front)
 RESUME_DETECT_S = 0.05      # a freeze is over a little after the autopilot's last setpoint was held hold_s
 RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
 A_FLOOR_M_S2 = 0.3           # the shapers' acceleration limits never go below this ...
 V_FLOOR_M_S = 0.3            # ... nor their speed limits
-
-
-def accel_limit(d_m: float, v_m_s: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float):
-    """Largest acceleration toward the target that can be held for hold_s (module docstring), m/s^2. brake_m_s2:
-    a constant deceleration or a braking.Braking (two stages)."""
-    # with u = v + a T:  D(u) + u (T/2 + L) + v T/2 - (d + margin) <= 0   (D(u) = u^2/(2b) for a constant b)
-    u = as_braking(brake_m_s2).largest_speed(0.5 * v_m_s * hold_s, 0.5 * hold_s + lag_s, d_m + margin_m)
-    return (u - v_m_s) / hold_s
-
-
-def held_rate_stop_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: float, lag_s: float,
-                     brake_m_s2) -> float:
-    """Distance [m] a held tilt rate carries the vehicle toward the target before it stops: for hold_s the
-    acceleration ramps from a0 by jerk (g x the rate), then over the reaction lag_s the tilt turns to braking (the
-    acceleration ramps linearly from the end-of-hold value a1 to -brake: a tilt reached in the freeze still
-    accelerates while the autopilot turns it back), then it brakes at brake (a constant or a braking.Braking: the
-    turn-back ramps to its first stage)."""
-    brk = as_braking(brake_m_s2)
-    T, L, b = hold_s, lag_s, brk.a1
-    x1 = v_m_s * T + 0.5 * a0_m_s2 * T * T + jerk_m_s3 * T ** 3 / 6.0
-    v1 = v_m_s + a0_m_s2 * T + 0.5 * jerk_m_s3 * T * T
-    a1 = a0_m_s2 + jerk_m_s3 * T
-    x2 = v1 * L + L * L * (a1 / 3.0 - b / 6.0)
-    v2 = v1 + 0.5 * (a1 - b) * L
-    return x1 + x2 + brk.distance(v2)
-
-
-def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float) -> float:
-    """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + D(v) <= d + margin
-    (D(v) = v^2/(2b) for a constant b; brake_m_s2 may be a braking.Braking)."""
-    return as_braking(brake_m_s2).largest_speed(0.0, hold_s + lag_s, max(d_m, 0.0) + margin_m)
 
 
 class FreezeGovernor:
@@ -236,8 +210,8 @@ class FreezeGovernor:
         braking limits of the recovery) by that lead, and the stages' buffers are filled with what they would
         hold had the reference always been on that plan."""
         self.recovering = True
-        _preroll(self, ctl, "z", state)
-        _preroll(self, ctl, "xy", state)
+        preroll(self, ctl, "z", state)
+        preroll(self, ctl, "xy", state)
 
     def _z_limit(self, ctl, st):
         """(sign toward the target, largest vertical acceleration toward it) at the measured state."""
@@ -347,73 +321,3 @@ class FreezeGovernor:
         return {"freeze_hold_s": self.hold_s, "freeze_margin_m": self.margin_m,
                 "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
                 "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_command_limited_ticks": self.n_cmd_limited}
-
-
-def _stages(shaper):
-    """(raw shaper, LaggedReference delay lines or None, accel delay line or None)."""
-    if "_s" in shaper.__dict__:
-        return shaper.__dict__["_s"], shaper.__dict__["_d"], shaper.__dict__["_da"]
-    return shaper, None, None
-
-
-def _preroll(gov, ctl, which: str, state) -> None:
-    sh = ctl.shape_z if which == "z" else ctl.shape_xy
-    raw, delays, dacc = _stages(sh)
-    mas = [raw.smooth] if which == "z" else [raw.smooth_x, raw.smooth_y]
-    if any(ma is not None and getattr(ma, "per_vehicle", False) for ma in mas):
-        return
-    dt = raw.dt
-    n_w = mas[0].n if mas[0] is not None else 1
-    n_d = delays[0].n if delays is not None else 0
-    n_a = dacc.n if dacc is not None else 0
-    lead = n_d + (n_w - 1) // 2                      # ticks the raw shaper leads the reference flown
-    axes = ((state[6], state[7]),) if which == "z" else ((state[8], state[9]), (state[10], state[11]))
-    # the raw trajectory P[k], k = -n_w - n_a .. lead: before now extrapolated at the measured speed, after
-    # now rolled forward on the plan (smoothing off while rolling)
-    back = n_w + n_a + 1
-    hist = [[(r + (k - back) * dt * v, v) for k in range(back)] for r, v in axes]
-    saved = [ma for ma in mas]
-    if which == "z":
-        raw.smooth = None
-    else:
-        raw.smooth_x = raw.smooth_y = None
-    try:
-        tx, ty, tz = ctl.target
-        for _ in range(lead + 1):
-            if which == "z":
-                hist[0].append((raw.r, raw.v))
-            else:
-                hist[0].append((raw.rx, raw.vx))
-                hist[1].append((raw.ry, raw.vy))
-            gov.apply(ctl)
-            if which == "z":
-                raw.step(tz)
-            else:
-                raw.step(tx, ty)
-    finally:
-        if which == "z":
-            raw.smooth = saved[0]
-        else:
-            raw.smooth_x, raw.smooth_y = saved
-    # hist[i][back + k] = P[k] for k = 0 .. lead; the raw shaper is now at P[lead + 1] (its next step writes it)
-    nxt = lead + 1
-    for i, ma in enumerate(mas):
-        P = hist[i]
-        idx = lambda k: back + k                     # noqa: E731
-        if ma is not None:
-            seg = P[idx(nxt - n_w):idx(nxt)]
-            ma.buf_r = [p[0] for p in seg]
-            ma.buf_v = [p[1] for p in seg]
-            ma.sum_r, ma.sum_v, ma.i = sum(ma.buf_r), sum(ma.buf_v), 0
-
-        def smoothed(m, P=P, idx=idx):               # the moving average's output at tick m (this P)
-            seg = P[idx(m - n_w + 1):idx(m + 1)]
-            n = len(seg)
-            return (sum(p[0] for p in seg) / n, sum(p[1] for p in seg) / n,
-                    (P[idx(m)][1] - P[idx(m - n_w)][1]) / (n_w * dt))
-        if delays is not None and delays[i].n:
-            delays[i].buf = [smoothed(m)[:2] for m in range(nxt - n_d, nxt)]
-            delays[i].i = 0
-        if dacc is not None and dacc.n and i == 0:
-            dacc.buf = [(smoothed(m)[2], 0.0) for m in range(nxt - n_a, nxt)]
-            dacc.i = 0
