@@ -43,8 +43,10 @@ inner_response_model in INTEGRATING_RATE_MODELS; compensate.configure installs i
 term steers `HeadingTarget`, quadlink's copy of the autopilot's heading target: the body rates it sent, turned
 into the heading rate of a tilted target ((q sin phi + r cos phi) / cos theta), slewed at ATC_ACCEL_Y_MAX and
 integrated over vehicle time; pulled toward the measured heading with TARGET_TC_S (what the copy cannot know:
-the autopilot's own corrections, a lost setpoint) and never more than TARGET_ERR_MAX_RAD from it (ArduPilot 4.5
-clamps its heading error to AC_ATTITUDE_YAW_MAX_ERROR_ANGLE, 45 deg, at its default gains). The sent yaw rate
+the autopilot's own corrections, a lost setpoint) and never more than ArduPilot's own heading-error limit from it
+(ap_heading_error_max: AC_AttitudeControl::thrust_heading_rotation_angles, ArduPilot 4.5, moves its target to
+min(inv_sqrt_controller(1 / ATC_RAT_YAW_P, ATC_ANG_YAW_P, clip(ATC_ACCEL_Y_MAX / 2, 10, 120 deg/s^2)), 45 deg) from
+the body: 45 deg at the shipped ATC_RAT_YAW_P 0.18, 9.0 deg at 1.5). The sent yaw rate
 becomes the shaped rate plus k_yaw x (shaped - target): the autopilot's own loop alone closes on the measured
 heading, as it does for the attitude output. PX4's offboard body rates go to its rate controller (no target is
 integrated): the measured heading stays the feedback there. Heavy vehicle, ArduPilot rates, z settling / the
@@ -65,13 +67,16 @@ YAW_TORQUE_SHARE = 0.08         # of the rotors' full differential yaw range a t
 RATE_MAX_RAD_S = math.radians(120.0)
 ACCEL_MIN_RAD_S2 = math.radians(30.0)
 K_LINEAR_1_S = 10.0             # the approach's time constant near the target: 1 / K_LINEAR_1_S
-PARAM_NAMES = {"px4": ("MC_YAWRATE_MAX",), "ardupilot": ("ATC_RATE_Y_MAX", "ATC_ACCEL_Y_MAX")}
+PARAM_NAMES = {"px4": ("MC_YAWRATE_MAX",),
+               "ardupilot": ("ATC_RATE_Y_MAX", "ATC_ACCEL_Y_MAX", "ATC_RAT_YAW_P", "ATC_ANG_YAW_P")}
 # inner-response models (profile.inner_response_model) whose rate input integrates the rates into an attitude target
 # that the autopilot's own angle loop holds (ArduPilot input_rate_bf_roll_pitch_yaw); PX4's offboard body rates go
 # straight to its rate controller
 INTEGRATING_RATE_MODELS = ("ardupilot",)
 TARGET_TC_S = 1.0               # HeadingTarget: the estimate is pulled to the measured heading with this time constant
 TARGET_ERR_MAX_RAD = math.radians(45.0)   # ArduPilot's largest heading error (AC_ATTITUDE_YAW_MAX_ERROR_ANGLE)
+AP_YAW_CTRL_ACCEL_RAD_S2 = (math.radians(10.0), math.radians(120.0))   # AC_ATTITUDE_ACCEL_Y_CONTROLLER_MIN/MAX
+AP_YAW_DEFAULTS = {"ATC_RAT_YAW_P": 0.18, "ATC_ANG_YAW_P": 4.5, "ATC_ACCEL_Y_MAX": 27000.0}   # ArduPilot's shipped
 
 
 def param_names(model: str) -> tuple:
@@ -206,17 +211,42 @@ class HeadingTarget:
         return d
 
 
+def ap_heading_error_max(rate_yaw_p: float, ang_yaw_p: float, accel_y_max_rad_s2: float) -> float:
+    """ArduPilot's largest heading error between its attitude target and the body [rad] (4.5,
+    AC_AttitudeControl::thrust_heading_rotation_angles): the error at which its yaw angle controller (the sqrt
+    controller at ATC_ANG_YAW_P with half of ATC_ACCEL_Y_MAX, clipped to 10..120 deg/s^2) asks for the rate error
+    1 / ATC_RAT_YAW_P that saturates the yaw output; at most 45 deg, which is also the value with ATC_RAT_YAW_P or
+    ATC_ANG_YAW_P at 0 (ArduPilot then applies no limit; 45 deg bounds what quadlink's copy may assume)."""
+    if not (rate_yaw_p > 0.0 and ang_yaw_p > 0.0):
+        return TARGET_ERR_MAX_RAD
+    lo, hi = AP_YAW_CTRL_ACCEL_RAD_S2
+    a = min(max(accel_y_max_rad_s2 / 2.0, lo), hi)
+    out = 1.0 / rate_yaw_p                                   # the rate error that saturates the yaw output
+    if out < a / ang_yaw_p:                                  # inv_sqrt_controller: linear region
+        err = out / ang_yaw_p
+    else:
+        err = 0.5 * a / (ang_yaw_p * ang_yaw_p) + out * out / (2.0 * a)
+    return min(err, TARGET_ERR_MAX_RAD)
+
+
 def target_for(values: dict | None = None) -> HeadingTarget:
     """The HeadingTarget of an ArduPilot from the parameters it reported (`values`: name -> value or None; missing:
-    its defaults): the rate target slews at ATC_ACCEL_Y_MAX (cdeg/s^2) when ATC_RATE_FF_ENAB is on, else jumps."""
+    its defaults): the rate target slews at ATC_ACCEL_Y_MAX (cdeg/s^2) when ATC_RATE_FF_ENAB is on, else jumps; it
+    stays within ap_heading_error_max(ATC_RAT_YAW_P, ATC_ANG_YAW_P, ATC_ACCEL_Y_MAX) of the measured heading."""
     values = values or {}
 
     def num(name, default):
         v = values.get(name)
-        return float(v) if v is not None and math.isfinite(float(v)) else default
+        try:
+            f = float(v) if v is not None else default
+        except (TypeError, ValueError):
+            return default
+        return f if math.isfinite(f) else default
     ff = num("ATC_RATE_FF_ENAB", 1.0) >= 0.5
-    acc = max(num("ATC_ACCEL_Y_MAX", 27000.0), 0.0)
-    return HeadingTarget(math.radians(acc / 100.0) if ff else 0.0)
+    acc = max(num("ATC_ACCEL_Y_MAX", AP_YAW_DEFAULTS["ATC_ACCEL_Y_MAX"]), 0.0)
+    err_max = ap_heading_error_max(num("ATC_RAT_YAW_P", AP_YAW_DEFAULTS["ATC_RAT_YAW_P"]),
+                                   num("ATC_ANG_YAW_P", AP_YAW_DEFAULTS["ATC_ANG_YAW_P"]), math.radians(acc / 100.0))
+    return HeadingTarget(math.radians(acc / 100.0) if ff else 0.0, err_max_rad=err_max)
 
 
 def target_offset(ctl, t_s: float, psi_rad: float) -> float:

@@ -9,7 +9,10 @@ code carried over):
   attitude integrates it (ArduPilot's rate input is an attitude-holding rate loop). ATC_RATE_FF_ENAB = 0 jumps
   the target to the input instead.
 - attitude_controller_run_quat: thrust-vector error first (thrust_vector_rotation_angles), heading after; the
-  yaw error is limited to AC_ATTITUDE_ACCEL_Y_CONTROLLER_MAX (120 deg/s^2) / ATC_ANG_YAW_P; rate demand =
+  yaw error is limited to the error whose rate demand saturates the yaw output at zero yaw rate (heading_error_max:
+  AC_AttitudeControl::thrust_heading_rotation_angles, ArduPilot 4.5: min(inv_sqrt_controller(1 / ATC_RAT_YAW_P,
+  ATC_ANG_YAW_P, clip(ATC_ACCEL_Y_MAX / 2, 10, 120 deg/s^2)), AC_ATTITUDE_YAW_MAX_ERROR_ANGLE 45 deg), and the
+  target is moved to that error from the body; rate demand =
   sqrt_controller(error, ATC_ANG_xxx_P, clip(ATC_ACCEL_x_MAX / 2, 40 (10 yaw), 720 (120 yaw) deg/s^2)) plus the
   target's rate fed forward, faded out between 30 and 60 deg of thrust error.
 - AC_PID::update_all per axis: target low-pass FLTT, error low-pass FLTE, derivative of the filtered error
@@ -30,6 +33,7 @@ from sim_vehicle.inner.motors import ap_thrust_to_actuator
 RP_CTRL_MIN, RP_CTRL_MAX = math.radians(40.0), math.radians(720.0)
 Y_CTRL_MIN, Y_CTRL_MAX = math.radians(10.0), math.radians(120.0)
 THRUST_ERROR_ANGLE = math.radians(30.0)
+YAW_MAX_ERROR_ANGLE = math.radians(45.0)      # AC_ATTITUDE_YAW_MAX_ERROR_ANGLE
 
 
 def _clip(v, lo, hi):
@@ -54,6 +58,29 @@ def sqrt_controller(error, p, second_ord_lim, dt):
         lim = abs(error) / dt
         rate = _clip(rate, -lim, lim)
     return rate
+
+
+def inv_sqrt_controller(output, p, d_max):
+    """AP_Math inv_sqrt_controller: the error at which sqrt_controller(error, p, d_max) returns `output`."""
+    if d_max > 0.0 and p == 0.0:
+        return output * output / (2.0 * d_max)
+    if d_max <= 0.0:
+        return output / p if p != 0.0 else 0.0
+    if abs(output) < d_max / p:                     # the linear region
+        return output / p
+    stop = 0.5 * d_max / (p * p) + output * output / (2.0 * d_max)
+    return stop if output > 0.0 else -stop
+
+
+def heading_error_max(rate_yaw_p, ang_yaw_p, accel_y_max_rad_s2):
+    """The largest heading error AC_AttitudeControl keeps between its attitude target and the body
+    (thrust_heading_rotation_angles): the error whose sqrt-controller rate demand, at ATC_ANG_YAW_P with half of
+    ATC_ACCEL_Y_MAX (clipped to 10..120 deg/s^2), is the rate error 1 / ATC_RAT_YAW_P that saturates the yaw
+    output, at most 45 deg; None (no limit) when ATC_RAT_YAW_P or ATC_ANG_YAW_P is 0."""
+    if rate_yaw_p == 0.0 or ang_yaw_p == 0.0:
+        return None
+    accel = _clip(accel_y_max_rad_s2 / 2.0, Y_CTRL_MIN, Y_CTRL_MAX)
+    return min(inv_sqrt_controller(1.0 / rate_yaw_p, ang_yaw_p, accel), YAW_MAX_ERROR_ANGLE)
 
 
 def input_shaping_ang_vel(target_ang_vel, desired_ang_vel, accel_max, dt, input_tc=0.0):
@@ -199,9 +226,9 @@ class ArduPilotInner:
 
     def _run_quat(self, q, gyro):
         err, corr, self.thrust_angle, thrust_err = thrust_vector_rotation_angles(self.att_target, q)
-        kpy = self.ang_p[2]
-        if kpy > 0.0 and abs(err[2]) > Y_CTRL_MAX / kpy:
-            ez = _clip(err[2], -Y_CTRL_MAX / kpy, Y_CTRL_MAX / kpy)
+        lim = heading_error_max(self.pids[2].kp, self.ang_p[2], self.accel_max[2])
+        if lim is not None and abs(err[2]) > lim:
+            ez = _clip(err[2], -lim, lim)
             err = (err[0], err[1], ez)
             self.att_target = quat.normalize(quat.mul(quat.mul(q, corr), quat.from_rotation_vector((0.0, 0.0, ez))))
         lims = ((RP_CTRL_MIN, RP_CTRL_MAX), (RP_CTRL_MIN, RP_CTRL_MAX), (Y_CTRL_MIN, Y_CTRL_MAX))
