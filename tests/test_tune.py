@@ -10,7 +10,8 @@ from quadlink.analysis import metrics
 from quadlink.studies.montecarlo import Scenario
 from quadlink.core.params import load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
-from quadlink.studies.tuning import SPACE, TuneSet, _value, evaluate_chunk, gains_of, gains_toml, score, theta_of
+from quadlink.studies.tuning import (SPACE, TuneSet, _value, criteria, evaluate_chunk, gains_of, gains_toml, score,
+                                     theta_of)
 
 AF, G = load_airframe(), load_gains()
 
@@ -133,6 +134,45 @@ def test_population_objective_is_nominal_over_1_3_or_the_sets_p90_over_1_6_of_th
     ev2 = {"settling": two, "overshoot": np.zeros((2, m, 3)), "converged": np.ones((2, m), bool)}
     s2 = score(ev2, bounds, 1.0, "population")[0]
     assert s2[1] == pytest.approx(1.29 / NOMINAL_GOAL) and s2[0] > s2[1] + 0.05
+
+
+def test_criteria_objective_is_the_worst_ratio_to_issue_10s_limits():
+    """objective criteria: the largest of nominal settling / bound / 1.3, nominal overshoot / 1 %, the set's p95
+    (linear, as `quadlink montecarlo` reports it) of settling / the nominal bound / 1.6, the set's overshoot p95 / 2 %
+    and max / 5 %, the targets' worst overshoot / 2 % -- whichever is worst sets the score; a run that does not
+    converge makes the candidate infeasible."""
+    m, n = 41, 42                                          # vehicle 0 nominal, 40 perturbed, 1 extra target
+    bounds = np.tile([[2.0, 2.0, 1.0]], (n, 1))
+    moving = np.ones((n, 3), bool)
+    base_s = np.tile([[2.4, 2.4, 1.2]], (n, 1))            # nominal 1.2x of its bound: 1.2 / 1.3
+    base_s[1:m, 2] = np.linspace(1.2, 1.7, m - 1)          # the set's z: p95 linear = 1.675 s / 1.0 -> / 1.6
+    base_o = np.zeros((n, 3))
+
+    def one(settle=base_s, over=base_o, conv=True):
+        c = np.ones((1, n), bool)
+        c[0, 5] = conv
+        return {"settling": settle[None].copy(), "overshoot": over[None].copy(), "converged": c}
+    p95 = np.percentile(base_s[1:m, 2], 95)
+    kw = dict(n_set=m, moving=moving)
+    s, feas, worst, _ = score(one(), bounds, 1.0, "criteria", quantile=0.95, **kw)
+    assert feas[0] and s[0] == pytest.approx(p95 / 1.6)                 # 1.047: the set's z
+    assert s[0] == pytest.approx(max(v.max() for v in criteria(one(), bounds, m, moving).values()))
+    cases = [((0, 0), 1.5, 1.5),            # nominal x overshoot 1.5 % -> 1.5
+             ((3, 1), 6.0, 6.0 / 5.0),      # one perturbed vehicle 6 % -> max / 5
+             ((m, 1), 3.0, 3.0 / 2.0)]      # the extra target 3 % -> / 2
+    for (i, a), v, want in cases:
+        o = base_o.copy()
+        o[i, a] = v
+        assert score(one(over=o), bounds, 1.0, "criteria", quantile=0.95, **kw)[0][0] == pytest.approx(want)
+    o = base_o.copy()
+    o[1:m, 0] = np.linspace(0.0, 3.0, m - 1)                            # p95 of the set's x overshoot > 2 %
+    want = max(np.percentile(o[1:m, 0], 95) / 2.0, 3.0 / 5.0, p95 / 1.6)
+    assert score(one(over=o), bounds, 1.0, "criteria", quantile=0.95, **kw)[0][0] == pytest.approx(want)
+    st = base_s.copy()
+    st[0, 1] = 2.0 * 1.4                                                 # nominal y 1.4x -> 1.4 / 1.3
+    assert score(one(settle=st), bounds, 1.0, "criteria", quantile=0.95, **kw)[0][0] == pytest.approx(1.4 / 1.3)
+    s, feas, _, _ = score(one(conv=False), bounds, 1.0, "criteria", quantile=0.95, **kw)
+    assert not feas[0] and s[0] >= 1000.0
 
 
 def test_score_constrains_the_extra_targets_and_ignores_their_still_axes():

@@ -35,7 +35,8 @@ from quadlink.cli.main import CliError, output_dir
 from quadlink.studies.executor import SPEC_HELP, ExecutorError, Progress, make_executor
 from quadlink.core.params import Gains, load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
-from quadlink.studies.tuning import OBJECTIVES, POPULATION_QUANTILE, TuneSet, _value, cem, gains_of, gains_toml, space_for
+from quadlink.studies.tuning import (CRITERIA_QUANTILE, OBJECTIVES, POPULATION_QUANTILE, TuneSet, _value, cem, criteria,
+                                     gains_of, gains_toml, space_for)
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.control.registry import SELECTABLE, flown_gains
 from quadlink.cli.montecarlo import (MAX_DURATION_S, parse_float, parse_int, parse_target, parse_vary, parse_wind,
@@ -51,10 +52,14 @@ def add_parser(subparsers) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--objective", default="population", metavar="NAME",
                    help="population (default: max(nominal settling/bound / 1.3, the set's settling / nominal bound "
-                        "/ 1.6), the issue's goals) | settling (worst settling/own bound over the set) | "
-                        "nominal-settling (vehicle 0 only)")
+                        "/ 1.6), the issue's goals) | criteria (issue 10's every criterion, worst case: the largest "
+                        "of nominal settling/bound/1.3, nominal overshoot/--max-overshoot, the set's p95 settling/"
+                        "nominal bound/1.6, overshoot p95/2 %% and max/5 %% (--max-overshoot-set), the --targets' "
+                        "overshoot/2 %% (--max-overshoot-targets)) | settling (worst settling/own bound over the set) "
+                        "| nominal-settling (vehicle 0 only)")
     p.add_argument("--quantile", default=None, metavar="Q",
-                   help="objective population: the set's quantile of settling / nominal bound (default 0.9)")
+                   help="objectives population, criteria: the set's quantile of settling / nominal bound (default "
+                        "0.9; criteria 0.95)")
     p.add_argument("--max-overshoot", default="1", metavar="PCT", help="overshoot bound [%%] (default 1)")
     p.add_argument("--max-overshoot-set", default=None, metavar="PCT",
                    help="overshoot bound [%%] for the perturbed vehicles of the set (default: --max-overshoot)")
@@ -180,7 +185,8 @@ def run(args) -> int:
     vruns = parse_int("--validate-runs", args.validate_runs, 0)
     seed = parse_int("--seed", args.seed, 0)
     sigma0 = parse_float("--sigma", args.sigma, 0.0, strict=True)
-    quantile = POPULATION_QUANTILE if args.quantile is None else parse_float("--quantile", args.quantile, 0.0)
+    quantile = (CRITERIA_QUANTILE if args.objective == "criteria" else POPULATION_QUANTILE) if args.quantile is None \
+        else parse_float("--quantile", args.quantile, 0.0)
     if not 0.0 < quantile <= 1.0:
         raise CliError(f"--quantile {args.quantile!r}: must be in (0, 1]")
     duration = parse_float("--duration", args.duration, 0.0, strict=True, hi=MAX_DURATION_S)
@@ -260,6 +266,13 @@ def run(args) -> int:
     if targets:
         print("tuning targets (nominal vehicle), worst overshoot over moving axes: " + ", ".join(
             f"({','.join(f'{c:g}' for c in t)}) {np.nanmax(o):.2f} %" for t, o in zip(targets, best["overshoot"][m:])))
+    crit = {}
+    if args.objective == "criteria":     # the best candidate's terms, each a ratio to its limit (1.0 = on it)
+        ev1 = {k: best[k][None] for k in ("settling", "overshoot", "converged")}
+        terms = criteria(ev1, best["bounds"], m, tset.moving(), max_os, max_os_set, max_os_tg, quantile)
+        crit = {k: [_num(x) for x in v[0]] for k, v in terms.items()}
+        print("criteria (ratio to the limit per axis; the score is the largest): " + "; ".join(
+            f"{k} " + "/".join(_fmt(x, "{:.3f}") for x in v) for k, v in crit.items()))
     if validation:
         print(f"validation: {vruns} fresh runs (seed {vsc.seed}), vary {dict(sc.vary)}, wind {mean:g},{gust:g} m/s:")
         for k in ("paper", "tuned"):
@@ -296,7 +309,7 @@ def run(args) -> int:
               "nominal": {"paper": {a: m_paper[a] for a in AXES}, "tuned": {a: m_tuned[a] for a in AXES},
                           "ratio": ratios, "chattering": {"paper": m_paper["chattering"],
                                                           "tuned": m_tuned["chattering"]}},
-              "validation": validation,
+              "validation": validation, "criteria": crit,
               "law": tuned.law,
               "gains": {"paper": {n: _value(paper, f[0]) for n, f, _, _ in space},
                         "tuned": {n: _value(tuned, f[0]) for n, f, _, _ in space}}}

@@ -16,7 +16,8 @@ others are Monte Carlo draws (mass, inertia, wind, ...) with the controller beli
 TuneSet.targets adds more steps: the nominal vehicle, calm, flown once to each of them (after the set). They
 must converge and keep overshoot <= max_overshoot_targets_pct on every axis that moves; in the objectives they
 count as nominal vehicles (settling against their own bound), and "population" adds the term
-mean over the targets of (worst moving axis settling / its bound) / TARGETS_GOAL.
+mean over the targets of (worst moving axis settling / its bound) / TARGETS_GOAL. "criteria" is issue 10's whole
+criterion set in the worst-case form (`criteria` below: every term a ratio to its limit, the score their max).
 
 Search: the cross-entropy method -- sample a population around the mean, keep the best quarter, move the
 mean and shrink the spread toward them -- with each generation's population x set flown as ONE batch
@@ -218,7 +219,7 @@ def evaluate_chunk(item) -> dict:
             "vehicle_steps": res.vehicle_steps}
 
 
-OBJECTIVES = ("settling", "nominal-settling", "population")
+OBJECTIVES = ("settling", "nominal-settling", "population", "criteria")
 # objective "population": the issue's goals -- nominal settling <= 1.3x its bound, the set's settling <= 1.6x the
 # *nominal* vehicle's bound -- as one score max(nominal ratio / 1.3, set p90 of settling / nominal bound / 1.6)
 NOMINAL_GOAL, POPULATION_GOAL, POPULATION_QUANTILE = 1.3, 1.6, 0.9
@@ -226,6 +227,39 @@ NOMINAL_PENALTY = 4.0
 # the extra targets' term of "population": their mean settling / own bound over 2.0 (the paper's gains reach
 # 1.2-2.8x on other steps: a small step's bound is short, the linear tail is not)
 TARGETS_GOAL = 2.0
+# objective "criteria": issue 10's whole criterion set in the worst-case form -- the largest of (nominal settling / its
+# bound / 1.3, nominal overshoot / max_overshoot_pct, per axis the set's quantile (default 0.95, linear like
+# `quadlink montecarlo`'s p95) of settling / nominal bound / 1.6, the set's overshoot p95 / 2 % and max / 5 %
+# (max_overshoot_set_pct), the targets' worst overshoot / 2 % (max_overshoot_targets_pct)); feasible = every vehicle
+# converges. 1.0 is on a limit; 1 - score is the margin of the worst criterion.
+CRITERIA_QUANTILE, CRITERIA_OVERSHOOT_P95, CRITERIA_OVERSHOOT_MAX, CRITERIA_OVERSHOOT_TARGETS = 0.95, 2.0, 5.0, 2.0
+
+
+def criteria(ev: dict, bounds: np.ndarray, n_set: int, moving: np.ndarray, max_overshoot_pct: float = 1.0,
+             max_overshoot_set_pct: float | None = None, max_overshoot_targets_pct: float | None = None,
+             quantile: float = CRITERIA_QUANTILE) -> dict:
+    """Objective "criteria" term by term: name -> (P, 3) ratios to the issue's limits (1.0 = on the limit; the
+    targets' term is (P, 1)). Vehicle 0 is the nominal one, 1..n_set-1 the set, n_set.. the targets (nominal)."""
+    os_set = CRITERIA_OVERSHOOT_MAX if max_overshoot_set_pct is None else max_overshoot_set_pct
+    os_tg = CRITERIA_OVERSHOOT_TARGETS if max_overshoot_targets_pct is None else max_overshoot_targets_pct
+    st, ov = ev["settling"], ev["overshoot"]
+    p = st.shape[0]
+    pop = st[:, 1:n_set, :] / bounds[None, :1, :]
+    ovs = ov[:, 1:n_set, :]
+    out = {"nominal_settling": st[:, 0, :] / bounds[None, 0, :] / NOMINAL_GOAL,
+           "nominal_overshoot": ov[:, 0, :] / max_overshoot_pct if max_overshoot_pct > 0 else
+           np.where(ov[:, 0, :] > 0, np.inf, 0.0)}
+    if pop.shape[1]:
+        with np.errstate(invalid="ignore"):
+            q = np.array([[np.percentile(c[np.isfinite(c)], 100 * quantile) if np.isfinite(c).any() else np.inf
+                           for c in pop[k].T] for k in range(p)])
+        out["set_settling"] = q / POPULATION_GOAL
+        out["set_overshoot_p95"] = np.nanpercentile(ovs, 95, axis=1) / CRITERIA_OVERSHOOT_P95
+        out["set_overshoot_max"] = np.nanmax(ovs, axis=1) / os_set if os_set > 0 else np.inf
+    if st.shape[1] > n_set:
+        tg = np.where(moving[None, n_set:], np.nan_to_num(ov[:, n_set:], nan=np.inf), -np.inf)
+        out["targets_overshoot"] = tg.max(axis=(1, 2))[:, None] / os_tg if os_tg > 0 else np.inf
+    return out
 
 
 def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str = "settling",
@@ -246,6 +280,14 @@ def score(ev: dict, bounds: np.ndarray, max_overshoot_pct: float, objective: str
     n_all = ev["settling"].shape[1]
     n_set = n_all if n_set is None else n_set
     mv = np.ones((n_all, 3), bool) if moving is None else np.asarray(moving, bool)
+    if objective == "criteria":
+        terms = criteria(ev, bounds, n_set, mv, max_overshoot_pct, max_overshoot_set_pct, max_overshoot_targets_pct,
+                         quantile)
+        worst = np.max([np.nan_to_num(t, nan=np.inf).max(axis=1) for t in terms.values()], axis=0)
+        n_fail = (~ev["converged"]).sum(axis=1)
+        feasible = n_fail == 0
+        return np.where(feasible, worst, 1000.0 + 10.0 * n_fail), feasible, worst, \
+            ev["settling"][:, 0, :] / bounds[None, 0, :]
     settling = np.where(mv[None], ev["settling"], 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(mv[None], settling / np.where(mv, bounds, 1.0)[None], 0.0)
@@ -350,5 +392,5 @@ def gains_toml(g: Gains, header: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["SPACE", "BUDGET_SPACE", "space_for", "TuneSet", "cem", "evaluate", "evaluate_chunk", "gains_of", "gains_toml", "score",
+__all__ = ["SPACE", "BUDGET_SPACE", "space_for", "TuneSet", "cem", "criteria", "evaluate", "evaluate_chunk", "gains_of", "gains_toml", "score",
            "stacked_gains", "theta_of"]
