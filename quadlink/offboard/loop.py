@@ -166,7 +166,7 @@ class EventLoop(ControlTick):
                 if (mid == 32 or mid == 30) and tel.take_sample(now):
                     newest = _last_of(msgs, mid, i)            # the batch's last copy of this message, if later
                     if newest is not None and newest.time_boot_ms > m.time_boot_ms and \
-                            not getattr(self, "wall_clocked", False):
+                            not getattr(self, "wall_clocked", False) and tel.would_take(newest, now):
                         # a newer frame is already here (we were behind): answer only the newest one; a
                         # lockstep vehicle ignores answers to any frame but its current one (docs/sim_vehicle.md)
                         self.n_stale_frames += 1
