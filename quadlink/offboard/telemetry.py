@@ -13,16 +13,24 @@ and lockstep. A *sample* is one (attitude, position) pair. Vehicles that stamp b
 sample is complete when both have arrived. Where the two are stamped independently (PX4: different uORB
 topics) the pair never matches; after a few such samples we stop waiting and pair each new ATTITUDE with the
 latest position (`paired` becomes False). Freshness is measured on our monotonic clock: how long since a
-message last *arrived*.
+message last *arrived*. A time stamp that is not the vehicle's clock (2**32 - 1 ms from a spoofer, a step back
+while the clock goes on) is refused, counted and logged at most once a second; a reboot is taken once the old
+clock has stopped (timegate.py).
 """
 from __future__ import annotations
 
+import logging
 import math
 import time
 
 from quadlink.core.frames import paper_state_from_ned
 from quadlink.core.model import N_STATE
 from quadlink.link import mavlink
+from quadlink.offboard import timegate
+from quadlink.offboard.timegate import DUPLICATE, FOLLOWS, NEW_CLOCK, VehicleTimeGate
+
+_log = logging.getLogger("quadlink.offboard.telemetry")
+REJECT_LOG_S = 1.0           # refused telemetry: at most one log line per this many seconds (wall)
 
 MSG_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 MSG_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
@@ -85,6 +93,9 @@ class Telemetry:
         self.time_resets = 0
         self.rejected = 0                            # ATTITUDE / LOCAL_POSITION_NED refused (not finite/implausible)
         self.rejected_reasons: dict = {}
+        self._reject_logged = -math.inf              # wall time of the last "telemetry refused" log line
+        self._unlogged = 0
+        self.clock_gate = VehicleTimeGate()
         self.statustexts: list = []
         # bundled sim_vehicle only: ACTUATOR_OUTPUT_STATUS carries the rotor speeds [rad/s] of each lockstep
         # frame (docs/sim_vehicle.md); on real autopilots it carries normalized/PWM outputs, so it is unused
@@ -112,13 +123,21 @@ class Telemetry:
                     and -MAX_ABS_RATE_RAD_S <= b1 <= MAX_ABS_RATE_RAD_S and -MAX_ABS_RATE_RAD_S <= b2 <= MAX_ABS_RATE_RAD_S):
                 why = _bad_attitude(m)
                 if why:
-                    self._reject(why)
+                    self._reject(why, now)
                     return
             t = m.time_boot_ms
-            if t == self.att_ms:
-                return                                   # duplicate (e.g. two routes)
-            if t < self.att_ms:
+            verdict = self.clock_gate.judge(t, now)      # a spoofed / implausible clock is refused (timegate.py)
+            if verdict != FOLLOWS:
+                if verdict == DUPLICATE:
+                    return                               # duplicate (e.g. two routes)
+                if verdict != NEW_CLOCK:
+                    self._reject(f"ATTITUDE {verdict}", now, f"{t} ms against {self.att_ms} ms")
+                    return
                 self.time_resets += 1                    # vehicle rebooted / sim reset: accept the new clock
+                self.pos_ms = -1                         # its positions start over too
+                old_ms, _ = self.clock_gate.last_change
+                _log.warning("[fly] vehicle clock changed from %.3f s to %.3f s (confirmed: the old clock stopped; "
+                             "a reboot or reset): time base restarts", old_ms * 1e-3, t * 1e-3)
             self.att_ms = t
             self._att = r
             self.last_att_wall = now
@@ -132,8 +151,12 @@ class Telemetry:
                     and -MAX_ABS_VEL_M_S <= b1 <= MAX_ABS_VEL_M_S and -MAX_ABS_VEL_M_S <= b2 <= MAX_ABS_VEL_M_S):
                 why = _bad_position(m)
                 if why:
-                    self._reject(why)
+                    self._reject(why, now)
                     return
+            if not self.clock_gate.position_ok(m.time_boot_ms, now, self.pos_ms):
+                self._reject("LOCAL_POSITION_NED time_boot_ms off the vehicle clock", now,
+                             f"{m.time_boot_ms} ms against {self.att_ms} ms")
+                return
             self.pos_ms = m.time_boot_ms
             self._pos = r
             self.last_pos_wall = now
@@ -142,6 +165,7 @@ class Telemetry:
                 self.rotor = m.actuator[:4]
                 self.rotor_ms = m.time_usec // 1000
         elif mid == MSG_HEARTBEAT:
+            self.clock_gate.heartbeat(now)
             self.n_heartbeats += 1
             self.heartbeat = Heartbeat(m, now, self.n_heartbeats)
         elif mid == MSG_EXTENDED_SYS_STATE:
@@ -158,9 +182,24 @@ class Telemetry:
             if self.on_text:
                 self.on_text(m.severity, text)
 
-    def _reject(self, why: str) -> None:
+    def would_take(self, m, now: float) -> bool:
+        """Would `handle` take m's time stamp (from the vehicle, on its clock)? The lockstep loop skips a frame only
+        for a newer one it will answer: a spoofed frame stamped 2**32 - 1 ms must not make it skip the real one."""
+        hdr = m._header
+        if hdr.srcSystem != self.target_system or hdr.srcComponent != self.target_component:
+            return False
+        gate = self.clock_gate      # the loose bound: a batch of queued frames shares one arrival time
+        return gate.t_ms is None or timegate.follows(gate.t_ms, gate.wall, m.time_boot_ms, now)
+
+    def _reject(self, why: str, now: float, detail: str = "") -> None:
+        """Count a refused message; one log line per REJECT_LOG_S at most (the first at once), with the count."""
         self.rejected += 1
         self.rejected_reasons[why] = self.rejected_reasons.get(why, 0) + 1
+        self._unlogged += 1
+        if now - self._reject_logged >= REJECT_LOG_S:
+            _log.warning("[fly] telemetry refused: %s%s (%d since the last such line, %d in all)", why,
+                         f" ({detail})" if detail else "", self._unlogged, self.rejected)
+            self._reject_logged, self._unlogged = now, 0
 
     def take_sample(self, now: float) -> bool:
         """True (once) when a new complete sample is in `state`/`t_s`; see the module docstring."""

@@ -1,0 +1,58 @@
+"""A hostile sender with the vehicle's ids and a wrong *clock* during a flight (real processes, real UDP): well-formed,
+plausible ATTITUDE + LOCAL_POSITION_NED pairs stamped far ahead of the vehicle's time_boot_ms (2**32 - 1 ms) or back
+to a time that is not a reboot (the real stream goes on), from testkit.fuzz_clock next to a real sim-vehicle.
+quadlink must refuse them (counted, a rate-limited log line), keep its time base and complete the flight.
+Before (session 6): real time aborted on the tick-rate watchdog ("4.29e6 s"), lockstep on "telemetry stale".
+"""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+
+import pytest
+
+from conftest import PYTHON, start_process, stop_process
+from faultkit import procs, start_pair  # noqa: F401 (fixture)
+
+SPOOF_REASONS = ("ATTITUDE time_boot_ms jumps ahead", "ATTITUDE time_boot_ms goes back")
+
+
+def spoof(tmp, port: int, times_ms, count: int, rate: float) -> dict:
+    log = tmp / "fuzz_clock.log"
+    with open(log, "wb") as f:
+        p = start_process([PYTHON, "-m", "testkit.fuzz_clock", "--target", f"127.0.0.1:{port}",
+                           "--time-ms", ",".join(map(str, times_ms)), "--count", str(count), "--rate", str(rate)],
+                          stdout=f, stderr=subprocess.STDOUT)
+    try:
+        assert p.wait(60) == 0, log.read_text()
+    finally:
+        stop_process(p)
+    return json.loads(log.read_text().split("fuzz_clock: report ", 1)[1])
+
+
+@pytest.mark.parametrize("lockstep", [False, True], ids=["realtime", "lockstep"])
+def test_spoofed_clock_is_refused_and_the_flight_completes(tmp_path, procs, lockstep):
+    fly, veh, gcs = start_pair(tmp_path, procs, veh_args=["--lockstep"] if lockstep else [],
+                               fly_args=["--target", 0, 0, 2, "--hold", 60 if lockstep else 4, "--no-land",
+                                         "--max-rtt-ms", "0"])
+    fly.wait_for(r"step -> hold", 60.0)
+    # 2**32 - 1 (49.7 days ahead) and 1.5 s (back, while the vehicle's own clock goes on: not a reboot)
+    # (the lockstep hold is 60 vehicle s, a few wall seconds: the spoofer's 0.5 s fall inside both holds)
+    rep = spoof(tmp_path, fly.port, [2 ** 32 - 1, 1500], count=30, rate=60)
+    rc = fly.wait(90.0)
+    text = fly.text()
+    assert rc == 0 and "hold -> done" in text, text[-3000:]
+    link = fly.metrics()["link"]
+    reasons = link["telemetry_rejected_reasons"]
+    refused = sum(reasons.get(k, 0) for k in SPOOF_REASONS)
+    print(f"spoofed clock ({'lockstep' if lockstep else 'real time'}): {rep['sent']} pairs sent, {reasons}, "
+          f"{link['telemetry_rejected']} refused")
+    # every spoofed ATTITUDE that reached quadlink is refused (UDP on loopback: the kernel may drop under load,
+    # never more than a few of 60 at 30/s)
+    assert refused >= 0.8 * rep["sent"], reasons
+    assert link["handler_errors"] == 0
+    # one counted log line a second at most, not one per packet
+    lines = re.findall(r"telemetry refused: .*time_boot_ms", text)
+    assert 1 <= len(lines) <= 4, lines
+    assert "Traceback" not in text
