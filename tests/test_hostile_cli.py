@@ -83,13 +83,15 @@ def test_fly_output_file_in_a_missing_directory_is_refused_before_connecting(cap
 
 
 def test_montecarlo_with_diverging_runs_writes_null_statistics(capsys, tmp_path):
-    # --drag 1e6 N s/m diverges every run (NaN states): before, the sweep ran and then exit 2 with "Out of range
-    # float values are not JSON compliant: nan" and no summary; now the summary says 0 % converged, NaN -> null
+    # a 30 m/s storm through the largest drag an airframe may have (100 N s/m) diverges every run (NaN states):
+    # before, the sweep ran and then exit 2 with "Out of range float values are not JSON compliant: nan" and no
+    # summary; now the summary says 0 % converged, NaN -> null. (This test used --drag 1e6, refused since the
+    # airframe's physical ranges: see test_params_ranges.py.)
     code, _ = _run(capsys, "montecarlo", "--runs", 2, "--duration", 2, "--hold", 0, "--executor", "serial",
-                   "--drag", "1e6", "--no-progress", "--out", tmp_path)
+                   "--drag", "100", "--wind", "30,10", "--no-progress", "--out", tmp_path)
     assert code == 0
     doc = json.loads((tmp_path / "summary.json").read_text())
-    assert doc["convergence_rate"] == 0.0 and doc["scenario"]["drag_N_s_m"] == 1e6
+    assert doc["convergence_rate"] == 0.0 and doc["diverged"] == 2 and doc["scenario"]["drag_N_s_m"] == 100
 
 
 @pytest.mark.unit

@@ -161,6 +161,7 @@ def add_parser(subparsers) -> None:
 
 
 MIN_RATE_HZ, MAX_RATE_HZ = 2.0, 1000.0        # --rate-hz (sim-vehicle's physics runs at 1 kHz)
+MAX_STALE_S = 10.0                             # --stale-s (PX4 lands on offboard loss after COM_OF_LOSS_T, 1 s)
 
 NEEDS_TARGET = ("fly needs a target: --target N E D (NED metres from the start, e.g. 0 0 -3 is 3 m up), "
                 "--waypoints FILE.csv, --plan FILE.plan, --mission vehicle or --trajectory SPEC")
@@ -198,8 +199,11 @@ def config_from_args(args):
         raise ValueError(f"--accept-radius must be a finite number > 0, got {args.accept_radius!r}")
     from quadlink.link.endpoint import parse_endpoint
     parse_endpoint(args.connect)            # LinkError (a ValueError): exit 2 before anything is opened
-    if args.telemetry_hz is not None and not (math.isfinite(args.telemetry_hz) and args.telemetry_hz > 0):
-        raise ValueError(f"--telemetry-hz must be a finite number > 0, got {args.telemetry_hz!r}")
+    # 1e-300 Hz made SET_MESSAGE_INTERVAL's interval 1e306 us: an internal error (OverflowError) in configure;
+    # at 2 Hz the default staleness limit (0.5 s) is already reached between samples; no autopilot streams > 1 kHz
+    if args.telemetry_hz is not None and not (math.isfinite(args.telemetry_hz)
+                                              and MIN_RATE_HZ <= args.telemetry_hz <= MAX_RATE_HZ):
+        raise ValueError(f"--telemetry-hz must be in {MIN_RATE_HZ:g}..{MAX_RATE_HZ:g} Hz, got {args.telemetry_hz!r}")
     # 0.001 or 1e6 flew 120 s of vehicle time without reaching the target (exit 1): below ~2 Hz PX4's offboard
     # loss (COM_OF_LOSS_T 1 s) fires between setpoints; above 1 kHz there is no telemetry to close the loop on
     if not (math.isfinite(args.rate_hz) and MIN_RATE_HZ <= args.rate_hz <= MAX_RATE_HZ):
@@ -219,6 +223,13 @@ def config_from_args(args):
         zero_ok = name in ("--hold", "--min-step-s", "--ceiling")
         if not (math.isfinite(v) and v >= 0) or (not zero_ok and v == 0):
             raise ValueError(f"{name} must be a finite number {'>=' if zero_ok else '>'} 0, got {v!r}")
+    # a radius wider than the geofence box: every target "reached" at once (the leg reported arrived where it
+    # started); a staleness limit of hours: the controller flying blind on the last sample
+    if args.accept_radius > args.fence_box:
+        raise ValueError(f"--accept-radius must be <= --fence-box ({args.fence_box:g} m), got {args.accept_radius!r}")
+    if args.stale_s > MAX_STALE_S:
+        raise ValueError(f"--stale-s must be <= {MAX_STALE_S:g} s (the controller would fly blind on the last "
+                         f"sample), got {args.stale_s!r}")
     if args.hover_throttle is not None and not (math.isfinite(args.hover_throttle)
                                                 and 0.05 <= args.hover_throttle <= 0.95):
         raise ValueError(f"--hover-throttle must be in 0.05..0.95 (normalized thrust at hover), "

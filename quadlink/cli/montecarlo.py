@@ -71,13 +71,31 @@ def _raw():
 
 
 # --- argument parsing: one-line errors naming the value ----------------------------------------------------
-def parse_int(name, text, lo=None):
+# --runs (montecarlo, tune's --validate-runs): each run keeps ~260 bytes of results (runs.npz: 34 per-run columns),
+# twice that while the chunks are merged, and costs ~3,750 vehicle steps (15 s at 250 Hz; ~140,000 steps/s on one
+# core): 10 million runs are ~5 GB and ~3 CPU-days, 10x the 10^6 of docs/batch.md; 1e9 would be 500 GB
+MAX_RUNS = 10_000_000
+MAX_SEED = 2 ** 63 - 1          # numpy's SeedSequence takes any integer; this one still prints and stores as int64
+
+
+def parse_int(name, text, lo=None, hi=None):
+    """An integer option; integral float notation is accepted (--runs 1e6), anything else named in one line."""
+    rng = (f" in {lo}..{hi:,}" if hi is not None else f" >= {lo}") if lo is not None else ""
+    s = str(text).strip()
     try:
-        v = int(str(text), 10)
+        v = int(s, 10)
     except ValueError:
-        raise CliError(f"{name} {text!r}: must be an integer" + (f" >= {lo}" if lo is not None else "")) from None
-    if lo is not None and v < lo:
-        raise CliError(f"{name} {text!r}: must be an integer >= {lo}")
+        try:
+            f = float(s)
+        except ValueError:
+            f = math.nan
+        if not (math.isfinite(f) and f == int(f)):
+            raise CliError(f"{name} {text!r}: must be an integer{rng}") from None
+        v = int(f)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise CliError(f"{name} {text!r}: must be an integer{rng}" +
+                       (" (memory and time: ~260 bytes and ~3,750 vehicle steps per run)"
+                        if hi == MAX_RUNS and v > hi else ""))
     return v
 
 
@@ -143,7 +161,7 @@ def scenario_from_args(args) -> Scenario:
     sc = Scenario(airframe=af, gains=gains, vary=parse_vary(args.vary), wind_mean_m_s=mean, wind_gust_m_s=gust,
                   drag_N_s_m=drag, target=parse_target("--target", args.target),
                   duration_s=parse_float("--duration", args.duration, 0.0, strict=True, hi=MAX_DURATION_S),
-                  seed=parse_int("--seed", args.seed, 0), hold_s=parse_float("--hold", args.hold, 0.0),
+                  seed=parse_int("--seed", args.seed, 0, MAX_SEED), hold_s=parse_float("--hold", args.hold, 0.0),
                   controller=getattr(args, "controller", "smc"))
     if sc.hold_s >= sc.duration_s:
         raise CliError(f"--hold {args.hold!r}: must be shorter than --duration {args.duration}")
@@ -192,7 +210,7 @@ def report_text(summary: dict, bound: dict) -> str:
 
 
 def run(args) -> int:
-    runs = parse_int("--runs", args.runs, 1)
+    runs = parse_int("--runs", args.runs, 1, MAX_RUNS)
     sc = scenario_from_args(args)
     out = output_dir("--out", args.out)
     try:
@@ -224,7 +242,7 @@ def run(args) -> int:
     summary["vehicle_steps"] = r["_vehicle_steps"]
     summary["vehicle_steps_per_s_wall"] = r["_vehicle_steps"] / wall if wall > 0 else None
     summary["vehicle_steps_per_s_per_worker"] = r["_vehicle_steps"] / r["_wall_s"] if r["_wall_s"] > 0 else None
-    # diverged runs (e.g. --drag 1e6) leave NaN statistics: null in the JSON, not a failure after the sweep
+    # diverged runs (e.g. --drag 100 --wind 30,10) leave NaN statistics: null in the JSON, not a failure after the sweep
     (out / "summary.json").write_text(json.dumps(finite_or_null(summary), indent=1, allow_nan=False,
                                                  default=_json_default))
     np.savez_compressed(out / "runs.npz", **{k: v for k, v in r.items() if not k.startswith("_")})

@@ -39,11 +39,14 @@ from quadlink.studies.tuning import (CRITERIA_QUANTILE, OBJECTIVES, POPULATION_Q
                                      gains_of, gains_toml, space_for)
 from quadlink.control.laws import LAW_HELP, LAW_NAMES
 from quadlink.control.registry import SELECTABLE, flown_gains
-from quadlink.cli.montecarlo import (MAX_DURATION_S, parse_float, parse_int, parse_target, parse_vary, parse_wind,
-                                     run_sweep)
+from quadlink.cli.montecarlo import (MAX_DURATION_S, MAX_RUNS, MAX_SEED, parse_float, parse_int, parse_target,
+                                     parse_vary, parse_wind, run_sweep)
 
 
 
+# vehicles one generation flies (population x --runs; one batch of numpy arrays, a few KB per vehicle): 10^6 is
+# ~4,000x the default 32 x 8 and a few GB
+MAX_TUNE_BATCH = 1_000_000
 DEFAULT_VARY = "mass=0.3,inertia=0.3,motor_tau=0.02,omega_max=0.1,thrust_gain=0.1"
 
 
@@ -179,11 +182,13 @@ def run(args) -> int:
     max_os_tg = None if args.max_overshoot_targets is None else parse_float("--max-overshoot-targets",
                                                                             args.max_overshoot_targets, 0.0)
     targets = parse_targets(args.targets)
-    m = parse_int("--runs", args.runs, 1)
-    pop = parse_int("--population", args.population, 4)
-    gens = parse_int("--generations", args.generations, 1)
-    vruns = parse_int("--validate-runs", args.validate_runs, 0)
-    seed = parse_int("--seed", args.seed, 0)
+    # every candidate of every generation flies the whole tuning set: population x runs vehicles per generation
+    # (the defaults 32 x 8); the bounds keep one generation's batch in memory (MAX_TUNE_BATCH vehicles)
+    m = parse_int("--runs", args.runs, 1, MAX_TUNE_BATCH // 4)
+    pop = parse_int("--population", args.population, 4, MAX_TUNE_BATCH // m)
+    gens = parse_int("--generations", args.generations, 1, 100_000)
+    vruns = parse_int("--validate-runs", args.validate_runs, 0, MAX_RUNS)
+    seed = parse_int("--seed", args.seed, 0, MAX_SEED)
     sigma0 = parse_float("--sigma", args.sigma, 0.0, strict=True)
     quantile = (CRITERIA_QUANTILE if args.objective == "criteria" else POPULATION_QUANTILE) if args.quantile is None \
         else parse_float("--quantile", args.quantile, 0.0)
