@@ -4,10 +4,12 @@ clock (2**32 - 1 ms, 49.7 days) or back to a time that is not a reboot. testkit.
 telemetry with the vehicle's ids has invalid *values*, refused before the time is looked at.
 
     python -m testkit.fuzz_clock --target 127.0.0.1:PORT [--time-ms 4294967295,5000] [--count 40] [--rate 50]
-        [--source 1:1] [--position N E D]
+        [--source 1:1] [--position N E D] [--statustext TEXT]
 
 Each of --count rounds sends one pair per listed time (cycling the list), at no more than --rate rounds/s, then
-prints one line `fuzz_clock: report {json}` (sent pairs, duration) and exits 0.
+prints one line `fuzz_clock: report {json}` (sent pairs, duration) and exits 0. With --statustext, each round also
+sends a STATUSTEXT with the vehicle's ids (TEXT may carry escapes: "\x1b[2J" is ESC [ 2 J, a terminal clear): what
+the receiver prints of it must be neither a control sequence nor one line per datagram.
 """
 from __future__ import annotations
 
@@ -54,12 +56,14 @@ def main(argv=None) -> int:
     p.add_argument("--rate", type=float, default=50.0, help="rounds per second, at most")
     p.add_argument("--source", type=_ids, default=(1, 1), help="SYS:COMP the packets claim (the vehicle's)")
     p.add_argument("--position", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("N", "E", "D"))
+    p.add_argument("--statustext", default=None, metavar="TEXT", help="also one STATUSTEXT per round")
     a = p.parse_args(argv)
     if a.count < 0 or not 0 < a.rate <= 10_000:
         p.error("--count must be >= 0 and --rate in (0, 10000]")
     host, port = a.target.rsplit(":", 1)
     mav = mavlink.MAVLink(None, a.source[0], a.source[1])
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    text = None if a.statustext is None else a.statustext.encode("ascii").decode("unicode_escape").encode("latin-1")
     sent, t0 = 0, time.monotonic()
     try:
         for i in range(a.count):
@@ -67,7 +71,10 @@ def main(argv=None) -> int:
             d = due - time.monotonic()
             if d > 0:
                 time.sleep(d)
-            for dg in pair(mav, a.time_ms[i % len(a.time_ms)], a.position):
+            dgs = pair(mav, a.time_ms[i % len(a.time_ms)], a.position)
+            if text is not None:
+                dgs.append(mav.statustext_encode(2, text[:50]).pack(mav))
+            for dg in dgs:
                 s.sendto(dg, (host, int(port)))
             sent += 1
     finally:

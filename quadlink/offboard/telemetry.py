@@ -31,6 +31,7 @@ from quadlink.offboard.timegate import DUPLICATE, FOLLOWS, NEW_CLOCK, VehicleTim
 
 _log = logging.getLogger("quadlink.offboard.telemetry")
 REJECT_LOG_S = 1.0           # refused telemetry: at most one log line per this many seconds (wall)
+TEXT_BURST, TEXT_PER_S = 20, 5.0   # vehicle STATUSTEXT log lines: a burst (a pre-flight report), then a rate
 
 MSG_ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 MSG_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
@@ -97,6 +98,9 @@ class Telemetry:
         self._unlogged = 0
         self.clock_gate = VehicleTimeGate()
         self.statustexts: list = []
+        self._text_tokens, self._text_wall = float(TEXT_BURST), 0.0
+        self.texts_not_shown = 0                     # STATUSTEXTs not logged since the last one logged
+        self.texts_suppressed = 0                    # ... in all
         # bundled sim_vehicle only: ACTUATOR_OUTPUT_STATUS carries the rotor speeds [rad/s] of each lockstep
         # frame (docs/sim_vehicle.md); on real autopilots it carries normalized/PWM outputs, so it is unused
         self.rotor_speeds = False
@@ -175,12 +179,23 @@ class Telemetry:
             self.version = m
         elif mid == MSG_STATUSTEXT:
             text = m.text if isinstance(m.text, str) else bytes(m.text).decode("ascii", "replace")
-            text = text.rstrip("\x00")
+            # printed in our log: a sender's control characters (ESC [ 2 J clears a terminal) shown as escapes
+            text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text.rstrip("\x00"))
             self.statustexts.append((m.severity, text))
             if len(self.statustexts) > 200:              # bounded: a hostile sender can make the vehicle talk
                 del self.statustexts[:100]
             if self.on_text:
-                self.on_text(m.severity, text)
+                # shown at most TEXT_BURST at once and TEXT_PER_S a second after that (a spoofer with the vehicle's
+                # ids flooded our log with one line per datagram); the rest counted and the count shown
+                self._text_tokens = min(TEXT_BURST, self._text_tokens + (now - self._text_wall) * TEXT_PER_S)
+                self._text_wall = now
+                if self._text_tokens >= 1.0:
+                    self._text_tokens -= 1.0
+                    n, self.texts_not_shown = self.texts_not_shown, 0
+                    self.on_text(m.severity, text + (f" ({n} more vehicle messages not shown)" if n else ""))
+                else:
+                    self.texts_not_shown += 1
+                    self.texts_suppressed += 1
 
     def would_take(self, m, now: float) -> bool:
         """Would `handle` take m's time stamp (from the vehicle, on its clock)? The lockstep loop skips a frame only
