@@ -310,6 +310,11 @@ class LaggedReference:
     def __getattr__(self, name):
         return getattr(self.__dict__["_s"], name)
 
+    def stages(self):
+        """(the wrapped shaper, its (r, v) delay lines, the acceleration delay line or None): the buffers
+        offboard/preroll.py fills after a stall, read here rather than through the instance's __dict__."""
+        return self._s, self._d, self._da
+
     def __setattr__(self, name, value):
         setattr(self.__dict__["_s"], name, value)
 
