@@ -10,8 +10,9 @@ from __future__ import annotations
 
 def _stages(shaper):
     """(raw shaper, LaggedReference delay lines or None, accel delay line or None)."""
-    if "_s" in shaper.__dict__:
-        return shaper.__dict__["_s"], shaper.__dict__["_d"], shaper.__dict__["_da"]
+    stages = getattr(type(shaper), "stages", None)      # a LaggedReference (offboard/inner.py); a bare shaper has none
+    if stages is not None:
+        return stages(shaper)
     return shaper, None, None
 
 
