@@ -27,26 +27,39 @@ def _non_negative(name, v):
     return None if v >= 0 else f"{name} must be a finite number >= 0, got {v!r}"
 
 
-def _spec(section: str, check=_positive, kind=float, default=dataclasses.MISSING):
-    return field(default=default, metadata={"section": section, "check": check, "kind": kind})
+def _spec(section: str, check=_positive, kind=float, default=dataclasses.MISSING, lo=None, hi=None):
+    """A numeric field: `check` (sign, open intervals) first, then the physical range: a value > 0 must be >= lo
+    (fields where 0 means off keep 0), every value <= hi. See RANGE_NOTE."""
+    return field(default=default, metadata={"section": section, "check": check, "kind": kind, "lo": lo, "hi": hi})
+
+
+# The ranges are what a real multirotor can have, from a 27-30 g Crazyflie (0.03 kg; Ixx 1.4e-5 kg m^2;
+# b 2.3e-8 N/(rad/s)^2, d 7.8e-10 N m/(rad/s)^2; 2,500 rad/s; arm 0.046 m) to a 25 kg octocopter (1-2 kg m^2,
+# 0.7 m arms, ~1e-3 N/(rad/s)^2 propellers at ~400 rad/s), each widened by about an order of magnitude; the gains'
+# by the same reasoning (a 10 g acceleration limit is no multirotor's, a 1e-300 boundary layer is a division by 0).
+# They keep 1e308, 1e-300, 1e6 s out of the arithmetic (before: "bang-bang accelerations must be finite", no field
+# named). docs/reliability.md §9.
+RANGE_NOTE = "any multirotor from a 30 g Crazyflie to a 25 kg octocopter"
+MAX_THRUST_TO_WEIGHT = 50.0
+MAX_NAME_CHARS = 64
 
 
 @dataclass(frozen=True)
 class Airframe:
     """Physical parameters of the paper's quadrotor model (paper frame: world z up, body FLU, '+' layout)."""
 
-    mass_kg: float = _spec("airframe")                    # m
-    arm_length_m: float = _spec("airframe")               # l
-    ixx_kg_m2: float = _spec("airframe")                  # Ix
-    iyy_kg_m2: float = _spec("airframe")                  # Iy
-    izz_kg_m2: float = _spec("airframe")                  # Iz
-    rotor_inertia_kg_m2: float = _spec("airframe", _non_negative)  # Jr
-    thrust_coeff_N_s2: float = _spec("airframe")          # b  [N/(rad/s)^2]
-    drag_coeff_N_m_s2: float = _spec("airframe")          # d  [N m/(rad/s)^2]
-    gravity_m_s2: float = _spec("airframe")               # g
-    omega_max_rad_s: float = _spec("airframe")            # rotor speed limit
-    motor_tau_s: float = _spec("airframe", _non_negative)  # first-order motor lag, 0 = ideal
-    linear_drag_N_s_m: float = _spec("airframe", _non_negative)  # translational drag, 0 = paper
+    mass_kg: float = _spec("airframe", lo=0.005, hi=250.0)                          # m
+    arm_length_m: float = _spec("airframe", lo=0.01, hi=5.0)                        # l
+    ixx_kg_m2: float = _spec("airframe", lo=1e-07, hi=100.0)                        # Ix
+    iyy_kg_m2: float = _spec("airframe", lo=1e-07, hi=100.0)                        # Iy
+    izz_kg_m2: float = _spec("airframe", lo=1e-07, hi=100.0)                        # Iz
+    rotor_inertia_kg_m2: float = _spec("airframe", _non_negative, hi=0.1)           # Jr
+    thrust_coeff_N_s2: float = _spec("airframe", lo=1e-10, hi=0.1)                  # b  [N/(rad/s)^2]
+    drag_coeff_N_m_s2: float = _spec("airframe", lo=1e-13, hi=0.01)                 # d  [N m/(rad/s)^2]
+    gravity_m_s2: float = _spec("airframe", lo=1.0, hi=30.0)                        # g
+    omega_max_rad_s: float = _spec("airframe", lo=10.0, hi=10000.0)                 # rotor speed limit
+    motor_tau_s: float = _spec("airframe", _non_negative, hi=1.0)                   # first-order motor lag, 0 = ideal
+    linear_drag_N_s_m: float = _spec("airframe", _non_negative, hi=100.0)           # translational drag, 0 = paper
     name: str = field(default="unnamed", metadata={"section": "airframe", "kind": str})
 
     def __post_init__(self):
@@ -55,6 +68,11 @@ class Airframe:
             raise ParamError(
                 f"omega_max_rad_s must exceed the hover rotor speed {self.omega_hover_rad_s:.1f} rad/s "
                 f"(sqrt(m g / 4 b)), got {self.omega_max_rad_s!r}")
+        if self.thrust_to_weight > MAX_THRUST_TO_WEIGHT:
+            raise ParamError(
+                f"airframe thrust-to-weight 4 b w_max^2 / (m g) must be <= {MAX_THRUST_TO_WEIGHT:g} (racing quadrotors "
+                f"reach ~15), got {self.thrust_to_weight:.4g} from thrust_coeff_N_s2 {self.thrust_coeff_N_s2!r}, "
+                f"omega_max_rad_s {self.omega_max_rad_s!r}, mass_kg {self.mass_kg!r}")
 
     # --- derived quantities (never stored, so they can't drift from the inputs) ---
     @property
@@ -98,30 +116,30 @@ LAW_CHOICES = ("paper", "integral", "st", "eso", "integral-eso", "st-eso")
 class Gains:
     """Controller gains (paper Sec. IV where given). See gains/paper.toml for the meaning of each."""
 
-    alpha_roll_1_s: float = _spec("attitude")        # alpha1
-    alpha_pitch_1_s: float = _spec("attitude")       # alpha2
-    alpha_yaw_1_s: float = _spec("attitude")         # alpha3
-    k_switch_roll_rad_s2: float = _spec("attitude", _non_negative)   # k1
-    k_linear_roll_1_s: float = _spec("attitude", _non_negative)      # k2
-    k_switch_pitch_rad_s2: float = _spec("attitude", _non_negative)  # k3
-    k_linear_pitch_1_s: float = _spec("attitude", _non_negative)     # k4
-    k_switch_yaw_rad_s2: float = _spec("attitude", _non_negative)    # k5
-    k_linear_yaw_1_s: float = _spec("attitude", _non_negative)       # k6
-    alpha_z_1_s: float = _spec("altitude")           # alpha7
-    k_switch_z_m_s2: float = _spec("altitude", _non_negative)        # k7
-    k_linear_z_1_s: float = _spec("altitude", _non_negative)         # k8
-    alpha_xy_1_s: float = _spec("position")
-    k_switch_xy_m_s2: float = _spec("position", _non_negative)
-    k_linear_xy_1_s: float = _spec("position", _non_negative)
+    alpha_roll_1_s: float = _spec("attitude", lo=0.001, hi=1000.0)                  # alpha1
+    alpha_pitch_1_s: float = _spec("attitude", lo=0.001, hi=1000.0)                 # alpha2
+    alpha_yaw_1_s: float = _spec("attitude", lo=0.001, hi=1000.0)                   # alpha3
+    k_switch_roll_rad_s2: float = _spec("attitude", _non_negative, hi=10000.0)      # k1
+    k_linear_roll_1_s: float = _spec("attitude", _non_negative, hi=1000.0)          # k2
+    k_switch_pitch_rad_s2: float = _spec("attitude", _non_negative, hi=10000.0)     # k3
+    k_linear_pitch_1_s: float = _spec("attitude", _non_negative, hi=1000.0)         # k4
+    k_switch_yaw_rad_s2: float = _spec("attitude", _non_negative, hi=10000.0)       # k5
+    k_linear_yaw_1_s: float = _spec("attitude", _non_negative, hi=1000.0)           # k6
+    alpha_z_1_s: float = _spec("altitude", lo=0.001, hi=1000.0)                     # alpha7
+    k_switch_z_m_s2: float = _spec("altitude", _non_negative, hi=100.0)             # k7
+    k_linear_z_1_s: float = _spec("altitude", _non_negative, hi=1000.0)             # k8
+    alpha_xy_1_s: float = _spec("position", lo=0.001, hi=1000.0)
+    k_switch_xy_m_s2: float = _spec("position", _non_negative, hi=100.0)
+    k_linear_xy_1_s: float = _spec("position", _non_negative, hi=1000.0)
     tilt_max_deg: float = _spec("position", lambda n, v: None if 0 < v < 90 else
                                 f"{n} must be in (0, 90) degrees (eq 41 is singular at 90, errata E22), got {v!r}")
-    speed_max_xy_m_s: float = _spec("reference")
-    accel_max_xy_m_s2: float = _spec("reference")
-    speed_max_z_m_s: float = _spec("reference")
-    accel_max_z_m_s2: float = _spec("reference")
-    attitude_filter_wn_rad_s: float = _spec("reference")
-    attitude_filter_zeta: float = _spec("reference")
-    boundary_layer: float = _spec("switching")
+    speed_max_xy_m_s: float = _spec("reference", lo=0.01, hi=100.0)
+    accel_max_xy_m_s2: float = _spec("reference", lo=0.01, hi=100.0)
+    speed_max_z_m_s: float = _spec("reference", lo=0.01, hi=100.0)
+    accel_max_z_m_s2: float = _spec("reference", lo=0.01, hi=100.0)
+    attitude_filter_wn_rad_s: float = _spec("reference", lo=0.1, hi=10000.0)
+    attitude_filter_zeta: float = _spec("reference", lo=0.01, hi=100.0)
+    boundary_layer: float = _spec("switching", lo=1e-06, hi=1000.0)
     function: str = field(default="sign", metadata={"section": "switching", "kind": str,
                                                      "choices": ("sign", "sat", "tanh")})
     # reference envelope [ours] (docs/control.md, "Reference"); the defaults are the values these had as
@@ -130,8 +148,8 @@ class Gains:
                                      f"{n} must be in (0, 1], got {v!r}", default=0.8)
     accel_max_z_down_m_s2: float = _spec("reference", lambda n, v: None if v >= 0 else
                                          f"{n} must be >= 0 (0 = same as accel_max_z_m_s2), got {v!r}",
-                                         default=0.0)
-    jerk_filter_s: float = _spec("reference", _non_negative, default=0.3)
+                                         default=0.0, hi=100.0)
+    jerk_filter_s: float = _spec("reference", _non_negative, default=0.3, hi=10.0)
     # the vertical reference's upward deceleration when it brakes a *descent* [m/s^2] (reference.StepShaper): the
     # descent's braking then leaves the thrust circle room for the x/y reference and the feedback; 0 = the up
     # limit accel_max_z_m_s2 (as before)
@@ -140,16 +158,16 @@ class Gains:
     # accelerate up at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and
     # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
     # Without an observer (kappa_hat = 1, d_hat = 0) the defaults change nothing.
-    reserve_z_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    reserve_z_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # ... and keeps this share of the estimated up-acceleration margin kappa_hat f_max - g (a heavy vehicle's
     # margin is small: a share costs it less than a fixed m/s^2)
     reserve_z_fraction: float = _spec("reference", lambda n, v: None if 0 <= v < 1 else
                                       f"{n} must be in [0, 1), got {v!r}", default=0.0)
-    reserve_disturbance_fraction: float = _spec("reference", _non_negative, default=1.0)
+    reserve_disturbance_fraction: float = _spec("reference", _non_negative, default=1.0, hi=100.0)
     # z lag priority [1/s]: with an observer the x/y reference's tilt budget is the envelope left at the vertical
     # specific force g + a_z,ref - k s8 (s8 < 0: the vehicle behind its climb), i.e. the z feedback's catch-up
     # comes before new x/y acceleration (never below the x/y braking plan); 0 = off
-    z_lag_priority_1_s: float = _spec("reference", _non_negative, default=0.0)
+    z_lag_priority_1_s: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
     # x/y braking plan while the vertical reference brakes [share]: with an observer the x/y braking curve counts on
     # the tilt room of z's braking until z stops, then on this share of the extra room at hover (0 = the worst case
     # over the whole vertical move, as before)
@@ -159,23 +177,23 @@ class Gains:
     # the thrust circle so the x/y reference keeps this horizontal acceleration while z accelerates up (a small loss
     # of vertical acceleration buys a large horizontal one), the z lag priority never cuts x/y below it then, and the
     # x/y braking curve counts on the after-z plan during the climb too; 0 = off (the references as before)
-    coupled_xy_accel_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    coupled_xy_accel_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # the x/y braking plan's vertical stop time from the vehicle too [share] (docs/control.md 11.3): with an observer
     # and the after-z plan, t_z = max(t_z of the vertical reference, this x the vehicle's own time to rest at the
     # target at z's braking deceleration): a vehicle that lags its climb brakes z later than its reference, and the
     # hover tilt room comes only then; 0 = off (t_z from the vertical reference alone, as before)
-    xy_brake_vehicle_z_factor: float = _spec("reference", _non_negative, default=0.0)
+    xy_brake_vehicle_z_factor: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # slope of the vertical reference's final linear braking region [1/s] (reference.StepShaper, docs/control.md 4):
     # the sqrt braking curve hands over to v = k e within a/k^2 of the target; 0 = the shapers' common 6/s
     # (reference.SHAPER_GAIN_1_S). Capped at 0.25/tau (12.5/s at 250 Hz) by the shaper
-    shaper_gain_z_1_s: float = _spec("reference", _non_negative, default=0.0)
+    shaper_gain_z_1_s: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
     # the feedback's reserve in the x/y reference's envelope [ours] (quadlink/control/budget.py, docs/control.md 11.3):
     # in every phase of the vertical plan (and at rest: horizontal-only steps) the x/y reference's acceleration budget
     # is the envelope at the vertical plan's specific force f_z with the tilt limit lowered by reserve_tilt_deg and the
     # thrust circle's radius by reserve_thrust_m_s2 (then x envelope_fraction); the vehicle's own limits are not
     # changed, so the feedback keeps that tilt and that thrust. 0, 0 = the envelope as before
-    reserve_tilt_deg: float = _spec("reference", _non_negative, default=0.0)
-    reserve_thrust_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    reserve_tilt_deg: float = _spec("reference", _non_negative, default=0.0, hi=90.0)
+    reserve_thrust_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # x/y feedback on the lagged reference [s]: the x/y errors compare the vehicle with the shaped reference's (r, v) of
     # this long ago while the feedforward acceleration is this tick's, so the lag of the tilt behind the position loop's
     # command (the attitude command filter, ~2 zeta / wn, and the attitude loop) is not an error the feedback fights
@@ -195,25 +213,25 @@ class Gains:
     # attitude priority by feedback: the collective ceiling drops by this share of the full thrust per rad/s of
     # attitude sliding variable (max |s2|, |s4|), so rotors clipped by a real w_max below the model's come back
     # under it and the torque differential returns; 0 = off
-    ceiling_attitude_gain_s_rad: float = _spec("reference", _non_negative, default=0.0)
+    ceiling_attitude_gain_s_rad: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
     # ... and comes back up at most this fast [share of the full thrust per s] (fast attack, slow release: the
     # ceiling remembers a real w_max found below the model's instead of clipping the rotors again)
-    ceiling_recovery_1_s: float = _spec("reference", default=1.0)
+    ceiling_recovery_1_s: float = _spec("reference", default=1.0, lo=0.0001, hi=10000.0)
     # the sliding law and its parameters (quadlink/control/laws.py, observer.py; docs/control.md "Robust laws").
     # Defaults: the paper's law, so a gains file without [law] flies exactly as before.
     law: str = field(default="paper", metadata={"section": "law", "kind": str, "choices": LAW_CHOICES})
-    k_integral_att_1_s: float = _spec("law", default=2.0)          # conditional integrator rate k_i
-    k_integral_z_1_s: float = _spec("law", default=2.0)
-    k_integral_xy_1_s: float = _spec("law", default=1.0)
-    k_twist_att_rad_s3: float = _spec("law", _non_negative, default=20.0)   # super-twisting integral gain
-    k_twist_z_m_s3: float = _spec("law", _non_negative, default=10.0)
-    k_twist_xy_m_s3: float = _spec("law", _non_negative, default=5.0)
-    disturbance_max_att_rad_s2: float = _spec("law", _non_negative, default=50.0)  # clamp of w and d_hat
-    disturbance_max_z_m_s2: float = _spec("law", _non_negative, default=5.0)
-    disturbance_max_xy_m_s2: float = _spec("law", _non_negative, default=4.0)
-    observer_att_rad_s: float = _spec("law", _non_negative, default=0.0)   # ESO double pole; 0 = off
-    observer_z_rad_s: float = _spec("law", _non_negative, default=10.0)
-    observer_xy_rad_s: float = _spec("law", _non_negative, default=5.0)
+    k_integral_att_1_s: float = _spec("law", default=2.0, lo=0.0001, hi=1000.0)     # conditional integrator rate k_i
+    k_integral_z_1_s: float = _spec("law", default=2.0, lo=0.0001, hi=1000.0)
+    k_integral_xy_1_s: float = _spec("law", default=1.0, lo=0.0001, hi=1000.0)
+    k_twist_att_rad_s3: float = _spec("law", _non_negative, default=20.0, hi=100000.0)  # super-twisting integral gain
+    k_twist_z_m_s3: float = _spec("law", _non_negative, default=10.0, hi=10000.0)
+    k_twist_xy_m_s3: float = _spec("law", _non_negative, default=5.0, hi=10000.0)
+    disturbance_max_att_rad_s2: float = _spec("law", _non_negative, default=50.0, hi=10000.0)  # clamp of w and d_hat
+    disturbance_max_z_m_s2: float = _spec("law", _non_negative, default=5.0, hi=1000.0)
+    disturbance_max_xy_m_s2: float = _spec("law", _non_negative, default=4.0, hi=1000.0)
+    observer_att_rad_s: float = _spec("law", _non_negative, default=0.0, hi=10000.0)  # ESO double pole; 0 = off
+    observer_z_rad_s: float = _spec("law", _non_negative, default=10.0, hi=10000.0)
+    observer_xy_rad_s: float = _spec("law", _non_negative, default=5.0, hi=10000.0)
 
     def __post_init__(self):
         _validate(self, "gains")
@@ -232,6 +250,10 @@ def _validate(obj, what: str) -> None:
         if kind is str:
             if not isinstance(v, str):
                 raise ParamError(f"{what} field {f.name} must be a string, got {v!r}")
+            if not v.isprintable() or len(v) > MAX_NAME_CHARS:
+                # a name is printed in every report and log line: no terminal escapes (\u001b[2J), no 10 MB name
+                raise ParamError(f"{what} field {f.name} must be at most {MAX_NAME_CHARS} printable characters, "
+                                 f"got {v[:40]!r}{'...' if len(v) > 40 else ''}")
             choices = f.metadata.get("choices")
             if choices and v not in choices:
                 raise ParamError(f"{what} field {f.name} must be one of {', '.join(choices)}, got {v!r}")
@@ -241,6 +263,10 @@ def _validate(obj, what: str) -> None:
         msg = f.metadata["check"](f.name, v)
         if msg:
             raise ParamError(f"{what} field {msg}")
+        lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
+        if (lo is not None and 0 < v < lo) or (hi is not None and v > hi):
+            rng = f"in [{lo:g}, {hi:g}]" if lo is not None else f"<= {hi:g}"
+            raise ParamError(f"{what} field {f.name} must be {rng} ({RANGE_NOTE}), got {v!r}")
 
 
 def _from_toml(cls, path: str | Path | None, default_name: str, package_dir: str, what: str):
@@ -273,7 +299,13 @@ def from_mapping(cls, doc: dict, label: str):
             f = known.get(key)
             if f is None or f.metadata.get("section") != section:
                 raise ParamError(f"{label}: unknown field [{section}] {key}")
-            kwargs[key] = float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+            if isinstance(value, int) and not isinstance(value, bool) and f.metadata.get("kind", float) is float:
+                try:
+                    value = float(value)
+                except OverflowError:        # a 400-digit integer: was an OverflowError traceback
+                    raise ParamError(f"{label}: [{section}] {key} must be a finite number, got an integer of "
+                                     f"{len(str(value))} digits") from None
+            kwargs[key] = value
     missing = [n for n, f in known.items() if n not in kwargs and f.default is dataclasses.MISSING]
     if missing:
         raise ParamError(f"{label}: missing field [{known[missing[0]].metadata['section']}] {missing[0]}")
