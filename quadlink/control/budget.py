@@ -45,8 +45,47 @@ def setup(ctl, g, rate_hz: float) -> None:
     d = g.xy_feedback_delay_s
     ctl.delay_xy = None if isinstance(d, float) and d == 0.0 else (DelayLine(d * rate_hz), DelayLine(d * rate_hz))
     ctl.tilt_lead = tilt_lead_factor(g)
+    bc = g.accel_max_z_brake_climb_m_s2           # a climb's braking deceleration, 0 = accel_z_down (None: off)
+    ctl.brake_climb = None if isinstance(bc, float) and bc == 0.0 else \
+        ops.minimum(ops.where(bc > 0.0, bc, ctl.accel_z_down), BRAKE_CLIMB_MAX_G * ctl.c.gravity_m_s2)
+    fr = g.brake_climb_margin_fraction            # ... as a share of the estimated up margin (observer laws)
+    ctl.brake_climb_cap = ctl.brake_climb         # the share's ceiling (the field's value)
+    ctl.brake_climb_frac = None if (isinstance(fr, float) and fr == 0.0) or ctl.brake_climb is None \
+        or not ctl.observe else fr
+    ctl.shape_z.a_brake_climb = ctl.brake_climb
     if ctl.observe:
         ctl.shape_z.hold_brake_up()
+
+
+# a climb brakes at most at this share of g: the controller floors the vertical specific force at 0.1 g (eq 41's
+# thrust never below a tenth of the weight), so a plan braking harder could not be flown
+BRAKE_CLIMB_MAX_G = 0.9
+
+
+def brake_climb_share(ctl, f_max):
+    """With brake_climb_margin_fraction r (observer laws): the climb's braking deceleration [m/s^2] this tick,
+    clip(r (f_max - g), accel_z_down, accel_max_z_brake_climb), f_max = kappa_hat f_max the estimated specific thrust;
+    held while the vertical reference brakes a climb (its braking curve was planned on it: a later, larger kappa_hat
+    must not change the deceleration mid-brake, nor a smaller one -- the same rule as the held descent braking)."""
+    fr = ctl.brake_climb_frac
+    if fr is None:
+        return
+    ops, shz = ctl.ops, ctl.shape_z
+    cap = ctl.brake_climb_cap
+    want = ops.minimum(ops.maximum(fr * (f_max - ctl.c.gravity_m_s2), ctl.accel_z_down), cap)
+    if not isinstance(fr, float):                 # a batch: a vehicle with share 0 keeps the fixed value
+        want = ops.where(fr > 0.0, want, cap)
+    braking = (shz.v > 0.0) & (shz.a < 0.0)
+    ctl.brake_climb = shz.a_brake_climb = ops.where(braking, ctl.brake_climb, want)
+
+
+def low_z(ctl, up=None):
+    """The downward acceleration of the vertical plan [m/s^2] (the low-thrust phase): braking a climb where `up`
+    (the target above the reference), starting a descent elsewhere; `up` None: the larger of the two (any move)."""
+    bc = ctl.brake_climb
+    if bc is None:
+        return ctl.accel_z_down
+    return ctl.ops.maximum(bc, ctl.accel_z_down) if up is None else ctl.ops.where(up, bc, ctl.accel_z_down)
 
 
 def reference_tilt(g, ops, scalar: bool):
@@ -88,6 +127,7 @@ def cap_climb(ctl, f_max):
         fz_up = gz + ops.maximum(margin, 0.5)
         margin = ops.where(c_on, ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz, margin)
     ctl.shape_z.a_max = ops.minimum(ctl.accel_z_up, ops.maximum(margin, 0.5))
+    brake_climb_share(ctl, f_max)
     return coupled, c_on
 
 
@@ -98,7 +138,8 @@ def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
     ops, g, gz, shz = ctl.ops, ctl.gains, ctl.c.gravity_m_s2, ctl.shape_z
     reserve = g.reserve_disturbance_fraction * ops.sqrt(dxh * dxh + dyh * dyh)
     budget = ops.maximum(envelope(ctl, fz_r, f_max) - reserve, 0.1)
-    worst = ops.minimum(envelope(ctl, gz - ctl.accel_z_down, f_max), envelope(ctl, gz + shz.brake_up(), f_max))
+    low = low_z(ctl, tz - shz.r > 0.0)               # the low-thrust phase of this move: a climb's braking, a descent
+    worst = ops.minimum(envelope(ctl, gz - low, f_max), envelope(ctl, gz + shz.brake_up(), f_max))
     z_moving = ops.maximum(ops.fabs(shz.v), ops.fabs(tz - shz.r)) > 1e-3
     a_brake = ops.where(z_moving, ops.maximum(worst - reserve, 0.1), budget)
     lam = g.xy_brake_after_z_fraction
@@ -131,7 +172,7 @@ def brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, coupled=False, state=No
     ops, gz, shz = ctl.ops, ctl.c.gravity_m_s2, ctl.shape_z
     ez = tz - shz.r
     up = ez > 0.0
-    a_zb = ops.where(up, ctl.accel_z_down, shz.brake_up())               # the vertical reference's braking
+    a_zb = ops.where(up, low_z(ctl, up), shz.brake_up())                 # the vertical reference's braking
     vz = ops.fabs(shz.v)
     # time until the vertical reference is at rest: cruise (if any) + braking
     t_z = vz / a_zb + ops.maximum(ops.fabs(ez) - vz * vz / (2.0 * a_zb), 0.0) / ops.maximum(vz, 0.5)
@@ -139,7 +180,7 @@ def brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, coupled=False, state=No
     if state is not None and not (isinstance(f_v, float) and f_v == 0.0):
         t_z = ops.maximum(t_z, f_v * stop_time(tz - state[6], state[7], a_zb, ops))
     a_max = ctl.shape_xy.a_max
-    a1 = ops.minimum(ops.maximum(ops.where(up, envelope(ctl, gz - ctl.accel_z_down, f_max),
+    a1 = ops.minimum(ops.maximum(ops.where(up, envelope(ctl, gz - low_z(ctl, up), f_max),
                                            envelope(ctl, gz + shz.brake_up(), f_max)) - reserve, 0.1), a_max)
     a2 = ops.minimum(ops.maximum(envelope(ctl, gz, f_max) - reserve, a1), a_max)
     sxy = ctl.shape_xy

@@ -27,7 +27,7 @@ import math
 from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
 from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
-from quadlink.control import budget as budgets, laws, smc
+from quadlink.control import budget as budgets, feedforward, laws, smc
 from quadlink.control.budget import stop_time  # noqa: F401  (re-exported: tests, docs)
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.protocol import OUTPUT_STAGES, Reference, ThrustAttitude, ThrustRates, wrench
@@ -90,6 +90,7 @@ class SMCController:
                                   g.shaper_gain_z_1_s, bd)
         self.accel_z_up, self.accel_z_down = az_up, az_dn
         budgets.setup(self, g, rate_hz)     # reserves, x/y feedback delay, tilt lead, the descent's held braking
+        feedforward.setup(self, g)           # the attitude command's lead for the feedforward's tilt (lag compensation)
         self.ceiling = 1.0                   # attitude-priority share of the thrust ceiling (update_position)
         wn, zeta = g.attitude_filter_wn_rad_s, g.attitude_filter_zeta
         self.filt_phi = CommandFilter(wn, zeta, self.dt, ops=ops)
@@ -103,7 +104,7 @@ class SMCController:
             self.f_max = self.f_max * g.thrust_ceiling_fraction
         # worst case over a vertical move: braking a climb at the full vertical reference acceleration
         gz = self.c.gravity_m_s2
-        self.budget_worst = ops.minimum(self._envelope(gz - az_dn), self._envelope(gz + az_up))
+        self.budget_worst = ops.minimum(self._envelope(gz - budgets.low_z(self)), self._envelope(gz + az_up))
         self.cos_min = 0.1                      # floor on cos(phi)cos(theta) in eq (41) (errata E22)
         self.target = (0.0, 0.0, 0.0)
         self.yaw_target = 0.0
@@ -134,6 +135,7 @@ class SMCController:
         for law in self.loop.values():
             law.reset()
         self.ceiling = 1.0                   # attitude-priority share of the thrust ceiling (update_position)
+        self.ff_tilt_prev = None
         if self.observe:
             self.obs_tr.reset(state)
             self.obs_att.reset(state)
@@ -228,6 +230,7 @@ class SMCController:
         fnorm = ops.sqrt(axb * axb + ayb * ayb + fz * fz)
         phi_c = ops.asin(ops.clip(-ayb / fnorm, -1.0, 1.0))     # from (15): n' = (c_phi s_th, -s_phi, c_phi c_th)
         th_c = ops.atan2(axb, fz)
+        phi_c, th_c = feedforward.tilt_lead(self, phi_c, th_c, axr, ayr, azr, cpsi, spsi)
         cc = ops.maximum(ops.cos(phi) * ops.cos(th), self.cos_min)
         u1_max = self.f_max * c.mass_kg
         k_att = g.ceiling_attitude_gain_s_rad

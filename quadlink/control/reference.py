@@ -148,7 +148,7 @@ class StepShaper:
     |r_ddot| <= a_max, stopping on the bang-bang braking curve (a 'sqrt controller', as in ArduPilot)."""
 
     def __init__(self, v_max, a_max, dt, ops=SCALAR, shaped: bool = True, smooth_s: float = SMOOTHING_WINDOW_S,
-                 a_max_neg=None, gain_1_s=None, a_brake_descent=None):
+                 a_max_neg=None, gain_1_s=None, a_brake_descent=None, a_brake_climb=None):
         # a_max limits r_ddot > 0 (z: up), a_max_neg r_ddot < 0 (z: down, i.e. braking a climb); default symmetric;
         # gain_1_s: the final linear region's slope k (default SHAPER_GAIN_1_S; 0 or None = the default)
         a_neg = a_max if a_max_neg is None else a_max_neg
@@ -165,6 +165,9 @@ class StepShaper:
         self.k = ops.minimum(ops.maximum(2.0 * ops.maximum(a_max, a_neg) / v_max, k0), 0.25 / self.tau)
         # a_brake_descent [m/s^2]: the upward deceleration that brakes a descent (None: a_max, the up limit)
         self.a_brake_descent = a_brake_descent
+        # a_brake_climb [m/s^2]: the downward deceleration that brakes a climb (while r_dot > 0, and the braking curve
+        # toward a target above); None: a_neg, which then also starts a descent (the one limit as before)
+        self.a_brake_climb = a_brake_climb
         # hold_brake_up(): for a controller that changes a_max during a move (the observer laws re-cap it with the
         # thrust estimate every tick). While the reference moves *down*, its upward acceleration (braking the descent)
         # may then reach a_brake_up, the largest braking deceleration of this descent so far -- the one its braking
@@ -205,7 +208,8 @@ class StepShaper:
         e = target - self.r - v * tau                      # look-ahead by the velocity lag
         ae = ops.fabs(e)
         up_b = self._up_brake(a_max)
-        ab = ops.where(e >= 0.0, a_neg, up_b)              # braking acceleration toward this target
+        bc = self.a_brake_climb
+        ab = ops.where(e >= 0.0, a_neg if bc is None else bc, up_b)   # braking acceleration toward this target
         lin = ab / (k * k)
         v_sqrt = ops.sqrt(2.0 * ab * ops.maximum(ae - 0.5 * lin, 0.0))
         v_des = ops.where(ae <= lin, k * ae, v_sqrt)
@@ -216,6 +220,8 @@ class StepShaper:
             a_max = ops.where(v < 0.0, cap, a_max)
         elif self.a_brake_descent is not None:
             a_max = ops.where(v < 0.0, up_b, a_max)
+        if bc is not None:                                 # a climb brakes at bc, a descent starts at a_neg
+            a_neg = ops.where(v > 0.0, bc, a_neg)
         a = ops.clip((v_des - v) / tau, -a_neg, a_max)
         dt = self.dt
         r = self.r
@@ -234,7 +240,8 @@ class StepShaper:
         e = target - r - v * tau
         b = self.a_brake_descent
         up_b = a_max if b is None or b >= a_max else b
-        ae, ab = (e, a_neg) if e >= 0.0 else (-e, up_b)
+        bc = self.a_brake_climb
+        ae, ab = (e, a_neg if bc is None else bc) if e >= 0.0 else (-e, up_b)
         lin = ab / (k * k)
         v_des = k * ae if ae <= lin else sqrt(2.0 * ab * (ae - 0.5 * lin))
         v_max = self.v_max
@@ -250,6 +257,8 @@ class StepShaper:
                 self.a_brake_up = up_b
         elif b is not None and v < 0.0:
             a_max = up_b
+        if bc is not None and v > 0.0:                     # a climb brakes at bc, a descent starts at a_neg
+            a_neg = bc
         a = -a_neg if a < -a_neg else a_max if a > a_max else a
         dt = self.dt
         self.r = r + v * dt + 0.5 * a * dt * dt

@@ -154,6 +154,15 @@ class Gains:
     # descent's braking then leaves the thrust circle room for the x/y reference and the feedback; 0 = the up
     # limit accel_max_z_m_s2 (as before)
     accel_max_z_brake_descent_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    # the vertical reference's downward deceleration when it brakes a *climb* [m/s^2] (reference.StepShaper): a climb may
+    # brake harder than a descent starts (the start of a descent is where x/y steps lose their tilt room); 0 = the down
+    # limit accel_max_z_down_m_s2 for both (as before)
+    accel_max_z_brake_climb_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    # ... with an observer law, as this share of the estimated up margin kappa_hat f_max - g [share] (never below
+    # accel_max_z_down_m_s2, never above accel_max_z_brake_climb_m_s2; held while a climb brakes): a vehicle with thrust
+    # to spare brakes its climb harder, a weak one keeps the down limit; 0 = off (the fixed value)
+    brake_climb_margin_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
+                                               f"{n} must be in [0, 1], got {v!r}", default=0.0)
     # the feedback reserve [ours] (docs/control.md, "Reserve"): with an observer law the vertical reference may
     # accelerate up at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and
     # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
@@ -206,6 +215,14 @@ class Gains:
     # the window); inactive while the vehicle lags its vertical reference; 0 = off
     tilt_z_lead_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
                                  f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
+    # the attitude command filter's lag compensated for the feedforward [s] (quadlink/control/feedforward.py): the
+    # position loop's attitude command gets + this x the rate of the tilt the x/y and z references' feedforward alone
+    # asks for (a critically damped filter lags a ramp by 2 zeta / wn: with this = 2 zeta / wn it tracks the feedforward's
+    # ramps without lag), faded in while the vertical reference's specific force is at or above hover (0.8 g -> g: no
+    # lead where the collective is low and the mixer has no torque room); the tilt command stays within tilt_max_deg;
+    # xy_feedback_delay_s may then be lowered by about as much; 0 = off
+    attitude_lead_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
+                                   f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
