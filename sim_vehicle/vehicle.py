@@ -374,5 +374,6 @@ class Vehicle(Reporting):
                 f"(crc {sum(s.rx_crc_errors for s in st)}, signature {sum(s.rx_sig_rejected for s in st)}), "
                 f"setpoints rejected {self.rejected_setpoints}, ignored {self.ignored_messages}, "
                 f"handler errors {self.handler_errors}, crashes {self.crashes}, "
-                f"tcp clients dropped {sum(s.tcp_slow_dropped for s in st)} refused {sum(s.tcp_refused for s in st)}, "
+                f"tcp clients dropped {sum(s.tcp_slow_dropped + s.tcp_silent_dropped for s in st)} "
+                f"refused {sum(s.tcp_refused for s in st)}, "
                 f"params refused {self.params_refused}")

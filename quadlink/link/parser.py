@@ -42,6 +42,7 @@ class LinkStats:
     tx_queue_dropped: int = 0    # tcp client link: packets dropped because the send queue was full
     tcp_slow_dropped: int = 0    # tcpin: clients dropped because their send queue overflowed (slow readers)
     tcp_refused: int = 0         # tcpin: connections closed at once because max_tcp_clients were connected
+    tcp_silent_dropped: int = 0  # tcpin: clients silent >= TCP_SILENT_S dropped at the cap for a newcomer
 
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}

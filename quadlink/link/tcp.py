@@ -6,7 +6,9 @@ Semantics (the module docstring of connection.py has the whole link's):
          once, unless `wait_for_server_s` > 0 (a server that is still starting: retried that long); a connection
          attempt that gets no answer is retried until `connect_timeout_s`.
 - tcpin  server; accepts up to `max_tcp_clients` clients (default 8; more are accepted and closed at once,
-         counted `tcp_refused`), sends to all, one parser per client.
+         counted `tcp_refused`), sends to all, one parser per client. At the cap, a client that has sent no valid
+         MAVLink message for TCP_SILENT_S (every GCS sends HEARTBEAT at 1 Hz) gives its slot to the newcomer
+         (dropped, counted `tcp_silent_dropped`): eight silent connections no longer lock a ground station out.
 - Writes never block: each connection has a send queue of at most `max_tx_queue_bytes` (default 256 KiB),
   flushed from `poll` and `send`; accepted clients get a fixed 64 KiB kernel send buffer. A tcpin client whose
   queue overflows is dropped and counted (`tcp_slow_dropped`); on a `tcp` client link the packet that does not
@@ -26,6 +28,7 @@ from quadlink.link.parser import LinkStats, new_parser
 MAX_TCP_CLIENTS = 8                  # tcpin default cap (sim-vehicle --max-tcp-clients)
 MAX_TX_QUEUE_BYTES = 256 * 1024      # per TCP connection: seconds of the bundled vehicle's default telemetry
 TCP_SNDBUF_BYTES = 64 * 1024         # kernel send buffer of an accepted client (fixed: no autotuning to 4 MB)
+TCP_SILENT_S = 3.0                   # tcpin at the cap: a client silent this long gives its slot to a newcomer
 
 
 class TcpTransport:
@@ -56,6 +59,7 @@ class TcpTransport:
         self._bind(s, ep.host, ep.port)
         s.listen(8)
         s.setblocking(False)
+        self._heard: dict = {}               # tcpin: socket -> monotonic time of its last valid message (or accept)
 
     def _open_tcp(self, ep: Endpoint, timeout_s: float, wait_for_server_s: float = 0.0) -> None:
         t0 = time.monotonic()
@@ -159,7 +163,10 @@ class TcpTransport:
                 self._drop_client(s)
                 continue
             self.stats.rx_datagrams += 1
+            k = len(out)
             self._parse(self._clients[s], self._rview[:n], out, self._addrs.get(s), datagram=False)
+            if len(out) > k and self._listen is not None:
+                self._heard[s] = time.monotonic()
         return out
 
     def _accept(self) -> None:
@@ -167,6 +174,12 @@ class TcpTransport:
             c, _addr = self._listen.accept()
         except OSError:
             return
+        now = time.monotonic()
+        if len(self._clients) >= self.max_tcp_clients:
+            silent = min(self._clients, key=lambda k: self._heard.get(k, now), default=None)
+            if silent is not None and now - self._heard.get(silent, now) >= TCP_SILENT_S:
+                self.stats.tcp_silent_dropped += 1    # its slot goes to the newcomer (module docstring)
+                self._drop_client(silent)
         if len(self._clients) >= self.max_tcp_clients:
             self.stats.tcp_refused += 1               # over the cap: closed at once (documented default)
             try:
@@ -184,11 +197,14 @@ class TcpTransport:
         parser.signing = self.mav.signing
         self._clients[c] = parser
         self._addrs[c] = _addr
+        self._heard[c] = now
 
     def _drop_client(self, c) -> None:
         self._clients.pop(c, None)
         self._txq.pop(c, None)
         self._addrs.pop(c, None)
+        if self._listen is not None:
+            self._heard.pop(c, None)
         try:
             c.close()
         except OSError:
