@@ -8,6 +8,17 @@ from dataclasses import dataclass, field
 STEPS_NED = {"10,-10,-10": ((10.0, -10.0, -10.0), None), "3,-2,-4": ((3.0, -2.0, -4.0), None),
              "0,0,-5": ((0.0, 0.0, -5.0), None), "2,0,-2@90": ((2.0, 0.0, -2.0), 90.0)}
 MOVING_M = 0.5
+FREEZES = ("stall:", "vfreeze:")     # real-time SIGSTOP of quadlink; a freeze in vehicle time (testkit/vfreeze.py)
+
+
+def is_freeze(condition: str) -> bool:
+    """A condition that freezes quadlink mid-step (judged on the path, not on overshoot and settling)."""
+    return condition.startswith(FREEZES)
+
+
+def is_lockstep(condition: str) -> bool:
+    """A condition flown against a lockstep vehicle (vehicle time: reproducible, independent of the load)."""
+    return condition == "nominal" or condition.startswith("vfreeze:")
 
 
 def start_height(text: str) -> float:

@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from quadlink import autopilots, outputs
-from testkit.flightcase import MOVING_M, STEPS_NED, Case, Outcome, parse_step, start_height  # noqa: F401 (re-exported)
+from testkit.flightcase import (MOVING_M, STEPS_NED, Case, Outcome, is_freeze, is_lockstep,  # noqa: F401 (re-exported)
+                                parse_step, start_height)
 from testkit.flightjudge import flown_gains, judge, offline, offline_own, path_deviation, row  # noqa: F401 (re-exported)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,7 +63,7 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     out_dir.mkdir(parents=True, exist_ok=True)
     ned, yaw = parse_step(case.step)
     cond = case.condition
-    lockstep = cond == "nominal"
+    lockstep = is_lockstep(cond)
     port = _free_port()
     py = sys.executable
     vargv = [py, "-m", "sim_vehicle", "--autopilot", case.autopilot, "--quiet", *FAST_LAND[case.autopilot],
@@ -84,7 +85,13 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     # lockstep: the vehicle's clock waits for us, so a frame slowed by a loaded machine is no danger; 3 s of wall
     # time instead of fly's 0.5 s default (a case's own --stale-s comes later and wins)
     stale = ["--stale-s", "3"] if lockstep else []
-    fargv = [py, "-m", "quadlink", "fly", "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned", *where,
+    # vfreeze:S@F: quadlink's controller frozen for S s of vehicle time at F x the offline settling (testkit/vfreeze.py)
+    fly_cmd = ["-m", "quadlink", "fly"]
+    if cond.startswith("vfreeze:"):
+        s, _, frac = cond[8:].partition("@")
+        fly_cmd = ["-m", "testkit.vfreeze", f"--legs={2 if h > 0 else 1}", f"{float(s):g}@{_freeze_delay_s(case, frac):.4f}",
+                   "fly"]
+    fargv = [py, *fly_cmd, "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned", *where,
              "--output", case.output, "--out", str(out_dir), *stale, *case.fly_args]
     for name, value in outputs.thrust_setup_params(case.output, autopilots.by_name(case.autopilot)):
         fargv += ["--param", f"{name}={value:g}"]             # what makes thrust mean thrust (ArduPilot)
@@ -127,11 +134,11 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     except (OSError, ValueError):
         o.metrics = {}
     o.log_tail = "\n".join(err_path.read_text(errors="replace").splitlines()[-8:]) if err_path.exists() else ""
-    if lockstep and o.rc == 0:
+    if cond == "nominal" and o.rc == 0:
         pts = _flown_path(out_dir)
         if pts is not None:
             _NOMINAL_PATHS[_path_key(case)] = pts
-    if stall is not None:
+    if is_freeze(cond):
         pts = _flown_path(out_dir)
         if pts is not None:
             _, traj = offline(case.step)
@@ -159,12 +166,17 @@ def nominal_path(case: Case, out_dir: Path, timeout_s: float = 180.0):
     return _NOMINAL_PATHS.get(key)
 
 
+def _freeze_delay_s(case: Case, frac) -> float:
+    """When a freeze starts [s after the step starts]: frac (default 0.5) x the offline settling of the step."""
+    m, _ = offline(case.step)
+    ts = [m[a]["settling_time_s"] for a in "xyz" if m[a].get("settling_time_s") and abs(m[a]["step"]) >= MOVING_M]
+    return float(frac or 0.5) * (max(ts) if ts else 3.0)
+
+
 def _stall_when_stepping(fly, err_path: Path, case: Case, stall, timeout_s: float) -> None:
     """SIGSTOP quadlink `frac` x the offline settling time after it logs the step start, for `dur` s."""
     dur, frac = stall
-    m, _ = offline(case.step)
-    ts = [m[a]["settling_time_s"] for a in "xyz" if m[a].get("settling_time_s") and abs(m[a]["step"]) >= MOVING_M]
-    delay = frac * (max(ts) if ts else 3.0)
+    delay = _freeze_delay_s(case, frac)
     deadline = time.monotonic() + timeout_s
     legs = 2 if start_height(case.step) > 0 else 1       # the judged step is the last leg
     while time.monotonic() < deadline and fly.poll() is None:
@@ -221,8 +233,8 @@ def run_all(cases, out_root: Path, jobs: int = 1, progress=None) -> list:
             if progress:
                 progress(o)
 
-    ls = [i for i, c in enumerate(cases) if c.condition == "nominal"]
-    rt = [i for i, c in enumerate(cases) if c.condition != "nominal"]
+    ls = [i for i, c in enumerate(cases) if is_lockstep(c.condition)]
+    rt = [i for i, c in enumerate(cases) if not is_lockstep(c.condition)]
     threads: list = []
     for i in ls:
         while len([t for t in threads if t.is_alive()]) >= max(1, jobs):
