@@ -97,19 +97,19 @@ def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
         src[name] = "default"
         return float(defaults[name])
 
+    values = {k: v for k, v in values.items() if v is not None and math.isfinite(float(v))}   # NaN: not reported
     if values.get("RPY_KP_ATT") is not None and values.get("RPY_KD_ATT") is not None:
         kp, kd = float(values["RPY_KP_ATT"]), float(values["RPY_KD_ATT"])
         kw = float(values.get("RPY_K_W") or 0.0)
         src.update({n: "vehicle" for n in ROTORPY_NAMES if values.get(n) is not None})
         ta = min(2.0, max(0.005, kd / kp)) if kp > 0 else 2.0
-        return InnerResponse(tau_att_s=ta, tau_yaw_s=ta, tau_rate_s=min(2.0, 1.0 / kw) if kw > 0.5 else 2.0,
-                             tau_thrust_s=motor, kind="rotorpy", sources=src)
+        return _bounded(tau_att_s=ta, tau_yaw_s=ta, tau_rate_s=min(2.0, 1.0 / kw) if kw > 0.5 else 2.0,
+                        tau_thrust_s=motor, kind="rotorpy", sources=src)
     if model == "twin" or (values.get("SMC_ATT_WN") is not None and all(values.get(n) is None for n in
                                                                             PX4_NAMES + AP_NAMES)):
-        wn = float(values.get("SMC_ATT_WN") or 25.0)
-        src["SMC_ATT_WN"] = "vehicle" if values.get("SMC_ATT_WN") is not None else "default"
-        return InnerResponse(tau_att_s=2.0 / wn, tau_yaw_s=2.0 / wn, tau_rate_s=0.02, tau_thrust_s=motor,
-                             kind="paper twin", sources=src)
+        wn = get("SMC_ATT_WN", {"SMC_ATT_WN": 25.0}) or 25.0
+        return _bounded(tau_att_s=2.0 / wn, tau_yaw_s=2.0 / wn, tau_rate_s=0.02, tau_thrust_s=motor,
+                        kind="paper twin", sources=src)
     if model not in MODEL_PARAMS:
         return InnerResponse(tau_thrust_s=motor, kind="generic (defaults)", sources=src)
     if model == "px4":
@@ -117,8 +117,8 @@ def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
         get("MC_PITCH_P", PX4_DEFAULTS)
         kr = get("MC_ROLLRATE_K", PX4_DEFAULTS) * get("MC_ROLLRATE_P", PX4_DEFAULTS)
         tr = _bounded_rate_tau(kr, tq, ixx)
-        return InnerResponse(tau_att_s=1.0 / max(p, 0.5), tau_yaw_s=1.0 / max(py, 0.5), tau_rate_s=tr,
-                             tau_thrust_s=motor, kind="px4", sources=src)
+        return _bounded(tau_att_s=1.0 / max(p, 0.5), tau_yaw_s=1.0 / max(py, 0.5), tau_rate_s=tr,
+                        tau_thrust_s=motor, kind="px4", sources=src)
     tc = get("ATC_INPUT_TC", AP_DEFAULTS)
     kp, kpy = get("ATC_ANG_RLL_P", AP_DEFAULTS), get("ATC_ANG_YAW_P", AP_DEFAULTS)
     ff = get("ATC_RATE_FF_ENAB", AP_DEFAULTS)
@@ -131,7 +131,8 @@ def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
         # bundled ArduPilot (filtered command -> attitude in the matrix steps): 0.15-0.16 s, as PX4's 0.15 s
         # (docs/flying-real-vehicles.md 11.6; before: ATC_INPUT_TC + 1 / (4 ATC_ANG_RLL_P) + 0.125 s = 0.33 s).
         # Yaw keeps its 1 / (4 ATC_ANG_YAW_P): not re-measured.
-        ta, ty = tc, tc + 1.0 / (4.0 * max(kpy, 0.5))
+        # (ATC_INPUT_TC 0 = no input shaping: the vehicle then follows its rate loop, not in zero time)
+        ta, ty = max(tc, tr), max(tc, tr) + 1.0 / (4.0 * max(kpy, 0.5))
     else:
         ta, ty = 1.0 / max(kp, 0.5), 1.0 / max(kpy, 0.5)
     # beyond the linear region the shaping's acceleration limit slows a tilt change d by about
@@ -139,8 +140,22 @@ def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
     acc = math.radians(get("ATC_ACCEL_R_MAX", AP_DEFAULTS) / 100.0)
     lin = acc * tc * tc
     extra = math.sqrt(max(LARGE_TILT_RAD - lin, 0.0) / acc) if ff and acc > 0 else 0.0
-    return InnerResponse(tau_att_s=ta, tau_yaw_s=ty, tau_rate_s=tr, tau_thrust_s=motor, extra_large_s=extra,
-                         kind="ardupilot", sources=src)
+    return _bounded(tau_att_s=ta, tau_yaw_s=ty, tau_rate_s=tr, tau_thrust_s=motor, extra_large_s=extra,
+                    kind="ardupilot", sources=src)
+
+
+TAU_MIN_S, TAU_MAX_S = 0.005, 2.0     # what a parameter the vehicle reports can make of a time constant
+
+
+def _bounded(**kw) -> InnerResponse:
+    """InnerResponse with every time constant within [TAU_MIN_S, TAU_MAX_S] (extra_large_s within [0, TAU_MAX_S]):
+    a vehicle's finite but odd parameters (ArduPilot ATC_INPUT_TC 0 or 1e30, ATC_ACCEL_R_MAX 1e-30, SMC_ATT_WN -3)
+    were 'internal error in phase configure: ValueError: tau_att_s must be in (0, 2] s'."""
+    for k in ("tau_att_s", "tau_yaw_s", "tau_rate_s", "tau_thrust_s"):
+        kw[k] = min(TAU_MAX_S, max(TAU_MIN_S, kw[k]))
+    if "extra_large_s" in kw:
+        kw["extra_large_s"] = min(TAU_MAX_S, max(0.0, kw["extra_large_s"]))
+    return InnerResponse(**kw)
 
 
 MODEL_PARAMS = {"px4": PX4_NAMES, "ardupilot": AP_NAMES}     # the response models and the parameters they read

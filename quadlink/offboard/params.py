@@ -10,10 +10,14 @@ MOT_THST_HOVER (hover throttle, 0..1), GUID_TIMEOUT (s). See docs/flying-real-ve
 """
 from __future__ import annotations
 
+import logging
+import math
+
 from quadlink.autopilots.base import decode_param as decode_value    # one decoding, shared with the profiles
 from quadlink.link import mavlink
 
 __all__ = ["ParamClient", "ParamRequest", "decode_value"]
+_log = logging.getLogger("quadlink.offboard.params")
 
 
 def _pid(name: str) -> str:
@@ -44,6 +48,8 @@ class ParamClient:
         self.bytewise, self.timeout_s, self.retries = bytewise, timeout_s, retries
         self.pending: dict = {}
         self.values: dict = {}
+        self.refused = 0                     # PARAM_VALUEs refused (not finite)
+        self._refused_logged = -math.inf
 
     def read(self, name: str, now: float) -> ParamRequest:
         r = ParamRequest(_pid(name))
@@ -66,6 +72,15 @@ class ParamClient:
         name = m.param_id if isinstance(m.param_id, str) else bytes(m.param_id).decode("ascii", "replace")
         name = name.rstrip("\x00")
         value = decode_value(m.param_value, m.param_type, self.bytewise)
+        if not math.isfinite(value):
+            # no autopilot reports a NaN / inf parameter (ArduPilot refuses to set one): a spoofer with the vehicle's
+            # ids or a broken vehicle. Before: GUID_OPTIONS NaN -> int(nan), MC_ROLL_P NaN -> a NaN inner-loop model,
+            # each "internal error in phase configure". Not stored; the request retries, then times out (one line)
+            self.refused += 1
+            if now - self._refused_logged >= 1.0:
+                self._refused_logged = now
+                _log.warning("[fly] PARAM_VALUE %s = %r refused: not finite (%d in all)", name, value, self.refused)
+            return
         self.values[name] = value
         r = self.pending.pop(name, None)
         if r is not None:
