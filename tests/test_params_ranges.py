@@ -78,11 +78,7 @@ def test_absurd_airframe_values_name_field_value_and_bound(name, value, bound):
     assert repr(value) in msg and bound in msg, msg
 
 
-# accel_max_z_brake_descent_m_s2 gets its hi= once the (uncommitted, REF10) field lines next to it are committed
-LATER = {"accel_max_z_brake_descent_m_s2"}
-
-
-@pytest.mark.parametrize("name", [n for n in NUMERIC_GAINS if n not in LATER])
+@pytest.mark.parametrize("name", NUMERIC_GAINS)
 def test_every_gains_field_refuses_1e308(name):
     base = {k: v for sec in to_mapping(load_gains("robust")).values() for k, v in sec.items()}
     msg = _refusal(Gains, base, name, 1e308)

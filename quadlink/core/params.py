@@ -153,7 +153,7 @@ class Gains:
     # the vertical reference's upward deceleration when it brakes a *descent* [m/s^2] (reference.StepShaper): the
     # descent's braking then leaves the thrust circle room for the x/y reference and the feedback; 0 = the up
     # limit accel_max_z_m_s2 (as before)
-    accel_max_z_brake_descent_m_s2: float = _spec("reference", _non_negative, default=0.0)
+    accel_max_z_brake_descent_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # the vertical reference's downward deceleration when it brakes a *climb* [m/s^2] (reference.StepShaper): a climb may
     # brake harder than a descent starts (the start of a descent is where x/y steps lose their tilt room); 0 = the down
     # limit accel_max_z_down_m_s2 for both (as before)
