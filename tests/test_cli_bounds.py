@@ -5,6 +5,8 @@ of work, then ~500 GB of results to merge); `--runs 1e9` was refused as "must be
 --telemetry-hz, --accept-radius, --stale-s (below)."""
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from conftest import free_udp_port
@@ -65,3 +67,17 @@ def test_fly_limits_are_one_line_before_connecting(capsys, opt, value, words):
     assert code == 2 and "\n" not in err and "HEARTBEAT" not in err, err
     for w in words:
         assert w in err, (w, err)
+
+
+def test_fly_path_files_are_bounded(capsys, tmp_path):
+    # before: a 300,000-row CSV took 9 s and 180 MB before the first packet (fence checks of every point); there
+    # was no limit. MAVLink's mission count is a uint16: at most 65,535 items
+    rows = tmp_path / "many.csv"
+    rows.write_text("north_m,east_m,down_m\n" + "0.1,0.1,-2\n" * 65_536)
+    big = tmp_path / "big.csv"
+    big.write_text("north_m,east_m,down_m\n")
+    os.truncate(big, 65 * 1024 * 1024)
+    for path, words in ((rows, ("65,536 waypoints", "65,535")), (big, ("bytes", "67,108,864"))):
+        code, err = _run(capsys, "fly", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--heartbeat-timeout",
+                         0.2, "--waypoints", path)
+        assert code == 2 and "\n" not in err and "HEARTBEAT" not in err and all(w in err for w in words), err

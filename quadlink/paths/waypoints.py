@@ -55,10 +55,19 @@ class Waypoint:
         return (self.north_m, self.east_m, self.down_m)
 
 
+# a path file is read whole and every point checked against the geofence before arming: MAVLink's mission count is
+# a uint16 (65,535 items, more than any autopilot stores); before, a 300,000-row CSV took 9 s and 180 MB before the
+# first packet, and a 10-million-row one would have taken minutes and gigabytes
+MAX_WAYPOINTS = 65_535
+MAX_PATH_FILE_BYTES = 64 * 1024 * 1024
+
+
 def load_waypoints_csv(path: str | Path) -> list[Waypoint]:
     p = Path(path)
     text = _read_text(p)
     rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")))
+    if len(rows) - 1 > MAX_WAYPOINTS:
+        raise PathError(f"{p}: {len(rows) - 1:,} waypoints, at most {MAX_WAYPOINTS:,} (MAVLink's mission count)")
     if not rows:
         raise PathError(f"{p}: empty (expected a header north_m,east_m,down_m[,yaw_deg][,hold_s])")
     header = [h.strip() for h in rows[0]]
@@ -160,7 +169,10 @@ def load_plan(path: str | Path) -> list[Waypoint]:
         raise PathError(f"{p}: mission.plannedHomePosition {home!r}: latitude/longitude outside [-90, 90] x "
                         f"[-180, 180] degrees or altitude not finite")
     items = []
-    for k, it in enumerate(mission.get("items", [])):
+    raw = mission.get("items", [])
+    if isinstance(raw, list) and len(raw) > MAX_WAYPOINTS:
+        raise PathError(f"{p}: {len(raw):,} mission items, at most {MAX_WAYPOINTS:,} (MAVLink's mission count)")
+    for k, it in enumerate(raw):
         if not isinstance(it, dict) or it.get("type") != "SimpleItem":
             kind = it.get("complexItemType", it.get("type")) if isinstance(it, dict) else type(it).__name__
             raise PathError(f"{p}: mission item {k + 1} is a {kind!r}; only simple items can be flown offboard")
@@ -177,6 +189,8 @@ def load_plan(path: str | Path) -> list[Waypoint]:
 
 def _read_text(p: Path) -> str:
     try:
+        if p.stat().st_size > MAX_PATH_FILE_BYTES:
+            raise PathError(f"{p}: {p.stat().st_size:,} bytes, at most {MAX_PATH_FILE_BYTES:,} for a path file")
         return p.read_text(encoding="utf-8")
     except OSError as e:
         raise PathError(f"{p}: cannot read ({e.strerror})") from None
