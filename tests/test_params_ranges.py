@@ -130,3 +130,13 @@ def test_airframe_file_values_outside_the_arithmetic_are_one_line(tmp_path, line
         load_airframe(p)
     msg = str(e.value)
     assert "\n" not in msg and all(w in msg for w in words) and "got 4.0" not in msg, msg
+
+
+def test_a_huge_parameter_file_is_one_line(tmp_path):
+    import os
+    p = tmp_path / "huge.toml"
+    p.write_text("[airframe]\n")
+    os.truncate(p, 2 * 1024 * 1024)                    # before: read and parsed whole (a 1 GB file: 1 GB of memory)
+    with pytest.raises(ParamError) as e:
+        load_airframe(p)
+    assert "\n" not in str(e.value) and "1,048,576" in str(e.value)

@@ -42,6 +42,7 @@ def _spec(section: str, check=_positive, kind=float, default=dataclasses.MISSING
 RANGE_NOTE = "any multirotor from a 30 g Crazyflie to a 25 kg octocopter"
 MAX_THRUST_TO_WEIGHT = 50.0
 MAX_NAME_CHARS = 64
+MAX_FILE_BYTES = 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -293,6 +294,9 @@ def _from_toml(cls, path: str | Path | None, default_name: str, package_dir: str
     else:
         label = str(path)
         try:
+            size = Path(path).stat().st_size
+            if size > MAX_FILE_BYTES:        # the bundled files are ~3 KB; a 1 GB "TOML" was read whole
+                raise ParamError(f"{what} file '{label}': {size:,} bytes, at most {MAX_FILE_BYTES:,}")
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
             raise ParamError(f"{what} file '{label}': cannot read ({e.strerror})") from None
