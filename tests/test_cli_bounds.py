@@ -35,6 +35,10 @@ def _run(capsys, *argv):
     (("tune", "--generations", "1e12"), ("--generations", "1e12", "100,000")),
     (("tune", "--validate-runs", "1e9"), ("--validate-runs", "1e9", "10,000,000")),
     (("tune", "--seed", "-1"), ("--seed", "-1", "0..")),
+    # before: ran, the run lines showing a wind of 2e308 m/s
+    (("montecarlo", "--wind", "1e308,0"), ("--wind MEAN", "1e308", "<= 100")),
+    (("montecarlo", "--wind", "3,1e308"), ("--wind GUST", "1e308", "<= 50")),
+    (("tune", "--wind", "1e308,1"), ("--wind MEAN", "1e308", "<= 100")),
 ])
 def test_batch_counts_are_bounded_in_one_line(capsys, tmp_path, argv, words):
     code, err = _run(capsys, *argv, "--out", tmp_path / "o")

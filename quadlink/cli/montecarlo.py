@@ -100,6 +100,7 @@ def parse_int(name, text, lo=None, hi=None):
 
 
 MAX_DURATION_S = 3600.0         # simulated seconds per run: an hour at 250 Hz is 900,000 ticks per vehicle
+MAX_WIND_M_S = 100.0            # --wind MEAN (GUST <= half of it)
 MAX_ABS_TARGET_M = 10_000.0     # as sim_vehicle's setpoints (10 km): beyond it the step overflows the float math
 
 
@@ -145,7 +146,10 @@ def parse_wind(text: str) -> tuple:
     parts = text.split(",")
     if len(parts) != 2:
         raise CliError(f"--wind {text!r}: expected MEAN,GUST in m/s, e.g. 3,1")
-    return parse_float("--wind MEAN", parts[0], 0.0), parse_float("--wind GUST", parts[1], 0.0)
+    # a hurricane's sustained wind is ~70 m/s (category 5); no multirotor flies in it. Before: 1e308 ran, with
+    # 2e308 m/s in the run lines and NaN states
+    return (parse_float("--wind MEAN", parts[0], 0.0, hi=MAX_WIND_M_S),
+            parse_float("--wind GUST", parts[1], 0.0, hi=MAX_WIND_M_S / 2))
 
 
 def scenario_from_args(args) -> Scenario:
