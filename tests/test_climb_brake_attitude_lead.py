@@ -6,7 +6,8 @@ attitude command's lead for the feedforward's tilt.
   form); it never passes its target; the x/y reference's braking plan counts on the thrust of *that* braking, so it
   never plans on more than a later budget gives (the no-overshoot condition of docs/control.md 4).
 * brake_climb_margin_fraction: with an observer law the braking is that share of the estimated up-margin
-  kappa_hat f_max - g, between the down limit and the field above, held while the climb brakes.
+  kappa_hat f_max - g, at most g - brake_climb_collective_fraction x kappa_hat f_max (the braking's collective keeps
+  that share of the vehicle's thrust), between the down limit and the field above, held while the climb brakes.
 * attitude_lead_s: the command filter fed c + lambda c'_ff tracks a ramp with the lag 2 zeta / wn - lambda (closed form
   of the critically damped filter); the lead is 0 where the collective is low (fade) and when the references ask no
   tilt (a vertical step flies bit-identically); the vehicle follows its x/y reference with less lag.
@@ -28,7 +29,9 @@ from quadlink.sim.closedloop import simulate
 AF = load_airframe()
 ROBUST = load_gains("robust")
 HEAVY = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 1.3})
-FIELDS = ("accel_max_z_brake_climb_m_s2", "brake_climb_margin_fraction", "attitude_lead_s")
+FIELDS = ("accel_max_z_brake_climb_m_s2", "brake_climb_margin_fraction", "brake_climb_collective_fraction",
+          "attitude_lead_s")
+LIGHT = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 0.75})
 DT = 1 / 250
 
 
@@ -37,7 +40,8 @@ def test_fields_are_off_by_default_and_validated():
         assert Gains.__dataclass_fields__[name].default == 0.0
         assert getattr(load_gains("paper"), name) == 0.0 and getattr(ROBUST, name) == 0.0
     for name, bad in (("accel_max_z_brake_climb_m_s2", -1.0), ("accel_max_z_brake_climb_m_s2", float("nan")),
-                      ("brake_climb_margin_fraction", 1.5), ("attitude_lead_s", -0.01), ("attitude_lead_s", 2.0)):
+                      ("brake_climb_margin_fraction", 1.5), ("brake_climb_collective_fraction", 1.0),
+                      ("attitude_lead_s", -0.01), ("attitude_lead_s", 2.0)):
         with pytest.raises(ParamError, match=name):
             ROBUST.replace(**{name: bad})
 
@@ -138,9 +142,10 @@ def _climb_brake_seen(monkeypatch, af, g):
 
 
 def test_climb_brake_share_follows_the_estimated_margin_and_is_held_while_braking(monkeypatch):
-    g = ROBUST.replace(accel_max_z_brake_climb_m_s2=7.0, brake_climb_margin_fraction=0.555)
+    g = ROBUST.replace(accel_max_z_brake_climb_m_s2=7.0, brake_climb_margin_fraction=0.555,
+                       brake_climb_collective_fraction=0.2)
     a_dn, gz = g.accel_max_z_down_m_s2, AF.gravity_m_s2
-    for af in (AF, HEAVY):
+    for af in (AF, HEAVY, LIGHT):
         s = _climb_brake_seen(monkeypatch, af, g)
         bc, v, a, f_hat = s.T
         braking = (v > 0) & (a < 0)
@@ -148,14 +153,19 @@ def test_climb_brake_share_follows_the_estimated_margin_and_is_held_while_brakin
         assert braking.sum() > 100
         # held: the deceleration of the whole braking is the one of its first tick ...
         assert np.all(bc[braking] == bc[first])
-        # ... which is the share of the estimated margin then, between the down limit and the field
-        assert bc[first] == pytest.approx(min(max(0.555 * (f_hat[first - 1] - gz), a_dn), 7.0), rel=1e-12)
+        # ... which is the closed form of the estimates then: the share of the margin, at most g - 0.2 f_hat,
+        # between the down limit and the field
+        f = f_hat[first - 1]
+        assert bc[first] == pytest.approx(min(max(min(0.555 * (f - gz), gz - 0.2 * f), a_dn), 7.0), rel=1e-12)
     # the nominal vehicle (kappa_hat ~ 1) brakes at ~0.555 (f_max - g) = 5.5; a vehicle 30 % heavier has a margin
-    # 0.555 x (19.7 / 1.3 - 9.8) = 2.97 < 4.7 and keeps the down limit
-    nominal, heavy = _climb_brake_seen(monkeypatch, AF, g), _climb_brake_seen(monkeypatch, HEAVY, g)
+    # 0.555 x (19.7 / 1.3 - 9.8) = 2.97 < 4.7, and one 25 % lighter would brake at 9.81 - 0.2 x 26.3 = 4.55 < 4.7 (its
+    # collective share kept): both keep the down limit; without the collective bound the light one brakes at 7
     f_max = AF.thrust_max_N / AF.mass_kg
-    assert nominal[-1, 0] == pytest.approx(0.555 * (f_max - gz), rel=0.03)
-    assert heavy[-1, 0] == a_dn
+    assert _climb_brake_seen(monkeypatch, AF, g)[-1, 0] == pytest.approx(0.555 * (f_max - gz), rel=0.03)
+    assert _climb_brake_seen(monkeypatch, HEAVY, g)[-1, 0] == a_dn
+    assert _climb_brake_seen(monkeypatch, LIGHT, g)[-1, 0] == a_dn
+    no_c = g.replace(brake_climb_collective_fraction=0.0)
+    assert _climb_brake_seen(monkeypatch, LIGHT, no_c)[-1, 0] == 7.0
 
 
 def test_attitude_lead_removes_the_command_filters_ramp_lag():
@@ -224,7 +234,7 @@ def test_vehicle_follows_its_xy_reference_with_less_lag():
 def test_batch_equals_scalar_with_per_vehicle_climb_brakes_and_leads():
     gs = [ROBUST,
           ROBUST.replace(accel_max_z_brake_climb_m_s2=6.0, brake_climb_margin_fraction=0.555, attitude_lead_s=0.06,
-                         xy_feedback_delay_s=0.08),
+                         brake_climb_collective_fraction=0.2, xy_feedback_delay_s=0.08),
           ROBUST.replace(accel_max_z_brake_climb_m_s2=5.5, attitude_lead_s=0.1)]
     assert_batch_equals_scalar([AF, HEAVY, AF], gs, (4.0, -2.0, 7.0), 4.0, what="climb: ")
     assert_batch_equals_scalar([HEAVY, AF, AF], gs, (-3.0, 5.0, -6.0), 4.0, what="descent: ")

@@ -52,6 +52,8 @@ def setup(ctl, g, rate_hz: float) -> None:
     ctl.brake_climb_cap = ctl.brake_climb         # the share's ceiling (the field's value)
     ctl.brake_climb_frac = None if (isinstance(fr, float) and fr == 0.0) or ctl.brake_climb is None \
         or not ctl.observe else fr
+    c = g.brake_climb_collective_fraction
+    ctl.brake_climb_collective = None if isinstance(c, float) and c == 0.0 else c
     ctl.shape_z.a_brake_climb = ctl.brake_climb
     if ctl.observe:
         ctl.shape_z.hold_brake_up()
@@ -64,7 +66,10 @@ BRAKE_CLIMB_MAX_G = 0.9
 
 def brake_climb_share(ctl, f_max):
     """With brake_climb_margin_fraction r (observer laws): the climb's braking deceleration [m/s^2] this tick,
-    clip(r (f_max - g), accel_z_down, accel_max_z_brake_climb), f_max = kappa_hat f_max the estimated specific thrust;
+    clip(min(r (f_max - g), g - c f_max), accel_z_down, accel_max_z_brake_climb), f_max = kappa_hat f_max the
+    estimated specific thrust, c = brake_climb_collective_fraction (0: no second term): a weak vehicle (small margin)
+    and a strong light one (the braking's collective g - a small against its f_max: little torque room) keep the down
+    limit, a vehicle like the nominal brakes harder;
     held while the vertical reference brakes a climb (its braking curve was planned on it: a later, larger kappa_hat
     must not change the deceleration mid-brake, nor a smaller one -- the same rule as the held descent braking)."""
     fr = ctl.brake_climb_frac
@@ -72,7 +77,12 @@ def brake_climb_share(ctl, f_max):
         return
     ops, shz = ctl.ops, ctl.shape_z
     cap = ctl.brake_climb_cap
-    want = ops.minimum(ops.maximum(fr * (f_max - ctl.c.gravity_m_s2), ctl.accel_z_down), cap)
+    gz = ctl.c.gravity_m_s2
+    share = fr * (f_max - gz)
+    c = ctl.brake_climb_collective
+    if c is not None:                             # ... and keep this share of the estimated full thrust (torque room)
+        share = ops.minimum(share, gz - c * f_max)
+    want = ops.minimum(ops.maximum(share, ctl.accel_z_down), cap)
     if not isinstance(fr, float):                 # a batch: a vehicle with share 0 keeps the fixed value
         want = ops.where(fr > 0.0, want, cap)
     braking = (shz.v > 0.0) & (shz.a < 0.0)

@@ -164,6 +164,11 @@ class Gains:
     # to spare brakes its climb harder, a weak one keeps the down limit; 0 = off (the fixed value)
     brake_climb_margin_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
                                                f"{n} must be in [0, 1], got {v!r}", default=0.0)
+    # ... and at most g - this x kappa_hat f_max [share of the estimated full thrust] (with the share above): the braking's
+    # collective keeps that share of the vehicle's thrust, i.e. torque room for the tilt x/y needs meanwhile (a light,
+    # strong vehicle braking at g - a_bc has a small collective against its f_max); 0 = off
+    brake_climb_collective_fraction: float = _spec("reference", lambda n, v: None if 0 <= v < 1 else
+                                                   f"{n} must be in [0, 1), got {v!r}", default=0.0)
     # the feedback reserve [ours] (docs/control.md, "Reserve"): with an observer law the vertical reference may
     # accelerate up at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and
     # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
