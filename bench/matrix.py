@@ -10,6 +10,9 @@ table (and optionally JSON). Nothing is asserted here; tests/test_fly_matrix.py 
         --vehicle-arg=k_w=46.64 --outputs rates --max-settling-ratio 2   # RotorPy ships k_w = 1 (a 1 s rate loop)
     .venv/bin/python bench/matrix.py --steps "2,0,-2@179;3,-2,-4@-135;10,-10,-10@90" --conditions nominal  # other turns
 
+Vehicles that are not quadlink's default airframe (--vehicle-arg=--airframe FILE, --vehicle-arg=--physics
+--vehicle-arg=rotorpy [--rotorpy-vehicle NAME]): the settling yardstick is the offline flight of that vehicle's
+airframe (the "ts/OS4" column gives the ratio to the default airframe's offline; docs/flying-real-vehicles.md 11.11).
 Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair),
 stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts).
 Steps: NED N,E,D[@YAW_DEG]. Pass criteria (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis,
@@ -40,14 +43,19 @@ def _fmt(v, f="{:.2f}"):
 def table(rows) -> str:
     # ts/off: settling / `quadlink simulate`'s (paper gains; what the pass criterion uses), ts/own x/y/z:
     # settling / the same step offline with the gains the flight flew (robust_inner by default)
-    out = ["| case | ok | x os % | x ts/off | y os % | y ts/off | z os % | z ts/off | ts/own x/y/z | flips/s | "
-           "path dev m | vs offline m | note |",
-           "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|"]
+    # a vehicle that is not quadlink's default airframe (--vehicle-arg=--airframe FILE, --physics rotorpy): ts/off and
+    # ts/own are to *its* airframe offline (testkit.flightjudge.vehicle_airframe), ts/OS4 to the default airframe's
+    other = any(r.get(f"{a}_ratio_default") is not None for r in rows for a in "xyz")
+    out = ["| case | ok | x os % | x ts/off | y os % | y ts/off | z os % | z ts/off | ts/own x/y/z | "
+           + ("ts/OS4 x/y/z | " if other else "") + "flips/s | path dev m | vs offline m | note |",
+           "|---|---|---:|---:|---:|---:|---:|---:|---|" + ("---|" if other else "") + "---:|---:|---:|---|"]
     for r in rows:
         cells = [r["case"], "yes" if r["ok"] else "NO"]
         for a in "xyz":
             cells += [_fmt(r.get(f"{a}_os")), _fmt(r.get(f"{a}_ratio"))]
         cells.append(" / ".join(_fmt(r.get(f"{a}_ratio_own")) for a in "xyz"))
+        if other:
+            cells.append(" / ".join(_fmt(r.get(f"{a}_ratio_default")) for a in "xyz"))
         cells += [_fmt(r.get("flips"), "{:.1f}"), _fmt(r.get("path_dev_m")), _fmt(r.get("path_dev_offline_m")),
                   "; ".join(r["failures"])[:90]]
         out.append("| " + " | ".join(cells) + " |")

@@ -16,8 +16,9 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
-from quadlink.offboard import inner, ratecmd, thrustmap, yaw
+from quadlink.offboard import inner, ratecmd, vehiclefit, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
+from quadlink.offboard.liftoff import LiftoffGuard
 from quadlink.offboard.predict import Predictor
 
 CLOCKS = ("auto", "frames", "wall")
@@ -43,6 +44,7 @@ def init(f) -> None:
     f.predictor = Predictor(f.response, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
     f.tmap = None
     f.motor_factor = None          # the motors' k fitted to the hover point (thrustmap.force_curve), None: a line
+    f.thrust_source = None         # where the thrust curve came from (vehiclefit.thrust_curve)
     f.hover_est = None
     f.reference_lag_s = 0.0
     f.autopilot_boosts = False     # the autopilot divides the thrust setpoint by cos(lean) (ATC_ANGLE_BOOST)
@@ -52,6 +54,7 @@ def init(f) -> None:
     f.yaw_limits = None            # (rate [rad/s], accel [rad/s^2]) of the shaped heading (yaw.py)
     f.rate_inv = None              # rates output to a known P rate loop (RotorPy): ratecmd.RateLoopInversion
     f.liftoff_z = None             # a step started on the ground: height of lift-off (loop._start_step) ...
+    f.liftoff = LiftoffGuard()     # ... below it, a vehicle left behind by its z reference restarts it (liftoff.py)
     f.ground_tilt = (0.0, 0.0)     # ... and until then the (roll, pitch) target the rates sent integrate to
 
 
@@ -121,9 +124,14 @@ def configure(f, t_max_N: float) -> None:
     # (thrustmap.py); the bundled twin and RotorPy take a thrust linear in force (the line through hover)
     force = None
     if resp.kind in ("px4", "ardupilot") and cfg.inner_model != "off":
-        chain = thrustmap.chain_from_params(resp.kind, values)
-        force, f.motor_factor = thrustmap.force_curve(chain, hover_u, f.airframe.weight_N, f.airframe.thrust_max_N)
+        # the airframe's thrust-to-weight where the reported hover point allows it, else the autopilot's own motor
+        # model (a vehicle that is not the airframe: vehiclefit.py)
+        tc = vehiclefit.thrust_curve(resp.kind, values, hover_u, f.airframe.weight_N, f.airframe.thrust_max_N)
+        force, f.motor_factor, f.thrust_source = tc.force, tc.motor_factor, tc.source
     f.tmap = inner.ThrustMap(hover_u, f.airframe.weight_N, 0.0, force=force)
+    if f.thrust_source is not None:
+        f.say(f"thrust curve: {f.tmap.force(0.0):.2f}..{f.tmap.force(1.0):.2f} N over setpoint 0..1 ({f.thrust_source}"
+              f"{': the reported hover point does not fit the airframe' if f.thrust_source != 'airframe' else ''})")
     if cfg.hover_estimate:
         f.hover_est = inner.HoverEstimator(f.tmap, f.airframe.mass_kg, f.airframe.gravity_m_s2)
     kw = values.get("RPY_K_W")
@@ -243,7 +251,7 @@ def stats(f) -> dict:
          "max_stall_s": f.max_stall_s, "backlog_skips": f.n_backlog_skips,
          "vehicle_time_ratio": f.vclock.ratio, "watchdog_worst_ratio": f.watchdog.worst_ratio,
          "inner_response": f.response.as_dict(), "reference_lag_s": f.reference_lag_s, "xy_gain_scale": f.xy_gain_scale,
-         "autopilot_angle_boost": f.autopilot_boosts,
+         "autopilot_angle_boost": f.autopilot_boosts, "ground_restarts": f.liftoff.restarts,
          "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]}}
     if f.wall_clocked:
         d.update(f.sched.as_dict(f.cfg.rate_hz))
@@ -254,6 +262,7 @@ def stats(f) -> dict:
         d["thrust_scale_estimate"] = f.tmap.scale
         d["thrust_force_range_N"] = [f.tmap.force_min_N, f.tmap.force(1.0)]
         d["thrust_motor_factor"] = f.motor_factor
+        d["thrust_curve_source"] = f.thrust_source
     if math.isfinite(f.predictor.last_horizon_s):
         d["last_horizon_s"] = f.predictor.last_horizon_s
     return d

@@ -74,6 +74,8 @@ class ControlTick:
             msg = enc.actuator(t_ms * 1000, u)
             pc = (0.0, 0.0, 0.0)
         else:
+            # a leg that started on the ground: level until airborne, references restart if it stays there (liftoff.py)
+            level = self.liftoff.check(self, st, self.liftoff_z) if ref is None else False
             if self.freeze is not None and ref is None:      # setpoints safe to hold through a freeze
                 self.freeze.apply(ctl)
             if hasattr(ctl, "filt_phi"):                     # the tilt filters turn with the heading (yaw.py)
@@ -93,9 +95,9 @@ class ControlTick:
             kap = obs.kappa if obs is not None else 1.0
             if out == "attitude":
                 ar = ctl.attitude_ref
-                tilt = (ar[0], ar[1])
+                tilt = (0.0, 0.0) if level else (ar[0], ar[1])
                 if fz_guard is not None:                     # what is sent must be safe to hold (freeze.py)
-                    ph_c, th_c, u1 = fz_guard.clamp_command(ctl, st, ar[0], ar[1], u1, scale=kap)
+                    ph_c, th_c, u1 = fz_guard.clamp_command(ctl, st, tilt[0], tilt[1], u1, scale=kap)
                     tilt = (ph_c, th_c)
             elif fz_guard is not None:
                 u1 = fz_guard.clamp_command(ctl, st, st[0], st[2], u1, tilt=False, scale=kap)[2]
@@ -112,7 +114,7 @@ class ControlTick:
                 inv, fz = self.rate_inv, self.freeze
                 if fz is not None and inv.hold_s != fz.hold_s:
                     inv.set_freeze(fz.hold_s, fz.tilt_safe)
-                pc = inv.command(st, (u[1], u[2], u[3]))
+                pc = inv.command(st, (0.0, 0.0, u[3]) if level else (u[1], u[2], u[3]))
                 if fz is not None and ref is None:           # held through a freeze: not carried off (ratecmd.py)
                     we = inv.held_rates(st, pc)
                     wb = fz.rate_bound_xy(we[0], we[1], st, ctl.target, fz.xy_brake(ctl))
@@ -147,6 +149,8 @@ class ControlTick:
                     pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
                           rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
                           rc[2] + (ky - g.alpha_yaw_1_s) * e[2] + dy)
+                elif level:                                  # on the ground: steer its target level (liftoff.py)
+                    pc = (-ka * gt[0], -ka * gt[1], rc[2] + (ky - g.alpha_yaw_1_s) * e[2] + dy)
                 else:
                     pc = (rc[0] + ka * (ar[0] - gt[0]), rc[1] + ka * (ar[1] - gt[1]),
                           rc[2] + (ky - g.alpha_yaw_1_s) * e[2] + dy)
