@@ -11,7 +11,10 @@ MAVLINK20=1 is set before pymavlink is imported (reference §6: otherwise pymavl
 Semantics
 - udpin  binds HOST:PORT; `send` goes to every peer that has sent us at least one *valid* MAVLink packet
          (pymavlink's udpin replies to any sender; we do not let a sender of garbage become a peer). At most
-         `max_peers` peers, the least recently heard one is dropped first.
+         `max_peers` peers; a new sender takes the place of the least recently heard one only if that one has
+         been silent for PEER_SILENT_S (a GCS sends HEARTBEAT at 1 Hz), else it is not made a peer (counted
+         `peers_refused`; its packets are still read): senders from hundreds of source ports cannot push a live
+         ground station out (they cut its ATTITUDE from 100/s to 4.75/s).
 - udpout sends to HOST:PORT from an ephemeral port (bound to 127.0.0.1 when HOST is loopback, so nothing
          listens on other interfaces); replies are read on the same socket.
 - tcp    client; connects at construction. A refused connection (nothing listens there: the peer's RST) fails at
@@ -60,6 +63,7 @@ from quadlink.link.tcp import MAX_TCP_CLIENTS, MAX_TX_QUEUE_BYTES, TCP_SNDBUF_BY
 
 _MAX_DATAGRAMS_PER_POLL = 2048
 _RECV_BUF = 65536
+PEER_SILENT_S = 3.0          # udpin at max_peers: a peer silent this long gives its place to a new sender
 
 
 class MavConnection(SendPath, TcpTransport):
@@ -281,10 +285,14 @@ class MavConnection(SendPath, TcpTransport):
             k = len(out)
             if parse_datagram(mav, rbuf[:n], out, st, tlog, addr, skip, light) and (
                     not self._peers_need_sig or any(m._signed for m in out[k:])):
+                now = time.monotonic()
                 if addr not in peers and len(peers) >= self.max_peers:
                     oldest = min(peers, key=peers.get)
+                    if now - peers[oldest] < PEER_SILENT_S:
+                        st.peers_refused += 1             # every peer is live: the newcomer waits (docstring)
+                        continue
                     del peers[oldest]
-                peers[addr] = time.monotonic()
+                peers[addr] = now
         return out
 
     # message ids the owner never reads (e.g. quadlink.offboard.telemetry.UNREAD_STREAMS): on unsigned UDP links

@@ -43,6 +43,7 @@ class LinkStats:
     tcp_slow_dropped: int = 0    # tcpin: clients dropped because their send queue overflowed (slow readers)
     tcp_refused: int = 0         # tcpin: connections closed at once because max_tcp_clients were connected
     tcp_silent_dropped: int = 0  # tcpin: clients silent >= TCP_SILENT_S dropped at the cap for a newcomer
+    peers_refused: int = 0       # udpin: senders not made a peer because max_peers live peers were heard
 
     def as_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
