@@ -12,7 +12,7 @@ import time
 import pytest
 
 from conftest import free_udp_port
-from faultkit import VehicleProc
+from faultkit import VehicleProc, procs, start_pair  # noqa: F401 (fixture)
 from quadlink.link import MavConnection, mavlink as ml
 
 pytestmark = pytest.mark.process
@@ -78,3 +78,31 @@ def test_senders_from_many_ports_cannot_push_a_live_gcs_out(tmp_path):
     # before: 4.75 ATTITUDE per second, gaps of ~1 s (between the GCS's own heartbeats)
     assert under[0] >= 0.8 * quiet[0] and under[1] <= 0.2, (quiet, under)
     assert veh.summary()["handler_errors"] == 0
+
+
+def test_a_foreign_system_from_many_ports_does_not_end_a_flight(tmp_path, procs):
+    """HEARTBEATs of another system (250, an autopilot's HEARTBEAT) from 200 source ports at quadlink fly's udpin
+    port during a hold. Before: abort, exit 3, LAND ("system 250 component 1 is heard from two addresses: two
+    vehicles use the same MAVLink ids"): any unsigned sender could end any flight; and the 200 senders could push
+    the vehicle out of quadlink's peers (its setpoints then went to them). Now the flight completes; the same ids
+    as the flown vehicle from two addresses still abort (tests/test_duplicate_ids.py)."""
+    fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", 0, 0, 2, "--hold", 6, "--no-land",
+                                                          "--max-rtt-ms", "0"], gcs=False)
+    fly.wait_for(r"step -> hold", 60.0)
+    sent = [0]
+    mav = ml.MAVLink(None, 250, 1)
+    hb = mav.heartbeat_encode(ml.MAV_TYPE_QUADROTOR, ml.MAV_AUTOPILOT_PX4, 0, 0, 3).pack(mav)
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(200)]
+    try:
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:
+            socks[sent[0] % len(socks)].sendto(hb, ("127.0.0.1", fly.port))
+            sent[0] += 1
+            time.sleep(0.002)
+    finally:
+        for s in socks:
+            s.close()
+    rc = fly.wait(60.0)
+    text = fly.text()
+    assert sent[0] >= 500
+    assert rc == 0 and "hold -> done" in text and "two addresses" not in text, text[-3000:]

@@ -150,7 +150,7 @@ class EventLoop(ControlTick):
             for i, m in enumerate(msgs):
                 mid = m._header.msgId
                 if mid == 0:
-                    self.sources.note(m, now)          # same ids from two addresses (sources.py)
+                    self.sources.note(m, now, tel.target_system)   # the vehicle's ids from two addresses
                 try:
                     tel.handle(m, now)
                     if cmds is not None and mid == 77:

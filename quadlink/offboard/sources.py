@@ -6,9 +6,16 @@ client that keys on ids alone: quadlink would fly both on mixed telemetry. MAVLi
 configured, not negotiated); the safe reaction is to refuse before arming and to stop (land) if it appears in
 flight. `SourceWatch.note(msg, now)` is called for every received message; an address counts as live for
 LIVE_S seconds after it was last heard (a vehicle restarted on a new port replaces the old address once the old
-one has been silent that long). Messages without an address (a tcp client link: one peer) are not watched.
+one has been silent that long). Messages without an address (a tcp client link: one peer) are not watched, nor
+are HEARTBEATs of other systems than the vehicle flown (`target_system`, once chosen) and of components that are no
+autopilot (MAV_AUTOPILOT_INVALID: ground stations, companions): before, any unsigned sender with any ids -- two
+ports sending HEARTBEAT as system 250 -- aborted a flight (exit 3, LAND) as "two vehicles use the same ids".
 """
 from __future__ import annotations
+
+from quadlink.link import mavlink
+
+MAV_AUTOPILOT_INVALID = mavlink.MAV_AUTOPILOT_INVALID
 
 LIVE_S = 3.0          # >= 2 heartbeat periods (1 Hz) of a vehicle that sends nothing else
 MAX_IDS = 512         # bound on the table (hostile input must not grow it without limit)
@@ -20,12 +27,14 @@ class SourceWatch:
         self._seen: dict = {}          # (sysid, compid) -> {addr: last heard}
         self.conflict: tuple | None = None   # ((sysid, compid), addr_a, addr_b) first seen
 
-    def note(self, m, now: float) -> bool:
-        """Record m's sender; True if its (sysid, compid) is live on another address too."""
+    def note(self, m, now: float, target_system: int | None = None) -> bool:
+        """Record m's sender (a HEARTBEAT); True if its (sysid, compid) is live on another address too."""
         addr = getattr(m, "_addr", None)
-        if addr is None:
+        if addr is None or getattr(m, "autopilot", None) == MAV_AUTOPILOT_INVALID:
             return False
         key = (m.get_srcSystem(), m.get_srcComponent())
+        if target_system is not None and key[0] != target_system:
+            return False
         addrs = self._seen.get(key)
         if addrs is None:
             if len(self._seen) >= MAX_IDS:
