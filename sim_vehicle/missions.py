@@ -186,7 +186,7 @@ class MissionServer:
         if m.seq != len(up.items):                 # lost or repeated item: ask again for the one we need
             self._request(link, peer, len(up.items), mt, as_int)
             return
-        item, result = _validate(m, mt, as_int)
+        item, result = _validate(m, mt, as_int, MISSION_ALT_MAX_M.get(self.v.pers.name))
         if result != ml.MAV_MISSION_ACCEPTED:
             self.upload = None
             self._ack(link, m, result, mt)
@@ -225,7 +225,13 @@ def _float_frame(frame: int) -> int:
             ml.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: ml.MAV_FRAME_GLOBAL_TERRAIN_ALT}.get(frame, frame)
 
 
-def _validate(m, mt, as_int) -> tuple[Item | None, int]:
+# ArduPilot's AP_Mission refuses an item with a location whose |z| >= LOCATION_ALT_MAX_M (83,000 m: the altitude in
+# cm must fit its Location's int32) with MAV_MISSION_INVALID_PARAM7; PX4 stores the float (its feasibility check
+# judges the mission when it is flown). Before: 1e30 m was stored on both personalities
+MISSION_ALT_MAX_M = {"ardupilot": 83_000.0}
+
+
+def _validate(m, mt, as_int, alt_max_m=None) -> tuple[Item | None, int]:
     """(item, MAV_MISSION_ACCEPTED) or (None, the MAV_MISSION_* result naming what is wrong)."""
     if m.frame not in KNOWN_FRAMES:
         return None, ml.MAV_MISSION_UNSUPPORTED_FRAME
@@ -258,7 +264,7 @@ def _validate(m, mt, as_int) -> tuple[Item | None, int]:
         return None, ml.MAV_MISSION_INVALID_PARAM5_X
     if glob and not -180.0 <= lon <= 180.0:
         return None, ml.MAV_MISSION_INVALID_PARAM6_Y
-    if not math.isfinite(m.z):
+    if not math.isfinite(m.z) or (alt_max_m is not None and m.frame != ml.MAV_FRAME_MISSION and abs(m.z) >= alt_max_m):
         return None, ml.MAV_MISSION_INVALID_PARAM7
     frame = m.frame if as_int or not glob else {ml.MAV_FRAME_GLOBAL: ml.MAV_FRAME_GLOBAL_INT,
                                                  ml.MAV_FRAME_GLOBAL_RELATIVE_ALT: ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,

@@ -80,3 +80,18 @@ def test_param_request_list_flood_is_not_an_amplifier(px4):
     px4.run(1.0)                                  # a GCS retrying after a second gets the list again
     px4.send(px4.c.mav.param_request_list_encode(1, 1))
     assert len(px4.take("PARAM_VALUE")) == n
+
+
+@pytest.mark.parametrize("z_m,ardupilot_result", [(1e30, ml.MAV_MISSION_INVALID_PARAM7),
+                                                  (83_000.0, ml.MAV_MISSION_INVALID_PARAM7),
+                                                  (82_999.0, ml.MAV_MISSION_ACCEPTED)])
+def test_mission_altitude_beyond_ardupilots_location_is_refused_there(px4, ap, z_m, ardupilot_result):
+    # ArduPilot's AP_Mission: |z| >= LOCATION_ALT_MAX_M (83,000 m) -> MAV_MISSION_INVALID_PARAM7 (its Location keeps
+    # cm in an int32); PX4 stores the float. Before: 1e30 m was stored by the ArduPilot personality too
+    def item(h):
+        return h.c.mav.mission_item_int_encode(1, 1, 0, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, ml.MAV_CMD_NAV_WAYPOINT,
+                                               0, 1, 0, 0, 0, NAN, 473977420, 85455940, z_m,
+                                               ml.MAV_MISSION_TYPE_MISSION)
+    assert _upload_one(ap, item(ap)) == [ardupilot_result]
+    assert _upload_one(px4, item(px4)) == [ml.MAV_MISSION_ACCEPTED]
+    assert ap.v.handler_errors == 0 and px4.v.handler_errors == 0
