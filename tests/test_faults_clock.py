@@ -31,7 +31,10 @@ def spoof(tmp, port: int, times_ms, count: int, rate: float, *extra) -> dict:
     return json.loads(log.read_text().split("fuzz_clock: report ", 1)[1])
 
 
-@pytest.mark.parametrize("lockstep", [False, True], ids=["realtime", "lockstep"])
+# the real-time flight is `realtime` (run alone at a higher priority by tests/run_suite.py): at load 20+ beside other
+# flights quadlink's tick-rate watchdog ends it, spoofer or not (measured: both before and after the gate)
+@pytest.mark.parametrize("lockstep", [pytest.param(False, marks=pytest.mark.realtime, id="realtime"),
+                                      pytest.param(True, id="lockstep")])
 def test_spoofed_clock_is_refused_and_the_flight_completes(tmp_path, procs, lockstep):
     # lockstep runs 0.6x (load 16) to ~25x real time: a 40 vehicle-s hold outlasts the spoofer's ~0.5 s at 25x
     fly, veh, gcs = start_pair(tmp_path, procs, veh_args=["--lockstep"] if lockstep else [],

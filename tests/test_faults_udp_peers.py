@@ -80,6 +80,7 @@ def test_senders_from_many_ports_cannot_push_a_live_gcs_out(tmp_path):
     assert veh.summary()["handler_errors"] == 0
 
 
+@pytest.mark.realtime
 def test_a_foreign_system_from_many_ports_does_not_end_a_flight(tmp_path, procs):
     """HEARTBEATs of another system (250, an autopilot's HEARTBEAT) from 200 source ports at quadlink fly's udpin
     port during a hold. Before: abort, exit 3, LAND ("system 250 component 1 is heard from two addresses: two
