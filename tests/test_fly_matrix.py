@@ -34,6 +34,23 @@ def test_step_with_the_autopilots_inner_loop(tmp_path, autopilot, output, step):
     assert o.metrics["max_flips_per_s"] < 25.0
 
 
+def test_long_diagonal_rates_step(tmp_path):
+    """A step no issue lists, on the rates output: NED (-7, 3, -2). The freeze guard capped the x/y reference at the
+    speed that may be coasted for a freeze also while it already braked: x/y 1.62 x offline (b2026ba); the cap now
+    counts the reference's own braking (offboard/freeze.py; docs/flying-real-vehicles.md 11.9)."""
+    _fly(tmp_path, fm.Case("px4", "rates", "-7,3,-2", fly_args=NO_PLOTS))
+
+
+def test_freeze_in_vehicle_time_ends_on_the_path(tmp_path):
+    """A 0.6 s freeze of the controller in *vehicle* time mid-way through ArduPilot's rates 10 m step (lockstep:
+    testkit/vfreeze.py holds the last setpoint for 0.6 s of the vehicle's clock, then resumes as after a stall), so
+    the figure does not depend on the machine's load: within 1 m of the path the same case flies without it."""
+    o = _fly(tmp_path, fm.Case("ardupilot", "rates", "10,-10,-10", "vfreeze:0.6@0.5", fly_args=NO_PLOTS))
+    link = o.metrics["link"]
+    assert link["control_clock"] == "frames" and link["stalls"] == 1 and 0.59 < link["max_stall_s"] < 0.62
+    assert link["freeze_recovery_ticks"] > 0
+
+
 @pytest.mark.realtime
 def test_freeze_of_quadlink_mid_step_ends_on_the_path(tmp_path):
     """Mid-way through the 10 m step; judged against the path the same case flies without the freeze (its lockstep

@@ -113,3 +113,28 @@ def test_the_rates_output_keeps_the_constant_worst_case():
     gov.apply(ctl)
     brk = gov.xy_braking(ctl)
     assert brk.a1 == brk.a2 == pytest.approx(gov.xy_brake(ctl)) == pytest.approx(ctl.budget_worst)
+
+
+def test_the_speed_cap_counts_the_braking_the_reference_does():
+    """A reference faster than the speed that may be *coasted* for the hold (a < 0: the command a freeze now holds
+    must already brake) decelerates at exactly that limit -- v_max = v + a tau, its velocity lag tau -- not at the
+    shaper's full deceleration down to the coast speed. Holding that deceleration, reacting and braking stops at
+    the margin (accel_limit). Before, v_max was the coast speed whenever a < 0: the approach of a long step crawled
+    at the coast speed of every distance (NED (2, 5, -8): x/y 1.60 x offline attitude, 1.75 x rates)."""
+    ctl = SMCController(AF, load_gains("robust_inner"), 250.0, output="attitude")
+    ctl.start([0.0] * 12, (6.0, 0.0, 0.0), 0.0)        # a horizontal step: z at rest
+    gov = FreezeGovernor(ctl, hold_s=0.6, margin_m=0.5, lag_xy_s=0.254, tilt_max_rad=math.radians(35.0))
+    sxy = ctl.shape_xy
+    sxy.rx, sxy.vx = 4.0, 3.0                          # 2 m to go at 3 m/s
+    gov.apply(ctl)
+    brk = gov.xy_braking(ctl)
+    a = accel_limit(2.0, 3.0, gov.T, gov.lag_xy_s, brk, gov.margin_m)
+    coast = speed_limit(2.0, gov.T, gov.lag_xy_s, brk, gov.margin_m)
+    assert a < 0.0 and coast < 3.0 + a * sxy.tau
+    assert sxy.v_max == pytest.approx(3.0 + a * sxy.tau)
+    sxy.step(6.0, 0.0)
+    assert sxy.ax == pytest.approx(a, rel=0.1)         # decelerates at the limit, not at a_max (6 m/s^2)
+    # the stop it stands for: hold a for the freeze, react at the speed that leaves, brake on the profile
+    T, L = gov.T, gov.lag_xy_s
+    u = 3.0 + a * T
+    assert 3.0 * T + 0.5 * a * T * T + u * L + _stop_sim(u, brk) == pytest.approx(2.0 + gov.margin_m, abs=1e-3)

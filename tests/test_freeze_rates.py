@@ -12,6 +12,7 @@ import pytest
 
 from quadlink.control.controller import SMCController
 from quadlink.core.params import load_airframe, load_gains
+from quadlink.offboard.braking import held_rate_back_m
 from quadlink.offboard.freeze import FreezeGovernor, held_rate_stop_m
 
 AF = load_airframe()
@@ -59,5 +60,48 @@ def test_rates_that_stop_in_time_or_turn_away_pass_unchanged():
     st = [0.0] * 12
     st[6] = 2.0
     assert gov.rate_bound_xy(0.0, 0.2, st, (3.6, 0.0), 2.08) == (0.0, 0.2)     # a slow ramp far from the target
-    assert gov.rate_bound_xy(0.3, -1.5, st, (3.6, 0.0), 2.08) == (0.3, -1.5)   # braking: left to rate_bound
+    st[9] = 6.0                                     # braking from 6 m/s: it does not turn round in the freeze
+    assert gov.rate_bound_xy(0.3, -1.5, st, (3.6, 0.0), 2.08) == (0.3, -1.5)
     assert gov.n_rate_limited == 0
+
+
+def _back_sim(v, a0, j, T, L, b, dt=1e-5):
+    """held_rate_back_m integrated in time: the hold's ramp, the linear turn-back to level, then braking a backward
+    speed at b; the way back from the farthest point."""
+    x = x_far = 0.0
+    for i in range(int(round(T / dt))):
+        a = a0 + j * i * dt
+        x, v = x + v * dt + 0.5 * a * dt * dt, v + a * dt
+        x_far = max(x_far, x)
+    a1 = a0 + j * T
+    for i in range(int(round(L / dt))):
+        a = a1 * (1.0 - i * dt / L)
+        x, v = x + v * dt + 0.5 * a * dt * dt, v + a * dt
+        x_far = max(x_far, x)
+    if v >= 0.0:
+        return 0.0
+    while v < 0.0:
+        x, v = x + v * dt + 0.5 * b * dt * dt, v + b * dt
+    return x_far - x
+
+
+@pytest.mark.parametrize("v,a0,j", [(2.0, -1.0, -9.8), (1.0, 0.0, -5.0), (3.0, -3.0, -10.0), (0.0, -2.0, -3.0),
+                                    (5.0, -2.0, -5.0), (0.5, 1.0, -3.0)])
+def test_way_back_of_a_held_braking_rate_is_the_integrated_one(v, a0, j):
+    want = _back_sim(v, a0, j, 0.65, 0.34, 4.8)
+    assert held_rate_back_m(v, a0, j, 0.65, 0.34, 4.8) == pytest.approx(want, abs=1e-3)
+
+
+def test_a_braking_rate_that_would_carry_it_back_is_cut_to_the_margin():
+    """A hard braking onset (pitching back at 1.5 rad/s) at 1.5 m/s, 2 m before the target: held for the freeze it
+    stops the vehicle, turns it round and carries it ~1.5 m back (the tilt reached keeps pushing while it is turned
+    back). The bound keeps the largest braking rate whose way back is the margin; the rate toward level is kept."""
+    gov = _gov()
+    st = [0.0] * 12
+    st[6], st[9] = 3.0, 1.5                         # 3 m up, 1.5 m/s north, level, heading 0
+    b = 2.08
+    assert held_rate_back_m(1.5, 0.0, -G * 1.5, gov.T, gov.lag_xy_s, b) > 1.0
+    p, q = gov.rate_bound_xy(0.2, -1.5, st, (2.0, 0.0), b)
+    assert p == pytest.approx(0.2) and -1.5 < q < 0.0
+    assert held_rate_back_m(1.5, 0.0, G * q, gov.T, gov.lag_xy_s, b) == pytest.approx(gov.margin_m, abs=1e-3)
+    assert gov.n_rate_limited == 1

@@ -131,3 +131,51 @@ def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: f
     """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + D(v) <= d + margin
     (D(v) = v^2/(2b) for a constant b; brake_m_s2 may be a braking.Braking)."""
     return as_braking(brake_m_s2).largest_speed(0.0, hold_s + lag_s, max(d_m, 0.0) + margin_m)
+
+
+def held_rate_back_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: float, lag_s: float,
+                     brake_m_s2) -> float:
+    """Distance [m] a held *braking* tilt rate (jerk < 0: the thrust turned away from the target) carries the vehicle
+    back from the farthest point it reaches toward the target: for hold_s the acceleration ramps from a0 by jerk,
+    then over the reaction lag_s the tilt turns back to level (the acceleration ramps linearly from its end-of-hold
+    value to 0), then a backward speed left is braked at brake (a constant or a braking.Braking: its first stage).
+    0 when the vehicle never turns round. The counterpart of held_rate_stop_m on the far side: a braking rate held
+    from a hard braking onset tilts the vehicle far back (ArduPilot's rates 10 m step: 50 deg, 1.46 m behind the
+    path after a 0.6 s freeze; docs/flying-real-vehicles.md 11.7)."""
+    b = as_braking(brake_m_s2).a1
+    T, L, v, a0, j = hold_s, lag_s, v_m_s, a0_m_s2, jerk_m_s3
+
+    def x1(t):                                           # the hold
+        return v * t + 0.5 * a0 * t * t + j * t ** 3 / 6.0
+    v1 = v + a0 * T + 0.5 * j * T * T
+    a1 = a0 + j * T
+    xh = x1(T)
+    v2 = v1 + 0.5 * a1 * L                               # the turn-back: a(s) = a1 (1 - s / L)
+    x2 = xh + v1 * L + a1 * L * L / 3.0
+    if v2 >= 0.0:
+        return 0.0
+    x_end = x2 - v2 * v2 / (2.0 * b)
+    # the farthest point toward the target: where the speed first reaches 0 (in the hold or in the turn-back)
+    if v <= 0.0:
+        x_far = 0.0
+    elif v1 <= 0.0:
+        # v + a0 t + j t^2 / 2 = 0 on (0, T]: the first root
+        t = _first_root(0.5 * j, a0, v, T)
+        x_far = x1(t)
+    else:
+        # v1 + a1 (s - s^2 / (2 L)) = 0 on (0, L]
+        s = _first_root(-0.5 * a1 / L, a1, v1, L)
+        x_far = xh + v1 * s + a1 * (0.5 * s * s - s ** 3 / (6.0 * L))
+    return max(x_far - x_end, 0.0)
+
+
+def _first_root(a: float, b: float, c: float, t_max: float) -> float:
+    """The smallest root in [0, t_max] of a t^2 + b t + c (c > 0, the value at t_max <= 0); t_max if none."""
+    if abs(a) < 1e-12:
+        return min(max(-c / b, 0.0), t_max) if b != 0.0 else t_max
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return t_max
+    r = math.sqrt(disc)
+    roots = sorted(t for t in ((-b - r) / (2.0 * a), (-b + r) / (2.0 * a)) if 0.0 <= t <= t_max + 1e-12)
+    return roots[0] if roots else t_max

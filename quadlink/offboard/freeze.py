@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 
-from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_stop_m,  # noqa: F401 (re-exported)
+from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_stop_m,  # noqa: F401 (re-exported)
                                        speed_limit, z_rest_after_s)
 from quadlink.offboard.preroll import preroll
 
@@ -132,9 +132,17 @@ class FreezeGovernor:
                 sxy.a_max = max(min(a, a0), A_FLOOR_M_S2)
                 limited |= a < a0
             # a horizontal speed that may not be held is taken away through v_max (the planar shaper has no
-            # negative limit to brake with)
-            sxy.v_max = min(self.vxy0, max(speed_limit(dist, self.T, self.lag_xy_s, brk, self.margin_m),
-                                           V_FLOOR_M_S))
+            # negative limit to brake with): a < 0 is the deceleration that must already be under way for the
+            # command a freeze now would hold (that deceleration: accel_limit counts it) to stop within the margin,
+            # so the reference decelerates at a -- it reaches v + a tau after its velocity lag tau. The coast speed
+            # (speed_limit, a = 0) is the floor. Before, the cap was that coast speed whenever a < 0, as if the held
+            # command coasted while the reference was braking: on long or diagonal steps the approach crawled at
+            # the coast speed of every distance (NED (2, 5, -8): rates x/y 1.73-1.75 x offline, attitude 1.60 x;
+            # docs/flying-real-vehicles.md 11.9). A recovery keeps the coast cap.
+            v_cap = speed_limit(dist, self.T, self.lag_xy_s, brk, self.margin_m)
+            if a < 0.0 and not self.recovering:
+                v_cap = max(v_cap, v_t + a * sxy.tau)
+            sxy.v_max = min(self.vxy0, max(v_cap, V_FLOOR_M_S))
         else:
             sxy.a_max, sxy.v_max = a0, self.vxy0
         if limited:
@@ -273,7 +281,7 @@ class FreezeGovernor:
         speed and tilt (a0: the toward-target acceleration of st's tilt). Before, the acceleration held *on
         average* was judged as if it stopped at the resume: a 1.1 rad/s pitch rate held from a 7 deg lift-off tilt
         was allowed, reached 25 deg and went on accelerating while ArduPilot turned it back (0.95 m past the
-        (3, -2, -4) target). Rates that turn away from the target (braking) are left to rate_bound."""
+        (3, -2, -4) target). Rates that turn away from the target (braking): _braking_rate_bound, their way back."""
         g = 9.81
         ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
         dist = math.hypot(ex, ey)
@@ -286,11 +294,13 @@ class FreezeGovernor:
         tt, tp = math.tan(st[2]), math.tan(st[0])
         a0 = g * (tt * ux - tp * uy)
         w = q * ux - p * uy
-        if w <= 0.0:
-            return p, q
         sec2 = 1.0 + tt * tt + tp * tp                  # d tan / d angle at the measured tilt
         room = dist + self.margin_m
         T, L = self.T, self.lag_xy_s
+        if w < 0.0:
+            return self._braking_rate_bound(p, q, w, ux, uy, v_t, a0, g * sec2, b_m_s2)
+        if w == 0.0:
+            return p, q
 
         def stop(wr):
             return held_rate_stop_m(v_t, a0, g * sec2 * wr, T, L, b_m_s2)
@@ -308,6 +318,30 @@ class FreezeGovernor:
             p, q = p + (w - w_max) * uy, q - (w - w_max) * ux
             self.n_rate_limited += 1
         return p, q
+
+    def _braking_rate_bound(self, p, q, w, ux, uy, v_t, a0, g_sec2, b_m_s2):
+        """rate_bound_xy's other side: a rate w < 0 that turns the thrust *away* from the target (braking), held for
+        the freeze, ramps the braking by g sec^2 |w| per second; at a braking onset from a modest speed the vehicle
+        stops, turns round and is carried back while the tilt is turned back (a 0.6 s freeze of ArduPilot's rates
+        10 m step: 50 deg back, 1.46 m behind the path; docs/flying-real-vehicles.md 11.7). w is raised to the most
+        negative rate whose way back (braking.held_rate_back_m) stays within the margin; 0 if the tilt alone
+        already carries it back further (the rate does not make it worse)."""
+        T, L, m = self.T, self.lag_xy_s, self.margin_m
+
+        def back(wr):
+            return held_rate_back_m(v_t, a0, g_sec2 * wr, T, L, b_m_s2)
+        if back(w) <= m:
+            return p, q
+        if back(0.0) > m:
+            w_min = 0.0
+        else:
+            lo, hi = w, 0.0                             # back() grows with the braking rate: bisect for the limit
+            for _ in range(24):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if back(mid) <= m else (mid, hi)
+            w_min = hi
+        self.n_rate_limited += 1
+        return p + (w - w_min) * uy, q - (w - w_min) * ux
 
     def rate_bound(self, p: float, q: float, phi: float, theta: float):
         """(p, q) clipped so that p held for hold_s keeps |phi| <= tilt_safe, q likewise for theta."""
