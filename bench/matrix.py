@@ -14,7 +14,8 @@ Vehicles that are not quadlink's default airframe (--vehicle-arg=--airframe FILE
 --vehicle-arg=rotorpy [--rotorpy-vehicle NAME]): the settling yardstick is the offline flight of that vehicle's
 airframe (the "ts/OS4" column gives the ratio to the default airframe's offline; docs/flying-real-vehicles.md 11.11).
 Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair),
-stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts).
+stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts),
+vfreeze:S@F (lockstep: the same freeze in vehicle time, testkit/vfreeze.py -- reproducible, independent of the load).
 Steps: NED N,E,D[@YAW_DEG]. Pass criteria (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis,
 settling <= --max-settling-ratio x offline, exit 0 (landed, disarmed); stalls: within 1 m of the target path
 (the path the same case flies without the freeze: its lockstep flight; "vs offline m" is the distance to the
