@@ -33,6 +33,7 @@ FIELDS = ("accel_max_z_brake_climb_m_s2", "brake_climb_margin_fraction", "brake_
           "attitude_lead_s")
 LIGHT = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 0.75})
 DT = 1 / 250
+SMOOTHED = type("Shaper", (), {"smooth_x": object()})()     # a stand-in x/y shaper with its jerk filter on
 
 
 def test_fields_are_off_by_default_and_validated():
@@ -175,7 +176,7 @@ def test_attitude_lead_removes_the_command_filters_ramp_lag():
 
     class Ctl:
         ops, dt = SCALAR, DT
-        c = AF.__class__  # placeholder, replaced below
+        shape_xy = SMOOTHED
 
     for lam in (0.0, 0.06, 0.125):
         ctl = Ctl()
@@ -198,6 +199,7 @@ def test_attitude_lead_removes_the_command_filters_ramp_lag():
 def test_attitude_lead_fades_out_at_low_collective_and_keeps_the_tilt_cone():
     class Ctl:
         ops, dt = SCALAR, DT
+        shape_xy = SMOOTHED
     ctl = Ctl()
     ctl.c = type("C", (), {"gravity_m_s2": 9.81})()
     feedforward.setup(ctl, ROBUST.replace(attitude_lead_s=0.1))
@@ -213,10 +215,13 @@ def test_attitude_lead_fades_out_at_low_collective_and_keeps_the_tilt_cone():
     assert th == pytest.approx(math.radians(ROBUST.tilt_max_deg))
 
 
-def test_attitude_lead_changes_nothing_when_the_references_ask_no_tilt():
+def test_attitude_lead_changes_nothing_when_the_references_ask_no_tilt_or_are_not_smoothed():
     a = simulate(AF, ROBUST, (0.0, 0.0, 8.0), 3.0).log
     b = simulate(AF, ROBUST.replace(attitude_lead_s=0.1), (0.0, 0.0, 8.0), 3.0).log
     assert np.array_equal(a, b)
+    raw = ROBUST.replace(jerk_filter_s=0.0, tilt_z_lead_s=0.0)          # no jerk filter: the lead is off
+    assert np.array_equal(simulate(AF, raw, (3.0, -2.0, 4.0), 2.0).log,
+                          simulate(AF, raw.replace(attitude_lead_s=0.1), (3.0, -2.0, 4.0), 2.0).log)
 
 
 def test_vehicle_follows_its_xy_reference_with_less_lag():

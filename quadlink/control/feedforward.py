@@ -11,7 +11,7 @@ rate used is that of the tilt the *references* alone ask for,
     theta_ff = atan2(a_x,ref', g + a_z,ref),  phi_ff = asin(-a_y,ref' / |(a_x,ref', a_y,ref', g + a_z,ref)|)
 
 (heading frame; one-tick difference): the jerk filter makes it a smooth signal (the references' acceleration is
-piecewise linear), never the feedback's switching. What this asks of the vehicle: the filter's angular acceleration
+piecewise linear), never the feedback's switching; without the jerk filter (jerk_filter_s = 0) the lead is off. What this asks of the vehicle: the filter's angular acceleration
 grows by wn^2 lambda Delta(theta_ff') where the feedforward's tilt rate changes -- a torque differential, which the
 mixer has only while the collective is well above zero (docs/control.md 4: the 300 % overshoot came from a tilt reversal
 at low thrust). So the lead is faded in with the vertical reference's specific force, 0 below 0.8 g, full at and above
@@ -32,7 +32,8 @@ LEAD_FADE_G = (0.8, 1.0)
 def setup(ctl, g) -> None:
     """ctl.att_lead: the lead [s] (None = off); the previous tick's feedforward tilt; the tilt limit [rad]."""
     k = g.attitude_lead_s
-    ctl.att_lead = None if isinstance(k, float) and k == 0.0 else k
+    # off without the jerk filter: the raw shapers' acceleration steps, and the rate of its tilt would be an impulse
+    ctl.att_lead = None if (isinstance(k, float) and k == 0.0) or ctl.shape_xy.smooth_x is None else k
     ctl.ff_tilt_prev = None
     t = g.tilt_max_deg
     ctl.tilt_lim_rad = math.radians(t) if isinstance(t, float) else t * (math.pi / 180.0)
