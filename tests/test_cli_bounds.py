@@ -85,3 +85,26 @@ def test_fly_path_files_are_bounded(capsys, tmp_path):
         code, err = _run(capsys, "fly", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--heartbeat-timeout",
                          0.2, "--waypoints", path)
         assert code == 2 and "\n" not in err and "HEARTBEAT" not in err and all(w in err for w in words), err
+
+
+
+@pytest.mark.parametrize("argv, words", [
+    # before: accepted, flown/simulated to whatever heading float rounding made of 1e308 degrees
+    (("simulate", "--yaw-deg", "1e308", "--duration", "1", "--no-plots"), ("--yaw-deg", "1e308", "3600")),
+    (("fly", "--yaw", "1e308"), ("--yaw", "1e+308", "3600")),
+    (("fly", "--yaw", "-3601"), ("--yaw", "-3601", "3600")),
+])
+def test_headings_are_within_ten_turns(capsys, tmp_path, argv, words):
+    if argv[0] == "fly":
+        argv = ("fly", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--heartbeat-timeout", 0.2, "--target", 0, 0,
+                -1, *argv[1:])
+    code, err = _run(capsys, *argv, "--out", tmp_path / "o")
+    assert code == 2 and "\n" not in err and "HEARTBEAT" not in err and all(w in err for w in words), err
+
+
+def test_a_waypoint_heading_beyond_ten_turns_is_one_line(capsys, tmp_path):
+    p = tmp_path / "w.csv"
+    p.write_text("north_m,east_m,down_m,yaw_deg\n1,0,-2,90\n2,0,-2,1e308\n")
+    code, err = _run(capsys, "fly", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--heartbeat-timeout", 0.2,
+                     "--waypoints", p)
+    assert code == 2 and "\n" not in err and "yaw_deg" in err and "3600" in err, err

@@ -193,8 +193,9 @@ def config_from_args(args):
     from quadlink.core.params import load_airframe
     if args.target is not None and not all(math.isfinite(v) for v in args.target):
         raise ValueError(f"--target must be three finite numbers, got {' '.join(f'{v:g}' for v in args.target)}")
-    if args.yaw is not None and not math.isfinite(args.yaw):
-        raise ValueError(f"--yaw must be a finite number, got {args.yaw!r}")
+    from quadlink.paths.waypoints import MAX_ABS_YAW_DEG
+    if args.yaw is not None and not (math.isfinite(args.yaw) and abs(args.yaw) <= MAX_ABS_YAW_DEG):
+        raise ValueError(f"--yaw must be a finite number within +-{MAX_ABS_YAW_DEG:g} degrees, got {args.yaw!r}")
     if not (math.isfinite(args.accept_radius) and args.accept_radius > 0):
         raise ValueError(f"--accept-radius must be a finite number > 0, got {args.accept_radius!r}")
     from quadlink.link.endpoint import parse_endpoint

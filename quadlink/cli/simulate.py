@@ -98,6 +98,9 @@ def run(args) -> int:
     rate_hz = _number("--rate-hz", args.rate_hz, positive=True)
     physics_hz = _number("--physics-hz", args.physics_hz, positive=True)
     yaw_deg = _number("--yaw-deg", args.yaw_deg)
+    from quadlink.paths.waypoints import MAX_ABS_YAW_DEG
+    if abs(yaw_deg) > MAX_ABS_YAW_DEG:
+        raise CliError(f"--yaw-deg {args.yaw_deg!r}: must be within +-{MAX_ABS_YAW_DEG:g} degrees")
     _choice("--switch", args.switch, SWITCHES)
     _choice("--reference", args.reference, REFERENCES)
     _choice("--as-printed", args.as_printed, tuple(AS_PRINTED))

@@ -47,8 +47,9 @@ class Waypoint:
                 raise PathError(f"waypoint {name} must be a finite number, got {v!r}")
         if self.hold_s < 0:
             raise PathError(f"waypoint hold_s must be >= 0, got {self.hold_s!r}")
-        if self.yaw_deg is not None and not math.isfinite(self.yaw_deg):
-            raise PathError(f"waypoint yaw_deg must be finite, got {self.yaw_deg!r}")
+        if self.yaw_deg is not None and not (math.isfinite(self.yaw_deg) and abs(self.yaw_deg) <= MAX_ABS_YAW_DEG):
+            raise PathError(f"waypoint yaw_deg must be finite and within +-{MAX_ABS_YAW_DEG:g} degrees, "
+                            f"got {self.yaw_deg!r}")
 
     @property
     def ned_m(self) -> tuple[float, float, float]:
@@ -59,6 +60,9 @@ class Waypoint:
 # a uint16 (65,535 items, more than any autopilot stores); before, a 300,000-row CSV took 9 s and 180 MB before the
 # first packet, and a 10-million-row one would have taken minutes and gigabytes
 MAX_WAYPOINTS = 65_535
+# a heading in degrees: ten turns either way. Beyond ~1e16 a float cannot even hold the whole degrees, and 1e308
+# flew to whatever heading rounding made of it (not 1e308 mod 360 = 280) -- in fly --yaw, simulate --yaw-deg and here
+MAX_ABS_YAW_DEG = 3600.0
 MAX_PATH_FILE_BYTES = 64 * 1024 * 1024
 
 
