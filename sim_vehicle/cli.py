@@ -121,9 +121,10 @@ def make_config(args) -> Config:
         raise ArgError(f"--sysid must be in 1..254, got {args.sysid}")
     if not (math.isfinite(args.speedup) and args.speedup >= 0):
         raise ArgError(f"--speedup must be a finite number >= 0, got {args.speedup}")
-    if not (math.isfinite(args.lockstep_timeout) and args.lockstep_timeout > 0):
-        # NaN: 'elapsed > nan' is never true, so a lockstep vehicle whose controller died would wait forever
-        raise ArgError(f"--lockstep-timeout must be a finite number > 0 (seconds), got {args.lockstep_timeout}")
+    if not (math.isfinite(args.lockstep_timeout) and 0 < args.lockstep_timeout <= 3600):
+        # NaN: 'elapsed > nan' is never true, so a lockstep vehicle whose controller died would wait forever; 1e308 s
+        # is the same wait: an hour without an answer is a dead controller
+        raise ArgError(f"--lockstep-timeout must be a number in (0, 3600] seconds, got {args.lockstep_timeout}")
     if not (math.isfinite(args.rate_hz) and 1 <= args.rate_hz <= 1000):
         raise ArgError(f"--rate-hz must be in 1..1000, got {args.rate_hz}")
     if not 0 <= args.signing_link_id <= 255:

@@ -25,6 +25,7 @@ def run_cli(args, timeout=30):
     (["--airframe", "/nonexistent.toml"], "/nonexistent.toml"), (["--signing-key", "abc"], "64 hex"),
     (["--param", "NOPE=1"], "NOPE"), (["--param", "COM_OF_LOSS_T=99"], "out of range"),
     (["--lockstep", "--lockstep-timeout", "nan"], "--lockstep-timeout"),    # was: waited forever
+    (["--lockstep", "--lockstep-timeout", "1e308"], "3600"),               # was: waited forever too
 ])
 def test_bad_arguments_one_line_exit_2(args, named):
     r = run_cli(args + ["--out", f"udpin:127.0.0.1:{free_udp_port()}"] if "--out" not in args else args)
