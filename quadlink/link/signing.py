@@ -131,9 +131,11 @@ class SigningState:
             return 0
         except OSError as e:
             raise LinkError(f"signing timestamp file '{self.timestamp_file}': cannot read ({e.strerror})") from None
-        if not (text.isascii() and text.isdigit()) or len(text) > 15:     # isdigit alone admits '²' (int() fails)
-            raise LinkError(f"signing timestamp file '{self.timestamp_file}' must hold one decimal number "
-                            f"(10 us ticks since 2015-01-01), got {text[:20]!r}")
+        # the signature's timestamp is 48 bits (MAVLink 2 signing): a stored 2**48 or more was accepted and every
+        # packet then went out with the truncated low 48 bits, a timestamp the peers refuse as stale
+        if not (text.isascii() and text.isdigit()) or len(text) > 15 or int(text) >= 2 ** 48:
+            raise LinkError(f"signing timestamp file '{self.timestamp_file}' must hold one decimal number below "
+                            f"2**48 (10 us ticks since 2015-01-01), got {text[:20]!r}")
         return int(text)
 
     def save(self) -> bool:
