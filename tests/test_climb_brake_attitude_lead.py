@@ -11,6 +11,8 @@ attitude command's lead for the feedforward's tilt.
 * attitude_lead_s: the command filter fed c + lambda c'_ff tracks a ramp with the lag 2 zeta / wn - lambda (closed form
   of the critically damped filter); the lead is 0 where the collective is low (fade) and when the references ask no
   tilt (a vertical step flies bit-identically); the vehicle follows its x/y reference with less lag.
+* z_lag_priority_deadband_m_s: the z lag priority acts on min(s8 + s0, 0) (closed form); with the lead it gives the
+  nominal step its x back.
 * batch == scalar with per-vehicle values; all default 0 (off); validated.
 """
 
@@ -30,7 +32,7 @@ AF = load_airframe()
 ROBUST = load_gains("robust")
 HEAVY = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 1.3})
 FIELDS = ("accel_max_z_brake_climb_m_s2", "brake_climb_margin_fraction", "brake_climb_collective_fraction",
-          "attitude_lead_s")
+          "attitude_lead_s", "z_lag_priority_deadband_m_s")
 LIGHT = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 0.75})
 DT = 1 / 250
 SMOOTHED = type("Shaper", (), {"smooth_x": object()})()     # a stand-in x/y shaper with its jerk filter on
@@ -42,7 +44,7 @@ def test_fields_are_off_by_default_and_validated():
         assert getattr(load_gains("paper"), name) == 0.0 and getattr(ROBUST, name) == 0.0
     for name, bad in (("accel_max_z_brake_climb_m_s2", -1.0), ("accel_max_z_brake_climb_m_s2", float("nan")),
                       ("brake_climb_margin_fraction", 1.5), ("brake_climb_collective_fraction", 1.0),
-                      ("attitude_lead_s", -0.01), ("attitude_lead_s", 2.0)):
+                      ("attitude_lead_s", -0.01), ("attitude_lead_s", 2.0), ("z_lag_priority_deadband_m_s", -0.1)):
         with pytest.raises(ParamError, match=name):
             ROBUST.replace(**{name: bad})
 
@@ -240,6 +242,38 @@ def test_batch_equals_scalar_with_per_vehicle_climb_brakes_and_leads():
     gs = [ROBUST,
           ROBUST.replace(accel_max_z_brake_climb_m_s2=6.0, brake_climb_margin_fraction=0.555, attitude_lead_s=0.06,
                          brake_climb_collective_fraction=0.2, xy_feedback_delay_s=0.08),
-          ROBUST.replace(accel_max_z_brake_climb_m_s2=5.5, attitude_lead_s=0.1)]
+          ROBUST.replace(accel_max_z_brake_climb_m_s2=5.5, attitude_lead_s=0.1, z_lag_priority_deadband_m_s=0.3)]
     assert_batch_equals_scalar([AF, HEAVY, AF], gs, (4.0, -2.0, 7.0), 4.0, what="climb: ")
     assert_batch_equals_scalar([HEAVY, AF, AF], gs, (-3.0, 5.0, -6.0), 4.0, what="descent: ")
+
+
+def test_z_lag_priority_deadband_closed_form():
+    """budget.lag_s8: s8 itself when off; min(s8 + s0, 0) with a deadband s0 (per vehicle in a batch)."""
+    class Ctl:
+        ops = SCALAR
+    ctl = Ctl()
+    for s8 in (-5.0, -0.31, -0.3, -0.1, 0.0, 0.4):
+        ctl.s = (0.0, 0.0, 0.0, s8, 0.0, 0.0)
+        assert budgets.lag_s8(ctl, ROBUST) == s8
+        assert budgets.lag_s8(ctl, ROBUST.replace(z_lag_priority_deadband_m_s=0.3)) == pytest.approx(min(s8 + 0.3, 0.0))
+    from quadlink.core.ops import ARRAY
+    ctl.ops, ctl.s = ARRAY, (0.0, 0.0, 0.0, np.array([-2.0, -2.0, 0.5]), 0.0, 0.0)
+    g = type("G", (), {"z_lag_priority_deadband_m_s": np.array([0.0, 0.5, 0.5])})()
+    assert np.allclose(budgets.lag_s8(ctl, g), [-2.0, -1.5, 0.0])
+
+
+def test_z_lag_priority_deadband_keeps_the_nominal_x_budget():
+    """With the lead the nominal vehicle lags its full-thrust climb by a few tenths of a m/s; S6's priority (10.2/s)
+    then cuts its x/y budget and the lead's x gain is gone. A 0.3 m/s deadband gives it back: [10, 10, 10] x settles
+    >= 0.05 s sooner, z unchanged within 0.02 s."""
+    g = ROBUST.replace(accel_max_z_brake_climb_m_s2=5.5, brake_climb_margin_fraction=0.555,
+                       brake_climb_collective_fraction=0.2, attitude_lead_s=0.04, xy_feedback_delay_s=0.08)
+
+    def settle(r, ax, d=10.0):
+        out = np.nonzero(np.abs(r.col(ax) - d) > 0.02 * d)[0]
+        return r.col("t")[out[-1] + 1]
+    plain = simulate(AF, g, (10.0, 10.0, 10.0), 6.0)
+    dead = simulate(AF, g.replace(z_lag_priority_deadband_m_s=0.3), (10.0, 10.0, 10.0), 6.0)
+    assert settle(dead, "x") < settle(plain, "x") - 0.05
+    assert abs(settle(dead, "z") - settle(plain, "z")) < 0.02
+    assert dead.col("x").max() <= 10.0 * 1.01

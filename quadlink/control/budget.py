@@ -163,13 +163,23 @@ def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
         # specific force the z feedback needs to catch up, fz_r - k s8 (last tick's s8 < 0: below / behind the
         # reference) -- never more than at fz_r, and never less than the braking curve counted on (a_brake), so
         # the x/y reference keeps its no-overshoot plan
-        lag = ops.maximum(envelope(ctl, fz_r - k_lag * ctl.s[3], f_max) - reserve, 0.1)
+        lag = ops.maximum(envelope(ctl, fz_r - k_lag * lag_s8(ctl, g), f_max) - reserve, 0.1)
         floor = a_brake
         if coupled:                     # ... and, while z accelerates up, never below the coupled share
             floor = ops.where((shz.a > 0.0) & (tz - shz.r > 0.0), ops.maximum(a_brake, g.coupled_xy_accel_m_s2),
                               a_brake)
         budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(floor, budget))
     return budget, a_brake
+
+
+def lag_s8(ctl, g):
+    """The s8 [m/s] the z lag priority acts on: last tick's, or with z_lag_priority_deadband_m_s s0 > 0 only the part of
+    a lag beyond s0, min(s8 + s0, 0) -- a vehicle within s0 of its climb (the nominal one at full thrust, a few tenths
+    of a m/s) keeps its x/y budget, one metres behind (a weak vehicle, s8 down to -9 m/s) gets the priority."""
+    s8, s0 = ctl.s[3], g.z_lag_priority_deadband_m_s
+    if isinstance(s0, float):
+        return s8 if s0 == 0.0 else ctl.ops.minimum(s8 + s0, 0.0)
+    return ctl.ops.where(s0 > 0.0, ctl.ops.minimum(s8 + s0, 0.0), s8)
 
 
 def brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, coupled=False, state=None):

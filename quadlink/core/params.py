@@ -183,6 +183,10 @@ class Gains:
     # specific force g + a_z,ref - k s8 (s8 < 0: the vehicle behind its climb), i.e. the z feedback's catch-up
     # comes before new x/y acceleration (never below the x/y braking plan); 0 = off
     z_lag_priority_1_s: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
+    # ... acting only on the part of the lag beyond this [m/s] (budget.lag_s8: min(s8 + this, 0)): a vehicle a few tenths
+    # of a m/s behind its full-thrust climb keeps its x/y budget, a weak one metres behind still gets the priority;
+    # 0 = off (s8 itself, as before)
+    z_lag_priority_deadband_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # x/y braking plan while the vertical reference brakes [share]: with an observer the x/y braking curve counts on
     # the tilt room of z's braking until z stops, then on this share of the extra room at hover (0 = the worst case
     # over the whole vertical move, as before)
