@@ -50,8 +50,8 @@ SPACE = (
     ("accel_max_z_down", ("accel_max_z_down_m_s2",), 3.8, 6.5),
     ("brake_descent", ("accel_max_z_brake_descent_m_s2",), 3.5, 9.5),
     ("shaper_gain_z", ("shaper_gain_z_1_s",), 6.0, 12.5),
-    ("z_lag_priority", ("z_lag_priority_1_s",), 3.0, 25.0),
-    ("xy_feedback_delay", ("xy_feedback_delay_s",), 0.105, 0.15),
+    ("z_lag_priority", ("z_lag_priority_1_s",), 1.0, 25.0),
+    ("xy_feedback_delay", ("xy_feedback_delay_s",), 0.05, 0.15),
     ("reserve_tilt", ("reserve_tilt_deg",), 2.5, 7.0),
     ("tilt_z_lead", ("tilt_z_lead_s",), 0.07, 0.25),
     ("alpha_xy", ("alpha_xy_1_s",), 2.0, 3.6),
@@ -63,6 +63,10 @@ SPACE = (
     ("observer_xy", ("observer_xy_rad_s",), 3.5, 9.0),
     ("alpha_z", ("alpha_z_1_s",), 3.0, 8.0),
     ("jerk_filter", ("jerk_filter_s",), 0.08, 0.2),
+    # session 7 (REF10, 2a2fa55): the climb's own braking, as a share of the estimated up margin, and the attitude lead
+    ("brake_climb", ("accel_max_z_brake_climb_m_s2",), 4.7, 7.5),
+    ("brake_climb_share", ("brake_climb_margin_fraction",), 0.3, 0.75),
+    ("attitude_lead", ("attitude_lead_s",), 0.01, 0.1),
 )
 
 
@@ -111,8 +115,9 @@ def criteria(evs: list, sets: list, seeds) -> list:
         o = np.where(moving[ts.m:], ev["overshoot"][c, ts.m:], -np.inf)
         worst = int(np.argmax(np.nan_to_num(o, nan=np.inf).max(axis=1)))
         d["steps.overshoot"] = float(np.nan_to_num(o.max(), nan=np.inf) / LIMITS["steps_overshoot"])
+        d["steps.each"] = [float(x) for x in np.nan_to_num(o.max(axis=1), nan=np.inf) / LIMITS["steps_overshoot"]]
         d["steps.worst"] = list(ts.targets[worst])
-        vals = [v for k, v in d.items() if k not in ("failed", "steps.worst")]
+        vals = [v for k, v in d.items() if k not in ("failed", "steps.worst", "steps.each")]
         d["score"] = float(np.nan_to_num(max(vals), nan=np.inf)) + 1000.0 * d["failed"]
     return out
 
@@ -132,12 +137,14 @@ def fly(executor, sets, thetas, space) -> list:
 def summary(d: dict) -> str:
     """One line: the score and the criteria within 5 % of the worst, plus the main figures in the issue's units."""
     seeds = sorted({k.split(".")[0] for k in d if k[0].isdigit()}, key=int)
-    mc = "; ".join(f"{s}: " + "/".join(f"{d[f'{s}.{a}.p95'] * 1.6:.3f}" for a in "xyz")
-                   + f"x os95 {max(d[f'{s}.{a}.os95'] for a in 'xyz') * 2:.2f} max "
-                   f"{max(d[f'{s}.{a}.osmax'] for a in 'xyz') * 5:.2f}%" for s in seeds)
-    nom = "/".join(f"{d[f'nominal.{a}.settling'] * 1.3:.3f}" for a in "xyz")
-    return (f"score {d['score']:.4f} | MC {mc} | [10,10,10] {nom}x os {max(d[f'nominal.{a}.overshoot'] for a in 'xyz'):.2f}%"
-            f" | steps worst {d['steps.overshoot'] * 2:.2f}% at {tuple(d['steps.worst'])}"
+    L = LIMITS
+    mc = "; ".join(f"{s}: " + "/".join(f"{d[f'{s}.{a}.p95'] * L['mc_settling']:.3f}" for a in "xyz")
+                   + f"x os95 {max(d[f'{s}.{a}.os95'] for a in 'xyz') * L['mc_overshoot_p95']:.2f} max "
+                   f"{max(d[f'{s}.{a}.osmax'] for a in 'xyz') * L['mc_overshoot_max']:.2f}%" for s in seeds)
+    nom = "/".join(f"{d[f'nominal.{a}.settling'] * L['nominal_settling']:.3f}" for a in "xyz")
+    return (f"score {d['score']:.4f} | MC {mc} | [10,10,10] {nom}x os "
+            f"{max(d[f'nominal.{a}.overshoot'] for a in 'xyz') * L['nominal_overshoot']:.2f}%"
+            f" | steps worst {d['steps.overshoot'] * L['steps_overshoot']:.2f}% at {tuple(d['steps.worst'])}"
             + (f" | FAILED {d['failed']}" if d["failed"] else ""))
 
 
@@ -192,18 +199,104 @@ def cmd_search(a) -> int:
     return 0
 
 
+def _rows(paths) -> list:
+    rows = []
+    for p in paths:
+        if Path(p).exists():
+            rows += [json.loads(line) for line in Path(p).read_text().splitlines() if line.strip()]
+    return rows
+
+
+TERMS = lambda d: [k for k in d if k not in ("failed", "steps.worst", "steps.each", "score", "generation", "gains",  # noqa: E731
+                                             "round")]
+
+
+def refine_step(rows: list, radius: float, k: int, rng) -> np.ndarray:
+    """Sequential linear programming on the minimax: fit every criterion near the best row linearly (weighted least
+    squares in log coordinates, weights falling off at 2 x radius), then minimise t subject to model_i(theta) <= t for
+    every criterion above 0.6 of its limit, |theta_j - best_j| <= radius; returns k points: the LP step, half of it and
+    k - 2 around it (0.3 x radius)."""
+    from scipy.optimize import linprog
+    names = [s[1][0] for s in SPACE]
+    ok = [r for r in rows if not r["failed"] and all(n in r["gains"] for n in names)]
+    X = np.log([[r["gains"][n] for n in names] for r in ok])
+    best = min(range(len(ok)), key=lambda i: ok[i]["score"])
+    x0 = X[best]
+    w = np.exp(-((X - x0) ** 2).sum(axis=1) / (2 * (2 * radius) ** 2))
+    for r in ok:                              # each step's overshoot its own (smoother) term, the max is not linear
+        r.update({f"step.{i}": v for i, v in enumerate(r.get("steps.each", []))})
+    terms = [t for t in TERMS(ok[best]) if t != "steps.overshoot" and all(t in r for r in ok) and ok[best][t] >= 0.6]
+    A = np.c_[X - x0, np.ones(len(ok))] * np.sqrt(w)[:, None]
+    ridge = 1e-3 * np.eye(A.shape[1])
+    ridge[-1, -1] = 0.0
+    rows_lp, rhs = [], []
+    for t in terms:
+        y = np.array([r[t] for r in ok]) * np.sqrt(w)
+        coef = np.linalg.solve(A.T @ A + ridge, A.T @ y)
+        rows_lp.append(np.r_[coef[:-1], -1.0])                 # g . d - t <= -c0
+        rhs.append(-coef[-1])
+    n = len(names)
+    lo, hi = np.log([s[2] for s in SPACE]), np.log([s[3] for s in SPACE])
+    bounds = [(max(-radius, lo[j] - x0[j]), min(radius, hi[j] - x0[j])) for j in range(n)] + [(None, None)]
+    lp = linprog(np.r_[np.zeros(n), 1.0], A_ub=np.array(rows_lp), b_ub=np.array(rhs), bounds=bounds)
+    d = lp.x[:n] if lp.success else np.zeros(n)
+    print(f"refine: {len(ok)} rows, {len(terms)} active criteria ({', '.join(terms)}), LP predicts "
+          f"{lp.x[-1] if lp.success else float('nan'):.4f} (best row {ok[best]['score']:.4f})", flush=True)
+    pts = [x0 + d, x0 + 0.5 * d] + [x0 + d + 0.3 * radius * rng.standard_normal(n) for _ in range(k - 2)]
+    return np.clip(np.array(pts), lo, hi)
+
+
+def cmd_refine(a) -> int:
+    start = load_gains(a.start)
+    sets = tune_sets(start, a.seeds, a.runs, steps_for(a.random, a.steps_seed))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng([a.seed, 0x5EF1])
+    log_path = out / "candidates.jsonl"
+    t0 = time.perf_counter()
+    with make_executor(a.executor) as ex:
+        for rnd in range(a.rounds):
+            rows = _rows(list(a.history) + [log_path])
+            cand = refine_step(rows, a.radius, a.points, rng)
+            crit = criteria(fly(ex, sets, cand, SPACE), sets, a.seeds)
+            with log_path.open("a") as log:
+                for c, d in zip(cand, crit):
+                    log.write(json.dumps({"round": rnd, "gains": {f: float(np.exp(c[k])) for k, (_, (f,), _, _)
+                                                                  in enumerate(SPACE)}, **d}) + "\n")
+            i = int(np.argmin([d["score"] for d in crit]))
+            print(f"round {rnd + 1}/{a.rounds} ({time.perf_counter() - t0:.0f} s): {summary(crit[i])}", flush=True)
+    rows = [r for r in _rows(list(a.history) + [log_path]) if not r["failed"]]
+    b = min(rows, key=lambda r: r["score"])
+    g = start.replace(**b["gains"])
+    (out / "best.toml").write_text(gains_toml(g, f"bench/issue10_search.py refine, seeds {a.seeds}, {a.runs} runs, "
+                                                 f"steps 14 + --random {a.random} --seed {a.steps_seed}\n{summary(b)}"))
+    print(f"wrote {out / 'best.toml'}: {summary(b)}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    for name in ("score", "search"):
+    for name in ("score", "search", "refine"):
         p = sub.add_parser(name)
         p.add_argument("--seeds", default="42,99", type=lambda t: [int(s) for s in t.split(",")])
         p.add_argument("--runs", type=int, default=500)
         p.add_argument("--random", type=int, default=40)
         p.add_argument("--steps-seed", type=int, default=7)
         p.add_argument("--executor", default="local:2")
+        p.add_argument("--limits", default="{}", type=json.loads,
+                       help='tighter limits for a search with margin, e.g. \'{"mc_overshoot_max": 3.5, "steps_overshoot": '
+                            '1.2}\' (keys of LIMITS; the printed figures stay in the issue\'s units)')
         if name == "score":
             p.add_argument("gains", nargs="+")
+        elif name == "refine":
+            p.add_argument("--start", default="robust")
+            p.add_argument("--history", nargs="*", default=[], help="candidates.jsonl files of earlier runs")
+            p.add_argument("--rounds", type=int, default=6)
+            p.add_argument("--points", type=int, default=6)
+            p.add_argument("--radius", type=float, default=0.08)
+            p.add_argument("--seed", type=int, default=0)
+            p.add_argument("--out", default="out/issue10")
         else:
             p.add_argument("--start", default="robust")
             p.add_argument("--population", type=int, default=16)
@@ -212,7 +305,11 @@ def main(argv=None) -> int:
             p.add_argument("--seed", type=int, default=0)
             p.add_argument("--out", default="out/issue10")
     a = ap.parse_args(argv)
-    return cmd_score(a) if a.cmd == "score" else cmd_search(a)
+    bad = set(a.limits) - set(LIMITS)
+    if bad:
+        ap.error(f"--limits: unknown keys {sorted(bad)} (choose from {sorted(LIMITS)})")
+    LIMITS.update({k: float(v) for k, v in a.limits.items()})
+    return {"score": cmd_score, "search": cmd_search, "refine": cmd_refine}[a.cmd](a)
 
 
 if __name__ == "__main__":
