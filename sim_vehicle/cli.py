@@ -12,6 +12,7 @@ import sys
 from quadlink import autopilots
 from quadlink.link import LinkError, parse_endpoint, parse_signing_key
 from quadlink.core.params import ParamError, load_airframe, load_gains
+from quadlink.core.kinematics import KINEMATICS
 
 from sim_vehicle import backend
 from sim_vehicle.inner import INNER_LOOPS
@@ -104,6 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what tracks attitude/rate setpoints: autopilot (the personality's own: PX4's "
                         "AttitudeControl/RateControl/allocator, ArduPilot's AC_AttitudeControl/AP_Motors; default) "
                         "or paper (the paper's attitude SMC, today's twin); docs/sim_vehicle.md")
+    p.add_argument("--kinematics", choices=KINEMATICS, default=None,
+                   help="the plant's attitude kinematics: rigid (a rigid body's ZYX Euler kinematics; the default "
+                        "under the autopilot's inner loop) or paper (the paper's phi' = p, theta' = q, psi' = r; "
+                        "the default with --inner-loop paper); docs/sim_vehicle.md")
     p.add_argument("--latency-ms", type=float, default=0.0, metavar="MS",
                    help="estimator latency: telemetry reports the state of MS milliseconds ago (vehicle time)")
     p.add_argument("--noise", type=float, nargs="+", metavar="SIGMA",
@@ -136,6 +141,8 @@ def make_config(args) -> Config:
     outs = tuple(args.out) if args.out else instance_outs(args.instance)
     for u in outs:
         parse_endpoint(u)                      # LinkError names the bad value
+    if args.kinematics is not None and args.physics == "rotorpy":
+        raise ArgError("--kinematics is for --physics paper (RotorPy integrates its own rigid body)")
     rotorpy_params = backend.parse_rotorpy_params(args.rotorpy_param)
     backend.validate(args.physics, args.rotorpy_vehicle, args.airframe, rotorpy_params, args.rotorpy_hz,
                      args.rate_hz)
@@ -160,7 +167,7 @@ def make_config(args) -> Config:
                   max_tcp_clients=args.max_tcp_clients, controller=controller, seed=args.seed, lockstep_timeout_s=args.lockstep_timeout,
                   quiet=args.quiet, physics=args.physics, rotorpy_vehicle=args.rotorpy_vehicle,
                   rotorpy_params=rotorpy_params, rotorpy_hz=args.rotorpy_hz,
-                  position_controller=args.position_controller, inner_loop=args.inner_loop,
+                  position_controller=args.position_controller, inner_loop=args.inner_loop, kinematics=args.kinematics,
                   latency_ms=args.latency_ms, noise_sigmas=noise)
 
 

@@ -13,7 +13,8 @@ The equations live in quadlink.core.model (eqs 15-21, corrected); this module on
   ground (at rest, rotors stopped) and set `crashed`, so no input can make the simulation produce NaN.
 - optionally an autopilot's own inner loop (sim_vehicle.inner, `attach_inner`): then attitude/rate commands
   (ThrustAttitude / ThrustRates) are tracked by it every physics step, and a BodyWrench (onboard modes, the
-  actuator output) is mixed with quadlink.core.mixer exactly as sim_vehicle.modes does without it.
+  actuator output) is mixed with quadlink.core.mixer exactly as sim_vehicle.modes does without it; the plant
+  then integrates rigid-body kinematics (`kinematics`, quadlink.core.kinematics; sim-vehicle --kinematics).
 Paper frame throughout (world NWU z up, body FLU); telemetry converts through quadlink.core.frames.
 """
 from __future__ import annotations
@@ -25,6 +26,7 @@ from operator import mul as _mul
 
 from quadlink.control.protocol import BodyWrench, ThrustAttitude, ThrustRates
 from quadlink.core.frames import paper_from_ned
+from quadlink.core.kinematics import check as check_kinematics
 from quadlink.core.mixer import mix
 from quadlink.core.model import (PHI, PSI, P, Q, R, THETA, VX, VY, VZ, X, Y, Z, accel_of, coefficients, hover_state,
                                  rk4_steps_with)
@@ -60,15 +62,24 @@ class Physics:
         self.accel_paper = (0.0, 0.0, 0.0)  # last step's world acceleration [m/s^2]
         self.crashed = False                # set by step() when the state left the model's domain
         self.inner = None                   # sim_vehicle.inner.InnerLoop when an autopilot inner loop is attached
+        self.kinematics = "paper"           # quadlink.core.kinematics: paper (eq 21) | rigid (attach_inner's default)
         self.history = None                 # deque of (t_us, x, accel) per step, kept for sim_vehicle.estimator
         self._accel_key = (None, None, None)  # (w, wind, coefficients) the cached eq (21) rows were built for
         self._accel = None
         self.set_airframe(airframe)
 
-    def attach_inner(self, inner) -> None:
-        """Track attitude/rate commands with `inner` (sim_vehicle.inner.InnerLoop) from now on."""
+    def attach_inner(self, inner, kinematics: str = "rigid") -> None:
+        """Track attitude/rate commands with `inner` (sim_vehicle.inner.InnerLoop) from now on.
+
+        An autopilot's inner loop is a rigid-body controller (its rates are body rates): by default the plant then
+        integrates rigid-body kinematics (quadlink.core.kinematics), as a real vehicle does."""
+        self.set_kinematics(kinematics)
         self.inner = inner
         self.own_inner_loop = True          # modes sends ThrustAttitude / ThrustRates / BodyWrench (backend.py)
+
+    def set_kinematics(self, kinematics: str) -> None:
+        """paper | rigid (quadlink.core.kinematics; ValueError names the choices)."""
+        self.kinematics = check_kinematics(kinematics)
 
     def reset_on_ground(self, x_m: float, y_m: float, psi_rad: float) -> None:
         """Put the vehicle at rest on the ground (rotors stopped) at (x, y), heading psi."""
@@ -155,7 +166,7 @@ class Physics:
             # period of physics steps), as rk4_steps builds them once for its n steps
             self._accel = accel_of(w, c, wind)
             self._accel_key = (list(w), wind, c)           # a copy: the key must not change with w
-        x = rk4_steps_with(x0, self._accel, h, 1)
+        x = rk4_steps_with(x0, self._accel, h, 1, self.kinematics)
         self.t += h
         phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x        # read once (locals: the checks below are hot)
         if not (-MAX_RATE < p < MAX_RATE and -MAX_RATE < q < MAX_RATE and -MAX_RATE < r < MAX_RATE

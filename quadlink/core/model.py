@@ -1,8 +1,10 @@
 """The paper's quadrotor model, eqs (15)-(21), corrected (docs/model.md, errata E7-E13).
 
 Paper frame throughout: world z UP, body FLU, "+" layout, rotor 1 front, 2 right, 3 back, 4 left;
-rotors 1 and 3 spin CW seen from above, 2 and 4 CCW. Euler ZYX; the paper's small-angle assumption
-eta_dot ~ (p, q, r) is kept, so x2, x4, x6 are both Euler rates and body rates.
+rotors 1 and 3 spin CW seen from above, 2 and 4 CCW. Euler ZYX. Kinematics (quadlink.core.kinematics): by default
+(kinematics="paper") the paper's small-angle assumption eta_dot ~ (p, q, r) is kept, so x2, x4, x6 are both
+Euler rates and body rates; kinematics="rigid" integrates a rigid body's ZYX kinematics instead, x2, x4, x6 then
+being the body rates p, q, r [rad/s] FLU (sim_vehicle's PX4 / ArduPilot inner loops fly that).
 
 Every function here is pure and works unchanged on Python floats (one vehicle) and on numpy arrays
 of shape (N,) per state component (N vehicles at once): states are sequences of 12 components,
@@ -19,6 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from quadlink.core import kinematics as _kin
 from quadlink.core.params import Airframe
 
 PHI, P, THETA, Q, PSI, R, Z, VZ, X, VX, Y, VY = range(12)
@@ -117,33 +120,37 @@ def _eq21(c: Coefficients, u, wind, trig):
     return accel
 
 
-def derivative(t, x, u, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
+def derivative(t, x, u, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math, kinematics: str = "paper"):
     """State derivative f(t, x, u) of eq (21), corrected; returns a tuple of 12 components.
 
     u = (U1 [N], U2, U3, U4 [N m], Omega [rad/s]) as returned by rotor_inputs (errata E13: Omega is an
     input, a function of the rotor speeds, not a state).
     t is unused (the model is time-invariant) but kept for the f(t, x, u, params) convention.
     wind: air velocity (x, y, z) [m/s] in the paper's world frame; acts only through linear_drag_N_s_m.
+    kinematics: "paper" (eq 21: phi' = p, theta' = q, psi' = r) or "rigid" (ZYX rigid body, kinematics.py).
     """
     phi, p, th, q, psi, r, _z, vz, _x, vx, _y, vy = x
     dp, dq, dr, dvz, dvx, dvy = _eq21(c, u, wind, trig)(phi, p, th, q, psi, r, vz, vx, vy)
+    if _kin.check(kinematics) == "rigid":
+        dphi, dth, dpsi = _kin.euler_rates(phi, th, p, q, r, trig)
+        return (dphi, dp, dth, dq, dpsi, dr, vz, dvz, vx, dvx, vy, dvy)
     return (p, dp, q, dq, r, dr, vz, dvz, vx, dvx, vy, dvy)   # x1' = x2, x3' = x4, ... (eq 21 odd rows)
 
 
-def rk4_step(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math):
+def rk4_step(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math, kinematics: str = "paper"):
     """One classical Runge-Kutta step of length h [s] with the rotor speeds w held (zero-order hold).
 
     Returns the new state as a list (floats or arrays, as given)."""
-    return rk4_steps(t, x, w, c, h, 1, wind, trig)
+    return rk4_steps(t, x, w, c, h, 1, wind, trig, kinematics)
 
 
-def rk4_steps(t, x, w, c: Coefficients, h, n: int, wind=(0.0, 0.0, 0.0), trig=math):
+def rk4_steps(t, x, w, c: Coefficients, h, n: int, wind=(0.0, 0.0, 0.0), trig=math, kinematics: str = "paper"):
     """n classical RK4 steps of length h with the rotor speeds w held (zero-order hold between ticks).
 
     Same arithmetic as the textbook RK4 over derivative() (rk4_step_reference; tests/test_model.py checks
     they agree), arranged for speed: eqs (19)-(20) and the coefficients are evaluated once for all n steps,
     and the stages carry only what they need, because the kinematic rows of eq (21) are x_(2i-1)' = x_(2i)."""
-    return rk4_steps_with(x, _eq21(c, rotor_inputs(w, c), wind, trig), h, n)
+    return rk4_steps_with(x, _eq21(c, rotor_inputs(w, c), wind, trig), h, n, kinematics, trig)
 
 
 def accel_of(w, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
@@ -152,8 +159,12 @@ def accel_of(w, c: Coefficients, wind=(0.0, 0.0, 0.0), trig=math):
     return _eq21(c, rotor_inputs(w, c), wind, trig)
 
 
-def rk4_steps_with(x, accel, h, n: int = 1):
-    """rk4_steps with the rotor inputs already in `accel` (accel_of): the same arithmetic."""
+def rk4_steps_with(x, accel, h, n: int = 1, kinematics: str = "paper", trig=math):
+    """rk4_steps with the rotor inputs already in `accel` (accel_of): the same arithmetic.
+
+    kinematics "rigid": the same RK4 over the rigid body's ZYX kinematic rows (_rk4_steps_rigid)."""
+    if _kin.check(kinematics) == "rigid":
+        return _rk4_steps_rigid(x, accel, h, n, trig)
     hh = 0.5 * h
     h6 = h / 6.0
     for _ in range(n):
@@ -177,9 +188,31 @@ def rk4_steps_with(x, accel, h, n: int = 1):
     return x
 
 
-def rk4_step_reference(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math):
+def _rk4_steps_rigid(x, accel, h, n, trig):
+    """n classical RK4 steps with the rigid body's kinematic rows (kinematics.euler_rates) and eq (21)'s
+    dynamic rows `accel`: the Euler-angle stages carry the Euler rates, not (p, q, r)."""
+    hh = 0.5 * h
+    h6 = h / 6.0
+    rates = _kin.euler_rates
+
+    def f(s):
+        phi, p, th, q, psi, r, _z, vz, _x, vx, _y, vy = s
+        dp, dq, dr, az, ax, ay = accel(phi, p, th, q, psi, r, vz, vx, vy)
+        dphi, dth, dpsi = rates(phi, th, p, q, r, trig)
+        return (dphi, dp, dth, dq, dpsi, dr, vz, az, vx, ax, vy, ay)
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f([a + hh * b for a, b in zip(x, k1)])
+        k3 = f([a + hh * b for a, b in zip(x, k2)])
+        k4 = f([a + h * b for a, b in zip(x, k3)])
+        x = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+    return x
+
+
+def rk4_step_reference(t, x, w, c: Coefficients, h, wind=(0.0, 0.0, 0.0), trig=math, kinematics: str = "paper"):
     """Textbook RK4 over derivative(): the slow, obviously-correct version rk4_step is tested against."""
-    f = derivative
+    def f(t, x, u, c, wind, trig):
+        return derivative(t, x, u, c, wind, trig, kinematics)
     u = rotor_inputs(w, c)
     k1 = f(t, x, u, c, wind, trig)
     hh = 0.5 * h

@@ -115,14 +115,19 @@ def airframe_values(airframe_name: str) -> dict:
 def attach(vehicle):
     """Give the vehicle its personality's inner loop (unless --inner-loop paper or the backend has its own)."""
     cfg, ph = vehicle.cfg, vehicle.physics
+    kin = getattr(cfg, "kinematics", None)      # None: rigid under an autopilot inner loop, else the paper's
     if getattr(cfg, "inner_loop", "autopilot") == "paper" or ph.own_inner_loop or not hasattr(ph, "attach_inner"):
+        if kin is not None and hasattr(ph, "set_kinematics"):
+            ph.set_kinematics(kin)
         return None
     name = vehicle.pers.name
     if name not in _CLASSES:       # an autopilot profile without a model of its inner loop: the paper's SMC flies
-        return None                # its attitude/rate setpoints (as --inner-loop paper; docs/sim_vehicle.md)
+        if kin is not None:        # its attitude/rate setpoints (as --inner-loop paper; docs/sim_vehicle.md)
+            ph.set_kinematics(kin)
+        return None
     loop = InnerLoop(name, ph.step_s)
     loop.configure(vehicle.params.inner_getter(), vehicle.params.airframe)
-    ph.attach_inner(loop)
+    ph.attach_inner(loop, kin or "rigid")
     vehicle.params.set_hover_model(lambda t: hover_for(name, t.airframe, t.inner_getter()))
     return loop
 
