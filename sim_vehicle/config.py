@@ -36,7 +36,7 @@ class Config:
     lockstep_timeout_s: float = 1.0
     quiet: bool = False
     inner_loop: str = "autopilot"                # sim_vehicle.inner: the personality's own inner loop | paper
-    kinematics: str | None = None                # quadlink.core.kinematics paper | rigid; None: rigid under the
-                                                 # autopilot's own inner loop, paper under the paper's SMC
+    kinematics: str | None = None                # quadlink.core.kinematics paper | rigid; None: rigid while the
+                                                 # autopilot's own inner loop flies, else the paper's
     latency_ms: float = 0.0                      # estimator latency of the telemetry (sim_vehicle.estimator)
     noise_sigmas: tuple = ()                     # estimator noise: pos [m], vel [m/s], att [rad], rate [rad/s]

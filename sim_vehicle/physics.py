@@ -13,8 +13,9 @@ The equations live in quadlink.core.model (eqs 15-21, corrected); this module on
   ground (at rest, rotors stopped) and set `crashed`, so no input can make the simulation produce NaN.
 - optionally an autopilot's own inner loop (sim_vehicle.inner, `attach_inner`): then attitude/rate commands
   (ThrustAttitude / ThrustRates) are tracked by it every physics step, and a BodyWrench (onboard modes, the
-  actuator output) is mixed with quadlink.core.mixer exactly as sim_vehicle.modes does without it; the plant
-  then integrates rigid-body kinematics (`kinematics`, quadlink.core.kinematics; sim-vehicle --kinematics).
+  actuator output) is mixed with quadlink.core.mixer exactly as sim_vehicle.modes does without it; while the
+  inner loop flies, the plant integrates rigid-body kinematics (`inner_kinematics`, quadlink.core.kinematics;
+  sim-vehicle --kinematics), otherwise the paper's (`kinematics`).
 Paper frame throughout (world NWU z up, body FLU); telemetry converts through quadlink.core.frames.
 """
 from __future__ import annotations
@@ -62,7 +63,8 @@ class Physics:
         self.accel_paper = (0.0, 0.0, 0.0)  # last step's world acceleration [m/s^2]
         self.crashed = False                # set by step() when the state left the model's domain
         self.inner = None                   # sim_vehicle.inner.InnerLoop when an autopilot inner loop is attached
-        self.kinematics = "paper"           # quadlink.core.kinematics: paper (eq 21) | rigid (attach_inner's default)
+        self.kinematics = "paper"           # quadlink.core.kinematics: paper (eq 21) | rigid, while no inner loop flies
+        self.inner_kinematics = "rigid"     # the same while the autopilot's inner loop flies (attach_inner)
         self.history = None                 # deque of (t_us, x, accel) per step, kept for sim_vehicle.estimator
         self._accel_key = (None, None, None)  # (w, wind, coefficients) the cached eq (21) rows were built for
         self._accel = None
@@ -71,14 +73,16 @@ class Physics:
     def attach_inner(self, inner, kinematics: str = "rigid") -> None:
         """Track attitude/rate commands with `inner` (sim_vehicle.inner.InnerLoop) from now on.
 
-        An autopilot's inner loop is a rigid-body controller (its rates are body rates): by default the plant then
-        integrates rigid-body kinematics (quadlink.core.kinematics), as a real vehicle does."""
-        self.set_kinematics(kinematics)
+        An autopilot's inner loop is a rigid-body controller (its rates are body rates): while it flies (attitude /
+        rate setpoints) the plant integrates `kinematics` (rigid by default, as a real vehicle). What the paper's
+        controllers fly -- a BodyWrench (the actuator output, the onboard modes) -- keeps `self.kinematics` (the
+        paper's, unless sim-vehicle --kinematics says otherwise): the actuator output stays the paper's twin."""
+        self.inner_kinematics = check_kinematics(kinematics)
         self.inner = inner
         self.own_inner_loop = True          # modes sends ThrustAttitude / ThrustRates / BodyWrench (backend.py)
 
     def set_kinematics(self, kinematics: str) -> None:
-        """paper | rigid (quadlink.core.kinematics; ValueError names the choices)."""
+        """paper | rigid while no inner loop flies (quadlink.core.kinematics; ValueError names the choices)."""
         self.kinematics = check_kinematics(kinematics)
 
     def reset_on_ground(self, x_m: float, y_m: float, psi_rad: float) -> None:
@@ -149,8 +153,10 @@ class Physics:
         """Advance one physics step."""
         h = self.step_s
         inner = self.inner
+        kin = self.kinematics
         if inner is not None and inner.active:
             self.set_rotor_command_speeds(inner.step(self))
+            kin = self.inner_kinematics
         lag = self._lag
         if lag < 1.0:
             (a0, a1, a2, a3), (b0, b1, b2, b3) = self.w, self.w_cmd
@@ -166,7 +172,7 @@ class Physics:
             # period of physics steps), as rk4_steps builds them once for its n steps
             self._accel = accel_of(w, c, wind)
             self._accel_key = (list(w), wind, c)           # a copy: the key must not change with w
-        x = rk4_steps_with(x0, self._accel, h, 1, self.kinematics)
+        x = rk4_steps_with(x0, self._accel, h, 1, kin)
         self.t += h
         phi, p, th, q, psi, r, z, vz, xx, vx, y, vy = x        # read once (locals: the checks below are hot)
         if not (-MAX_RATE < p < MAX_RATE and -MAX_RATE < q < MAX_RATE and -MAX_RATE < r < MAX_RATE

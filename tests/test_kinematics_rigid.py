@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from quadlink.control.protocol import BodyWrench
 from quadlink.core import kinematics, model
 from quadlink.core.model import PHI, PSI, P, Q, R, THETA, coefficients, hover_state, mechanical_energy_J, rk4_steps
 from quadlink.core.params import load_airframe
@@ -145,10 +146,23 @@ def test_bad_kinematics_name_is_refused():
         Physics(AF).set_kinematics("Rigid")
 
 
-def test_sim_vehicle_plants_paper_alone_rigid_under_an_autopilot_inner_loop():
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_sim_vehicle_plant_is_rigid_while_the_inner_loop_flies_and_the_papers_for_a_wrench(autopilot):
+    """Yawing at a tilt: under attitude setpoints (the autopilot's inner loop) the world tilt stays put; under a
+    BodyWrench (the actuator output, the paper's twin) the Euler tilt is carried with the heading."""
     assert Physics(AF).kinematics == "paper"                      # the paper SMC onboard (--inner-loop paper)
-    for ap in ("px4", "ardupilot"):
-        assert hovering(ap)[0].kinematics == "rigid"
+    for wrench in (False, True):
+        ph, loop = hovering(autopilot)
+        ph.x[PHI], ph.x[THETA], ph.x[R] = 0.05, 0.0, 1.0
+        cmd = (BodyWrench(loop.hover * loop.thrust_max_N, (0.0, 0.0, 0.0)) if wrench
+               else hover_cmd(loop, (0.05, 0.0, 0.0)))
+        ph.set_rotor_command(cmd)
+        for _ in range(5):
+            ph.step()
+        if wrench:                         # phi' = p = 0: the roll stays 0.05
+            assert ph.x[PHI] == pytest.approx(0.05, abs=1e-4) and abs(ph.x[THETA]) < 1e-4
+        else:                              # theta' = -r sin phi: the tilt turns into pitch at once
+            assert ph.x[THETA] < -1e-4
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
@@ -157,7 +171,7 @@ def test_autopilot_holds_a_world_fixed_tilt_through_a_turn_on_the_rigid_plant(au
     """4 deg tilt toward 135 deg (world), the heading commanded round at 2 rad/s: the realized thrust direction
     stays within 2 deg on the rigid plant; on the paper plant it lags the turn by >= 8 deg (FLYY, docs 11.10)."""
     ph, loop = hovering(autopilot)
-    ph.set_kinematics(kin)
+    ph.attach_inner(loop, kin)
     tilt, az = math.radians(4.0), math.radians(135.0)
     n_w = np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), math.cos(tilt)])
 

@@ -127,6 +127,8 @@ def attach(vehicle):
         return None
     loop = InnerLoop(name, ph.step_s)
     loop.configure(vehicle.params.inner_getter(), vehicle.params.airframe)
+    if kin is not None:                         # --kinematics: the plant's, whoever flies
+        ph.set_kinematics(kin)
     ph.attach_inner(loop, kin or "rigid")
     vehicle.params.set_hover_model(lambda t: hover_for(name, t.airframe, t.inner_getter()))
     return loop
