@@ -1,7 +1,8 @@
 """Vehicle physics: quadlink.core.model.rk4_step at a fixed step (1 kHz) plus what a flying vehicle needs.
 
 The equations live in quadlink.core.model (eqs 15-21, corrected); this module only adds, around each step:
-- first-order motor lag  w' = (w_cmd - w) / tau  (exact discretisation; tau = 0 is ideal motors);
+- first-order motor lag  w' = (w_cmd - w) / tau  (exact discretisation; tau = 0 is ideal motors); while an
+  autopilot inner loop flies, its plant motors carry the lag instead (sim_vehicle.inner.motors, one lag only);
 - wind: constant NED wind plus seeded gusts (first-order filtered noise), passed to the model, which applies
   it through the airframe's linear_drag_N_s_m (0 in the paper: then wind has no effect; set SIM_DRAG);
 - ground contact at z = 0 (home altitude): no sinking (z clamped), no bouncing (vertical speed into the
@@ -154,10 +155,13 @@ class Physics:
         h = self.step_s
         inner = self.inner
         kin = self.kinematics
+        lag = self._lag
         if inner is not None and inner.active:
+            # the inner loop's plant motors already lag the rotors (motors.plant_motor_tau_s: the airframe's
+            # motor_tau_s, else SIM_MOT_TC): one motor, one lag -- none here on top
             self.set_rotor_command_speeds(inner.step(self))
             kin = self.inner_kinematics
-        lag = self._lag
+            lag = 1.0
         if lag < 1.0:
             (a0, a1, a2, a3), (b0, b1, b2, b3) = self.w, self.w_cmd
             self.w = w = [a0 + lag * (b0 - a0), a1 + lag * (b1 - a1), a2 + lag * (b2 - a2), a3 + lag * (b3 - a3)]

@@ -16,7 +16,7 @@ from quadlink.core.frames import euler_to_quat, flip_euler, flip_vec
 from quadlink.core.model import P, PHI, PSI, Q, R, THETA
 
 from sim_vehicle.inner.ardupilot import ArduPilotInner
-from sim_vehicle.inner.motors import PlantMotors, hover_throttle
+from sim_vehicle.inner.motors import PlantMotors, hover_throttle, plant_motor_tau_s
 from sim_vehicle.inner.params import AIRFRAME_VALUES, AP_ROWS, PLANT_ROWS, PX4_ROWS
 from sim_vehicle.inner.px4 import PX4Inner
 
@@ -67,7 +67,8 @@ class InnerLoop:
         """(Re)read every gain: g(key) is the parameter value (sim_vehicle.inner.params key)."""
         self.ctl.configure(g)
         w = list(self.motors.w)
-        self.motors = PlantMotors(airframe.omega_max_rad_s, g("sim_mot_fac"), g("sim_mot_tc"), self.step_s)
+        tau_s = plant_motor_tau_s(airframe.motor_tau_s, g("sim_mot_tc"))     # one motor lag (motors.py)
+        self.motors = PlantMotors(airframe.omega_max_rad_s, g("sim_mot_fac"), tau_s, self.step_s)
         self.motors.w = w
         self.thrust_max_N = airframe.thrust_max_N
         self.hover = hover_throttle(self.ctl.output_chain, g("sim_mot_fac"), airframe.hover_throttle)

@@ -11,6 +11,8 @@ Per rotor, in fractions of the rotor's maximum thrust f_max = b w_max^2 (quadlin
     ArduPilot output (AP_MotorsMulticopter::thrust_to_actuator, MOT_THST_EXPO = e, MOT_SPIN_MIN/MAX):
         actuator = spin_min + (spin_max - spin_min) * ((e - 1) + sqrt((1 - e)^2 + 4 e thrust)) / (2 e);
         the ESC command is the actuator value (fraction of the PWM range).
+One motor, one lag: the time constant is the airframe's own `motor_tau_s` (SIM_MOT_TAU) when it gives one (> 0),
+else SIM_MOT_TC (plant_motor_tau_s); sim_vehicle.physics then applies no lag of its own while the inner loop flies.
 """
 from __future__ import annotations
 
@@ -51,6 +53,13 @@ def ap_actuator_to_thrust(actuator: float, expo: float, spin_min: float, spin_ma
     r = _clip01((actuator - spin_min) / max(spin_max - spin_min, 1e-6))
     e = max(-1.0, min(1.0, expo))
     return (1.0 - e) * r + e * r * r
+
+
+def plant_motor_tau_s(airframe_motor_tau_s: float, sim_mot_tc_s: float) -> float:
+    """The rotor-speed time constant of the plant behind an inner loop: the vehicle's own motors (the airframe's
+    motor_tau_s) when the airframe states them (> 0), else the simulator's default SIM_MOT_TC -- never both in
+    series (as PX4 SIH's single SIH_T_TAU, or a Gazebo model's motor time constant)."""
+    return airframe_motor_tau_s if airframe_motor_tau_s > 0.0 else sim_mot_tc_s
 
 
 class PlantMotors:
