@@ -182,7 +182,7 @@ class SMCController:
             a_brake = ops.where(z_moving, self.budget_worst, budget)
         rx, vxr, axr, ry, vyr, ayr = self.shape_xy.step(tx, ty, budget, a_brake)
         if self.delay_xy is not None:                            # the feedback's reference lags, the feedforward not
-            (rx, vxr), (ry, vyr) = self.delay_xy[0].step(rx, vxr), self.delay_xy[1].step(ry, vyr)
+            (rx, vxr), (ry, vyr) = feedforward.delayed_xy(self, rx, vxr, ry, vyr, azr)
         trk = self.track
         if trk is not None:                                      # the paper's laws take the reference's
             (rx, ry, rz), (vxr, vyr, vzr), (axr, ayr, azr) = trk  # derivatives: a trajectory's, exact
