@@ -36,6 +36,8 @@ class Reader(threading.Thread):
         self.start()
 
     def run(self):
+        if self._halt.is_set():         # closed right after sending (close_after_send): nothing to read
+            return
         self.s.settimeout(0.2)
         while not self._halt.is_set():
             try:
