@@ -27,7 +27,8 @@ from testkit import flightmatrix as fm
 
 HEAVY = (("mass_kg = 0.65 ", "mass_kg = 0.85 "), ("motor_tau_s = 0.0 ", "motor_tau_s = 0.02 "),
          ("linear_drag_N_s_m = 0.0 ", "linear_drag_N_s_m = 0.1 "))
-TURN_COST_MAX = 1.15           # settling with the turn / without it, per moving axis
+PATH_DEV_MAX_M = 0.05          # the turn's x / z path against the straight step's
+CROSS_TRACK_MAX_M = 0.01       # |y| of the 2 m north step while it turns
 HEADING_OVERSHOOT_MAX_DEG = 5.0
 CROSSINGS_MAX = 2              # heading crossing the shaped reference by > 1 deg, first 4 s of the step
 RATE_MISS_MAX_RAD_S = 0.6      # |measured - sent yaw rate| over the same 4 s
@@ -81,13 +82,21 @@ def test_heading_does_not_swing_through_the_reference_in_a_climb_at_full_thrust(
 def test_heavy_ardupilot_rates_turn_costs_no_settling_and_the_heading_settles(tmp_path):
     af = _heavy_airframe(tmp_path / "heavy.toml")
     turn, out = _fly(tmp_path, "2,0,-2@90", af)
-    straight, _ = _fly(tmp_path, "2,0,-2", af)
-    for a in "xz":                                           # the axes that move (NED 2 m north, 2 m up)
-        tt, ts = turn.metrics[a]["settling_time_s"], straight.metrics[a]["settling_time_s"]
-        assert tt is not None and ts is not None, (a, tt, ts)
-        assert tt <= TURN_COST_MAX * ts, f"{a}: settling {tt:.2f} s with the turn, {ts:.2f} s without"
-        assert turn.metrics[a]["overshoot_pct"] <= 5.0, (a, turn.metrics[a])
+    straight, straight_out = _fly(tmp_path, "2,0,-2", af)
     cols, fl = _log(out)
+    cs, fs = _log(straight_out)
+    t = fl[:, cols.index("t")] - fl[0, cols.index("t")]
+    ts = fs[:, cs.index("t")] - fs[0, cs.index("t")]
+    for a in "xz":                                           # the axes that move (NED 2 m north, 2 m up)
+        tt, tts = turn.metrics[a]["settling_time_s"], straight.metrics[a]["settling_time_s"]
+        assert tt is not None and tts is not None, (a, tt, tts)
+        assert turn.metrics[a]["overshoot_pct"] <= 5.0, (a, turn.metrics[a])
+        # the turn costs the step nothing: its path stays on the straight step's (continuous, unlike the settling
+        # time, which jumps by ~0.9 s when an overshoot of 1.8-2.1 % crosses the 2 % band)
+        dev = float(np.max(np.abs(fl[:, cols.index(a)] - np.interp(t, ts, fs[:, cs.index(a)]))))
+        assert dev <= PATH_DEV_MAX_M, f"{a}: {dev * 1000:.0f} mm off the straight step's path"
+    cross = float(np.max(np.abs(fl[:, cols.index("y")])))   # the turn must not push the vehicle sideways
+    assert cross <= CROSS_TRACK_MAX_M, f"{cross * 1000:.0f} mm off the line during the turn"
     psi = np.unwrap(fl[:, cols.index("psi")])
     target = -math.pi / 2                                    # NED yaw 90 deg = paper -90 deg
     assert abs(fl[-1, cols.index("psi_ref")] - target) < 1e-6

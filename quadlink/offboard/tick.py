@@ -127,9 +127,10 @@ class ControlTick:
                 # autopilot's rate loop, not the paper's SMC, follows these)
                 rc, e, g = ctl.rate_command, ctl.e, ctl.gains
                 ka, ky = self.k_att, self.k_yaw
-                # + the heading's turn: a world-fixed thrust direction seen from a heading turning at r moves as
-                # phi' = r theta, theta' = -r phi (the filtered reference only follows it with its lag)
-                ar, r_now = ctl.attitude_ref, st[5]
+                # no heading-turn term: the rates are body rates of a rigid body (a real vehicle), on which p = q = 0
+                # already keeps the thrust direction world-fixed while the heading turns (adding r theta / -r phi,
+                # right only on the paper plant's phi' = p kinematics, counted the turn twice; docs 11.12)
+                ar = ctl.attitude_ref
                 # a step that started on the ground, until lift-off: the vehicle cannot tilt there and the autopilot
                 # integrates the rates sent into its attitude target (ArduPilot input_rate_bf_roll_pitch_yaw), which
                 # it flies at lift-off: our P loop on the measured (level) tilt wound that target up beyond the
@@ -146,8 +147,8 @@ class ControlTick:
                 # (estimated, yaw.HeadingTarget), not the measured heading (dy = measured - target; 0 for PX4)
                 dy = ky * target_offset(ctl, t_eff, st[PSI])
                 if gt is None:
-                    pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0] + r_now * ar[1],
-                          rc[1] + (ka - g.alpha_pitch_1_s) * e[1] - r_now * ar[0],
+                    pc = (rc[0] + (ka - g.alpha_roll_1_s) * e[0],
+                          rc[1] + (ka - g.alpha_pitch_1_s) * e[1],
                           rc[2] + (ky - g.alpha_yaw_1_s) * e[2] + dy)
                 elif level:                                  # on the ground: steer its target level (liftoff.py)
                     pc = (-ka * gt[0], -ka * gt[1], rc[2] + (ky - g.alpha_yaw_1_s) * e[2] + dy)
