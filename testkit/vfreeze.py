@@ -50,24 +50,14 @@ def install(dur_s: float, at_s: float, legs: int = 1) -> None:
             return on_sample(self)
         t = self.tel.t_s
         if win[0] <= t < win[1] and self.phase in ("step", "hold"):
-            msg = self.last_msg                          # what the autopilot holds, stamped with this frame
-            if hasattr(msg, "time_boot_ms"):
-                msg.time_boot_ms = int(round(t * 1000.0))
-            else:
-                msg.time_usec = int(round(t * 1000.0)) * 1000
-            self.conn.send(msg)
+            self.resend_last(t)                          # what the autopilot holds, stamped with this frame
             self.n_setpoints += 1
             self._vf_frozen = True
             return None
         if t >= win[1] and getattr(self, "_vf_frozen", False):
             self._vf_window = None                       # one freeze; resume as _wall_tick does after a stall
             if self.phase in ("step", "hold"):
-                st, ctl = self.tel.state, self.ctl
-                lp.restart(ctl, st, ctl.target, ctl.yaw_target)
-                if self.freeze is not None:
-                    self.freeze.recover(ctl, st)
-                self.n_stalls += 1
-                self.max_stall_s = max(self.max_stall_s, t - win[0])
+                self.resume_after_stall(self.tel.state, t - win[0])
                 self.next_tick_t = -1.0                  # tick on this frame
         return on_sample(self)
 

@@ -272,13 +272,30 @@ class EventLoop(ControlTick):
         else:
             # one setpoint per frame (lockstep), same content, stamped with this frame: a lockstep vehicle takes
             # only the answer to its current frame (docs/sim_vehicle.md "Lockstep protocol")
-            msg = self.last_msg
-            if hasattr(msg, "time_boot_ms"):
-                msg.time_boot_ms = int(round(t * 1000.0))
-            else:
-                msg.time_usec = int(round(t * 1000.0)) * 1000
-            self.conn.send(msg)
+            self.resend_last(t)
         self.n_setpoints += 1
+
+    def resend_last(self, t: float) -> None:
+        """Send the last setpoint again, content unchanged, stamped with the vehicle time t [s] (the frame's)."""
+        msg = self.last_msg
+        if hasattr(msg, "time_boot_ms"):
+            msg.time_boot_ms = int(round(t * 1000.0))
+        else:
+            msg.time_usec = int(round(t * 1000.0)) * 1000
+        self.conn.send(msg)
+
+    def resume_after_stall(self, st, stalled_s: float) -> None:
+        """After stalled_s [s] without ticks: restart the reference from the measured state st (no catch-up), let
+        the freeze guard recover, count the stall."""
+        ctl = self.ctl
+        restart(ctl, st, ctl.target, ctl.yaw_target)
+        if self.freeze is not None:                      # consistent references, envelope braking
+            self.freeze.recover(ctl, st)
+        self.n_stalls += 1
+        self.max_stall_s = max(self.max_stall_s, stalled_s)
+        if self.n_stalls <= 3:
+            self.say(f"control resumed after {stalled_s:.2f} s without ticks: restarting the reference "
+                     f"from the measured state (no catch-up)")
 
     def _start_step(self, st, t: float) -> None:
         restart(self.ctl, st, self._pending_step, st[PSI] if self.yaw_ref is None else self.yaw_ref)
@@ -330,15 +347,7 @@ class EventLoop(ControlTick):
         elif stalled and self.phase in ("step", "hold"):
             # we were stalled (stopped, starved): resume from the measured state, do not catch up
             self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
-            ctl = self.ctl
-            restart(ctl, self._pstate, ctl.target, ctl.yaw_target)
-            if self.freeze is not None:                      # consistent references, envelope braking
-                self.freeze.recover(ctl, self._pstate)
-            self.n_stalls += 1
-            self.max_stall_s = max(self.max_stall_s, t_eff - last)
-            if self.n_stalls <= 3:
-                self.say(f"control resumed after {t_eff - last:.2f} s without ticks: restarting the reference "
-                         f"from the measured state (no catch-up)")
+            self.resume_after_stall(self._pstate, t_eff - last)
         else:
             self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
         why = self.watchdog.tick(t_eff)
