@@ -33,7 +33,8 @@ STUCK_MARGIN_M = 0.5          # z reference above a vehicle still on the ground:
 LIFT_FORCE_FRACTION = 1.2     # of the weight: a thrust that lifts any vehicle that can tilt freely ...
 PINNED_S = 0.2                # ... this long in all (the bundled vehicles: <= 0.16 s) and still on the ground: held there
 AIRBORNE_M = 0.01             # above where the leg started: off the ground (RotorPy's ground contact is 1 mm)
-LIFTOFF_M = 0.05              # loop.LIFTOFF_M (liftoff_z = the leg's start + this; a test keeps them equal)
+LIFTOFF_M = 0.05              # a step that started on the ground has lifted off this far above its start [m]
+#                               (loop._start_step's liftoff_z = the leg's start + this; loop imports it from here)
 
 
 class LiftoffGuard:

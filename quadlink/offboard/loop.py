@@ -20,8 +20,8 @@ from quadlink.offboard.yaw import restart_heading
 from quadlink.offboard.tick import (  # noqa: F401  (re-exported: the tick's log row and the phases)
     EXIT_DUPLICATE_ID, LOG_COLUMNS, LOG_FULL_HOLD_S, NCOL, PHASE_CODE, PHASES, PREARM_PHASES, SOURCES_UNCHECKED,
     ControlTick, tilt_for_heading)
+from quadlink.offboard.liftoff import LIFTOFF_M   # one value: a ground step's lift-off height [m]
 
-LIFTOFF_M = 0.05           # a step that started on the ground has lifted off this far above its start
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
 STALL_PERIODS = 5          # a gap of more than this many control periods between ticks ...
