@@ -65,6 +65,10 @@ def test_senders_from_many_ports_cannot_push_a_live_gcs_out(tmp_path):
         t = threading.Thread(target=attacker, daemon=True)
         t.start()
         under = _rate_and_gap(_attitude_times(gcs, 4.0))
+        t_cap = time.monotonic() + 30.0
+        while sent[0] < 500 and time.monotonic() < t_cap:   # a busy machine sends slower: attack, and judge, longer
+            w = _rate_and_gap(_attitude_times(gcs, 2.0))
+            under = (min(under[0], w[0]), max(under[1], w[1]))   # the worst window counts
         stop.set()
         t.join(2.0)
     finally:
@@ -96,7 +100,8 @@ def test_a_foreign_system_from_many_ports_does_not_end_a_flight(tmp_path, procs)
     socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(200)]
     try:
         t_end = time.monotonic() + 3.0
-        while time.monotonic() < t_end:
+        # 3 s, longer (up to 2 s more, still inside the 6 s hold) on a busy machine until 500 have gone out
+        while time.monotonic() < t_end or (sent[0] < 500 and time.monotonic() < t_end + 2.0):
             socks[sent[0] % len(socks)].sendto(hb, ("127.0.0.1", fly.port))
             sent[0] += 1
             time.sleep(0.002)
