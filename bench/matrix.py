@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -63,7 +65,35 @@ def table(rows) -> str:
     return "\n".join(out)
 
 
-def main(argv=None) -> int:
+# an option value that begins with "-" and a digit or a point: a NED step such as "-3,2,-4" (argparse takes any other
+# token that starts with "-" and is not a plain negative number for an option, and stops with "expected one argument")
+_DASH_VALUE = re.compile(r"^-[0-9.]")
+_VALUE_OPTIONS = ("--steps", "--autopilots", "--outputs", "--conditions", "--max-settling-ratio", "--jobs", "--out",
+                  "--json")
+
+
+def join_dash_values(argv) -> list:
+    """argv with "--steps -3,2,-4" (an option of _VALUE_OPTIONS followed by a value that begins with "-" and a digit
+    or ".") written as "--steps=-3,2,-4", which argparse reads; everything else as given (a following "--option"
+    stays an option, so a missing value is still argparse's clear error)."""
+    out, it = [], iter(argv)
+    for tok in it:
+        if tok in _VALUE_OPTIONS:
+            nxt = next(it, None)
+            if nxt is not None and _DASH_VALUE.match(nxt):
+                out.append(f"{tok}={nxt}")
+                continue
+            out.append(tok)
+            if nxt is not None:
+                out.append(nxt)
+            continue
+        out.append(tok)
+    return out
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """The command line (sys.argv[1:] when argv is None); a first step that begins with "-" needs no "="
+    (join_dash_values). A step that is not N,E,D[@YAW] is argparse's clear error (exit 2), before anything flies."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--autopilots", default="px4,ardupilot")
     p.add_argument("--outputs", default="attitude,rates")
@@ -75,7 +105,19 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=int, default=1, help="lockstep cases in parallel (real-time ones run alone)")
     p.add_argument("--out", default=None, help="directory for the flights' reports (default: a temp dir)")
     p.add_argument("--json", default=None, help="also write the rows as JSON here")
-    a = p.parse_args(argv)
+    a = p.parse_args(join_dash_values(sys.argv[1:] if argv is None else argv))
+    for step in a.steps.split(";"):
+        try:
+            ned, yaw = fm.parse_step(step)
+        except ValueError as e:
+            p.error(f"--steps: {e}" if "expected" in str(e) else f"--steps: step {step!r}: expected N,E,D[@YAW] ({e})")
+        if not all(math.isfinite(v) for v in (*ned, 0.0 if yaw is None else yaw)):
+            p.error(f"--steps: step {step!r}: every number must be finite")
+    return a
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
     cases = [fm.Case(ap, o, s, c, tuple(a.vehicle_arg), tuple(a.fly_arg))
              for ap in a.autopilots.split(",") for o in a.outputs.split(",") for s in a.steps.split(";")
              for c in a.conditions.split(",")]

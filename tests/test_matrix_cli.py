@@ -1,0 +1,48 @@
+"""bench/matrix.py's command line: a first step that begins with "-" is read without the "=" trick, bad steps are a
+clear argparse error (exit 2) before anything flies."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+_PATH = Path(__file__).resolve().parents[1] / "bench" / "matrix.py"
+
+
+def _matrix():
+    spec = importlib.util.spec_from_file_location("bench_matrix_cli", _PATH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_first_step_with_a_minus_parses_without_equals():
+    m = _matrix()
+    a = m.parse_args(["--steps", "-0.52,0.11,-0.78;3,-2,-4@90", "--conditions", "nominal", "--jobs", "1"])
+    assert a.steps == "-0.52,0.11,-0.78;3,-2,-4@90"
+    assert a.conditions == "nominal" and a.jobs == 1
+    assert m.parse_args(["--steps", "-.5,0,-1"]).steps == "-.5,0,-1"
+    assert m.parse_args(["--steps=-1,0,-1"]).steps == "-1,0,-1"           # the old spelling still works
+    assert m.parse_args(["--steps", "2,0,-2@-90"]).steps == "2,0,-2@-90"
+
+
+def test_joined_only_for_value_options_and_dash_digit_values():
+    m = _matrix()
+    assert m.join_dash_values(["--steps", "-1,0,-1"]) == ["--steps=-1,0,-1"]
+    # a following option stays an option (argparse then says the value is missing), and the extra-argument options
+    # keep their own values untouched
+    assert m.join_dash_values(["--steps", "--jobs", "2"]) == ["--steps", "--jobs", "2"]
+    assert m.join_dash_values(["--vehicle-arg", "--airframe"]) == ["--vehicle-arg", "--airframe"]
+    assert m.join_dash_values(["--steps"]) == ["--steps"]
+
+
+@pytest.mark.parametrize("argv", [["--steps"], ["--steps", "--jobs", "1"], ["--steps", "-1,0"], ["--steps", "1,2,x"],
+                                  ["--steps", "-1,0,-1@yaw"], ["--steps", "nan,0,-1"], ["--steps", "1,0,-1;inf,0,-1"]])
+def test_bad_steps_are_a_clear_error(argv, capsys):
+    m = _matrix()
+    with pytest.raises(SystemExit) as e:
+        m.parse_args(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--steps" in err and "Traceback" not in err
