@@ -7,13 +7,16 @@
 - Mission, fence and rally storage: sim_vehicle/missions.py (the mission protocol).
 - TIMESYNC (ML-DOC timesync.md): a request (tc1 = 0) is answered with tc1 = our simulated time [ns], ts1 echoed.
 - REQUEST_DATA_STREAM (ArduPilot only, AP-REQ): sets the interval of every message of the stream group on
-  the link it came from; rate 0 or start_stop 0 stops the group.
+  the link it came from, as ArduPilot computes it (sim_vehicle.streams.ardupilot_stream_interval_us: an int16 rate,
+  1000 / rate whole ms, at most 333 Hz, a rate over 1000 Hz stops the group, 64536..65535 are once a minute);
+  rate 0 or start_stop 0 stops the group, any other start_stop is ignored.
 """
 from __future__ import annotations
 
 from quadlink.link import mavlink as ml
 
 from sim_vehicle.params import ParamError
+from sim_vehicle.streams import ardupilot_stream_interval_us
 from sim_vehicle.telemetry import AP_STREAMS
 
 
@@ -97,14 +100,15 @@ class Services:
             return
         if not v.addressed_to_me(m, "stream"):
             return
+        interval_us = ardupilot_stream_interval_us(m.start_stop, m.req_message_rate)
+        if interval_us is None:
+            v.count_ignored(f"REQUEST_DATA_STREAM start_stop {m.start_stop} (neither 0 nor 1)")
+            return
         groups = list(AP_STREAMS) if m.req_stream_id == ml.MAV_DATA_STREAM_ALL else [m.req_stream_id]
         streams = v.streams_for(link)
         for g in groups:
             for name in AP_STREAMS.get(g, ()):
-                if m.start_stop == 0 or m.req_message_rate == 0:
-                    streams.set_interval(name, -1, v.t_us)
-                else:
-                    streams.set_interval(name, max(1000, int(1e6 / m.req_message_rate)), v.t_us)
+                streams.set_interval(name, interval_us, v.t_us)
 
 
 def _name(pid) -> str:

@@ -9,7 +9,7 @@ link until a ground station asks for more (REQUEST_DATA_STREAM per group, or SET
 are AP_STREAMS below.
 Rates are per link and in vehicle (simulated) time; MAV_CMD_SET_MESSAGE_INTERVAL changes one message (interval
 semantics, MAVLink common.xml: -1 off, 0 back to this table's default, > 0 interval in us), REQUEST_DATA_STREAM
-one ArduPilot group (sim_vehicle/services.py).
+one ArduPilot group (sim_vehicle/services.py) with ArduPilot's own arithmetic (ardupilot_stream_interval_us).
 """
 from __future__ import annotations
 
@@ -26,6 +26,40 @@ PX4_ONBOARD_HZ, PX4_NORMAL_HZ = _px4.ONBOARD_HZ, _px4.NORMAL_HZ
 AP_STREAMS = _ap.STREAM_GROUPS               # ArduPilot REQUEST_DATA_STREAM groups (which SRn_* streams what)
 AP_SR_DEFAULT_HZ = _ap.SR_DEFAULT_HZ
 ARDUPILOT_HZ = _ap.DEFAULT_HZ
+
+# ArduPilot's REQUEST_DATA_STREAM (libraries/GCS_MAVLink: GCS_Param.cpp handle_request_data_stream, GCS_Common.cpp
+# get_interval_for_stream and set_ap_message_interval / cap_message_interval):
+#   start_stop 0: rate 0 (stop); 1: rate = req_message_rate stored in the int16 SRn_* parameter; anything else: ignored;
+#   rate 0: the group is off; interval = 1000 / rate ms in C integer arithmetic (truncated toward zero), so a rate
+#   above 1000 Hz is 0 ms (off), and one that wrapped to -1..-1000 (65535..64536 asked) is negative, a huge uint32_t,
+#   capped at 60000 ms (once a minute; -1001..-32768 truncate to 0: off); an interval shorter
+#   than 80 % of the main loop's period is raised to it (loop period / 800, in ms, truncated: 3 ms at ArduCopter's
+#   SCHED_LOOP_RATE 400 Hz, so at most 333 messages a second of each).
+AP_SCHED_LOOP_RATE_HZ = 400          # ArduCopter SCHED_LOOP_RATE default
+AP_MAX_STREAM_INTERVAL_MS = 60_000
+
+
+def ardupilot_stream_interval_us(start_stop: int, req_message_rate: int,
+                                 loop_rate_hz: int = AP_SCHED_LOOP_RATE_HZ) -> int | None:
+    """The interval [us, vehicle time] ArduPilot gives each message of a group after a REQUEST_DATA_STREAM:
+    -1 = off, None = the request is ignored (start_stop neither 0 nor 1)."""
+    if start_stop == 0:
+        rate = 0
+    elif start_stop == 1:
+        rate = (int(req_message_rate) & 0xFFFF) - (0x10000 if int(req_message_rate) & 0x8000 else 0)   # int16_t
+    else:
+        return None
+    if rate == 0:
+        return -1
+    ms = int(1000 / rate)                       # C division truncates toward zero
+    if ms < 0 or ms > AP_MAX_STREAM_INTERVAL_MS:  # a negative int in a uint32_t: "> 60000"
+        ms = AP_MAX_STREAM_INTERVAL_MS
+    if ms == 0:
+        return -1                               # set_ap_message_interval(id, 0): removed from its bucket
+    loop_us = 1_000_000 // loop_rate_hz
+    if ms * 800 < loop_us:
+        ms = int(loop_us / 800.0)
+    return ms * 1000
 
 
 def default_rates(personality, link_index: int) -> dict:
