@@ -216,11 +216,16 @@ class Flight(SetupMixin, LegsMixin, EventLoop):
         if cfg.signing_key is not None:
             # a packet whose signature does not verify is refused either way (quadlink.link.connection)
             self.conn.setup_signing(cfg.signing_key, cfg.signing_link_id, True,
-                                    allow_unsigned=None if cfg.require_signing else (lambda _mid: True),
+                                    # once the vehicle proved the key (a signed HEARTBEAT picked it), unsigned
+                                    # input is refused as with --require-signing: nothing unsigned is it
+                                    allow_unsigned=None if cfg.require_signing else (
+                                        lambda _mid: not self.tel.vehicle_signs),
                                     state=SigningState(cfg.signing_key, cfg.signing_timestamp_file),
                                     unsigned_peers=not cfg.require_signing)
             self.say(f"signing: on (link id {cfg.signing_link_id}); unsigned input "
                      f"{'refused' if cfg.require_signing else 'accepted'}, badly signed input refused")
+            # a vehicle that proves the key is preferred to whoever speaks first unsigned (detect.VehiclePicker)
+            self.tel.picker = detect.VehiclePicker(prefer_signed=True)
 
     def guarded(self, fn, *args):
         """Run a phase (or several); an abort is logged once, handled (_emergency) and returned as (code, reason)
@@ -255,7 +260,7 @@ class Flight(SetupMixin, LegsMixin, EventLoop):
         stats.update(ticks=self.n_ticks, setpoints=self.n_setpoints, samples=self.tel.n_samples,
                      paired_telemetry=self.tel.paired, telemetry_rejected=self.tel.rejected,
                      telemetry_rejected_reasons=dict(self.tel.rejected_reasons), handler_errors=self.handler_errors,
-                     stale_frames_skipped=self.n_stale_frames)
+                     stale_frames_skipped=self.n_stale_frames, vehicle_signs=self.tel.vehicle_signs)
         if self.guard is not None:
             stats.update(self.guard.as_dict())
         stats.update(compensate.stats(self))

@@ -27,6 +27,7 @@ from quadlink.core.frames import paper_state_from_ned
 from quadlink.core.model import N_STATE
 from quadlink.link import mavlink
 from quadlink.offboard import timegate
+from quadlink.offboard.detect import VehiclePicker
 from quadlink.offboard.timegate import DUPLICATE, FOLLOWS, NEW_CLOCK, VehicleTimeGate
 
 _log = logging.getLogger("quadlink.offboard.telemetry")
@@ -67,6 +68,8 @@ class Telemetry:
         self.clock = clock
         self.on_text = on_text
         self.target_system: int | None = None        # the autopilot we fly (sysid), chosen by heartbeat
+        self.picker = VehiclePicker(prefer_signed=False)   # which HEARTBEAT picks it (flight.py: signed first)
+        self.vehicle_signs = False                   # picked by a signed HEARTBEAT (flight.py then refuses unsigned)
         self.target_component = 1
         self.heartbeat: Heartbeat | None = None
         self.n_heartbeats = 0
@@ -112,10 +115,15 @@ class Telemetry:
         hdr = m._header
         mid = hdr.msgId
         if self.target_system is None:
-            if mid == MSG_HEARTBEAT and hdr.srcComponent == 1 and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID:
-                self.target_system = hdr.srcSystem
-            else:
+            sysid = self.picker.offer(m, now)            # detect.VehiclePicker: signed vehicles first
+            if sysid is None:
                 return
+            self.target_system = sysid
+            self.vehicle_signs = self.picker.signed
+            if not self.vehicle_signs and self.picker.prefer_signed:
+                _log.warning("[fly] vehicle: system %d picked from an unsigned HEARTBEAT (no signed one within %g s):"
+                             " it does not sign; quadlink signs, its packets are not checked (--require-signing "
+                             "refuses an unsigned vehicle)", sysid, self.picker.grace_s)
         if hdr.srcSystem != self.target_system or hdr.srcComponent != self.target_component:
             return
         self.last_rx_wall = now
