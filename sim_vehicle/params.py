@@ -230,11 +230,21 @@ class ParamTable:
             raise ParamError(f"{name}: value must be finite")
         si = raw / self._scale(p)
         if p.kind == INT:
-            si = float(int(round(si)))
+            if self.pers.param_bytewise:
+                si = float(int(round(si)))      # PX4: the INT32's own bits, already whole
+            else:
+                # ArduPilot (AP_Param::set_float): the float it got, plus 0.01 away from zero, cast to the integer
+                # type, which truncates: 8.6 -> 8, -0.6 -> 0 (round() gave 9 and -1)
+                f = float(value) / self._scale(p)
+                si = float(math.trunc(f + math.copysign(0.01, f)))
         else:                       # a REAL32 on the wire: a bound itself (e.g. 0.6 -> 0.6000000238) is in range
             tol = 1e-6 * max(1.0, abs(p.lo), abs(p.hi))
             si = p.lo if p.lo - tol <= si < p.lo else p.hi if p.hi < si <= p.hi + tol else si
         if not p.lo <= si <= p.hi:
+            # stricter than both autopilots, on purpose (docs/sim_vehicle.md, "Parameters"): PX4's PARAM_SET checks
+            # only the type and ArduPilot's only NaN/inf -- the ranges are ground-station metadata -- but this
+            # vehicle's models are written and checked inside them, and ArduPilot guards many values elsewhere
+            # (pre-arm checks, constrain at use) that the simulation does not model
             raise ParamError(f"{name}: {raw:g} out of range [{p.lo * self._scale(p):g}, {p.hi * self._scale(p):g}]")
         self._apply(p, si)
         return p

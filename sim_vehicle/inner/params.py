@@ -81,7 +81,8 @@ for _a, _rp in (("rll", True), ("pit", True), ("yaw", False)):
 
 PLANT_ROWS = [   # the ESC + motor behind either autopilot (both personalities show them)
     ("sim_mot_fac", "SIM_MOT_FAC", 0, 0.5, 0.0, 1.0, "", "plant motor curve: thrust/f_max = (1-k) c + k c^2"),
-    ("sim_mot_tc", "SIM_MOT_TC", 0, 0.02, 0.0, 0.5, "s", "plant rotor-speed time constant (inner loops only)"),
+    ("sim_mot_tc", "SIM_MOT_TC", 0, 0.02, 0.0, 0.5, "s",
+     "plant motor lag while an inner loop flies, unless SIM_MOT_TAU > 0 (then that one): one lag, never both"),
 ]
 
 # An integrator's per-airframe values (PX4 airframe file / ArduPilot .parm), on top of the shipped defaults.
