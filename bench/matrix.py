@@ -13,7 +13,8 @@ table (and optionally JSON). Nothing is asserted here; tests/test_fly_matrix.py 
 Vehicles that are not quadlink's default airframe (--vehicle-arg=--airframe FILE, --vehicle-arg=--physics
 --vehicle-arg=rotorpy [--rotorpy-vehicle NAME]): the settling yardstick is the offline flight of that vehicle's
 airframe (the "ts/OS4" column gives the ratio to the default airframe's offline; docs/flying-real-vehicles.md 11.11).
-Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair),
+Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair;
+slow:HZ[+MS] at HZ Hz and MS ms each way, e.g. slow:30 for the issue's lowest telemetry rate),
 stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts),
 vfreeze:S@F (lockstep: the same freeze in vehicle time, testkit/vfreeze.py -- reproducible, independent of the load).
 Steps: NED N,E,D[@YAW_DEG]. Pass criteria (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis,
@@ -113,6 +114,11 @@ def parse_args(argv=None) -> argparse.Namespace:
             p.error(f"--steps: {e}" if "expected" in str(e) else f"--steps: step {step!r}: expected N,E,D[@YAW] ({e})")
         if not all(math.isfinite(v) for v in (*ned, 0.0 if yaw is None else yaw)):
             p.error(f"--steps: step {step!r}: every number must be finite")
+    for cond in a.conditions.split(","):
+        try:
+            fm.slow_link(cond)
+        except ValueError as e:
+            p.error(f"--conditions: {e}")
     return a
 
 

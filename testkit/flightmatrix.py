@@ -6,6 +6,7 @@ closed loop of the same step. Used by bench/matrix.py (the whole matrix, a table
 Conditions
     nominal     lockstep vehicle (the vehicle's frame is the clock: fast, and judged in vehicle time)
     slow        real time, telemetry asked at 50 Hz, 20 ms added each way by testkit.impair
+    slow:HZ[+MS] the same at HZ Hz telemetry and MS ms each way (slow = slow:50+20; issue 14: "30-100 Hz")
     stall:S@F   real time; quadlink is frozen (SIGSTOP) for S seconds starting F x the offline settling time
                 after the step starts, then SIGCONT
 Judgement (`judge`, testkit/flightjudge.py; the case and its outcome: testkit/flightcase.py)
@@ -57,6 +58,24 @@ def _free_port() -> int:
     return free_udp_port()
 
 
+def slow_link(condition: str):
+    """(telemetry Hz, one-way delay ms) of a slow-link condition: "slow" = (50, 20), "slow:HZ" = (HZ, 20),
+    "slow:HZ+MS" = (HZ, MS); None for any other condition. ValueError for a malformed one (HZ in 1..1000, MS in
+    0..1000 finite)."""
+    if condition == "slow":
+        return 50.0, 20.0
+    if not condition.startswith("slow:"):
+        return None
+    hz_s, _, ms_s = condition[5:].partition("+")
+    try:
+        hz, ms = float(hz_s), float(ms_s) if ms_s else 20.0
+    except ValueError:
+        raise ValueError(f"condition {condition!r}: expected slow:HZ[+MS]") from None
+    if not (1.0 <= hz <= 1000.0 and 0.0 <= ms <= 1000.0):
+        raise ValueError(f"condition {condition!r}: telemetry must be 1..1000 Hz and the delay 0..1000 ms")
+    return hz, ms
+
+
 def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     """Fly one case; returns its Outcome (not yet judged)."""
     out_dir = Path(out_dir)
@@ -99,11 +118,12 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
         vargv.append("--lockstep")
     relay = None
     veh_port = port
-    if cond == "slow":
-        fargv += ["--telemetry-hz", "50"]
+    slow = slow_link(cond)
+    if slow is not None:
+        fargv += ["--telemetry-hz", f"{slow[0]:g}"]
         veh_port = _free_port()
         relay = _start([py, "-m", "testkit.impair", "--listen", f"127.0.0.1:{veh_port}", "--forward",
-                        f"127.0.0.1:{port}", "--delay", "20"])
+                        f"127.0.0.1:{port}", "--delay", f"{slow[1]:g}"])
     vargv += ["--out", f"udpout:127.0.0.1:{veh_port}"]
     stall = None
     if cond.startswith("stall:"):

@@ -46,3 +46,20 @@ def test_bad_steps_are_a_clear_error(argv, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "--steps" in err and "Traceback" not in err
+
+
+def test_slow_link_conditions():
+    from testkit import flightmatrix as fm
+    assert fm.slow_link("slow") == (50.0, 20.0)
+    assert fm.slow_link("slow:30") == (30.0, 20.0)
+    assert fm.slow_link("slow:100+5") == (100.0, 5.0)
+    assert fm.slow_link("nominal") is None and fm.slow_link("stall:0.3@0.5") is None
+    for bad in ("slow:", "slow:x", "slow:0", "slow:30+-1", "slow:nan", "slow:30+inf"):
+        with pytest.raises(ValueError, match="slow"):
+            fm.slow_link(bad)
+
+
+def test_bad_slow_condition_is_a_clear_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        _matrix().parse_args(["--conditions", "nominal,slow:fast"])
+    assert e.value.code == 2 and "--conditions" in capsys.readouterr().err
