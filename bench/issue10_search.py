@@ -3,6 +3,7 @@
     python bench/issue10_search.py score GAINS [GAINS ...] [--seeds 42,99] [--runs 500] [--random 40 --steps-seed 7]
     python bench/issue10_search.py search [--start robust] [--population 16] [--generations 10] [--sigma 0.08]
                                           [--seeds 42,99] [--runs 500] [--out out/issue10] [--executor local:2]
+    python bench/issue10_search.py tail GAINS [--seeds 42,99] [--runs 1000] [--worst 10]
 
 Each candidate flies, in one batch per seed on the batch engine (quadlink.studies.tuning.evaluate, per-vehicle gains):
 runs 0..N-1 of the issue's Monte Carlo (`--vary mass=0.3,inertia=0.3,motor_tau=0.02,omega_max=0.1 --wind 3,1
@@ -20,6 +21,10 @@ score = the largest ratio (the worst-case form: every criterion must be met, the
 the mean in log coordinates, keep the best quarter) over SPACE below, writes every candidate's criteria to
 OUT/candidates.jsonl and the best to OUT/best.toml. Screen with --runs 300-500, confirm with --runs 1000 on other
 seeds (`score`, or bench/gains_scan.py and `quadlink montecarlo`).
+`tail` lists the --worst runs of the overshoot-max tail over the seeds (the vehicle's parameters and wind) and flies each
+again with the x/y shaper recorded: "ref" is how far the *raw* x/y reference itself went past the target [% of the
+step], i.e. whether the reference planned the overshoot (its braking curve counted on more deceleration than the budget
+later gave, PlanarShaper.step's docstring) or the feedback made it (ref 0).
 """
 from __future__ import annotations
 
@@ -274,10 +279,57 @@ def cmd_refine(a) -> int:
     return 0
 
 
+def reference_overshoot(gains, sc: Scenario, run: int) -> tuple:
+    """(ref overshoot x, y [% of the step]) of run `run` of the scenario: the raw PlanarShaper state recorded."""
+    from quadlink.control import reference as ref
+    from quadlink.sim.batch import simulate_batch
+    from quadlink.studies.montecarlo import sample
+    peak = [-math.inf, -math.inf]
+    step = ref.PlanarShaper.step
+    tx, ty = sc.target[0], sc.target[1]
+
+    def recorded(self, *args, **kw):
+        out = step(self, *args, **kw)
+        for k, (r, t) in enumerate(((self.rx, tx), (self.ry, ty))):
+            if t != 0.0:
+                peak[k] = max(peak[k], float(np.max((np.asarray(r) - t) * math.copysign(1.0, t))) / abs(t) * 100.0)
+        return out
+    plant, wind, _ = sample(sc, run, run + 1)
+    ref.PlanarShaper.step = recorded
+    try:
+        simulate_batch(plant, gains, sc.target, sc.duration_s, model=sc.airframe, wind=wind, hold_s=sc.hold_s)
+    finally:
+        ref.PlanarShaper.step = step
+    return tuple(max(v, 0.0) if math.isfinite(v) else 0.0 for v in peak)
+
+
+def cmd_tail(a) -> int:
+    from quadlink.studies.montecarlo import run_chunk
+    g = load_gains(a.gains[0])
+    rows = []
+    for s in a.seeds:
+        sc = Scenario(airframe=load_airframe(), gains=g, vary=VARY, wind_mean_m_s=3.0, wind_gust_m_s=1.0,
+                      target=(10.0, 10.0, 10.0), duration_s=10.0, seed=s)
+        r = run_chunk((sc, 0, a.runs))
+        os_ = np.stack([r[f"{ax}_overshoot_pct"] for ax in "xyz"], axis=1)
+        for i in np.argsort(-np.nanmax(os_, axis=1))[:a.worst]:
+            rows.append((float(np.nanmax(os_[i])), s, int(i), os_[i], {k: float(r[k][i]) for k in (
+                "mass_kg", "thrust_to_weight", "motor_tau_s", "wind_x_m_s", "wind_y_m_s")}, sc))
+    rows.sort(key=lambda t: -t[0])
+    print(f"{a.gains[0]}: the {a.worst} largest overshoots over seeds {a.seeds} ({a.runs} runs each)")
+    print("overshoot x / y / z [%] | seed#run | mass [kg]  T/W  motor lag [ms]  wind x, y [m/s] | raw ref x / y [%]")
+    for mx, s, i, o, p, sc in rows[:a.worst]:
+        rx, ry = reference_overshoot(g, sc, i)
+        print(f"{o[0]:5.2f} / {o[1]:5.2f} / {o[2]:5.2f} | {s}#{i} | {p['mass_kg']:.3f}  {p['thrust_to_weight']:.2f}  "
+              f"{p['motor_tau_s'] * 1e3:4.1f}  ({p['wind_x_m_s']:+.1f}, {p['wind_y_m_s']:+.1f}) | {rx:.2f} / {ry:.2f}",
+              flush=True)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    for name in ("score", "search", "refine"):
+    for name in ("score", "search", "refine", "tail"):
         p = sub.add_parser(name)
         p.add_argument("--seeds", default="42,99", type=lambda t: [int(s) for s in t.split(",")])
         p.add_argument("--runs", type=int, default=500)
@@ -287,8 +339,10 @@ def main(argv=None) -> int:
         p.add_argument("--limits", default="{}", type=json.loads,
                        help='tighter limits for a search with margin, e.g. \'{"mc_overshoot_max": 3.5, "steps_overshoot": '
                             '1.2}\' (keys of LIMITS; the printed figures stay in the issue\'s units)')
-        if name == "score":
-            p.add_argument("gains", nargs="+")
+        if name in ("score", "tail"):
+            p.add_argument("gains", nargs="+" if name == "score" else 1)
+            if name == "tail":
+                p.add_argument("--worst", type=int, default=10, help="how many runs (default 10)")
         elif name == "refine":
             p.add_argument("--start", default="robust")
             p.add_argument("--history", nargs="*", default=[], help="candidates.jsonl files of earlier runs")
@@ -309,7 +363,7 @@ def main(argv=None) -> int:
     if bad:
         ap.error(f"--limits: unknown keys {sorted(bad)} (choose from {sorted(LIMITS)})")
     LIMITS.update({k: float(v) for k, v in a.limits.items()})
-    return {"score": cmd_score, "search": cmd_search, "refine": cmd_refine}[a.cmd](a)
+    return {"score": cmd_score, "search": cmd_search, "refine": cmd_refine, "tail": cmd_tail}[a.cmd](a)
 
 
 if __name__ == "__main__":
