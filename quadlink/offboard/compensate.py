@@ -53,6 +53,8 @@ def init(f) -> None:
     f.k_yaw = f.gains.alpha_yaw_1_s
     f.yaw_limits = None            # (rate [rad/s], accel [rad/s^2]) of the shaped heading (yaw.py)
     f.rate_inv = None              # rates output to a known P rate loop (RotorPy): ratecmd.RateLoopInversion
+    f.thrust_lag = (0.0, "airframe")   # the vehicle's motor lag [s] and its source (inner.thrust_lag_s)
+    f.z_switch_from = None         # k_switch_z before z_switch_for_lag lowered it (None: not lowered)
     f.liftoff_z = None             # a step started on the ground: height of lift-off (loop._start_step) ...
     f.liftoff = LiftoffGuard()     # ... below it, a vehicle left behind by its z reference restarts it (liftoff.py)
     f.ground_tilt = (0.0, 0.0)     # ... and until then the (roll, pitch) target the rates sent integrate to
@@ -109,7 +111,8 @@ def configure(f, t_max_N: float) -> None:
     model = v.profile.inner_response_model or "other"
     values = {}
     if cfg.inner_model != "off":
-        values = _read_many(f, inner.param_names(model) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL") + yaw.param_names(model))
+        values = _read_many(f, inner.param_names(model) + ("SMC_ALPHA_ROLL", "SMC_KLIN_ROLL") + yaw.param_names(model)
+                            + vehiclefit.THRUST_LAG_PARAMS)
     resp = inner.response_from_params(model, values, f.airframe)
     # ArduPilot's GUIDED applies its angle boost to a thrust target too (set_throttle_out(thrust, true, ...));
     # the bundled twin's paper inner loop does not (it has no ATC_ANGLE_BOOST)
@@ -143,17 +146,37 @@ def configure(f, t_max_N: float) -> None:
     ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output,
                                 model=cfg.inner_model != "off" and f.rate_inv is None, z_lag="step")
     f.k_att, f.k_yaw = ad.k_att_1_s, ad.k_yaw_1_s
-    if cfg.inner_model != "off" and resp.kind in ("px4", "ardupilot"):
+    if cfg.inner_model != "off" and (resp.kind in ("px4", "ardupilot") or
+                                     (resp.kind == "rotorpy" and f.rate_inv is None)):
         # the autopilot's own mixer arbitrates attitude against thrust (ArduPilot ATC_THR_MIX_*, PX4's
         # desaturation): quadlink's attitude-priority ceiling reads its s2/s4 -- here the inner loop's lag behind
         # the filtered command, not a torque shortage -- and capped U1 at 0.76-0.96 of the top in the climbs
         # (docs/flying-real-vehicles.md 11.6). RotorPy's controllers have no such arbitration (its rotor speeds are
-        # clipped): the ceiling stays (off, its rates (2,0,-2)@90 step went 1.29 -> 1.69 x)
+        # clipped), and when quadlink's attitude SMC flies it (rates output through ratecmd.py) s2/s4 are that loop's
+        # own: the ceiling stays there (off, its rates (2,0,-2)@90 step went 1.29 -> 1.69 x). Behind RotorPy's own
+        # attitude PD (attitude output) s2/s4 are again the PD's lag, and on the ground its attitude is no tracking
+        # at all: RotorPy's crazyfliebrushless (PD kp 3264) sat 2.3-4.6 s on the ground at the ceiling's floor (half
+        # the airframe's top, its weight on a vehicle of thrust-to-weight 3.6; attitude (3,-2,-4) 3.1 / 3.1 / 4.2 x
+        # offline); without the ceiling 1.27 / 1.25 / 1.47 x
         f.ctl.gains = f.ctl.gains.replace(  # after adapt_outer_loop (it replaces the gains)
             ceiling_attitude_gain_s_rad=0.0)
     f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
+    # the z loop's boundary-layer slope within what the motors' lag allows (vehiclefit.z_switch_for_lag)
+    f.thrust_lag = vehiclefit.thrust_lag_s(values, f.airframe)
+    ksw = vehiclefit.z_switch_for_lag(f.ctl.gains, f.thrust_lag[0]) if hasattr(f.ctl.gains, "k_switch_z_m_s2") else None
+    if ksw is not None:
+        f.z_switch_from = f.ctl.gains.k_switch_z_m_s2
+        f.ctl.gains = f.ctl.gains.replace(k_switch_z_m_s2=ksw)
+        f.say(f"z loop: k_switch_z {f.z_switch_from:.2f} -> {ksw:.2f} m/s^2 for a {f.thrust_lag[0] * 1e3:.0f} ms motor "
+              f"lag ({f.thrust_lag[1]})")
     if hasattr(f.ctl, "filt_psi"):           # the heading turns as the autopilot and the rotors can (yaw.py)
-        rate, acc, _ = yaw.limits(f.airframe, values)
+        # the vehicle's thrust-to-weight: the thrust curve's top (vehiclefit.py, or the line through the reported
+        # hover point) over the weight, in the controller's force units; the yaw authority scales with it (yaw.py)
+        # when the vehicle is not the airframe (yaw.vehicle_thrust_to_weight; a curve fitted with the airframe's
+        # thrust-to-weight, vehiclefit's "airframe" source, is the airframe's by construction)
+        tw = yaw.vehicle_thrust_to_weight(f.airframe, f.tmap.force(1.0)) \
+            if f.tmap is not None and f.thrust_source != "airframe" else None
+        rate, acc, _ = yaw.limits(f.airframe, values, thrust_to_weight=tw)
         lead = resp.tau_yaw_s if cfg.output == "attitude" else 0.0     # the autopilot's own heading lag
         f.ctl.filt_psi = yaw.YawShaper(rate, acc, f.ctl.dt, lead_s=min(lead, 1.0))
         if cfg.output == "rates" and f.rate_inv is None and cfg.inner_model != "off" and \
@@ -252,7 +275,9 @@ def stats(f) -> dict:
          "vehicle_time_ratio": f.vclock.ratio, "watchdog_worst_ratio": f.watchdog.worst_ratio,
          "inner_response": f.response.as_dict(), "reference_lag_s": f.reference_lag_s, "xy_gain_scale": f.xy_gain_scale,
          "autopilot_angle_boost": f.autopilot_boosts, "ground_restarts": f.liftoff.restarts,
-         "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]}}
+         "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]},
+         "thrust_lag_s": f.thrust_lag[0], "thrust_lag_source": f.thrust_lag[1],
+         "z_switch_m_s2": None if f.z_switch_from is None else [f.z_switch_from, f.ctl.gains.k_switch_z_m_s2]}
     if f.wall_clocked:
         d.update(f.sched.as_dict(f.cfg.rate_hz))
     if f.rate_inv is not None:

@@ -22,17 +22,22 @@ A real vehicle is another one. What the position loop needs of it, and where it 
   thrust circle above the vertical force, and a smaller circle shrinks it in every phase, while a top promised too
   high is only clipped at setpoint 1 during the climb (docs/flying-real-vehicles.md 11.11).
 
+* **The motors' lag** (`thrust_lag_s`, `z_switch_for_lag`). No autopilot reports it; a simulated vehicle does
+  (sim_vehicle's SIM_MOT_TAU / SIM_MOT_TC, PX4 SIH's SIH_T_TAU), else the airframe's. The z loop's boundary-layer
+  slope is kept within what that lag allows (its hold limit-cycled on RotorPy's crazyflie, 72 ms motors).
+
 Everything here is a pure function of the reported parameters and the airframe; compensate.configure
 calls it.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
-from quadlink.offboard import thrustmap
+from quadlink.offboard import inner, thrustmap
 
-__all__ = ["ThrustModel", "thrust_curve", "fit_motor_factor"]
+__all__ = ["ThrustModel", "thrust_curve", "fit_motor_factor", "thrust_lag_s", "z_switch_for_lag"]
 
 
 @dataclass(frozen=True)
@@ -82,3 +87,37 @@ def thrust_curve(kind: str, values: dict, hover_u: float, weight_N: float, airfr
         c = chain.command(u)
         return top * ((1.0 - k) * c + k * c * c)
     return ThrustModel(force, k, force(1.0), "autopilot motor model")
+
+
+THRUST_LAG_PARAMS = ("SIM_MOT_TAU", "SIH_T_TAU", "SIM_MOT_TC")   # a simulated vehicle's motor time constant [s]
+Z_SLOPE_LAG_MAX = 2.0         # the z sliding variable's slope inside the boundary layer x the thrust lag at most this
+
+
+def thrust_lag_s(values: dict, airframe) -> tuple[float, str]:
+    """(the vehicle's motor time constant [s], where it came from). No autopilot reports its motors' lag; a simulated
+    vehicle does: sim_vehicle's SIM_MOT_TAU (the airframe's motors: RotorPy's tau_m for --physics rotorpy, 72 ms on
+    the crazyflie) or, when that is 0, SIM_MOT_TC (its plant motors behind an autopilot inner loop), PX4 SIH's
+    SIH_T_TAU. Else the airframe's motor_tau_s (0: ideal motors)."""
+    for name in THRUST_LAG_PARAMS:
+        v = values.get(name)
+        try:
+            v = float(v) if v is not None else math.nan
+        except (TypeError, ValueError):
+            v = math.nan
+        if math.isfinite(v) and 0.0 < v <= inner.TAU_MAX_S:
+            return v, name
+    return max(float(airframe.motor_tau_s), 0.0), "airframe"
+
+
+def z_switch_for_lag(gains, tau_thrust_s: float) -> float | None:
+    """A smaller k_switch_z [m/s^2] when the z loop's boundary-layer slope has too little phase for the thrust lag, else
+    None. Inside the boundary layer the z sliding variable obeys s' = -K s with K = k_switch_z / boundary_layer +
+    k_linear_z (smc.accel_command); through a first-order thrust lag tau that loop is a second-order one with damping
+    1 / (2 sqrt(K tau)): robust_inner's K = 92 /s on RotorPy's crazyflie (72 ms motors) is 0.19 -- its z hold
+    limit-cycled (thrust setpoint 0.18..0.67, z 3.3 x offline on a -96 deg turn). K tau <= Z_SLOPE_LAG_MAX keeps the
+    damping >= 0.35; the OS4's 20 ms plant motors give K <= 100, above robust_inner's 92: unchanged there."""
+    if gains.function == "sign" or not (isinstance(tau_thrust_s, (int, float)) and 0.0 < tau_thrust_s <= inner.TAU_MAX_S):
+        return None
+    k_max = Z_SLOPE_LAG_MAX / tau_thrust_s - gains.k_linear_z_1_s
+    want = max(k_max, 0.0) * gains.boundary_layer
+    return want if want < gains.k_switch_z_m_s2 else None

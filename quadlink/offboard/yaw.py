@@ -21,8 +21,9 @@ acceleration are exact feed-forward; a command that itself moves (a path's headi
 
     rate_max   the autopilot's own yaw-rate limit (PX4 MC_YAWRATE_MAX, ArduPilot ATC_RATE_Y_MAX when > 0),
                capped at RATE_MAX_RAD_S
-    accel_max  YAW_TORQUE_SHARE of the airframe's yaw authority (4 d w_max^2 / Izz: the yaw torque of all
-               four rotors' full differential range), capped by ArduPilot's ATC_ACCEL_Y_MAX when reported:
+    accel_max  YAW_TORQUE_SHARE of the vehicle's yaw authority (4 d w_max^2 / Izz: the yaw torque of all
+               four rotors' full differential range; the airframe's, scaled by the vehicle's thrust-to-weight over
+               the airframe's: authority_rad_s2), capped by ArduPilot's ATC_ACCEL_Y_MAX when reported:
                the turn's torque then fits in the thrust headroom the climb leaves, so it costs no lift
 
 The vehicle's heading follows the shaped reference, so the heading in which the position loop tilts (the
@@ -54,8 +55,8 @@ nominal OS4's offline, before -> after: (10,-10,-10)@90 2.11 -> 1.85, @60 1.80 -
 1.82, (-10,10,-10)@120 2.00 -> 1.83, (10,-10,-10) without a turn 1.74 -> 1.53; x/y within +0.12 / -0.19; heading
 overshoot up to 3.4 deg (ArduPilot's own yaw loop on the OS4's weak yaw authority: ATC_RAT_YAW_P 0.18 gives a rate
 loop of ~2 /s under ATC_ANG_YAW_P 4.5), 0-2 deg before. What this does not cure: a turn faster than the vehicle's
-yaw can follow (a larger Izz than quadlink's airframe: the limits above come from quadlink's airframe, not the
-vehicle) winds up the autopilot's own angle loop on its own, with either output.
+yaw can follow (a larger Izz than quadlink's airframe: the limits above know the vehicle's thrust-to-weight, not its
+inertia) winds up the autopilot's own angle loop on its own, with either output.
 """
 from __future__ import annotations
 
@@ -65,6 +66,8 @@ from quadlink.core.ops import wrap_angle
 
 YAW_TORQUE_SHARE = 0.08         # of the rotors' full differential yaw range a turn may use
 RATE_MAX_RAD_S = math.radians(120.0)
+THRUST_TO_WEIGHT_RATIO = (0.25, 10.0)   # the vehicle's thrust-to-weight over the airframe's, as authority_rad_s2 uses it
+AIRFRAME_TW_TOLERANCE = 0.05             # ... within this of the airframe's it is the airframe (vehicle_thrust_to_weight)
 ACCEL_MIN_RAD_S2 = math.radians(30.0)
 K_LINEAR_1_S = 10.0             # the approach's time constant near the target: 1 / K_LINEAR_1_S
 PARAM_NAMES = {"px4": ("MC_YAWRATE_MAX",),
@@ -84,14 +87,46 @@ def param_names(model: str) -> tuple:
     return PARAM_NAMES.get(model, ())
 
 
-def limits(airframe, values: dict | None = None) -> tuple[float, float, dict]:
-    """(rate_max [rad/s], accel_max [rad/s^2], sources) from the airframe and the parameters the autopilot
-    reported (`values`: name -> value or None)."""
+def authority_rad_s2(airframe, thrust_to_weight: float | None = None) -> float:
+    """The yaw authority [rad/s^2] of the vehicle flown: the yaw acceleration of all four rotors' full differential
+    range, 4 d w_max^2 / Izz = (d / b) T_max / Izz. Of the vehicle, quadlink knows its thrust-to-weight T_max / W
+    (the thrust curve's top over the weight, from the hover point it reports: vehiclefit.py, or the line through it),
+    not its inertia nor its rotors' torque ratio d / b: those two are taken from the airframe, i.e. the vehicle is
+    assumed to have the airframe's d / b and mass-to-inertia ratio m / Izz, and the authority scales with the
+    thrust-to-weight. On the airframe itself (its own T_max / W) nothing changes. Measured: the RotorPy hummingbird
+    (T / W 10.2, flown on the OS4's 2.0) was turned at 8 % of the OS4's 23.6 rad/s^2 -- 1 % of its own 174 --, a
+    135-degree turn taking 2.2 s, the whole step, and its rates output overshot y by 7.9 % there
+    (docs/flying-real-vehicles.md). The ratio is bounded to THRUST_TO_WEIGHT_RATIO (a reported hover point of 0.01
+    must not promise 50 x the turn)."""
+    base = 4.0 * airframe.drag_coeff_N_m_s2 * airframe.omega_max_rad_s ** 2 / airframe.izz_kg_m2
+    if thrust_to_weight is None or not math.isfinite(thrust_to_weight) or thrust_to_weight <= 0.0:
+        return base
+    own = airframe.thrust_max_N / airframe.weight_N
+    lo, hi = THRUST_TO_WEIGHT_RATIO
+    return base * min(hi, max(lo, thrust_to_weight / own))
+
+
+def vehicle_thrust_to_weight(airframe, thrust_max_N: float) -> float | None:
+    """The vehicle's thrust-to-weight from the top of the thrust curve quadlink flies it with (thrust_max_N, in the
+    controller's force units), or None when it is the airframe's within AIRFRAME_TW_TOLERANCE (a hover point
+    reported to a few digits, its estimate in flight: the airframe's own vehicle keeps its turn as it was)."""
+    own = airframe.thrust_max_N / airframe.weight_N
+    tw = thrust_max_N / airframe.weight_N
+    if not math.isfinite(tw) or tw <= 0.0 or abs(tw / own - 1.0) <= AIRFRAME_TW_TOLERANCE:
+        return None
+    return tw
+
+
+def limits(airframe, values: dict | None = None, thrust_to_weight: float | None = None) -> tuple[float, float, dict]:
+    """(rate_max [rad/s], accel_max [rad/s^2], sources) from the airframe, the parameters the autopilot
+    reported (`values`: name -> value or None) and the vehicle's thrust-to-weight (authority_rad_s2; None: the
+    airframe's)."""
     values = values or {}
     src = {}
-    authority = 4.0 * airframe.drag_coeff_N_m_s2 * airframe.omega_max_rad_s ** 2 / airframe.izz_kg_m2
+    authority = authority_rad_s2(airframe, thrust_to_weight)
     accel = max(ACCEL_MIN_RAD_S2, YAW_TORQUE_SHARE * authority)
-    src["accel"] = f"{YAW_TORQUE_SHARE:g} x yaw authority {authority:.1f} rad/s^2"
+    src["accel"] = f"{YAW_TORQUE_SHARE:g} x yaw authority {authority:.1f} rad/s^2" + (
+        "" if thrust_to_weight is None else f" (vehicle thrust-to-weight {thrust_to_weight:.2f})")
     rate = RATE_MAX_RAD_S
     src["rate"] = "default"
     for name in ("MC_YAWRATE_MAX", "ATC_RATE_Y_MAX"):          # deg/s; ArduPilot 0 = no limit
