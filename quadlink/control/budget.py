@@ -57,6 +57,16 @@ def setup(ctl, g, rate_hz: float) -> None:
     ctl.shape_z.a_brake_climb = ctl.brake_climb
     if ctl.observe:
         ctl.shape_z.hold_brake_up()
+    lm, lv = g.z_plan_lead_max_m, g.z_plan_lead_max_m_s     # the vertical plan governor (None: off)
+    off = isinstance(lm, float) and lm == 0.0 and isinstance(lv, float) and lv == 0.0
+    ctl.z_plan_lead = None if off else (lm, lv)
+
+
+def govern_z(ctl, state) -> None:
+    """Before the vertical shaper's tick: bound its plan's lead over the vehicle (reference.StepShaper.govern) by
+    z_plan_lead_max_m / z_plan_lead_max_m_s; nothing when both are 0 (the plan as before, bit for bit)."""
+    if ctl.z_plan_lead is not None:
+        ctl.shape_z.govern(state[6], state[7], *ctl.z_plan_lead)
 
 
 # a climb brakes at most at this share of g: the controller floors the vertical specific force at 0.1 g (eq 41's

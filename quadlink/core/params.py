@@ -187,6 +187,12 @@ class Gains:
     # of a m/s behind its full-thrust climb keeps its x/y budget, a weak one metres behind still gets the priority;
     # 0 = off (s8 itself, as before)
     z_lag_priority_deadband_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    # the vertical plan governor [m], [m/s] (reference.StepShaper.govern, docs/control.md 11.7): while the vertical
+    # plan moves, its raw state leads the vehicle by at most this height and this speed (a vehicle that cannot give the
+    # planned climb carries its plan along, instead of lagging metres behind it and catching up after the plan has
+    # stopped); 0 = that bound off (both 0: the plan as before)
+    z_plan_lead_max_m: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    z_plan_lead_max_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # x/y braking plan while the vertical reference brakes [share]: with an observer the x/y braking curve counts on
     # the tilt room of z's braking until z stops, then on this share of the extra room at hover (0 = the worst case
     # over the whole vertical move, as before)
