@@ -161,9 +161,14 @@ def configure(f, t_max_N: float) -> None:
         f.ctl.gains = f.ctl.gains.replace(  # after adapt_outer_loop (it replaces the gains)
             ceiling_attitude_gain_s_rad=0.0)
     f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
-    # the z loop's boundary-layer slope within what the motors' lag allows (vehiclefit.z_switch_for_lag)
+    # the z loop's boundary-layer slope within what the motors' lag allows (vehiclefit.z_switch_for_lag), behind the
+    # vehicle's own attitude loop; not when quadlink's attitude SMC flies the rotors through a known rate loop
+    # (ratecmd.py): measured on RotorPy's crazyflie (72 ms motors), its rates output did not ring (z 1.16-1.40 x
+    # offline, 6-9 flips/s) and the bound made it slower (-9.7,-9.7,-2.6@18 z 1.33 -> 1.69 x) and overshoot y
+    # 5.4 % on (6.3,-4.3,-9.3)@-82; the attitude output rang (z 3.32 x on (5.6,-8.9,-2.3)@-96) and is 8 of 8 with it
     f.thrust_lag = vehiclefit.thrust_lag_s(values, f.airframe)
-    ksw = vehiclefit.z_switch_for_lag(f.ctl.gains, f.thrust_lag[0]) if hasattr(f.ctl.gains, "k_switch_z_m_s2") else None
+    ksw = vehiclefit.z_switch_for_lag(f.ctl.gains, f.thrust_lag[0]) \
+        if hasattr(f.ctl.gains, "k_switch_z_m_s2") and f.rate_inv is None else None
     if ksw is not None:
         f.z_switch_from = f.ctl.gains.k_switch_z_m_s2
         f.ctl.gains = f.ctl.gains.replace(k_switch_z_m_s2=ksw)
