@@ -54,6 +54,8 @@ def setup(ctl, g, rate_hz: float) -> None:
         or not ctl.observe else fr
     c = g.brake_climb_collective_fraction
     ctl.brake_climb_collective = None if isinstance(c, float) and c == 0.0 else c
+    fl = g.brake_climb_floor_m_s2                # ... and at least this (the weak vehicles; None: the down limit)
+    ctl.brake_climb_floor = None if isinstance(fl, float) and fl == 0.0 else fl
     ctl.shape_z.a_brake_climb = ctl.brake_climb
     if ctl.observe:
         ctl.shape_z.hold_brake_up()
@@ -79,7 +81,9 @@ def brake_climb_share(ctl, f_max):
     clip(min(r (f_max - g), g - c f_max), accel_z_down, accel_max_z_brake_climb), f_max = kappa_hat f_max the
     estimated specific thrust, c = brake_climb_collective_fraction (0: no second term): a weak vehicle (small margin)
     and a strong light one (the braking's collective g - a small against its f_max: little torque room) keep the down
-    limit, a vehicle like the nominal brakes harder;
+    limit, a vehicle like the nominal brakes harder; with brake_climb_floor_m_s2 = F > 0 instead
+    min(clip(r (f_max - g), F, accel_max_z_brake_climb), max(g - c f_max, accel_z_down)): a small margin brakes at F (a
+    weak vehicle's time-optimal stop is rotors off; its x/y then waits -- docs/control.md 11.7);
     held while the vertical reference brakes a climb (its braking curve was planned on it: a later, larger kappa_hat
     must not change the deceleration mid-brake, nor a smaller one -- the same rule as the held descent braking)."""
     fr = ctl.brake_climb_frac
@@ -90,9 +94,17 @@ def brake_climb_share(ctl, f_max):
     gz = ctl.c.gravity_m_s2
     share = fr * (f_max - gz)
     c = ctl.brake_climb_collective
+    fl = ctl.brake_climb_floor
     if c is not None:                             # ... and keep this share of the estimated full thrust (torque room)
-        share = ops.minimum(share, gz - c * f_max)
-    want = ops.minimum(ops.maximum(share, ctl.accel_z_down), cap)
+        share_c = ops.minimum(share, gz - c * f_max)
+    else:
+        share_c = share
+    want = ops.minimum(ops.maximum(share_c, ctl.accel_z_down), cap)
+    if fl is not None:                            # brake_climb_floor_m_s2: a small margin brakes at the floor, the
+        floored = ops.minimum(ops.maximum(share, fl), cap)          # collective bound still holds (>= the down limit)
+        if c is not None:
+            floored = ops.minimum(floored, ops.maximum(gz - c * f_max, ctl.accel_z_down))
+        want = floored if isinstance(fl, float) else ops.where(fl > 0.0, floored, want)
     if not isinstance(fr, float):                 # a batch: a vehicle with share 0 keeps the fixed value
         want = ops.where(fr > 0.0, want, cap)
     braking = (shz.v > 0.0) & (shz.a < 0.0)

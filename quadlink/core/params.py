@@ -187,6 +187,10 @@ class Gains:
     # of a m/s behind its full-thrust climb keeps its x/y budget, a weak one metres behind still gets the priority;
     # 0 = off (s8 itself, as before)
     z_lag_priority_deadband_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    # the climb's braking floor [m/s^2] (with brake_climb_margin_fraction; budget.brake_climb_share, docs/control.md
+    # 11.7): the margin share is raised to at least this (then capped by accel_max_z_brake_climb_m_s2 and the collective
+    # bound), so a vehicle with a small margin brakes its climb harder instead of at accel_max_z_down_m_s2; 0 = off
+    brake_climb_floor_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # the vertical plan governor [m], [m/s] (reference.StepShaper.govern, docs/control.md 11.7): while the vertical
     # plan moves, its raw state leads the vehicle by at most this height and this speed (a vehicle that cannot give the
     # planned climb carries its plan along, instead of lagging metres behind it and catching up after the plan has
