@@ -73,8 +73,11 @@ def test_rotorpy_hummingbird_rates_turn_within_the_rotorpy_criterion(tmp_path):
     heading turned at the OS4's 1.9 rad/s^2): y overshoot 7.9 %, y 2.78 x."""
     pytest.importorskip("rotorpy", reason="RotorPy not installed: pip install 'quadlink[rotorpy]' (in the test extra)")
     from testkit import flightmatrix as fm
-    case = fm.Case("px4", "rates", "3,-2,-4@-135", vehicle_args=("--physics", "rotorpy"), fly_args=("--no-plots",))
-    o = fm.judge(fm.run_case(case, tmp_path / "flight"), max_settling_ratio=2.0)
+    # RotorPy stepped once per control period (--rotorpy-hz 250): the same figures as at its 1 kHz to 0.01 x (y 7.90 /
+    # 7.88 % before), a quarter of the CPU; a generous wall timeout for a loaded machine
+    case = fm.Case("px4", "rates", "3,-2,-4@-135", vehicle_args=("--physics", "rotorpy", "--rotorpy-hz", "250"),
+                   fly_args=("--no-plots",))
+    o = fm.judge(fm.run_case(case, tmp_path / "flight", timeout_s=600.0), max_settling_ratio=2.0)
     assert o.ok, f"{case.name}: {o.failures}\n{o.log_tail}"
     link = o.metrics["link"]
     assert link["control_clock"] == "frames" and link["inner_response"]["kind"] == "rotorpy"
