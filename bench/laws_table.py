@@ -71,7 +71,7 @@ def montecarlo(label: str, extra: list, seed: int, runs: int, out: Path) -> str:
     osp = " / ".join(f"{d[a]['overshoot_pct']['p95']:.2f}" for a in "xyz")
     osm = " / ".join(f"{d[a]['overshoot_pct']['max']:.2f}" for a in "xyz")
     fl = d.get("chattering", {}).get("sign_flips_per_s")
-    fls = " / ".join(f"{fl[k]['mean']:.1f}" for k in FLIPS) if fl else "--"
+    fls = " / ".join(f"{fl[k]['mean']:.1f}" for k in FLIPS) if fl and "pid" not in extra else "--"
     return (f"| {label} (seed {seed}) | {100 * d['convergence_rate']:.1f} % | {d.get('diverged', 0)} | {osp} | {osm} | "
             f"{' / '.join(p95)} | {fls} |")
 
