@@ -127,6 +127,32 @@ def held_rate_stop_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: flo
     return x1 + x2 + brk.distance(v2)
 
 
+def held_rate_side_max(v_m_s: float, a0_m_s2: float, w_rad_s: float, hold_s: float, lag_s: float, brake_m_s2,
+                       margin_m: float, g_m_s2: float = 9.81) -> float:
+    """The largest tilt rate in [0, w] [rad/s] that, held for hold_s, carries the vehicle at most margin_m along its
+    direction (held_rate_stop_m: the ramp through the hold, the turn-back over lag_s, braking), from the speed v and
+    acceleration a0 it has that way now (across the path: offboard/freeze.py _side_rate_bound); 0 if even no rate
+    does. The ramp's jerk is the secant's, g (tan(tilt0 + w T) - tan(tilt0)) / T, so the hold ends at exactly the tilt
+    it reaches (the linearization at the measured tilt under-counted a held 0.74 rad/s by 24 %); the angle is capped
+    short of 90 deg."""
+    T = hold_s
+    tan0 = a0_m_s2 / g_m_s2
+    tilt0 = math.atan(tan0)
+
+    def way(wr):
+        j = g_m_s2 * (math.tan(min(tilt0 + wr * T, 1.45)) - tan0) / T
+        return held_rate_stop_m(v_m_s, a0_m_s2, j, T, lag_s, brake_m_s2)
+    if way(w_rad_s) <= margin_m:
+        return w_rad_s
+    if way(0.0) > margin_m:
+        return 0.0
+    lo, hi = 0.0, w_rad_s                       # way() grows with the rate: bisect for the largest one
+    for _ in range(24):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if way(mid) <= margin_m else (lo, mid)
+    return lo
+
+
 def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float) -> float:
     """Largest speed toward the target that may be held (a = 0) for hold_s: v (T + L) + D(v) <= d + margin
     (D(v) = v^2/(2b) for a constant b; brake_m_s2 may be a braking.Braking)."""

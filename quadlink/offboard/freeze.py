@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import math
 
-from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_stop_m,  # noqa: F401 (re-exported)
-                                       speed_limit, z_rest_after_s)
+from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_side_max,  # noqa: F401 (re-exported)
+                                       held_rate_stop_m, speed_limit, z_rest_after_s)
 from quadlink.offboard.preroll import preroll
 
 RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() puts the plan's braking in front)
@@ -71,16 +71,20 @@ class FreezeGovernor:
         self.n_limited = 0                              # ticks where the hold limit was below the nominal one
         self.n_recover_ticks = 0
         self.n_rate_limited = 0                         # rates output: ticks whose toward-target rate was cut
+        self.n_side_limited = 0                         # rates output: ticks whose rate across the path was cut
         self.n_cmd_limited = 0                          # ticks whose sent acceleration toward the target was cut
         self._z_rest_s = math.inf                       # apply(): when z is at rest at the latest after a freeze now
         self._z_after = (1.0, 0.0)                      # apply(): (sign, speed toward the z target after the hold)
         self._az_sent = 0.0                             # clamp_command(): vertical acceleration of the last setpoint
+        self._leg_target, self._leg_xy = None, (0.0, 0.0)   # the leg's x/y target and start (_side_rate_bound)
 
     # ------------------------------------------------------------------ per tick
     def apply(self, ctl) -> None:
         """Set this tick's shaper limits (call right before ctl.update_position)."""
         sz, sxy = ctl.shape_z, ctl.shape_xy
         tx, ty, tz = ctl.target
+        if (tx, ty) != self._leg_target:                # a new leg: it starts where its reference does
+            self._leg_target, self._leg_xy = (tx, ty), (sxy.rx, sxy.ry)
         up0, dn0 = self.z0
         limited = False
         # --- z: toward-target acceleration (climb: a_max, descent: a_neg); the braking one stays
@@ -274,6 +278,49 @@ class FreezeGovernor:
         return math.asin(max(-1.0, min(1.0, -ayb / fn))), math.atan2(axb, fz), m * fn
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
+        """(p, q) held safe for a freeze in the horizontal plane: the toward-target part (_toward_rate_bound), then
+        the part across the path (_side_rate_bound)."""
+        p, q = self._toward_rate_bound(p, q, st, target_xy, b_m_s2)
+        return self._side_rate_bound(p, q, st, target_xy, b_m_s2)
+
+    def _side_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
+        """(p, q) with the part that turns the thrust *across* the path cut so that its sideways way
+        (braking.held_rate_side_max) stays within the margin: the path criterion is a distance from the path.
+        Before, only tilt_safe (45 deg) bounded it: a 0.6 s freeze in a small climb's 169 deg turn (PX4 rates, NED
+        (0.02, -0.07, -0.50) @ -169) held ~0.55 rad/s of roll into a 19 deg bank, 1.10 m beside the path. A rate
+        against a sideways drift counts the way it carries the vehicle back across."""
+        g = 9.81
+        ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
+        dist = math.hypot(ex, ey)
+        c, s = math.cos(st[4]), math.sin(st[4])
+        if dist < 0.05:
+            # at the target the path's direction is the leg's (a rate along it brakes back along the path or passes
+            # the end, as the toward-target bounds leave it); on a leg shorter than the margin the path is all but
+            # vertical, and any horizontal way leaves it: the rate's own direction
+            lx, ly = target_xy[0] - self._leg_xy[0], target_xy[1] - self._leg_xy[1]
+            leg = math.hypot(lx, ly)
+            if leg >= self.margin_m:
+                ex, ey, dist = lx, ly, leg
+            else:
+                rn = math.hypot(q, p)
+                if rn == 0.0:
+                    return p, q
+                ex, ey, dist = s * q - c * p, -c * q - s * p, rn            # so that n is the rate's own direction
+        nx, ny = (s * ex - c * ey) / dist, (c * ex + s * ey) / dist           # across the path, heading frame
+        w = q * nx - p * ny
+        if w < 0.0:
+            nx, ny, w = -nx, -ny, -w
+        if w == 0.0:
+            return p, q
+        tt, tp = math.tan(st[2]), math.tan(st[0])
+        v_n = (c * st[9] + s * st[11]) * nx + (-s * st[9] + c * st[11]) * ny
+        w_max = held_rate_side_max(v_n, g * (tt * nx - tp * ny), w, self.T, self.lag_xy_s, b_m_s2, self.margin_m)
+        if w_max >= w:
+            return p, q
+        self.n_side_limited += 1
+        return p + (w - w_max) * ny, q - (w - w_max) * nx
+
+    def _toward_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
         """(p, q) with the part that turns the thrust *toward the target* limited: held for the freeze, a roll or
         pitch rate ramps the horizontal acceleration by g sec^2(tilt) x rate per second. w (the toward-target tilt
         rate) is cut to the largest one whose stop (held_rate_stop_m: the ramp through the hold, the tilt turned
@@ -354,4 +401,5 @@ class FreezeGovernor:
     def as_dict(self) -> dict:
         return {"freeze_hold_s": self.hold_s, "freeze_margin_m": self.margin_m,
                 "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
-                "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_command_limited_ticks": self.n_cmd_limited}
+                "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_side_limited_ticks": self.n_side_limited,
+                "freeze_command_limited_ticks": self.n_cmd_limited}
