@@ -3,7 +3,8 @@
     output    controller stage  message                          thrust scaling
     attitude  "attitude"        SET_ATTITUDE_TARGET (82), mask 7    thrust = clip(U1 / T_max), T_max = m g / hover
     rates     "rates"           SET_ATTITUDE_TARGET (82), mask 128  same
-    actuator  "wrench"          SET_ACTUATOR_CONTROL_TARGET (139)  quadlink.core.actuator.normalize (airframe)
+    actuator  "wrench"          SET_ACTUATOR_CONTROL_TARGET (139)  torques: core.actuator.normalize; throttle
+                                                               = U1 / T_max, T_max = the airframe's or m g / --hover-throttle
 
 Per output: `refusal(vehicle)` (which autopilots / versions act on it; a one-line reason or None), `stage` (which
 Command the controller returns: quadlink.control.protocol ThrustAttitude / ThrustRates / BodyWrench), `encode`
@@ -143,9 +144,10 @@ def _fill_actuator(m, t_ms, cmd: BodyWrench, inv_thrust_max, airframe):
     if not _finite(*u):
         raise ValueError(f"non-finite actuator setpoint {u!r}")
     m.time_usec = t_ms * 1000
-    c = actuator.normalize(u, airframe)
-    m.controls[0], m.controls[1], m.controls[2], m.controls[3] = c
-    return c[3]
+    roll, pitch, yaw, _ = actuator.normalize(u, airframe)
+    thr = _clip01(cmd.thrust_N * inv_thrust_max)       # 1 / T_max: the airframe's, or m g / --hover-throttle
+    m.controls[0], m.controls[1], m.controls[2], m.controls[3] = roll, pitch, yaw, thr
+    return thr
 
 
 # ------------------------------------------------------------------------------ decoders (vehicle side)

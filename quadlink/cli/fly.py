@@ -75,7 +75,8 @@ def add_arguments(p) -> None:
     p.add_argument("--ceiling", type=float, default=30.0, metavar="M",
                    help="refuse targets more than M m above the start (default 30)")
     p.add_argument("--hover-throttle", type=float, default=None,
-                   help="override the hover throttle read from MPC_THR_HOVER / MOT_THST_HOVER")
+                   help="override the hover throttle read from MPC_THR_HOVER / MOT_THST_HOVER; with --output actuator "
+                        "the throttle channel is scaled by it too (without it: the airframe's own curve)")
     p.add_argument("--param", action="append", default=[], type=_param_assignment, metavar="NAME=VALUE",
                    help="PARAM_SET before arming, verified by its echo (e.g. GUID_OPTIONS=8); repeatable")
     p.add_argument("--nogps", action="store_true", help="ArduPilot: fly in GUIDED_NOGPS instead of GUIDED")

@@ -214,7 +214,14 @@ class SetupMixin:
         """T_max [N] such that thrust = U1 / T_max; see offboard.py and docs/flying-real-vehicles.md."""
         cfg, v = self.cfg, self.vehicle
         if not outputs.get(cfg.output).hover_scaled:
-            return self.airframe.thrust_max_N
+            if cfg.hover_throttle is None:
+                return self.airframe.thrust_max_N           # the airframe's own curve: 4 b w_max^2
+            # the actuator output's throttle channel is the same normalized collective (PX4 <= 1.13 actuator
+            # controls); a hover throttle the user gives scales it as it scales the attitude/rates thrust
+            t_max = self.airframe.weight_N / cfg.hover_throttle
+            self.say(f"thrust scaling: --hover-throttle = {cfg.hover_throttle:.4f} -> throttle = U1 / {t_max:.3f} N "
+                     f"(the airframe's own curve: U1 / {self.airframe.thrust_max_N:.3f} N)")
+            return t_max
         why = v.profile.thrust_refusal(self.read_param)
         if why:
             raise FlightAbort(why, code=EXIT_REFUSED, land=False)
