@@ -12,7 +12,7 @@ table (and optionally JSON). Nothing is asserted here; tests/test_fly_matrix.py 
 
 Vehicles that are not quadlink's default airframe (--vehicle-arg=--airframe FILE, --vehicle-arg=--physics
 --vehicle-arg=rotorpy [--rotorpy-vehicle NAME]): the settling yardstick is the offline flight of that vehicle's
-airframe (the "ts/OS4" column gives the ratio to the default airframe's offline; docs/flying-real-vehicles.md 11.11).
+airframe (the "ts/OS4" column gives the ratio to the default airframe's offline; docs/history/flying-real-vehicles-sessions.md 11.11).
 Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair;
 slow:HZ[+MS] at HZ Hz and MS ms each way, e.g. slow:30 for the issue's lowest telemetry rate),
 stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts),

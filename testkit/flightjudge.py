@@ -45,7 +45,7 @@ def vehicle_airframe(case: Case):
     (sim_vehicle.physics_rotorpy.airframe_from_rotorpy, --rotorpy-param applied; RotorPy's aerodynamics and its own
     attitude/rate controllers are not in quadlink's offline model). The judge's settling yardstick is then the
     offline flight of *this* airframe: the issue's "offline quadlink simulate of the same step" on the same vehicle
-    (docs/flying-real-vehicles.md 11.11)."""
+    (docs/history/flying-real-vehicles-sessions.md 11.11)."""
     args = list(case.vehicle_args)
     if _arg(args, "--physics") == "rotorpy":
         from sim_vehicle.physics_rotorpy import DEFAULT_VEHICLE, airframe_from_rotorpy, quad_params

@@ -5,7 +5,7 @@ linear_dist ATC_ACCEL_R_MAX ATC_INPUT_TC^2, and the vehicle flies the target. Be
 ATC_INPUT_TC + 1 / (4 ATC_ANG_RLL_P) + sqrt(0.3 rad / ATC_ACCEL_R_MAX) = 0.33 s for a step's tilt changes where the
 bundled ArduPilot responds in 0.15-0.16 s (as PX4's 0.15 s): quadlink delayed its x/y reference by 0.41 s instead
 of 0.23 s, cut the x/y gains to 0.71 instead of 0.86 and its freeze guard counted on a 0.43 s reaction: ArduPilot
-attitude (3, -2, -4) settled x/y 1.65 x offline (docs/flying-real-vehicles.md 11.6)."""
+attitude (3, -2, -4) settled x/y 1.65 x offline (docs/history/flying-real-vehicles-sessions.md 11.6)."""
 from __future__ import annotations
 
 import math

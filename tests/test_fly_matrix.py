@@ -37,7 +37,7 @@ def test_step_with_the_autopilots_inner_loop(tmp_path, autopilot, output, step):
 def test_long_diagonal_rates_step(tmp_path):
     """A step no issue lists, on the rates output: NED (-7, 3, -2). The freeze guard capped the x/y reference at the
     speed that may be coasted for a freeze also while it already braked: x/y 1.62 x offline (b2026ba); the cap now
-    counts the reference's own braking (offboard/freeze.py; docs/flying-real-vehicles.md 11.9)."""
+    counts the reference's own braking (offboard/freeze.py; docs/history/flying-real-vehicles-sessions.md 11.9)."""
     _fly(tmp_path, fm.Case("px4", "rates", "-7,3,-2", fly_args=NO_PLOTS))
 
 

@@ -1,5 +1,5 @@
 """The freeze guard's horizontal stop (quadlink/offboard/braking.py, FreezeGovernor.xy_braking; issue 14,
-docs/flying-real-vehicles.md 11.7).
+docs/history/flying-real-vehicles-sessions.md 11.7).
 
 * `Braking(a1, t1, a2)`: a stop at a1 for the first t1 s, a2 afterwards. Its distance is checked against the stop
   integrated step by step, and the guard's limits (the largest speed that may be coasted for the hold and the

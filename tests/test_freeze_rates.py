@@ -3,7 +3,7 @@ held through a freeze ramps the tilt, and the tilt it reached still accelerates 
 turns it back after the resume. The bound keeps the whole stop (ramp, turn-back over the reaction lag, braking)
 within the margin past the target. Before, only the acceleration held *on average* over the hold was judged, as
 if it stopped at the resume: at lift-off (3.6 m to go, 7 deg tilt) it allowed 1.07 rad/s, whose stop is 5.5 m
-against the 4.1 m of room (docs/flying-real-vehicles.md 11.4)."""
+against the 4.1 m of room (docs/history/flying-real-vehicles-sessions.md 11.4)."""
 from __future__ import annotations
 
 import math

@@ -1,5 +1,5 @@
 """The flight matrix's yardstick for a vehicle that is not quadlink's default airframe (testkit/flightjudge.py,
-docs/flying-real-vehicles.md 11.11): the offline flight of *that* vehicle's airframe, the default airframe's ratio
+docs/history/flying-real-vehicles-sessions.md 11.11): the offline flight of *that* vehicle's airframe, the default airframe's ratio
 beside it."""
 from __future__ import annotations
 

@@ -65,7 +65,7 @@ def _at(trace, t_s: float) -> float:
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 @pytest.mark.parametrize("motor_tau_s, sim_mot_tc_s, expected_tau_s", [
-    (0.02, 0.02, 0.02),     # the heavy OS4 of docs/flying-real-vehicles.md 11.11: 20 ms, not 40
+    (0.02, 0.02, 0.02),     # the heavy OS4 of docs/history/flying-real-vehicles-sessions.md 11.11: 20 ms, not 40
     (0.0, 0.02, 0.02),      # the default OS4 (ideal airframe motors): SIM_MOT_TC governs, as before
     (0.05, 0.02, 0.05),     # the airframe's own motors win over SIM_MOT_TC
     (0.0, 0.035, 0.035),    # ... and SIM_MOT_TC is the lag when the airframe gives none

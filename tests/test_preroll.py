@@ -1,7 +1,7 @@
 """The freeze guard's recovery (quadlink/offboard/preroll.py) fills the delay lines of the lagged references
 (offboard/inner.py LaggedReference, read through its stages() accessor) so that the reference the feedback sees
 after a stall starts at the vehicle, with its velocity, on the new plan -- not at the restart point held for the
-inner-loop lag (docs/flying-real-vehicles.md 11.2)."""
+inner-loop lag (docs/history/flying-real-vehicles-sessions.md 11.2)."""
 from __future__ import annotations
 
 import math

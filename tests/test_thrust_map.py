@@ -4,7 +4,7 @@ reported hover point. Before, a straight line through the hover point: on the bu
 SPIN 0.15..0.95, motors of SIM_MOT_FAC 0.5) it said 0 N at setpoint 0 and 15.0 N at 1 where the vehicle gives
 1.1 N and 11.9 N, so the climbs got 0.85 of the thrust asked for and a braked climb got 1.1 N instead of none; and
 quadlink's attitude-priority ceiling, fed by the autopilot's lag, capped U1 in the climbs (ArduPilot attitude
-(-6, 4, -3): z 2.21 x offline; docs/flying-real-vehicles.md 11.6)."""
+(-6, 4, -3): z 2.21 x offline; docs/history/flying-real-vehicles-sessions.md 11.6)."""
 from __future__ import annotations
 
 import pytest
@@ -72,7 +72,7 @@ def test_fit_clipped_still_holds_the_weight_at_hover():
 def test_ardupilot_climb_is_not_capped(tmp_path):
     """Lockstep (vehicle time): ArduPilot attitude (-6, 4, -3); its z settled 2.21 x offline with the line map and
     the attitude-priority ceiling on (z sagged 0.23 m while U1 was capped and then cut to 0); 1.38 x now. Judged on
-    z (x/y: docs/flying-real-vehicles.md 11.6)."""
+    z (x/y: docs/history/flying-real-vehicles-sessions.md 11.6)."""
     case = fm.Case("ardupilot", "attitude", "-6,4,-3", fly_args=("--no-plots",))
     o = fm.judge(fm.run_case(case, tmp_path / "flight"))
     assert o.rc == 0, o.log_tail

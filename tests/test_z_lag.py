@@ -3,7 +3,7 @@ attitude/rates outputs): the z reference is delayed by a share of the x/y inner-
 step's horizontal move (none for a vertical step, half the lag from 1 m on), chosen at each new target and kept
 through a restart toward the same target (a stall: freeze.recover fills the delay lines). Before, z was always
 delayed by the whole x/y lag: a vertical step on the ArduPilot personality sat on the ground for 0.41 s and its z
-settled 1.42 x offline (now 1.22 x; docs/flying-real-vehicles.md 11.4)."""
+settled 1.42 x offline (now 1.22 x; docs/history/flying-real-vehicles-sessions.md 11.4)."""
 from __future__ import annotations
 
 import pytest

@@ -7,7 +7,7 @@ room for the *whole* of a stop after a freeze. But the vertical reference brakes
 at rest the vertical force is the weight again and the tilt room is the hover one (twice as much with fly's
 default gains: 2.08 against 4.81 m/s^2). On a long climb or descent with a horizontal move (NED (2, 5, -8)) z
 moves for nearly the whole step, so the guard capped the x/y speed as if the whole stop had the worst room, and
-x/y settled 1.64-1.75 x offline where the steps with a short z settle 1.4-1.5 x (docs/flying-real-vehicles.md 11.7).
+x/y settled 1.64-1.75 x offline where the steps with a short z settle 1.4-1.5 x (docs/history/flying-real-vehicles-sessions.md 11.7).
 
 `Braking(a1, t1, a2)` is that two-stage stop: deceleration a1 for the first t1 seconds of braking, a2 >= a1
 afterwards (reference.two_stage_braking's profile). A constant b is Braking(b, 0, b). `z_rest_after_s` is t1's
@@ -167,7 +167,7 @@ def held_rate_back_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: flo
     value to 0), then a backward speed left is braked at brake (a constant or a braking.Braking: its first stage).
     0 when the vehicle never turns round. The counterpart of held_rate_stop_m on the far side: a braking rate held
     from a hard braking onset tilts the vehicle far back (ArduPilot's rates 10 m step: 50 deg, 1.46 m behind the
-    path after a 0.6 s freeze; docs/flying-real-vehicles.md 11.7)."""
+    path after a 0.6 s freeze; docs/history/flying-real-vehicles-sessions.md 11.7)."""
     b = as_braking(brake_m_s2).a1
     T, L, v, a0, j = hold_s, lag_s, v_m_s, a0_m_s2, jerk_m_s3
 

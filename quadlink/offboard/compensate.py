@@ -151,7 +151,7 @@ def configure(f, t_max_N: float) -> None:
         # the autopilot's own mixer arbitrates attitude against thrust (ArduPilot ATC_THR_MIX_*, PX4's
         # desaturation): quadlink's attitude-priority ceiling reads its s2/s4 -- here the inner loop's lag behind
         # the filtered command, not a torque shortage -- and capped U1 at 0.76-0.96 of the top in the climbs
-        # (docs/flying-real-vehicles.md 11.6). RotorPy's controllers have no such arbitration (its rotor speeds are
+        # (docs/history/flying-real-vehicles-sessions.md 11.6). RotorPy's controllers have no such arbitration (its rotor speeds are
         # clipped), and when quadlink's attitude SMC flies it (rates output through ratecmd.py) s2/s4 are that loop's
         # own: the ceiling stays there (off, its rates (2,0,-2)@90 step went 1.29 -> 1.69 x). Behind RotorPy's own
         # attitude PD (attitude output) s2/s4 are again the PD's lag, and on the ground its attitude is no tracking

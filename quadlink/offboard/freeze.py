@@ -142,7 +142,7 @@ class FreezeGovernor:
             # (speed_limit, a = 0) is the floor. Before, the cap was that coast speed whenever a < 0, as if the held
             # command coasted while the reference was braking: on long or diagonal steps the approach crawled at
             # the coast speed of every distance (NED (2, 5, -8): rates x/y 1.73-1.75 x offline, attitude 1.60 x;
-            # docs/flying-real-vehicles.md 11.9). A recovery keeps the coast cap.
+            # docs/history/flying-real-vehicles-sessions.md 11.9). A recovery keeps the coast cap.
             v_cap = speed_limit(dist, self.T, self.lag_xy_s, brk, self.margin_m)
             if a < 0.0 and not self.recovering:
                 v_cap = max(v_cap, v_t + a * sxy.tau)
@@ -182,14 +182,14 @@ class FreezeGovernor:
         the target, it asks for no braking force, and the room is the hover one. Before, xy_brake's worst case
         (a climb braked at accel_z_down: 2.08 against 4.81 m/s^2 with fly's default gains) was counted for the
         whole stop as long as z moved at all: on NED (2, 5, -8) the x/y speed cap and acceleration limit held x/y
-        to 1.64-1.75 x offline (docs/flying-real-vehicles.md 11.7). The attitude output only (the rates output:
+        to 1.64-1.75 x offline (docs/history/flying-real-vehicles-sessions.md 11.7). The attitude output only (the rates output:
         xy_brake's constant, below). Boosted while recovering."""
         a0 = self.xy0
         if getattr(ctl, "output", "attitude") != "attitude" or not hasattr(ctl, "_envelope_float"):
             # the rates output keeps the constant worst case: a faster approach starts its braking at larger
             # tilt rates, and a braking rate held through a freeze is bounded only by tilt_safe -- a 0.6 s freeze
             # mid-way through ArduPilot's rates 10 m step tilted it 50 deg back, 1.46 m behind the path (was 0.15;
-            # docs/flying-real-vehicles.md 11.7)
+            # docs/history/flying-real-vehicles-sessions.md 11.7)
             return Braking(self.xy_brake(ctl))
         sz, tz = ctl.shape_z, ctl.target[2]
         g = ctl.c.gravity_m_s2
@@ -370,7 +370,7 @@ class FreezeGovernor:
         """rate_bound_xy's other side: a rate w < 0 that turns the thrust *away* from the target (braking), held for
         the freeze, ramps the braking by g sec^2 |w| per second; at a braking onset from a modest speed the vehicle
         stops, turns round and is carried back while the tilt is turned back (a 0.6 s freeze of ArduPilot's rates
-        10 m step: 50 deg back, 1.46 m behind the path; docs/flying-real-vehicles.md 11.7). w is raised to the most
+        10 m step: 50 deg back, 1.46 m behind the path; docs/history/flying-real-vehicles-sessions.md 11.7). w is raised to the most
         negative rate whose way back (braking.held_rate_back_m) stays within the margin; 0 if the tilt alone
         already carries it back further (the rate does not make it worse)."""
         T, L, m = self.T, self.lag_xy_s, self.margin_m

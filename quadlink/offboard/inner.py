@@ -129,7 +129,7 @@ def response_from_params(model: str, values: dict, airframe) -> InnerResponse:
         # (0.43 rad with the defaults); the rate feed-forward flies the target and the angle P only corrects what
         # is left, so the vehicle follows the target closely: tau_att = ATC_INPUT_TC for roll/pitch. Measured on the
         # bundled ArduPilot (filtered command -> attitude in the matrix steps): 0.15-0.16 s, as PX4's 0.15 s
-        # (docs/flying-real-vehicles.md 11.6; before: ATC_INPUT_TC + 1 / (4 ATC_ANG_RLL_P) + 0.125 s = 0.33 s).
+        # (docs/history/flying-real-vehicles-sessions.md 11.6; before: ATC_INPUT_TC + 1 / (4 ATC_ANG_RLL_P) + 0.125 s = 0.33 s).
         # Yaw keeps its 1 / (4 ATC_ANG_YAW_P): not re-measured.
         # (ATC_INPUT_TC 0 = no input shaping: the vehicle then follows its rate loop, not in zero time)
         ta, ty = max(tc, tr), max(tc, tr) + 1.0 / (4.0 * max(kpy, 0.5))
@@ -179,7 +179,7 @@ def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_
         # an error decays. So the small-signal lag (the x/y gains' phase margin) is f + tau_rate. The reference's
         # timing (large) keeps 1 / k_att: delayed by the rate loop alone the step lifted off so early that a 0.6 s
         # freeze at lift-off of ArduPilot's rates 10 m step ended 2.4-4.7 m off the path
-        # (docs/flying-real-vehicles.md 11.6)
+        # (docs/history/flying-real-vehicles-sessions.md 11.6)
         if not large:
             return f + resp.tau_rate_s
         return f + 1.0 / k_att_1_s + resp.tau_rate_s + resp.extra_large_s
@@ -237,7 +237,7 @@ def z_lag_share(d_xy_m: float) -> float:
     (z_lag="step"). The delay makes the tilt meet the vertical force of the same reference instant (the thrust
     acts at once, the tilt a lag later); that matters in proportion to the tilt, i.e. to the horizontal move, and
     the delay costs the step that much z settling and lift-off: a vertical step needs none, half the lag keeps the
-    x/y figures of the whole lag (measured: docs/flying-real-vehicles.md 11.4)."""
+    x/y figures of the whole lag (measured: docs/history/flying-real-vehicles-sessions.md 11.4)."""
     return Z_LAG_SHARE * min(1.0, max(d_xy_m, 0.0) / Z_LAG_FULL_XY_M)
 
 

@@ -1,5 +1,5 @@
 """A step that starts on the ground: it is sent level until it has left the ground, and its references wait for a
-vehicle that does not leave (attitude / rates outputs; docs/flying-real-vehicles.md 11.11).
+vehicle that does not leave (attitude / rates outputs; docs/history/flying-real-vehicles-sessions.md 11.11).
 
 Why. On its skids a vehicle cannot tilt (the ground holds it flat), so a tilt setpoint is an attitude error the
 autopilot's attitude loop answers with its largest torque. Where the mixer does not keep thrust priority -- RotorPy's

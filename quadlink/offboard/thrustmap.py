@@ -19,7 +19,7 @@ Why: the autopilot linearizes the setpoint for the motors *it* assumes. ArduPilo
 MOT_SPIN_MIN and full thrust at MOT_SPIN_MAX along MOT_THST_EXPO; the bundled ArduPilot (MOT_THST_EXPO 0.65,
 SPIN 0.15..0.95 on motors of k = 0.5) gives 1.1 N at setpoint 0 and 11.9 N at 1, where the straight line
 through the hover point said 0 and 15.0 N: quadlink's climbs got 0.85 of the thrust they asked for and a braked
-climb (setpoint 0) got 1.1 N instead of none (docs/flying-real-vehicles.md 11.6). A PX4 whose THR_MDL_FAC matches
+climb (setpoint 0) got 1.1 N instead of none (docs/history/flying-real-vehicles-sessions.md 11.6). A PX4 whose THR_MDL_FAC matches
 its motors is the straight line either way (k comes out as THR_MDL_FAC).
 
 `ThrustMap` holds the curve (a table, linear between 257 points) and an in-flight scale; `HoverEstimator`

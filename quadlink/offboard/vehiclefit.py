@@ -1,5 +1,5 @@
 """What `quadlink fly` learns about the vehicle it actually flies when that vehicle is not the airframe it was given
-(issue 14 item 4 on other vehicles; docs/flying-real-vehicles.md 11.11).
+(issue 14 item 4 on other vehicles; docs/history/flying-real-vehicles-sessions.md 11.11).
 
 quadlink's controller is built on an airframe (the bundled OS4 unless `--airframe`): its mass, rotors and inertia.
 A real vehicle is another one. What the position loop needs of it, and where it comes from:
@@ -20,7 +20,7 @@ A real vehicle is another one. What the position loop needs of it, and where it 
   top (its f_max): planning with the vehicle's own, lower top was tried and not kept -- x/y settled 1.35 -> 1.49 x
   (PX4 attitude (10, -10, -10)) and 1.34 -> 1.63 x ((3, -2, -4)) slower, because the reference's x/y budget is the
   thrust circle above the vertical force, and a smaller circle shrinks it in every phase, while a top promised too
-  high is only clipped at setpoint 1 during the climb (docs/flying-real-vehicles.md 11.11).
+  high is only clipped at setpoint 1 during the climb (docs/history/flying-real-vehicles-sessions.md 11.11).
 
 * **The motors' lag** (`thrust_lag_s`, `z_switch_for_lag`). No autopilot reports it; a simulated vehicle does
   (sim_vehicle's SIM_MOT_TAU / SIM_MOT_TC, PX4 SIH's SIH_T_TAU), else the airframe's. The z loop's boundary-layer
