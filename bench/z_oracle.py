@@ -241,6 +241,12 @@ def main(argv=None) -> int:
     p.add_argument("--iters", type=int, default=4, help="LP: bisection steps on the z time over 0.4 s")
     p.add_argument("--json", default=None, help="write per-vehicle results here")
     a = p.parse_args(argv)
+    try:
+        seeds = [int(s) for s in a.seeds.split(",")]
+    except ValueError as e:
+        p.error(f"--seeds: {e}")
+    if not (0 < a.runs <= 100000 and 0 <= a.joint <= a.runs and 0.005 <= a.dt <= 0.2 and 1.0 <= a.step_deg <= 15.0):
+        p.error("need 0 < --runs <= 100000, 0 <= --joint <= --runs, 0.005 <= --dt <= 0.2, 1 <= --step-deg <= 15")
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     af, gains = load_airframe(None), load_gains(None)
     nb = bounds(af, gains.tilt_max_deg, TARGET)
@@ -250,7 +256,7 @@ def main(argv=None) -> int:
              xy_lim, gains.tilt_max_deg, check_against_bound())
     out = {}
 
-    for seed in (int(s) for s in a.seeds.split(",")):
+    for seed in seeds:
         veh = vehicles(seed, a.runs)
         t1 = z_alone(veh)
         p95 = float(np.percentile(t1, 95))

@@ -87,8 +87,15 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     import dataclasses
-    gains = dataclasses.replace(load_gains(a.gains), **json.loads(a.set))
-    idx = [int(s) for s in a.runs.split(",") if s]
+    try:
+        gains = dataclasses.replace(load_gains(a.gains), **json.loads(a.set))
+        idx = [int(s) for s in a.runs.split(",") if s]
+        if any(i < 0 or i >= 1000 for i in idx) or not 0 <= a.slowest <= 1000:
+            raise ValueError("run indices and --slowest must be in [0, 1000)")
+    except (ValueError, TypeError) as e:           # ParamError is a ValueError; json errors too
+        p.error(f"bad --runs / --set / gains: {e}")
+    if not idx and not a.slowest:
+        p.error("give --runs I,J,... or --slowest N")
     veh = z_oracle.vehicles(a.seed, 1000)
     if a.slowest:
         idx += [int(i) for i in np.argsort(veh["tw"])[:a.slowest]]
