@@ -89,7 +89,10 @@ class GatedRelay:
 
 def _connect(port: int, *veh_args, tmp_path, spoof_first: bool = False, attitude_as: int | None = None):
     """quadlink's connect phase (heartbeat -> detect -> configure -> telemetry) in-process, keyed."""
-    cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", signing_key=KEY, heartbeat_timeout_s=15.0, quiet=True)
+    # stale_s 10: this phase only listens (no streams asked yet), so a slow vehicle's default streams on a busy
+    # machine must not abort it; what is judged is which packets the link refuses
+    cfg = FlyConfig(connect=f"udpin:127.0.0.1:{port}", signing_key=KEY, heartbeat_timeout_s=15.0, quiet=True,
+                    stale_s=10.0)
     fl = Flight(cfg)
     fl.open_link()
     spoofer = Spoofer(port) if spoof_first else None
@@ -104,10 +107,13 @@ def _connect(port: int, *veh_args, tmp_path, spoof_first: bool = False, attitude
         picked_after_s = time.monotonic() - t0
         if attitude_as is not None:
             n0 = fl.conn.stats.rx_sig_rejected
+            # before the pick unsigned input is still allowed (the vehicle has not proved the key yet): a spoofed
+            # ATTITUDE that arrives then meets the telemetry checks; after it, none may (counted from here)
+            fl.rejected_at_pick = fl.tel.rejected
             try:                                   # keep receiving while the spoofer claims the vehicle's ids
                 fl._spin(lambda: fl.conn.stats.rx_sig_rejected - n0 >= 10, 3.0, "refuse 10 spoofed ATTITUDEs")
-            except Exception:                      # noqa: BLE001 - judged by the counters below
-                pass
+            except Exception as e:                 # noqa: BLE001 - judged by the counters below
+                fl.spin_error = repr(e)
             fl.refused_after_pick = fl.conn.stats.rx_sig_rejected - n0
     finally:
         if spoofer is not None:
@@ -134,5 +140,6 @@ def test_unsigned_vehicle_still_flies_after_the_grace(tmp_path):
 
 def test_signing_vehicle_s_ids_in_unsigned_packets_are_refused(tmp_path):
     fl, _ = _connect(free_udp_port(), "--signing-key", KEY_HEX, tmp_path=tmp_path, attitude_as=1)
-    assert fl.tel.vehicle_signs and fl.refused_after_pick >= 10      # refused at the link, as unsigned input
-    assert fl.tel.rejected == 0          # they never reached the telemetry checks (before: judged as the vehicle's)
+    assert fl.tel.vehicle_signs and fl.refused_after_pick >= 10, getattr(fl, "spin_error", None)
+    # after the pick they never reached the telemetry checks (before: judged as the vehicle's)
+    assert fl.tel.rejected == fl.rejected_at_pick, fl.tel.rejected_reasons

@@ -260,7 +260,8 @@ class Flight(SetupMixin, LegsMixin, EventLoop):
         stats.update(ticks=self.n_ticks, setpoints=self.n_setpoints, samples=self.tel.n_samples,
                      paired_telemetry=self.tel.paired, telemetry_rejected=self.tel.rejected,
                      telemetry_rejected_reasons=dict(self.tel.rejected_reasons), handler_errors=self.handler_errors,
-                     stale_frames_skipped=self.n_stale_frames, vehicle_signs=self.tel.vehicle_signs)
+                     stale_frames_skipped=self.n_stale_frames, vehicle_signs=self.tel.vehicle_signs,
+                     unsigned_dropped_after_pick=self.tel.unsigned_dropped)
         if self.guard is not None:
             stats.update(self.guard.as_dict())
         stats.update(compensate.stats(self))

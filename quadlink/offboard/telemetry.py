@@ -70,6 +70,7 @@ class Telemetry:
         self.target_system: int | None = None        # the autopilot we fly (sysid), chosen by heartbeat
         self.picker = VehiclePicker(prefer_signed=False)   # which HEARTBEAT picks it (flight.py: signed first)
         self.vehicle_signs = False                   # picked by a signed HEARTBEAT (flight.py then refuses unsigned)
+        self.unsigned_dropped = 0                    # unsigned packets with its ids dropped here after such a pick
         self.target_component = 1
         self.heartbeat: Heartbeat | None = None
         self.n_heartbeats = 0
@@ -125,6 +126,11 @@ class Telemetry:
                              " it does not sign; quadlink signs, its packets are not checked (--require-signing "
                              "refuses an unsigned vehicle)", sysid, self.picker.grace_s)
         if hdr.srcSystem != self.target_system or hdr.srcComponent != self.target_component:
+            return
+        if self.vehicle_signs and not getattr(m, "_signed", False):
+            # the link refuses unsigned input once a signed HEARTBEAT picked the vehicle (flight.py), but a packet
+            # parsed in the same read as that HEARTBEAT was let through before the pick: it is not the vehicle
+            self.unsigned_dropped += 1
             return
         self.last_rx_wall = now
         if mid == MSG_ATTITUDE:
