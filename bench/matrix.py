@@ -137,11 +137,9 @@ def main(argv=None) -> int:
         print(f"  {'ok ' if o.ok else 'NO '} {o.case.name} ({o.wall_s:.0f} s, load {loads[o.case.name]:.1f}) "
               f"{'; '.join(o.failures)[:120]}", file=sys.stderr, flush=True)
 
-    results = fm.run_all(cases, out, jobs=a.jobs, progress=progress)
+    results = fm.run_all(cases, out, jobs=a.jobs, progress=progress, max_settling_ratio=a.max_settling_ratio)
     rows = []
-    for o in results:
-        o.failures = []
-        fm.judge(o, max_settling_ratio=a.max_settling_ratio)
+    for o in results:           # judged by run_all with the same criteria as the progress lines
         rows.append(dict(fm.row(o), load_1min=loads.get(o.case.name)))
     print(table(rows))
     n_ok = sum(r["ok"] for r in rows)

@@ -239,15 +239,16 @@ def tmpdir(prefix="matrix-") -> Path:
     return Path(tempfile.mkdtemp(prefix=prefix))
 
 
-def run_all(cases, out_root: Path, jobs: int = 1, progress=None) -> list:
-    """Fly cases (lockstep ones `jobs` at a time; real-time ones one at a time, alone) and judge them."""
+def run_all(cases, out_root: Path, jobs: int = 1, progress=None, **judge_kw) -> list:
+    """Fly cases (lockstep ones `jobs` at a time; real-time ones one at a time, alone) and judge them (judge_kw:
+    judge's criteria, e.g. max_settling_ratio, so a progress line says what the final table will)."""
     out_root = Path(out_root)
     results: list = [None] * len(cases)
     lock = threading.Lock()
 
     def work(i):
         c = cases[i]
-        o = judge(run_case(c, out_root / c.name.replace("/", "_").replace(":", "-").replace("@", "at")))
+        o = judge(run_case(c, out_root / c.name.replace("/", "_").replace(":", "-").replace("@", "at")), **judge_kw)
         with lock:
             results[i] = o
             if progress:
