@@ -1,4 +1,5 @@
-"""Physical floor of the coupled [10, 10, 10] move for a weak vehicle (docs/batch.md, "What R11 changed").
+"""Physical floor of the coupled [10, 10, 10] move for a weak vehicle (docs/history/batch-sessions.md,
+"What R11 changed").
 
 A point mass with thrust f <= (T/W) g along a direction tilted <= tilt_max: per step of dt the accelerations
 (a_z, a_h) (a_h along the straight horizontal line to the target) satisfy (g + a_z)^2 + a_h^2 <= f^2 (the thrust

@@ -6,7 +6,7 @@
 Writes the base gains file with the overrides (SECTION.key: value, the keys of quadlink/gains/*.toml) to a temporary
 file and runs `quadlink montecarlo --gains FILE` for each seed (the issue's population by default). Prints one line
 per change: per seed and axis, settling p95 / bound, overshoot p95 and max [%], and the converged fraction.
-docs/batch.md ("R11 sits on a trade-off front") has a table of these.
+docs/history/batch-sessions.md ("R11 sits on a trade-off front") has a table of these.
 """
 from __future__ import annotations
 

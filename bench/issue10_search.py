@@ -48,8 +48,8 @@ from nominal_steps import STEPS  # noqa: E402
 VARY = (("mass", 0.3), ("inertia", 0.3), ("motor_tau", 0.02), ("omega_max", 0.1))
 LIMITS = {"mc_settling": 1.6, "mc_overshoot_p95": 2.0, "mc_overshoot_max": 5.0, "nominal_settling": 1.3,
           "nominal_overshoot": 1.0, "steps_overshoot": 2.0}
-# (name, Gains fields, low, high): log boxes around robust.toml S6 (the fields docs/batch.md "Session 6" and its hand
-# scan T6 moved; the z limits, the x/y loop, the budget fields, the z observer and priority)
+# (name, Gains fields, low, high): log boxes around robust.toml S6 (the fields docs/history/batch-sessions.md
+# "Session 6" and its hand scan T6 moved; the z limits, the x/y loop, the budget fields, the z observer and priority)
 SPACE = (
     ("accel_max_z", ("accel_max_z_m_s2",), 7.0, 10.5),
     ("accel_max_z_down", ("accel_max_z_down_m_s2",), 3.8, 6.5),

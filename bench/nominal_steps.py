@@ -8,8 +8,9 @@ STEPS ([10,10,10] first), or with --random N the [10,10,10] step plus N uniform 
 steps that `quadlink tune --targets` did not see). Nominal OS4 in calm air, 12 s, settled 1 s before the end.
 Prints one line per variant: the worst overshoot and its step, the [10,10,10] overshoot and x / z settling with their
 ratio to the bang-bang bound (quadlink.analysis.bangbang), the mean settling and every step's overshoot [%].
-docs/batch.md ("Other steps", "Session 6: the reference budget") has the figures: R11 (bench/gains_front/R11.toml)
-35.26 % at (-3, -3, -3), robust.toml S6 0.11 % on the 14 (0.15 / 0.18 % on --random 20 at seeds 7 / 11).
+docs/history/batch-sessions.md ("Other steps", "Session 6: the reference budget") has the figures:
+R11 (bench/gains_front/R11.toml) 35.26 % at (-3, -3, -3), robust.toml S6 0.11 % on the 14 (0.15 / 0.18 % on
+--random 20 at seeds 7 / 11).
 (At 23baedd the controller turned the coupled plan and the after-z plan on for the whole batch when any vehicle had
 it -- E1 on (4, 0, -8): 0.6 % alone, 8.1 % beside a vehicle with coupled_xy_accel_m_s2 2.5; per vehicle since the
 fix, tests/test_coupled_reference.py::test_batch_equals_scalar_with_per_vehicle_shares.)

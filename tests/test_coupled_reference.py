@@ -6,7 +6,7 @@
 * The z lag priority never cuts the x/y budget below a_c while the vertical reference accelerates up (and never
   gives x/y more than the envelope at the vertical reference's specific force).
 * batch == scalar with per-vehicle shares (one vehicle off, one on) in one batch.
-The plan's population figures (it is not a default) are in docs/batch.md, "The coupled plan".
+The plan's population figures (it is not a default) are in docs/history/batch-sessions.md, "The coupled plan".
 """
 
 import numpy as np

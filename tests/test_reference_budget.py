@@ -1,4 +1,5 @@
-"""The reference budget of session 6 (quadlink/control/budget.py, docs/control.md 11.3, docs/batch.md "Session 6").
+"""The reference budget of session 6 (quadlink/control/budget.py, docs/control.md 11.3,
+docs/history/batch-sessions.md "Session 6").
 
 * The vertical reference never passes its target, also when its up-limit drops while it brakes a descent (the
   observer laws re-cap it with the thrust estimate every tick): at 0791556 the default gains' z reference reached

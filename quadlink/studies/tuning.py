@@ -75,10 +75,10 @@ OBSERVER_SPACE = (
     ("z_lag_priority", ("z_lag_priority_1_s",), 0.05, 20.0),
     ("xy_brake_after_z", ("xy_brake_after_z_fraction",), 0.02, 1.0),
 )
-# the reference budget (docs/batch.md "Session 6: the reference budget"; control.md 11.3): the tilt and thrust the
-# x/y reference leaves to the feedback, the x/y feedback's look-back on the reference, the tilt's look-ahead on the
-# falling vertical thrust, the gentler braking of descents. A field at 0 (off) in the start gains enters at its box's
-# low edge, i.e. nearly off
+# the reference budget (docs/history/batch-sessions.md "Session 6: the reference budget"; control.md 11.3): the tilt
+# and thrust the x/y reference leaves to the feedback, the x/y feedback's look-back on the reference, the tilt's
+# look-ahead on the falling vertical thrust, the gentler braking of descents. A field at 0 (off) in the start gains
+# enters at its box's low edge, i.e. nearly off
 BUDGET_SPACE = (
     ("reserve_tilt", ("reserve_tilt_deg",), 0.1, 15.0),
     ("reserve_thrust", ("reserve_thrust_m_s2",), 0.01, 3.0),
