@@ -179,6 +179,7 @@ def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
         on = c_on | (lam != 0.0)              # per vehicle: the plan only where a_c or lambda asks for it
         a_brake = ops.where(z_moving & on, brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, c_on, state),
                             a_brake)
+    a_brake = hold_brake_plan(ctl, g, a_brake, z_moving)
     k_lag = g.z_lag_priority_1_s
     if not (isinstance(k_lag, float) and k_lag == 0.0):
         # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the vertical
@@ -192,6 +193,24 @@ def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
                               a_brake)
         budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(floor, budget))
     return budget, a_brake
+
+
+def hold_brake_plan(ctl, g, a_brake, z_moving):
+    """With xy_brake_plan_hold 1: while the vertical reference moves, a_brake is the largest value of this move so
+    far (the x/y braking curve planned on it, and the z lag priority's floor min(a_brake, budget) then keeps giving
+    it: a plan revised down mid-brake leaves the raw reference above its curve, i.e. overshooting). A new target or
+    z at rest starts a new move. 0: a_brake unchanged (bit for bit)."""
+    h = g.xy_brake_plan_hold
+    if isinstance(h, float) and h == 0.0:
+        return a_brake
+    ops = ctl.ops
+    prev = getattr(ctl, "brake_plan_held", None)
+    if prev is None or getattr(ctl, "brake_plan_target", None) is not ctl.target:
+        prev = 0.0 * a_brake
+    held = ops.where(z_moving & (h > 0.0), ops.maximum(a_brake, prev), a_brake)
+    ctl.brake_plan_held = ops.where(z_moving, held, 0.0 * a_brake)     # z at rest: the next move starts afresh
+    ctl.brake_plan_target = ctl.target
+    return held
 
 
 def lag_s8(ctl, g):

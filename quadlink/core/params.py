@@ -212,6 +212,12 @@ class Gains:
     # target at z's braking deceleration): a vehicle that lags its climb brakes z later than its reference, and the
     # hover tilt room comes only then; 0 = off (t_z from the vertical reference alone, as before)
     xy_brake_vehicle_z_factor: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    # hold the x/y braking plan (docs/control.md 11.3) [0 or 1]: with an observer, 1 = while the vertical reference
+    # moves, the deceleration the x/y braking curve counts on never falls below its largest value of this move, and
+    # the z lag priority's floor keeps giving it (a later, smaller plan -- the vehicle's own vertical stop growing when
+    # it overshoots its climb -- left the raw x/y reference above its curve: issue 10's kind A, 123#623); 0 = off
+    xy_brake_plan_hold: float = _spec("reference", lambda n, v: None if v in (0, 1) else
+                                      f"{n} must be 0 (off) or 1 (on), got {v!r}", default=0.0)
     # slope of the vertical reference's final linear braking region [1/s] (reference.StepShaper, docs/control.md 4):
     # the sqrt braking curve hands over to v = k e within a/k^2 of the target; 0 = the shapers' common 6/s
     # (reference.SHAPER_GAIN_1_S). Capped at 0.25/tau (12.5/s at 250 Hz) by the shaper
