@@ -146,11 +146,19 @@ def held_rate_side_max(v_m_s: float, a0_m_s2: float, w_rad_s: float, hold_s: flo
         return w_rad_s
     if way(0.0) > margin_m:
         return 0.0
-    lo, hi = 0.0, w_rad_s                       # way() grows with the rate: bisect for the largest one
-    for _ in range(24):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if way(mid) <= margin_m else (lo, mid)
-    return lo
+    return bisect_limit(lambda wr: way(wr) <= margin_m, 0.0, w_rad_s)    # way() grows with the rate
+
+
+def bisect_limit(ok, good: float, bad: float, steps: int = 24) -> float:
+    """The limit between `good` (ok) and `bad` (not ok) of a predicate that flips once between them, by `steps`
+    halvings; returns the last value found ok (on good's side). The held-rate bounds' common search."""
+    for _ in range(steps):
+        mid = 0.5 * (good + bad)
+        if ok(mid):
+            good = mid
+        else:
+            bad = mid
+    return good
 
 
 def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: float) -> float:

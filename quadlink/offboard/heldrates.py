@@ -1,0 +1,136 @@
+"""The rates output's bounds on a roll/pitch rate held through a freeze of quadlink (issue 14): FreezeGovernor's
+half for rate setpoints (offboard/freeze.py has the shaped references' half and the recovery).
+
+A held body-rate setpoint integrates into attitude (both autopilots, and ArduPilot's input_quaternion also advances
+an attitude target by its rate feed-forward every loop), so a rate is bounded by what holding it for the freeze
+does: toward the target (its stop past the target, braking.held_rate_stop_m), away from it (its way back,
+held_rate_back_m), across the path (held_rate_side_max), and by the tilt it reaches (tilt_safe).
+"""
+from __future__ import annotations
+
+import math
+
+from quadlink.offboard.braking import bisect_limit, held_rate_back_m, held_rate_side_max, held_rate_stop_m
+
+RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
+
+
+class HeldRateBounds:
+    """Mixed into FreezeGovernor, which sets these in its __init__ (offboard/freeze.py)."""
+    T: float                     # the hold [s] the stops are computed for
+    hold_s: float                # the freeze a setpoint must be safe to hold [s]
+    lag_xy_s: float              # reaction lag after the resume, x/y [s]
+    margin_m: float              # the path criterion's margin [m]
+    tilt_safe: float             # the tilt a held rate may reach [rad]
+    _leg_xy: tuple               # the leg's x/y start [m] (paper frame)
+    n_rate_limited: int
+    n_side_limited: int
+
+    def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
+        """(p, q) held safe for a freeze in the horizontal plane: the toward-target part (_toward_rate_bound), then
+        the part across the path (_side_rate_bound)."""
+        p, q = self._toward_rate_bound(p, q, st, target_xy, b_m_s2)
+        return self._side_rate_bound(p, q, st, target_xy, b_m_s2)
+
+    def _side_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
+        """(p, q) with the part that turns the thrust *across* the path cut so that its sideways way
+        (braking.held_rate_side_max) stays within the margin: the path criterion is a distance from the path.
+        Before, only tilt_safe (45 deg) bounded it: a 0.6 s freeze in a small climb's 169 deg turn (PX4 rates, NED
+        (0.02, -0.07, -0.50) @ -169) held ~0.55 rad/s of roll into a 19 deg bank, 1.10 m beside the path. A rate
+        against a sideways drift counts the way it carries the vehicle back across."""
+        g = 9.81
+        ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
+        dist = math.hypot(ex, ey)
+        c, s = math.cos(st[4]), math.sin(st[4])
+        if dist < 0.05:
+            # at the target the path's direction is the leg's (a rate along it brakes back along the path or passes
+            # the end, as the toward-target bounds leave it); on a leg shorter than the margin the path is all but
+            # vertical, and any horizontal way leaves it: the rate's own direction
+            lx, ly = target_xy[0] - self._leg_xy[0], target_xy[1] - self._leg_xy[1]
+            leg = math.hypot(lx, ly)
+            if leg >= self.margin_m:
+                ex, ey, dist = lx, ly, leg
+            else:
+                rn = math.hypot(q, p)
+                if rn == 0.0:
+                    return p, q
+                ex, ey, dist = s * q - c * p, -c * q - s * p, rn            # so that n is the rate's own direction
+        nx, ny = (s * ex - c * ey) / dist, (c * ex + s * ey) / dist           # across the path, heading frame
+        w = q * nx - p * ny
+        if w < 0.0:
+            nx, ny, w = -nx, -ny, -w
+        if w == 0.0:
+            return p, q
+        tt, tp = math.tan(st[2]), math.tan(st[0])
+        v_n = (c * st[9] + s * st[11]) * nx + (-s * st[9] + c * st[11]) * ny
+        w_max = held_rate_side_max(v_n, g * (tt * nx - tp * ny), w, self.T, self.lag_xy_s, b_m_s2, self.margin_m)
+        if w_max >= w:
+            return p, q
+        self.n_side_limited += 1
+        return p + (w - w_max) * ny, q - (w - w_max) * nx
+
+    def _toward_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
+        """(p, q) with the part that turns the thrust *toward the target* limited: held for the freeze, a roll or
+        pitch rate ramps the horizontal acceleration by g sec^2(tilt) x rate per second. w (the toward-target tilt
+        rate) is cut to the largest one whose stop (held_rate_stop_m: the ramp through the hold, the tilt turned
+        back over the reaction lag, then braking) ends within the margin past the target at the measured distance,
+        speed and tilt (a0: the toward-target acceleration of st's tilt). Before, the acceleration held *on
+        average* was judged as if it stopped at the resume: a 1.1 rad/s pitch rate held from a 7 deg lift-off tilt
+        was allowed, reached 25 deg and went on accelerating while ArduPilot turned it back (0.95 m past the
+        (3, -2, -4) target). Rates that turn away from the target (braking): _braking_rate_bound, their way back."""
+        g = 9.81
+        ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
+        dist = math.hypot(ex, ey)
+        if dist < 0.05:
+            return p, q
+        c, s = math.cos(st[4]), math.sin(st[4])
+        ux, uy = (c * ex + s * ey) / dist, (-s * ex + c * ey) / dist      # toward the target, heading frame
+        v_t = (st[9] * ex + st[11] * ey) / dist
+        # heading frame: a_x = g tan(theta), a_y = -g tan(phi) (controller.update_position's inversion)
+        tt, tp = math.tan(st[2]), math.tan(st[0])
+        a0 = g * (tt * ux - tp * uy)
+        w = q * ux - p * uy
+        sec2 = 1.0 + tt * tt + tp * tp                  # d tan / d angle at the measured tilt
+        room = dist + self.margin_m
+        T, L = self.T, self.lag_xy_s
+        if w < 0.0:
+            return self._braking_rate_bound(p, q, w, ux, uy, v_t, a0, g * sec2, b_m_s2)
+        if w == 0.0:
+            return p, q
+
+        def stop(wr):
+            return held_rate_stop_m(v_t, a0, g * sec2 * wr, T, L, b_m_s2)
+        if stop(w) <= room:
+            return p, q
+        # stop() grows with the rate: the largest one that stops within the room (0 if even none does)
+        w_max = 0.0 if stop(0.0) > room else bisect_limit(lambda wr: stop(wr) <= room, 0.0, w)
+        if w > w_max:
+            p, q = p + (w - w_max) * uy, q - (w - w_max) * ux
+            self.n_rate_limited += 1
+        return p, q
+
+    def _braking_rate_bound(self, p, q, w, ux, uy, v_t, a0, g_sec2, b_m_s2):
+        """rate_bound_xy's other side: a rate w < 0 that turns the thrust *away* from the target (braking), held for
+        the freeze, ramps the braking by g sec^2 |w| per second; at a braking onset from a modest speed the vehicle
+        stops, turns round and is carried back while the tilt is turned back (a 0.6 s freeze of ArduPilot's rates
+        10 m step: 50 deg back, 1.46 m behind the path; docs/history/flying-real-vehicles-sessions.md 11.7). w is raised to the most
+        negative rate whose way back (braking.held_rate_back_m) stays within the margin; 0 if the tilt alone
+        already carries it back further (the rate does not make it worse)."""
+        T, L, m = self.T, self.lag_xy_s, self.margin_m
+
+        def back(wr):
+            return held_rate_back_m(v_t, a0, g_sec2 * wr, T, L, b_m_s2)
+        if back(w) <= m:
+            return p, q
+        # back() grows with the braking rate: the most negative one whose way back stays within the margin
+        w_min = 0.0 if back(0.0) > m else bisect_limit(lambda wr: back(wr) <= m, 0.0, w)
+        self.n_rate_limited += 1
+        return p + (w - w_min) * uy, q - (w - w_min) * ux
+
+    def rate_bound(self, p: float, q: float, phi: float, theta: float):
+        """(p, q) clipped so that p held for hold_s keeps |phi| <= tilt_safe, q likewise for theta."""
+        T, lim = self.hold_s, self.tilt_safe
+        lo_p, hi_p = (-lim - phi) / T, (lim - phi) / T
+        lo_q, hi_q = (-lim - theta) / T, (lim - theta) / T
+        f = RATE_FLOOR_RAD_S
+        return (min(max(p, min(lo_p, -f)), max(hi_p, f)), min(max(q, min(lo_q, -f)), max(hi_q, f)))
