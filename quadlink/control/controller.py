@@ -30,6 +30,7 @@ from quadlink.core.params import Airframe, Gains
 from quadlink.control import budget as budgets, feedforward, laws, smc
 from quadlink.control.budget import stop_time  # noqa: F401  (re-exported: tests, docs)
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
+from quadlink.control.tilthold import hold_tilt
 from quadlink.control.protocol import OUTPUT_STAGES, Reference, ThrustAttitude, ThrustRates, wrench
 from quadlink.control.reference import CommandFilter, PlanarShaper, StepShaper
 from quadlink.core.state import StateBatch, VehicleState
@@ -232,6 +233,7 @@ class SMCController:
         phi_c = ops.asin(ops.clip(-ayb / fnorm, -1.0, 1.0))     # from (15): n' = (c_phi s_th, -s_phi, c_phi c_th)
         th_c = ops.atan2(axb, fz)
         phi_c, th_c = feedforward.tilt_lead(self, phi_c, th_c, axr, ayr, azr, cpsi, spsi)
+        phi_c, th_c = hold_tilt(self, g, phi_c, th_c, gz + az)  # held at low collective (tilthold.py; 0 = off)
         cc = ops.maximum(ops.cos(phi) * ops.cos(th), self.cos_min)
         u1_max = self.f_max * c.mass_kg
         k_att = g.ceiling_attitude_gain_s_rad

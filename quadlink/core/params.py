@@ -249,6 +249,11 @@ class Gains:
     # xy_feedback_delay_s may then be lowered by about as much; 0 = off
     attitude_lead_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
                                    f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
+    # hold the tilt at low collective [share of g] (quadlink/control/tilthold.py): while the z law asks a vertical
+    # specific force below this x g the attitude command keeps last tick's roll and pitch (its torques would make an
+    # attitude-priority mixer raise the collective above the U1 asked: issue 10's kind C); 0 = off
+    tilt_hold_thrust_fraction: float = _spec("reference", lambda n, v: None if 0 <= v < 1 else
+                                             f"{n} must be in [0, 1), got {v!r}", default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
@@ -274,6 +279,10 @@ class Gains:
     disturbance_max_xy_m_s2: float = _spec("law", _non_negative, default=4.0, hi=1000.0)
     observer_att_rad_s: float = _spec("law", _non_negative, default=0.0, hi=10000.0)  # ESO double pole; 0 = off
     observer_z_rad_s: float = _spec("law", _non_negative, default=10.0, hi=10000.0)
+    # the thrust scale kappa_hat learns only while the vertical thrust believed applied is >= this x g (observer.py:
+    # near U1 = 0 the rotors give what the torques or the idle hold, not U1, and kappa is not identifiable); 0 = off
+    observer_kappa_min_thrust_fraction: float = _spec("law", lambda n, v: None if 0 <= v < 1 else
+                                                      f"{n} must be in [0, 1), got {v!r}", default=0.0)
     observer_xy_rad_s: float = _spec("law", _non_negative, default=5.0, hi=10000.0)
 
     def __post_init__(self):
