@@ -19,6 +19,13 @@ Vertical: mass, thrust curve, hover throttle and battery errors scale the thrust
 kappa (the same double pole at F = g, i.e. near hover); kappa_hat divides U1 and scales the envelope the
 reference may use. Horizontal: v' = kappa_hat f_b + d (f_b the believed horizontal specific thrust), d the
 wind drag. Attitude: p' = v + d per body axis (v the law's angular acceleration). Floats or (N,) arrays.
+
+kappa is identifiable only while the thrust believed applied is what the rotors give. Near U1 = 0 they give what
+the roll/pitch torques make an attitude-priority mixer keep (or an autopilot's idle): with U1 = 0 believed the
+innovation is that thrust, not a thrust-scale error, and the update integrates it (issue 10, 123#623: kappa_hat
+1.36 -> 2.0, its clamp, in 0.14 s at U1 = 0 with the rotors at 3-6 N). With observer_kappa_min_thrust_fraction
+c > 0 the kappa update is skipped on ticks whose believed vertical thrust kappa_hat F was below c g (the velocity
+estimate still follows by l1); 0 = off, bit for bit.
 """
 from __future__ import annotations
 
@@ -68,10 +75,12 @@ class ESO:
 class ThrustScaleObserver:
     """v_z' = kappa F - g observed from v_z: kappa_hat (1 = the model's thrust is right)."""
 
-    def __init__(self, omega, dt: float, gravity, ops=SCALAR):
+    def __init__(self, omega, dt: float, gravity, ops=SCALAR, min_thrust_fraction=0.0):
         self.l1, l2 = observer_gains(omega, dt)
         self.l2g = l2 / gravity
         self.dt, self.g, self.ops = dt, gravity, ops
+        c = min_thrust_fraction                 # learn only at kappa_hat F >= c g (None: always, as before)
+        self.f_learn = None if isinstance(c, (int, float)) and c == 0.0 else c * gravity
         self.reset(0.0)
 
     def reset(self, vz):
@@ -79,17 +88,22 @@ class ThrustScaleObserver:
         self.kappa = 1.0 + 0.0 * vz
         self._pred = vz
         self._kappa_old = self.kappa
+        self._f = self.g + 0.0 * vz             # believed vertical thrust of the last prediction [m/s^2]
 
     def correct(self, vz):
         r = vz - self.y_hat
         self._kappa_old = k = self.kappa
         self.kappa = self.ops.clip(k + self.l2g * r, KAPPA_MIN, KAPPA_MAX)
+        fl = self.f_learn
+        if fl is not None:                      # the tick this innovation measures was below the band: no update
+            self.kappa = self.ops.where((fl > 0.0) & (self._f < fl), k, self.kappa)
         self._pred = self.y_hat + self.l1 * r
         return self.kappa
 
     def predict(self, f_vertical):
         """f_vertical: believed vertical specific thrust U1 cos(phi) cos(theta) / m applied over the tick."""
-        self.y_hat = self._pred + self.dt * (self._kappa_old * f_vertical - self.g)
+        self._f = self._kappa_old * f_vertical
+        self.y_hat = self._pred + self.dt * (self._f - self.g)
 
 
 class TranslationalObserver:
@@ -98,7 +112,7 @@ class TranslationalObserver:
     def __init__(self, gains, dt: float, gravity, mass, ops=SCALAR):
         g = gains
         self.ops, self.inv_m = ops, 1.0 / mass
-        self.z = ThrustScaleObserver(g.observer_z_rad_s, dt, gravity, ops)
+        self.z = ThrustScaleObserver(g.observer_z_rad_s, dt, gravity, ops, g.observer_kappa_min_thrust_fraction)
         self.x = ESO(g.observer_xy_rad_s, dt, g.disturbance_max_xy_m_s2, ops)
         self.y = ESO(g.observer_xy_rad_s, dt, g.disturbance_max_xy_m_s2, ops)
         self.kappa, self.dx, self.dy = 1.0, 0.0, 0.0
