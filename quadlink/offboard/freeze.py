@@ -131,11 +131,6 @@ class FreezeGovernor(HeldRateBounds):
             lin = b / (sxy.k * sxy.k)
             curve = sxy.k * dist if dist <= lin else math.sqrt(2.0 * b * (dist - 0.5 * lin))
             braking = v_t >= curve
-            if self.recovering or braking or a < 0.0:
-                sxy.a_max = max(a0, b) if self.recovering else a0
-            else:
-                sxy.a_max = max(min(a, a0), A_FLOOR_M_S2)
-                limited |= a < a0
             # a horizontal speed that may not be held is taken away through v_max (the planar shaper has no
             # negative limit to brake with): a < 0 is the deceleration that must already be under way for the
             # command a freeze now would hold (that deceleration: accel_limit counts it) to stop within the margin,
@@ -147,7 +142,24 @@ class FreezeGovernor(HeldRateBounds):
             v_cap = speed_limit(dist, self.T, self.lag_xy_s, brk, self.margin_m)
             if a < 0.0 and not self.recovering:
                 v_cap = max(v_cap, v_t + a * sxy.tau)
-            sxy.v_max = min(self.vxy0, max(v_cap, V_FLOOR_M_S))
+            v_max = max(v_cap, V_FLOOR_M_S)
+            if self.recovering or braking or a < 0.0:
+                sxy.a_max = max(a0, b) if self.recovering else a0
+            elif getattr(ctl, "output", "attitude") == "attitude":
+                # the hold limit goes through v_max (v + a tau: the shaper accelerates at a) and a_max stays nominal:
+                # the planar shaper also *brakes* with a_max (its curve counts on min(a_brake, a_max)), so a limit there
+                # braked every approach at the hold's acceleration limit (NED (-0.52, 0.11, -0.78): 0.46, b 2.08 m/s^2)
+                sxy.a_max = a0
+                if a < a0:
+                    v_max = min(v_max, max(v_t, 0.0) + max(a, A_FLOOR_M_S2) * sxy.tau)
+                    limited = True
+            else:
+                # the rates output keeps it in a_max (so its braking too): braking at b from a small step's low speed
+                # asks for pitch-back rates that _braking_rate_bound cuts, and the vehicle overshoots
+                # (NED (1.19, 0.35, -1.55) @ 37: 0.7 -> 2.1 %, x 1.48 -> 1.68 x offline)
+                sxy.a_max = max(min(a, a0), A_FLOOR_M_S2)
+                limited |= a < a0
+            sxy.v_max = min(self.vxy0, v_max)
         else:
             sxy.a_max, sxy.v_max = a0, self.vxy0
         if limited:
@@ -227,14 +239,20 @@ class FreezeGovernor(HeldRateBounds):
         preroll(self, ctl, "xy", state)
 
     def _z_limit(self, ctl, st):
-        """(sign toward the target, largest vertical acceleration toward it) at the measured state."""
+        """(sign toward the target, largest vertical acceleration toward it) at the measured state. A climb's limit
+        may be negative (down to -brake): a climb too fast to be held must already brake, or the freeze holds it
+        at hover and after the resume its braking takes the thrust to its floor and with it the tilt room x/y
+        needs to stop (G12 PX4 attitude (-2.92, -0.59, -3.58) @ -29, vfreeze 0.6 @ 0.5, with the x/y hold limit
+        through v_max: z 0.17 m short at 2.4 m/s up, 1.24 m off the path; 0.62 with this, 0.14 with clamp_command
+        keeping the attitude). A descent's stays >= 0 (its braking is more thrust, which leaves the room)."""
         up0, dn0 = self.z0
         d = ctl.target[2] - st[6]
         s = 1.0 if d >= 0.0 else -1.0
         brake = dn0 if s > 0 else up0
         if self.recovering:
             brake = min(brake * self.boost, self.z_phys[1] if s > 0 else self.z_phys[0])
-        return s, max(accel_limit(abs(d), s * st[7], self.T, RESUME_LAG_Z_S, brake, self.margin_m), 0.0)
+        a = accel_limit(abs(d), s * st[7], self.T, RESUME_LAG_Z_S, brake, self.margin_m)
+        return s, max(a, -brake if s > 0 and st[7] * s > 0.0 else 0.0)
 
     def clamp_command(self, ctl, st, phi: float, theta: float, u1: float, tilt: bool = True, scale: float = 1.0):
         """The setpoint as sent, (phi, theta, U1 [N]) in the measured heading, with the acceleration it asks
@@ -254,7 +272,16 @@ class FreezeGovernor(HeldRateBounds):
         changed = False
         s, a_z = self._z_limit(ctl, st)
         if s * (fz - g) > a_z:
-            fz = g + s * a_z
+            fz_c = g + s * a_z
+            if tilt and fz_c > fz and cp * ct > 0.1:
+                # more thrust than asked: the attitude asked is kept and the thrust along it raised. The position
+                # loop tilts at its floored vertical force (0.1 g) while the altitude loop may ask U1 = 0, so the
+                # horizontal acceleration of the thrust *asked* is nil; rebuilt from it, the setpoint was level:
+                # after a resume that passed its z target climbing (G12 PX4 attitude (-3.68, 0.71, -2.10) @ 23,
+                # vfreeze 0.6 @ 0.5) it flew level for ~0.8 s with the attitude reference 0.5 rad back and x
+                # coasted 1.1 m past the target (1.09 m off the path; kept: 0.29 m)
+                axb, ayb = fz_c * stt / ct, -fz_c * sp / (cp * ct)
+            fz = fz_c
             changed = True
         if tilt:
             ex, ey = ctl.target[0] - st[8], ctl.target[1] - st[10]
