@@ -16,6 +16,7 @@ attitude command's lead for the feedforward's tilt.
 * batch == scalar with per-vehicle values; all default 0 (off); validated.
 """
 
+from pathlib import Path
 import math
 
 import numpy as np
@@ -29,7 +30,8 @@ from quadlink.core.params import Gains, ParamError, load_airframe, load_gains
 from quadlink.sim.closedloop import simulate
 
 AF = load_airframe()
-ROBUST = load_gains("robust")
+# S6, robust.toml until session 9 (bench/gains_front/S6.toml, verbatim): the base these tests were built on
+ROBUST = load_gains(Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "S6.toml")
 HEAVY = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 1.3})
 FIELDS = ("accel_max_z_brake_climb_m_s2", "brake_climb_margin_fraction", "brake_climb_collective_fraction",
           "attitude_lead_s", "z_lag_priority_deadband_m_s")

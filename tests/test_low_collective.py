@@ -41,8 +41,9 @@ FIELDS = ("tilt_hold_thrust_fraction", "observer_kappa_min_thrust_fraction")
 @pytest.mark.parametrize("name", FIELDS)
 def test_off_by_default(name):
     assert Gains.__dataclass_fields__[name].default == 0.0
-    for bundled in ("paper", "tuned", "robust", "robust_inner"):
+    for bundled in ("paper", "tuned", "robust_inner"):
         assert getattr(load_gains(bundled), name) == 0.0
+    assert getattr(load_gains("robust"), name) == (0.3 if name == "tilt_hold_thrust_fraction" else 0.0)  # S9_D
     for bad in (-0.1, 1.0):
         with pytest.raises(ValueError, match=name):
             BASE.replace(**{name: bad})

@@ -25,7 +25,8 @@ from quadlink.control.controller import SMCController
 from quadlink.core.params import Gains, load_airframe, load_gains
 
 AF = load_airframe()
-S8_R0 = load_gains(Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "S8_R0.toml")
+S8_R0_PATH = Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "S8_R0.toml"
+S8_R0 = load_gains(S8_R0_PATH)
 DT = 1.0 / 250.0
 LATE_M_S = 2.0     # the vehicle leaves its vertical reference below this climb speed (its braking fades)
 
@@ -33,7 +34,7 @@ LATE_M_S = 2.0     # the vehicle leaves its vertical reference below this climb 
 def test_off_by_default():
     assert Gains.__dataclass_fields__["xy_brake_plan_hold"].default == 0.0
     assert load_gains("paper").xy_brake_plan_hold == 0.0
-    assert load_gains("robust").xy_brake_plan_hold == 0.0
+    assert load_gains(S8_R0_PATH.parent / "S6.toml").xy_brake_plan_hold == 0.0     # robust.toml until session 9
     with pytest.raises(ValueError, match="xy_brake_plan_hold"):
         S8_R0.replace(xy_brake_plan_hold=0.5)
 

@@ -10,6 +10,7 @@ docs/control.md 11.7): while the vertical plan moves, its raw state leads the ve
 """
 from __future__ import annotations
 
+from pathlib import Path
 import numpy as np
 import pytest
 
@@ -21,7 +22,8 @@ from quadlink.core.params import Gains, load_airframe, load_gains
 from quadlink.sim.batch import Stacked, simulate_batch
 
 AF = load_airframe()
-ROBUST = load_gains("robust")
+# S6, robust.toml until session 9 (bench/gains_front/S6.toml, verbatim): the base these tests were built on
+ROBUST = load_gains(Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "S6.toml")
 DT = 1.0 / 250.0
 
 

@@ -11,6 +11,7 @@
   take the thrust it needs, so the vehicle lags its vertical reference less and settles in z sooner, without
   x/y overshoot.
 """
+from pathlib import Path
 import math
 
 import numpy as np
@@ -25,7 +26,8 @@ from quadlink.sim.batch import Stacked, simulate_batch
 from quadlink.sim.closedloop import LOG_COLUMNS
 
 AF = load_airframe()
-ROBUST = load_gains("robust")
+# S6, robust.toml until session 9 (bench/gains_front/S6.toml, verbatim): the base these tests were built on
+ROBUST = load_gains(Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "S6.toml")
 G = AF.gravity_m_s2
 
 
