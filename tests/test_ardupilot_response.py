@@ -52,19 +52,24 @@ def test_measured_lag_matches_the_model(tmp_path):
         assert abs(int(np.argmin(err)) * dt - tau) < 0.05, (a, int(np.argmin(err)) * dt, tau)
 
 
-def test_rates_output_small_signal_lag_is_the_rate_loop_alone():
-    """With the rates output quadlink sends the filtered command's own rates plus k_att x the error: near the target
-    the vehicle follows the command through the rate loop alone, so the lag the x/y gains keep their phase margin
-    against is the command filter + tau_rate (it was + 1 / k_att too: 0.30 s for PX4 where 0.02-0.04 s is
-    measured); k_att does not enter. The reference's timing (large=True) keeps 1 / k_att (offboard/inner.py: the
-    lift-off freezes)."""
+def test_rates_output_lag_is_the_rate_loop_alone():
+    """With the rates output quadlink sends the filtered command's own rates plus k_att x the error: the vehicle
+    follows the command through the rate loop alone, so the lag the x/y gains keep their phase margin against and
+    the reference's timing (large=True) are the command filter + tau_rate (they were + 1 / k_att too: 0.30 s for PX4
+    where 0.02-0.04 s is measured near the target); k_att does not enter. The freeze guard's reaction lag keeps
+    1 / k_att (inner.reaction_lag_s: the tilt error a held rate left decays at k_att); the attitude output's is its
+    reference lag."""
     f = 2.0 / 25.0
     for model in ("px4", "ardupilot"):
         r = inner.response_from_params(model, {}, AF)
         for k_att in (3.0, 6.5):
             assert inner.reference_lag_s(r, "rates", 25.0, k_att) == pytest.approx(f + r.tau_rate_s)
             assert inner.reference_lag_s(r, "rates", 25.0, k_att, large=True) == pytest.approx(
+                f + r.tau_rate_s + r.extra_large_s)
+            assert inner.reaction_lag_s(r, "rates", 25.0, k_att) == pytest.approx(
                 f + 1.0 / k_att + r.tau_rate_s + r.extra_large_s)
+            assert inner.reaction_lag_s(r, "attitude", 25.0, k_att) == pytest.approx(
+                inner.reference_lag_s(r, "attitude", 25.0, k_att, large=True))
 
 
 def test_rates_yaw_step_settles(tmp_path):

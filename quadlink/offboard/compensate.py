@@ -47,6 +47,7 @@ def init(f) -> None:
     f.thrust_source = None         # where the thrust curve came from (vehiclefit.thrust_curve)
     f.hover_est = None
     f.reference_lag_s = 0.0
+    f.reaction_lag_s = 0.0         # the freeze guard's x/y reaction lag (inner.reaction_lag_s; phases.py)
     f.autopilot_boosts = False     # the autopilot divides the thrust setpoint by cos(lean) (ATC_ANGLE_BOOST)
     f.xy_gain_scale = 1.0
     f.k_att = f.gains.alpha_roll_1_s
@@ -160,7 +161,7 @@ def configure(f, t_max_N: float) -> None:
         # offline); without the ceiling 1.27 / 1.25 / 1.47 x
         f.ctl.gains = f.ctl.gains.replace(  # after adapt_outer_loop (it replaces the gains)
             ceiling_attitude_gain_s_rad=0.0)
-    f.xy_gain_scale, f.reference_lag_s = ad.xy_gain_scale, ad.reference_lag_s
+    f.xy_gain_scale, f.reference_lag_s, f.reaction_lag_s = ad.xy_gain_scale, ad.reference_lag_s, ad.reaction_lag_s
     # the z loop's boundary-layer slope within what the motors' lag allows (vehiclefit.z_switch_for_lag), behind the
     # vehicle's own attitude loop; not when quadlink's attitude SMC flies the rotors through a known rate loop
     # (ratecmd.py): measured on RotorPy's crazyflie (72 ms motors), its rates output did not ring (z 1.16-1.40 x
@@ -279,6 +280,7 @@ def stats(f) -> dict:
          "max_stall_s": f.max_stall_s, "backlog_skips": f.n_backlog_skips,
          "vehicle_time_ratio": f.vclock.ratio, "watchdog_worst_ratio": f.watchdog.worst_ratio,
          "inner_response": f.response.as_dict(), "reference_lag_s": f.reference_lag_s, "xy_gain_scale": f.xy_gain_scale,
+         "reaction_lag_s": f.reaction_lag_s,
          "autopilot_angle_boost": f.autopilot_boosts, "ground_restarts": f.liftoff.restarts,
          "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]},
          "thrust_lag_s": f.thrust_lag[0], "thrust_lag_source": f.thrust_lag[1],

@@ -77,8 +77,10 @@ class HeldRateBounds:
         speed and tilt (a0: the toward-target acceleration of st's tilt). Before, the acceleration held *on
         average* was judged as if it stopped at the resume: a 1.1 rad/s pitch rate held from a 7 deg lift-off tilt
         was allowed, reached 25 deg and went on accelerating while ArduPilot turned it back (0.95 m past the
-        (3, -2, -4) target). Rates that turn away from the target (braking): _braking_rate_bound, their way back."""
-        g = 9.81
+        (3, -2, -4) target). Rates that turn away from the target (braking): _braking_rate_bound, their way back.
+        The horizontal acceleration per unit tan(tilt) is the vertical force held (the last setpoint's, clamp_command),
+        not g: a lift-off holds ~1.5 g."""
+        g = max(9.81, 9.81 + getattr(self, "_az_sent", 0.0))
         ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
         dist = math.hypot(ex, ey)
         if dist < 0.05:

@@ -16,9 +16,11 @@ response, its thrust curve, and how the position loop accounts for them.
   4.5, 0.135); each value says where it came from (`sources`).
 
 `reference_lag_s(output)` is what the position loop must allow for: quadlink's own attitude command filter
-(2 / attitude_filter_wn) plus the autopilot's attitude response (attitude output), or plus quadlink's
-attitude-to-rate gain 1/k_att and the rate loop (rates output; small-signal: the rate loop alone, the command's
-rates being fed forward). `LaggedReference` wraps the controller's
+(2 / attitude_filter_wn) plus the autopilot's attitude response (attitude output), or plus the rate loop (rates
+output: the command's own rates are fed forward, so the vehicle follows the filtered command through the rate loop
+alone). `reaction_lag_s(output)` is how long a correction takes to reach the vehicle after a freeze of quadlink (the
+freeze guard's reaction lag): for the rates output it adds quadlink's attitude-to-rate gain 1/k_att, the rate at
+which the tilt error a held rate left decays. `LaggedReference` wraps the controller's
 step shapers so that the feedback terms track the reference *delayed by that lag* while the reference
 acceleration is fed forward undelayed: the vehicle's acceleration is the commanded one ~lag later, so it
 follows r(t - lag) exactly when nothing disturbs it, instead of lagging a reference that does not know about
@@ -173,17 +175,27 @@ def reference_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_
     if output == "attitude":
         return f + resp.tau_att_s + (resp.extra_large_s if large else 0.0)
     if output == "rates":
-        # the rates sent are the filtered command's own rates plus k_att x the error (tick.py): near the target the
-        # vehicle follows the command through the rate loop alone (measured 0.02-0.04 s from the filtered command
-        # to the attitude on both personalities, where f + 1 / k_att + tau_rate said 0.30 s); 1 / k_att is how fast
-        # an error decays. So the small-signal lag (the x/y gains' phase margin) is f + tau_rate. The reference's
-        # timing (large) keeps 1 / k_att: delayed by the rate loop alone the step lifted off so early that a 0.6 s
-        # freeze at lift-off of ArduPilot's rates 10 m step ended 2.4-4.7 m off the path
-        # (docs/history/flying-real-vehicles-sessions.md 11.6)
-        if not large:
-            return f + resp.tau_rate_s
-        return f + 1.0 / k_att_1_s + resp.tau_rate_s + resp.extra_large_s
+        # the rates sent are the filtered command's own rates plus k_att x the error (tick.py): the vehicle follows
+        # the command through the rate loop alone (measured 0.02-0.04 s from the filtered command to the attitude on
+        # both personalities near the target, 0.03-0.08 s in a step), so the lag is f + tau_rate, small-signal (the x/y
+        # gains' phase margin) and for a step's tilt changes (the reference's timing) alike. 1 / k_att is how fast an
+        # *error* decays, not part of the feed-forward's path: with the reference delayed by f + 1 / k_att + tau_rate
+        # (0.30 s PX4, as until session 9) the vehicle's horizontal acceleration led its delayed reference's by
+        # 0.10-0.19 s (PX4; ArduPilot 0.03-0.14 s), the feedback held it back and the step ended on a tail: x/y
+        # trailed r(t - lag) by 40-84 ms where the attitude output's 4-16 ms (docs/flying-real-vehicles.md 11, G9S).
+        # The freeze guard's reaction keeps 1 / k_att (reaction_lag_s)
+        return f + resp.tau_rate_s + (resp.extra_large_s if large else 0.0)
     return 0.0
+
+
+def reaction_lag_s(resp: InnerResponse, output: str, filter_wn_rad_s: float, k_att_1_s: float) -> float:
+    """How long after a freeze of quadlink its correction reaches the vehicle's tilt [s] (the freeze guard's x/y
+    reaction lag, offboard/phases.make_freeze_governor): the reference's lag for the attitude output; for the rates
+    output + 1 / k_att, the rate at which the tilt error a held rate left decays once quadlink steers again (the rate
+    loop alone there: a 0.6 s freeze at 0.2 of PX4's rates (3, -2, -4), real time, ended 1.49 m off the path, not 0.93;
+    docs/history/flying-real-vehicles-sessions.md 11.7)."""
+    lag = reference_lag_s(resp, output, filter_wn_rad_s, k_att_1_s, large=True)
+    return lag + 1.0 / k_att_1_s if output == "rates" else lag
 
 
 PHASE_MARGIN_RAD = math.radians(35.0)
@@ -226,6 +238,7 @@ class Adaptation:
     k_yaw_1_s: float
     reference_lag_s: float = 0.0  # the x/y and z references are delayed by this (0: not wrapped)
     xy_gain_scale: float = 1.0    # sigma on the x/y loop's alpha and k (bandwidth_scale)
+    reaction_lag_s: float = 0.0   # the freeze guard's reaction lag (reaction_lag_s; 0: not modelled)
 
 
 Z_LAG_SHARE = 0.5             # z_lag="step": share of the x/y lag the z reference is delayed by in a step that moves ...
@@ -274,7 +287,7 @@ def adapt_outer_loop(ctl, gains, resp: InnerResponse, output: str, *, model: boo
     sigma = bandwidth_scale(g.alpha_xy_1_s, g.k_linear_xy_1_s, lag_small)
     if (sigma < 1.0) if isinstance(sigma, float) else bool((sigma < 1.0).any()):
         ctl.gains = scaled(g, alpha_xy_1_s=sigma, k_linear_xy_1_s=sigma)
-    return Adaptation(k_att, k_yaw, lag, sigma)
+    return Adaptation(k_att, k_yaw, lag, sigma, reaction_lag_s(resp, output, g.attitude_filter_wn_rad_s, k_att))
 
 
 def scaled(g, **factors):

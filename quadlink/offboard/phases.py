@@ -266,8 +266,9 @@ def make_freeze_governor(f):
         return None
     g = f.gains
     # after a freeze the x/y braking reaches the vehicle through the inner loop's lag (FreezeGovernor.recover
-    # puts the plan's braking in front of the reference's smoothing and delay)
-    lag_xy = f.reference_lag_s + 5.0 * ctl.dt
+    # puts the plan's braking in front of the reference's smoothing and delay; the rates output's tilt error decays
+    # at 1 / k_att on top: inner.reaction_lag_s)
+    lag_xy = f.reaction_lag_s + 5.0 * ctl.dt
     gov = FreezeGovernor(ctl, hold_s=hold, margin_m=cfg.freeze_margin_m, lag_xy_s=lag_xy,
                          tilt_max_rad=math.radians(g.tilt_max_deg))
     f.say(f"freeze guard: setpoints safe to hold for {hold:g} s (stop within {cfg.freeze_margin_m:g} m of the "
