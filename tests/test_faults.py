@@ -210,8 +210,13 @@ def test_link_too_slow_mid_flight_fails_safe(tmp_path, procs):
         fly.wait_for(r"step -> hold", 30.0)
         gcs.pump(0.5)
         hover = gcs.pos
-        relays[0].set_impairment(delay_ms=200.0)
         t_slow = time.monotonic()
+        # the delay ramps up to 200 ms each way in 50 ms steps: a step of 200 ms at once stops the telemetry for
+        # 200 ms, and on a loaded machine (CI, load ~17) that gap plus scheduling reached the 0.5 s staleness limit
+        # before the round-trip guard under test had its samples (fly then aborted for "telemetry stale")
+        for delay_ms in (50.0, 100.0, 150.0, 200.0):
+            relays[0].set_impairment(delay_ms=delay_ms)
+            time.sleep(0.1)
         t_abort = wait_text(fly, r"ABORT: link too slow", 10.0)
         devs = []
         assert gcs.pump(8.0, until=lambda: devs.append(math.dist(gcs.pos, hover)) or
