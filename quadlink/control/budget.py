@@ -57,6 +57,9 @@ def setup(ctl, g, rate_hz: float) -> None:
     fl = g.brake_climb_floor_m_s2                # ... and at least this (the weak vehicles; None: the down limit)
     ctl.brake_climb_floor = None if isinstance(fl, float) and fl == 0.0 else fl
     ctl.shape_z.a_brake_climb = ctl.brake_climb
+    fd = g.brake_descent_margin_fraction          # the descent's braking as a share of the estimated up margin
+    ctl.brake_descent_cap = ctl.shape_z.a_brake_descent          # the fixed value (None: the up limit)
+    ctl.brake_descent_frac = None if (isinstance(fd, float) and fd == 0.0) or not ctl.observe else fd
     if ctl.observe:
         ctl.shape_z.hold_brake_up()
     lm, lv = g.z_plan_lead_max_m, g.z_plan_lead_max_m_s     # the vertical plan governor (None: off)
@@ -160,6 +163,11 @@ def cap_climb(ctl, f_max):
         margin = ops.where(c_on, ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz, margin)
     ctl.shape_z.a_max = ops.minimum(ctl.accel_z_up, ops.maximum(margin, 0.5))
     brake_climb_share(ctl, f_max)
+    fd = ctl.brake_descent_frac
+    if fd is not None:  # brake_descent_margin_fraction r: a descent brakes at most max(r (f_max - g), 0.5) (held: StepShaper)
+        share, cap = ops.maximum(fd * (f_max - gz), 0.5), ctl.brake_descent_cap
+        want = share if cap is None else ops.minimum(share, cap)
+        ctl.shape_z.a_brake_descent = want if isinstance(fd, float) else ops.where(fd > 0.0, want, cap)
     return coupled, c_on
 
 

@@ -155,6 +155,10 @@ class Gains:
     # descent's braking then leaves the thrust circle room for the x/y reference and the feedback; 0 = the up
     # limit accel_max_z_m_s2 (as before)
     accel_max_z_brake_descent_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    # ... with an observer law, at most this share of the estimated up margin kappa_hat f_max - g [share] (floor 0.5):
+    # an omega_max error is unseen until the rotors clip, so a descent's braking keeps room for it; 0 = off
+    brake_descent_margin_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
+                                                 f"{n} must be in [0, 1], got {v!r}", default=0.0)
     # the vertical reference's downward deceleration when it brakes a *climb* [m/s^2] (reference.StepShaper): a climb may
     # brake harder than a descent starts (the start of a descent is where x/y steps lose their tilt room); 0 = the down
     # limit accel_max_z_down_m_s2 for both (as before)
