@@ -77,6 +77,7 @@ class FreezeGovernor(HeldRateBounds):
         self._z_rest_s = math.inf                       # apply(): when z is at rest at the latest after a freeze now
         self._z_after = (1.0, 0.0)                      # apply(): (sign, speed toward the z target after the hold)
         self._az_sent = 0.0                             # clamp_command(): vertical acceleration of the last setpoint
+        self.lift_force_held = True                     # heldrates: a held rate (False: a held torque, RotorPy)
         self._leg_target, self._leg_xy = None, (0.0, 0.0)   # the leg's x/y target and start (_side_rate_bound)
 
     # ------------------------------------------------------------------ per tick
@@ -244,7 +245,8 @@ class FreezeGovernor(HeldRateBounds):
         at hover and after the resume its braking takes the thrust to its floor and with it the tilt room x/y
         needs to stop (G12 PX4 attitude (-2.92, -0.59, -3.58) @ -29, vfreeze 0.6 @ 0.5, with the x/y hold limit
         through v_max: z 0.17 m short at 2.4 m/s up, 1.24 m off the path; 0.62 with this, 0.14 with clamp_command
-        keeping the attitude). A descent's stays >= 0 (its braking is more thrust, which leaves the room)."""
+        keeping the attitude; the attitude output only). A descent's stays >= 0 (its braking is more thrust, which
+        leaves the room)."""
         up0, dn0 = self.z0
         d = ctl.target[2] - st[6]
         s = 1.0 if d >= 0.0 else -1.0
@@ -252,7 +254,10 @@ class FreezeGovernor(HeldRateBounds):
         if self.recovering:
             brake = min(brake * self.boost, self.z_phys[1] if s > 0 else self.z_phys[0])
         a = accel_limit(abs(d), s * st[7], self.T, RESUME_LAG_Z_S, brake, self.margin_m)
-        return s, max(a, -brake if s > 0 and st[7] * s > 0.0 else 0.0)
+        # attitude output only: on the rates output it changed the listed rows by <= +0.02 x / +0.06 m (RESUME14) and
+        # cost RotorPy's rates turn (hummingbird, PX4, NED (3, -2, -4) @ -135) y 1.92 -> 2.04 x, past its 2 x
+        braking = s > 0 and st[7] * s > 0.0 and getattr(ctl, "output", "attitude") == "attitude"
+        return s, max(a, -brake if braking else 0.0)
 
     def clamp_command(self, ctl, st, phi: float, theta: float, u1: float, tilt: bool = True, scale: float = 1.0):
         """The setpoint as sent, (phi, theta, U1 [N]) in the measured heading, with the acceleration it asks

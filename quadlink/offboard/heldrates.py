@@ -80,7 +80,10 @@ class HeldRateBounds:
         (3, -2, -4) target). Rates that turn away from the target (braking): _braking_rate_bound, their way back.
         The horizontal acceleration per unit tan(tilt) is the vertical force held (the last setpoint's, clamp_command),
         not g: a lift-off holds ~1.5 g."""
-        g = max(9.81, 9.81 + getattr(self, "_az_sent", 0.0))
+        # (a held rate setpoint of an autopilot's rate loop; through RotorPy's torque-law inversion, ratecmd.py, a held
+        # command is a held torque, and there the lift-off term cost its rates turn NED (3, -2, -4) @ -135 y 1.92 ->
+        # 2.04 x offline, past its 2 x: lift_force_held False, phases.make_freeze_governor)
+        g = max(9.81, 9.81 + self._az_sent) if self.lift_force_held else 9.81
         ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
         dist = math.hypot(ex, ey)
         if dist < 0.05:
