@@ -25,6 +25,8 @@ class HeldRateBounds:
     _leg_xy: tuple               # the leg's x/y start [m] (paper frame)
     n_rate_limited: int
     n_side_limited: int
+    _az_sent: float              # the vertical acceleration of the last setpoint [m/s^2] (clamp_command)
+    lift_force_held: bool        # a held command is a held rate (False: RotorPy's held torque)
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
         """(p, q) held safe for a freeze in the horizontal plane: the toward-target part (_toward_rate_bound), then
