@@ -20,8 +20,6 @@ thrust and the tilt's cost back (what each lever is worth), its z settling and t
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import logging
 import math
 import sys
@@ -32,7 +30,6 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 import z_oracle  # noqa: E402  (bench/ siblings)
 import z_trace  # noqa: E402
 
-from quadlink.core.params import load_gains  # noqa: E402
 from quadlink.sim.closedloop import LOG_COLUMNS  # noqa: E402
 
 log = logging.getLogger("z_authority")
@@ -72,29 +69,10 @@ def split(res, plan, prm, veh, j):
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("gains", nargs="?", default="robust")
-    p.add_argument("--seed", type=int, default=42)
-    p.add_argument("--runs", default="", help="run indices, comma separated")
-    p.add_argument("--slowest", type=int, default=0, help="the N runs with the lowest thrust-to-weight ratio")
-    p.add_argument("--set", default="{}", help="JSON object of Gains fields to override")
+    z_trace.selection_args(p)
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
-    try:
-        gains = dataclasses.replace(load_gains(a.gains), **json.loads(a.set))
-        idx = [int(s) for s in a.runs.split(",") if s]
-        if any(i < 0 or i >= 1000 for i in idx) or not 0 <= a.slowest <= 1000:
-            raise ValueError("run indices and --slowest must be in [0, 1000)")
-    except (ValueError, TypeError) as e:           # ParamError is a ValueError; json errors too
-        p.error(f"bad --runs / --set / gains: {e}")
-    if not idx and not a.slowest:
-        p.error("give --runs I,J,... or --slowest N")
-    veh = z_oracle.vehicles(a.seed, 1000)
-    if a.slowest:
-        idx += [int(i) for i in np.argsort(veh["tw"])[:a.slowest]]
-    idx = sorted(set(idx))
-    sub = {k: (v[idx] if isinstance(v, np.ndarray) else v) for k, v in veh.items()}
-    sub["wind"] = z_trace.take_wind(veh["wind"], idx)
-    oracle = z_oracle.z_alone(sub)
+    gains, idx, sub, oracle = z_trace.select(p, a)
     res, plan, prm = z_trace.fly(gains, a.seed, idx)
     rows = []
     for j, i in enumerate(idx):

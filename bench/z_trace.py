@@ -8,11 +8,12 @@ batch engine with the vertical shaper's raw plan (r, v, a, its up limit a_max an
 the x/y plan's distance, speed, budget and braking deceleration), the thrust-scale
 estimate kappa_hat and the rotors' clipping recorded. Printed per run: T/W, motor lag, the z settling (vehicle) next to
 the z-alone oracle (bench/z_oracle.py) and the band entry of the raw plan, the largest lag of the vehicle behind its
-reference, and with --every a trace. --slowest N picks the N runs with the slowest z-alone oracle (weak vehicles).
+reference, and with --every a trace. --slowest N picks the N runs with the lowest thrust-to-weight ratio (the weak vehicles).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -76,17 +77,18 @@ def band_entry(t, sig, d, band=0.02):
     return math.nan if out[-1] + 1 >= len(t) else float(t[out[-1] + 1])
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def selection_args(p: argparse.ArgumentParser) -> None:
+    """The options that pick Monte Carlo runs (this script and bench/z_authority.py)."""
     p.add_argument("gains", nargs="?", default="robust")
     p.add_argument("--seed", type=int, default=42)
     p.add_argument("--runs", default="", help="run indices, comma separated")
-    p.add_argument("--slowest", type=int, default=0, help="the N runs with the slowest z-alone oracle")
+    p.add_argument("--slowest", type=int, default=0, help="the N runs with the lowest thrust-to-weight ratio")
     p.add_argument("--set", default="{}", help="JSON object of Gains fields to override")
-    p.add_argument("--every", type=float, default=0.0, help="print the trace every S seconds")
-    a = p.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
-    import dataclasses
+
+
+def select(p: argparse.ArgumentParser, a):
+    """(gains, run indices, their vehicles, their z-alone oracle) from selection_args' options; bad input is a
+    one-line usage error (exit 2)."""
     try:
         gains = dataclasses.replace(load_gains(a.gains), **json.loads(a.set))
         idx = [int(s) for s in a.runs.split(",") if s]
@@ -102,7 +104,16 @@ def main(argv=None) -> int:
     idx = sorted(set(idx))
     sub = {k: (v[idx] if isinstance(v, np.ndarray) else v) for k, v in veh.items()}
     sub["wind"] = take_wind(veh["wind"], idx)
-    oracle = z_oracle.z_alone(sub)
+    return gains, idx, sub, z_oracle.z_alone(sub)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    selection_args(p)
+    p.add_argument("--every", type=float, default=0.0, help="print the trace every S seconds")
+    a = p.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
+    gains, idx, sub, oracle = select(p, a)
     res, plan, prm = fly(gains, a.seed, idx)
     nb = bounds(load_airframe(None), gains.tilt_max_deg, z_oracle.TARGET)["z"]["settling_time_s"]
     t = res.log[:, COL["t"], 0]
