@@ -147,9 +147,6 @@ class SMCController:
         self.target = (x, y, z)
         self.yaw_target = yaw_rad
 
-    def _sw(self, s):
-        return self._switch(s)
-
     # ----------------------------------------------------------------------------------------------
     def update_position(self, state):
         """Altitude SMC (eqs 36-41) and our position loop; returns (phi_d, theta_d, psi_d, U1 [N])."""
@@ -314,7 +311,8 @@ class SMCController:
         g, c = self.gains, self.c
         p, q, r = state[1], state[3], state[5]
         s2, s4, s6 = p - p_d, q - q_d, r - r_d
-        sw2, sw4, sw6 = self._sw(s2), self._sw(s4), self._sw(s6)
+        sw = self._switch
+        sw2, sw4, sw6 = sw(s2), sw(s4), sw(s6)
         v2 = smc.accel_command(0.0, s2, 0.0, g.alpha_roll_1_s, g.k_switch_roll_rad_s2, g.k_linear_roll_1_s, sw2)
         v4 = smc.accel_command(0.0, s4, 0.0, g.alpha_pitch_1_s, g.k_switch_pitch_rad_s2, g.k_linear_pitch_1_s, sw4)
         v6 = smc.accel_command(0.0, s6, 0.0, g.alpha_yaw_1_s, g.k_switch_yaw_rad_s2, g.k_linear_yaw_1_s, sw6)

@@ -27,6 +27,14 @@ def _non_negative(name, v):
     return None if v >= 0 else f"{name} must be a finite number >= 0, got {v!r}"
 
 
+def _unit_interval(open_hi: bool = False, unit: str = ""):
+    """The check of a value in [0, 1] ([0, 1) with open_hi), its unit (e.g. " s") in the message."""
+    def check(name, v):
+        ok = 0 <= v < 1 if open_hi else 0 <= v <= 1
+        return None if ok else f"{name} must be in [0, 1{')' if open_hi else ']'}{unit}, got {v!r}"
+    return check
+
+
 def _spec(section: str, check=_positive, kind=float, default=dataclasses.MISSING, lo=None, hi=None):
     """A numeric field: `check` (sign, open intervals) first, then the physical range: a value > 0 must be >= lo
     (fields where 0 means off keep 0), every value <= hi. See RANGE_NOTE."""
@@ -157,8 +165,7 @@ class Gains:
     accel_max_z_brake_descent_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # ... with an observer law, at most this share of the estimated up margin kappa_hat f_max - g [share] (floor 0.5):
     # an omega_max error is unseen until the rotors clip, so a descent's braking keeps room for it; 0 = off
-    brake_descent_margin_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
-                                                 f"{n} must be in [0, 1], got {v!r}", default=0.0)
+    brake_descent_margin_fraction: float = _spec("reference", _unit_interval(), default=0.0)
     # the vertical reference's downward deceleration when it brakes a *climb* [m/s^2] (reference.StepShaper): a climb may
     # brake harder than a descent starts (the start of a descent is where x/y steps lose their tilt room); 0 = the down
     # limit accel_max_z_down_m_s2 for both (as before)
@@ -166,13 +173,11 @@ class Gains:
     # ... with an observer law, as this share of the estimated up margin kappa_hat f_max - g [share] (never below
     # accel_max_z_down_m_s2, never above accel_max_z_brake_climb_m_s2; held while a climb brakes): a vehicle with thrust
     # to spare brakes its climb harder, a weak one keeps the down limit; 0 = off (the fixed value)
-    brake_climb_margin_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
-                                               f"{n} must be in [0, 1], got {v!r}", default=0.0)
+    brake_climb_margin_fraction: float = _spec("reference", _unit_interval(), default=0.0)
     # ... and at most g - this x kappa_hat f_max [share of the estimated full thrust] (with the share above): the braking's
     # collective keeps that share of the vehicle's thrust, i.e. torque room for the tilt x/y needs meanwhile (a light,
     # strong vehicle braking at g - a_bc has a small collective against its f_max); 0 = off
-    brake_climb_collective_fraction: float = _spec("reference", lambda n, v: None if 0 <= v < 1 else
-                                                   f"{n} must be in [0, 1), got {v!r}", default=0.0)
+    brake_climb_collective_fraction: float = _spec("reference", _unit_interval(open_hi=True), default=0.0)
     # the feedback reserve [ours] (docs/control.md, "Reserve"): with an observer law the vertical reference may
     # accelerate up at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and
     # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
@@ -180,8 +185,7 @@ class Gains:
     reserve_z_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # ... and keeps this share of the estimated up-acceleration margin kappa_hat f_max - g (a heavy vehicle's
     # margin is small: a share costs it less than a fixed m/s^2)
-    reserve_z_fraction: float = _spec("reference", lambda n, v: None if 0 <= v < 1 else
-                                      f"{n} must be in [0, 1), got {v!r}", default=0.0)
+    reserve_z_fraction: float = _spec("reference", _unit_interval(open_hi=True), default=0.0)
     reserve_disturbance_fraction: float = _spec("reference", _non_negative, default=1.0, hi=100.0)
     # z lag priority [1/s]: with an observer the x/y reference's tilt budget is the envelope left at the vertical
     # specific force g + a_z,ref - k s8 (s8 < 0: the vehicle behind its climb), i.e. the z feedback's catch-up
@@ -204,8 +208,7 @@ class Gains:
     # x/y braking plan while the vertical reference brakes [share]: with an observer the x/y braking curve counts on
     # the tilt room of z's braking until z stops, then on this share of the extra room at hover (0 = the worst case
     # over the whole vertical move, as before)
-    xy_brake_after_z_fraction: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
-                                             f"{n} must be in [0, 1], got {v!r}", default=0.0)
+    xy_brake_after_z_fraction: float = _spec("reference", _unit_interval(), default=0.0)
     # coupled z-x/y plan [m/s^2] (docs/control.md 11.3): with an observer the vertical reference's climb is capped on
     # the thrust circle so the x/y reference keeps this horizontal acceleration while z accelerates up (a small loss
     # of vertical acceleration buys a large horizontal one), the z lag priority never cuts x/y below it then, and the
@@ -216,10 +219,8 @@ class Gains:
     # target at z's braking deceleration): a vehicle that lags its climb brakes z later than its reference, and the
     # hover tilt room comes only then; 0 = off (t_z from the vertical reference alone, as before)
     xy_brake_vehicle_z_factor: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
-    # hold the x/y braking plan (docs/control.md 11.3) [0 or 1]: with an observer, 1 = while the vertical reference
-    # moves, the deceleration the x/y braking curve counts on never falls below its largest value of this move, and
-    # the z lag priority's floor keeps giving it (a later, smaller plan -- the vehicle's own vertical stop growing when
-    # it overshoots its climb -- left the raw x/y reference above its curve: issue 10's kind A, 123#623); 0 = off
+    # hold the x/y braking plan [0 or 1] (budget.hold_brake_plan, docs/control.md 11.3): with an observer, 1 = while
+    # the vertical reference moves, the x/y braking deceleration is the largest of this move so far; 0 = off
     xy_brake_plan_hold: float = _spec("reference", lambda n, v: None if v in (0, 1) else
                                       f"{n} must be 0 (off) or 1 (on), got {v!r}", default=0.0)
     # slope of the vertical reference's final linear braking region [1/s] (reference.StepShaper, docs/control.md 4):
@@ -237,27 +238,23 @@ class Gains:
     # this long ago while the feedforward acceleration is this tick's, so the lag of the tilt behind the position loop's
     # command (the attitude command filter, ~2 zeta / wn, and the attitude loop) is not an error the feedback fights
     # (it drove the catch-up overshoot of short steps); 0 = off (the errors against this tick's reference)
-    xy_feedback_delay_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
-                                       f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
+    xy_feedback_delay_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
     # the tilt's vertical lead [s] (quadlink/control/budget.py): the thrust direction is computed with the vertical
     # reference's acceleration this far ahead while it falls (a climb that starts to brake), so the lagging tilt meets
     # the thrust of then (~ the x/y feedback delay); needs jerk_filter_s > 0 (its un-smoothed acceleration leads by half
     # the window); inactive while the vehicle lags its vertical reference; 0 = off
-    tilt_z_lead_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
-                                 f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
+    tilt_z_lead_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
     # the attitude command filter's lag compensated for the feedforward [s] (quadlink/control/feedforward.py): the
     # position loop's attitude command gets + this x the rate of the tilt the x/y and z references' feedforward alone
     # asks for (a critically damped filter lags a ramp by 2 zeta / wn: with this = 2 zeta / wn it tracks the feedforward's
     # ramps without lag), faded in while the vertical reference's specific force is at or above hover (0.8 g -> g: no
     # lead where the collective is low and the mixer has no torque room); the tilt command stays within tilt_max_deg;
     # xy_feedback_delay_s may then be lowered by about as much; 0 = off
-    attitude_lead_s: float = _spec("reference", lambda n, v: None if 0 <= v <= 1 else
-                                   f"{n} must be in [0, 1] s, got {v!r}", default=0.0)
+    attitude_lead_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
     # hold the tilt at low collective [share of g] (quadlink/control/tilthold.py): while the z law asks a vertical
     # specific force below this x g the attitude command keeps last tick's roll and pitch (its torques would make an
     # attitude-priority mixer raise the collective above the U1 asked: issue 10's kind C); 0 = off
-    tilt_hold_thrust_fraction: float = _spec("reference", lambda n, v: None if 0 <= v < 1 else
-                                             f"{n} must be in [0, 1), got {v!r}", default=0.0)
+    tilt_hold_thrust_fraction: float = _spec("reference", _unit_interval(open_hi=True), default=0.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
@@ -285,8 +282,7 @@ class Gains:
     observer_z_rad_s: float = _spec("law", _non_negative, default=10.0, hi=10000.0)
     # the thrust scale kappa_hat learns only while the vertical thrust believed applied is >= this x g (observer.py:
     # near U1 = 0 the rotors give what the torques or the idle hold, not U1, and kappa is not identifiable); 0 = off
-    observer_kappa_min_thrust_fraction: float = _spec("law", lambda n, v: None if 0 <= v < 1 else
-                                                      f"{n} must be in [0, 1), got {v!r}", default=0.0)
+    observer_kappa_min_thrust_fraction: float = _spec("law", _unit_interval(open_hi=True), default=0.0)
     observer_xy_rad_s: float = _spec("law", _non_negative, default=5.0, hi=10000.0)
 
     def __post_init__(self):
