@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from quadlink.control import preview
 from quadlink.core.ops import SCALAR
 
 # the lead fades in between these shares of g of the vertical reference's specific force (module docstring)
@@ -50,6 +51,7 @@ def setup(ctl, g) -> None:
         d = g.xy_feedback_delay_s / ctl.dt
         ctl.delay_xy = (FadingDelay(d, k / ctl.dt, ctl.ops), FadingDelay(d, k / ctl.dt, ctl.ops))
     ctl.ff_tilt_prev = None
+    preview.setup(ctl, g)                    # the plans' pre-roll at a start (preview_z_s, preview_xy_s; 0 = off)
     t = g.tilt_max_deg
     ctl.tilt_lim_rad = math.radians(t) if isinstance(t, float) else t * (math.pi / 180.0)
 
@@ -95,6 +97,8 @@ def delay_extra_ticks(ctl, azr):
 def delayed_xy(ctl, rx, vxr, ry, vyr, azr):
     """((x, v_x), (y, v_y)) of the x/y reference for the feedback: delayed by xy_feedback_delay_s, + the faded part of
     the lead while one is on."""
+    if ctl.shape_xy.preroll_out is not None:      # a start's pre-roll (preview.py) fills the delay lines first
+        preview.feed_delay(ctl)
     dx, dy = ctl.delay_xy
     if ctl.att_lead is None:
         return dx.step(rx, vxr), dy.step(ry, vyr)

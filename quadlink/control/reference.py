@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from math import sqrt
 
-from quadlink.control import zgovern
+from quadlink.control import preview, zgovern
 from quadlink.core.ops import SCALAR, wrap_angle
 
 SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
@@ -178,6 +178,8 @@ class StepShaper:
         self.r = self.v = self.a = 0.0
 
     govern = zgovern.govern          # the plan's lead over the vehicle, bounded (control/zgovern.py)
+    preroll = pending = 0            # ticks the plan is advanced at a reset (control/preview.py; 0 = off)
+    preroll_out = None
 
     def hold_brake_up(self):
         """Switch on the held braking deceleration of a descent (a_brake_up, see __init__)."""
@@ -196,6 +198,7 @@ class StepShaper:
         if self.a_brake_up is not None:
             self.a_brake_up = self._up_brake(self.a_max)
         self.r, self.v, self.a = r, v * (1.0 if self.shaped else 0.0), 0.0 * v
+        self.pending = self.preroll
         if self.smooth is not None:
             self.smooth.reset(self.r, self.v)
 
@@ -204,6 +207,8 @@ class StepShaper:
         if not self.shaped:
             self.r, self.v, self.a = target + 0.0 * self.r, 0.0 * self.r, 0.0 * self.r
             return self.r, self.v, self.a
+        if self.pending:
+            preview.run(self, (target,))
         if self.ops is SCALAR:
             return self._step_float(target)
         ops, a_max, a_neg, k, tau = self.ops, self.a_max, self.a_neg, self.k, self.tau
@@ -285,8 +290,12 @@ class PlanarShaper:
         self.k = ops.minimum(ops.maximum(2.0 * a_max / v_max, SHAPER_GAIN_1_S), 0.25 / self.tau)
         self.rx = self.ry = self.vx = self.vy = self.ax = self.ay = 0.0
 
+    preroll = pending = 0            # as StepShaper's (control/preview.py)
+    preroll_out = None
+
     def reset(self, rx, ry, vx=0.0, vy=0.0):
         keep = 1.0 if self.shaped else 0.0
+        self.pending = self.preroll
         self.rx, self.ry, self.vx, self.vy = rx, ry, vx * keep, vy * keep
         self.ax = self.ay = 0.0 * vx
         if self.smooth_x is not None:
@@ -304,6 +313,8 @@ class PlanarShaper:
             return self.rx, z, z, self.ry, z, z
         if a_brake is None:
             a_brake = a_lim
+        if self.pending:
+            preview.run(self, (tx, ty, a_lim, a_brake))
         if self.ops is SCALAR:
             return self._step_float(tx, ty, a_lim, a_brake)
         ops, a_max, k, tau, dt = self.ops, self.a_max, self.k, self.tau, self.dt

@@ -244,13 +244,13 @@ class Gains:
     # the thrust of then (~ the x/y feedback delay); needs jerk_filter_s > 0 (its un-smoothed acceleration leads by half
     # the window); inactive while the vehicle lags its vertical reference; 0 = off
     tilt_z_lead_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
-    # the attitude command filter's lag compensated for the feedforward [s] (quadlink/control/feedforward.py): the
-    # position loop's attitude command gets + this x the rate of the tilt the x/y and z references' feedforward alone
-    # asks for (a critically damped filter lags a ramp by 2 zeta / wn: with this = 2 zeta / wn it tracks the feedforward's
-    # ramps without lag), faded in while the vertical reference's specific force is at or above hover (0.8 g -> g: no
-    # lead where the collective is low and the mixer has no torque room); the tilt command stays within tilt_max_deg;
-    # xy_feedback_delay_s may then be lowered by about as much; 0 = off
+    # the attitude command filter's lag compensated for the feedforward [s] (quadlink/control/feedforward.py: + this x
+    # the rate of the references' feedforward tilt, faded in from 0.8 g to g of the vertical reference); 0 = off
     attitude_lead_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
+    # the vertical / horizontal plan pre-rolled this long at a start [s] (quadlink/control/preview.py): the vehicle
+    # follows the plan the jerk filter's T/2 (+ xy_feedback_delay_s) late, so it starts that far ahead; 0 = off
+    preview_z_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
+    preview_xy_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
     # hold the tilt at low collective [share of g] (quadlink/control/tilthold.py): while the z law asks a vertical
     # specific force below this x g the attitude command keeps last tick's roll and pitch (its torques would make an
     # attitude-priority mixer raise the collective above the U1 asked: issue 10's kind C); 0 = off
