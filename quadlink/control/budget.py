@@ -167,7 +167,10 @@ def cap_climb(ctl, f_max):
     if fd is not None:  # brake_descent_margin_fraction r: a descent brakes at most max(r (f_max - g), 0.5) (held: StepShaper)
         share, cap = ops.maximum(fd * (f_max - gz), 0.5), ctl.brake_descent_cap
         want = share if cap is None else ops.minimum(share, cap)
-        ctl.shape_z.a_brake_descent = want if isinstance(fd, float) else ops.where(fd > 0.0, want, cap)
+        if not isinstance(fd, float):   # a batch: a vehicle with r = 0 keeps the fixed value; None (no fixed value)
+            off = ctl.accel_z_up if cap is None else cap    # is the up limit, which a_max never exceeds: the same plan
+            want = ops.where(fd > 0.0, want, off)
+        ctl.shape_z.a_brake_descent = want
     return coupled, c_on
 
 

@@ -1,0 +1,46 @@
+"""Edge cases of the vertical plan's per-vehicle limits in control/budget.py (batch engine, per-vehicle gains).
+
+cap_climb's descent share (brake_descent_margin_fraction r, docs/control.md 11.10) in a batch whose vehicles have r
+partly 0 and no fixed descent braking (accel_max_z_brake_descent_m_s2 0 = the up limit, None in the shaper): the
+vehicles with r = 0 keep the up limit, those with r > 0 brake at max(r (kappa_hat f_max - g), 0.5), and every vehicle
+flies as it does alone (before: where(r > 0, share, None) raised a TypeError in the batch's first tick).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from batchcheck import assert_batch_equals_scalar
+from quadlink.control import budget as budgets
+from quadlink.core.params import load_airframe, load_gains
+from quadlink.sim.batch import Stacked, simulate_batch
+
+AF = load_airframe()
+GZ = AF.gravity_m_s2
+NO_FIXED = load_gains("robust").replace(accel_max_z_brake_descent_m_s2=0.0)
+HEAVY = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 1.25})
+
+
+def test_partly_off_share_without_a_fixed_value_per_tick(monkeypatch):
+    """Per tick of a batch (r 0.3 / 0 / 0.3 heavy, a 3 m descent): the share where r > 0, the up limit (what None
+    gives: a_max <= it) where r = 0."""
+    seen, real = [], budgets.cap_climb
+
+    def spy(ctl, f_max):
+        out = real(ctl, f_max)
+        seen.append((np.array(f_max, dtype=float), np.array(ctl.shape_z.a_brake_descent, dtype=float),
+                     np.array(ctl.shape_z.a_max, dtype=float)))
+        return out
+    monkeypatch.setattr(budgets, "cap_climb", spy)
+    gs = [NO_FIXED.replace(brake_descent_margin_fraction=r) for r in (0.3, 0.0, 0.3)]
+    simulate_batch(Stacked.of([AF, AF, HEAVY]), Stacked.of(gs), (0.0, 0.0, -3.0), 2.0, model=Stacked.of([AF] * 3))
+    f, b, a_max = (np.array(x) for x in zip(*seen))
+    on = [0, 2]
+    assert np.array_equal(b[:, on], np.maximum(0.3 * (f[:, on] - GZ), 0.5))
+    assert np.all(b[:, 1] == NO_FIXED.accel_max_z_m_s2) and np.all(a_max[:, 1] <= b[:, 1])
+    assert b[-1, 2] < b[-1, 0] - 0.5              # kappa_hat learned: the heavy vehicle's smaller margin, smaller share
+
+
+def test_partly_off_share_without_a_fixed_value_batch_equals_scalar():
+    assert_batch_equals_scalar([AF, AF, HEAVY], [NO_FIXED.replace(brake_descent_margin_fraction=r)
+                                                 for r in (0.3, 0.0, 0.3)],
+                               (1.0, -1.0, -3.0), 4.0, what="share partly off, no fixed descent braking: ")
