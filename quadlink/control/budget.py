@@ -62,6 +62,10 @@ def setup(ctl, g, rate_hz: float) -> None:
     ctl.brake_descent_frac = None if (isinstance(fd, float) and fd == 0.0) or not ctl.observe else fd
     if ctl.observe:
         ctl.shape_z.hold_brake_up()
+    fb = g.climb_lag_brake_m_s2                   # a climb the vehicle lags from its start brakes at this (None: off)
+    ctl.climb_lag = None if (isinstance(fb, float) and fb == 0.0) or not ctl.observe else \
+        (ops.minimum(fb, BRAKE_CLIMB_MAX_G * ctl.c.gravity_m_s2), g.climb_lag_latch_m_s, fb > 0.0)
+    ctl.climb_lag_target = None
     lm, lv = g.z_plan_lead_max_m, g.z_plan_lead_max_m_s     # the vertical plan governor (None: off)
     off = isinstance(lm, float) and lm == 0.0 and isinstance(lv, float) and lv == 0.0
     ctl.z_plan_lead = None if off else (lm, lv)
@@ -114,6 +118,45 @@ def brake_climb_share(ctl, f_max):
     ctl.brake_climb = shz.a_brake_climb = ops.where(braking, ctl.brake_climb, want)
 
 
+# climb_lag_brake watches this long of a move: the plan's first full acceleration, before the governor's lead bound
+# binds, is where a vehicle short of vertical authority falls behind (seed 90210: every run of its z tail has s8 < -0.5
+# m/s by 0.3 s; at 0.6 s a third of all runs lag that much, strong ones too)
+CLIMB_LAG_WINDOW_S = 0.3
+
+
+def climb_lag_brake(ctl) -> None:
+    """With climb_lag_brake_m_s2 F > 0 (observer laws; docs/control.md 11.12): a vehicle whose z sliding variable s8
+    (last tick's) falls below -climb_lag_latch_m_s while its vertical plan climbs toward the target, within the
+    move's first CLIMB_LAG_WINDOW_S, is latched for the move (a new target starts a new one), and its plan brakes the
+    climb at F instead of the down limit (or brake_climb_share's value); the value changes only while the plan does
+    not brake a climb (its braking curve was planned on it). Why: such a vehicle climbs at full collective behind a
+    plan it cannot follow, and brakes late and hard while it catches it (docs/control.md 11.8); a plan braking at
+    F >= the down limit lets it climb longer. The x/y plan keeps the tilt room of the unlatched braking (low_z):
+    counting on F's smaller room cuts its climb budget, measured to cost x/y more than z gains."""
+    cl = ctl.climb_lag
+    if cl is None:
+        return
+    fb, latch, on_f = cl
+    ops, shz = ctl.ops, ctl.shape_z
+    scalar = ops is SCALAR
+    if ctl.climb_lag_target is not ctl.target:                     # a new move: nothing latched yet
+        ctl.climb_lag_target, ctl.climb_lag_t = ctl.target, 0.0
+        ctl.climb_lag_on = False if scalar else shz.v * 0.0 > 1.0
+    if ctl.climb_lag_t <= CLIMB_LAG_WINDOW_S:
+        climbing = (shz.v > 0.0) & (ctl.target[2] - shz.r > 0.0) & (ctl.s[3] < -latch)
+        ctl.climb_lag_on = ctl.climb_lag_on | (climbing & on_f)
+    ctl.climb_lag_t += ctl.dt
+    base = ctl.brake_climb                                          # the unlatched value (None: the down limit)
+    braking = (shz.v > 0.0) & (shz.a < 0.0)
+    if scalar:
+        if not braking:
+            shz.a_brake_climb = fb if ctl.climb_lag_on else base
+        return
+    base = ctl.accel_z_down + 0.0 * shz.v if base is None else base
+    prev = getattr(ctl, "climb_lag_bc", base)
+    ctl.climb_lag_bc = shz.a_brake_climb = ops.where(braking, prev, ops.where(ctl.climb_lag_on, fb, base))
+
+
 def low_z(ctl, up=None):
     """The downward acceleration of the vertical plan [m/s^2] (the low-thrust phase): braking a climb where `up`
     (the target above the reference), starting a descent elsewhere; `up` None: the larger of the two (any move)."""
@@ -163,6 +206,7 @@ def cap_climb(ctl, f_max):
         margin = ops.where(c_on, ops.sqrt(ops.maximum(fz_up * fz_up - a_c * a_c, 0.0)) - gz, margin)
     ctl.shape_z.a_max = ops.minimum(ctl.accel_z_up, ops.maximum(margin, 0.5))
     brake_climb_share(ctl, f_max)
+    climb_lag_brake(ctl)
     fd = ctl.brake_descent_frac
     if fd is not None:  # brake_descent_margin_fraction r: a descent brakes at most max(r (f_max - g), 0.5) (held: StepShaper)
         share, cap = ops.maximum(fd * (f_max - gz), 0.5), ctl.brake_descent_cap

@@ -199,6 +199,10 @@ class Gains:
     # 11.7): the margin share is raised to at least this (then capped by accel_max_z_brake_climb_m_s2 and the collective
     # bound), so a vehicle with a small margin brakes its climb harder instead of at accel_max_z_down_m_s2; 0 = off
     brake_climb_floor_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    # a climb the vehicle lags from its start [m/s^2], [m/s] (budget.climb_lag_brake, docs/control.md 11.12): with an
+    # observer, a vehicle whose s8 falls below -climb_lag_latch_m_s in a climb's first 0.3 s brakes it at this; 0 = off
+    climb_lag_brake_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
+    climb_lag_latch_m_s: float = _spec("reference", _non_negative, default=0.5, hi=100.0)
     # the vertical plan governor [m], [m/s] (reference.StepShaper.govern, docs/control.md 11.7): while the vertical
     # plan moves, its raw state leads the vehicle by at most this height and this speed (a vehicle that cannot give the
     # planned climb carries its plan along, instead of lagging metres behind it and catching up after the plan has
