@@ -44,3 +44,35 @@ def test_partly_off_share_without_a_fixed_value_batch_equals_scalar():
     assert_batch_equals_scalar([AF, AF, HEAVY], [NO_FIXED.replace(brake_descent_margin_fraction=r)
                                                  for r in (0.3, 0.0, 0.3)],
                                (1.0, -1.0, -3.0), 4.0, what="share partly off, no fixed descent braking: ")
+
+
+def _held(monkeypatch, vz0, n=1):
+    """WEAK (omega_max -10 %, the model airframe believed) started at vz0 [m/s] on a 3 m descent: per tick the
+    shaper's held descent braking after its step and the capped up limit min(a_max, a_brake_descent) it saw."""
+    from quadlink.control.reference import StepShaper
+    from quadlink.sim.closedloop import hover_state
+    rec, real = [], StepShaper.step
+
+    def step(self, target):
+        up_b = np.array(self._up_brake(self.a_max), dtype=float)
+        out = real(self, target)
+        rec.append((up_b, np.array(self.brake_up(), dtype=float)))
+        return out
+    monkeypatch.setattr(StepShaper, "step", step)
+    x0 = hover_state()
+    x0[7] = vz0
+    weak = AF.__class__(**{**AF.__dict__, "mass_kg": 0.823, "omega_max_rad_s": AF.omega_max_rad_s * 0.9})
+    simulate_batch(Stacked.of([weak] * n), load_gains("robust"), (0.0, 0.0, -3.0), 3.0, model=AF, x0=x0)
+    up_b, held = (np.array(x) for x in zip(*rec))
+    return up_b, held
+
+
+def test_a_restart_mid_descent_holds_the_capped_braking(monkeypatch):
+    """The held descent braking is the largest capped up limit of this descent so far (StepShaper.reset: nothing held
+    at a restart). A start at vz = -1 cm/s (a hover's noise) held the uncapped accel_max_z_brake_descent_m_s2 (6.746)
+    for the whole descent, where the share r (kappa_hat f_max - g) is ~2.5: the brake_descent_margin_fraction
+    (docs/control.md 11.10) was lost on every restart that caught the vehicle sinking."""
+    for vz0 in (-0.01, -1.0, 0.0):
+        up_b, held = _held(monkeypatch, vz0)
+        assert np.array_equal(held[:, 0], np.maximum.accumulate(up_b[:, 0])), vz0
+        assert held.max() < 3.0 < load_gains("robust").accel_max_z_brake_descent_m_s2

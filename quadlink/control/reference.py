@@ -195,8 +195,8 @@ class StepShaper:
         return b if self.a_brake_up is None else self.ops.maximum(self.a_brake_up, b)
 
     def reset(self, r, v=0.0):
-        if self.a_brake_up is not None:
-            self.a_brake_up = self._up_brake(self.a_max)
+        if self.a_brake_up is not None:     # nothing held yet: the first tick's max(held, up limit) takes this
+            self.a_brake_up = 0.0 * self.a_max  # tick's (capped) limit, also when the restart is mid-descent (v < 0)
         self.r, self.v, self.a = r, v * (1.0 if self.shaped else 0.0), 0.0 * v
         self.pending = self.preroll
         if self.smooth is not None:
