@@ -25,6 +25,7 @@ CLOCKS = ("auto", "frames", "wall")
 INNER_MODELS = ("auto", "off")
 SPEEDUP_FRAMES = 1.2          # a bundled simulator running this much faster than real time is clocked by frames
 LOCKSTEP_PROBE_S = 0.3        # no new sample for this long before our first setpoint = a lockstep vehicle
+MIN_INTERVAL_SAMPLES = 5      # a telemetry interval is measured over at least this many samples (sample_interval_s)
 
 
 def init(f) -> None:
@@ -56,6 +57,7 @@ def init(f) -> None:
     f.rate_inv = None              # rates output to a known P rate loop (RotorPy): ratecmd.RateLoopInversion
     f.thrust_lag = (0.0, "airframe")   # the vehicle's motor lag [s] and its source (inner.thrust_lag_s)
     f.z_switch_from = None         # k_switch_z before z_switch_for_lag lowered it (None: not lowered)
+    f.link_sample_interval_s = None  # wall clock: the telemetry's mean sample interval [s], vehicle time (_z_switch_for_link)
     f.liftoff_z = None             # a step started on the ground: height of lift-off (loop._start_step) ...
     f.liftoff = LiftoffGuard()     # ... below it, a vehicle left behind by its z reference restarts it (liftoff.py)
     f.ground_tilt = (0.0, 0.0)     # ... and until then the (roll, pitch) target the rates sent integrate to
@@ -222,6 +224,7 @@ def choose_clock(f) -> None:
     mode = cfg.clock
     # a lockstep vehicle's time moves only with our answers (flight.py keeps answering it while it lands)
     f.lockstep = mode == "frames"
+    counts: list = []                          # (n_samples, t_sample) seen by the clock probe (sample_interval_s)
     if mode == "auto":
         mode = "wall"
         if v.bundled_sim and not cfg.resume:
@@ -235,6 +238,7 @@ def choose_clock(f) -> None:
             def probe_done():
                 if tel.n_samples > n0 and (not seen or seen[-1][0] != tel.t_s):
                     seen.append((tel.t_s, tel.rx_wall))
+                    counts.append((tel.n_samples, tel.t_s))
                 return f.clock() >= t_end
             try:
                 f._spin(probe_done, LOCKSTEP_PROBE_S + 1.0, "probe the vehicle's clock")
@@ -247,6 +251,8 @@ def choose_clock(f) -> None:
     f.wall_clocked = mode == "wall"
     if f.wall_clocked:
         f.deterministic = False
+        if not cfg.resume:                     # a resumed flight is in the air: no probe before it steers
+            _z_switch_for_link(f, sample_interval_s(counts) or probe_interval_s(f))
         if cfg.rt_priority > 0:
             # a companion computer's control loop: SCHED_FIFO (the loop sleeps to just before each deadline,
             # so it takes ~20 % of a core at 250 Hz and cannot starve the machine)
@@ -257,6 +263,66 @@ def choose_clock(f) -> None:
                 f.say(f"warning: --rt-priority {cfg.rt_priority}: {e} (running at normal priority)")
         f.backlog_s = max(0.05, 3.0 / max(cfg.telemetry_hz or cfg.rate_hz, 1.0))
     f.say(f"control clock: {mode} ({'one tick per lockstep frame' if mode == 'frames' else f'{cfg.rate_hz:g} Hz on the vehicle time base, latency-compensated'})")
+
+
+def sample_interval_s(counts) -> float | None:
+    """The telemetry's mean sample interval [s] in vehicle time from (tel.n_samples, tel.t_s) observations: the
+    vehicle-time span between the first and the last over the number of samples taken in it. Every sample is counted
+    (the loop takes each one of a read: loop._iterate), so the figure is the link's, whatever the host's load does to
+    how reads batch -- one observation per read sees only a read's newest sample, and the intervals between those
+    (a1501e3's median) grew with the load. A lost sample lengthens the interval, as it lengthens the time between
+    corrections. The span starts at the second observation: the first can be a sample sent before the vehicle took
+    the stream's new rate (the bundled vehicle's first stamp at 50 Hz is 24 ms, then 40, 60, ...). None with fewer
+    than MIN_INTERVAL_SAMPLES samples in the span or a clock that did not move on."""
+    if len(counts) < 3:
+        return None
+    (n0, t0), (n1, t1) = counts[1], counts[-1]
+    if n1 - n0 < MIN_INTERVAL_SAMPLES or not t1 > t0:
+        return None
+    return (t1 - t0) / (n1 - n0)
+
+
+def probe_interval_s(f, window_s: float = LOCKSTEP_PROBE_S) -> float | None:
+    """sample_interval_s over window_s of the link (and at least MIN_INTERVAL_SAMPLES samples, within window_s + 1 s)."""
+    tel, counts = f.tel, []
+    t_end = f.clock() + window_s
+
+    def done():
+        if tel.n_samples > 0 and (not counts or counts[-1][0] != tel.n_samples):
+            counts.append((tel.n_samples, tel.t_s))
+        return f.clock() >= t_end and sample_interval_s(counts) is not None
+    try:
+        f._spin(done, window_s + 1.0, "measure the telemetry interval")
+    except Exception:                          # noqa: BLE001 - no measurement: the motors' bound stays
+        pass
+    return sample_interval_s(counts)
+
+
+def _z_switch_for_link(f, ts: float | None) -> None:
+    """Wall clock (a real link): the z loop's boundary-layer slope within what the motors' lag *plus the link's
+    sampling* allows (vehiclefit.z_switch_for_lag with tau = motor lag + the sample interval beyond one control
+    period). Between two samples the loop steers on predictions (predict.py); a new sample corrects the z sliding
+    variable all at once, and the boundary layer's slope turns that into a thrust step. Measured on the slow link
+    (PX4 rates (3, -2, -4), 50 Hz telemetry + 20 ms each way, real time, load 6): with robust_inner's slope 92 /s the
+    hold's thrust setpoint limit-cycled at 12.5 Hz between 0.34 and 0.59 (high-pass > 10 Hz RMS 0.101, lockstep
+    0.0023); slope 50 /s: 0.0073, 35: 0.0070, 22: 0.0052, settling unchanged (1.39-1.40 x offline). At 50 Hz the bound
+    is K <= 2 / (0.02 + 0.016) = 56 /s (docs/offboard-loop.md 10.3). A lockstep vehicle is not measured: no change."""
+    if f.cfg.output == "actuator" or f.rate_inv is not None or not hasattr(f.ctl.gains, "k_switch_z_m_s2"):
+        return
+    f.link_sample_interval_s = ts
+    if ts is None:
+        return
+    extra = ts - 1.0 / f.cfg.rate_hz
+    if extra <= 1e-4:
+        return
+    ksw = vehiclefit.z_switch_for_lag(f.ctl.gains, f.thrust_lag[0] + extra)
+    if ksw is None:
+        return
+    if f.z_switch_from is None:
+        f.z_switch_from = f.ctl.gains.k_switch_z_m_s2
+    f.ctl.gains = f.ctl.gains.replace(k_switch_z_m_s2=ksw)
+    f.say(f"z loop: k_switch_z {f.z_switch_from:.2f} -> {ksw:.2f} m/s^2 for telemetry every {ts * 1e3:.1f} ms "
+          f"(+ a {f.thrust_lag[0] * 1e3:.0f} ms motor lag)")
 
 
 def flips_per_s(log, columns, t_step_s) -> dict:
@@ -284,7 +350,8 @@ def stats(f) -> dict:
          "autopilot_angle_boost": f.autopilot_boosts, "ground_restarts": f.liftoff.restarts,
          "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]},
          "thrust_lag_s": f.thrust_lag[0], "thrust_lag_source": f.thrust_lag[1],
-         "z_switch_m_s2": None if f.z_switch_from is None else [f.z_switch_from, f.ctl.gains.k_switch_z_m_s2]}
+         "z_switch_m_s2": None if f.z_switch_from is None else [f.z_switch_from, f.ctl.gains.k_switch_z_m_s2],
+         "link_sample_interval_s": f.link_sample_interval_s}
     if f.wall_clocked:
         d.update(f.sched.as_dict(f.cfg.rate_hz))
     if f.rate_inv is not None:
