@@ -36,9 +36,12 @@ def ticks(value, dt: float, name: str) -> int:
 
 
 def setup(ctl, g) -> None:
-    """The shapers' pre-roll from preview_z_s / preview_xy_s (after the shapers exist; takes effect at reset())."""
-    ctl.shape_z.preroll = ticks(g.preview_z_s, ctl.dt, "preview_z_s")
-    ctl.shape_xy.preroll = ticks(g.preview_xy_s, ctl.dt, "preview_xy_s")
+    """The shapers' pre-roll from preview_z_s / preview_xy_s (after the shapers exist; takes effect at reset()). A
+    controller without one of the shapers (a stand-in that only uses feedforward's tilt lead) is left as it is."""
+    for name, value in (("shape_z", g.preview_z_s), ("shape_xy", g.preview_xy_s)):
+        shaper = getattr(ctl, name, None)
+        if shaper is not None:
+            shaper.preroll = ticks(value, ctl.dt, name.replace("shape", "preview") + "_s")
 
 
 def run(shaper, args) -> None:
