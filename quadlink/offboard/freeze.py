@@ -53,6 +53,11 @@ class FreezeGovernor(HeldRateBounds):
             raise ValueError(f"hold_s must be a finite number > 0, got {hold_s!r}")
         if not (margin_m > 0 and math.isfinite(margin_m)):
             raise ValueError(f"margin_m must be a finite number > 0, got {margin_m!r}")
+        if not isinstance(getattr(ctl, "output", None), str):
+            # every real controller says what it sends (SMCController, PIDController: .output); the bounds differ per
+            # output (the attitude output's x/y limit through v_max, the rates output's held-rate bounds)
+            raise TypeError(f"the freeze guard needs a controller with an output ('attitude' or 'rates'), "
+                            f"got {type(ctl).__name__} without one")
         self.hold_s, self.margin_m, self.lag_xy_s = hold_s, margin_m, lag_xy_s
         self.T = hold_s + RESUME_DETECT_S
         sz, sxy = ctl.shape_z, ctl.shape_xy
@@ -146,7 +151,7 @@ class FreezeGovernor(HeldRateBounds):
             v_max = max(v_cap, V_FLOOR_M_S)
             if self.recovering or braking or a < 0.0:
                 sxy.a_max = max(a0, b) if self.recovering else a0
-            elif getattr(ctl, "output", "attitude") == "attitude":
+            elif ctl.output == "attitude":
                 # the hold limit goes through v_max (v + a tau: the shaper accelerates at a) and a_max stays nominal:
                 # the planar shaper also *brakes* with a_max (its curve counts on min(a_brake, a_max)), so a limit there
                 # braked every approach at the hold's acceleration limit (NED (-0.52, 0.11, -0.78): 0.46, b 2.08 m/s^2)
@@ -199,7 +204,7 @@ class FreezeGovernor(HeldRateBounds):
         to 1.64-1.75 x offline (docs/history/flying-real-vehicles-sessions.md 11.7). The attitude output only (the rates output:
         xy_brake's constant, below). Boosted while recovering."""
         a0 = self.xy0
-        if getattr(ctl, "output", "attitude") != "attitude" or not hasattr(ctl, "_envelope_float"):
+        if ctl.output != "attitude" or not hasattr(ctl, "_envelope_float"):
             # the rates output keeps the constant worst case: a faster approach starts its braking at larger
             # tilt rates, and a braking rate held through a freeze is bounded only by tilt_safe -- a 0.6 s freeze
             # mid-way through ArduPilot's rates 10 m step tilted it 50 deg back, 1.46 m behind the path (was 0.15;
@@ -256,7 +261,7 @@ class FreezeGovernor(HeldRateBounds):
         a = accel_limit(abs(d), s * st[7], self.T, RESUME_LAG_Z_S, brake, self.margin_m)
         # attitude output only: on the rates output it changed the listed rows by <= +0.02 x / +0.06 m (RESUME14) and
         # cost RotorPy's rates turn (hummingbird, PX4, NED (3, -2, -4) @ -135) y 1.92 -> 2.04 x, past its 2 x
-        braking = s > 0 and st[7] * s > 0.0 and getattr(ctl, "output", "attitude") == "attitude"
+        braking = s > 0 and st[7] * s > 0.0 and ctl.output == "attitude"
         return s, max(a, -brake if braking else 0.0)
 
     def clamp_command(self, ctl, st, phi: float, theta: float, u1: float, tilt: bool = True, scale: float = 1.0):
