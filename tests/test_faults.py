@@ -13,6 +13,7 @@ import signal
 import time
 from pathlib import Path
 
+import pytest
 from faultkit import (PX4_OFFBOARD, SUMMARY_RE, FlyProc, Gcs, VehicleProc, ned_target, procs,  # noqa: F401 (fixture)
                       start_pair, wait_text)
 from quadlink.link import MavConnection
@@ -100,6 +101,10 @@ def test_invalid_setpoints_keep_nothing_alive_last_valid_holds_until_failsafe(tm
 
 
 # ---------------------------------------------------------------------- impaired link
+# A real-time flight judged on what arrives in time (20 % lost, 20 ms late): `realtime`, so `make test` flies it
+# alone at a raised priority. In the parallel part it failed at load ~11 with its gains untouched (936 ticks
+# missed; docs/flying-real-vehicles.md 11, the slow link) and in session 9's side-by-side CI at load ~15.
+@pytest.mark.realtime
 def test_paper_step_converges_through_20pct_loss_and_20ms_delay(tmp_path, procs):
     from testkit.impair import Relay
     relays = []
