@@ -6,7 +6,8 @@ plan does, and the x/y feedback's reference T/2 + D after; pre-rolled by T/2 (z)
 both enter it with the raw plan (to a tick). Closed loop: the nominal [10, 10, 10] with the robust gains settles in
 z T/2 sooner with preview_z_s = T/2 (the vehicle follows its filtered vertical reference to a tick); x T/2 + D sooner
 (at least) with preview_xy_s = T/2 + D where the z lag priority leaves the x/y budget alone (z_lag_priority_1_s 0). A new target
-given to a running controller does not pre-roll again; batch == scalar; a batch of mixed pre-rolls is refused.
+given to a running controller does not pre-roll again; a descent's x/y plan is not pre-rolled (it starts below 0.8 g);
+batch == scalar (also climb and descent in one batch); a batch of mixed pre-rolls is refused.
 Removing the pre-roll, the delay-line feed, or feeding it newest-first fails a test.
 """
 from types import SimpleNamespace
@@ -134,3 +135,34 @@ def test_a_batch_of_mixed_prerolls_is_refused():
 def test_bad_preview_is_a_clear_error(bad):
     with pytest.raises(ValueError, match="preview_xy_s"):
         ROBUST.replace(preview_xy_s=bad)
+
+
+def _first_xy_accel(gains, target):
+    ctl = SMCController(AF, gains)
+    state = [0.0] * 12
+    ctl.start(state, target)
+    ctl.update_position(state)
+    return ctl.position_ref[2], ctl.shape_xy.rx
+
+
+def test_xy_preroll_only_where_the_vertical_plan_starts_at_or_above_0p8_g():
+    """A descent starts at low collective (g - 4.7 m/s^2 < 0.8 g): its x/y plan is not pre-rolled (the first tick is the
+    plain one), a climb's and a level move's are (the feedforward starts 16 ticks into the plan)."""
+    g = ROBUST.replace(preview_z_s=0.064, preview_xy_s=0.064)
+    for target, rolled in (((3.0, -2.0, -4.0), False), ((3.0, -2.0, 4.0), True), ((3.0, -2.0, 0.0), True)):
+        on, off = _first_xy_accel(g, target), _first_xy_accel(g.replace(preview_xy_s=0.0), target)
+        assert (on != off) is rolled, (target, on, off)
+        if rolled:
+            assert on[1] > off[1] > 0.0
+
+
+def test_batch_equals_scalar_with_the_xy_gate_per_vehicle():
+    """Climb and descent in one batch: the descent's x/y plan holds its start during the pre-roll (the same buffers as
+    no pre-roll for a vehicle at rest), the climb's advances -- each as its scalar flight."""
+    g = ROBUST.replace(preview_z_s=0.064, preview_xy_s=0.064)
+    tg = np.array([[3.0, -2.0, 4.0], [3.0, -2.0, -4.0]])
+    res = simulate_batch(Stacked.broadcast(AF, 2), Stacked.of([g, g]), (tg[:, 0], tg[:, 1], tg[:, 2]), 3.0, record=True)
+    for i in range(2):
+        ref = simulate(AF, g, tuple(tg[i]), 3.0).log
+        scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
+        assert (np.abs(res.log[:, :, i] - ref) / scale).max() < 1e-6, i

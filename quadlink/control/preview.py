@@ -17,6 +17,10 @@ planned but as the filters' step response (the feedforward acceleration starts a
 jerk filter would have ramped it over T): the jerk bound of the first T/2 is given up, nothing else (the plan, its
 limits and budgets are the same, evaluated with the first tick's budget for the P pre-rolled ticks).
 
+The x/y pre-roll only where the vertical plan starts at or above 0.8 g of specific force (XY_MIN_G, the fade of
+feedforward's lead): a descent starts at low collective, where the feedforward's tilt step costs roll/pitch torque the
+attitude-priority mixer takes from the thrust (measured: (-5, 5, -3) @777 x overshoot max 5.2 % with it, 2.8 % gated).
+
 Only at a start (SMCController.start: the offline runs, each Monte Carlo vehicle, every leg of `quadlink fly`):
 a new target given to a running controller continues the plan already ahead. 0 = off (no pre-roll, bit for bit).
 One value per batch (ValueError otherwise: the pre-roll is a number of shaper ticks for all vehicles).
@@ -42,11 +46,31 @@ def setup(ctl, g) -> None:
         shaper = getattr(ctl, name, None)
         if shaper is not None:
             shaper.preroll = ticks(value, ctl.dt, name.replace("shape", "preview") + "_s")
+    if getattr(ctl, "shape_z", None) is not None and getattr(ctl, "shape_xy", None) is not None:
+        ctl.shape_xy.preview_gate = (ctl.shape_z, ctl.c.gravity_m_s2, ctl.ops)
+
+
+# the x/y pre-roll only where the vertical plan starts at or above this share of g of specific force (feedforward's
+# LEAD_FADE_G[0]): a descent starts at low collective, where a tilt step costs torque the mixer takes from the thrust
+XY_MIN_G = 0.8
 
 
 def run(shaper, args) -> None:
-    """The pending pre-roll of a shaper: its step(*args) that many ticks; the outputs kept in shaper.preroll_out."""
+    """The pending pre-roll of a shaper: its step(*args) that many ticks; the outputs kept in shaper.preroll_out. The
+    x/y shaper's (args = tx, ty, a_lim, a_brake) only where the vertical plan's first acceleration (its own pre-roll
+    done: StepShaper.a) leaves g + a >= XY_MIN_G g; elsewhere its pre-roll holds the start (a vehicle at rest: the
+    same buffers as no pre-roll), i.e. per vehicle in a batch."""
     n, shaper.pending = shaper.pending, 0
+    gate = getattr(shaper, "preview_gate", None)
+    if gate is not None:
+        shz, gz, ops = gate
+        on = gz + shz.a >= XY_MIN_G * gz
+        if getattr(on, "ndim", 0) == 0:
+            if not bool(on):
+                shaper.preroll_out = None
+                return
+        else:
+            args = (ops.where(on, args[0], shaper.rx), ops.where(on, args[1], shaper.ry)) + tuple(args[2:])
     shaper.preroll_out = [shaper.step(*args) for _ in range(n)]
 
 
