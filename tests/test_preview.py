@@ -166,3 +166,20 @@ def test_batch_equals_scalar_with_the_xy_gate_per_vehicle():
         ref = simulate(AF, g, tuple(tg[i]), 3.0).log
         scale = np.maximum(np.abs(ref).max(axis=0), 1.0)
         assert (np.abs(res.log[:, :, i] - ref) / scale).max() < 1e-6, i
+
+
+def test_no_second_roll_forward_inside_the_freeze_guards_recovery():
+    """offboard/preroll.py rolls a restarted controller's raw shapers forward with their smoothing off (the freeze
+    guard's recovery): that roll is the pre-roll's job already, so a pending pre-roll is dropped, not run inside it."""
+    ctl = SMCController(AF, ROBUST.replace(preview_z_s=0.064, preview_xy_s=0.064))
+    ctl.start([0.0] * 12, (3.0, -2.0, 4.0))
+    raw, saved = ctl.shape_z, ctl.shape_z.smooth
+    raw.smooth = None
+    raw.step(4.0)                                            # one raw tick, as the recovery's loop does
+    raw.smooth = saved
+    assert raw.pending == 0 and raw.v == pytest.approx(raw.a * DT, rel=1e-9)   # one tick of the plan, not 17
+    sxy, sx = ctl.shape_xy, ctl.shape_xy.smooth_x
+    sxy.smooth_x = sxy.smooth_y = None
+    sxy.step(3.0, -2.0)
+    sxy.smooth_x, sxy.smooth_y = sx, sx
+    assert sxy.pending == 0 and sxy.preroll_out is None

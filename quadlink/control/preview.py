@@ -46,8 +46,14 @@ def setup(ctl, g) -> None:
         shaper = getattr(ctl, name, None)
         if shaper is not None:
             shaper.preroll = ticks(value, ctl.dt, name.replace("shape", "preview") + "_s")
+            shaper.preroll_smoothed = _smoothing(shaper) is not None
     if getattr(ctl, "shape_z", None) is not None and getattr(ctl, "shape_xy", None) is not None:
         ctl.shape_xy.preview_gate = (ctl.shape_z, ctl.c.gravity_m_s2, ctl.ops)
+
+
+def _smoothing(shaper):
+    """The shaper's jerk filter (StepShaper.smooth, PlanarShaper.smooth_x), None when off."""
+    return getattr(shaper, "smooth", None) if hasattr(shaper, "smooth") else getattr(shaper, "smooth_x", None)
 
 
 # the x/y pre-roll only where the vertical plan starts at or above this share of g of specific force (feedforward's
@@ -61,6 +67,9 @@ def run(shaper, args) -> None:
     done: StepShaper.a) leaves g + a >= XY_MIN_G g; elsewhere its pre-roll holds the start (a vehicle at rest: the
     same buffers as no pre-roll), i.e. per vehicle in a batch."""
     n, shaper.pending = shaper.pending, 0
+    if getattr(shaper, "preroll_smoothed", False) and _smoothing(shaper) is None:
+        shaper.preroll_out = None        # another roll-forward is stepping it with its smoothing off (the freeze
+        return                           # guard's recovery, offboard/preroll.py): it does this job; no second one
     gate = getattr(shaper, "preview_gate", None)
     if gate is not None:
         shz, gz, ops = gate
