@@ -7,6 +7,8 @@ flies as it does alone (before: where(r > 0, share, None) raised a TypeError in 
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from batchcheck import assert_batch_equals_scalar
@@ -16,7 +18,9 @@ from quadlink.sim.batch import Stacked, simulate_batch
 
 AF = load_airframe()
 GZ = AF.gravity_m_s2
-NO_FIXED = load_gains("robust").replace(accel_max_z_brake_descent_m_s2=0.0)
+# S9_F (robust.toml of session 9, verbatim): the base these figures were measured on, whatever the default becomes
+S9_F = load_gains(Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "S9_F.toml")
+NO_FIXED = S9_F.replace(accel_max_z_brake_descent_m_s2=0.0)
 HEAVY = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 1.25})
 
 
@@ -62,7 +66,7 @@ def _held(monkeypatch, vz0, n=1):
     x0 = hover_state()
     x0[7] = vz0
     weak = AF.__class__(**{**AF.__dict__, "mass_kg": 0.823, "omega_max_rad_s": AF.omega_max_rad_s * 0.9})
-    simulate_batch(Stacked.of([weak] * n), load_gains("robust"), (0.0, 0.0, -3.0), 3.0, model=AF, x0=x0)
+    simulate_batch(Stacked.of([weak] * n), S9_F, (0.0, 0.0, -3.0), 3.0, model=AF, x0=x0)
     up_b, held = (np.array(x) for x in zip(*rec))
     return up_b, held
 
@@ -75,4 +79,4 @@ def test_a_restart_mid_descent_holds_the_capped_braking(monkeypatch):
     for vz0 in (-0.01, -1.0, 0.0):
         up_b, held = _held(monkeypatch, vz0)
         assert np.array_equal(held[:, 0], np.maximum.accumulate(up_b[:, 0])), vz0
-        assert held.max() < 3.0 < load_gains("robust").accel_max_z_brake_descent_m_s2
+        assert held.max() < 3.0 < S9_F.accel_max_z_brake_descent_m_s2

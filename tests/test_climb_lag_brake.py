@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -25,7 +27,9 @@ from quadlink.sim.closedloop import simulate
 
 AF = load_airframe()
 F = 5.5
-G_OFF = load_gains("robust").replace(climb_lag_brake_m_s2=0.0)
+# S9_F (robust.toml of session 9, verbatim): the base these figures were measured on, whatever the default becomes
+S9_F = load_gains(Path(__file__).resolve().parents[1] / "bench" / "gains_front" / "S9_F.toml")
+G_OFF = S9_F.replace(climb_lag_brake_m_s2=0.0)
 G_ON = G_OFF.replace(climb_lag_brake_m_s2=F)
 # 90210#44 of the Monte Carlo, without its wind and motor lag: heavy, its omega_max 5 % below the model's
 WEAK = AF.__class__(**{**AF.__dict__, "mass_kg": 0.819, "omega_max_rad_s": AF.omega_max_rad_s * 0.95})
