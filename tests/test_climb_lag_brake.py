@@ -42,6 +42,8 @@ def test_off_by_default_and_bad_values():
         G_OFF.replace(climb_lag_brake_m_s2=-1.0)
     with pytest.raises(ParamError, match="climb_lag_latch_m_s"):
         G_OFF.replace(climb_lag_latch_m_s=float("nan"))
+    with pytest.raises(ParamError, match="climb_lag_xy_share"):
+        G_OFF.replace(climb_lag_xy_share=1.5)
 
 
 def _plan(monkeypatch, g):
@@ -87,9 +89,9 @@ def test_a_vehicle_that_follows_its_plan_is_untouched():
         assert np.array_equal(on, off)
 
 
-def _stub(ops, v, r, a, s8, target, n=None):
+def _stub(ops, v, r, a, s8, target, n=None, c_xy=0.0):
     arr = (lambda x: np.full(n, x, dtype=float)) if n else (lambda x: x)
-    return SimpleNamespace(ops=ops, climb_lag=(F, 0.5, True if n is None else np.full(n, True)),
+    return SimpleNamespace(ops=ops, climb_lag=(F, 0.5, True if n is None else np.full(n, True), c_xy), climb_lag_xy=None,
                            climb_lag_target=None, target=target, s=(0.0, 0.0, 0.0, arr(s8), 0.0, 0.0), dt=0.004,
                            brake_climb=None, accel_z_down=4.7,
                            shape_z=SimpleNamespace(v=arr(v), r=arr(r), a=arr(a), a_brake_climb=None))
@@ -130,9 +132,24 @@ def test_latch_window_hold_and_new_move(n):
     assert got is None if n is None else val(got) == 4.7
 
 
+@pytest.mark.parametrize("n", [None, 3])
+@pytest.mark.parametrize("c_xy", [0.0, 0.5, 1.0])
+def test_the_x_y_plan_share(n, c_xy):
+    """low_z (the x/y plan's climb braking: its worst case, the after-z plan) of a latched vehicle is the down limit +
+    c (F - it); unlatched, or c = 0: the down limit, the x/y plan as before."""
+    ops = SCALAR if n is None else ARRAY
+    ctl = _stub(ops, v=1.0, r=0.0, a=2.0, s8=-0.4, target=(0.0, 0.0, 10.0), n=n, c_xy=c_xy)
+    budgets.climb_lag_brake(ctl)
+    assert np.all(budgets.low_z(ctl, True) == 4.7)
+    ctl.s = (0.0, 0.0, 0.0, ctl.s[3] * 0 - 0.6, 0.0, 0.0)
+    budgets.climb_lag_brake(ctl)
+    assert np.all(budgets.low_z(ctl, True) == pytest.approx(4.7 + c_xy * (F - 4.7), abs=1e-12))
+    assert (ctl.climb_lag_xy is None) == (c_xy == 0.0)
+
+
 def test_batch_equals_scalar():
     """A latch threshold small enough that the scalar flights latch too (they know their plant: s8 ~ -5 mm/s)."""
     low = G_ON.replace(climb_lag_latch_m_s=0.001)
     heavy = AF.__class__(**{**AF.__dict__, "mass_kg": AF.mass_kg * 1.3})
-    assert_batch_equals_scalar([AF, heavy, heavy], [low, low, G_OFF], (2.0, -1.0, 6.0), 4.0,
-                               what="climb_lag_brake: ")
+    assert_batch_equals_scalar([AF, heavy, heavy, heavy], [low, low, G_OFF, low.replace(climb_lag_xy_share=1.0)],
+                               (2.0, -1.0, 6.0), 4.0, what="climb_lag_brake: ")

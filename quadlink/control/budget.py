@@ -64,8 +64,9 @@ def setup(ctl, g, rate_hz: float) -> None:
         ctl.shape_z.hold_brake_up()
     fb = g.climb_lag_brake_m_s2                   # a climb the vehicle lags from its start brakes at this (None: off)
     ctl.climb_lag = None if (isinstance(fb, float) and fb == 0.0) or not ctl.observe else \
-        (ops.minimum(fb, BRAKE_CLIMB_MAX_G * ctl.c.gravity_m_s2), g.climb_lag_latch_m_s, fb > 0.0)
+        (ops.minimum(fb, BRAKE_CLIMB_MAX_G * ctl.c.gravity_m_s2), g.climb_lag_latch_m_s, fb > 0.0, g.climb_lag_xy_share)
     ctl.climb_lag_target = None
+    ctl.climb_lag_xy = None                       # the x/y plan's climb braking of the latched (low_z; None: as z's unlatched)
     lm, lv = g.z_plan_lead_max_m, g.z_plan_lead_max_m_s     # the vertical plan governor (None: off)
     off = isinstance(lm, float) and lm == 0.0 and isinstance(lv, float) and lv == 0.0
     ctl.z_plan_lead = None if off else (lm, lv)
@@ -131,12 +132,14 @@ def climb_lag_brake(ctl) -> None:
     climb at F instead of the down limit (or brake_climb_share's value); the value changes only while the plan does
     not brake a climb (its braking curve was planned on it). Why: such a vehicle climbs at full collective behind a
     plan it cannot follow, and brakes late and hard while it catches it (docs/control.md 11.8); a plan braking at
-    F >= the down limit lets it climb longer. The x/y plan keeps the tilt room of the unlatched braking (low_z):
-    counting on F's smaller room cuts its climb budget, measured to cost x/y more than z gains."""
+    F >= the down limit lets it climb longer. The x/y plan (low_z: its worst case, the after-z plan's tilt room and
+    stop time) counts on the unlatched braking + climb_lag_xy_share c x (F - it): 0 keeps the unlatched room (more x/y
+    budget in the climb, its braking planned on more room than z's braking leaves), 1 plans on F's (docs/control.md
+    11.12 measures both)."""
     cl = ctl.climb_lag
     if cl is None:
         return
-    fb, latch, on_f = cl
+    fb, latch, on_f, c_xy = cl
     ops, shz = ctl.ops, ctl.shape_z
     scalar = ops is SCALAR
     if ctl.climb_lag_target is not ctl.target:                     # a new move: nothing latched yet
@@ -148,19 +151,25 @@ def climb_lag_brake(ctl) -> None:
     ctl.climb_lag_t += ctl.dt
     base = ctl.brake_climb                                          # the unlatched value (None: the down limit)
     braking = (shz.v > 0.0) & (shz.a < 0.0)
+    xy_on = not (isinstance(c_xy, float) and c_xy == 0.0)
     if scalar:
         if not braking:
             shz.a_brake_climb = fb if ctl.climb_lag_on else base
+            b0 = ctl.accel_z_down if base is None else base
+            ctl.climb_lag_xy = b0 + c_xy * (fb - b0) if ctl.climb_lag_on and xy_on else None
         return
     base = ctl.accel_z_down + 0.0 * shz.v if base is None else base
     prev = getattr(ctl, "climb_lag_bc", base)
     ctl.climb_lag_bc = shz.a_brake_climb = ops.where(braking, prev, ops.where(ctl.climb_lag_on, fb, base))
+    if xy_on:
+        ctl.climb_lag_xy = base + c_xy * (shz.a_brake_climb - base)
 
 
 def low_z(ctl, up=None):
     """The downward acceleration of the vertical plan [m/s^2] (the low-thrust phase): braking a climb where `up`
     (the target above the reference), starting a descent elsewhere; `up` None: the larger of the two (any move)."""
-    bc = ctl.brake_climb
+    bc = getattr(ctl, "climb_lag_xy", None)       # climb_lag_brake's latched vehicles (None: none, or share 0)
+    bc = ctl.brake_climb if bc is None else bc
     if bc is None:
         return ctl.accel_z_down
     return ctl.ops.maximum(bc, ctl.accel_z_down) if up is None else ctl.ops.where(up, bc, ctl.accel_z_down)

@@ -203,6 +203,7 @@ class Gains:
     # observer, a vehicle whose s8 falls below -climb_lag_latch_m_s in a climb's first 0.3 s brakes it at this; 0 = off
     climb_lag_brake_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     climb_lag_latch_m_s: float = _spec("reference", _non_negative, default=0.5, hi=100.0)
+    climb_lag_xy_share: float = _spec("reference", _unit_interval(), default=0.0)  # x/y plans on this share of F - the unlatched
     # the vertical plan governor [m], [m/s] (reference.StepShaper.govern, docs/control.md 11.7): while the vertical
     # plan moves, its raw state leads the vehicle by at most this height and this speed (a vehicle that cannot give the
     # planned climb carries its plan along, instead of lagging metres behind it and catching up after the plan has
