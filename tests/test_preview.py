@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from batchcheck import assert_batch_equals_scalar
+from quadlink.analysis import bangbang
 from quadlink.analysis.metrics import step_metrics
 from quadlink.control import feedforward, preview
 from quadlink.control.controller import SMCController
@@ -29,6 +30,7 @@ T = 32 * DT                      # jerk filter window: T/2 = 16 ticks exactly
 D = 34 * DT                      # x/y feedback delay
 AF = load_airframe()
 ROBUST = load_gains("robust")
+OFF = ROBUST.replace(preview_z_s=0.0, preview_xy_s=0.0)   # robust.toml has the pre-roll on since S10: measure from off
 
 
 def band_entry(sig, target, band=0.02):
@@ -87,16 +89,20 @@ def _settle(res, ax, d):
 
 def test_nominal_step_settles_half_a_window_sooner_in_z():
     T2 = round(ROBUST.jerk_filter_s / DT / 2) * DT
-    off = simulate(AF, ROBUST.replace(preview_z_s=0.0), (10.0, 10.0, 10.0), 6.0)
-    on = simulate(AF, ROBUST.replace(preview_z_s=T2), (10.0, 10.0, 10.0), 6.0)
+    off = simulate(AF, OFF, (10.0, 10.0, 10.0), 6.0)
+    on = simulate(AF, OFF.replace(preview_z_s=T2), (10.0, 10.0, 10.0), 6.0)
     gain = _settle(off, "z", 10.0) - _settle(on, "z", 10.0)
     assert gain == pytest.approx(T2, abs=2 * DT), gain
+    # issue 10's nominal criterion on z (settling <= 1.3 x the bang-bang bound): met with it, not without
+    bound = bangbang.bounds(AF, ROBUST.tilt_max_deg, (10.0, 10.0, 10.0))["z"]["settling_time_s"]
+    default = simulate(AF, ROBUST, (10.0, 10.0, 10.0), 6.0)
+    assert _settle(default, "z", 10.0) <= 1.3 * bound < _settle(off, "z", 10.0)
 
 
 def test_nominal_step_settles_half_a_window_plus_delay_sooner_in_x_without_the_lag_priority():
     T2 = round(ROBUST.jerk_filter_s / DT / 2) * DT
     nd = round(ROBUST.xy_feedback_delay_s / DT) * DT
-    g = ROBUST.replace(z_lag_priority_1_s=0.0, preview_z_s=T2)
+    g = OFF.replace(z_lag_priority_1_s=0.0, preview_z_s=T2)
     off = simulate(AF, g, (10.0, 10.0, 10.0), 6.0)
     on = simulate(AF, g.replace(preview_xy_s=T2 + nd), (10.0, 10.0, 10.0), 6.0)
     gain = _settle(off, "x", 10.0) - _settle(on, "x", 10.0)
