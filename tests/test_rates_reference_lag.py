@@ -9,7 +9,13 @@ alone, L = command filter + tau_rate (0.148 s on PX4). Until session 9 L also he
 acceleration then led its delayed reference's by 0.10-0.15 s on these steps, the feedback held it back, and the step
 ended on a tail (PX4 rates (3, -2, -4) x 1.39 x offline, 1.28 x with the lag it has; docs/flying-real-vehicles.md 11).
 A mutation that puts 1 / k_att back into the reference's lag fails PX4's alignment (-112..-116 ms measured;
-ArduPilot's -28..-32 ms, within the bound: its rate input shaping lags more, +24..+28 ms with the lag it has)."""
+ArduPilot's -28..-32 ms, within the bound: its rate input shaping lags more, +24..+28 ms with the lag it has).
+
+Judged from the moment the vertical reference stops accelerating upward (its climb's first ~1.1 s excluded): there the
+freeze guard holds the lift-off tilt-up (offboard/heldrates.py _excess_rate_bound: a tilt rate held through a 0.6 s
+freeze from the ground carried the vehicle 1.6-6.1 m off the path), so the vehicle tilts later than its reference on
+purpose: over the whole step +72 / +96 ms (PX4 / ArduPilot), after that window -16..-20 ms (before the bound -24..-28).
+The 1 / k_att mutation moves it to -224 ms there (PX4 and ArduPilot alike; over the whole step ArduPilot's -4 ms)."""
 from __future__ import annotations
 
 import numpy as np
@@ -46,8 +52,15 @@ def test_rates_vehicle_acceleration_follows_its_delayed_reference(tmp_path, auto
     keep = t >= t0
     t = t[keep]
     dt = float(np.median(np.diff(t)))
+    # where the climb's reference stops accelerating upward (the freeze guard's lift-off window ends before: the bound
+    # acts while the undelayed z acceleration is > 0, this is the delayed reference's)
+    a_z = _smooth(np.gradient(np.gradient(log[keep, cols.index("zr")], dt), dt))
+    i0 = int(np.argmax(a_z > 0.5))
+    i1 = i0 + int(np.argmax(a_z[i0:] <= 0.0))
+    assert 0.5 < t[i1] - t0 < 2.0                           # a climb of 4 m: its acceleration phase
+    after = t >= t[i1]
     for ax in ("x", "y"):
         r = log[keep, cols.index(ax + "r")]                 # the reference the feedback tracks (delayed)
         a_ref = _smooth(np.gradient(np.gradient(r, dt), dt))
         a_veh = _smooth(np.gradient(log[keep, cols.index("v" + ax)], dt))
-        assert abs(_shift_s(t, a_veh, a_ref)) <= ALIGN_S, ax
+        assert abs(_shift_s(t[after], a_veh[after], a_ref[after])) <= ALIGN_S, ax

@@ -84,6 +84,8 @@ class FreezeGovernor(HeldRateBounds):
         self._az_sent = 0.0                             # clamp_command(): vertical acceleration of the last setpoint
         self.lift_force_held = True                     # heldrates: a held rate (False: a held torque, RotorPy)
         self._leg_target, self._leg_xy = None, (0.0, 0.0)   # the leg's x/y target and start (_side_rate_bound)
+        self._ctl = ctl                                 # heldrates._excess_rate_bound: its attitude_ref, f_max
+        self.n_excess_limited = 0                       # rates output: ticks whose tilt beyond the asked one was cut
 
     # ------------------------------------------------------------------ per tick
     def apply(self, ctl) -> None:
@@ -319,4 +321,5 @@ class FreezeGovernor(HeldRateBounds):
         return {"freeze_hold_s": self.hold_s, "freeze_margin_m": self.margin_m,
                 "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
                 "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_side_limited_ticks": self.n_side_limited,
-                "freeze_command_limited_ticks": self.n_cmd_limited}
+                "freeze_command_limited_ticks": self.n_cmd_limited,
+                "freeze_excess_limited_ticks": self.n_excess_limited}

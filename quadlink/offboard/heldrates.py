@@ -4,15 +4,18 @@ half for rate setpoints (offboard/freeze.py has the shaped references' half and 
 A held body-rate setpoint integrates into attitude (both autopilots, and ArduPilot's input_quaternion also advances
 an attitude target by its rate feed-forward every loop), so a rate is bounded by what holding it for the freeze
 does: toward the target (its stop past the target, braking.held_rate_stop_m), away from it (its way back,
-held_rate_back_m), across the path (held_rate_side_max), and by the tilt it reaches (tilt_safe).
+held_rate_back_m), across the path (held_rate_side_max), by what the tilt it carries beyond the tilt the position
+loop asks does to the path over the hold and the turn-back after it (_excess_rate_bound: the lift-off freezes), and by
+the tilt it reaches (tilt_safe).
 """
 from __future__ import annotations
 
 import math
 
-from quadlink.offboard.braking import bisect_limit, held_rate_back_m, held_rate_side_max, held_rate_stop_m
+from quadlink.offboard.braking import as_braking, bisect_limit, held_rate_back_m, held_rate_side_max, held_rate_stop_m
 
 RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
+_N_HOLD, _N_BACK = 8, 4      # _excess_rate_bound's integration steps over the hold and over the turn-back
 
 
 class HeldRateBounds:
@@ -27,12 +30,83 @@ class HeldRateBounds:
     n_side_limited: int
     _az_sent: float              # the vertical acceleration of the last setpoint [m/s^2] (clamp_command)
     lift_force_held: bool        # a held command is a held rate (False: RotorPy's held torque)
+    _ctl: object                 # the SMC cascade (its attitude_ref, f_max: _excess_rate_bound)
+    n_excess_limited: int        # ticks whose rate _excess_rate_bound cut
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
         """(p, q) held safe for a freeze in the horizontal plane: the toward-target part (_toward_rate_bound), then
-        the part across the path (_side_rate_bound)."""
+        the part across the path (_side_rate_bound), then the tilt beyond the asked one (_excess_rate_bound)."""
         p, q = self._toward_rate_bound(p, q, st, target_xy, b_m_s2)
-        return self._side_rate_bound(p, q, st, target_xy, b_m_s2)
+        p, q = self._side_rate_bound(p, q, st, target_xy, b_m_s2)
+        return self._excess_rate_bound(p, q, st, b_m_s2)
+
+    def _excess_rate_bound(self, p: float, q: float, st, b_m_s2):
+        """(p, q) scaled down (direction kept), while the climb's plan still accelerates upward, so that the tilt a
+        freeze now would carry *beyond the tilt asked* moves the vehicle by at most the margin from where the unfrozen
+        flight goes. The predicted motion of the held command: the tilt vector grows at (q, -p) for the hold T at the
+        held specific force (the last setpoint's, clamp_command: ~1.5 g at lift-off), then turns back to level over the
+        reaction lag at the force the recovery asks -- a climb still gathering speed restarts its z reference below the
+        plan's speed and its z loop asks up to f_max while the tilt turns back (it did in every lift-off miss); only
+        the tilt beyond tp = max(|attitude_ref|, the plan's acceleration's tilt, |measured tilt|) counts, clipped to tp
+        along its own direction (horizontal and vertical parts). Its way e, its speed u at the end:
+        |e| + |u| L + |u|^2 / (2 b) <= margin (u is not braked at once: the recovery restarts the references at the
+        measured speed and keeps it over the lag). Elsewhere (no climb gathering speed: no ceiling in the turn-back)
+        the toward / side / braking bounds are the whole story; there this one also slowed every nominal tilt
+        change (the vehicle's x/y acceleration 80-100 ms behind its reference on PX4 / ArduPilot rates (3, -2, -4)).
+        Why: the toward-target bound only asks the held rate to stop short of the target + margin, which from a lift-off
+        toward a 14 m diagonal target allows everything, while the path climbs first. A 0.6 s freeze 0.2 s after the
+        step of ArduPilot's rates (10, -10, -10) held p/q -1.04/+1.04 rad/s from the ground: 59 deg and 4.6 m/s
+        sideways at the resume, then the turn-back at the z loop's U1 ceiling took it to 10 m/s sideways, 6.1 m off
+        the path (docs/flying-real-vehicles.md 11). The cost: the lift-off tilt-up is slower (tests/
+        test_rates_reference_lag.py judges the alignment after the climb's acceleration)."""
+        ctl = getattr(self, "_ctl", None)
+        if ctl is None or (p == 0.0 and q == 0.0) or ctl.position_ref[8] <= 0.0:
+            return p, q
+        T, L, g = self.T, self.lag_xy_s, 9.81
+        ar, pr = ctl.attitude_ref, ctl.position_ref
+        # the tilt asked: the filtered command's, the plan's (its undelayed acceleration, ahead of the command: a
+        # nominal tilt-up stays within it), or the vehicle's own
+        t_plan = math.atan2(math.hypot(pr[2], pr[5]), max(g + pr[8], 0.1))
+        tp = max(math.hypot(ar[0], ar[1]), t_plan, math.hypot(st[0], st[2]))
+        f = max(g + self._az_sent, 0.0) / max(math.cos(st[0]) * math.cos(st[2]), 0.1)
+        # after the resume a climb that is still gathering speed restarts its z reference below the plan's speed, and its z
+        # loop asks up to the ceiling while the tilt turns back (every lift-off miss); elsewhere the held force
+        f_rec = max(f, getattr(ctl, "f_max", f))
+        t0x, t0y = st[2], -st[0]                        # tilt vector toward +x / +y of the heading frame
+        b = as_braking(b_m_s2).a1
+        sin_tp, cos_tp = math.sin(tp), math.cos(tp)
+
+        def excess(tx, ty, ff):                         # the acceleration of the tilt beyond tp (clipped along it)
+            tn = math.hypot(tx, ty)
+            if tn <= tp:
+                return 0.0, 0.0, 0.0
+            k = ff * (math.sin(tn) - sin_tp) / tn
+            return k * tx, k * ty, ff * (math.cos(tn) - cos_tp)
+
+        def dev(k):
+            wx, wy = k * q, -k * p
+            ex = ey = ez = ux = uy = uz = 0.0
+            txT, tyT = t0x + wx * T, t0y + wy * T
+            for i in range(_N_HOLD + _N_BACK):
+                if i < _N_HOLD:                         # the hold (midpoint steps)
+                    tm, dt = (i + 0.5) * T / _N_HOLD, T / _N_HOLD
+                    ax, ay, az = excess(t0x + wx * tm, t0y + wy * tm, f)
+                else:                                   # the turn-back to level over the reaction lag
+                    u, dt = 1.0 - (i - _N_HOLD + 0.5) / _N_BACK, L / _N_BACK
+                    ax, ay, az = excess(txT * u, tyT * u, f_rec)
+                ex += (ux + 0.5 * ax * dt) * dt
+                ey += (uy + 0.5 * ay * dt) * dt
+                ez += (uz + 0.5 * az * dt) * dt
+                ux, uy, uz = ux + ax * dt, uy + ay * dt, uz + az * dt
+            un = math.sqrt(ux * ux + uy * uy + uz * uz)
+            return math.sqrt(ex * ex + ey * ey + ez * ez) + un * L + un * un / (2.0 * b)
+        m = self.margin_m
+        if dev(1.0) <= m:
+            return p, q
+        # dev(0) = 0 (the tilt held stays within tp) and dev grows with the part of the rate that tilts further
+        k = bisect_limit(lambda kk: dev(kk) <= m, 0.0, 1.0, steps=14)
+        self.n_excess_limited += 1
+        return p * k, q * k
 
     def _side_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
         """(p, q) with the part that turns the thrust *across* the path cut so that its sideways way
