@@ -107,6 +107,9 @@ def test_rates_within_the_asked_tilt_or_turning_back_pass_unchanged():
     assert gov._excess_rate_bound(0.0, -1.5, st2, 2.08) == (0.0, -1.5)
     assert gov.n_excess_limited == 0
     assert gov._excess_rate_bound(0.0, 1.5, st, 2.08)[1] < 1.5                 # while the climb's plan accelerates ...
+    gov.lift_force_held = False                      # through RotorPy's torque-law inversion: a held torque, not
+    assert gov._excess_rate_bound(0.0, 1.5, st, 2.08) == (0.0, 1.5)          # a held rate (its rates turn, 2 x offline)
+    gov.lift_force_held = True
     gov._ctl.position_ref = (0.0,) * 9
     assert gov._excess_rate_bound(0.0, 1.5, st, 2.08) == (0.0, 1.5)          # ... only (the nominal tilt changes)
 

@@ -53,6 +53,7 @@ class HeldRateBounds:
         measured speed and keeps it over the lag). Elsewhere (no climb gathering speed: no ceiling in the turn-back)
         the toward / side / braking bounds are the whole story; there this one also slowed every nominal tilt
         change (the vehicle's x/y acceleration 80-100 ms behind its reference on PX4 / ArduPilot rates (3, -2, -4)).
+        A rate loop's held rate only: off through RotorPy's inversion (lift_force_held False, below).
         Why: the toward-target bound only asks the held rate to stop short of the target + margin, which from a lift-off
         toward a 14 m diagonal target allows everything, while the path climbs first. A 0.6 s freeze 0.2 s after the
         step of ArduPilot's rates (10, -10, -10) held p/q -1.04/+1.04 rad/s from the ground: 59 deg and 4.6 m/s
@@ -60,7 +61,10 @@ class HeldRateBounds:
         the path (docs/flying-real-vehicles.md 11). The cost: the lift-off tilt-up is slower (tests/
         test_rates_reference_lag.py judges the alignment after the climb's acceleration)."""
         ctl = getattr(self, "_ctl", None)
-        if ctl is None or (p == 0.0 and q == 0.0) or ctl.position_ref[8] <= 0.0:
+        # not through RotorPy's torque-law inversion (lift_force_held False: a held command is a held torque, as for the
+        # held-force term): there the slower lift-off tilt-up cost its rates turn NED (3, -2, -4) @ -135 y 1.92 -> 2.08 x
+        # offline, past its 2 x (tests/test_yaw_authority.py)
+        if ctl is None or not self.lift_force_held or (p == 0.0 and q == 0.0) or ctl.position_ref[8] <= 0.0:
             return p, q
         T, L, g = self.T, self.lag_xy_s, 9.81
         ar, pr = ctl.attitude_ref, ctl.position_ref
