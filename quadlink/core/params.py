@@ -178,10 +178,9 @@ class Gains:
     # collective keeps that share of the vehicle's thrust, i.e. torque room for the tilt x/y needs meanwhile (a light,
     # strong vehicle braking at g - a_bc has a small collective against its f_max); 0 = off
     brake_climb_collective_fraction: float = _spec("reference", _unit_interval(open_hi=True), default=0.0)
-    # the feedback reserve [ours] (docs/control.md, "Reserve"): with an observer law the vertical reference may
-    # accelerate up at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and
-    # the x/y reference's tilt budget loses reserve_disturbance_fraction x |estimated horizontal disturbance|.
-    # Without an observer (kappa_hat = 1, d_hat = 0) the defaults change nothing.
+    # the feedback reserve [ours] (docs/control.md 11.3): with an observer law the vertical reference may accelerate up
+    # at most kappa_hat f_max - g - reserve_z_m_s2 (kappa_hat: the estimated thrust scale), and the x/y tilt budget
+    # loses reserve_disturbance_fraction x |estimated horizontal disturbance|; no observer: the defaults change nothing.
     reserve_z_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # ... and keeps this share of the estimated up-acceleration margin kappa_hat f_max - g (a heavy vehicle's
     # margin is small: a share costs it less than a fixed m/s^2)
@@ -191,23 +190,19 @@ class Gains:
     # specific force g + a_z,ref - k s8 (s8 < 0: the vehicle behind its climb), i.e. the z feedback's catch-up
     # comes before new x/y acceleration (never below the x/y braking plan); 0 = off
     z_lag_priority_1_s: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
-    # ... acting only on the part of the lag beyond this [m/s] (budget.lag_s8: min(s8 + this, 0)): a vehicle a few tenths
-    # of a m/s behind its full-thrust climb keeps its x/y budget, a weak one metres behind still gets the priority;
-    # 0 = off (s8 itself, as before)
+    # ... acting only on the lag beyond this [m/s] (budget.lag_s8: min(s8 + this, 0)); 0 = off (s8 itself)
     z_lag_priority_deadband_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # the climb's braking floor [m/s^2] (with brake_climb_margin_fraction; budget.brake_climb_share, docs/control.md
     # 11.7): the margin share is raised to at least this (then capped by accel_max_z_brake_climb_m_s2 and the collective
     # bound), so a vehicle with a small margin brakes its climb harder instead of at accel_max_z_down_m_s2; 0 = off
     brake_climb_floor_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
-    # a climb the vehicle lags from its start [m/s^2], [m/s] (budget.climb_lag_brake, docs/control.md 11.12): with an
-    # observer, a vehicle whose s8 falls below -climb_lag_latch_m_s in a climb's first 0.3 s brakes it at this; 0 = off
+    # a climb the vehicle lags from its start [m/s^2], [m/s], [share] (budget.climb_lag_brake, docs/control.md 11.12):
+    # with an observer, a vehicle whose s8 falls below -climb_lag_latch_m_s in a climb's first 0.3 s brakes it at this,
+    # and its x/y plan counts on climb_lag_xy_share of that extra braking; 0 = off
     climb_lag_brake_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     climb_lag_latch_m_s: float = _spec("reference", _non_negative, default=0.5, hi=100.0)
-    climb_lag_xy_share: float = _spec("reference", _unit_interval(), default=0.0)  # x/y plans on this share of F - the unlatched
-    # the vertical plan governor [m], [m/s] (reference.StepShaper.govern, docs/control.md 11.7): while the vertical
-    # plan moves, its raw state leads the vehicle by at most this height and this speed (a vehicle that cannot give the
-    # planned climb carries its plan along, instead of lagging metres behind it and catching up after the plan has
-    # stopped); 0 = that bound off (both 0: the plan as before)
+    climb_lag_xy_share: float = _spec("reference", _unit_interval(), default=0.0)
+    # the vertical plan governor [m], [m/s] (zgovern.govern, docs/control.md 11.7): the moving plan leads by <= these; 0 = off
     z_plan_lead_max_m: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     z_plan_lead_max_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # x/y braking plan while the vertical reference brakes [share]: with an observer the x/y braking curve counts on
