@@ -67,10 +67,10 @@ def run(shaper, args) -> None:
     done: StepShaper.a) leaves g + a >= XY_MIN_G g; elsewhere its pre-roll holds the start (a vehicle at rest: the
     same buffers as no pre-roll), i.e. per vehicle in a batch."""
     n, shaper.pending = shaper.pending, 0
-    if getattr(shaper, "preroll_smoothed", False) and _smoothing(shaper) is None:
+    if shaper.preroll_smoothed and _smoothing(shaper) is None:
         shaper.preroll_out = None        # another roll-forward is stepping it with its smoothing off (the freeze
         return                           # guard's recovery, offboard/preroll.py): it does this job; no second one
-    gate = getattr(shaper, "preview_gate", None)
+    gate = shaper.preview_gate
     if gate is not None:
         shz, gz, ops = gate
         on = gz + shz.a >= XY_MIN_G * gz

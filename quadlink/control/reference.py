@@ -179,7 +179,8 @@ class StepShaper:
 
     govern = zgovern.govern          # the plan's lead over the vehicle, bounded (control/zgovern.py)
     preroll = pending = 0            # ticks the plan is advanced at a reset (control/preview.py; 0 = off)
-    preroll_out = None
+    preroll_out = preview_gate = None   # its outputs; x/y's gate (vertical shaper, g, ops): none on a descent
+    preroll_smoothed = False         # set up with the jerk filter on (preview.run skips it while the filter is off)
 
     def hold_brake_up(self):
         """Switch on the held braking deceleration of a descent (a_brake_up, see __init__)."""
@@ -195,8 +196,8 @@ class StepShaper:
         return b if self.a_brake_up is None else self.ops.maximum(self.a_brake_up, b)
 
     def reset(self, r, v=0.0):
-        if self.a_brake_up is not None:     # nothing held yet: the first tick's max(held, up limit) takes this
-            self.a_brake_up = 0.0 * self.a_max  # tick's (capped) limit, also when the restart is mid-descent (v < 0)
+        if self.a_brake_up is not None:     # nothing held yet: the first tick takes its capped limit (also mid-descent)
+            self.a_brake_up = 0.0 * self.a_max
         self.r, self.v, self.a = r, v * (1.0 if self.shaped else 0.0), 0.0 * v
         self.pending = self.preroll
         if self.smooth is not None:
@@ -291,7 +292,8 @@ class PlanarShaper:
         self.rx = self.ry = self.vx = self.vy = self.ax = self.ay = 0.0
 
     preroll = pending = 0            # as StepShaper's (control/preview.py)
-    preroll_out = None
+    preroll_out = preview_gate = None
+    preroll_smoothed = False
 
     def reset(self, rx, ry, vx=0.0, vy=0.0):
         keep = 1.0 if self.shaped else 0.0
