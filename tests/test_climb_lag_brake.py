@@ -92,7 +92,7 @@ def test_a_vehicle_that_follows_its_plan_is_untouched():
 def _stub(ops, v, r, a, s8, target, n=None, c_xy=0.0):
     arr = (lambda x: np.full(n, x, dtype=float)) if n else (lambda x: x)
     return SimpleNamespace(ops=ops, climb_lag=(F, 0.5, True if n is None else np.full(n, True), c_xy), climb_lag_xy=None,
-                           climb_lag_target=None, target=target, s=(0.0, 0.0, 0.0, arr(s8), 0.0, 0.0), dt=0.004,
+                           climb_lag_target=None, climb_lag_bc=None, target=target, s=(0.0, 0.0, 0.0, arr(s8), 0.0, 0.0), dt=0.004,
                            brake_climb=None, accel_z_down=4.7,
                            shape_z=SimpleNamespace(v=arr(v), r=arr(r), a=arr(a), a_brake_climb=None))
 

@@ -65,8 +65,10 @@ def setup(ctl, g, rate_hz: float) -> None:
     fb = g.climb_lag_brake_m_s2                   # a climb the vehicle lags from its start brakes at this (None: off)
     ctl.climb_lag = None if (isinstance(fb, float) and fb == 0.0) or not ctl.observe else \
         (ops.minimum(fb, BRAKE_CLIMB_MAX_G * ctl.c.gravity_m_s2), g.climb_lag_latch_m_s, fb > 0.0, g.climb_lag_xy_share)
-    ctl.climb_lag_target = None
-    ctl.climb_lag_xy = None                       # the x/y plan's climb braking of the latched (low_z; None: as z's unlatched)
+    ctl.climb_lag_target = None                   # the move climb_lag_brake watches (a new target: a new move) ...
+    ctl.climb_lag_t, ctl.climb_lag_on = 0.0, False  # ... its time [s], latched (per vehicle in a batch)
+    ctl.climb_lag_bc = None                       # a batch's climb braking of last tick (None: not set yet)
+    ctl.climb_lag_xy = None                       # x/y's climb braking of the latched (low_z; None: the unlatched)
     lm, lv = g.z_plan_lead_max_m, g.z_plan_lead_max_m_s     # the vertical plan governor (None: off)
     off = isinstance(lm, float) and lm == 0.0 and isinstance(lv, float) and lv == 0.0
     ctl.z_plan_lead = None if off else (lm, lv)
@@ -159,7 +161,7 @@ def climb_lag_brake(ctl) -> None:
             ctl.climb_lag_xy = b0 + c_xy * (fb - b0) if ctl.climb_lag_on and xy_on else None
         return
     base = ctl.accel_z_down + 0.0 * shz.v if base is None else base
-    prev = getattr(ctl, "climb_lag_bc", base)
+    prev = base if ctl.climb_lag_bc is None else ctl.climb_lag_bc
     ctl.climb_lag_bc = shz.a_brake_climb = ops.where(braking, prev, ops.where(ctl.climb_lag_on, fb, base))
     if xy_on:
         ctl.climb_lag_xy = base + c_xy * (shz.a_brake_climb - base)
@@ -168,7 +170,7 @@ def climb_lag_brake(ctl) -> None:
 def low_z(ctl, up=None):
     """The downward acceleration of the vertical plan [m/s^2] (the low-thrust phase): braking a climb where `up`
     (the target above the reference), starting a descent elsewhere; `up` None: the larger of the two (any move)."""
-    bc = getattr(ctl, "climb_lag_xy", None)       # climb_lag_brake's latched vehicles (None: none, or share 0)
+    bc = ctl.climb_lag_xy                         # climb_lag_brake's latched vehicles (None: none, or share 0)
     bc = ctl.brake_climb if bc is None else bc
     if bc is None:
         return ctl.accel_z_down
