@@ -8,7 +8,10 @@ offboard-loss failsafe (COM_OF_LOSS_T / GUID_TIMEOUT) holds it.
 - Round trip: a TIMESYNC request (tc1 = 0, ts1 = our monotonic ns) every `probe_s`; PX4, ArduPilot and the
   bundled sim_vehicle answer with ts1 mirrored (ML-DOC timesync.md, reference §4.2), so now - ts1 is the round
   trip through every queue on the way (radio, router, relay). The median of the last `window` replies above
-  `max_rtt_s` aborts. A vehicle that never answers leaves the check off (said once in the log).
+  `max_rtt_s` aborts. A vehicle that never answers leaves the check off (said once in the log). A lockstep
+  vehicle (the bundled one, `--lockstep`) is probed and reported but not judged on it (loop.py): its clock waits
+  for our answers, so a slow round trip in wall time delays nothing it flies (the demo aborted at 164 ms once, in
+  two CI clones side by side at load ~15).
   Default 0.15 s: the position loop converged up to 50 ms each way (0.1 s round trip, any loss up to 30 %),
   oscillated +-1.0-1.5 m at 100 ms each way, and without the guard diverged at 300 ms each way (grid in
   docs/reliability.md).

@@ -195,7 +195,9 @@ class EventLoop(ControlTick):
         if g is not None and self.phase != "abort":
             g.service(now)
             if self.phase in ("stream", "arm", "offboard", "step", "hold"):
-                why = g.link_problem()
+                # a lockstep vehicle's time waits for our answers: a wall-clock round trip (two processes'
+                # scheduling on a loaded host) delays nothing it flies, so only a real-time link is judged on it
+                why = None if self.lockstep else g.link_problem()
                 if why is None and self.phase in ("step", "hold") and self.div_ref is not None:
                     why = g.divergence(tel.state, *self.div_ref)      # (leg start, target): flight.py
                 if why:
