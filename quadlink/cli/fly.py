@@ -69,7 +69,8 @@ def add_arguments(p) -> None:
     p.add_argument("--no-land", action="store_true", help="stay at the target (the vehicle's failsafe acts later)")
     p.add_argument("--log", metavar="FILE.tlog", help="write every MAVLink packet sent and received")
     p.add_argument("--out", metavar="DIR", help="write metrics.json, internals.npz/.csv and plots")
-    p.add_argument("--stale-s", type=float, default=0.5, help="telemetry staleness limit (default 0.5 s)")
+    p.add_argument("--stale-s", type=float, default=None,
+                   help="telemetry staleness limit (default 0.5 s; 1 s on a lockstep vehicle)")
     p.add_argument("--fence-box", type=float, default=50.0, metavar="M",
                    help="refuse targets more than M m from the start horizontally (default 50)")
     p.add_argument("--ceiling", type=float, default=30.0, metavar="M",
@@ -218,7 +219,7 @@ def config_from_args(args):
         raise ValueError(f"--freeze-margin must be > 0 m, got {args.freeze_margin!r}")
     if not (math.isfinite(args.min_tick_ratio) and 0 <= args.min_tick_ratio <= 1):
         raise ValueError(f"--min-tick-ratio must be in 0..1, got {args.min_tick_ratio!r}")
-    for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", args.stale_s),
+    for name, v in (("--rate-hz", args.rate_hz), ("--hold", args.hold), ("--stale-s", 0.5 if args.stale_s is None else args.stale_s),
                     ("--fence-box", args.fence_box), ("--ceiling", args.ceiling),
                     ("--heartbeat-timeout", args.heartbeat_timeout), ("--min-step-s", args.min_step_s)):
         # a NaN geofence would compare False against every target: the fence would silently be off
@@ -229,7 +230,7 @@ def config_from_args(args):
     # started); a staleness limit of hours: the controller flying blind on the last sample
     if args.accept_radius > args.fence_box:
         raise ValueError(f"--accept-radius must be <= --fence-box ({args.fence_box:g} m), got {args.accept_radius!r}")
-    if args.stale_s > MAX_STALE_S:
+    if args.stale_s is not None and args.stale_s > MAX_STALE_S:
         raise ValueError(f"--stale-s must be <= {MAX_STALE_S:g} s (the controller would fly blind on the last "
                          f"sample), got {args.stale_s!r}")
     if args.hover_throttle is not None and not (math.isfinite(args.hover_throttle)

@@ -28,7 +28,7 @@ class FlyConfig:
     land: bool = True
     log: str | None = None
     out: str | None = None
-    stale_s: float = 0.5
+    stale_s: float | None = None              # staleness limit [s, wall]; None: 0.5, on a lockstep vehicle 1 (loop.py)
     fence: Fence = field(default_factory=Fence)
     hover_throttle: float | None = None       # override of MPC_THR_HOVER / MOT_THST_HOVER
     set_params: tuple = ()                    # (name, value) PARAM_SETs before arming

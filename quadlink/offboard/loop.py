@@ -28,6 +28,10 @@ STALL_PERIODS = 5          # a gap of more than this many control periods betwee
 STALL_WAIT_MAX_S = 0.3     # after a stall, wait at most this long [s, wall] for a fresh sample
 STALL_MIN_S = 0.1          # ... and more than this [s of vehicle time] is a stall (a busy machine's hiccup is not)
 RECV_FIRST_S = 20e-6       # a select that returned within this found its frame queued: read first next time
+STALE_S = 0.5              # the staleness limit without --stale-s [s, wall] ...
+# ... and on a lockstep vehicle: its default --lockstep-timeout, after which it free-runs; before it a gap in its
+# frames only means the host did not schedule it (its clock waited with it)
+LOCKSTEP_STALE_S = 1.0
 
 
 
@@ -204,9 +208,12 @@ class EventLoop(ControlTick):
                     raise FlightAbort(why)
         if self.check_stale:
             age = min(tel.age_s(now), now - self._stale_from)
-            if age > self.cfg.stale_s:
+            limit = self.cfg.stale_s
+            if limit is None:
+                limit = LOCKSTEP_STALE_S if self.lockstep else STALE_S
+            if age > limit:
                 raise FlightAbort(f"telemetry stale: no ATTITUDE/LOCAL_POSITION_NED for {age:.2f} s "
-                                  f"(limit {self.cfg.stale_s:g} s) -- vehicle or link lost")
+                                  f"(limit {limit:g} s) -- vehicle or link lost")
         if self.intr is not None and self.intr.requested and self.phase in ("stream", "arm", "offboard", "step",
                                                                              "hold"):
             raise FlightAbort("interrupted (Ctrl-C)", code=EXIT_INTERRUPTED)

@@ -1,8 +1,8 @@
 """Safety rules of `quadlink fly` (issue 4 "Safety"), each a small pure check the flight loop calls.
 
-- Stale telemetry: no ATTITUDE / LOCAL_POSITION_NED for longer than `stale_s` (default 0.5 s, our monotonic
-  clock, so it also fires when a lockstep vehicle stops) -> stop commanding, ask the vehicle to hold/land,
-  exit non-zero with the reason.
+- Stale telemetry: no ATTITUDE / LOCAL_POSITION_NED for longer than `stale_s` (default 0.5 s, 1 s on a lockstep
+  vehicle; our monotonic clock, so it also fires when a lockstep vehicle stops) -> stop commanding, ask the vehicle
+  to hold/land, exit non-zero with the reason.
 - Geofence: the target must lie inside a box around the start position (|dN|, |dE| <= box_m) and below a
   ceiling (height above start <= ceiling_m); refused before arming.
 - Pre-arm: never arm a vehicle that is already armed, reports itself in the air (EXTENDED_SYS_STATE
