@@ -1,8 +1,7 @@
 """Reference generation [ours]: the step shapers for (x_d, y_d) and z_d and the attitude command filter.
 
-The paper feeds a raw step to laws that need the reference's first and second derivatives, and its
-altitude surface asks for z_dot = alpha7 * 10 m = 30 m/s at t = 0 -- far beyond what a T/W = 2 vehicle
-can do, so the real loop saturates (errata T1). We therefore
+The paper feeds a raw step to laws that need the reference's derivatives, and its altitude surface asks for
+z_dot = alpha7 * 10 m = 30 m/s at t = 0, beyond a T/W = 2 vehicle: the loop saturates (errata T1). We therefore
 
 * shape the step with velocity- and acceleration-limited generators whose limits sit inside the
   vehicle's thrust and tilt envelope, and feed their (r, r_dot, r_ddot) to the laws (x_7d_dot and
@@ -13,15 +12,14 @@ can do, so the real loop saturates (errata T1). We therefore
       horizontal acceleration *vector* -- i.e. the tilt -- is what is limited, not each axis separately;
       the controller lowers a_lim(t) while the vertical reference brakes (less thrust -> less tilt room);
 * pass the position loop's (phi_d, theta_d, psi_d) through a critically damped second-order command filter
-  (`CommandFilter`, command-filtered backstepping, Farrell et al. 2009) that supplies x_1d_dot and
-  x_1d_ddot for (30)/(35) without differentiating a noisy signal.
+  (`CommandFilter`, command-filtered backstepping, Farrell et al. 2009): x_1d_dot, x_1d_ddot for (30)/(35).
 
 Both shapers are "square-root controllers" (as in ArduPilot): the commanded velocity follows the braking
 curve v = sqrt(2 a (|e| - l/2)) far from the target and v = k |e| within l = a/k^2 of it (the two meet with
 equal value and slope), evaluated at the position predicted one velocity time constant ahead, which
 removes the overshoot the velocity lag would otherwise cause (docs/control.md, "Reference").
 
-`shaped=False` bypasses a shaper (the paper's raw step). Everything works on floats and arrays (ops).
+`shaped=False` bypasses a shaper (the paper's raw step); floats and arrays (ops). Pre-roll: control/preview.py.
 """
 from __future__ import annotations
 

@@ -11,6 +11,7 @@ the tilt it reaches (tilt_safe).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from quadlink.offboard.braking import as_braking, bisect_limit, held_rate_back_m, held_rate_side_max, held_rate_stop_m
 
@@ -30,7 +31,7 @@ class HeldRateBounds:
     n_side_limited: int
     _az_sent: float              # the vertical acceleration of the last setpoint [m/s^2] (clamp_command)
     lift_force_held: bool        # a held command is a held rate (False: RotorPy's held torque)
-    _ctl: object                 # the SMC cascade (its attitude_ref, f_max: _excess_rate_bound)
+    _ctl: Any                    # the SMC cascade (its attitude_ref, position_ref, f_max, c: _excess_rate_bound)
     n_excess_limited: int        # ticks whose rate _excess_rate_bound cut
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
@@ -60,13 +61,13 @@ class HeldRateBounds:
         sideways at the resume, then the turn-back at the z loop's U1 ceiling took it to 10 m/s sideways, 6.1 m off
         the path (docs/flying-real-vehicles.md 11). The cost: the lift-off tilt-up is slower (tests/
         test_rates_reference_lag.py judges the alignment after the climb's acceleration)."""
-        ctl = getattr(self, "_ctl", None)
+        ctl = self._ctl
         # not through RotorPy's torque-law inversion (lift_force_held False: a held command is a held torque, as for the
         # held-force term): there the slower lift-off tilt-up cost its rates turn NED (3, -2, -4) @ -135 y 1.92 -> 2.08 x
         # offline, past its 2 x (tests/test_yaw_authority.py)
-        if ctl is None or not self.lift_force_held or (p == 0.0 and q == 0.0) or ctl.position_ref[8] <= 0.0:
+        if not self.lift_force_held or (p == 0.0 and q == 0.0) or ctl.position_ref[8] <= 0.0:
             return p, q
-        T, L, g = self.T, self.lag_xy_s, 9.81
+        T, L, g = self.T, self.lag_xy_s, ctl.c.gravity_m_s2
         ar, pr = ctl.attitude_ref, ctl.position_ref
         # the tilt asked: the filtered command's, the plan's (its undelayed acceleration, ahead of the command: a
         # nominal tilt-up stays within it), or the vehicle's own
@@ -75,7 +76,7 @@ class HeldRateBounds:
         f = max(g + self._az_sent, 0.0) / max(math.cos(st[0]) * math.cos(st[2]), 0.1)
         # after the resume a climb that is still gathering speed restarts its z reference below the plan's speed, and its z
         # loop asks up to the ceiling while the tilt turns back (every lift-off miss); elsewhere the held force
-        f_rec = max(f, getattr(ctl, "f_max", f))
+        f_rec = max(f, ctl.f_max)
         t0x, t0y = st[2], -st[0]                        # tilt vector toward +x / +y of the heading frame
         b = as_braking(b_m_s2).a1
         sin_tp, cos_tp = math.sin(tp), math.cos(tp)
