@@ -53,7 +53,23 @@ def _module_defs(path: Path) -> dict:
                 refs.add(n.attr)
             elif isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 refs.update(a.arg for a in n.args.args + n.args.kwonlyargs)   # fixtures requested by parameter
+            elif isinstance(n, (ast.ImportFrom, ast.Import)) and node is not tree:
+                refs.update(local_import(n))     # an import inside a test: `from testkit import flightmatrix as fm`
         return refs
+
+    def local_import(n) -> set:
+        """An import inside a function of a local helper module (tests/*.py, testkit/*): its defs are merged into this
+        module's (its own names first), so that `from testkit import flightmatrix as fm` in a test body and a call of
+        fm.run_case reach run_case's names through the attribute; nothing else of the module is counted."""
+        if isinstance(n, ast.ImportFrom):
+            mods = [f"{n.module}.{a.name}" for a in n.names] + [n.module] if n.module and n.level == 0 else []
+        else:
+            mods = [a.name for a in n.names]
+        for m in mods:
+            sub = _local_module(m)
+            if sub is not None and sub != path:
+                defs.update({k: v for k, v in _module_defs(sub).items() if k not in defs})
+        return set()
 
     for node in tree.body:
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
