@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+from quadlink.control import jointplan
 from quadlink.control.reference import DelayLine, two_stage_braking
 from quadlink.core.ops import SCALAR
 
@@ -72,13 +73,16 @@ def setup(ctl, g, rate_hz: float) -> None:
     lm, lv = g.z_plan_lead_max_m, g.z_plan_lead_max_m_s     # the vertical plan governor (None: off)
     off = isinstance(lm, float) and lm == 0.0 and isinstance(lv, float) and lv == 0.0
     ctl.z_plan_lead = None if off else (lm, lv)
+    jointplan.setup(ctl, g)                       # the x/y shaper's final gain (shaper_gain_xy_1_s; 0 = as built)
 
 
 def govern_z(ctl, state) -> None:
     """Before the vertical shaper's tick: bound its plan's lead over the vehicle (reference.StepShaper.govern) by
-    z_plan_lead_max_m / z_plan_lead_max_m_s; nothing when both are 0 (the plan as before, bit for bit)."""
+    z_plan_lead_max_m / z_plan_lead_max_m_s; nothing when both are 0 (the plan as before, bit for bit). Then the x/y
+    shaper's gain of this tick (jointplan.gate_gain)."""
     if ctl.z_plan_lead is not None:
         ctl.shape_z.govern(state[6], state[7], *ctl.z_plan_lead)
+    jointplan.gate_gain(ctl)                      # the x/y shaper's gain (shaper_gain_xy_1_s; None: as built)
 
 
 # a climb brakes at most at this share of g: the controller floors the vertical specific force at 0.1 g (eq 41's
@@ -303,16 +307,26 @@ def brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, coupled=False, state=No
     vz = ops.fabs(shz.v)
     # time until the vertical reference is at rest: cruise (if any) + braking
     t_z = vz / a_zb + ops.maximum(ops.fabs(ez) - vz * vz / (2.0 * a_zb), 0.0) / ops.maximum(vz, 0.5)
-    f_v = ctl.gains.xy_brake_vehicle_z_factor
-    if state is not None and not (isinstance(f_v, float) and f_v == 0.0):
-        t_z = ops.maximum(t_z, f_v * stop_time(tz - state[6], state[7], a_zb, ops))
     a_max = ctl.shape_xy.a_max
     a1 = ops.minimum(ops.maximum(ops.where(up, envelope(ctl, gz - low_z(ctl, up), f_max),
                                            envelope(ctl, gz + shz.brake_up(), f_max)) - reserve, 0.1), a_max)
-    a2 = ops.minimum(ops.maximum(envelope(ctl, gz, f_max) - reserve, a1), a_max)
+    a2u = envelope(ctl, gz, f_max) - reserve
+    a2 = ops.minimum(ops.maximum(a2u, a1), a_max)
+    j = ctl.gains.xy_joint_schedule                  # 1: t_z is z's own curve's (control/jointplan.py; 0 = as before)
+    joint = not (isinstance(j, float) and j == 0.0)
+    a2s = a1 + lam * (a2 - a1)
+    if joint:
+        t_z = jointplan.per_vehicle(j, jointplan.rise_time(ez, shz.v, a_zb, shz.k, shz.tau, a1, a2u, a2s, ops), t_z, ops)
+    f_v = ctl.gains.xy_brake_vehicle_z_factor
+    if state is not None and not (isinstance(f_v, float) and f_v == 0.0):
+        t_v = stop_time(tz - state[6], state[7], a_zb, ops)
+        if joint:
+            t_v = jointplan.per_vehicle(j, jointplan.vehicle_rise_time(ctl, tz - state[6], state[7], a_zb, a1, a2u,
+                                                                       a2s), t_v, ops)
+        t_z = ops.maximum(t_z, f_v * t_v)
     sxy = ctl.shape_xy
     vh = ops.sqrt(sxy.vx * sxy.vx + sxy.vy * sxy.vy)
-    plan = ops.minimum(two_stage_braking(vh, t_z, a1, a1 + lam * (a2 - a1), ops), a_max)
+    plan = ops.minimum(two_stage_braking(vh, t_z, a1, a2s, ops), a_max)
     return ops.where(coupled, plan, ops.where(shz.a * ez > 0.0, a_brake, plan))   # coupled: per vehicle
 
 

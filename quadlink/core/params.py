@@ -206,27 +206,27 @@ class Gains:
     z_plan_lead_max_m: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     z_plan_lead_max_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # x/y braking plan while the vertical reference brakes [share]: with an observer the x/y braking curve counts on
-    # the tilt room of z's braking until z stops, then on this share of the extra room at hover (0 = the worst case
-    # over the whole vertical move, as before)
+    # the tilt room of z's braking until z stops, then on this share of the extra room at hover (0 = the worst case)
     xy_brake_after_z_fraction: float = _spec("reference", _unit_interval(), default=0.0)
-    # coupled z-x/y plan [m/s^2] (docs/control.md 11.3): with an observer the vertical reference's climb is capped on
-    # the thrust circle so the x/y reference keeps this horizontal acceleration while z accelerates up (a small loss
-    # of vertical acceleration buys a large horizontal one), the z lag priority never cuts x/y below it then, and the
-    # x/y braking curve counts on the after-z plan during the climb too; 0 = off (the references as before)
+    # coupled z-x/y plan [m/s^2] (docs/control.md 11.3): with an observer the climb is capped on the thrust circle so x/y
+    # keeps this acceleration while z accelerates up (the lag priority and the braking plan count on it); 0 = off
     coupled_xy_accel_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
-    # the x/y braking plan's vertical stop time from the vehicle too [share] (docs/control.md 11.3): with an observer
-    # and the after-z plan, t_z = max(t_z of the vertical reference, this x the vehicle's own time to rest at the
-    # target at z's braking deceleration): a vehicle that lags its climb brakes z later than its reference, and the
-    # hover tilt room comes only then; 0 = off (t_z from the vertical reference alone, as before)
+    # the x/y braking plan's vertical stop time from the vehicle too [share] (docs/control.md 11.3): with the after-z
+    # plan, t_z = max(the reference's, this x the vehicle's own time to rest at z's braking); 0 = off
     xy_brake_vehicle_z_factor: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # hold the x/y braking plan [0 or 1] (budget.hold_brake_plan, docs/control.md 11.3): with an observer, 1 = while
     # the vertical reference moves, the x/y braking deceleration is the largest of this move so far; 0 = off
     xy_brake_plan_hold: float = _spec("reference", lambda n, v: None if v in (0, 1) else
                                       f"{n} must be 0 (off) or 1 (on), got {v!r}", default=0.0)
+    # 1 = the after-z plan's t_z is the vertical plan's own braking curve's (control/jointplan.py, 11.13); 0 = off
+    xy_joint_schedule: float = _spec("reference", lambda n, v: None if v in (0, 1) else
+                                     f"{n} must be 0 (off) or 1 (on), got {v!r}", default=0.0)
     # slope of the vertical reference's final linear braking region [1/s] (reference.StepShaper, docs/control.md 4):
     # the sqrt braking curve hands over to v = k e within a/k^2 of the target; 0 = the shapers' common 6/s
     # (reference.SHAPER_GAIN_1_S). Capped at 0.25/tau (12.5/s at 250 Hz) by the shaper
     shaper_gain_z_1_s: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
+    # ... and of the x/y reference [1/s] but not in a descent (control/jointplan.py, docs/control.md 11.13); 0 = 6/s
+    shaper_gain_xy_1_s: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
     # the feedback's reserve in the x/y reference's envelope [ours] (quadlink/control/budget.py, docs/control.md 11.3):
     # in every phase of the vertical plan (and at rest: horizontal-only steps) the x/y reference's acceleration budget
     # is the envelope at the vertical plan's specific force f_z with the tilt limit lowered by reserve_tilt_deg and the
