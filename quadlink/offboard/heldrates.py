@@ -119,7 +119,7 @@ class HeldRateBounds:
         Before, only tilt_safe (45 deg) bounded it: a 0.6 s freeze in a small climb's 169 deg turn (PX4 rates, NED
         (0.02, -0.07, -0.50) @ -169) held ~0.55 rad/s of roll into a 19 deg bank, 1.10 m beside the path. A rate
         against a sideways drift counts the way it carries the vehicle back across."""
-        g = 9.81
+        g = self._ctl.c.gravity_m_s2                    # the airframe's [m/s^2]
         ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
         dist = math.hypot(ex, ey)
         c, s = math.cos(st[4]), math.sin(st[4])
@@ -164,7 +164,8 @@ class HeldRateBounds:
         # (a held rate setpoint of an autopilot's rate loop; through RotorPy's torque-law inversion, ratecmd.py, a held
         # command is a held torque, and there the lift-off term cost its rates turn NED (3, -2, -4) @ -135 y 1.92 ->
         # 2.04 x offline, past its 2 x: lift_force_held False, phases.make_freeze_governor)
-        g = max(9.81, 9.81 + self._az_sent) if self.lift_force_held else 9.81
+        g0 = self._ctl.c.gravity_m_s2                   # the airframe's [m/s^2]
+        g = max(g0, g0 + self._az_sent) if self.lift_force_held else g0
         ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
         dist = math.hypot(ex, ey)
         if dist < 0.05:
