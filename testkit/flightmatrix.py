@@ -76,6 +76,12 @@ def slow_link(condition: str):
     return hz, ms
 
 
+# fly waits 15 s (wall) for the vehicle's first HEARTBEAT by default; a RotorPy vehicle imports RotorPy and SciPy
+# first (4.5 s at load 7, ~12 s seen at a heavier moment), so on a busy machine the default failed cases that would
+# have flown. The wait only delays the failure of a vehicle that never comes up; a case's own value comes later and wins.
+HEARTBEAT_WAIT = ("--heartbeat-timeout", "60")
+
+
 def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     """Fly one case; returns its Outcome (not yet judged)."""
     out_dir = Path(out_dir)
@@ -111,7 +117,7 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
         fly_cmd = ["-m", "testkit.vfreeze", f"--legs={2 if h > 0 else 1}", f"{float(s):g}@{_freeze_delay_s(case, frac):.4f}",
                    "fly"]
     fargv = [py, *fly_cmd, "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned", *where,
-             "--output", case.output, "--out", str(out_dir), *stale, *case.fly_args]
+             "--output", case.output, "--out", str(out_dir), *stale, *HEARTBEAT_WAIT, *case.fly_args]
     for name, value in outputs.thrust_setup_params(case.output, autopilots.by_name(case.autopilot)):
         fargv += ["--param", f"{name}={value:g}"]             # what makes thrust mean thrust (ArduPilot)
     if lockstep:

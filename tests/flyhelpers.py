@@ -95,6 +95,9 @@ class Flight:
             # frame took 0.55 s). The limit itself is tested where a test passes it (test_fly_faults, test_faults);
             # a test's own --stale-s comes later on the command line and wins
             fly_extra = ("--stale-s", LOCKSTEP_STALE_S) + tuple(fly_extra)
+        # the vehicle's start-up on a loaded machine is no failure of the flight (a RotorPy vehicle imports SciPy first):
+        # 60 s instead of fly's 15 s for its first HEARTBEAT; a test's own --heartbeat-timeout comes later and wins
+        fly_extra = ("--heartbeat-timeout", "60") + tuple(fly_extra)
         self.tmp = Path(tmp)
         self.tmp.mkdir(parents=True, exist_ok=True)
         self.port = free_udp_port()
