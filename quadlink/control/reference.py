@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from math import sqrt
 
-from quadlink.control import preview, zgovern
+from quadlink.control import jerkbrake, preview, zgovern
 from quadlink.core.ops import SCALAR, wrap_angle
 
 SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
@@ -92,8 +92,7 @@ class MovingAverage:
         old_r, old_v = self.buf_r[i], self.buf_v[i]
         self.buf_r[i], self.buf_v[i] = r, v
         self.i = i + 1 if i + 1 < n else 0
-        self.sum_r = self.sum_r + (r - old_r)
-        self.sum_v = self.sum_v + (v - old_v)
+        self.sum_r, self.sum_v = self.sum_r + (r - old_r), self.sum_v + (v - old_v)
         inv = 1.0 / n
         return self.sum_r * inv, self.sum_v * inv, (v - old_v) * (inv / self.dt)
 
@@ -103,8 +102,7 @@ class MovingAverage:
         old_r, old_v = self.buf_r[src, self.cols], self.buf_v[src, self.cols]
         self.buf_r[i], self.buf_v[i] = r, v
         self.i = i + 1 if i + 1 < nb else 0
-        self.sum_r = self.sum_r + (r - old_r)
-        self.sum_v = self.sum_v + (v - old_v)
+        self.sum_r, self.sum_v = self.sum_r + (r - old_r), self.sum_v + (v - old_v)
         inv = self.inv
         return self.sum_r * inv, self.sum_v * inv, (v - old_v) * (inv / self.dt)
 
@@ -290,7 +288,7 @@ class PlanarShaper:
         self.rx = self.ry = self.vx = self.vy = self.ax = self.ay = 0.0
 
     preroll = pending = 0            # as StepShaper's (control/preview.py)
-    preroll_out = preview_gate = None
+    preroll_out = preview_gate = a_hold = brake_jerk = None     # a_hold, brake_jerk: control/jerkbrake.py (off)
     preroll_smoothed = False
 
     def reset(self, rx, ry, vx=0.0, vy=0.0):
@@ -315,6 +313,8 @@ class PlanarShaper:
             a_brake = a_lim
         if self.pending:
             preview.run(self, (tx, ty, a_lim, a_brake))
+        if self.a_hold is not None or self.brake_jerk is not None:       # the freeze guard's (floats only)
+            return jerkbrake.step(self, tx, ty, a_lim, a_brake)
         if self.ops is SCALAR:
             return self._step_float(tx, ty, a_lim, a_brake)
         ops, a_max, k, tau, dt = self.ops, self.a_max, self.k, self.tau, self.dt
