@@ -158,6 +158,26 @@ def test_xy_shaper_gain_and_its_descent_gate():
     jointplan.gate_gain(c)
     assert c.shape_xy.k == ref.SHAPER_GAIN_1_S
     assert ctl_of(100.0, (1.0, 0.0, 0.0)).shape_xy.k == pytest.approx(0.25 / max(2 * DT, 0.02))   # capped
+    c = ctl_of(12.0, (5.0, 0.0, 5.0))
+    c.joint_t1, c.shape_xy.vx = 1.0, 0.9 * c.shape_xy.a_max          # x/y's quickest stop 0.9 s < z's rise 1 s
+    jointplan.gate_gain(c)
+    assert c.shape_xy.k == ref.SHAPER_GAIN_1_S
+    c.shape_xy.vx = 1.1 * c.shape_xy.a_max                            # ... 1.1 s: its approach comes at hover
+    jointplan.gate_gain(c)
+    assert c.shape_xy.k == 12.0
+
+
+@pytest.mark.slow
+def test_a_short_xy_move_ending_while_z_brakes_keeps_its_overshoot():
+    """(-2.2, 1.9, 6.2) (bench/nominal_steps.py --random 100 --seed 71370): its x/y move ends while z brakes its climb
+    (low collective); the gain there overshot x 2.55 % (joint alone 1.49 %). With the gate: as joint alone."""
+    from quadlink.sim.closedloop import simulate
+    target = (-2.2, 1.9, 6.2)
+
+    def os_x(g):
+        return float(np.max(-(simulate(AF, g, target, 4.0).col("x") - target[0]) / abs(target[0]))) * 100.0
+    joint = ROBUST.replace(xy_joint_schedule=1.0)
+    assert os_x(joint.replace(shaper_gain_xy_1_s=12.0)) <= os_x(joint) + 0.05
 
 
 def test_batch_equals_scalar_with_per_vehicle_values():

@@ -317,6 +317,7 @@ def brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, coupled=False, state=No
     a2s = a1 + lam * (a2 - a1)
     if joint:
         t_z = jointplan.per_vehicle(j, jointplan.rise_time(ez, shz.v, a_zb, shz.k, shz.tau, a1, a2u, a2s, ops), t_z, ops)
+        ctl.joint_t1 = t_z
     f_v = ctl.gains.xy_brake_vehicle_z_factor
     if state is not None and not (isinstance(f_v, float) and f_v == 0.0):
         t_v = stop_time(tz - state[6], state[7], a_zb, ops)

@@ -83,7 +83,7 @@ def setup(ctl, g) -> None:
     the plan reaches the 2 % band sooner. Not while the vertical plan descends (gate_gain). 0 = off (bit for bit)."""
     k = g.shaper_gain_xy_1_s
     sxy = getattr(ctl, "shape_xy", None)
-    ctl.xy_gain = None
+    ctl.xy_gain = ctl.joint_t1 = None             # joint_t1: brake_after_z's t1 of last tick (None: off)
     if sxy is None or (isinstance(k, float) and k == 0.0):
         return
     from quadlink.control.reference import SHAPER_GAIN_1_S
@@ -97,17 +97,22 @@ DESCENT_M = 0.01
 
 
 def gate_gain(ctl) -> None:
-    """Before the shapers' tick: the x/y shaper's gain is shaper_gain_xy_1_s's, except while the vertical plan descends,
-    where it is the shaper's own. Why: a descent starts at low collective, where the x/y feedforward's tilt costs torque
-    the attitude-priority mixer takes from the thrust (the reason preview.XY_MIN_G gates the x/y pre-roll); a short x/y
-    move with a tall descent overshot x 5.6 % with 12/s ungated (bench/nominal_steps.py --random 100 --seed 777:
-    (0.4, 0.2, -9.3); docs/control.md 11.13)."""
+    """Before the shapers' tick: the x/y shaper's gain is shaper_gain_xy_1_s's where its final approach comes at hover
+    collective, the shaper's own elsewhere: while the vertical plan descends, and (xy_joint_schedule on) while even the
+    quickest x/y stop, |v_xy| / a_max, would end before z's budget rises (last tick's t1 of brake_after_z). Why: at low
+    collective the x/y feedforward's tilt costs torque the attitude-priority mixer takes from the thrust (the reason
+    preview.XY_MIN_G gates the x/y pre-roll); 12/s with the descent gate alone overshot (0.4, 0.2, -9.3) 5.57 % ungated
+    and (-2.2, 1.9, 6.2) 2.55 % (a short x/y move ending while z brakes its climb; S10_ZP 1.49 %; docs/control.md 11.13)."""
     kg = ctl.xy_gain
     if kg is None:
         return
-    shz = ctl.shape_z
+    shz, sxy, ops = ctl.shape_z, ctl.shape_xy, ctl.ops
     down = (ctl.target[2] - shz.r < -DESCENT_M) | (shz.v < -DESCENT_M)
-    ctl.shape_xy.k = ctl.ops.where(down, kg[1], kg[0])
+    t1 = getattr(ctl, "joint_t1", None)
+    if t1 is not None:                            # x/y's quickest stop ends before z's budget rises: not yet
+        vh = ops.sqrt(sxy.vx * sxy.vx + sxy.vy * sxy.vy)
+        down = down | (vh < t1 * sxy.a_max)
+    ctl.shape_xy.k = ops.where(down, kg[1], kg[0])
 
 
 def per_vehicle(j, joint, before, ops=SCALAR):
