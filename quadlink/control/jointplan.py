@@ -23,7 +23,8 @@ and t1 = t_c + t_f + delta. The step is on the safe side: before it the true bud
 and the stop is never beyond the planned distance. Moving away from the target (e v < 0) keeps budget.stop_time's time.
 
 xy_joint_schedule 1 uses this t1 for the vertical reference and for the vehicle's own state (xy_brake_vehicle_z_factor);
-0 = off (budget.brake_after_z's t_z, bit for bit). Floats and (N,) arrays (ops).
+0 = off (budget.brake_after_z's t_z, bit for bit). shaper_gain_xy_1_s: the x/y shaper's final slope, gated to where its
+final approach comes at hover collective (setup, gate_gain). Floats and (N,) arrays (ops).
 """
 from __future__ import annotations
 
