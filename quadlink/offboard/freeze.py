@@ -264,8 +264,12 @@ class FreezeGovernor(HeldRateBounds):
         braking limits of the recovery) by that lead, and the stages' buffers are filled with what they would
         hold had the reference always been on that plan."""
         self.recovering = True
-        if self._sync_start is not None and ctl.target == self._sync_leg and self._plan_at is not None:
-            # on along the path the interrupted plan would have gone on (the roll-forward below already capped)
+        if ctl.output == "attitude" and self._sync_start is not None and ctl.target == self._sync_leg \
+                and self._plan_at is not None:
+            # on along the path the interrupted plan would have gone on (the roll-forward below already capped).
+            # The attitude output only: on the rates output the x/y reference held back by the sync is not followed
+            # (the held-rate bounds cut the pitch-back) and the lift-off freezes ended farther off (listed rates
+            # 0.6 s @ 0.05, PX4 / ArduPilot (10, -10, -10) 0.55 / 0.75 -> 0.81 / 0.89 m; z ahead only: PX4 1.31 m)
             limits = (self.z0[0], self.z0[1], self.vz0, self.xy0, self.vxy0)
             _, hs, zs = plan_path(ctl, _stages(ctl.shape_z)[0], _stages(ctl.shape_xy)[0], self._sync_start, limits,
                                   self, self._plan_at)
