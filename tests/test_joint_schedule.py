@@ -25,14 +25,15 @@ from quadlink.core.ops import ARRAY, SCALAR
 from quadlink.core.params import Gains, load_airframe, load_gains
 
 AF = load_airframe()
-ROBUST = load_gains("robust")
+ROBUST = load_gains("robust").replace(xy_joint_schedule=0.0, shaper_gain_xy_1_s=0.0)   # S10_ZP: both off
 DT = 1.0 / 250.0
 
 
 def test_off_by_default():
     for name in ("xy_joint_schedule", "shaper_gain_xy_1_s"):
         assert Gains.__dataclass_fields__[name].default == 0.0
-        assert getattr(ROBUST, name) == 0.0 and getattr(load_gains("paper"), name) == 0.0
+        assert getattr(load_gains("paper"), name) == 0.0 and getattr(load_gains("tuned"), name) == 0.0
+    assert (load_gains("robust").xy_joint_schedule, load_gains("robust").shaper_gain_xy_1_s) == (1.0, 12.0)  # S11_J
 
 
 @pytest.mark.parametrize("a_r, a, k, a1, a2u, a2s", [
