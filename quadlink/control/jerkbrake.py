@@ -102,10 +102,4 @@ def step(sh, tx: float, ty: float, a_lim, a_brake):
     if lo > a_t or hi < a_t:                             # only the toward-target component moves
         a_new = lo if lo > a_t else hi
         ax, ay = ax + (a_new - a_t) * ux, ay + (a_new - a_t) * uy
-    hdt2 = 0.5 * dt * dt
-    sh.rx, sh.ry = rx + vx * dt + ax * hdt2, ry + vy * dt + ay * hdt2
-    sh.vx, sh.vy = vx + ax * dt, vy + ay * dt
-    sh.ax, sh.ay = ax, ay
-    if sh.smooth_x is not None:
-        return sh.smooth_x.step(rx, vx) + sh.smooth_y.step(ry, vy)
-    return rx, vx, ax, ry, vy, ay
+    return sh.advance(rx, ry, vx, vy, ax, ay)

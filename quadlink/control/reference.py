@@ -317,7 +317,7 @@ class PlanarShaper:
             return jerkbrake.step(self, tx, ty, a_lim, a_brake)
         if self.ops is SCALAR:
             return self._step_float(tx, ty, a_lim, a_brake)
-        ops, a_max, k, tau, dt = self.ops, self.a_max, self.k, self.tau, self.dt
+        ops, a_max, k, tau = self.ops, self.a_max, self.k, self.tau
         rx, ry, vx, vy = self.rx, self.ry, self.vx, self.vy
         ex, ey = tx - rx - vx * tau, ty - ry - vy * tau      # look-ahead by the velocity lag
         d = ops.sqrt(ex * ex + ey * ey)
@@ -330,7 +330,12 @@ class PlanarShaper:
         an = ops.sqrt(ax * ax + ay * ay)
         lim = a_max if a_lim is None else ops.minimum(a_lim, a_max)
         sc = ops.where(an > lim, lim / ops.maximum(an, 1e-12), 1.0)
-        ax, ay = ax * sc, ay * sc
+        return self.advance(rx, ry, vx, vy, ax * sc, ay * sc)
+
+    def advance(self, rx, ry, vx, vy, ax, ay):
+        """Integrate one tick from (rx, ry, vx, vy) at the acceleration chosen (ax, ay) [m/s^2] and return the output
+        (the smoothing stage's, if any); step()'s and jerkbrake.step's last part, floats or arrays."""
+        dt = self.dt
         hdt2 = 0.5 * dt * dt
         self.rx, self.ry = rx + vx * dt + ax * hdt2, ry + vy * dt + ay * hdt2
         self.vx, self.vy = vx + ax * dt, vy + ay * dt
@@ -341,7 +346,7 @@ class PlanarShaper:
 
     def _step_float(self, tx, ty, a_lim, a_brake):
         """step() on floats: same operations, same order, bit-identical, no ops-namespace calls."""
-        a_max, k, tau, dt = self.a_max, self.k, self.tau, self.dt
+        a_max, k, tau = self.a_max, self.k, self.tau
         rx, ry, vx, vy = self.rx, self.ry, self.vx, self.vy
         ex, ey = tx - rx - vx * tau, ty - ry - vy * tau
         d = sqrt(ex * ex + ey * ey)
@@ -357,13 +362,7 @@ class PlanarShaper:
         if an > lim:
             sc = lim / (an if an > 1e-12 else 1e-12)
             ax, ay = ax * sc, ay * sc
-        hdt2 = 0.5 * dt * dt
-        self.rx, self.ry = rx + vx * dt + ax * hdt2, ry + vy * dt + ay * hdt2
-        self.vx, self.vy = vx + ax * dt, vy + ay * dt
-        self.ax, self.ay = ax, ay
-        if self.smooth_x is not None:
-            return self.smooth_x.step(rx, vx) + self.smooth_y.step(ry, vy)
-        return rx, vx, ax, ry, vy, ay
+        return self.advance(rx, ry, vx, vy, ax, ay)
 
 
 class CommandFilter:
