@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from math import sqrt
 
-from quadlink.control import jerkbrake, preview, zgovern
+from quadlink.control import preview, zgovern
 from quadlink.core.ops import SCALAR, wrap_angle
 
 SHAPER_GAIN_1_S = 6.0   # k, slope of the final linear part of the braking curve [1/s] (docs/control.md)
@@ -288,7 +288,7 @@ class PlanarShaper:
         self.rx = self.ry = self.vx = self.vy = self.ax = self.ay = 0.0
 
     preroll = pending = 0            # as StepShaper's (control/preview.py)
-    preroll_out = preview_gate = a_hold = brake_jerk = None     # a_hold, brake_jerk: control/jerkbrake.py (off)
+    preroll_out = preview_gate = None
     preroll_smoothed = False
 
     def reset(self, rx, ry, vx=0.0, vy=0.0):
@@ -313,8 +313,6 @@ class PlanarShaper:
             a_brake = a_lim
         if self.pending:
             preview.run(self, (tx, ty, a_lim, a_brake))
-        if self.a_hold is not None or self.brake_jerk is not None:       # the freeze guard's (floats only)
-            return jerkbrake.step(self, tx, ty, a_lim, a_brake)
         if self.ops is SCALAR:
             return self._step_float(tx, ty, a_lim, a_brake)
         ops, a_max, k, tau = self.ops, self.a_max, self.k, self.tau
@@ -334,7 +332,7 @@ class PlanarShaper:
 
     def advance(self, rx, ry, vx, vy, ax, ay):
         """Integrate one tick from (rx, ry, vx, vy) at the acceleration chosen (ax, ay) [m/s^2] and return the output
-        (the smoothing stage's, if any); step()'s and jerkbrake.step's last part, floats or arrays."""
+        (the smoothing stage's, if any); the last part of step() and _step_float, floats or arrays."""
         dt = self.dt
         hdt2 = 0.5 * dt * dt
         self.rx, self.ry = rx + vx * dt + ax * hdt2, ry + vy * dt + ay * hdt2

@@ -257,8 +257,6 @@ FREEZE_HOLD_DEFAULT_S = 0.6     # attitude/rates: the freeze the setpoints are k
 def make_freeze_governor(f):
     """The flight's FreezeGovernor (offboard/freeze.py), or None (actuator output, a controller without the
     SMC's shaped references, or freeze_hold_s = 0)."""
-    from quadlink.control.jerkbrake import BRAKE_JERK_M_S3
-    from quadlink.offboard.brakeonset import OnsetGovernor
     from quadlink.offboard.freeze import FreezeGovernor
     cfg, ctl = f.cfg, f.ctl
     hold = cfg.freeze_hold_s
@@ -271,10 +269,8 @@ def make_freeze_governor(f):
     # puts the plan's braking in front of the reference's smoothing and delay; the rates output's tilt error decays
     # at 1 / k_att on top: inner.reaction_lag_s)
     lag_xy = f.reaction_lag_s + 5.0 * ctl.dt
-    # the rates output: the hold limit on the acceleration toward the target only, the braking's onset jerk-bounded
-    # (control/jerkbrake.py; docs/flying-real-vehicles.md 11, SMALL11)
-    kw = dict(hold_s=hold, margin_m=cfg.freeze_margin_m, lag_xy_s=lag_xy, tilt_max_rad=math.radians(g.tilt_max_deg))
-    gov = OnsetGovernor(ctl, brake_jerk_m_s3=BRAKE_JERK_M_S3, **kw) if cfg.output == "rates" else FreezeGovernor(ctl, **kw)
+    gov = FreezeGovernor(ctl, hold_s=hold, margin_m=cfg.freeze_margin_m, lag_xy_s=lag_xy,
+                         tilt_max_rad=math.radians(g.tilt_max_deg))
     gov.lift_force_held = f.rate_inv is None        # heldrates._toward_rate_bound: a held rate, not a held torque
     f.say(f"freeze guard: setpoints safe to hold for {hold:g} s (stop within {cfg.freeze_margin_m:g} m of the "
           f"target), x/y reaction {lag_xy * 1e3:.0f} ms" + ("; rates bounded to stay under "
