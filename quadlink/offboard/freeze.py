@@ -35,8 +35,7 @@ import math
 from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_side_max,  # noqa: F401 (re-exported)
                                        held_rate_stop_m, speed_limit, z_rest_after_s)
 from quadlink.offboard.heldrates import RATE_FLOOR_RAD_S, HeldRateBounds  # noqa: F401 (re-exported)
-from quadlink.offboard.pathsync import PathSync, plan_path
-from quadlink.offboard.preroll import _stages, preroll
+from quadlink.offboard.preroll import preroll
 
 RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() puts the plan's braking in front)
 RESUME_DETECT_S = 0.05      # a freeze is over a little after the autopilot's last setpoint was held hold_s
@@ -88,11 +87,6 @@ class FreezeGovernor(HeldRateBounds):
         self._leg_target, self._leg_xy = None, (0.0, 0.0)   # the leg's x/y target and start (_side_rate_bound)
         self._ctl = ctl                                 # heldrates._excess_rate_bound: its attitude_ref, f_max
         self.n_excess_limited = 0                       # rates output: ticks whose tilt beyond the asked one was cut
-        self._sync_leg: tuple | None = None             # the leg's target and start (the plan path's) ...
-        self._sync_start: tuple | None = None
-        self.sync: PathSync | None = None               # ... after a freeze: on along it (pathsync.py)
-        self.n_sync_ticks = 0                           # ticks after a freeze whose axis ahead of the path was capped
-        self._plan_at: tuple | None = None              # apply(): the raw shapers' state (z, v, x, y, vx, vy)
 
     # ------------------------------------------------------------------ per tick
     def apply(self, ctl) -> None:
@@ -101,8 +95,6 @@ class FreezeGovernor(HeldRateBounds):
         tx, ty, tz = ctl.target
         if (tx, ty) != self._leg_target:                # a new leg: it starts where its reference does
             self._leg_target, self._leg_xy = (tx, ty), (sxy.rx, sxy.ry)
-        if ctl.target != self._sync_leg:                # (all three axes: the start of the plan path, pathsync.py)
-            self._sync_leg, self._sync_start, self.sync = ctl.target, (sxy.rx, sxy.ry, sz.r), None
         up0, dn0 = self.z0
         limited = False
         # --- z: toward-target acceleration (climb: a_max, descent: a_neg); the braking one stays
@@ -185,10 +177,6 @@ class FreezeGovernor(HeldRateBounds):
             sxy.v_max = min(self.vxy0, v_max)
         else:
             sxy.a_max, sxy.v_max = a0, self.vxy0
-        if self.sync is not None:
-            self._sync_caps(sz, sxy)
-        rz, rxy = _stages(sz)[0], _stages(sxy)[0]     # where the plan is (recover(): the interrupted plan goes on)
-        self._plan_at = (rz.r, rz.v, rxy.rx, rxy.ry, rxy.vx, rxy.vy)
         if limited:
             self.n_limited += 1
         if self.recovering:
@@ -264,34 +252,8 @@ class FreezeGovernor(HeldRateBounds):
         braking limits of the recovery) by that lead, and the stages' buffers are filled with what they would
         hold had the reference always been on that plan."""
         self.recovering = True
-        if ctl.output == "attitude" and self._sync_start is not None and ctl.target == self._sync_leg \
-                and self._plan_at is not None:
-            # on along the path the interrupted plan would have gone on (the roll-forward below already capped).
-            # The attitude output only: on the rates output the x/y reference held back by the sync is not followed
-            # (the held-rate bounds cut the pitch-back) and the lift-off freezes ended farther off (listed rates
-            # 0.6 s @ 0.05, PX4 / ArduPilot (10, -10, -10) 0.55 / 0.75 -> 0.81 / 0.89 m; z ahead only: PX4 1.31 m)
-            limits = (self.z0[0], self.z0[1], self.vz0, self.xy0, self.vxy0)
-            _, hs, zs = plan_path(ctl, _stages(ctl.shape_z)[0], _stages(ctl.shape_xy)[0], self._sync_start, limits,
-                                  self, self._plan_at)
-            sync = PathSync(self._sync_start, ctl.target, hs, zs)
-            self.sync = sync if sync.active else None
         preroll(self, ctl, "z", state)
         preroll(self, ctl, "xy", state)
-
-    def _sync_caps(self, sz, sxy) -> None:
-        """After a freeze: the speed cap on the axis ahead of the leg's plan path (pathsync.py), the raw shapers
-        against the raw plan, until both are at the end of the leg."""
-        rz, rxy = _stages(sz)[0], _stages(sxy)[0]
-        sync = self.sync
-        if sync is None or sync.done(rxy.rx, rxy.ry, rz.r):
-            self.sync, sz.v_max = None, self.vz0
-            return
-        cz, cxy = sync.caps(rxy.rx, rxy.ry, rz.r, rxy.vx, rxy.vy, rz.v, V_FLOOR_M_S)
-        sz.v_max = self.vz0 if cz is None else min(self.vz0, cz)
-        if cxy is not None:
-            sxy.v_max = min(sxy.v_max, cxy)
-        if cz is not None or cxy is not None:
-            self.n_sync_ticks += 1
 
     def _z_limit(self, ctl, st):
         """(sign toward the target, largest vertical acceleration toward it) at the measured state. A climb's limit
@@ -369,4 +331,4 @@ class FreezeGovernor(HeldRateBounds):
                 "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
                 "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_side_limited_ticks": self.n_side_limited,
                 "freeze_command_limited_ticks": self.n_cmd_limited,
-                "freeze_excess_limited_ticks": self.n_excess_limited, "freeze_sync_ticks": self.n_sync_ticks}
+                "freeze_excess_limited_ticks": self.n_excess_limited}
