@@ -22,8 +22,13 @@ from faultkit import (PX4_OFFBOARD, SUMMARY_RE, FlyProc, Gcs, VehicleProc, ned_t
 
 # ---------------------------------------------------------------------- hostile input during a flight
 FUZZ_COUNT = int(os.environ.get("QUADLINK_FUZZ_COUNT", "5000"))
-FUZZ_RATE = 2500
-# The flights under fuzz hold this long, so that both fuzzers (started at 'arm -> offboard', 2 s of sending plus
+# 1000 datagrams/s at each endpoint (4 per control tick; bench/fuzz_full.py floods at 4000/s): at 2500/s the two Python
+# fuzzers, the vehicle and quadlink filled ~1.3 of this 2-core machine's cores, and beside three busy loops at the
+# same priority (no nice -10 for the real-time part: a machine without CAP_SYS_NICE) starved quadlink to 96-118 of
+# its 250 ticks/s, so its tick-rate watchdog (rightly) landed the vehicle: 3 of 3 runs failed; at 1000/s 3 of 3 passed
+# (session 12, docs/testing.md). QUADLINK_FUZZ_RATE sets another rate.
+FUZZ_RATE = int(os.environ.get("QUADLINK_FUZZ_RATE", "1000"))
+# The flights under fuzz hold this long, so that both fuzzers (started at 'arm -> offboard', 5 s of sending plus
 # a process start that a loaded machine stretches to seconds) finish while the receivers are still there: with a
 # 2 s hold, quadlink had exited after reading 1412 of 5000 datagrams (no kernel drop: nobody was listening any
 # more) and the vehicle, out of OFFBOARD, ignored instead of rejecting late bad setpoints -- at load 6 and above.
