@@ -41,6 +41,7 @@ RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() 
 RESUME_DETECT_S = 0.05      # a freeze is over a little after the autopilot's last setpoint was held hold_s
 A_FLOOR_M_S2 = 0.3           # the shapers' acceleration limits never go below this ...
 V_FLOOR_M_S = 0.3            # ... nor their speed limits
+Z_REST_M_S = 0.05            # a recovery's vertical reference slower than this, moving away from its target, is at rest
 
 
 class FreezeGovernor(HeldRateBounds):
@@ -111,6 +112,12 @@ class FreezeGovernor(HeldRateBounds):
         e_la = d - sz.v * sz.tau
         lo = -brake if (e_la >= 0.0) == (s > 0) and e_la != 0.0 else A_FLOOR_M_S2
         toward = max(min(a, toward0), lo)
+        if self.recovering and v_t < 0.0:
+            # a recovery whose reference passed its target (restarted too fast to stop before it): the acceleration
+            # toward the target brakes that overshoot -- the hold limit of an approach is no bound on it (it fell to
+            # 0.1 m/s^2: RotorPy rates (10, -10, -10), 0.6 s at 0.5, 4.5 m/s 0.6 m below the target at the resume, the
+            # reference 0.97 m past it), the recovery's envelope is
+            toward = min(toward0 * self.boost, self.z_phys[0] if s > 0 else self.z_phys[1])
         limited |= toward < toward0
         if s > 0:
             sz.a_max, sz.a_neg = toward, brake
@@ -175,7 +182,9 @@ class FreezeGovernor(HeldRateBounds):
         if self.recovering:
             self.n_recover_ticks += 1
             # done once the nominal braking curve can stop both axes again
-            ok_z = (sz.v * s) <= 0.0 or (sz.v * sz.v) / (2.0 * (dn0 if s > 0 else up0)) <= abs(d)
+            # (z: moving toward the target and stoppable, or at rest -- not while it moves away, past its target)
+            ok_z = (sz.v * sz.v) / (2.0 * (dn0 if s > 0 else up0)) <= abs(d) if sz.v * s > 0.0 else \
+                abs(sz.v) <= Z_REST_M_S
             vxy = math.hypot(sxy.vx, sxy.vy)
             ok_xy = vxy * vxy / (2.0 * a0) <= dist + 0.05
             if ok_z and ok_xy:
