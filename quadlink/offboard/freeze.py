@@ -35,7 +35,8 @@ import math
 from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_side_max,  # noqa: F401 (re-exported)
                                        held_rate_stop_m, speed_limit, z_rest_after_s)
 from quadlink.offboard.heldrates import RATE_FLOOR_RAD_S, HeldRateBounds  # noqa: F401 (re-exported)
-from quadlink.offboard.preroll import preroll
+from quadlink.offboard.pathsync import PLAN_TICKS_PER_TICK, PathSync
+from quadlink.offboard.preroll import _stages, preroll
 
 RESUME_LAG_Z_S = 0.1        # after a freeze the thrust acts at once (recover() puts the plan's braking in front)
 RESUME_DETECT_S = 0.05      # a freeze is over a little after the autopilot's last setpoint was held hold_s
@@ -87,6 +88,11 @@ class FreezeGovernor(HeldRateBounds):
         self._leg_target, self._leg_xy = None, (0.0, 0.0)   # the leg's x/y target and start (_side_rate_bound)
         self._ctl = ctl                                 # heldrates._excess_rate_bound: its attitude_ref, f_max
         self.n_excess_limited = 0                       # rates output: ticks whose tilt beyond the asked one was cut
+        self.planner = True                             # this governor generates the leg's plan path (its copies not)
+        self._sync_leg: tuple | None = None             # the target whose plan path is `sync` (pathsync.py) ...
+        self.sync: PathSync | None = None
+        self.sync_on = False                            # ... after a freeze: on along it until the leg's end
+        self.n_sync_ticks = 0                           # ticks after a freeze whose axis ahead of the path was capped
 
     # ------------------------------------------------------------------ per tick
     def apply(self, ctl) -> None:
@@ -95,6 +101,8 @@ class FreezeGovernor(HeldRateBounds):
         tx, ty, tz = ctl.target
         if (tx, ty) != self._leg_target:                # a new leg: it starts where its reference does
             self._leg_target, self._leg_xy = (tx, ty), (sxy.rx, sxy.ry)
+        if self.planner and ctl.target != self._sync_leg:
+            self._new_leg(ctl)
         up0, dn0 = self.z0
         limited = False
         # --- z: toward-target acceleration (climb: a_max, descent: a_neg); the braking one stays
@@ -177,6 +185,10 @@ class FreezeGovernor(HeldRateBounds):
             sxy.v_max = min(self.vxy0, v_max)
         else:
             sxy.a_max, sxy.v_max = a0, self.vxy0
+        if self.sync_on:
+            self._sync_caps(sz, sxy)
+        if self.sync is not None and not self.sync.complete:
+            self.sync.grow(PLAN_TICKS_PER_TICK)        # the plan path, ahead of the flight (pathsync.py)
         if limited:
             self.n_limited += 1
         if self.recovering:
@@ -252,8 +264,39 @@ class FreezeGovernor(HeldRateBounds):
         braking limits of the recovery) by that lead, and the stages' buffers are filled with what they would
         hold had the reference always been on that plan."""
         self.recovering = True
+        # on along the leg's plan path (pathsync.py; the roll-forward below is capped already). The attitude output
+        # only: on the rates output the x/y reference held back by the sync is not followed (the held-rate bounds
+        # cut the pitch-back) and the lift-off freezes ended farther off (session 11, d543105: listed rates 0.6 s @
+        # 0.05, PX4 / ArduPilot (10, -10, -10) 0.55 / 0.75 -> 0.81 / 0.89 m; z ahead only: PX4 1.31 m)
+        self.sync_on = self.sync is not None and self.sync.active and ctl.target == self._sync_leg
         preroll(self, ctl, "z", state)
         preroll(self, ctl, "xy", state)
+
+    def _new_leg(self, ctl) -> None:
+        """A new target: its plan path from where the raw references are, at rest, generated from now on (attitude
+        output only, see recover())."""
+        self._sync_leg, self.sync, self.sync_on = ctl.target, None, False
+        if ctl.output != "attitude":
+            return
+        rz, rxy = _stages(ctl.shape_z)[0], _stages(ctl.shape_xy)[0]
+        limits = (self.z0[0], self.z0[1], self.vz0, self.xy0, self.vxy0)
+        sync = PathSync.planned(ctl, rz, rxy, (rxy.rx, rxy.ry, rz.r), limits, self)
+        self.sync = sync if sync.active else None
+
+    def _sync_caps(self, sz, sxy) -> None:
+        """After a freeze: the speed cap on the axis ahead of the leg's plan path (pathsync.py), the raw shapers
+        against the raw plan, until both are at the end of the leg."""
+        rz, rxy = _stages(sz)[0], _stages(sxy)[0]
+        sync = self.sync
+        if sync is None or sync.done(rxy.rx, rxy.ry, rz.r):
+            self.sync_on, sz.v_max = False, self.vz0
+            return
+        cz, cxy = sync.caps(rxy.rx, rxy.ry, rz.r, rxy.vx, rxy.vy, rz.v, V_FLOOR_M_S)
+        sz.v_max = self.vz0 if cz is None else min(self.vz0, cz)
+        if cxy is not None:
+            sxy.v_max = min(sxy.v_max, cxy)
+        if cz is not None or cxy is not None:
+            self.n_sync_ticks += 1
 
     def _z_limit(self, ctl, st):
         """(sign toward the target, largest vertical acceleration toward it) at the measured state. A climb's limit
@@ -331,4 +374,4 @@ class FreezeGovernor(HeldRateBounds):
                 "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
                 "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_side_limited_ticks": self.n_side_limited,
                 "freeze_command_limited_ticks": self.n_cmd_limited,
-                "freeze_excess_limited_ticks": self.n_excess_limited}
+                "freeze_excess_limited_ticks": self.n_excess_limited, "freeze_sync_ticks": self.n_sync_ticks}
