@@ -27,7 +27,7 @@ import math
 from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
 from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
-from quadlink.control import budget as budgets, feedforward, laws, smc
+from quadlink.control import budget as budgets, feedforward, laws, smc, xyshare
 from quadlink.control.budget import stop_time  # noqa: F401  (re-exported: tests, docs)
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.tilthold import hold_tilt
@@ -209,11 +209,10 @@ class SMCController:
         if observe:
             # the z feedback may not take the thrust the x/y reference was budgeted (its planned acceleration
             # plus the disturbance estimate): otherwise a vehicle that lags its climb leaves x/y no tilt at all,
-            # the horizontal error grows while the reference runs on, and the catch-up overshoots
-            ah_ff = ops.sqrt(axr * axr + ayr * ayr) + ops.sqrt(dxh * dxh + dyh * dyh)
-            fz_top = ops.sqrt(ops.maximum(f_max * f_max - ah_ff * ah_ff, 0.25 * gz * gz))
-            fz_top = ops.minimum(fz_top, f_max)
-            az = ops.minimum(az, fz_top - gz)
+            # the horizontal error grows while the reference runs on, and the catch-up overshoots (+ the x/y
+            # feedback's own share, xy_feedback_share_m_s2: control/xyshare.py)
+            top = xyshare.fz_top(self, f_max, axr, ayr, dxh, dyh, ax, ay, state[9], state[11], state[7])
+            az = ops.minimum(az, top - gz)
         fz = ops.clip(gz + az, 0.1 * gz, f_max)                  # vertical specific force [m/s^2]
         lead = getattr(shz, "lead_accel_m_s2", None) if trk is None else None  # offboard: z ref. delayed by the
         if lead is None and trk is None and self.tilt_lead is not None:        # the tilt on the falling thrust ahead

@@ -255,6 +255,8 @@ class Gains:
     # specific force below this x g the attitude command keeps last tick's roll and pitch (its torques would make an
     # attitude-priority mixer raise the collective above the U1 asked: issue 10's kind C); 0 = off
     tilt_hold_thrust_fraction: float = _spec("reference", _unit_interval(open_hi=True), default=0.0)
+    # observer laws: the z law leaves the x/y feedback's braking up to this [m/s^2] (control/xyshare.py, 11.15); 0 = off
+    xy_feedback_share_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     # share of the model's full thrust 4 b w_max^2 the controller may ask for (the thrust reserve of the mixer:
     # a rotor whose real w_max is lower than the model's keeps a torque differential); 1 = all of it
     thrust_ceiling_fraction: float = _spec("reference", lambda n, v: None if 0 < v <= 1 else
