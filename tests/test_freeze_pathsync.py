@@ -121,7 +121,7 @@ def test_a_path_generated_so_far_caps_only_what_it_reaches():
     assert part.caps(*beyond) == (None, None) and full.caps(*beyond) != (None, None)
 
 
-def _fly_offline(planner, n=400):
+def _fly_offline(planner, n=500):
     """ArduPilot-like attitude SMC on robust_inner stepped from rest toward (10, 10, 10) with the freeze governor
     (its state: the vehicle held at the start); returns the shapers' (z, x, y) and limits per tick, the governor
     and the controller."""
@@ -144,12 +144,12 @@ def _fly_offline(planner, n=400):
 def test_the_plan_generated_during_the_leg_leaves_the_flight_unchanged():
     """The governor generates the leg's plan path as it flies (PLAN_TICKS_PER_TICK a tick, on copies): the
     references and limits of every tick are those without it, bit for bit, and the path is complete long before the
-    leg is (a 10 m leg at 6 plan ticks a tick: within 1.6 s)."""
+    leg is (a 10 m leg's 5.27 s plan at 3 plan ticks a tick: within 2 s)."""
     with_plan, gov, ctl = _fly_offline(True)
     without, gov0, _ = _fly_offline(False)
     assert with_plan == without
     assert gov0.sync is None and gov.sync is not None and gov.sync.complete and not gov.sync_on
-    assert gov.sync.n_plan <= 400 * PLAN_TICKS_PER_TICK and gov.sync.fz[-1] == pytest.approx(1.0, abs=2e-3)
+    assert gov.sync.n_plan <= 500 * PLAN_TICKS_PER_TICK and gov.sync.fz[-1] == pytest.approx(1.0, abs=2e-3)
     # the plan is the governed one: the hold limit slows its approach (5.27 s against 5.00 s at the nominal limits
     # alone), and the governor it copies is untouched
     free = _grown(ctl, gov.sync._qz, gov.sync._qxy, (0.0, 0.0, 0.0), (gov.z0[0], gov.z0[1], gov.vz0, gov.xy0, gov.vxy0))

@@ -37,7 +37,7 @@ K_SYNC_1_S = 2.0          # the lead in metres closed at this rate [1/s] (on top
 MIN_AXIS_M = 0.5          # a leg whose horizontal or vertical move is shorter than this has nothing to synchronise
 END_FRACTION = 0.995      # the sync ends once both axes are this far along the leg
 PLAN_MAX_S = 60.0         # the plan path is generated for at most this long [s]
-PLAN_TICKS_PER_TICK = 6   # plan ticks generated per control tick (a 10 m leg's ~5 s plan: complete after ~0.8 s)
+PLAN_TICKS_PER_TICK = 3   # plan ticks generated per control tick (a 10 m leg's 5.3 s plan: complete after 1.76 s)
 
 
 def _fresh(raw, attrs):
