@@ -247,13 +247,11 @@ class Gains:
     # the attitude command filter's lag compensated for the feedforward [s] (quadlink/control/feedforward.py: + this x
     # the rate of the references' feedforward tilt, faded in from 0.8 g to g of the vertical reference); 0 = off
     attitude_lead_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
-    # the vertical / horizontal plan pre-rolled this long at a start [s] (quadlink/control/preview.py): the vehicle
-    # follows the plan the jerk filter's T/2 (+ xy_feedback_delay_s) late, so it starts that far ahead; 0 = off
+    # the vertical / horizontal plan pre-rolled this long at a start [s] (control/preview.py; the jerk filter's T/2); 0 = off
     preview_z_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
     preview_xy_s: float = _spec("reference", _unit_interval(unit=" s"), default=0.0)
-    # hold the tilt at low collective [share of g] (quadlink/control/tilthold.py): while the z law asks a vertical
-    # specific force below this x g the attitude command keeps last tick's roll and pitch (its torques would make an
-    # attitude-priority mixer raise the collective above the U1 asked: issue 10's kind C); 0 = off
+    # hold the tilt at low collective [share of g] (control/tilthold.py): while the z law asks below this x g the
+    # attitude command keeps last tick's roll and pitch (issue 10's kind C, docs/control.md 11.9); 0 = off
     tilt_hold_thrust_fraction: float = _spec("reference", _unit_interval(open_hi=True), default=0.0)
     # observer laws: the z law leaves the x/y feedback's braking up to this [m/s^2] (control/xyshare.py, 11.15); 0 = off
     xy_feedback_share_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
