@@ -38,8 +38,12 @@ def fz_top(ctl, f_max, axr, ayr, dxh, dyh, ax, ay, vx, vy, vz):
     xy_feedback_share_m_s2, the braking part of the x/y feedback in the command (ax, ay) (after the estimate is
     cancelled; all m/s^2) against the vehicle's horizontal velocity (vx, vy) [m/s], while its vz [m/s] >= 0."""
     ops, gz = ctl.ops, ctl.c.gravity_m_s2
+
+    def circle(a_h):                                          # the vertical room the circle leaves, >= g/2
+        return ops.minimum(ops.sqrt(ops.maximum(f_max * f_max - a_h * a_h, 0.25 * gz * gz)), f_max)
+
     ah = ops.sqrt(axr * axr + ayr * ayr) + ops.sqrt(dxh * dxh + dyh * dyh)
-    top = ops.minimum(ops.sqrt(ops.maximum(f_max * f_max - ah * ah, 0.25 * gz * gz)), f_max)
+    top = circle(ah)
     share = ctl.gains.xy_feedback_share_m_s2
     if isinstance(share, float) and share == 0.0:
         return top
@@ -47,6 +51,4 @@ def fz_top(ctl, f_max, axr, ayr, dxh, dyh, ax, ay, vx, vy, vz):
     speed = ops.maximum(ops.sqrt(vx * vx + vy * vy), SPEED_EPS_M_S)
     brake = ops.minimum(ops.maximum(-(fx * vx + fy * vy) / speed, 0.0), share)
     brake = ops.where(vz >= 0.0, brake, 0.0)                  # (3) not while the vehicle falls [m/s]
-    a2 = ah + brake
-    top_r = ops.minimum(ops.sqrt(ops.maximum(f_max * f_max - a2 * a2, 0.25 * gz * gz)), f_max)
-    return ops.maximum(top_r, ops.minimum(top, gz + ctl.shape_z.a))
+    return ops.maximum(circle(ah + brake), ops.minimum(top, gz + ctl.shape_z.a))
