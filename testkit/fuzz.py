@@ -58,6 +58,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import random
 import struct
 import sys
@@ -283,6 +285,18 @@ class Fuzzer(ContentPools):
 
 
 # ---------------------------------------------------------------------- CLI
+def lower_priority(by: int) -> None:
+    """Raise this process's nice by `by`, and its autogroup's (Linux schedules a session as one group, weighted by
+    the group's nice, so the process's own nice alone would not yield to the other sessions). Always allowed."""
+    nice = os.getpriority(os.PRIO_PROCESS, 0) + by
+    os.setpriority(os.PRIO_PROCESS, 0, min(nice, 19))
+    try:
+        with open("/proc/self/autogroup", "w") as f:
+            f.write(str(min(nice, 19)))
+    except OSError:
+        pass                   # not Linux, or no autogroups: the process nice is what there is
+
+
 def _parse_target(tokens) -> tuple:
     if len(tokens) == 1 and tokens[0].startswith("udp:"):
         tokens = ["udp", tokens[0][4:]]
@@ -310,6 +324,11 @@ def main(argv=None) -> int:
                    help="send half of the invalid setpoints/commands/params with the controller's source ids")
     p.add_argument("--signing-key", default=None, help="64 hex or @FILE: adds stale_signed (never printed)")
     p.add_argument("--categories", default=None, help=f"comma list from: {', '.join(ALL_KINDS)}")
+    p.add_argument("--stop-at-epoch-s", type=float, default=None,
+                   help="stop sending at this wall-clock time (s since the epoch) even if --count is not reached")
+    p.add_argument("--nice", type=int, default=0,
+                   help="lower this fuzzer's priority by N (its process and, on Linux, its autogroup): a background "
+                        "adversary that takes only the CPU the processes under test leave")
     args = p.parse_args(argv)
     try:
         dest = _parse_target(args.target)
@@ -324,12 +343,18 @@ def main(argv=None) -> int:
                     kinds=args.categories.split(",") if args.categories else None)
         if args.count < 0:
             raise ValueError("--count must be >= 0")
+        if not 0 <= args.nice <= 19:
+            raise ValueError(f"--nice must be 0..19, got {args.nice}")
+        if args.stop_at_epoch_s is not None and not math.isfinite(args.stop_at_epoch_s):
+            raise ValueError(f"--stop-at-epoch-s must be finite, got {args.stop_at_epoch_s}")
     except ValueError as e:
         print(f"fuzz: {e}", file=sys.stderr)
         return 2
     print(f"fuzz: {args.count} datagrams to udp {dest[0]}:{dest[1]} at <= {args.rate:g}/s, seed {args.seed}, "
           f"categories {','.join(fz.kinds)}", flush=True)
-    rep = send(dest, fz, args.count, args.rate)
+    if args.nice:
+        lower_priority(args.nice)
+    rep = send(dest, fz, args.count, args.rate, stop_at_epoch_s=args.stop_at_epoch_s)
     print("fuzz: report " + json.dumps(rep.as_dict()), flush=True)
     return 0
 

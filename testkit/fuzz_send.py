@@ -2,6 +2,7 @@
 back (valid replies by type, COMMAND_ACK results)."""
 from __future__ import annotations
 
+import math
 import select
 import socket
 import threading
@@ -26,15 +27,17 @@ class SendReport:
     replies: int = 0                       # valid MAVLink packets the target sent back to the fuzzer
     reply_types: dict = field(default_factory=dict)
     acks: dict = field(default_factory=dict)   # COMMAND_ACK result name -> count
+    deadline_reached: bool = False         # stopped by stop_at_epoch_s before `count` was sent
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
 
 
 def send(dest, fuzzer: Fuzzer, count: int, rate_hz: float = 5000.0, stop: threading.Event | None = None,
-         bind_host: str = "127.0.0.1") -> SendReport:
+         bind_host: str = "127.0.0.1", stop_at_epoch_s: float | None = None) -> SendReport:
     """Send `count` datagrams from `fuzzer` to dest=(host, port) at no more than rate_hz, reading (and
-    counting) whatever the target sends back. Returns a SendReport. Stops early if `stop` is set."""
+    counting) whatever the target sends back. Returns a SendReport. Stops early if `stop` is set or when the
+    wall clock (time.time(), s since the epoch) reaches stop_at_epoch_s (report.deadline_reached)."""
     rep = SendReport()
     by_kind, by_expect, rtypes, acks = Counter(), Counter(), Counter(), Counter()
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -43,12 +46,17 @@ def send(dest, fuzzer: Fuzzer, count: int, rate_hz: float = 5000.0, stop: thread
     parser = mavlink.MAVLink(None, 255, 0)
     parser.robust_parsing = True
     t0 = time.perf_counter()
+    # the deadline on perf_counter's scale (one conversion, here: the wall clock may be stepped meanwhile)
+    end = math.inf if stop_at_epoch_s is None else t0 + (stop_at_epoch_s - time.time())
     period = 1.0 / rate_hz if rate_hz > 0 else 0.0
     try:
         for i, dg in enumerate(fuzzer.datagrams(count)):
             if stop is not None and stop.is_set():
                 break
             due = t0 + i * period
+            if due >= end or time.perf_counter() >= end:
+                rep.deadline_reached = True
+                break
             while True:
                 now = time.perf_counter()
                 if now >= due:

@@ -20,6 +20,7 @@ import resource
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import warnings
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import pytest
 
+from rtlock import machine_lock
 from markerwalk import _KINDS, PROCESS_NAMES, _uses_processes  # noqa: F401 (the unit/process guess)
 from quadlink.cli import procs
 
@@ -260,6 +262,25 @@ def _unit_tests_stay_in_process(request, monkeypatch):
                         refuse("started a process", multiprocessing.process.BaseProcess.start))
     yield
 
+
+
+# ---------------------------------------------------------------------------------------------- real-time flights
+# The flights judged on real-time figures (marker `realtime`) run one at a time within a suite (tests/run_suite.py);
+# this lock makes it one at a time on the machine, so that two suites side by side (two CI jobs on one runner, a
+# developer's `make test` beside CI) do not fly them at the same moment: on 2 cores two fuzz flights together need
+# more CPU than there is, at any priority (measured: quadlink at 4-117 of 250 ticks/s, its watchdog landing the
+# vehicle; docs/testing.md "Background fuzzers"). A test waits for the lock at most REALTIME_LOCK_WAIT_S, then runs.
+REALTIME_LOCK = Path(tempfile.gettempdir()) / f"quadlink-realtime-{os.getuid() if hasattr(os, 'getuid') else 0}.lock"
+REALTIME_LOCK_WAIT_S = 900.0
+
+
+@pytest.fixture(autouse=True)
+def _one_realtime_flight_per_machine(request):
+    if request.node.get_closest_marker("realtime") is None:
+        yield
+        return
+    with machine_lock(REALTIME_LOCK, REALTIME_LOCK_WAIT_S):
+        yield
 
 
 # ---------------------------------------------------------------------------------------------- test costs

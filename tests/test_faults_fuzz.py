@@ -1,5 +1,5 @@
-"""Hostile datagrams during a real flight (two real processes on 127.0.0.1, two fuzzers at 2,500 datagrams/s):
-unsigned and signed. Nothing crashes, the flight converges, every refusal is counted, kernel drops are measured.
+"""Hostile datagrams during a real flight (two real processes on 127.0.0.1, two fuzzers at 1,000 datagrams/s
+below the flight's priority): unsigned and signed. Nothing crashes, the flight converges, every refusal is counted, kernel drops are measured.
 
 The process helpers (VehicleProc, FlyProc, Gcs, start_pair, the procs fixture) are in faultkit.py; the other faults
 (kill -9, restart, impaired link, lost ACKs) are tests/test_faults.py.
@@ -12,6 +12,7 @@ import os
 import re
 import subprocess
 import threading
+import time
 
 import pytest
 
@@ -33,12 +34,20 @@ FUZZ_RATE = int(os.environ.get("QUADLINK_FUZZ_RATE", "1000"))
 # 2 s hold, quadlink had exited after reading 1412 of 5000 datagrams (no kernel drop: nobody was listening any
 # more) and the vehicle, out of OFFBOARD, ignored instead of rejecting late bad setpoints -- at load 6 and above.
 FUZZ_HOLD_S = 8
+# The fuzzers are background adversaries: they run FUZZ_NICE below the flight (their process and autogroup), stop
+# sending FUZZ_HOLD_S after 'arm -> offboard' (the receivers live the step plus the hold), and must have sent at
+# least FUZZ_MIN by then. At the flight's priority, two suites side by side on 2 cores (load 12-18) starved quadlink
+# to 5-86 of 250 ticks/s and its watchdog landed the vehicle; lowered without a deadline they took 14.4 s for 5000
+# datagrams, past the hold (sessions 12-13, docs/testing.md "Background fuzzers").
+FUZZ_NICE = 10
+FUZZ_MIN = FUZZ_COUNT // 10
 
 
-def fuzz_proc(tmp, name, port, *args):
+def fuzz_proc(tmp, name, port, stop_at_epoch_s, *args):
     f = open(tmp / f"{name}.log", "wb")
     p = start_process([PYTHON, "-m", "testkit.fuzz", "--target", "udp", f"127.0.0.1:{port}",
-                       "--count", str(FUZZ_COUNT), "--rate", str(FUZZ_RATE), *args],
+                       "--count", str(FUZZ_COUNT), "--rate", str(FUZZ_RATE), "--nice", str(FUZZ_NICE),
+                       "--stop-at-epoch-s", f"{stop_at_epoch_s:.3f}", *args],
                       stdout=f, stderr=subprocess.STDOUT)
     f.close()
     return p
@@ -89,9 +98,10 @@ def fuzz_report(tmp, name) -> dict:
 def fuzz_flight(tmp, fly, veh_port: int, fly_port: int, v_args, c_args):
     """Both fuzzers during the flight: fuzz_vehicle at the vehicle's offboard-link port, fuzz_fly at quadlink's,
     kernel drops sampled meanwhile. Returns (fly's exit code, (drops vehicle, drops quadlink), (report vehicle,
-    report quadlink)); both fuzzers must have sent everything."""
-    fz_v = fuzz_proc(tmp, "fuzz_vehicle", veh_port, "--role", "vehicle", *v_args)
-    fz_c = fuzz_proc(tmp, "fuzz_fly", fly_port, "--role", "controller", *c_args)
+    report quadlink)); both fuzzers must have sent everything, or at least FUZZ_MIN by their deadline."""
+    stop_at = time.time() + FUZZ_HOLD_S
+    fz_v = fuzz_proc(tmp, "fuzz_vehicle", veh_port, stop_at, "--role", "vehicle", *v_args)
+    fz_c = fuzz_proc(tmp, "fuzz_fly", fly_port, stop_at, "--role", "controller", *c_args)
     drops = DropWatch(veh_port, fly_port)
     try:
         rc = fly.wait(60.0)
@@ -100,7 +110,10 @@ def fuzz_flight(tmp, fly, veh_port: int, fly_port: int, v_args, c_args):
         stop_process(fz_v)
         stop_process(fz_c)
         dropped = drops.stop()
-    return rc, (dropped[veh_port], dropped[fly_port]), (fuzz_report(tmp, "fuzz_vehicle"), fuzz_report(tmp, "fuzz_fly"))
+    reports = (fuzz_report(tmp, "fuzz_vehicle"), fuzz_report(tmp, "fuzz_fly"))
+    for rep in reports:
+        assert rep["sent"] == FUZZ_COUNT or (rep["deadline_reached"] and rep["sent"] >= FUZZ_MIN), rep
+    return rc, (dropped[veh_port], dropped[fly_port]), reports
 
 
 @pytest.mark.realtime
@@ -127,7 +140,6 @@ def test_fuzz_both_endpoints_during_a_flight(tmp_path, procs):
           f"fly {rep_c['sent']} sent -> rx_bad {link['rx_bad']} of {link['rx_datagrams']} datagrams, telemetry "
           f"rejected {link['telemetry_rejected']} {link['telemetry_rejected_reasons']}, handler errors "
           f"{link['handler_errors']}")
-    assert rep_v["sent"] == FUZZ_COUNT and rep_c["sent"] == FUZZ_COUNT
     assert s["handler_errors"] == 0
     framing_v = rep_v["by_expect"].get("parse", 0)
     assert s["rx_bad"] >= framing_v - drop_v, (s, rep_v["by_expect"], drop_v)

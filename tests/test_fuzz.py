@@ -204,6 +204,41 @@ def test_cli_reports_what_it_sent(rx):
     assert rx.stats.rx_datagrams == 300 and rx.stats.rx_bad > 0
 
 
+def test_deadline_stops_the_sender_and_says_so():
+    """stop_at_epoch_s ends sending at that wall-clock time: 0.3 s at <= 1000/s sends at most ~300 (+1 slot) of
+    100000 and reports deadline_reached; a deadline already past sends nothing; one not reached changes nothing."""
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    try:
+        dest = sink.getsockname()
+        rep = send(dest, Fuzzer(3, role="vehicle"), 100_000, 1000.0, stop_at_epoch_s=time.time() + 0.3)
+        assert rep.deadline_reached and 0 < rep.sent <= 301 and rep.duration_s < 5.0, rep
+        past = send(dest, Fuzzer(3, role="vehicle"), 100, 1000.0, stop_at_epoch_s=time.time() - 1.0)
+        assert past.deadline_reached and past.sent == 0
+        full = send(dest, Fuzzer(3, role="vehicle"), 50, 5000.0, stop_at_epoch_s=time.time() + 60.0)
+        assert not full.deadline_reached and full.sent == 50
+    finally:
+        sink.close()
+
+
+def test_cli_lowers_its_own_priority():
+    """--nice N: the fuzzer runs N above its parent's nice (measured from inside the child via /proc)."""
+    import os
+    code = ("import os,testkit.fuzz as f; b=os.getpriority(os.PRIO_PROCESS,0); f.lower_priority(5); "
+            "print(os.getpriority(os.PRIO_PROCESS,0)-b)")
+    r = subprocess.run([PYTHON, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=60)
+    base = os.getpriority(os.PRIO_PROCESS, 0)
+    assert r.returncode == 0, r.stderr
+    assert int(r.stdout) == min(5, 19 - base)
+
+
+@pytest.mark.parametrize("args, word", [(["--nice", "25"], "--nice"), (["--stop-at-epoch-s", "nan"], "--stop-at-epoch-s")])
+def test_cli_bad_priority_or_deadline_is_one_line_error(args, word):
+    r = subprocess.run([PYTHON, "-m", "testkit.fuzz", "--target", "udp", "127.0.0.1:9", *args],
+                       capture_output=True, text=True, cwd=REPO, timeout=30)
+    assert r.returncode == 2 and word in r.stderr and r.stderr.strip().count("\n") == 0, r.stderr
+
+
 def test_cli_bad_target_is_one_line_error():
     r = subprocess.run([PYTHON, "-m", "testkit.fuzz", "--target", "tcp", "127.0.0.1:1"],
                        capture_output=True, text=True, cwd=REPO, timeout=30)
