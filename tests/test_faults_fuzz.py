@@ -1,5 +1,6 @@
 """Hostile datagrams during a real flight (two real processes on 127.0.0.1, two fuzzers at 1,000 datagrams/s
-below the flight's priority): unsigned and signed. Nothing crashes, the flight converges, every refusal is counted, kernel drops are measured.
+below the flight's priority): unsigned and signed. Nothing crashes, the flight converges, every refusal is
+counted, kernel drops are measured.
 
 The process helpers (VehicleProc, FlyProc, Gcs, start_pair, the procs fixture) are in faultkit.py; the other faults
 (kill -9, restart, impaired link, lost ACKs) are tests/test_faults.py.
