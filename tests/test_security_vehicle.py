@@ -37,6 +37,10 @@ def tcp_client(port: int, rcvbuf: int = 4096) -> socket.socket:
 
 
 # ---------------------------------------------------------------------------------------------- items 4 and 5
+# Judged on what arrives in time (the wall-clock gap between UDP telemetry arrivals): `realtime`, so `make test` runs
+# it alone at the real-time part's priority. In the parallel part, two clean-clone suites side by side on 2 cores
+# (load 15) starved the vehicle or this test's reader to gaps of 1.17 and 1.97 s (session 13, docs/testing.md).
+@pytest.mark.realtime
 def test_tcp_clients_that_do_not_read_never_stall_the_vehicle(tmp_path):
     """Item 4: four TCP clients that never read and one that reads 2 KB every 0.1 s, on a link whose streams
     one of them raised to 1 kHz (~250 KB/s): the vehicle's UDP telemetry keeps flowing (no wall gap near the
