@@ -155,6 +155,10 @@ def setpoint_thrusts(tlog: Path):
             out.append((msg._timestamp, msg.thrust))
 
 
+# Judged on the thrust steps of a controller whose ticks follow the wall clock: `realtime` (run alone at the real-time
+# part's priority). In the parallel part of a clean-clone .ci/run at load 7 the second controller's first 2 s had a
+# 0.191 step (bound 0.15; its first setpoint 0.0001 from the first's last), session 13, docs/testing.md.
+@pytest.mark.realtime
 def test_restarted_controller_takes_over_without_a_thrust_jump(tmp_path, procs):
     tlog = tmp_path / "vehicle.tlog"
     fly, veh, gcs = start_pair(tmp_path, procs, veh_args=["--tlog", tlog], report=False,
