@@ -2,19 +2,15 @@
 clear argparse error (exit 2) before anything flies."""
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "bench" / "matrix.py"
+from benchload import load_bench
+
 
 
 def _matrix():
-    spec = importlib.util.spec_from_file_location("bench_matrix_cli", _PATH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_bench("matrix")
 
 
 def test_first_step_with_a_minus_parses_without_equals():

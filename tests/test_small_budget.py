@@ -2,22 +2,18 @@
 command line (a first step that begins with "-")."""
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "bench" / "small_budget.py"
+from benchload import load_bench
+
 pytestmark = pytest.mark.unit
 
 
 def _mod():
-    spec = importlib.util.spec_from_file_location("bench_small_budget", _PATH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_bench("small_budget")
 
 
 def test_band_entry_of_a_first_order_approach_is_ln_50_time_constants():
