@@ -120,6 +120,10 @@ def add_arguments(p) -> None:
     p.add_argument("--inner-model", choices=("auto", "off"), default="auto",
                    help="auto (default): model the autopilot's attitude/rate response from its parameters and "
                         "delay the position reference by it; off: assume the paper's attitude loop")
+    p.add_argument("--xy-predictor", type=float, default=0.0, metavar="SIGMA",
+                   help="attitude/rates: > 0 = the x/y feedback acts on the state predicted over the inner-loop lag "
+                        "from the commands already sent, its gains x SIGMA in place of the phase-margin cut "
+                        "(offboard/lagpredict.py; default 0 = off)")
     p.add_argument("--no-hover-estimate", action="store_true",
                    help="do not correct the thrust scale in flight (default: estimate it, like PX4's MPC_USE_HTE)")
     p.add_argument("--freeze-hold", type=float, default=None, metavar="S",
@@ -215,6 +219,8 @@ def config_from_args(args):
         raise ValueError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
     if args.freeze_hold is not None and not (math.isfinite(args.freeze_hold) and 0 <= args.freeze_hold <= 5):
         raise ValueError(f"--freeze-hold must be in 0..5 s, got {args.freeze_hold!r}")
+    if not (math.isfinite(args.xy_predictor) and 0 <= args.xy_predictor <= 5):
+        raise ValueError(f"--xy-predictor must be in 0..5, got {args.xy_predictor!r}")
     if not (math.isfinite(args.freeze_margin) and args.freeze_margin > 0):
         raise ValueError(f"--freeze-margin must be > 0 m, got {args.freeze_margin!r}")
     if not (math.isfinite(args.min_tick_ratio) and 0 <= args.min_tick_ratio <= 1):
@@ -284,6 +290,7 @@ def config_from_args(args):
                      airframe=load_airframe(args.airframe), gains=_gains(args), quiet=args.quiet,
                      clock=args.clock, telemetry_hz=args.telemetry_hz, min_tick_ratio=args.min_tick_ratio,
                      inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate,
+                     xy_predictor=args.xy_predictor,
                      rt_priority=args.rt_priority, freeze_hold_s=args.freeze_hold,
                      freeze_margin_m=args.freeze_margin, waypoints=wps, trajectory=traj, trajectory_label=traj_label,
                      mission=args.mission, arrive_tol_m=args.accept_radius)

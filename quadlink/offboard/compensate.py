@@ -16,7 +16,7 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
-from quadlink.offboard import inner, ratecmd, vehiclefit, yaw
+from quadlink.offboard import inner, lagpredict, ratecmd, vehiclefit, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
 from quadlink.offboard.liftoff import LiftoffGuard
 from quadlink.offboard.predict import Predictor
@@ -55,6 +55,7 @@ def init(f) -> None:
     f.k_yaw = f.gains.alpha_yaw_1_s
     f.yaw_limits = None            # (rate [rad/s], accel [rad/s^2]) of the shaped heading (yaw.py)
     f.rate_inv = None              # rates output to a known P rate loop (RotorPy): ratecmd.RateLoopInversion
+    f.xy_pred = None               # --xy-predictor: the x/y feedback on the state predicted over the lag (lagpredict.py)
     f.thrust_lag = (0.0, "airframe")   # the vehicle's motor lag [s] and its source (inner.thrust_lag_s)
     f.z_switch_from = None         # k_switch_z before z_switch_for_lag lowered it (None: not lowered)
     f.link_sample_interval_s = None  # wall clock: the telemetry's mean sample interval [s], vehicle time (_z_switch_for_link)
@@ -149,6 +150,9 @@ def configure(f, t_max_N: float) -> None:
     ad = inner.adapt_outer_loop(f.ctl, f.gains, resp, cfg.output,
                                 model=cfg.inner_model != "off" and f.rate_inv is None, z_lag="step")
     f.k_att, f.k_yaw = ad.k_att_1_s, ad.k_yaw_1_s
+    if cfg.xy_predictor > 0.0 and ad.reference_lag_s > 0.0:
+        ad = lagpredict.install(f.ctl, f.gains, ad, cfg.xy_predictor)
+        f.xy_pred = f.ctl.shape_xy.predictor
     if cfg.inner_model != "off" and (resp.kind in ("px4", "ardupilot") or
                                      (resp.kind == "rotorpy" and f.rate_inv is None)):
         # the autopilot's own mixer arbitrates attitude against thrust (ArduPilot ATC_THR_MIX_*, PX4's
@@ -194,6 +198,7 @@ def configure(f, t_max_N: float) -> None:
     f.say(f"inner loop: {resp.kind}, attitude response {resp.tau_att_s * 1e3:.0f} ms, rate {resp.tau_rate_s * 1e3:.0f}"
           f" ms (parameters: {', '.join(k for k, s in resp.sources.items() if s == 'vehicle') or 'none, defaults'});"
           f" x/y reference lag {f.reference_lag_s * 1e3:.0f} ms, x/y gains x{f.xy_gain_scale:.2f}"
+          + (" (x/y feedback on the state predicted over the lag)" if f.xy_pred is not None else "")
           + (f"; rates P gain {f.k_att:.2f}/s" if cfg.output == "rates" and f.rate_inv is None else "")
           + (f"; rates sent as w + a/k_w through its rate P k_w {f.rate_inv.k_w:g}/s" if f.rate_inv else "")
           + (f"; heading turns at <= {math.degrees(f.yaw_limits[0]):.0f} deg/s, {math.degrees(f.yaw_limits[1]):.0f}"
@@ -362,6 +367,8 @@ def stats(f) -> dict:
         d["thrust_force_range_N"] = [f.tmap.force_min_N, f.tmap.force(1.0)]
         d["thrust_motor_factor"] = f.motor_factor
         d["thrust_curve_source"] = f.thrust_source
+    if f.xy_pred is not None:
+        d["xy_predictor_s"] = f.xy_pred.horizon_s
     if math.isfinite(f.predictor.last_horizon_s):
         d["last_horizon_s"] = f.predictor.last_horizon_s
     return d

@@ -55,6 +55,8 @@ class FlyConfig:
     telemetry_hz: float | None = None         # ATTITUDE/LOCAL_POSITION_NED rate to ask for (None = rate_hz)
     min_tick_ratio: float = 0.5               # tick-rate watchdog: land below this share of rate_hz (0 = off)
     inner_model: str = "auto"                 # auto: model the autopilot's inner loop from its parameters; off
+    xy_predictor: float = 0.0                 # > 0: x/y feedback on the state predicted over the inner-loop lag,
+                                              # the x/y gains x this (offboard/lagpredict.py); 0 = off
     hover_estimate: bool = True               # estimate the thrust scale in flight (wrong hover throttle)
     rt_priority: int = 0                      # SCHED_FIFO priority of the wall-clocked loop (0 = normal)
     # freezes of quadlink (issue 14; offboard/freeze.py): the setpoints may be held this long [s] by the

@@ -331,6 +331,7 @@ class LaggedReference:
         self.__dict__["_da"] = _Delay(round(accel_lag_s / dt)) if axes == 1 else None
         self.__dict__["lag_s"] = round(lag_s / dt) * dt
         self.__dict__["lead_accel_m_s2"] = 0.0      # the undelayed reference acceleration of the last step
+        self.__dict__["lead_xy"] = (0.0, 0.0, 0.0, 0.0)  # x/y: the undelayed (rx, vx, ry, vy) of the last step
         self.__dict__["_per_target"] = None         # z_lag="step": (ctl, full lag, thrust lag)
         self.__dict__["_lag_target"] = None         # the target the current z delay was chosen for
         self.__dict__["_rest"] = (0.0, 0.0)         # (r, v) of the last reset
@@ -387,6 +388,7 @@ class LaggedReference:
             self.__dict__["lead_accel_m_s2"] = out[2]
             acc, _ = self._da.step(out[2], 0.0)
             return r, v, acc
+        self.__dict__["lead_xy"] = (out[0], out[1], out[3], out[4])   # read by offboard/lagpredict.py
         rx, vx = self._d[0].step(out[0], out[1])
         ry, vy = self._d[1].step(out[3], out[4])
         return rx, vx, out[2], ry, vy, out[5]

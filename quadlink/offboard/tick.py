@@ -11,6 +11,7 @@ from quadlink.control.protocol import BodyWrench, Reference
 from quadlink.core.mixer import mix
 from quadlink.core.model import PSI, Z
 from quadlink.core.state import VehicleState
+from quadlink.offboard.lagpredict import record_accel
 from quadlink.offboard.yaw import follow_heading, hold_heading, record_sent, target_offset
 
 
@@ -82,6 +83,8 @@ class ControlTick:
                 follow_heading(ctl, st[PSI])
                 # no heading turn before lift-off (yaw.hold_heading; liftoff_z: loop._start_step)
                 hold_heading(ctl, self.liftoff_z is not None and st[Z] < self.liftoff_z, st[PSI])
+            if self.xy_pred is not None:                     # the x/y feedback's predicted state (lagpredict.py)
+                self.xy_pred.observe(t_eff, st)
             phi_d, th_d, psi_d, u1 = ctl.update_position(st)
             u = ctl.update_attitude(st, 0.0, phi_d, th_d, psi_d, u1)   # the filter + eq (25) rates
             w = mix(u[0], u[1], u[2], u[3], self.coeffs)
@@ -169,6 +172,8 @@ class ControlTick:
             if tm is not None:
                 u1_sent = tm.force(enc.thrust / boost)      # the U1 [N] the setpoint as sent stands for
                 self.predictor.record(t_eff, sp, u1_sent)
+                if self.xy_pred is not None:                 # the command's acceleration, + the disturbance estimate
+                    record_accel(self.xy_pred, t_eff, ctl, st, u1_sent * kap / self.airframe.mass_kg, obs, level)
                 if self.hover_est is not None:
                     self.hover_est.command(enc.thrust / boost)      # what the output stage sees after the boost
                 if obs is not None:
