@@ -11,6 +11,7 @@ from quadlink.core.params import load_airframe
 from quadlink.offboard import inner
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
 from quadlink.offboard.predict import Predictor
+from zloop import z_loop_through_the_predictor
 
 
 def _feed(clock, t0, w0, n, dt_v, dt_w, delay=lambda k: 0.0):
@@ -157,6 +158,23 @@ def test_prediction_at_hover_stays_and_coasts_at_constant_velocity():
     assert out[VZ] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_setpoints_not_flown_are_not_predicted():
+    """Before the vehicle is in our offboard mode (or in its own hold mode) it does not fly what we send: the
+    prediction coasts on the measured velocities and rates, whatever the setpoints ask (flown=False), while the same
+    history flown accelerates it (a strong climb and a pitch step)."""
+    af = load_airframe()
+    p = Predictor(inner.InnerResponse(tau_att_s=0.05, tau_rate_s=0.01), af.mass_kg, af.gravity_m_s2, "attitude")
+    x, w = _hover(af)
+    x[VX], x[VZ], x[3] = 1.0, -0.5, 0.2                  # moving, pitching at 0.2 rad/s
+    p.record(0.0, (0.0, 0.3, 0.0), 2.0 * w)
+    coast, flown = [0.0] * N_STATE, [0.0] * N_STATE
+    assert p.propagate(x, 0.0, 0.08, coast, flown=False) == pytest.approx(0.08)
+    p.propagate(x, 0.0, 0.08, flown)
+    assert coast[X] == pytest.approx(0.08) and coast[Z] == pytest.approx(-0.04) and coast[THETA] == pytest.approx(0.016)
+    assert coast[VX] == 1.0 and coast[VZ] == -0.5 and coast[3] == 0.2
+    assert flown[VZ] > -0.5 + 0.5 * 9.81 * 0.08 * 0.5 and flown[THETA] > coast[THETA]
+
+
 def test_prediction_follows_the_attitude_setpoint_through_the_inner_loop():
     """A pitch step through a first-order attitude response: after 3 time constants ~95 % of the step; the
     vehicle accelerates along +x (paper frame: theta > 0 tilts the thrust towards +x)."""
@@ -242,3 +260,12 @@ def test_clock_probe_ratio_is_not_fooled_by_a_queue():
     sped = [(3.0 * k * 0.004, k * 0.004 + (0.03 if k % 5 == 0 else 0.001)) for k in range(75)]
     assert probe_ratio(sped) == pytest.approx(3.0, rel=0.05)
     assert probe_ratio(samples[:3]) == 1.0                                    # too few: real time (wall)
+
+
+@pytest.mark.parametrize("rtt_s", [0.04, 0.08])
+def test_the_predictor_bridges_a_round_trip_at_the_lockstep_z_slope(rtt_s):
+    """A Smith predictor with the plant's own model takes the round trip out of the loop: robust_inner's z slope
+    (92 /s) settles and stays smooth behind 40 / 80 ms, where the same slope without prediction diverges. With the
+    thrust state at the sample taken as one past setpoint (the former predict.py) this loop diverged at 40 ms."""
+    rms, vz_tail = z_loop_through_the_predictor(92.0, rtt_s)
+    assert rms < 1e-3 and vz_tail < 1e-3, (rms, vz_tail)       # [N], [m/s]; the former: 4e7 N, 2e5 N

@@ -26,6 +26,8 @@ INNER_MODELS = ("auto", "off")
 SPEEDUP_FRAMES = 1.2          # a bundled simulator running this much faster than real time is clocked by frames
 LOCKSTEP_PROBE_S = 0.3        # no new sample for this long before our first setpoint = a lockstep vehicle
 MIN_INTERVAL_SAMPLES = 5      # a telemetry interval is measured over at least this many samples (sample_interval_s)
+RTT_LAG_FRACTION = 1.0        # the share of the round trip the z slope bound counts as lag (z_switch_for_link)
+RTT_COUNTED_MAX_S = 0.2       # ... at most this much of it (the predictor's own cap on the round trip, loop._wall_tick)
 
 
 def init(f) -> None:
@@ -58,7 +60,8 @@ def init(f) -> None:
     f.xy_pred = None               # --xy-predictor: the x/y feedback on the state predicted over the lag (lagpredict.py)
     f.thrust_lag = (0.0, "airframe")   # the vehicle's motor lag [s] and its source (inner.thrust_lag_s)
     f.z_switch_from = None         # k_switch_z before z_switch_for_lag lowered it (None: not lowered)
-    f.link_sample_interval_s = None  # wall clock: the telemetry's mean sample interval [s], vehicle time (_z_switch_for_link)
+    f.link_rtt_s = None            # wall clock: the round trip the z slope bound counted [s] (z_switch_for_link)
+    f.link_sample_interval_s = None  # wall clock: the telemetry's mean sample interval [s], vehicle time (z_switch_for_link)
     f.liftoff_z = None             # a step started on the ground: height of lift-off (loop._start_step) ...
     f.liftoff = LiftoffGuard()     # ... below it, a vehicle left behind by its z reference restarts it (liftoff.py)
     f.ground_tilt = (0.0, 0.0)     # ... and until then the (roll, pitch) target the rates sent integrate to
@@ -257,7 +260,7 @@ def choose_clock(f) -> None:
     if f.wall_clocked:
         f.deterministic = False
         if not cfg.resume:                     # a resumed flight is in the air: no probe before it steers
-            _z_switch_for_link(f, sample_interval_s(counts) or probe_interval_s(f))
+            z_switch_for_link(f, sample_interval_s(counts) or probe_interval_s(f))
         if cfg.rt_priority > 0:
             # a companion computer's control loop: SCHED_FIFO (the loop sleeps to just before each deadline,
             # so it takes ~20 % of a core at 250 Hz and cannot starve the machine)
@@ -303,21 +306,31 @@ def probe_interval_s(f, window_s: float = LOCKSTEP_PROBE_S) -> float | None:
     return sample_interval_s(counts)
 
 
-def _z_switch_for_link(f, ts: float | None) -> None:
+def z_switch_for_link(f, ts: float | None) -> None:
     """Wall clock (a real link): the z loop's boundary-layer slope within what the motors' lag *plus the link's
-    sampling* allows (vehiclefit.z_switch_for_lag with tau = motor lag + the sample interval beyond one control
-    period). Between two samples the loop steers on predictions (predict.py); a new sample corrects the z sliding
-    variable all at once, and the boundary layer's slope turns that into a thrust step. Measured on the slow link
-    (PX4 rates (3, -2, -4), 50 Hz telemetry + 20 ms each way, real time, load 6): with robust_inner's slope 92 /s the
-    hold's thrust setpoint limit-cycled at 12.5 Hz between 0.34 and 0.59 (high-pass > 10 Hz RMS 0.101, lockstep
-    0.0023); slope 50 /s: 0.0073, 35: 0.0070, 22: 0.0052, settling unchanged (1.39-1.40 x offline). At 50 Hz the bound
-    is K <= 2 / (0.02 + 0.016) = 56 /s (docs/offboard-loop.md 10.3). A lockstep vehicle is not measured: no change."""
+    sampling and round trip* allows (vehiclefit.z_switch_for_lag with tau = motor lag + the sample interval beyond one
+    control period + RTT_LAG_FRACTION x the round trip beyond two control periods). Between two samples, and over the round trip, the loop steers
+    on predictions (predict.py); a new sample corrects the z sliding variable all at once, and the boundary layer's
+    slope turns that into a thrust step. Measured on the slow link (PX4 rates (3, -2, -4), 50 Hz telemetry + 20 ms each
+    way, real time, load 6): with robust_inner's slope 92 /s the hold's thrust setpoint limit-cycled at 12.5 Hz between
+    0.34 and 0.59 (high-pass > 10 Hz RMS 0.101, lockstep 0.0023); slope 50 /s: 0.0073, 35: 0.0070, 22: 0.0052,
+    settling unchanged (1.39-1.40 x offline). The round trip is bridged by the same predictions: at 250 Hz telemetry
+    with 20 or 40 ms each way (and at 50 Hz + 20 ms) the sample interval alone left the slope at 87-92 /s and the
+    thrust's high-pass RMS at 0.009-0.072 (PX4 and ArduPilot, attitude and rates, (3, -2, -4), two runs, load ~3);
+    counting the round trip: 0.002-0.012 (docs/offboard-loop.md 10.3). The round trip is the link guard's median
+    TIMESYNC (linkguard.py; None before its third reply: not counted). A lockstep vehicle is not measured: no change."""
     if f.cfg.output == "actuator" or f.rate_inv is not None or not hasattr(f.ctl.gains, "k_switch_z_m_s2"):
         return
     f.link_sample_interval_s = ts
     if ts is None:
         return
-    extra = ts - 1.0 / f.cfg.rate_hz
+    guard = getattr(f, "guard", None)
+    rtt = guard.rtt_s if guard is not None else None
+    f.link_rtt_s = rtt
+    dt = 1.0 / f.cfg.rate_hz
+    # a round trip within two control periods is what the lockstep loop the gains were chosen in has already
+    # (one tick each way): only the part beyond it counts, so a loopback link (1-3 ms) keeps the lockstep slope
+    extra = ts - dt + RTT_LAG_FRACTION * min(max((rtt or 0.0) - 2.0 * dt, 0.0), RTT_COUNTED_MAX_S)
     if extra <= 1e-4:
         return
     ksw = vehiclefit.z_switch_for_lag(f.ctl.gains, f.thrust_lag[0] + extra)
@@ -326,8 +339,18 @@ def _z_switch_for_link(f, ts: float | None) -> None:
     if f.z_switch_from is None:
         f.z_switch_from = f.ctl.gains.k_switch_z_m_s2
     f.ctl.gains = f.ctl.gains.replace(k_switch_z_m_s2=ksw)
-    f.say(f"z loop: k_switch_z {f.z_switch_from:.2f} -> {ksw:.2f} m/s^2 for telemetry every {ts * 1e3:.1f} ms "
+    rt = "" if rtt is None else f", a {rtt * 1e3:.0f} ms round trip"
+    f.say(f"z loop: k_switch_z {f.z_switch_from:.2f} -> {ksw:.2f} m/s^2 for telemetry every {ts * 1e3:.1f} ms{rt} "
           f"(+ a {f.thrust_lag[0] * 1e3:.0f} ms motor lag)")
+
+
+def z_switch_after_stream(f, n0: int, t0_s: float) -> None:
+    """A resumed flight (--resume) has no clock probe before it steers: the z slope bound (z_switch_for_link) from the
+    samples of its stream phase instead, (n0, t0_s) = (tel.n_samples, tel.t_s) at the stream's start."""
+    tel = f.tel
+    if not f.wall_clocked or tel.n_samples - n0 < MIN_INTERVAL_SAMPLES or not tel.t_s > t0_s:
+        return
+    z_switch_for_link(f, (tel.t_s - t0_s) / (tel.n_samples - n0))
 
 
 def flips_per_s(log, columns, t_step_s) -> dict:
@@ -356,7 +379,7 @@ def stats(f) -> dict:
          "yaw_limits": None if f.yaw_limits is None else {"rate_rad_s": f.yaw_limits[0], "accel_rad_s2": f.yaw_limits[1]},
          "thrust_lag_s": f.thrust_lag[0], "thrust_lag_source": f.thrust_lag[1],
          "z_switch_m_s2": None if f.z_switch_from is None else [f.z_switch_from, f.ctl.gains.k_switch_z_m_s2],
-         "link_sample_interval_s": f.link_sample_interval_s}
+         "link_sample_interval_s": f.link_sample_interval_s, "link_rtt_counted_s": f.link_rtt_s}
     if f.wall_clocked:
         d.update(f.sched.as_dict(f.cfg.rate_hz))
     if f.rate_inv is not None:

@@ -21,9 +21,11 @@ from quadlink.offboard.tick import (  # noqa: F401  (re-exported: the tick's log
     EXIT_DUPLICATE_ID, LOG_COLUMNS, LOG_FULL_HOLD_S, NCOL, PHASE_CODE, PHASES, PREARM_PHASES, SOURCES_UNCHECKED,
     ControlTick, tilt_for_heading)
 from quadlink.offboard.liftoff import LIFTOFF_M   # one value: a ground step's lift-off height [m]
+from quadlink.offboard.compensate import z_switch_for_link
 
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
+UNFLOWN_STREAM_PHASES = ("stream", "arm", "offboard")     # streaming before the step; _wall_tick, _setpoints_flown
 STALL_PERIODS = 5          # a gap of more than this many control periods between ticks ...
 STALL_WAIT_MAX_S = 0.3     # after a stall, wait at most this long [s, wall] for a fresh sample
 STALL_MIN_S = 0.1          # ... and more than this [s of vehicle time] is a stall (a busy machine's hiccup is not)
@@ -61,6 +63,8 @@ class EventLoop(ControlTick):
     in_control: bool                      # quadlink holds the vehicle in its offboard mode (Flight sets it)
     streaming: bool                       # setpoints go out every tick
     _pending_step: tuple | None           # the leg's absolute paper target until the loop restarts the controller
+    _rtt_bounded: float | None = None     # the round trip the z slope bound last saw (_wall_tick)
+    link_sample_interval_s: float | None  # compensate.z_switch_for_link
     # ------------------------------------------------------------------ event loop
     def _spin(self, done, timeout_s: float, what: str, *, vehicle_time: bool = False):
         """Run the loop until done() is truthy; FlightAbort(what) after timeout_s (wall, or vehicle time)."""
@@ -315,6 +319,17 @@ class EventLoop(ControlTick):
         self.liftoff_z = st[Z] + LIFTOFF_M if self.tel.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND else None
         self.ground_tilt = (st[0], st[2])          # rates output on the ground: the autopilot's integrated target
 
+    def _setpoints_flown(self) -> bool:
+        """The vehicle flies our setpoints: we hold it in our offboard mode, or its last HEARTBEAT shows it armed in
+        that mode (a resumed flight streaming into a vehicle that never left it). Else -- before the mode switch, in
+        its own hold or landing mode -- the predictor coasts it (predict.Predictor.propagate)."""
+        if self.in_control:
+            return True
+        hb, v = self.tel.heartbeat, self.vehicle
+        if hb is None or v is None or not self.tel.armed:
+            return False
+        return v.in_mode(hb.custom_mode, v.offboard_mode(self.cfg.gps))
+
     def _wall_tick(self) -> None:
         """Wall-clocked (real-time vehicles): make the tick that is due, on the freshest sample, propagated to
         the time its setpoint acts; never a backlog, never a catch-up (clock.py)."""
@@ -336,6 +351,10 @@ class EventLoop(ControlTick):
         sched.started(now, vc)
         t_now = vc.now(now)
         rtt = self.guard.rtt_s if self.guard is not None else None
+        if rtt is not None and rtt != self._rtt_bounded and self.link_sample_interval_s is not None:
+            # the round trip moved (a link that slows down in flight): the z slope bound again, lowering only
+            self._rtt_bounded = rtt
+            z_switch_for_link(self, self.link_sample_interval_s)
         # t_now lags the vehicle by the downlink delay (the clock is fitted to arrivals), the setpoint needs the
         # uplink delay to get there: it acts at about t_now + the round trip
         t_eff = t_now + (min(rtt, 0.2) if rtt else 0.0)
@@ -350,15 +369,21 @@ class EventLoop(ControlTick):
                 return
         self._stall_seen = None
         self._last_tick_t = t_eff
+        flown = self._setpoints_flown()
         if self._pending_step is not None:
-            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate, flown)
             self._start_step(self._pstate, t_eff)
         elif stalled and self.phase in ("step", "hold"):
             # we were stalled (stopped, starved): resume from the measured state, do not catch up
-            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate, flown)
             self.resume_after_stall(self._pstate, t_eff - last)
         else:
-            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate)
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate, flown)
+            if not flown and self.phase in UNFLOWN_STREAM_PHASES and self.start_xyz is not None:
+                # a vehicle that does not fly our setpoints yet (a resumed flight beside AUTO.LOITER; the mode switch
+                # not yet confirmed): the controller learns nothing from it -- its observer read the missing response
+                # as a disturbance and walked the thrust to 1.0 in 1 s -- and streams the hold it would start with
+                restart(self.ctl, self._pstate, self.start_xyz, self._pstate[PSI])
         why = self.watchdog.tick(t_eff)
         if why and self.phase in WATCHED_PHASES:
             raise FlightAbort(why)

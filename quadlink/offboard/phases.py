@@ -162,8 +162,10 @@ class SetupMixin:
         self.streaming = True
         self.goto("stream", "setpoints streaming (hold at start) before any mode change")
         self._on_sample()          # answer the sample we already have (a lockstep vehicle waits for it)
-        t_s0 = tel.t_s
+        t_s0, n0 = tel.t_s, tel.n_samples
         self._spin(lambda: tel.t_s - t_s0 >= 1.0, 30.0, "stream setpoints for 1 s")
+        if cfg.resume:             # no clock probe before a resumed flight steers: its stream is the probe
+            compensate.z_switch_after_stream(self, n0, t_s0)
         # 7. arm, then the offboard mode
         if not cfg.resume:
             self.goto("arm")

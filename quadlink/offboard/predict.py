@@ -25,6 +25,7 @@ from quadlink.core.ops import wrap_angle
 STEP_S = 0.002
 MAX_HORIZON_S = 0.25          # never extrapolate further than this (a longer gap is a stall: measure instead)
 HISTORY = 512
+THRUST_MEMORY_TAUS = 5.0      # thrust_at starts this many thrust lags back (e^-5: 0.7 % of the older setpoints)
 
 
 class Predictor:
@@ -54,21 +55,65 @@ class Predictor:
                 return h[i]
         return h[0] if h else None
 
-    def propagate(self, state, t_s: float, t_to: float, out) -> float:
-        """Write into `out` the state at t_to predicted from `state` at t_s; returns the horizon used [s]."""
+    def thrust_at(self, t_s: float) -> float:
+        """The collective thrust [N] the vehicle produces at vehicle time t_s: the recorded setpoints through the
+        first-order thrust lag tau_thrust, exactly (piecewise-constant input: f <- u + (f - u) exp(-dt / tau) per
+        setpoint), from THRUST_MEMORY_TAUS lags back. It used to be the setpoint in force at t_s - tau, one sample of
+        the history: a command that alternates tick to tick then comes back into the prediction as it is, and over a
+        round trip of 40 ms the loop through the predictor was unstable at the z slope of robust_inner (92 /s; a
+        closed loop through this class with the plant delayed: tests/test_offboard_timing.py)."""
+        h = self.hist
+        tau = self.resp.tau_thrust_s
+        if not h:
+            return math.nan
+        if not tau > 0.0:
+            return self._command_at(t_s)[2]
+        t0 = t_s - THRUST_MEMORY_TAUS * tau
+        i = len(h) - 1
+        while i > 0 and h[i][0] > t0 + 1e-9:            # the setpoint in force at t0
+            i -= 1
+        f, t = h[i][2], t0
+        for j in range(i + 1, len(h)):
+            t_next = h[j][0]
+            if t_next > t_s + 1e-9:
+                break
+            if t_next > t:
+                u = h[j - 1][2]
+                f = u + (f - u) * math.exp(-(t_next - t) / tau)
+                t = t_next
+        u = self._command_at(t_s)[2]
+        return u + (f - u) * math.exp(-(t_s - t) / tau) if t_s > t else f
+
+    def propagate(self, state, t_s: float, t_to: float, out, flown: bool = True) -> float:
+        """Write into `out` the state at t_to predicted from `state` at t_s; returns the horizon used [s].
+
+        flown=False: the vehicle is not flying our setpoints (before it is in our offboard mode, in its own hold or
+        landing mode): it coasts, position and angles advanced at the measured velocities and rates. Propagated
+        with setpoints it does not fly, the prediction fed each tick's command back into the next one (a resumed
+        controller streaming beside AUTO.LOITER over a 40 ms each-way link: thrust steps up to 0.16 per tick)."""
         horizon = t_to - t_s
         if horizon <= 1e-6 or not self.hist:
             out[:] = state
             self.last_horizon_s = 0.0
             return 0.0
         horizon = min(horizon, MAX_HORIZON_S)
+        if not flown:
+            x = list(state)
+            x[X] += x[VX] * horizon
+            x[Y] += x[VY] * horizon
+            x[Z] += x[VZ] * horizon
+            x[PHI] += x[1] * horizon
+            x[THETA] += x[3] * horizon
+            x[PSI] = wrap_angle(x[PSI] + x[5] * horizon)
+            out[:] = x
+            self.last_horizon_s = horizon
+            return horizon
         r = self.resp
         n = max(1, int(math.ceil(horizon / STEP_S)))
         h = horizon / n
         x = list(state)
         t = t_s
-        c0 = self._command_at(t_s - r.tau_thrust_s)
-        f = c0[2]
+        f = self.thrust_at(t_s)
         m_inv, g = 1.0 / self.m, self.g
         ta, tr, ty, tt = r.tau_att_s, r.tau_rate_s, r.tau_yaw_s, r.tau_thrust_s
         rates = self.rates
