@@ -157,7 +157,8 @@ def setpoint_thrusts(tlog: Path):
 
 # Judged on the thrust steps of a controller whose ticks follow the wall clock: `realtime` (run alone at the real-time
 # part's priority). In the parallel part of a clean-clone .ci/run at load 7 the second controller's first 2 s had a
-# 0.191 step (bound 0.15; its first setpoint 0.0001 from the first's last), session 13, docs/testing.md.
+# 0.191 step (bound 0.15; its first setpoint 0.0001 from the first's last), session 13; traced in session 14 to the
+# prediction with setpoints the LOITER vehicle did not fly (docs/testing.md; the slow-link flight below).
 @pytest.mark.realtime
 def test_restarted_controller_takes_over_without_a_thrust_jump(tmp_path, procs):
     tlog = tmp_path / "vehicle.tlog"
@@ -201,6 +202,58 @@ def test_restarted_controller_takes_over_without_a_thrust_jump(tmp_path, procs):
     assert (gap > 1.0) == ("offboard setpoints lost" in veh.text()), (gap, veh.text())
     assert abs(b[0] - a_last) <= THRUST_STEP_BOUND and max(steps_b) <= THRUST_STEP_BOUND
     assert max(devs) < 1.0, max(devs)
+
+
+# Judged on the thrust of controllers ticking on the wall clock behind a 40 ms each-way relay: realtime.
+@pytest.mark.realtime
+def test_a_controller_resumed_over_a_slow_link_streams_a_steady_hold_and_takes_over_smoothly(tmp_path, procs):
+    """80 ms round trip, the first controller killed in the hold, the vehicle in AUTO.LOITER for 1.5 s, a second one
+    resumes: while it streams beside LOITER (not flown: predict.py coasts, the controller restarts every tick) its
+    setpoint is the hold it starts with, and after the switch its thrust steps stay small. Before (session 14): 0.12-0.20
+    per tick in the stream (its own commands fed back through the prediction) and after it; a fresh flight on that link
+    0.17-0.35 (the z slope did not count the round trip; docs/offboard-loop.md 10.3)."""
+    from testkit.impair import Relay
+    relays = []
+
+    def via(fly_port):
+        r = Relay(("127.0.0.1", fly_port), seed=5).start()
+        r.set_impairment(delay_ms=40.0)
+        relays.append(r)
+        return r.listen_address[1]
+
+    tlog = tmp_path / "vehicle.tlog"
+    try:
+        fly, veh, gcs = start_pair(tmp_path, procs, veh_args=["--tlog", tlog], report=False, via=via,
+                                   fly_args=["--target", *HOVER, "--hold", "60", "--no-land"])
+        fly.wait_for(r"step -> hold", 40.0)
+        gcs.pump(1.0)
+        os.kill(fly.p.pid, signal.SIGKILL)
+        fly.p.wait(5)
+        assert gcs.pump(5.0, until=lambda: gcs.custom_mode not in (PX4_OFFBOARD, None))     # COM_OF_LOSS_T: LOITER
+        gcs.pump(0.5)
+        fly2 = FlyProc(tmp_path, fly.port, "--resume", "--target", 0, 0, 0, "--hold", 3, "--no-land", name="fly2",
+                       report=False)
+        procs.append(fly2)
+        rc = fly2.wait(40.0)
+        text = fly2.text()
+        assert rc == 0, text[-3000:]
+        assert "round trip" in text and "stream -> offboard" in text, text[-3000:]
+        veh.stop()
+    finally:
+        for r in relays:
+            r.stop()
+    sp = setpoint_thrusts(tlog)
+    gap, i = max((b[0] - a[0], i) for i, (a, b) in enumerate(zip(sp, sp[1:])))
+    b = sp[i + 1:]
+    first = [abs(y[1] - x[1]) for x, y in zip(b, b[1:]) if y[0] - b[0][0] <= 0.9]        # the stream: >= 1 s
+    after = [abs(y[1] - x[1]) for x, y in zip(b, b[1:]) if 0.9 < y[0] - b[0][0] <= 3.0]
+    hold_a = [abs(y[1] - x[1]) for x, y in zip(sp[i - 250:i], sp[i - 249:i + 1])]     # the first one's last 1 s
+    print(f"resumed over 40 ms each way: gap {gap:.2f} s; thrust steps: stream {max(first):.4f}, then {max(after):.4f}; "
+          f"the first controller's hold {max(hold_a):.4f}")
+    # measured at 48b575b: 0.0000 / 0.0098 / 0.0124; at bd7b79a: 0.177 / 0.168 / 0.177
+    assert gap > 1.0 and len(first) > 100 and len(after) > 100
+    assert max(first) <= 0.02, max(first)
+    assert max(after) <= 0.06 and max(hold_a) <= 0.06, (max(after), max(hold_a))
 
 
 def test_link_too_slow_mid_flight_fails_safe(tmp_path, procs):
