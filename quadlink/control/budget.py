@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from quadlink.control import jointplan
+from quadlink.control import jointplan, windpush
 from quadlink.control.reference import DelayLine, two_stage_braking
 from quadlink.core.ops import SCALAR
 
@@ -74,6 +74,7 @@ def setup(ctl, g, rate_hz: float) -> None:
     off = isinstance(lm, float) and lm == 0.0 and isinstance(lv, float) and lv == 0.0
     ctl.z_plan_lead = None if off else (lm, lv)
     jointplan.setup(ctl, g)                       # the x/y shaper's final gain (shaper_gain_xy_1_s; 0 = as built)
+    windpush.setup(ctl, g)                        # the wind's push at rest, learned (wind_push_window_s; 0 = off)
 
 
 def govern_z(ctl, state) -> None:
@@ -249,6 +250,8 @@ def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
         on = c_on | (lam != 0.0)              # per vehicle: the plan only where a_c or lambda asks for it
         a_brake = ops.where(z_moving & on, brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, c_on, state),
                             a_brake)
+    push = windpush.update(ctl, dxh, dyh, state[9], state[11])     # None: off (wind_push_window_s 0)
+    a_brake = windpush.brake(ctl, a_brake, push, tx=ctl.target[0], ty=ctl.target[1])
     a_brake = hold_brake_plan(ctl, g, a_brake, z_moving)
     k_lag = g.z_lag_priority_1_s
     if not (isinstance(k_lag, float) and k_lag == 0.0):

@@ -27,7 +27,7 @@ import math
 from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
 from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
-from quadlink.control import budget as budgets, feedforward, laws, smc, xyshare
+from quadlink.control import budget as budgets, feedforward, laws, smc, windpush, xyshare
 from quadlink.control.budget import stop_time  # noqa: F401  (re-exported: tests, docs)
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.tilthold import hold_tilt
@@ -140,6 +140,7 @@ class SMCController:
         if self.observe:
             self.obs_tr.reset(state)
             self.obs_att.reset(state)
+            windpush.reset(self)             # the wind's push regression starts with d_hat (control/windpush.py)
         self.set_target(*(target_xyz if target_xyz is not None else (state[8], state[10], state[6])),
                         yaw_rad=state[PSI] if yaw_rad is None else yaw_rad)
 

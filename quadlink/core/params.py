@@ -202,6 +202,10 @@ class Gains:
     climb_lag_brake_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     climb_lag_latch_m_s: float = _spec("reference", _non_negative, default=0.5, hi=100.0)
     climb_lag_xy_share: float = _spec("reference", _unit_interval(), default=0.0)
+    # the wind's push at rest along the x/y braking, learned in flight [s] (control/windpush.py, docs/control.md 11.17):
+    # with an observer, d_hat is regressed on the vehicle's velocity over this window (the drag's slope, not known to the
+    # model) and the x/y braking curve counts on its deceleration less the tailwind's push at rest; 0 = off
+    wind_push_window_s: float = _spec("reference", _non_negative, default=0.0, hi=1000.0)
     # the vertical plan governor [m], [m/s] (zgovern.govern, docs/control.md 11.7): the moving plan leads by <= these; 0 = off
     z_plan_lead_max_m: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     z_plan_lead_max_m_s: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
