@@ -25,6 +25,7 @@ from quadlink.offboard.compensate import z_switch_for_link
 
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
+STAMP_SLIP_S = 0.02        # reads that took longer than this after their arrival stamp are stamped after them
 UNFLOWN_STREAM_PHASES = ("stream", "arm", "offboard")     # streaming before the step; _wall_tick, _setpoints_flown
 STALL_PERIODS = 5          # a gap of more than this many control periods between ticks ...
 STALL_WAIT_MAX_S = 0.3     # after a stall, wait at most this long [s, wall] for a fresh sample
@@ -149,6 +150,13 @@ class EventLoop(ControlTick):
                 if not more:
                     break
                 msgs = msgs + more
+            later = self.clock()
+            if later - now > STAMP_SLIP_S:
+                # stopped or descheduled between the stamp and the reads (a SIGSTOP there): what was read may have
+                # arrived at any time up to now, and a stamp from before would make those samples look younger than
+                # they are -- the vehicle clock (its least-delayed offset) then ran ahead by the stop, a 0.6 s freeze
+                # read as 1.2 s without ticks and the tick-rate watchdog landed (1 of 4 quiet flights, session 14)
+                now = later
         t_hb = self.clock()
         if t_hb >= self._next_heartbeat:
             self._send_heartbeat(t_hb)
