@@ -269,3 +269,31 @@ def test_the_predictor_bridges_a_round_trip_at_the_lockstep_z_slope(rtt_s):
     thrust state at the sample taken as one past setpoint (the former predict.py) this loop diverged at 40 ms."""
     rms, vz_tail = z_loop_through_the_predictor(92.0, rtt_s)
     assert rms < 1e-3 and vz_tail < 1e-3, (rms, vz_tail)       # [N], [m/s]; the former: 4e7 N, 2e5 N
+
+
+def test_reads_after_a_stop_are_stamped_after_it():
+    """A SIGSTOP between the loop's arrival stamp and its drain of the socket (the drain then reads what queued during
+    the stop): those messages are stamped after the reads, never with the time before the stop -- stamped before,
+    they looked 0.6 s younger than they were and the vehicle clock ran ahead by the stop (loop._iterate, STAMP_SLIP_S)."""
+    from types import SimpleNamespace
+
+    from quadlink.offboard import loop
+
+    clock = [100.0]
+    queued = [[SimpleNamespace(_header=SimpleNamespace(msgId=999))],
+              [SimpleNamespace(_header=SimpleNamespace(msgId=999))]]
+
+    def poll(wait_s):
+        if len(queued) == 1:
+            clock[0] += 0.6                      # stopped here: the rest of the drain comes 0.6 s later
+        return queued.pop(0) if queued else []
+
+    stamps = []
+    tel = SimpleNamespace(handle=lambda m, now: stamps.append(now), take_sample=lambda now: False, target_system=1)
+    f = SimpleNamespace(tel=tel, conn=SimpleNamespace(poll=poll), _backlog=None, _select_fd=3, wall_clocked=True,
+                        streaming=False, clock=lambda: clock[0], _readable=lambda w: True, _next_heartbeat=math.inf,
+                        cmds=None, params=None, guard=None, phase="hold",
+                        sources=SimpleNamespace(note=lambda *a: None, conflict=None), check_stale=False, intr=None,
+                        in_control=False)
+    loop.EventLoop._iterate(f, 0.01)
+    assert len(stamps) == 2 and min(stamps) >= 100.6, stamps
