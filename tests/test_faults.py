@@ -38,6 +38,10 @@ def test_vehicle_killed_controller_fails_safe_within_its_timeout(tmp_path, procs
     assert exit_s <= notice + 4.0, exit_s          # one best-effort land request, then exit
 
 
+# Judged partly on wall time (kill -> failsafe <= 1.4 s): `realtime`. In the parallel part of a clean-clone .ci/run at
+# load ~12 (session 14) the vehicle's own loop slipped and left OFFBOARD 1.96 s after the kill (its vehicle-time gap
+# was within COM_OF_LOSS_T + 0.25 s, as asserted).
+@pytest.mark.realtime
 def test_controller_killed_vehicle_fails_safe_within_com_of_loss_t(tmp_path, procs):
     fly, veh, gcs = start_pair(tmp_path, procs, fly_args=["--target", *HOVER, "--hold", "30", "--no-land"],
                                report=False)
