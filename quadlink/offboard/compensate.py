@@ -285,9 +285,15 @@ def sample_interval_s(counts) -> float | None:
     if len(counts) < 3:
         return None
     (n0, t0), (n1, t1) = counts[1], counts[-1]
-    if n1 - n0 < MIN_INTERVAL_SAMPLES or not t1 > t0:
+    return span_interval_s(n0, t0, n1, t1)
+
+
+def span_interval_s(n0: int, t0_s: float, n1: int, t1_s: float) -> float | None:
+    """The mean sample interval [s] between two (tel.n_samples, tel.t_s) observations; None with fewer than
+    MIN_INTERVAL_SAMPLES samples between them or a clock that did not move on."""
+    if n1 - n0 < MIN_INTERVAL_SAMPLES or not t1_s > t0_s:
         return None
-    return (t1 - t0) / (n1 - n0)
+    return (t1_s - t0_s) / (n1 - n0)
 
 
 def probe_interval_s(f, window_s: float = LOCKSTEP_PROBE_S) -> float | None:
@@ -314,11 +320,9 @@ def z_switch_for_link(f, ts: float | None) -> None:
     slope turns that into a thrust step. Measured on the slow link (PX4 rates (3, -2, -4), 50 Hz telemetry + 20 ms each
     way, real time, load 6): with robust_inner's slope 92 /s the hold's thrust setpoint limit-cycled at 12.5 Hz between
     0.34 and 0.59 (high-pass > 10 Hz RMS 0.101, lockstep 0.0023); slope 50 /s: 0.0073, 35: 0.0070, 22: 0.0052,
-    settling unchanged (1.39-1.40 x offline). The round trip is bridged by the same predictions: at 250 Hz telemetry
-    with 20 or 40 ms each way (and at 50 Hz + 20 ms) the sample interval alone left the slope at 87-92 /s and the
-    thrust's high-pass RMS at 0.009-0.072 (PX4 and ArduPilot, attitude and rates, (3, -2, -4), two runs, load ~3);
-    counting the round trip: 0.002-0.012 (docs/offboard-loop.md 10.3). The round trip is the link guard's median
-    TIMESYNC (linkguard.py; None before its third reply: not counted). A lockstep vehicle is not measured: no change."""
+    settling unchanged (1.39-1.40 x offline). The round trip is bridged by the same predictions: with 20 / 40 ms each
+    way the thrust's high-pass RMS was 0.009-0.072, counting it 0.003-0.018 (docs/offboard-loop.md 10.3). The round
+    trip is the link guard's median TIMESYNC (None before its third reply). A lockstep vehicle is not measured."""
     if f.cfg.output == "actuator" or f.rate_inv is not None or not hasattr(f.ctl.gains, "k_switch_z_m_s2"):
         return
     f.link_sample_interval_s = ts
@@ -347,10 +351,9 @@ def z_switch_for_link(f, ts: float | None) -> None:
 def z_switch_after_stream(f, n0: int, t0_s: float) -> None:
     """A resumed flight (--resume) has no clock probe before it steers: the z slope bound (z_switch_for_link) from the
     samples of its stream phase instead, (n0, t0_s) = (tel.n_samples, tel.t_s) at the stream's start."""
-    tel = f.tel
-    if not f.wall_clocked or tel.n_samples - n0 < MIN_INTERVAL_SAMPLES or not tel.t_s > t0_s:
-        return
-    z_switch_for_link(f, (tel.t_s - t0_s) / (tel.n_samples - n0))
+    ts = span_interval_s(n0, t0_s, f.tel.n_samples, f.tel.t_s)
+    if f.wall_clocked and ts is not None:
+        z_switch_for_link(f, ts)
 
 
 def flips_per_s(log, columns, t_step_s) -> dict:
