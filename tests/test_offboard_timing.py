@@ -250,7 +250,7 @@ def test_clock_probe_ratio_is_not_fooled_by_a_queue():
     loaded machine the probe's first samples came out of a 0.15 s queue, the plain span ratio read 1.5 and a
     real-time vehicle was clocked by frames (no stall recovery). The least-delayed samples give 1; a 3x speed-up
     still reads 3."""
-    from quadlink.offboard.compensate import SPEEDUP_FRAMES, probe_ratio
+    from quadlink.offboard.clockprobe import SPEEDUP_FRAMES, probe_ratio
     queued = [(10.0 + k * 0.004, 100.15) for k in range(38)]                  # 0.15 s of samples, read at once
     fresh = [(10.152 + k * 0.004, 100.152 + k * 0.004 + 0.002) for k in range(37)]
     samples = queued + fresh

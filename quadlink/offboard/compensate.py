@@ -16,15 +16,14 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
-from quadlink.offboard import inner, lagpredict, ratecmd, vehiclefit, yaw
+from quadlink.offboard import clockprobe, inner, lagpredict, ratecmd, vehiclefit, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
+from quadlink.offboard.clockprobe import LOCKSTEP_PROBE_S
 from quadlink.offboard.liftoff import LiftoffGuard
 from quadlink.offboard.predict import Predictor
 
 CLOCKS = ("auto", "frames", "wall")
 INNER_MODELS = ("auto", "off")
-SPEEDUP_FRAMES = 1.2          # a bundled simulator running this much faster than real time is clocked by frames
-LOCKSTEP_PROBE_S = 0.3        # no new sample for this long before our first setpoint = a lockstep vehicle
 MIN_INTERVAL_SAMPLES = 5      # a telemetry interval is measured over at least this many samples (sample_interval_s)
 RTT_LAG_FRACTION = 1.0        # the share of the round trip the z slope bound counts as lag (z_switch_for_link)
 RTT_COUNTED_MAX_S = 0.2       # ... at most this much of it (the predictor's own cap on the round trip, loop._wall_tick)
@@ -208,27 +207,8 @@ def configure(f, t_max_N: float) -> None:
              " deg/s^2" if f.yaw_limits else ""))
 
 
-def probe_ratio(samples) -> float:
-    """Vehicle-time / wall-time ratio over a probe's (t_sample, wall arrival) pairs, from the least-delayed samples
-    of its first and second half (the upper envelope of t - w, as clock.VehicleClock): on a loaded machine a sample
-    that waited in a queue makes the plain (t_last - t_first) / wall of 0.3 s look like a speed-up of 1.3-1.6 and a
-    real-time vehicle was clocked by frames (no stall recovery; issue 14 freezes: 3 of 64 matrix flights at load 10).
-    A half without a prompt sample can only make the ratio look smaller (toward wall clocking, safe for any vehicle)."""
-    if len(samples) < 4:
-        return 1.0
-    w_mid = 0.5 * (samples[0][1] + samples[-1][1])
-    first = [s for s in samples if s[1] < w_mid]
-    second = [s for s in samples if s[1] >= w_mid]
-    if not first or not second:
-        return 1.0
-    a = max(first, key=lambda s: s[0] - s[1])
-    b = max(second, key=lambda s: s[0] - s[1])
-    dw = b[1] - a[1]
-    return (b[0] - a[0]) / dw if dw > 0.05 else 1.0
-
-
 def choose_clock(f) -> None:
-    cfg, v, tel = f.cfg, f.vehicle, f.tel
+    cfg, v = f.cfg, f.vehicle
     mode = cfg.clock
     # a lockstep vehicle's time moves only with our answers (flight.py keeps answering it while it lands)
     f.lockstep = mode == "frames"
@@ -239,23 +219,7 @@ def choose_clock(f) -> None:
             # the bundled simulator: lockstep (its clock waits for us: no new sample before our first setpoint)
             # or a free-running speed-up (its frames are its control periods, faster than we could tick on a
             # busy machine: answer each frame, as in lockstep) -> frames; real time -> wall, like a real vehicle
-            n0, w0 = tel.n_samples, f.clock()
-            t_end = w0 + LOCKSTEP_PROBE_S
-            seen: list = []                    # (t_sample, wall arrival) of the samples of the probe
-
-            def probe_done():
-                if tel.n_samples > n0 and (not seen or seen[-1][0] != tel.t_s):
-                    seen.append((tel.t_s, tel.rx_wall))
-                    counts.append((tel.n_samples, tel.t_s))
-                return f.clock() >= t_end
-            try:
-                f._spin(probe_done, LOCKSTEP_PROBE_S + 1.0, "probe the vehicle's clock")
-            except Exception:                  # noqa: BLE001
-                pass
-            ratio = probe_ratio(seen)
-            if tel.n_samples <= n0 + 1 or ratio > SPEEDUP_FRAMES:
-                mode = "frames"
-                f.lockstep = tel.n_samples <= n0 + 1
+            mode, f.lockstep, counts = clockprobe.probe_bundled(f)
     f.wall_clocked = mode == "wall"
     if f.wall_clocked:
         f.deterministic = False
