@@ -132,6 +132,10 @@ def add_arguments(p) -> None:
                         "(default 0.6 for attitude/rates, 0 = off)")
     p.add_argument("--freeze-margin", type=float, default=0.5, metavar="M",
                    help="the distance past the target a held setpoint may carry the vehicle (default 0.5 m)")
+    p.add_argument("--freeze-measured-stop", action="store_true",
+                   help="attitude: judge the x/y hold of a freeze on the measured state only -- no hold limit on the "
+                        "raw x/y reference, the command's stop timed from the measured climb "
+                        "(offboard/measuredstop.py; default off)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")
@@ -292,7 +296,8 @@ def config_from_args(args):
                      inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate,
                      xy_predictor=args.xy_predictor,
                      rt_priority=args.rt_priority, freeze_hold_s=args.freeze_hold,
-                     freeze_margin_m=args.freeze_margin, waypoints=wps, trajectory=traj, trajectory_label=traj_label,
+                     freeze_margin_m=args.freeze_margin, freeze_measured_stop=args.freeze_measured_stop,
+                     waypoints=wps, trajectory=traj, trajectory_label=traj_label,
                      mission=args.mission, arrive_tol_m=args.accept_radius)
 
 

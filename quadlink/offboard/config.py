@@ -63,6 +63,7 @@ class FlyConfig:
     # autopilot and still stop within freeze_margin_m of the target; None = 0.6 with attitude/rates, 0 = off
     freeze_hold_s: float | None = None
     freeze_margin_m: float = 0.5
+    freeze_measured_stop: bool = False        # attitude: the x/y hold judged on the measured state (measuredstop.py)
     # paths (issue 13; quadlink.paths: NED relative to the start). Waypoints replace `target`; a trajectory is
     # flown after them (or alone)
     waypoints: tuple = ()                     # quadlink.paths.Waypoint, flown in order

@@ -35,6 +35,7 @@ import math
 from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_side_max,  # noqa: F401 (re-exported)
                                        held_rate_stop_m, speed_limit, z_rest_after_s)
 from quadlink.offboard.heldrates import RATE_FLOOR_RAD_S, HeldRateBounds  # noqa: F401 (re-exported)
+from quadlink.offboard.measuredstop import measured_xy_braking
 from quadlink.offboard.pathsync import PLAN_TICKS_PER_TICK, PathSync
 from quadlink.offboard.preroll import _stages, preroll
 
@@ -50,7 +51,7 @@ class FreezeGovernor(HeldRateBounds):
     wrapped by offboard/inner.py's LaggedReference, which passes attributes through)."""
 
     def __init__(self, ctl, *, hold_s: float, margin_m: float, lag_xy_s: float, tilt_max_rad: float,
-                 tilt_safe_rad: float | None = None, brake_boost: float = 1.4):
+                 tilt_safe_rad: float | None = None, brake_boost: float = 1.4, measured_stop: bool = False):
         if not (hold_s > 0 and math.isfinite(hold_s)):
             raise ValueError(f"hold_s must be a finite number > 0, got {hold_s!r}")
         if not (margin_m > 0 and math.isfinite(margin_m)):
@@ -61,6 +62,7 @@ class FreezeGovernor(HeldRateBounds):
             raise TypeError(f"the freeze guard needs a controller with an output ('attitude' or 'rates'), "
                             f"got {type(ctl).__name__} without one")
         self.hold_s, self.margin_m, self.lag_xy_s = hold_s, margin_m, lag_xy_s
+        self.measured_stop = measured_stop              # the attitude output's x/y hold judged on the measured state
         self.T = hold_s + RESUME_DETECT_S
         sz, sxy = ctl.shape_z, ctl.shape_xy
         self.z0 = (sz.a_max, sz.a_neg)                  # up, down acceleration limits as built
@@ -173,7 +175,7 @@ class FreezeGovernor(HeldRateBounds):
                 # the planar shaper also *brakes* with a_max (its curve counts on min(a_brake, a_max)), so a limit there
                 # braked every approach at the hold's acceleration limit (NED (-0.52, 0.11, -0.78): 0.46, b 2.08 m/s^2)
                 sxy.a_max = a0
-                if a < a0:
+                if a < a0 and not self.measured_stop:  # (measuredstop.py: the clamp on the measured state only)
                     v_max = min(v_max, max(v_t, 0.0) + max(a, A_FLOOR_M_S2) * sxy.tau)
                     limited = True
             else:
@@ -354,7 +356,8 @@ class FreezeGovernor(HeldRateBounds):
                 cps, sps = math.cos(st[4]), math.sin(st[4])
                 ux, uy = (cps * ex + sps * ey) / dist, (-sps * ex + cps * ey) / dist
                 v_t = (st[9] * ex + st[11] * ey) / dist
-                lim = max(accel_limit(dist, v_t, self.T, self.lag_xy_s, self.xy_braking(ctl), self.margin_m), 0.0)
+                brk = measured_xy_braking(self, ctl, st) if self.measured_stop else self.xy_braking(ctl)
+                lim = max(accel_limit(dist, v_t, self.T, self.lag_xy_s, brk, self.margin_m), 0.0)
                 a_t = axb * ux + ayb * uy
                 if a_t > lim:
                     axb, ayb = axb - (a_t - lim) * ux, ayb - (a_t - lim) * uy
