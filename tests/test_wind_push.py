@@ -4,9 +4,10 @@ docs/control.md 11.17).
 Under linear drag d = p - k v. The disturbance observer (observer.ESO) sees it through its own linear filter H; the
 regression of d_hat on the same filter's h = H 1 and H v has zero residual, so it gives k exactly (without the prior
 V0; with it k D / (D + V0 n) in closed form), and at rest d_hat -> p. The braking deceleration loses exactly the
-tailwind's component along the plan's way to its target (nothing for a headwind or a crosswind). The row-C vehicle
-(seed 42 run 472 of --vary mass=0.4,inertia=0.3,motor_tau=0.02,omega_max=0.1 --wind 5,2) that overshot 5.1 % does not;
-off is bit for bit; batch == scalar.
+tailwind's component along the plan's way to its target (nothing for a headwind or a crosswind), and only the
+braking curve: the x/y plan's acceleration in a lagging climb is the one without the push. The row-C vehicles (--vary
+mass=0.4,inertia=0.3,motor_tau=0.02,omega_max=0.1 --wind 5,2: seed 42 run 472, 5.1 % off; seed 808531 run 941, T/W
+1.21) stay under 5 % and converge; off is bit for bit; batch == scalar.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from quadlink.control import reference as ref
 from quadlink.control import windpush
 from quadlink.control.observer import ESO
 from quadlink.core.ops import ARRAY, SCALAR
@@ -160,15 +162,48 @@ def _row_c(idx):
 
 def test_the_row_c_vehicle_braking_into_its_tailwind_no_longer_overshoots():
     """Seed 42 run 472 of row C (0.857 kg, T/W 1.34, wind (4.83, -1.29) m/s): x 5.1 % past its target off (the
-    braking curve counted on the tilt the tailwind takes), < 2 % on, settling no later than 0.15 s."""
+    braking curve counted on the tilt the tailwind takes), 3.6 % on, settling no later. (Session 14's 1.4 % took the
+    push also from the x/y plan's acceleration in the lagging climb, the z lag priority's floor: not the curve's
+    doing, and run 941 of @808531 did not converge with it -- the test below.)"""
     sc, (plant, wind, params) = _row_c(472)
     assert params["mass_kg"][0] == pytest.approx(0.857, abs=1e-3)
     off, on = (simulate_batch(plant, g, (10.0, 10.0, 10.0), 10.0, model=sc.airframe, wind=wind, hold_s=1.0)
                for g in (BASE, ON))
     assert off.overshoot_pct["x"][0] > 5.0
-    assert on.overshoot_pct["x"][0] < 2.0 and on.overshoot_pct["y"][0] < 2.0
-    assert on.settling_s["x"][0] < off.settling_s["x"][0] + 0.15
+    assert on.overshoot_pct["x"][0] < 4.0 and on.overshoot_pct["y"][0] < 2.0
+    assert on.settling_s["x"][0] < off.settling_s["x"][0]
     assert bool(on.converged[0])
+
+
+def test_the_push_narrows_the_braking_curve_not_the_climbs_acceleration(monkeypatch):
+    """Row C @808531 run 941 (0.90 kg, T/W 1.21, wind (4.65, 1.85) m/s, gusts 2 m/s) lags its climb, so the z lag
+    priority floors the x/y budget at what the braking curve counts on. The push narrows the curve only: the x/y
+    plan is the one without the push, tick for tick, until that narrower curve binds (1.96 s), and the vehicle then
+    converges, x / y <= 1 % past (off 0.54 / 1.17 %). With the push also taken from that floor (session 14) the x/y
+    plan's acceleration followed the push of the moment from the first ticks, and the vehicle flew x 6.0 % past and
+    did not converge."""
+    sc = Scenario(airframe=AF, gains=BASE, vary=(("mass", 0.4), ("inertia", 0.3), ("motor_tau", 0.02),
+                                                 ("omega_max", 0.1)), wind_mean_m_s=5.0, wind_gust_m_s=2.0, seed=808531)
+    plant, wind, params = sample(sc, 941, 942)
+    assert params["thrust_to_weight"][0] == pytest.approx(1.214, abs=1e-3)
+    step = ref.PlanarShaper.step
+    plans = {}
+    for name, g in (("off", BASE), ("on", ON)):
+        rec = plans[name] = []
+
+        def rec_step(self, tx, ty, a_lim=None, a_brake=None, rec=rec):
+            rec.append((float(self.rx[0]), float(self.ry[0]), float(a_lim[0]), float(a_brake[0])))
+            return step(self, tx, ty, a_lim, a_brake)
+        monkeypatch.setattr(ref.PlanarShaper, "step", rec_step)
+        res = simulate_batch(plant, g, (10.0, 10.0, 10.0), 10.0, model=sc.airframe, wind=wind, hold_s=1.0)
+        plans[name + "_res"] = res
+    off, on = np.array(plans["off"]), np.array(plans["on"])
+    early = slice(0, int(1.9 / DT))
+    assert np.array_equal(on[early, :3], off[early, :3])                 # the plan and its budget: the same
+    assert np.all(on[int(0.5 / DT):int(1.9 / DT), 3] < off[int(0.5 / DT):int(1.9 / DT), 3] - 0.3)   # its curve: not
+    res = plans["on_res"]
+    assert bool(res.converged[0])
+    assert res.overshoot_pct["x"][0] < 1.0 and res.overshoot_pct["y"][0] < 1.0
 
 
 def test_the_calm_nominal_step():

@@ -251,6 +251,7 @@ def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
         a_brake = ops.where(z_moving & on, brake_after_z(ctl, tz, f_max, reserve, lam, a_brake, c_on, state),
                             a_brake)
     push = windpush.update(ctl, dxh, dyh, state[9], state[11])     # None: off (wind_push_window_s 0)
+    room = a_brake                                   # the braking room before the wind's push (the lag floor's below)
     a_brake = windpush.brake(ctl, a_brake, push, tx=ctl.target[0], ty=ctl.target[1])
     a_brake = hold_brake_plan(ctl, g, a_brake, z_moving)
     k_lag = g.z_lag_priority_1_s
@@ -258,12 +259,13 @@ def observer_budget(ctl, tz, fz_r, f_max, dxh, dyh, coupled, c_on, state):
         # z lag priority (docs/control.md 11.3): the x/y reference may use only what is left at the vertical
         # specific force the z feedback needs to catch up, fz_r - k s8 (last tick's s8 < 0: below / behind the
         # reference) -- never more than at fz_r, and never less than the braking curve counted on (a_brake), so
-        # the x/y reference keeps its no-overshoot plan
+        # the x/y reference keeps its no-overshoot plan; the wind's push narrows that curve, not this floor
+        # (windpush.py: the room before the push, >= the curve's a_brake)
         lag = ops.maximum(envelope(ctl, fz_r - k_lag * lag_s8(ctl, g), f_max) - reserve, 0.1)
-        floor = a_brake
+        floor = a_brake if push is None else ops.maximum(a_brake, room)
         if coupled:                     # ... and, while z accelerates up, never below the coupled share
-            floor = ops.where((shz.a > 0.0) & (tz - shz.r > 0.0), ops.maximum(a_brake, g.coupled_xy_accel_m_s2),
-                              a_brake)
+            floor = ops.where((shz.a > 0.0) & (tz - shz.r > 0.0), ops.maximum(floor, g.coupled_xy_accel_m_s2),
+                              floor)
         budget = ops.maximum(ops.minimum(budget, lag), ops.minimum(floor, budget))
     return budget, a_brake
 

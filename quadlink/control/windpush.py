@@ -19,7 +19,12 @@ x/y braking curve may count only on
     a_brake' = max(a_brake - max(p_hat . u, 0), min(a_brake, 0.1)),   u = the unit vector from the x/y plan to its target
 
 a tailwind's push is taken from the deceleration the plan brakes with; a headwind gives nothing back (the safe side: the
-plan keeps its no-overshoot curve); no wind and no drag give d_hat = 0, p_hat = 0, a_brake unchanged. Why the slope
+plan keeps its no-overshoot curve); no wind and no drag give d_hat = 0, p_hat = 0, a_brake unchanged. The push narrows
+that curve only: the z lag priority, which floors the x/y plan's acceleration budget at a_brake while the vehicle lags
+its climb (budget.observer_budget), keeps the room before the push (>= a_brake', so the plan can still brake on its
+curve). Taking the push there too (session 14) set the x/y plan's acceleration in a lagging climb by the push of the
+moment, gusts and all: row C @808531 run 941 (0.90 kg, T/W 1.21, wind (4.65, 1.85) m/s) flew x 6.0 % past, not
+converged (off 0.54 %; 0.18 % with the floor kept; docs/control.md 11.18). Why the slope
 matters (docs/control.md 11.16): with d_hat itself (p_hat = d_hat) the plan counts on the drag of its own speed, which
 is gone at the end of the braking, and overshoots by as much; with the sim's drag told (k known) the heavy vehicles in
 wind (--vary mass=0.4,... --wind 5,2) overshoot less, but a drag the controller assumes where there is none (the calm
