@@ -26,7 +26,7 @@ from quadlink.sim.batch import simulate_batch
 from quadlink.studies.montecarlo import Scenario, sample
 
 AF = load_airframe()
-BASE = load_gains("robust")
+BASE = load_gains("robust").replace(wind_push_window_s=0.0)     # off (robust.toml has it on since session 15)
 ON = BASE.replace(wind_push_window_s=5.0)
 DT = 1.0 / 250.0
 OMEGA = BASE.observer_xy_rad_s
@@ -70,7 +70,7 @@ def _move(t):
 
 def test_off_by_default_and_bad_values():
     assert Gains.__dataclass_fields__["wind_push_window_s"].default == 0.0
-    assert BASE.wind_push_window_s == 0.0                      # robust.toml leaves it off
+    assert load_gains("robust").wind_push_window_s == 5.0      # robust.toml (S15_WP) has it on
     for bad in (-1.0, float("nan")):
         with pytest.raises(ParamError, match="wind_push_window_s"):
             BASE.replace(wind_push_window_s=bad)
