@@ -1,6 +1,7 @@
 """Airframe and gain parameters: explicit, validated, with the unit in every name.
 
-One dataclass per file kind. The TOML key of a field is the field name itself (no copied field lists),
+One dataclass per file kind (reading and validating the files: core/paramfile.py). The TOML key of a field is the
+field name itself (no copied field lists),
 so a bad file is reported by the exact key the user wrote, e.g.
 
     quadlink: airframe file 'x.toml': mass_kg must be a finite number > 0, got -1.0
@@ -9,14 +10,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
-from dataclasses import dataclass, field, fields
-from importlib import resources
+from dataclasses import dataclass, field
 from pathlib import Path
 
-
-class ParamError(ValueError):
-    """A parameter file or value is invalid; the message is one line and names the field."""
+from quadlink.core.paramfile import (  # noqa: F401  (ParamError, from_mapping, to_mapping: the public API here)
+    RANGE_NOTE,
+    ParamError,
+    _from_toml,
+    _validate,
+    from_mapping,
+    to_mapping,
+)
 
 
 def _positive(name, v):
@@ -47,10 +51,7 @@ def _spec(section: str, check=_positive, kind=float, default=dataclasses.MISSING
 # by the same reasoning (a 10 g acceleration limit is no multirotor's, a 1e-300 boundary layer is a division by 0).
 # They keep 1e308, 1e-300, 1e6 s out of the arithmetic (before: "bang-bang accelerations must be finite", no field
 # named). docs/reliability.md §9.
-RANGE_NOTE = "any multirotor from a 30 g Crazyflie to a 25 kg octocopter"
 MAX_THRUST_TO_WEIGHT = 50.0
-MAX_NAME_CHARS = 64
-MAX_FILE_BYTES = 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -297,89 +298,6 @@ class Gains:
 
     def replace(self, **changes) -> "Gains":
         return dataclasses.replace(self, **changes)
-
-
-def _validate(obj, what: str) -> None:
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        kind = f.metadata.get("kind", float)
-        if kind is str:
-            if not isinstance(v, str):
-                raise ParamError(f"{what} field {f.name} must be a string, got {v!r}")
-            if not v.isprintable() or len(v) > MAX_NAME_CHARS:
-                # a name is printed in every report and log line: no terminal escapes (\u001b[2J), no 10 MB name
-                raise ParamError(f"{what} field {f.name} must be at most {MAX_NAME_CHARS} printable characters, "
-                                 f"got {v[:40]!r}{'...' if len(v) > 40 else ''}")
-            choices = f.metadata.get("choices")
-            if choices and v not in choices:
-                raise ParamError(f"{what} field {f.name} must be one of {', '.join(choices)}, got {v!r}")
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ParamError(f"{what} field {f.name} must be a finite number, got {v!r}")
-        msg = f.metadata["check"](f.name, v)
-        if msg:
-            raise ParamError(f"{what} field {msg}")
-        lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
-        if (lo is not None and 0 < v < lo) or (hi is not None and v > hi):
-            rng = f"in [{lo:g}, {hi:g}]" if lo is not None else f"<= {hi:g}"
-            raise ParamError(f"{what} field {f.name} must be {rng} ({RANGE_NOTE}), got {v!r}")
-
-
-def _from_toml(cls, path: str | Path | None, default_name: str, package_dir: str, what: str):
-    if path is None:
-        text = resources.files("quadlink").joinpath(package_dir, default_name).read_text()
-        label = f"{package_dir}/{default_name}"
-    else:
-        label = str(path)
-        try:
-            size = Path(path).stat().st_size
-            if size > MAX_FILE_BYTES:        # the bundled files are ~3 KB; a 1 GB "TOML" was read whole
-                raise ParamError(f"{what} file '{label}': {size:,} bytes, at most {MAX_FILE_BYTES:,}")
-            text = Path(path).read_text(encoding="utf-8")
-        except OSError as e:
-            raise ParamError(f"{what} file '{label}': cannot read ({e.strerror})") from None
-        except UnicodeDecodeError as e:      # a binary file: name it, not just the codec's complaint
-            raise ParamError(f"{what} file '{label}': not a UTF-8 text file (byte {e.start}: {e.reason})") from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ParamError(f"{what} file '{label}': not valid TOML ({e})") from None
-    return from_mapping(cls, doc, f"{what} file '{label}'")
-
-
-def from_mapping(cls, doc: dict, label: str):
-    """Build cls from {section: {field: value}}; unknown or missing keys are named in the error."""
-    known = {f.name: f for f in fields(cls)}
-    kwargs = {}
-    for section, table in doc.items():
-        if not isinstance(table, dict):
-            raise ParamError(f"{label}: top-level key '{section}' must be a [section] table")
-        for key, value in table.items():
-            f = known.get(key)
-            if f is None or f.metadata.get("section") != section:
-                raise ParamError(f"{label}: unknown field [{section}] {key}")
-            if isinstance(value, int) and not isinstance(value, bool) and f.metadata.get("kind", float) is float:
-                try:
-                    value = float(value)
-                except OverflowError:        # a 400-digit integer: was an OverflowError traceback
-                    raise ParamError(f"{label}: [{section}] {key} must be a finite number, got an integer of "
-                                     f"{len(str(value))} digits") from None
-            kwargs[key] = value
-    missing = [n for n, f in known.items() if n not in kwargs and f.default is dataclasses.MISSING]
-    if missing:
-        raise ParamError(f"{label}: missing field [{known[missing[0]].metadata['section']}] {missing[0]}")
-    try:
-        return cls(**kwargs)
-    except ParamError as e:
-        raise ParamError(f"{label}: {e}") from None
-
-
-def to_mapping(obj) -> dict:
-    """Inverse of from_mapping: {section: {field: value}}."""
-    out: dict = {}
-    for f in fields(obj):
-        out.setdefault(f.metadata["section"], {})[f.name] = getattr(obj, f.name)
-    return out
 
 
 def load_airframe(path: str | Path | None = None) -> Airframe:
