@@ -136,6 +136,8 @@ def _intrude(intruder, gcs, until, period_s=0.005):
     return n
 
 
+# A real-time flight behind the 150 ms round-trip guard: realtime (session 15's clean-clone pair, load 11-14: aborted at 195 ms).
+@pytest.mark.realtime
 def test_intruder_streaming_before_offboard_never_gets_to_fly(tmp_path, procs):
     """An intruder that streams valid setpoints (57 deg roll, full thrust) from before ARM on, faster than the
     controller. The old rule locked the controller only in OFFBOARD, so whoever sent last before the switch

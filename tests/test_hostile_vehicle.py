@@ -49,7 +49,7 @@ def test_sim_vehicle_output_file_in_a_missing_directory_is_one_line(tmp_path, op
     import subprocess
     from conftest import PYTHON, free_udp_port
     r = subprocess.run([PYTHON, "-m", "sim_vehicle", "--out", f"udpout:127.0.0.1:{free_udp_port()}", option,
-                        str(tmp_path / "missing" / "f")], capture_output=True, text=True, timeout=30)
+                        str(tmp_path / "missing" / "f")], capture_output=True, text=True, timeout=120)
     # before: a FileNotFoundError traceback (exit 1)
     err = r.stderr.strip()
     assert r.returncode == 2 and "\n" not in err and "Traceback" not in err and "missing" in err, err

@@ -6,12 +6,16 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from conftest import free_udp_port
 from quadlink.link import MavConnection
 from faultkit import VehicleProc
 from test_security_vehicle import FrameController
 
 
+# Judged on wall time (lockstep frames per wall second / the vehicle's 1 s wall lockstep timeout): realtime (session 15's clean-clone pair, load 11-14, failed it).
+@pytest.mark.realtime
 def test_frames_only_on_the_answering_link_gcs_at_its_rates(tmp_path):
     port, gport = free_udp_port(), free_udp_port()
     ctl = FrameController(port)

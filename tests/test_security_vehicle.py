@@ -181,6 +181,8 @@ def _lockstep_vehicle(tmp_path, port, *extra_outs):
     return veh
 
 
+# Judged on wall time (lockstep frames per wall second / the vehicle's 1 s wall lockstep timeout): realtime (session 15's clean-clone pair, load 11-14, failed it).
+@pytest.mark.realtime
 def test_lockstep_controller_freeze_leaves_no_backlog(tmp_path):
     """Item 6: the controller stops reading for 1.6 s (the vehicle free-runs after 1 s), then drains its socket
     answering every queued frame in order. Only the answer to the vehicle's current frame advances it, so
@@ -208,6 +210,8 @@ def test_lockstep_controller_freeze_leaves_no_backlog(tmp_path):
     assert all(b - a == 4 for a, b in zip(last, last[1:])), last
 
 
+# Judged on wall time (lockstep frames per wall second / the vehicle's 1 s wall lockstep timeout): realtime (session 15's clean-clone pair, load 11-14, failed it).
+@pytest.mark.realtime
 def test_lockstep_intruder_streaming_before_arm_leaves_no_backlog(tmp_path):
     """Item 6: an intruder that sees the frames too streams setpoints for 1 s before ARM (its own ids; 10 per
     frame: the current frame's time, older frames' times, its own clock), racing the controller; once it stops,
