@@ -218,7 +218,7 @@ class FreezeGovernor(HeldRateBounds):
             b = a0
         return min(b * self.boost, self.xy_phys) if self.recovering else b
 
-    def xy_braking(self, ctl) -> Braking:
+    def xy_braking(self, ctl, z_stop=None) -> Braking:
         """The horizontal stop after a freeze now (braking.py): while z still moves, the tilt room at the lowest
         vertical force z can still ask for until it is at rest (the last apply(): the hold at the z limit, then the
         reference's braking), the room at hover afterwards. A climb brakes at most at accel_z_down, and at most at
@@ -227,8 +227,10 @@ class FreezeGovernor(HeldRateBounds):
         (a climb braked at accel_z_down: 2.08 against 4.81 m/s^2 with fly's default gains) was counted for the
         whole stop as long as z moved at all: on NED (2, 5, -8) the x/y speed cap and acceleration limit held x/y
         to 1.64-1.75 x offline (docs/history/flying-real-vehicles-sessions.md 11.7). The attitude output only (the rates output:
-        xy_brake's constant, below). Boosted while recovering."""
+        xy_brake's constant, below). Boosted while recovering. z_stop: (rest [s], (sign, speed after the hold)) in
+        place of the last apply()'s (measuredstop.py: the measured vertical state)."""
         a0 = self.xy0
+        z_rest_s, z_after = z_stop if z_stop is not None else (self._z_rest_s, self._z_after)
         if ctl.output != "attitude" or not hasattr(ctl, "_envelope_float"):
             # the rates output keeps the constant worst case: a faster approach starts its braking at larger
             # tilt rates, and a braking rate held through a freeze is bounded only by tilt_safe -- a 0.6 s freeze
@@ -241,7 +243,7 @@ class FreezeGovernor(HeldRateBounds):
         hover = max(min(a0, env(g)), 0.1)
         if abs(sz.v) > 1e-3 or abs(tz - sz.r) > 1e-3:
             worst = max(min(a0, ctl.budget_worst), 0.1)     # update_position's floor (robust.toml: 0)
-            s, v_after = self._z_after
+            s, v_after = z_after
             down = getattr(ctl, "accel_z_down", None)
             if s > 0 and down is not None:       # a climb: its braking asks for at most min(down, k v) downward
                 dec = min(down, sz.k * max(v_after, 0.0))
@@ -250,7 +252,7 @@ class FreezeGovernor(HeldRateBounds):
             else:                                # a descent: its acceleration downward, the worst case stays
                 a1 = worst
             # the x/y stop starts hold + reaction after now; the first stage lasts until z is at rest
-            brk = Braking(a1, max(self._z_rest_s - self.T - self.lag_xy_s, 0.0), max(hover, a1))
+            brk = Braking(a1, max(z_rest_s - self.T - self.lag_xy_s, 0.0), max(hover, a1))
         else:
             brk = Braking(hover)
         return brk.scaled(self.boost, self.xy_phys) if self.recovering else brk

@@ -46,11 +46,6 @@ def measured_z_stop(z_m: float, vz_m_s: float, z_target_m: float, az_sent_m_s2: 
 
 def measured_xy_braking(gov, ctl, st) -> Braking:
     """FreezeGovernor.xy_braking with its first stage timed from the measured vertical state st (z st[6], vz st[7])
-    instead of the raw vertical reference (apply's _z_rest_s, _z_after are restored afterwards)."""
+    instead of the raw vertical reference."""
     up0, dn0 = gov.z0
-    saved = (gov._z_rest_s, gov._z_after)
-    gov._z_rest_s, gov._z_after = measured_z_stop(st[6], st[7], ctl.target[2], gov._az_sent, gov.T, up0, dn0)
-    try:
-        return gov.xy_braking(ctl)
-    finally:
-        gov._z_rest_s, gov._z_after = saved
+    return gov.xy_braking(ctl, measured_z_stop(st[6], st[7], ctl.target[2], gov._az_sent, gov.T, up0, dn0))
