@@ -136,6 +136,9 @@ def add_arguments(p) -> None:
                    help="attitude: judge the x/y hold of a freeze on the measured state only -- no hold limit on the "
                         "raw x/y reference, the command's stop timed from the measured climb "
                         "(offboard/measuredstop.py; default off)")
+    p.add_argument("--freeze-speed-bound", action="store_true",
+                   help="rates: bound a held braking rate by the speed a freeze would take off beyond the plan's "
+                        "braking, where the path climbs or descends (offboard/heldspeed.py; default off)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")
@@ -297,6 +300,7 @@ def config_from_args(args):
                      xy_predictor=args.xy_predictor,
                      rt_priority=args.rt_priority, freeze_hold_s=args.freeze_hold,
                      freeze_margin_m=args.freeze_margin, freeze_measured_stop=args.freeze_measured_stop,
+                     freeze_speed_bound=args.freeze_speed_bound,
                      waypoints=wps, trajectory=traj, trajectory_label=traj_label,
                      mission=args.mission, arrive_tol_m=args.accept_radius)
 

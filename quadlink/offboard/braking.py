@@ -168,21 +168,23 @@ def speed_limit(d_m: float, hold_s: float, lag_s: float, brake_m_s2, margin_m: f
 
 
 def held_rate_back_m(v_m_s: float, a0_m_s2: float, jerk_m_s3: float, hold_s: float, lag_s: float,
-                     brake_m_s2) -> float:
+                     brake_m_s2, back_scale: float = 1.0) -> float:
     """Distance [m] a held *braking* tilt rate (jerk < 0: the thrust turned away from the target) carries the vehicle
     back from the farthest point it reaches toward the target: for hold_s the acceleration ramps from a0 by jerk,
     then over the reaction lag_s the tilt turns back to level (the acceleration ramps linearly from its end-of-hold
     value to 0), then a backward speed left is braked at brake (a constant or a braking.Braking: its first stage).
     0 when the vehicle never turns round. The counterpart of held_rate_stop_m on the far side: a braking rate held
     from a hard braking onset tilts the vehicle far back (ArduPilot's rates 10 m step: 50 deg, 1.46 m behind the
-    path after a 0.6 s freeze; docs/history/flying-real-vehicles-sessions.md 11.7)."""
+    path after a 0.6 s freeze; docs/history/flying-real-vehicles-sessions.md 11.7). back_scale: the turn-back starts
+    at back_scale x the end-of-hold acceleration (the vertical force after the resume over the one held: a hold at a
+    climb's braking thrust, heldrates._braking_rate_bound with fly --freeze-speed-bound)."""
     b = as_braking(brake_m_s2).a1
     T, L, v, a0, j = hold_s, lag_s, v_m_s, a0_m_s2, jerk_m_s3
 
     def x1(t):                                           # the hold
         return v * t + 0.5 * a0 * t * t + j * t ** 3 / 6.0
     v1 = v + a0 * T + 0.5 * j * T * T
-    a1 = a0 + j * T
+    a1 = (a0 + j * T) * back_scale
     xh = x1(T)
     v2 = v1 + 0.5 * a1 * L                               # the turn-back: a(s) = a1 (1 - s / L)
     x2 = xh + v1 * L + a1 * L * L / 3.0

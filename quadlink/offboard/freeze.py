@@ -51,7 +51,8 @@ class FreezeGovernor(HeldRateBounds):
     wrapped by offboard/inner.py's LaggedReference, which passes attributes through)."""
 
     def __init__(self, ctl, *, hold_s: float, margin_m: float, lag_xy_s: float, tilt_max_rad: float,
-                 tilt_safe_rad: float | None = None, brake_boost: float = 1.4, measured_stop: bool = False):
+                 tilt_safe_rad: float | None = None, brake_boost: float = 1.4, measured_stop: bool = False,
+                 speed_bound: bool = False):
         if not (hold_s > 0 and math.isfinite(hold_s)):
             raise ValueError(f"hold_s must be a finite number > 0, got {hold_s!r}")
         if not (margin_m > 0 and math.isfinite(margin_m)):
@@ -63,6 +64,8 @@ class FreezeGovernor(HeldRateBounds):
                             f"got {type(ctl).__name__} without one")
         self.hold_s, self.margin_m, self.lag_xy_s = hold_s, margin_m, lag_xy_s
         self.measured_stop = measured_stop              # the attitude output's x/y hold judged on the measured state
+        self.speed_bound = speed_bound                  # rates: a held braking rate bounded by the speed it takes off
+        self.n_speed_limited = 0                        # rates output: ticks whose braking rate heldspeed.py cut
         self.T = hold_s + RESUME_DETECT_S
         sz, sxy = ctl.shape_z, ctl.shape_xy
         self.z0 = (sz.a_max, sz.a_neg)                  # up, down acceleration limits as built
@@ -379,4 +382,5 @@ class FreezeGovernor(HeldRateBounds):
                 "freeze_limited_ticks": self.n_limited, "freeze_recovery_ticks": self.n_recover_ticks,
                 "freeze_rate_limited_ticks": self.n_rate_limited, "freeze_side_limited_ticks": self.n_side_limited,
                 "freeze_command_limited_ticks": self.n_cmd_limited,
-                "freeze_excess_limited_ticks": self.n_excess_limited, "freeze_sync_ticks": self.n_sync_ticks}
+                "freeze_excess_limited_ticks": self.n_excess_limited, "freeze_sync_ticks": self.n_sync_ticks,
+                "freeze_speed_limited_ticks": self.n_speed_limited}

@@ -6,7 +6,9 @@ an attitude target by its rate feed-forward every loop), so a rate is bounded by
 does: toward the target (its stop past the target, braking.held_rate_stop_m), away from it (its way back,
 held_rate_back_m), across the path (held_rate_side_max), by what the tilt it carries beyond the tilt the position
 loop asks does to the path over the hold and the turn-back after it (_excess_rate_bound: the lift-off freezes), and by
-the tilt it reaches (tilt_safe).
+the tilt it reaches (tilt_safe). With `fly --freeze-speed-bound` (default off; offboard/heldspeed.py) also by the speed
+a held braking rate takes off beyond the plan's braking where the path climbs or descends (_speed_rate_bound), and a
+braking rate's way back is judged at the vertical force held (braking a climb holds ~0.5 g), not at g.
 """
 from __future__ import annotations
 
@@ -14,8 +16,10 @@ import math
 from typing import Any
 
 from quadlink.offboard.braking import as_braking, bisect_limit, held_rate_back_m, held_rate_side_max, held_rate_stop_m
+from quadlink.offboard.heldspeed import held_rate_lag_m
 
 RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
+HELD_FORCE_FLOOR = 0.1       # x g: the least vertical force a braking bound counts (controller.py's floor)
 _N_HOLD, _N_BACK = 8, 4      # _excess_rate_bound's integration steps over the hold and over the turn-back
 
 
@@ -33,11 +37,16 @@ class HeldRateBounds:
     lift_force_held: bool        # a held command is a held rate (False: RotorPy's held torque)
     _ctl: Any                    # the SMC cascade (its attitude_ref, position_ref, f_max, c: _excess_rate_bound)
     n_excess_limited: int        # ticks whose rate _excess_rate_bound cut
+    speed_bound: bool            # _speed_rate_bound on (fly --freeze-speed-bound)
+    n_speed_limited: int         # ticks whose braking rate _speed_rate_bound cut
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
-        """(p, q) held safe for a freeze in the horizontal plane: the toward-target part (_toward_rate_bound), then
-        the part across the path (_side_rate_bound), then the tilt beyond the asked one (_excess_rate_bound)."""
+        """(p, q) held safe for a freeze in the horizontal plane: the toward-target part (_toward_rate_bound), the
+        speed a braking rate takes off (_speed_rate_bound, with the switch), then the part across the path
+        (_side_rate_bound), then the tilt beyond the asked one (_excess_rate_bound)."""
         p, q = self._toward_rate_bound(p, q, st, target_xy, b_m_s2)
+        if self.speed_bound:                            # heldspeed.py (fly --freeze-speed-bound, default off)
+            p, q = self._speed_rate_bound(p, q, st, target_xy, b_m_s2)
         p, q = self._side_rate_bound(p, q, st, target_xy, b_m_s2)
         return self._excess_rate_bound(p, q, st, b_m_s2)
 
@@ -113,6 +122,60 @@ class HeldRateBounds:
         self.n_excess_limited += 1
         return p * k, q * k
 
+    def _speed_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
+        """(p, q) with the braking part (the toward-target tilt rate w < 0) cut so that the speed a freeze now would
+        take off beyond the plan's braking b (heldspeed.held_rate_lag_m: the hold at the vertical force held, the
+        turn-back over the reaction lag, the recovery taking the difference back at b), counted from where the vehicle
+        is and how fast it goes against its reference, leaves the x/y axis at most the margin off the path. The lag
+        counts through the part of the path's direction that is not horizontal, sqrt(1 - c^2), c the cosine between
+        the horizontal direction to the target and the reference's velocity (the 3-D direction to the target when the
+        reference is slow): a lag along a level path stays on it, off a climbing one it leaves the path. Measured without it (session 15): a held q -1.13 rad/s at the braking onset of ArduPilot's
+        rates (10, -10, -10) took v_x 3.57 -> 1.91 m/s in the hold and to 0.47 in the turn-back while z climbed on,
+        1.50 m off the path. A rate is never cut below what the tilt held alone leaves (the rate does not make it worse)."""
+        g0 = self._ctl.c.gravity_m_s2
+        # the tilt takes off speed at the vertical force held (braking a climb holds ~0.5 g, down to no thrust), and
+        # after the resume at least at g (the z loop asks for the weight again)
+        g = max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0) if self.lift_force_held else g0
+        g_back = max(g, g0)
+        ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
+        dist = math.hypot(ex, ey)
+        if dist < 0.05:
+            return p, q
+        c, s = math.cos(st[4]), math.sin(st[4])
+        ux, uy = (c * ex + s * ey) / dist, (-s * ex + c * ey) / dist      # toward the target, heading frame
+        w = q * ux - p * uy
+        if w >= 0.0:
+            return p, q
+        pr = self._ctl.position_ref
+        vr = math.sqrt(pr[1] * pr[1] + pr[4] * pr[4] + pr[7] * pr[7])
+        if vr > 0.3:
+            cos_h = (ex * pr[1] + ey * pr[4]) / (dist * vr)
+        else:
+            cos_h = dist / math.hypot(dist, self._ctl.target[2] - st[6])
+        k = math.sqrt(max(1.0 - cos_h * cos_h, 0.0))
+        if k == 0.0:
+            return p, q
+        tt, tp = math.tan(st[2]), math.tan(st[0])
+        th0 = math.atan(tt * ux - tp * uy)
+        b = as_braking(b_m_s2).a1
+        hi = max(self._ctl.shape_xy.a_max, b)
+        cap = math.atan(math.sqrt(2.0) * math.tan(self.tilt_safe))
+        T, L, m = self.T, self.lag_xy_s, self.margin_m
+        # where the vehicle is and how fast it goes against its reference, along the direction to the target
+        e0 = ((st[8] - pr[0]) * ex + (st[10] - pr[3]) * ey) / dist
+        dv0 = ((st[9] - pr[1]) * ex + (st[11] - pr[4]) * ey) / dist
+
+        def off(wr):
+            return k * held_rate_lag_m(th0, wr, T, L, g, b, hi, cap, b, e0, dv0, g_back)
+        # a rate may not leave it farther off than the margin, or than the tilt alone does: off() is V-shaped in the
+        # rate (a vehicle ahead of its reference first comes back to it), so this is one interval [w_min, 0]
+        m = max(m, off(0.0))
+        if off(w) <= m:
+            return p, q
+        w_min = bisect_limit(lambda wr: off(wr) <= m, 0.0, w)
+        self.n_speed_limited += 1
+        return p + (w - w_min) * uy, q - (w - w_min) * ux
+
     def _side_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
         """(p, q) with the part that turns the thrust *across* the path cut so that its sideways way
         (braking.held_rate_side_max) stays within the margin: the path criterion is a distance from the path.
@@ -181,6 +244,12 @@ class HeldRateBounds:
         room = dist + self.margin_m
         T, L = self.T, self.lag_xy_s
         if w < 0.0:
+            if self.speed_bound and self.lift_force_held:
+                # a braking tilt decelerates at the vertical force held, g + az_sent, not at max(g, that): braking a
+                # climb holds ~0.5 g, and counted at g the way back forbade the tilt the braking needed (heldspeed.py)
+                gb = max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0)
+                return self._braking_rate_bound(p, q, w, ux, uy, v_t, gb * (tt * ux - tp * uy), gb * sec2, b_m_s2,
+                                                max(gb, g0) / gb)
             return self._braking_rate_bound(p, q, w, ux, uy, v_t, a0, g * sec2, b_m_s2)
         if w == 0.0:
             return p, q
@@ -196,7 +265,7 @@ class HeldRateBounds:
             self.n_rate_limited += 1
         return p, q
 
-    def _braking_rate_bound(self, p, q, w, ux, uy, v_t, a0, g_sec2, b_m_s2):
+    def _braking_rate_bound(self, p, q, w, ux, uy, v_t, a0, g_sec2, b_m_s2, back_scale=1.0):
         """rate_bound_xy's other side: a rate w < 0 that turns the thrust *away* from the target (braking), held for
         the freeze, ramps the braking by g sec^2 |w| per second; at a braking onset from a modest speed the vehicle
         stops, turns round and is carried back while the tilt is turned back (a 0.6 s freeze of ArduPilot's rates
@@ -206,7 +275,7 @@ class HeldRateBounds:
         T, L, m = self.T, self.lag_xy_s, self.margin_m
 
         def back(wr):
-            return held_rate_back_m(v_t, a0, g_sec2 * wr, T, L, b_m_s2)
+            return held_rate_back_m(v_t, a0, g_sec2 * wr, T, L, b_m_s2, back_scale)
         if back(w) <= m:
             return p, q
         # back() grows with the braking rate: the most negative one whose way back stays within the margin
