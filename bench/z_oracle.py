@@ -188,6 +188,20 @@ class JointLP:
         self.bounds = [(None, None)] * (2 * n) + [(0.0, None)] * n + [(0.0, f_max)] * n
 
     def feasible(self, t_z_s: float, target=TARGET) -> bool:
+        return self.solve(t_z_s, target).status == 0
+
+    def profile(self, res):
+        """A feasible solve()'s profile: (F (4, n) = Fx, Fy, Fz [m/s^2] and the thrust bound T per step of dt, positions
+        (3, n + 1) [m] and velocities (3, n + 1) [m/s] at t = k dt, the wind's drag and gravity included)."""
+        n = self.n
+        f = np.asarray(res.x).reshape(4, n)
+        pos = np.array([self.P @ (f[ax] + self.u0[ax]) for ax in range(3)])
+        vel = np.array([self.V @ (f[ax] + self.u0[ax]) for ax in range(3)])
+        return f, pos, vel
+
+    def solve(self, t_z_s: float, target=TARGET):
+        """The linear program for z settled from t_z_s on (scipy's OptimizeResult; status 0 = feasible, x = the
+        variables Fx, Fy, Fz, T per step: profile() reads them)."""
         from scipy.optimize import linprog
         n, P, V = self.n, self.P, self.V
         blocks, rhs = [self.A_static], [self.b_static]
@@ -205,9 +219,8 @@ class JointLP:
             row[ax * n:(ax + 1) * n] = V[n]
             eq.append(row)
             beq.append(-free_v[n])
-        res = linprog(np.zeros(4 * n), A_ub=self.sparse.vstack(blocks).tocsr(), b_ub=np.concatenate(rhs),
-                      A_eq=np.array(eq), b_eq=np.array(beq), bounds=self.bounds, method="highs")
-        return res.status == 0
+        return linprog(np.zeros(4 * n), A_ub=self.sparse.vstack(blocks).tocsr(), b_ub=np.concatenate(rhs),
+                       A_eq=np.array(eq), b_eq=np.array(beq), bounds=self.bounds, method="highs")
 
     def least_z(self, lo: float, hi: float, iters: int = 6) -> float:
         """Least z settling [s] in [lo, hi] with x/y at its limit; inf if not even hi is feasible."""
