@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from quadlink.control import jointplan, windpush
+from quadlink.control import climbaim, jointplan, windpush
 from quadlink.control.reference import DelayLine, two_stage_braking
 from quadlink.core.ops import SCALAR
 
@@ -75,15 +75,19 @@ def setup(ctl, g, rate_hz: float) -> None:
     ctl.z_plan_lead = None if off else (lm, lv)
     jointplan.setup(ctl, g)                       # the x/y shaper's final gain (shaper_gain_xy_1_s; 0 = as built)
     windpush.setup(ctl, g)                        # the wind's push at rest, learned (wind_push_window_s; 0 = off)
+    climbaim.setup(ctl, g)                        # a latched climb's aim above its target (climb_lag_aim_fraction)
 
 
-def govern_z(ctl, state) -> None:
+def govern_z(ctl, state, tz):
     """Before the vertical shaper's tick: bound its plan's lead over the vehicle (reference.StepShaper.govern) by
     z_plan_lead_max_m / z_plan_lead_max_m_s; nothing when both are 0 (the plan as before, bit for bit). Then the x/y
-    shaper's gain of this tick (jointplan.gate_gain)."""
+    shaper's gain of this tick (jointplan.gate_gain). Returns the vertical plan's target [m] this tick: tz, or a
+    latched lagging climb's aim above it (climbaim.target_z; climb_lag_aim_fraction 0 = tz)."""
+    aim = climbaim.target_z(ctl, tz, state[6])    # on last tick's plan, before the bound
     if ctl.z_plan_lead is not None:
         ctl.shape_z.govern(state[6], state[7], *ctl.z_plan_lead)
     jointplan.gate_gain(ctl)                      # the x/y shaper's gain (shaper_gain_xy_1_s; None: as built)
+    return aim
 
 
 # a climb brakes at most at this share of g: the controller floors the vertical specific force at 0.1 g (eq 41's

@@ -164,7 +164,7 @@ class SMCController:
             f_max = kappa * f_max
             coupled, c_on = budgets.cap_climb(self, f_max)
         # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
-        budgets.govern_z(self, state)                # the plan's lead over the vehicle, bounded (0 = off)
+        tz = budgets.govern_z(self, state, tz)       # the plan's lead bounded; a lagging climb's aim (0 = off)
         rz, vzr, azr = self.shape_z.step(tz)
         shz = self.shape_z
         # budget from the *unsmoothed* vertical acceleration: x/y and z references are smoothed by the same

@@ -203,6 +203,9 @@ class Gains:
     climb_lag_brake_m_s2: float = _spec("reference", _non_negative, default=0.0, hi=100.0)
     climb_lag_latch_m_s: float = _spec("reference", _non_negative, default=0.5, hi=100.0)
     climb_lag_xy_share: float = _spec("reference", _unit_interval(), default=0.0)
+    # ... and aims its vertical plan this share of the climb above the target until the plan nears it (control/
+    # climbaim.py, docs/control.md 11.19); 0 = off
+    climb_lag_aim_fraction: float = _spec("reference", _non_negative, default=0.0, hi=0.5)
     # the wind's push at rest along the x/y braking, learned in flight [s] (control/windpush.py, docs/control.md 11.17):
     # with an observer, d_hat is regressed on the vehicle's velocity over this window (the drag's slope, not known to the
     # model) and the x/y braking curve counts on its deceleration less the tailwind's push at rest; 0 = off
