@@ -185,3 +185,11 @@ def test_the_speed_bound_counts_the_vertical_force_held():
     hi = max(half._ctl.shape_xy.a_max, 2.08)
     lag = kk * held_rate_lag_m(th0, w, half.T, half.lag_xy_s, 0.5 * G, 2.08, hi, CAP, 2.08, 0.0, dv0, G)
     assert lag == pytest.approx(half.margin_m, abs=0.01)
+
+
+def test_not_through_rotorpys_torque_inversion():
+    # a held command there is a held torque (lift_force_held False): the bound stays off
+    gov = _gov(5.2)
+    gov.lift_force_held = False
+    assert gov._speed_rate_bound(1.21, -1.06, _state(), (10.0, 10.0), 2.08) == (1.21, -1.06)
+    assert gov.n_speed_limited == 0

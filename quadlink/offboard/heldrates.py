@@ -132,10 +132,15 @@ class HeldRateBounds:
         reference is slow): a lag along a level path stays on it, off a climbing one it leaves the path. Measured without it (session 15): a held q -1.13 rad/s at the braking onset of ArduPilot's
         rates (10, -10, -10) took v_x 3.57 -> 1.91 m/s in the hold and to 0.47 in the turn-back while z climbed on,
         1.50 m off the path. A rate is never cut below what the tilt held alone leaves (the rate does not make it worse)."""
+        # a rate loop's held rate only: through RotorPy's torque-law inversion (lift_force_held False) a held command is
+        # a held torque, and there the bound made its rates turn NED (3, -2, -4) @ -135 frozen 0.6 s at 0.5 worse
+        # (1.03 -> 1.53 m off the path, session 16)
+        if not self.lift_force_held:
+            return p, q
         g0 = self._ctl.c.gravity_m_s2
         # the tilt takes off speed at the vertical force held (braking a climb holds ~0.5 g, down to no thrust), and
         # after the resume at least at g (the z loop asks for the weight again)
-        g = max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0) if self.lift_force_held else g0
+        g = max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0)
         g_back = max(g, g0)
         ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
         dist = math.hypot(ex, ey)
