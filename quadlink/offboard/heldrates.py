@@ -23,6 +23,17 @@ HELD_FORCE_FLOOR = 0.1       # x g: the least vertical force a braking bound cou
 _N_HOLD, _N_BACK = 8, 4      # _excess_rate_bound's integration steps over the hold and over the turn-back
 
 
+def _toward(st, target_xy):
+    """(distance [m], ex, ey world [m], ux, uy the unit vector toward the x/y target in the heading frame) at the
+    measured state st, or None within 5 cm of the target (no direction to bound along)."""
+    ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
+    dist = math.hypot(ex, ey)
+    if dist < 0.05:
+        return None
+    c, s = math.cos(st[4]), math.sin(st[4])
+    return dist, ex, ey, (c * ex + s * ey) / dist, (-s * ex + c * ey) / dist
+
+
 class HeldRateBounds:
     """Mixed into FreezeGovernor, which sets these in its __init__ (offboard/freeze.py)."""
     T: float                     # the hold [s] the stops are computed for
@@ -142,12 +153,10 @@ class HeldRateBounds:
         # after the resume at least at g (the z loop asks for the weight again)
         g = max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0)
         g_back = max(g, g0)
-        ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
-        dist = math.hypot(ex, ey)
-        if dist < 0.05:
+        tw = _toward(st, target_xy)
+        if tw is None:
             return p, q
-        c, s = math.cos(st[4]), math.sin(st[4])
-        ux, uy = (c * ex + s * ey) / dist, (-s * ex + c * ey) / dist      # toward the target, heading frame
+        dist, ex, ey, ux, uy = tw
         w = q * ux - p * uy
         if w >= 0.0:
             return p, q
@@ -234,12 +243,10 @@ class HeldRateBounds:
         # 2.04 x offline, past its 2 x: lift_force_held False, phases.make_freeze_governor)
         g0 = self._ctl.c.gravity_m_s2                   # the airframe's [m/s^2]
         g = max(g0, g0 + self._az_sent) if self.lift_force_held else g0
-        ex, ey = target_xy[0] - st[8], target_xy[1] - st[10]
-        dist = math.hypot(ex, ey)
-        if dist < 0.05:
+        tw = _toward(st, target_xy)
+        if tw is None:
             return p, q
-        c, s = math.cos(st[4]), math.sin(st[4])
-        ux, uy = (c * ex + s * ey) / dist, (-s * ex + c * ey) / dist      # toward the target, heading frame
+        dist, ex, ey, ux, uy = tw
         v_t = (st[9] * ex + st[11] * ey) / dist
         # heading frame: a_x = g tan(theta), a_y = -g tan(phi) (controller.update_position's inversion)
         tt, tp = math.tan(st[2]), math.tan(st[0])
