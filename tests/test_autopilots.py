@@ -288,6 +288,9 @@ def test_a_third_autopilot_module_is_detected_and_encoded(testpilot):
     assert tp.encode_int(8) == 8.0 and tp.mode_label("LAND") == "DESCEND"
 
 
+# A real-time flight on the wall clock: `realtime` (session 16's clean-clone pair, load 12-14: the vehicle's setpoint
+# timeout took it out of EXTERNAL to HOVER).
+@pytest.mark.realtime
 @pytest.mark.process
 def test_a_third_autopilot_flies_end_to_end(testpilot, proc):
     """sim_vehicle impersonates the new autopilot (its process imports the module) and an in-process `quadlink

@@ -260,6 +260,9 @@ def test_a_controller_resumed_over_a_slow_link_streams_a_steady_hold_and_takes_o
     assert max(after) <= 0.06 and max(hold_a) <= 0.06, (max(after), max(hold_a))
 
 
+# A real-time flight on the wall clock: `realtime` (session 16's clean-clone pair, load 12-14: fly's tick-rate watchdog aborted at 97 of
+# 250 ticks/s before the link was slowed).
+@pytest.mark.realtime
 def test_link_too_slow_mid_flight_fails_safe(tmp_path, procs):
     """The round trip grows to 400 ms in the hold: fly's link guard aborts and the vehicle lands or holds."""
     from testkit.impair import Relay

@@ -148,6 +148,9 @@ def test_bad_key_is_one_line_error_without_the_value(bad):
 
 
 # ---------------------------------------------------------------------- quadlink fly with signing
+# A real-time flight on the wall clock: `realtime` (session 16's clean-clone pair, load 12-14: fly's tick-rate watchdog aborted at 121 of 250
+# ticks/s in the hold).
+@pytest.mark.realtime
 def test_signed_flight_end_to_end(tmp_path):
     from faultkit import start_pair
     procs = []

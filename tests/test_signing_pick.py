@@ -13,6 +13,8 @@ import socket
 import threading
 import time
 
+import pytest
+
 from conftest import free_udp_port
 from faultkit import VehicleProc
 from quadlink.link import MavConnection, mavlink
@@ -125,6 +127,9 @@ def _connect(port: int, *veh_args, tmp_path, spoof_first: bool = False, attitude
     return fl, picked_after_s
 
 
+# A real-time flight on the wall clock: `realtime` (session 16's clean-clone pair, load 12-14: SET_MESSAGE_INTERVAL not acknowledged
+# within 3 s).
+@pytest.mark.realtime
 def test_signed_vehicle_wins_over_an_unsigned_first_heartbeat(tmp_path):
     fl, _ = _connect(free_udp_port(), "--signing-key", KEY_HEX, tmp_path=tmp_path, spoof_first=True)
     assert fl.tel.picker.unsigned_first == SPOOF_SYSID               # the spoofer was heard first ...
