@@ -133,6 +133,11 @@ class HeldRateBounds:
         self.n_excess_limited += 1
         return p * k, q * k
 
+    def _held_force(self, g0: float) -> float:
+        """The vertical specific force a freeze now would hold [m/s^2]: g + the last setpoint's vertical acceleration
+        (clamp_command), at least HELD_FORCE_FLOOR g (braking a climb holds ~0.5 g, down to no thrust)."""
+        return max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0)
+
     def _speed_rate_bound(self, p: float, q: float, st, target_xy, b_m_s2):
         """(p, q) with the braking part (the toward-target tilt rate w < 0) cut so that the speed a freeze now would
         take off beyond the plan's braking b (heldspeed.held_rate_lag_m: the hold at the vertical force held, the
@@ -151,7 +156,7 @@ class HeldRateBounds:
         g0 = self._ctl.c.gravity_m_s2
         # the tilt takes off speed at the vertical force held (braking a climb holds ~0.5 g, down to no thrust), and
         # after the resume at least at g (the z loop asks for the weight again)
-        g = max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0)
+        g = self._held_force(g0)
         g_back = max(g, g0)
         tw = _toward(st, target_xy)
         if tw is None:
@@ -259,7 +264,7 @@ class HeldRateBounds:
             if self.speed_bound and self.lift_force_held:
                 # a braking tilt decelerates at the vertical force held, g + az_sent, not at max(g, that): braking a
                 # climb holds ~0.5 g, and counted at g the way back forbade the tilt the braking needed (heldspeed.py)
-                gb = max(g0 + self._az_sent, HELD_FORCE_FLOOR * g0)
+                gb = self._held_force(g0)
                 return self._braking_rate_bound(p, q, w, ux, uy, v_t, gb * (tt * ux - tp * uy), gb * sec2, b_m_s2,
                                                 max(gb, g0) / gb)
             return self._braking_rate_bound(p, q, w, ux, uy, v_t, a0, g * sec2, b_m_s2)
