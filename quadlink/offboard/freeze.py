@@ -15,7 +15,8 @@ within 1 m of the target.
   braking at b stops after  v T + a T^2/2 + (v + a T) L + (v + a T)^2 / (2 b);  that must be <= d + margin_m.
   The largest such a is the acceleration limit toward the target this tick (negative: the reference must
   already slow down); braking (the shaper's own curve) is never limited. The cost is a slower approach near
-  the target (measured in docs/flying-real-vehicles.md section 11).
+  the target (measured in docs/flying-real-vehicles.md section 11). A climb's braking *beyond* the plan's, which
+  a freeze would hold into a fall below the target, is cut (offboard/heldbrake.py, fly's default).
 * `recover()` after a stall: the controller restarts from the measured state (loop.py); if the measured
   speed cannot be braked with the reference's nominal deceleration before the target, the reference brakes
   with the physical envelope (`brake_boost`) until it can, instead of overshooting with its nominal curve.
@@ -34,6 +35,7 @@ import math
 
 from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_side_max,  # noqa: F401 (re-exported)
                                        held_rate_stop_m, speed_limit, z_rest_after_s)
+from quadlink.offboard.heldbrake import climb_brake_cap
 from quadlink.offboard.heldrates import RATE_FLOOR_RAD_S, HeldRateBounds  # noqa: F401 (re-exported)
 from quadlink.offboard.measuredstop import measured_xy_braking
 from quadlink.offboard.pathsync import PLAN_TICKS_PER_TICK, PathSync
@@ -52,7 +54,7 @@ class FreezeGovernor(HeldRateBounds):
 
     def __init__(self, ctl, *, hold_s: float, margin_m: float, lag_xy_s: float, tilt_max_rad: float,
                  tilt_safe_rad: float | None = None, brake_boost: float = 1.4, measured_stop: bool = False,
-                 speed_bound: bool = False):
+                 speed_bound: bool = False, climb_brake_cap: bool = False):
         if not (hold_s > 0 and math.isfinite(hold_s)):
             raise ValueError(f"hold_s must be a finite number > 0, got {hold_s!r}")
         if not (margin_m > 0 and math.isfinite(margin_m)):
@@ -65,6 +67,8 @@ class FreezeGovernor(HeldRateBounds):
         self.hold_s, self.margin_m, self.lag_xy_s = hold_s, margin_m, lag_xy_s
         self.measured_stop = measured_stop              # the attitude output's x/y hold judged on the measured state
         self.speed_bound = speed_bound                  # rates: a held braking rate bounded by the speed it takes off
+        self.climb_brake_cap = climb_brake_cap          # a climb's braking beyond the plan's cut to what may be held
+        self.lag_z_s = RESUME_LAG_Z_S                   # heldbrake.py: the reaction after a resume
         self.n_speed_limited = 0                        # rates output: ticks whose braking rate heldspeed.py cut
         self.T = hold_s + RESUME_DETECT_S
         sz, sxy = ctl.shape_z, ctl.shape_xy
@@ -342,8 +346,9 @@ class FreezeGovernor(HeldRateBounds):
         axb, ayb, fz = f * cp * stt, -f * sp, f * cp * ct
         changed = False
         s, a_z = self._z_limit(ctl, st)
-        if s * (fz - g) > a_z:
-            fz_c = g + s * a_z
+        cap = climb_brake_cap(self, ctl, st) if self.climb_brake_cap else None
+        fz_c = g + s * a_z if s * (fz - g) > a_z else g - cap if cap is not None and g - fz > cap else None
+        if fz_c is not None:
             if tilt and fz_c > fz and cp * ct > 0.1:
                 # more thrust than asked: the attitude asked is kept and the thrust along it raised. The position
                 # loop tilts at its floored vertical force (0.1 g) while the altitude loop may ask U1 = 0, so the

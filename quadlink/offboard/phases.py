@@ -273,7 +273,7 @@ def make_freeze_governor(f):
     lag_xy = f.reaction_lag_s + 5.0 * ctl.dt
     gov = FreezeGovernor(ctl, hold_s=hold, margin_m=cfg.freeze_margin_m, lag_xy_s=lag_xy,
                          tilt_max_rad=math.radians(g.tilt_max_deg), measured_stop=cfg.freeze_measured_stop,
-                         speed_bound=cfg.freeze_speed_bound)
+                         speed_bound=cfg.freeze_speed_bound, climb_brake_cap=cfg.freeze_climb_brake_cap)
     gov.lift_force_held = f.rate_inv is None        # heldrates._toward_rate_bound: a held rate, not a held torque
     f.say(f"freeze guard: setpoints safe to hold for {hold:g} s (stop within {cfg.freeze_margin_m:g} m of the "
           f"target), x/y reaction {lag_xy * 1e3:.0f} ms" + ("; rates bounded to stay under "
