@@ -64,6 +64,8 @@ def test_integral_float_notation_is_a_count():
     ("--accept-radius", "1e308", ("--accept-radius", "1e+308", "--fence-box (50 m)")),
     # before: accepted; the staleness failsafe was off (the controller flies on the last sample for ever)
     ("--stale-s", "1e308", ("--stale-s", "1e+308", "<= 10 s")),
+    ("--estimator-latency-ms", "nan", ("--estimator-latency-ms", "nan", "0..200 ms")),
+    ("--estimator-latency-ms", "-1", ("--estimator-latency-ms", "-1", "0..200 ms")),
 ])
 def test_fly_limits_are_one_line_before_connecting(capsys, opt, value, words):
     code, err = _run(capsys, "fly", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--heartbeat-timeout", 0.2,

@@ -126,6 +126,10 @@ def add_arguments(p) -> None:
                         "(offboard/lagpredict.py; default 0 = off)")
     p.add_argument("--no-hover-estimate", action="store_true",
                    help="do not correct the thrust scale in flight (default: estimate it, like PX4's MPC_USE_HTE)")
+    p.add_argument("--estimator-latency-ms", type=float, default=0.0, metavar="MS",
+                   help="the autopilot's state estimate is MS older than its message stamps (an estimator without "
+                        "PX4 EKF2's / ArduPilot EKF3's output predictor): each tick propagates it MS further with the "
+                        "setpoints sent (default 0)")
     p.add_argument("--freeze-hold", type=float, default=None, metavar="S",
                    help="attitude/rates: keep every setpoint safe to hold S seconds (a freeze of quadlink; the "
                         "autopilot flies the last one) and still stop within --freeze-margin of the target "
@@ -232,6 +236,8 @@ def config_from_args(args):
         raise ValueError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
     if args.freeze_hold is not None and not (math.isfinite(args.freeze_hold) and 0 <= args.freeze_hold <= 5):
         raise ValueError(f"--freeze-hold must be in 0..5 s, got {args.freeze_hold!r}")
+    if not (math.isfinite(args.estimator_latency_ms) and 0 <= args.estimator_latency_ms <= 200):
+        raise ValueError(f"--estimator-latency-ms must be in 0..200 ms, got {args.estimator_latency_ms!r}")
     if not (math.isfinite(args.xy_predictor) and 0 <= args.xy_predictor <= 5):
         raise ValueError(f"--xy-predictor must be in 0..5, got {args.xy_predictor!r}")
     if not (math.isfinite(args.freeze_margin) and args.freeze_margin > 0):
@@ -303,7 +309,7 @@ def config_from_args(args):
                      airframe=load_airframe(args.airframe), gains=_gains(args), quiet=args.quiet,
                      clock=args.clock, telemetry_hz=args.telemetry_hz, min_tick_ratio=args.min_tick_ratio,
                      inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate,
-                     xy_predictor=args.xy_predictor,
+                     xy_predictor=args.xy_predictor, estimator_latency_s=args.estimator_latency_ms / 1000.0,
                      rt_priority=args.rt_priority, freeze_hold_s=args.freeze_hold,
                      freeze_margin_m=args.freeze_margin, freeze_measured_stop=args.freeze_measured_stop,
                      freeze_speed_bound=args.freeze_speed_bound,

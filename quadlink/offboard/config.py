@@ -53,6 +53,7 @@ class FlyConfig:
     # control clock and inner-loop compensation (issue 14 items 3-4; offboard/compensate.py)
     clock: str = "auto"                       # auto | frames (one tick per lockstep frame) | wall (fixed rate)
     telemetry_hz: float | None = None         # ATTITUDE/LOCAL_POSITION_NED rate to ask for (None = rate_hz)
+    estimator_latency_s: float = 0.0          # the vehicle's estimate is this much older than its stamp [s] (loop.py)
     min_tick_ratio: float = 0.5               # tick-rate watchdog: land below this share of rate_hz (0 = off)
     inner_model: str = "auto"                 # auto: model the autopilot's inner loop from its parameters; off
     xy_predictor: float = 0.0                 # > 0: x/y feedback on the state predicted over the inner-loop lag,
