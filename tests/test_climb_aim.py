@@ -22,7 +22,8 @@ from quadlink.sim.closedloop import LOG_COLUMNS
 from quadlink.studies.montecarlo import Scenario, sample
 
 AF = load_airframe()
-BASE = load_gains("robust").replace(climb_lag_aim_fraction=0.0)    # off (robust.toml has 0.015 since session 16)
+BASE = load_gains("robust").replace(climb_lag_aim_fraction=0.0, rotor_ceiling_floor_fraction=0.0)   # off (robust.toml:
+# 0.015 since session 16; the learned rotor ceiling, 0.9 since session 17, off: the aim alone)
 DT = 1.0 / 250.0
 VARY = (("mass", 0.3), ("inertia", 0.3), ("motor_tau", 0.02), ("omega_max", 0.1))
 
@@ -128,7 +129,7 @@ def test_what_it_costs_the_heavy_row():
     """Row C (--vary mass=0.4,inertia=0.3,motor_tau=0.02,omega_max=0.1 --wind 5,2) @42 run 472 (0.857 kg, T/W 1.34, wind
     (4.83, -1.29) m/s), the row's worst with the default: x 3.61 % past off (S15_WP), 4.67 % with the aim -- under the
     issue's 5 % max, converged."""
-    g_on = load_gains("robust")
+    g_on = BASE.replace(climb_lag_aim_fraction=0.015)                   # S16_A (robust.toml without the rotor ceiling)
     sc = Scenario(airframe=AF, gains=g_on, vary=(("mass", 0.4), ("inertia", 0.3), ("motor_tau", 0.02),
                                                  ("omega_max", 0.1)), wind_mean_m_s=5.0, wind_gust_m_s=2.0, seed=42)
     plant, wind, params = sample(sc, 472, 473)

@@ -26,8 +26,10 @@ from quadlink.sim.batch import simulate_batch
 from quadlink.studies.montecarlo import Scenario, sample
 
 AF = load_airframe()
-BASE = load_gains("robust").replace(wind_push_window_s=0.0, climb_lag_aim_fraction=0.0)   # off (robust.toml has it
-# on since session 15); the push alone, without session 16's lagging-climb aim (row C run 472 with it: test_climb_aim.py)
+BASE = load_gains("robust").replace(wind_push_window_s=0.0, climb_lag_aim_fraction=0.0,
+                                    rotor_ceiling_floor_fraction=0.0)   # off (robust.toml has it
+# on since session 15); the push alone, without session 16's lagging-climb aim (row C run 472 with it:
+# test_climb_aim.py) and session 17's learned rotor ceiling
 ON = BASE.replace(wind_push_window_s=5.0)
 DT = 1.0 / 250.0
 OMEGA = BASE.observer_xy_rad_s

@@ -24,8 +24,10 @@ from quadlink.sim.batch import simulate_batch
 from quadlink.studies.montecarlo import Scenario, sample
 
 AF = load_airframe()
-BASE = load_gains("robust").replace(xy_feedback_share_m_s2=0.0, climb_lag_aim_fraction=0.0)   # the share alone (robust.toml
-# has the lagging climb's aim since session 16, which alone brings run 125 below to 5.3 %: test_climb_aim.py)
+BASE = load_gains("robust").replace(xy_feedback_share_m_s2=0.0, climb_lag_aim_fraction=0.0,
+                                    rotor_ceiling_floor_fraction=0.0)   # the share alone (robust.toml
+# has the lagging climb's aim since session 16, which alone brings run 125 below to 5.3 %: test_climb_aim.py, and the
+# learned rotor ceiling since session 17: both off here)
 ON = BASE.replace(xy_feedback_share_m_s2=2.0)
 G = AF.gravity_m_s2
 F_MAX = 11.0                     # a weak vehicle's estimated full specific thrust [m/s^2] (T/W 1.12)

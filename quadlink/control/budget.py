@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from quadlink.control import climbaim, jointplan, windpush
+from quadlink.control import climbaim, jointplan, rotorceiling, windpush
 from quadlink.control.reference import DelayLine, two_stage_braking
 from quadlink.core.ops import SCALAR
 
@@ -76,6 +76,7 @@ def setup(ctl, g, rate_hz: float) -> None:
     jointplan.setup(ctl, g)                       # the x/y shaper's final gain (shaper_gain_xy_1_s; 0 = as built)
     windpush.setup(ctl, g)                        # the wind's push at rest, learned (wind_push_window_s; 0 = off)
     climbaim.setup(ctl, g)                        # a latched climb's aim above its target (climb_lag_aim_fraction)
+    rotorceiling.setup(ctl, g)                    # the learned rotor ceiling for the mixer (rotor_ceiling_floor_fraction)
 
 
 def govern_z(ctl, state, tz):

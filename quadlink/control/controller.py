@@ -27,7 +27,7 @@ import math
 from quadlink.core.model import PHI, PSI, THETA, Coefficients, coefficients
 from quadlink.core.ops import SCALAR, wrap_angle
 from quadlink.core.params import Airframe, Gains
-from quadlink.control import budget as budgets, feedforward, laws, smc, windpush, xyshare
+from quadlink.control import budget as budgets, feedforward, laws, rotorceiling, smc, windpush, xyshare
 from quadlink.control.budget import stop_time  # noqa: F401  (re-exported: tests, docs)
 from quadlink.control.observer import AttitudeObserver, TranslationalObserver
 from quadlink.control.tilthold import hold_tilt
@@ -161,7 +161,7 @@ class SMCController:
             # disturbance estimates (observer.py): thrust scale kappa_hat, horizontal d_hat [m/s^2]; the
             # reference gets the *estimated* envelope minus the feedback reserve (docs/control.md, "Reserve")
             kappa, dxh, dyh = self.obs_tr.correct(state)
-            f_max = kappa * f_max
+            f_max = rotorceiling.observe(self, kappa) * f_max     # (the learned rotor ceiling, 0 = off)
             coupled, c_on = budgets.cap_climb(self, f_max)
         # references: z first, then x/y with the tilt budget the vertical reference leaves (docs/control.md)
         tz = budgets.govern_z(self, state, tz)       # the plan's lead bounded; a lagging climb's aim (0 = off)
@@ -301,7 +301,7 @@ class SMCController:
         self.e = (z1, z3, z5) + self.e[3:]
         self.s = (s2, s4, s6) + self.s[3:]
         self.sw = (sw2, sw4, sw6) + self.sw[3:]
-        self.u = (u1, u2, u3, u4)
+        self.u = rotorceiling.mixed(self, (u1, u2, u3, u4))   # at the learned rotor ceiling (0 = off)
         return self.u
 
     def update_rates(self, state, omega_rel, p_d, q_d, r_d, u1):

@@ -291,6 +291,9 @@ class Gains:
     # the thrust scale kappa_hat learns only while the vertical thrust believed applied is >= this x g (observer.py:
     # near U1 = 0 the rotors give what the torques or the idle hold, not U1, and kappa is not identifiable); 0 = off
     observer_kappa_min_thrust_fraction: float = _spec("law", _unit_interval(open_hi=True), default=0.0)
+    # the vehicle's rotor ceiling learned from kappa_hat's drop while a rotor is at the ceiling the mixer believes,
+    # floored at this share of omega_max; the wrench is mixed there (control/rotorceiling.py, docs/control.md 11.20); 0 = off
+    rotor_ceiling_floor_fraction: float = _spec("law", _unit_interval(open_hi=True), default=0.0)
     observer_xy_rad_s: float = _spec("law", _non_negative, default=5.0, hi=10000.0)
 
     def __post_init__(self):
