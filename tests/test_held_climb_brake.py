@@ -1,5 +1,5 @@
 """A climb's braking held through a freeze (quadlink/offboard/heldbrake.py; FreezeGovernor.clamp_command with
-climb_brake_cap): the fall it ends in, against a step-by-step integration of the same kinematics, and the cap on
+climb_brake_cap, heldbrake.climb_brake_cut): the fall it ends in, against a step-by-step integration of the same kinematics, and the cap on
 the setpoint sent in the state of the real-time failure (ArduPilot attitude (10, -10, -10), a 0.6 s stall at 0.75:
 docs/flying-real-vehicles.md "What fails")."""
 from __future__ import annotations

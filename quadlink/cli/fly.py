@@ -143,12 +143,9 @@ def add_arguments(p) -> None:
     p.add_argument("--freeze-speed-bound", action="store_true",
                    help="rates: bound a held braking rate by the speed a freeze would take off beyond the plan's "
                         "braking, where the path climbs or descends (offboard/heldspeed.py; default off)")
-    p.add_argument("--freeze-climb-brake-cap", dest="freeze_climb_brake_cap", action="store_true", default=True,
-                   help="attitude/rates: the default, see --no-freeze-climb-brake-cap")
-    p.add_argument("--no-freeze-climb-brake-cap", dest="freeze_climb_brake_cap", action="store_false",
-                   help="attitude/rates: do not cut a climb's braking beyond the plan's to what a freeze may hold "
-                        "without falling more than --freeze-margin below the target (offboard/heldbrake.py; "
-                        "default: cut)")
+    p.add_argument("--freeze-climb-brake-cap", action=argparse.BooleanOptionalAction, default=True,
+                   help="attitude/rates: cut a climb's braking beyond the plan's to what a freeze may hold without "
+                        "falling more than --freeze-margin below the target (offboard/heldbrake.py; default: on)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")

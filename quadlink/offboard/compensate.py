@@ -43,7 +43,7 @@ def init(f) -> None:
     f._stall_seen = None
     f._pstate = [0.0] * N_STATE
     f.response = inner.InnerResponse()
-    f.predictor = Predictor(f.response, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
+    f.predictor = Predictor(f.response, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output, cfg.estimator_latency_s)
     f.tmap = None
     f.motor_factor = None          # the motors' k fitted to the hover point (thrustmap.force_curve), None: a line
     f.thrust_source = None         # where the thrust curve came from (vehiclefit.thrust_curve)
@@ -128,7 +128,7 @@ def configure(f, t_max_N: float) -> None:
         a, k = float(values["SMC_ALPHA_ROLL"]), float(values.get("SMC_KLIN_ROLL") or 2.0)
         resp = dataclasses.replace(resp, tau_rate_s=1.0 / max(a + k, 0.5))
     f.response = resp
-    f.predictor = Predictor(resp, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output)
+    f.predictor = Predictor(resp, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output, cfg.estimator_latency_s)
     # the setpoint -> force curve through the autopilot's output stage and the motors fitted to the hover point
     # (thrustmap.py); the bundled twin and RotorPy take a thrust linear in force (the line through hover)
     force = None

@@ -35,7 +35,7 @@ import math
 
 from quadlink.offboard.braking import (Braking, accel_limit, as_braking, held_rate_back_m, held_rate_side_max,  # noqa: F401 (re-exported)
                                        held_rate_stop_m, speed_limit, z_rest_after_s)
-from quadlink.offboard.heldbrake import climb_brake_cap
+from quadlink.offboard.heldbrake import climb_brake_cut
 from quadlink.offboard.heldrates import RATE_FLOOR_RAD_S, HeldRateBounds  # noqa: F401 (re-exported)
 from quadlink.offboard.measuredstop import measured_xy_braking
 from quadlink.offboard.pathsync import PLAN_TICKS_PER_TICK, PathSync
@@ -346,8 +346,11 @@ class FreezeGovernor(HeldRateBounds):
         axb, ayb, fz = f * cp * stt, -f * sp, f * cp * ct
         changed = False
         s, a_z = self._z_limit(ctl, st)
-        cap = climb_brake_cap(self, ctl, st) if self.climb_brake_cap else None
-        fz_c = g + s * a_z if s * (fz - g) > a_z else g - cap if cap is not None and g - fz > cap else None
+        if s * (fz - g) > a_z:                           # toward the target: what may be held
+            fz_c = g + s * a_z
+        else:                                            # a climb's braking beyond the plan's: what may be held
+            cut = climb_brake_cut(self, ctl, st, g - fz) if self.climb_brake_cap else None
+            fz_c = None if cut is None else g - cut
         if fz_c is not None:
             if tilt and fz_c > fz and cp * ct > 0.1:
                 # more thrust than asked: the attitude asked is kept and the thrust along it raised. The position

@@ -65,18 +65,24 @@ def held_climb_brake_max(d_m: float, v_m_s: float, hold_s: float, lag_s: float, 
     return lo
 
 
-def climb_brake_cap(gov, ctl, st) -> float | None:
-    """The largest downward deceleration [m/s^2] the setpoint of this tick may ask (FreezeGovernor gov, controller
-    ctl, measured state st), or None where the cap does not apply: not a climb toward a target above, or a
-    recovery (its braking is the guard's own, freeze.py _z_limit). At least the plan's braking (the z shaper's
-    as built: its climb braking, a_brake_climb, if it has one), at most 0.9 g (controller.py's thrust floor)."""
+def climb_brake_cut(gov, ctl, st, brake_m_s2: float) -> float | None:
+    """The downward deceleration [m/s^2] to send in place of the one this tick's setpoint asks (brake_m_s2; FreezeGovernor
+    gov, controller ctl, measured state st), or None when nothing is cut: not a climb toward a target above, a recovery
+    (its braking is the guard's own, freeze.py _z_limit), a braking within the plan's (the z shaper's as built, or its
+    climb braking a_brake_climb) or one whose held fall stays within the margin. The cut is to the larger of the plan's
+    braking and held_climb_brake_max (at most 0.9 g: controller.py's thrust floor). The bisection runs only on a tick
+    that brakes beyond the plan and would fall too far (the hot path: every climbing tick asks this)."""
     if gov.recovering:
         return None
     d, v = ctl.target[2] - st[6], st[7]
     if d <= 0.0 or v <= 0.0:
         return None
-    g = ctl.c.gravity_m_s2
     bc = getattr(ctl.shape_z, "a_brake_climb", None)
     plan = max(gov.z0[1], bc) if isinstance(bc, float) else gov.z0[1]
-    a = held_climb_brake_max(d, v, gov.T, gov.lag_z_s, gov.z_phys[0], gov.margin_m, 0.9 * g)
-    return max(plan, a)
+    if brake_m_s2 <= plan:
+        return None
+    a_hi = 0.9 * ctl.c.gravity_m_s2
+    if brake_m_s2 <= a_hi and climb_brake_fall_m(brake_m_s2, d, v, gov.T, gov.lag_z_s, gov.z_phys[0]) <= gov.margin_m:
+        return None                                  # the largest holdable braking is at least this one
+    cap = max(plan, held_climb_brake_max(d, v, gov.T, gov.lag_z_s, gov.z_phys[0], gov.margin_m, a_hi))
+    return cap if brake_m_s2 > cap else None

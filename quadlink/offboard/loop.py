@@ -283,9 +283,8 @@ class EventLoop(ControlTick):
             return
         # frames (lockstep): the frame is the clock -- one setpoint per frame, a new one every control period
         st, t = tel.state, tel.t_s
-        if self.cfg.estimator_latency_s > 0.0:          # a late estimate (fly --estimator-latency-ms): propagated
-            self.predictor.propagate(st, t - self.cfg.estimator_latency_s, t, self._pstate, self._setpoints_flown())
-            st = self._pstate
+        if self.predictor.sample_delay_s > 0.0:         # a late estimate (fly --estimator-latency-ms): to its stamp
+            st = self.predictor.at_stamp(st, t, self._pstate, self._setpoints_flown())
         if self._pending_step is not None:
             self._start_step(st, t)
             self.next_tick_t = -1.0
@@ -381,16 +380,15 @@ class EventLoop(ControlTick):
         self._stall_seen = None
         self._last_tick_t = t_eff
         flown = self._setpoints_flown()
-        t_s = tel.t_s - self.cfg.estimator_latency_s    # when the state was valid (fly --estimator-latency-ms)
         if self._pending_step is not None:
-            self.predictor.propagate(tel.state, t_s, t_eff, self._pstate, flown)
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate, flown)
             self._start_step(self._pstate, t_eff)
         elif stalled and self.phase in ("step", "hold"):
             # we were stalled (stopped, starved): resume from the measured state, do not catch up
-            self.predictor.propagate(tel.state, t_s, t_eff, self._pstate, flown)
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate, flown)
             self.resume_after_stall(self._pstate, t_eff - last)
         else:
-            self.predictor.propagate(tel.state, t_s, t_eff, self._pstate, flown)
+            self.predictor.propagate(tel.state, tel.t_s, t_eff, self._pstate, flown)
             if not flown and self.phase in UNFLOWN_STREAM_PHASES and self.start_xyz is not None:
                 # a vehicle that does not fly our setpoints yet (a resumed flight beside AUTO.LOITER; the mode switch
                 # not yet confirmed): the controller learns nothing from it -- its observer read the missing response

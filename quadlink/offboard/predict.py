@@ -29,8 +29,10 @@ THRUST_MEMORY_TAUS = 5.0      # thrust_at starts this many thrust lags back (e^-
 
 
 class Predictor:
-    def __init__(self, response, mass_kg: float, gravity_m_s2: float, output: str):
+    def __init__(self, response, mass_kg: float, gravity_m_s2: float, output: str, sample_delay_s: float = 0.0):
         self.resp = response
+        # a sample is valid this long before its stamp (fly --estimator-latency-ms: an estimate published late) [s]
+        self.sample_delay_s = sample_delay_s
         self.m, self.g = mass_kg, gravity_m_s2
         self.rates = output == "rates"
         self.hist: deque = deque(maxlen=HISTORY)     # (t_from [s], (a1, a2, a3), thrust_N)
@@ -84,6 +86,12 @@ class Predictor:
         u = self._command_at(t_s)[2]
         return u + (f - u) * math.exp(-(t_s - t) / tau) if t_s > t else f
 
+    def at_stamp(self, state, t_s: float, out, flown: bool = True):
+        """`out`, written with the state at its stamp t_s: `state` propagated over sample_delay_s (a lockstep frame
+        is acted on at its own time, so only the estimate's delay is made up)."""
+        self.propagate(state, t_s, t_s, out, flown)
+        return out
+
     def propagate(self, state, t_s: float, t_to: float, out, flown: bool = True) -> float:
         """Write into `out` the state at t_to predicted from `state` at t_s; returns the horizon used [s].
 
@@ -91,6 +99,7 @@ class Predictor:
         landing mode): it coasts, position and angles advanced at the measured velocities and rates. Propagated
         with setpoints it does not fly, the prediction fed each tick's command back into the next one (a resumed
         controller streaming beside AUTO.LOITER over a 40 ms each-way link: thrust steps up to 0.16 per tick)."""
+        t_s -= self.sample_delay_s
         horizon = t_to - t_s
         if horizon <= 1e-6 or not self.hist:
             out[:] = state
