@@ -34,6 +34,16 @@ def _param_assignment(text: str):
     return name, v
 
 
+def _latency_ms(text: str):
+    """--estimator-latency-ms: a number of milliseconds (checked in config_from_args) or "auto"."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--estimator-latency-ms expects MS or auto, got {text!r}") from None
+
+
 def add_arguments(p) -> None:
     p.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
                    help="MAVLink endpoint (default udpin:0.0.0.0:14540, the PX4 SITL offboard port, like MAVSDK)")
@@ -126,10 +136,11 @@ def add_arguments(p) -> None:
                         "(offboard/lagpredict.py; default 0 = off)")
     p.add_argument("--no-hover-estimate", action="store_true",
                    help="do not correct the thrust scale in flight (default: estimate it, like PX4's MPC_USE_HTE)")
-    p.add_argument("--estimator-latency-ms", type=float, default=0.0, metavar="MS",
+    p.add_argument("--estimator-latency-ms", type=_latency_ms, default=0.0, metavar="MS|auto",
                    help="the autopilot's state estimate is MS older than its message stamps (an estimator without "
                         "PX4 EKF2's / ArduPilot EKF3's output predictor): each tick propagates it MS further with the "
-                        "setpoints sent (default 0)")
+                        "setpoints sent (default 0); auto: identify the delay in flight from the setpoints sent and "
+                        "the samples that answer them (offboard/delayest.py)")
     p.add_argument("--freeze-hold", type=float, default=None, metavar="S",
                    help="attitude/rates: keep every setpoint safe to hold S seconds (a freeze of quadlink; the "
                         "autopilot flies the last one) and still stop within --freeze-margin of the target "
@@ -146,6 +157,10 @@ def add_arguments(p) -> None:
     p.add_argument("--freeze-climb-brake-cap", action=argparse.BooleanOptionalAction, default=True,
                    help="attitude/rates: cut a climb's braking beyond the plan's to what a freeze may hold without "
                         "falling more than --freeze-margin below the target (offboard/heldbrake.py; default: on)")
+    p.add_argument("--freeze-climb-profile", action=argparse.BooleanOptionalAction, default=False,
+                   help="attitude/rates: cap a climb's plan near its top to what a freeze may hold -- a braking tail "
+                        "whose held fall stays within --freeze-margin and, on the rates output, the speed a held "
+                        "command may coast with (offboard/climbhold.py; default off)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")
@@ -233,7 +248,8 @@ def config_from_args(args):
         raise ValueError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
     if args.freeze_hold is not None and not (math.isfinite(args.freeze_hold) and 0 <= args.freeze_hold <= 5):
         raise ValueError(f"--freeze-hold must be in 0..5 s, got {args.freeze_hold!r}")
-    if not (math.isfinite(args.estimator_latency_ms) and 0 <= args.estimator_latency_ms <= 200):
+    if args.estimator_latency_ms != "auto" and not (math.isfinite(args.estimator_latency_ms)
+                                                    and 0 <= args.estimator_latency_ms <= 200):
         raise ValueError(f"--estimator-latency-ms must be in 0..200 ms, got {args.estimator_latency_ms!r}")
     if not (math.isfinite(args.xy_predictor) and 0 <= args.xy_predictor <= 5):
         raise ValueError(f"--xy-predictor must be in 0..5, got {args.xy_predictor!r}")
@@ -306,11 +322,13 @@ def config_from_args(args):
                      airframe=load_airframe(args.airframe), gains=_gains(args), quiet=args.quiet,
                      clock=args.clock, telemetry_hz=args.telemetry_hz, min_tick_ratio=args.min_tick_ratio,
                      inner_model=args.inner_model, hover_estimate=not args.no_hover_estimate,
-                     xy_predictor=args.xy_predictor, estimator_latency_s=args.estimator_latency_ms / 1000.0,
+                     xy_predictor=args.xy_predictor, estimator_latency_auto=args.estimator_latency_ms == "auto",
+                     estimator_latency_s=0.0 if args.estimator_latency_ms == "auto" else args.estimator_latency_ms / 1e3,
                      rt_priority=args.rt_priority, freeze_hold_s=args.freeze_hold,
                      freeze_margin_m=args.freeze_margin, freeze_measured_stop=args.freeze_measured_stop,
                      freeze_speed_bound=args.freeze_speed_bound,
                      freeze_climb_brake_cap=args.freeze_climb_brake_cap,
+                     freeze_climb_profile=args.freeze_climb_profile,
                      waypoints=wps, trajectory=traj, trajectory_label=traj_label,
                      mission=args.mission, arrive_tol_m=args.accept_radius)
 

@@ -16,10 +16,13 @@ import math
 import os
 
 from quadlink.core.model import N_STATE
+from quadlink.core.model import Z
+from quadlink.link import mavlink
 from quadlink.offboard import clockprobe, inner, lagpredict, ratecmd, vehiclefit, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
 from quadlink.offboard.clockprobe import LOCKSTEP_PROBE_S
 from quadlink.offboard.liftoff import LiftoffGuard
+from quadlink.offboard.delayest import DelayEstimator
 from quadlink.offboard.predict import Predictor
 
 CLOCKS = ("auto", "frames", "wall")
@@ -27,6 +30,8 @@ INNER_MODELS = ("auto", "off")
 MIN_INTERVAL_SAMPLES = 5      # a telemetry interval is measured over at least this many samples (sample_interval_s)
 RTT_LAG_FRACTION = 1.0        # the share of the round trip the z slope bound counts as lag (z_switch_for_link)
 RTT_COUNTED_MAX_S = 0.2       # ... at most this much of it (the predictor's own cap on the round trip, loop._wall_tick)
+DELAY_ABOVE_START_M = 0.3     # fly --estimator-latency-ms auto learns this far above the leg's start (or in the air)
+DELAY_SAY_S = 0.01            # ... and reports its estimate again when it moved this much [s]
 
 
 def init(f) -> None:
@@ -44,6 +49,8 @@ def init(f) -> None:
     f._pstate = [0.0] * N_STATE
     f.response = inner.InnerResponse()
     f.predictor = Predictor(f.response, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output, cfg.estimator_latency_s)
+    f.delay_est = None             # fly --estimator-latency-ms auto: the delay identified in flight (delayest.py)
+    f._delay_said = None           # the estimate last reported [s]
     f.tmap = None
     f.motor_factor = None          # the motors' k fitted to the hover point (thrustmap.force_curve), None: a line
     f.thrust_source = None         # where the thrust curve came from (vehiclefit.thrust_curve)
@@ -129,6 +136,8 @@ def configure(f, t_max_N: float) -> None:
         resp = dataclasses.replace(resp, tau_rate_s=1.0 / max(a + k, 0.5))
     f.response = resp
     f.predictor = Predictor(resp, f.airframe.mass_kg, f.airframe.gravity_m_s2, cfg.output, cfg.estimator_latency_s)
+    if cfg.estimator_latency_auto:
+        f.delay_est = DelayEstimator(f.predictor, cfg.estimator_latency_s)
     # the setpoint -> force curve through the autopilot's output stage and the motors fitted to the hover point
     # (thrustmap.py); the bundled twin and RotorPy take a thrust linear in force (the line through hover)
     force = None
@@ -205,6 +214,25 @@ def configure(f, t_max_N: float) -> None:
           + (f"; rates sent as w + a/k_w through its rate P k_w {f.rate_inv.k_w:g}/s" if f.rate_inv else "")
           + (f"; heading turns at <= {math.degrees(f.yaw_limits[0]):.0f} deg/s, {math.degrees(f.yaw_limits[1]):.0f}"
              " deg/s^2" if f.yaw_limits else ""))
+
+
+def observe_delay(f) -> None:
+    """fly --estimator-latency-ms auto (loop._on_sample, every complete sample): the raw sample to the delay estimator
+    while the vehicle flies our setpoints in the air (on the ground its rates do not answer them); reports the
+    estimate when it first settles and whenever it moves by DELAY_SAY_S since it was last reported."""
+    de = f.delay_est
+    if de is None or not f.in_control or f.phase not in ("step", "hold") or f.start_xyz is None:
+        return
+    tel = f.tel
+    st = tel.state
+    ls = tel.landed_state
+    if not (ls == mavlink.MAV_LANDED_STATE_IN_AIR if ls is not None else st[Z] - f.start_xyz[2] > DELAY_ABOVE_START_M):
+        return
+    de.observe(tel.t_s, st)
+    said = f._delay_said
+    if de.n_accepted and (said is None or abs(de.estimate_s - said) >= DELAY_SAY_S):
+        f._delay_said = de.estimate_s
+        f.say(f"estimator latency: {de.estimate_s * 1e3:.0f} ms (identified in flight, sharpness {de.contrast:.2f})")
 
 
 def choose_clock(f) -> None:
@@ -359,6 +387,8 @@ def stats(f) -> dict:
         d["thrust_curve_source"] = f.thrust_source
     if f.xy_pred is not None:
         d["xy_predictor_s"] = f.xy_pred.horizon_s
+    d["estimator_latency"] = f.delay_est.as_dict() if f.delay_est is not None else \
+        {"mode": "told", "estimate_s": f.predictor.sample_delay_s}
     if math.isfinite(f.predictor.last_horizon_s):
         d["last_horizon_s"] = f.predictor.last_horizon_s
     return d

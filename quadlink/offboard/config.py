@@ -54,6 +54,7 @@ class FlyConfig:
     clock: str = "auto"                       # auto | frames (one tick per lockstep frame) | wall (fixed rate)
     telemetry_hz: float | None = None         # ATTITUDE/LOCAL_POSITION_NED rate to ask for (None = rate_hz)
     estimator_latency_s: float = 0.0          # the vehicle's estimate is this much older than its stamp [s] (loop.py)
+    estimator_latency_auto: bool = False      # identify that delay in flight, from estimator_latency_s (delayest.py)
     min_tick_ratio: float = 0.5               # tick-rate watchdog: land below this share of rate_hz (0 = off)
     inner_model: str = "auto"                 # auto: model the autopilot's inner loop from its parameters; off
     xy_predictor: float = 0.0                 # > 0: x/y feedback on the state predicted over the inner-loop lag,
@@ -67,6 +68,7 @@ class FlyConfig:
     freeze_measured_stop: bool = False        # attitude: the x/y hold judged on the measured state (measuredstop.py)
     freeze_speed_bound: bool = False          # rates: a held braking rate bounded by the speed it takes off (heldspeed.py)
     freeze_climb_brake_cap: bool = True       # a climb's braking beyond the plan's cut to what a freeze may hold (heldbrake.py)
+    freeze_climb_profile: bool = False        # a climb's approach (speed, braking tail) a freeze can hold (climbhold.py)
     # paths (issue 13; quadlink.paths: NED relative to the start). Waypoints replace `target`; a trajectory is
     # flown after them (or alone)
     waypoints: tuple = ()                     # quadlink.paths.Waypoint, flown in order

@@ -21,7 +21,7 @@ from quadlink.offboard.tick import (  # noqa: F401  (re-exported: the tick's log
     EXIT_DUPLICATE_ID, LOG_COLUMNS, LOG_FULL_HOLD_S, NCOL, PHASE_CODE, PHASES, PREARM_PHASES, SOURCES_UNCHECKED,
     ControlTick, tilt_for_heading)
 from quadlink.offboard.liftoff import LIFTOFF_M   # one value: a ground step's lift-off height [m]
-from quadlink.offboard.compensate import z_switch_for_link
+from quadlink.offboard.compensate import observe_delay, z_switch_for_link
 
 SPIN_S = 0.0007            # wall-clocked ticks: sleep until this long before the deadline, then spin
 WATCHED_PHASES = ("stream", "arm", "offboard", "step", "hold")   # where the tick-rate watchdog lands
@@ -37,7 +37,6 @@ STALE_S = 0.5              # the staleness limit without --stale-s [s, wall] ...
 LOCKSTEP_STALE_S = 1.0
 
 
-
 def restart(ctl, state, target_xyz, yaw_rad) -> None:
     """Restart the controller at the model 12-list `state`: the SMC cascade's start(); any other Controller
     through the protocol, reset(VehicleState, Reference)."""
@@ -46,8 +45,6 @@ def restart(ctl, state, target_xyz, yaw_rad) -> None:
         restart_heading(ctl, state)                  # a shaped heading restarts at the measured yaw rate (yaw.py)
     else:
         ctl.reset(VehicleState.from_model(state), Reference(tuple(target_xyz), yaw_rad=yaw_rad))
-
-
 
 
 def _last_of(msgs, mid: int, i: int):
@@ -274,6 +271,7 @@ class EventLoop(ControlTick):
             st = tel.state
             self.hover_est.observe(tel.t_s, st[VZ], 1.0 if self.autopilot_boosts else
                                    math.cos(st[0]) * math.cos(st[2]))
+        observe_delay(self)                              # fly --estimator-latency-ms auto (delayest.py)
         if self.wall_clocked:
             self.vclock.observe(tel.t_s, tel.rx_wall)
             if self.vclock.ready:
