@@ -79,9 +79,10 @@ def write_report(res: FlightResult, out_dir, *, output: str, airframe_name: str 
     out.mkdir(parents=True, exist_ok=True)
     legs = list(getattr(res, "legs", None) or [])
     single_step = len(legs) <= 1 and all(leg["kind"] == "goto" for leg in legs)
-    # step metrics (Table I) describe one step; a path has per-leg metrics instead
-    m = flown_metrics(res) if res.t_step_s is not None and single_step else {}
     t, rows = step_window(res)
+    # step metrics (Table I) describe one step; a path has per-leg metrics instead; a flight that ended (abort,
+    # link guard) before two samples of its step has none, and the rest of the report is still written
+    m = flown_metrics(res) if res.t_step_s is not None and single_step and t.size >= 2 else {}
     final = {}
     if rows.shape[0]:
         for i, ax in enumerate(AXES):
