@@ -8,6 +8,7 @@ import random
 
 import pytest
 
+from quadlink.core.model import VZ
 from quadlink.offboard.delayest import TAU_MAX_S, DelayEstimator
 from quadlink.offboard.inner import InnerResponse
 from quadlink.offboard.predict import Predictor
@@ -134,3 +135,46 @@ def test_fly_takes_auto_or_a_number():
     assert not fly.config_from_args(p.parse_args(tgt)).estimator_latency_auto
     with pytest.raises(SystemExit):
         p.parse_args(["--estimator-latency-ms", "soon"])
+
+
+def _climb(delay_s: float, thrust_scale: float = 1.0, duration_s: float = 3.0):
+    """A vehicle that only climbs and sinks: thrust setpoints [N] around hover, through the motor lag, thrust_scale x
+    what was asked (a hover throttle off by that much); roll and pitch stay 0. Returns the estimator."""
+    resp = InnerResponse(tau_att_s=0.15, tau_rate_s=0.05, tau_thrust_s=0.03, kind="px4")
+    m, g = 1.2, 9.81
+    pred = Predictor(resp, m, g, "attitude")
+    est = DelayEstimator(pred)
+    hist = []
+    f, vz, t = m * g, 0.0, 0.0
+    sub = int(round(FRAME_S / SIM_S))
+    for k in range(int(round(duration_s / FRAME_S))):
+        tk = k * FRAME_S
+        u = m * g * (1.0 + 0.3 * math.sin(2 * math.pi * 0.8 * tk) + 0.15 * math.sin(2 * math.pi * 2.1 * tk + 0.5))
+        want = tk - delay_s
+        row = next((r for r in reversed(hist) if r[0] <= want + 1e-9), None) if hist else None
+        if row is not None:
+            st = [0.0] * 12
+            st[VZ] = row[1]
+            est.observe(tk, st)
+        pred.record(tk, (0.0, 0.0, 0.0), u)
+        for _ in range(sub):
+            hist.append((t, vz))
+            f += (u - f) * SIM_S / resp.tau_thrust_s
+            vz += (thrust_scale * f / m - g) * SIM_S
+            t += SIM_S
+        if len(hist) > 2000:
+            del hist[:1000]
+    return est
+
+
+@pytest.mark.parametrize("delay_ms", [0.0, 30.0, 60.0])
+def test_a_pure_climb_finds_the_delay_from_the_vertical_speed(delay_ms):
+    est = _climb(delay_ms / 1e3)
+    assert est.n_accepted > 0
+    assert est.estimate_s == pytest.approx(delay_ms / 1e3, abs=0.004)
+
+
+def test_a_wrong_thrust_scale_does_not_read_as_delay():
+    """The vehicle gives 8 % more thrust than the setpoints say (a constant acceleration error): still within 6 ms."""
+    est = _climb(0.04, thrust_scale=1.08)
+    assert est.estimate_s == pytest.approx(0.04, abs=0.006)

@@ -9,8 +9,8 @@ from testkit import flightmatrix as fm
 
 
 def test_auto_finds_a_30_ms_late_estimate_in_flight(tmp_path):
-    """PX4 rates (3, -2, -4): 30.5 ms found 0.34 s after the step start (session 18: the flight 1.39 x offline, told
-    30 ms 1.31 x, not told 1.87 x)."""
+    """PX4 rates (3, -2, -4): 35.7 ms at the end, first taken 0.34 s after the step start (session 18: the flight 1.36 x
+    offline; told 30 ms 1.31 x, not told 1.87 x)."""
     out = tmp_path / "flight"
     o = fm.judge(fm.run_case(fm.Case("px4", "rates", "3,-2,-4", vehicle_args=("--latency-ms", "30"),
                                      fly_args=("--no-plots", "--estimator-latency-ms", "auto")), out))

@@ -16,13 +16,22 @@ Predictor's equations,
 
 over [t_anchor - tau, t_now - tau] with the setpoints in force then (explicit Euler, steps <= SUBSTEP_S), and scores
 the squared error of the predicted rates against the rates of the sample now (a comparison weighs at most CAP_X
-times the mean one). The scores are forgotten with time constant FORGET_S; the estimate is their minimum (refined by a parabola through its neighbours), taken only while
-the cost curve is sharp (the vehicle is excited enough that a shift of CONTRAST_SHIFT_S costs CONTRAST_MIN more than
-the best): else the last accepted estimate is held (from `initial_s`). It is always within [0, TAU_MAX_S], never NaN.
+times the mean one). The vertical speed is a second channel, for the steps that do not tilt (a pure climb):
 
-A delay the model cannot tell from its own error (a vehicle whose response lags the model's) reads as delay too:
-the figure is "the shift that makes the Predictor right", which is what the Predictor uses it for
-(`Predictor.sample_delay_s`).
+    vz' = F cos(phi) cos(theta) / m - g,   F' = (F_sp - F) / tau_thrust   (the Predictor's thrust, thrust_at)
+
+scored as the variance of its error over the window (a thrust scale the hover estimate has not found yet is a
+constant acceleration error: it must not read as a shift). Each channel's curve is divided by its mean over the
+candidates before they are added, so neither unit dominates and a channel that shows nothing adds a constant; a
+channel whose signal did not move (RMS change over the horizon below MIN_RATE_CHANGE_RAD_S / MIN_VZ_CHANGE_M_S) is
+left out. The scores are forgotten with time constant FORGET_S; the estimate is their minimum (refined by a parabola
+through its neighbours), taken only while the curve is sharp (a shift of CONTRAST_SHIFT_S costs CONTRAST_MIN more
+than the best): else the last accepted estimate is held (from `initial_s`). It is always within [0, TAU_MAX_S],
+never NaN. Measured in flight (lockstep, docs/flying-real-vehicles.md "Session 18: an estimator delay found in
+flight"): the inner-loop model's own mismatch reads as delay too -- PX4's attitude low, ArduPilot's high.
+
+The figure is "the shift that makes the Predictor right" (a vehicle whose response lags the model's reads as late),
+which is what the Predictor uses it for (`Predictor.sample_delay_s`).
 """
 from __future__ import annotations
 
@@ -31,6 +40,8 @@ import math
 from collections import deque
 
 import numpy as np
+
+from quadlink.core.model import VZ
 
 TAU_MAX_S = 0.2             # the largest delay looked for [s]
 TAU_STEP_S = 0.004          # the candidates' grid [s]
@@ -43,10 +54,50 @@ CAP_X = 3.0                 # a comparison's squared errors count at most this m
 MIN_WEIGHT = 8.0            # comparisons (forgotten) before an estimate is taken
 CONTRAST_SHIFT_S = 0.02     # the sharpness test: the score this far from the minimum ...
 CONTRAST_MIN = 0.25         # ... at least this share above the minimum's
-MIN_RATE_CHANGE_RAD_S = 0.01  # RMS of the rate change over a horizon below which nothing is learned [rad/s]
+MIN_RATE_CHANGE_RAD_S = 0.01  # RMS of the rate change over a horizon below which roll/pitch teach nothing [rad/s]
+MIN_VZ_CHANGE_M_S = 0.02    # ... and of the vertical speed's change below which it teaches nothing [m/s]
 KEEP_S = HORIZON_MAX_S + 0.05  # samples (anchors) kept this long [s]
 
 _log = logging.getLogger(__name__)
+
+
+class _Channel:
+    """One channel's forgotten scores per candidate delay: squared errors (each comparison capped at CAP_X x the mean
+    one: a large manoeuvre the linear model fits worse -- a hard brake, squared errors 100x a cruise's -- would
+    otherwise outweigh all the rest), their sum (debias: the variance about a constant error) and the excitation."""
+
+    def __init__(self, k: int, debias: bool, min_change: float):
+        self.s2 = np.zeros(k)
+        self.s1 = np.zeros(k)
+        self.debias = debias
+        self.min_change = min_change
+        self.level = 0.0          # forgotten sum of the comparisons' mean squared errors
+        self.excitation = 0.0     # forgotten sum of the squared changes over the horizon
+        self.weight = 0.0
+
+    def add(self, e, change2: float, lam: float) -> None:
+        self.weight = lam * self.weight + 1.0
+        e2 = e * e
+        m = float(np.mean(e2))
+        self.level = lam * self.level + m
+        f = min(1.0, CAP_X * self.level / self.weight / m) if m > 0.0 else 1.0
+        self.s2 *= lam
+        self.s2 += e2 * f
+        self.s1 *= lam
+        self.s1 += e * math.sqrt(f)
+        self.excitation = lam * self.excitation + change2
+
+    def excited(self) -> bool:
+        return self.weight > 0.0 and math.sqrt(self.excitation / self.weight) >= self.min_change
+
+    def curve(self):
+        """The scores over the candidates, divided by their mean (None: nothing to learn from)."""
+        if not self.excited():
+            return None
+        c = self.s2 - self.s1 * self.s1 / self.weight if self.debias else self.s2.copy()
+        np.maximum(c, 0.0, out=c)
+        m = float(np.mean(c))
+        return c / m if m > 0.0 else None
 
 
 class DelayEstimator:
@@ -55,11 +106,8 @@ class DelayEstimator:
             raise ValueError(f"initial delay must be in 0..{TAU_MAX_S:g} s, got {initial_s!r}")
         self.pred = predictor
         self.taus = np.arange(0.0, TAU_MAX_S + 1e-9, TAU_STEP_S)
-        self.cost = np.zeros(len(self.taus))
-        self.weight = 0.0                   # forgotten number of comparisons in self.cost
-        self.level = 0.0                    # forgotten sum of the comparisons' mean squared errors [rad^2/s^2]
-        self.excitation = 0.0               # forgotten sum of squared rate changes over the horizon [rad^2/s^2]
-        self.samples: deque = deque()       # (t [s], phi, p, theta, q) as measured, the last KEEP_S
+        self._channels()
+        self.samples: deque = deque()       # (t [s], phi, p, theta, q, vz) as measured, the last KEEP_S
         self.t_eval = -math.inf
         self.estimate_s = float(initial_s)
         self.n_comparisons = 0
@@ -70,10 +118,15 @@ class DelayEstimator:
         self._shift_i = max(1, int(round(CONTRAST_SHIFT_S / TAU_STEP_S)))
         predictor.sample_delay_s = self.estimate_s
 
+    def _channels(self) -> None:
+        k = len(self.taus)
+        self.rp = _Channel(k, False, MIN_RATE_CHANGE_RAD_S)      # roll and pitch rates [rad/s]
+        self.vz = _Channel(k, True, MIN_VZ_CHANGE_M_S)           # vertical speed [m/s]
+        self.weight = 0.0                   # forgotten number of comparisons
+
     def reset(self) -> None:
         """Forget the scores and samples (the vehicle clock went back); the estimate is held."""
-        self.cost[:] = 0.0
-        self.weight = self.excitation = self.level = 0.0
+        self._channels()
         self.samples.clear()
         self.t_eval = -math.inf
 
@@ -85,7 +138,7 @@ class DelayEstimator:
             self.reset()
         if smp and t_s <= smp[-1][0] + 1e-9:
             return
-        row = (t_s, state[0], state[1], state[2], state[3])
+        row = (t_s, state[0], state[1], state[2], state[3], state[VZ])
         if not all(math.isfinite(v) for v in row):
             return
         smp.append(row)
@@ -100,26 +153,22 @@ class DelayEstimator:
                 break
         if anchor is None or t_s - anchor[0] > HORIZON_MAX_S:
             return
-        e2 = self._errors(anchor, row)
-        if e2 is None:
+        errs = self._errors(anchor, row)
+        if errs is None:
             return
         lam = math.exp(-(t_s - self.t_eval) / FORGET_S) if math.isfinite(self.t_eval) else 0.0
         self.t_eval = t_s
         self.weight = lam * self.weight + 1.0
-        self.cost *= lam
-        # a comparison weighs at most CAP_X x the mean one: a large manoeuvre the linear model fits worse (a hard
-        # brake; squared errors 100x a cruise's) would otherwise outweigh all the rest
-        m = float(np.mean(e2))
-        self.level = lam * self.level + m
-        cap = CAP_X * self.level / self.weight if self.weight > 0.0 else m
-        self.cost += e2 * (min(1.0, cap / m) if m > 0.0 else 1.0)
-        dw2 = (row[2] - anchor[2]) ** 2 + (row[4] - anchor[4]) ** 2
-        self.excitation = lam * self.excitation + dw2
+        e_p, e_q, e_vz = errs
+        # roll and pitch as one channel: both axes' squared errors (an error vector of 2 x the candidates)
+        self.rp.add(np.sqrt(e_p * e_p + e_q * e_q), (row[2] - anchor[2]) ** 2 + (row[4] - anchor[4]) ** 2, lam)
+        self.vz.add(e_vz, (row[5] - anchor[5]) ** 2, lam)
         self.n_comparisons += 1
         self._update(t_s)
 
     def _errors(self, anchor, now):
-        """Squared rate errors [rad^2/s^2] of the anchor propagated to `now` for every candidate delay, or None."""
+        """The errors of the anchor propagated to `now` for every candidate delay -- roll rate, pitch rate [rad/s],
+        vertical speed [m/s] (measured - predicted) -- or None."""
         hist = self.pred.hist
         if not hist:
             return None
@@ -163,16 +212,42 @@ class DelayEstimator:
             w1 += d1 * h
             w2 += d2 * h
             t += h
-        e2 = (now[2] - w1) ** 2 + (now[4] - w2) ** 2
-        return e2 if np.all(np.isfinite(e2)) else None
+        e_vz = now[5] - anchor[5] - self._climb(recent, ht, anchor, now)
+        errs = (now[2] - w1, now[4] - w2, e_vz)
+        return errs if all(np.all(np.isfinite(e)) for e in errs) else None
+
+    def _climb(self, recent, ht, anchor, now):
+        """The vertical speed gained [m/s] over [t_anchor - tau, t_now - tau] for every candidate tau: the thrust
+        through the motor lag from the setpoints sent (exact for piecewise-constant setpoints, from the Predictor's
+        thrust_at at the grid's start), tilted by the anchor's attitude, less gravity; integrated on a SUBSTEP_S grid."""
+        pred = self.pred
+        tt = pred.resp.tau_thrust_s
+        t0 = anchor[0] - TAU_MAX_S
+        n = max(2, int(math.ceil((now[0] - t0) / SUBSTEP_S)) + 1)
+        tg = t0 + SUBSTEP_S * np.arange(n)
+        thr = np.fromiter((h[2] for h in recent), float, len(recent))
+        u = thr[np.clip(np.searchsorted(ht, tg + 1e-9, side="right") - 1, 0, len(ht) - 1)]
+        if tt > 0.0:
+            f = np.empty(n)
+            f0 = pred.thrust_at(t0)
+            f[0] = f0 if math.isfinite(f0) else u[0]
+            a = math.exp(-SUBSTEP_S / tt)
+            for j in range(1, n):
+                f[j] = u[j - 1] + (f[j - 1] - u[j - 1]) * a
+        else:
+            f = u
+        az = f * (math.cos(anchor[1]) * math.cos(anchor[3]) / pred.m) - pred.g
+        cum = np.concatenate(([0.0], np.cumsum(0.5 * (az[1:] + az[:-1]) * SUBSTEP_S)))
+        return np.interp(now[0] - self.taus, tg, cum) - np.interp(anchor[0] - self.taus, tg, cum)
 
     def _update(self, t_s: float) -> None:
-        c = self.cost
         if self.weight < MIN_WEIGHT:
             return
-        if math.sqrt(self.excitation / self.weight) < MIN_RATE_CHANGE_RAD_S:
+        curves = [c for c in (self.rp.curve(), self.vz.curve()) if c is not None]
+        if not curves:
             self.contrast = 0.0
             return
+        c = curves[0] if len(curves) == 1 else curves[0] + curves[1]
         i = int(np.argmin(c))
         jmin = float(c[i])
         s = self._shift_i
