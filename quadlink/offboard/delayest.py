@@ -186,32 +186,31 @@ class DelayEstimator:
             return None
         r = self.pred.resp
         ta, tr = r.tau_att_s, r.tau_rate_s
-        rates = self.pred.rates
         span = now[0] - anchor[0]
         n = max(1, int(math.ceil(span / SUBSTEP_S - 1e-9)))
         h = span / n
-        k = len(self.taus)
-        a1 = np.full(k, anchor[1])
-        w1 = np.full(k, anchor[2])
-        a2 = np.full(k, anchor[3])
-        w2 = np.full(k, anchor[4])
-        t = anchor[0] - self.taus
-        last = len(ht) - 1
-        for _ in range(n):
-            i = np.searchsorted(ht, t + 1e-9, side="right") - 1
-            np.clip(i, 0, last, out=i)
-            u1, u2 = sp_a[i], sp_b[i]
-            if rates:
-                d1 = (u1 - w1) / tr
-                d2 = (u2 - w2) / tr
-            else:
-                d1 = ((u1 - a1) / ta - w1) / tr
-                d2 = ((u2 - a2) / ta - w2) / tr
-            a1 += w1 * h
-            a2 += w2 * h
-            w1 += d1 * h
-            w2 += d2 * h
-            t += h
+        # the Euler steps x <- A x + B u of (angle, rate) are linear: the rate after n steps is the free response of
+        # the anchor plus sum_s g_s u_s, g_s = [0 1] A^(n-1-s) B -- one weight vector for every candidate, the inputs
+        # gathered at each candidate's step times (the same arithmetic as stepping, without a Python loop per step)
+        if self.pred.rates:
+            a11, a12, a21, a22, b2 = 1.0, h, 0.0, 1.0 - h / tr, h / tr
+        else:
+            a11, a12, a21, a22, b2 = 1.0, h, -h / (ta * tr), 1.0 - h / tr, h / (ta * tr)
+        g = np.empty(n)
+        v1, v2 = 0.0, b2                      # A^k B
+        for k in range(n):
+            g[n - 1 - k] = v2
+            v1, v2 = a11 * v1 + a12 * v2, a21 * v1 + a22 * v2
+        free = []
+        for x1, x2 in ((anchor[1], anchor[2]), (anchor[3], anchor[4])):
+            for _ in range(n):
+                x1, x2 = a11 * x1 + a12 * x2, a21 * x1 + a22 * x2
+            free.append(x2)
+        times = (anchor[0] + 1e-9) - self.taus[None, :] + h * np.arange(n)[:, None]       # (n, candidates)
+        i = np.searchsorted(ht, times, side="right") - 1
+        np.clip(i, 0, len(ht) - 1, out=i)
+        w1 = free[0] + g @ sp_a[i]
+        w2 = free[1] + g @ sp_b[i]
         e_vz = now[5] - anchor[5] - self._climb(recent, ht, anchor, now)
         errs = (now[2] - w1, now[4] - w2, e_vz)
         return errs if all(np.all(np.isfinite(e)) for e in errs) else None
@@ -227,14 +226,13 @@ class DelayEstimator:
         tg = t0 + SUBSTEP_S * np.arange(n)
         thr = np.fromiter((h[2] for h in recent), float, len(recent))
         u = thr[np.clip(np.searchsorted(ht, tg + 1e-9, side="right") - 1, 0, len(ht) - 1)]
-        if tt > 0.0:
-            f = np.empty(n)
+        a = math.exp(-SUBSTEP_S / tt) if tt > 0.0 else 0.0
+        if a >= 0.5:                          # f_j = a f_(j-1) + (1 - a) u_(j-1), summed in closed form
             f0 = pred.thrust_at(t0)
-            f[0] = f0 if math.isfinite(f0) else u[0]
-            a = math.exp(-SUBSTEP_S / tt)
-            for j in range(1, n):
-                f[j] = u[j - 1] + (f[j - 1] - u[j - 1]) * a
-        else:
+            f0 = f0 if math.isfinite(f0) else float(u[0])
+            p = a ** np.arange(n)
+            f = p * (f0 + (1.0 - a) * np.concatenate(([0.0], np.cumsum(u[:-1] / p[1:]))))
+        else:                                 # a lag under 3 ms: the setpoint itself
             f = u
         az = f * (math.cos(anchor[1]) * math.cos(anchor[3]) / pred.m) - pred.g
         cum = np.concatenate(([0.0], np.cumsum(0.5 * (az[1:] + az[:-1]) * SUBSTEP_S)))
