@@ -103,16 +103,31 @@ def test_a_hard_climb_still_counts_the_worst_case_room():
 
 
 
-def test_the_rates_output_keeps_the_constant_worst_case():
-    """A braking rate held through a freeze is bounded only by tilt_safe: with the faster approach of the two-stage
-    stop a 0.6 s freeze mid-way through ArduPilot's rates 10 m step tilted it 50 deg back (1.46 m behind the path)."""
-    ctl = SMCController(AF, load_gains("robust_inner"), 250.0, output="rates")
-    ctl.start([0.0] * 12, (2.0, -5.0, 8.0), 0.0)
-    gov = FreezeGovernor(ctl, hold_s=0.6, margin_m=0.5, lag_xy_s=0.32, tilt_max_rad=math.radians(35.0))
-    ctl.shape_z.r, ctl.shape_z.v = 7.995, 0.05
-    gov.apply(ctl)
-    brk = gov.xy_braking(ctl)
-    assert brk.a1 == brk.a2 == pytest.approx(gov.xy_brake(ctl)) == pytest.approx(ctl.budget_worst)
+def test_the_rates_output_counts_the_same_stop_as_the_attitude_output():
+    """Session 18: the rates output's stop is the attitude output's two-stage one, not xy_brake's constant worst
+    case. That constant was kept while a braking rate held through a freeze was bounded only by tilt_safe (a 0.6 s
+    freeze mid-way through ArduPilot's rates 10 m step tilted it 50 deg back, 1.46 m behind the path, history 11.7);
+    the held-rate bounds (heldrates.py) bound that rate now, and the constant held the cruise of a near-level 3.2 m
+    move to 1.6 m/s (1.72-1.75 x offline). A creeping climb 5 mm below its target leaves the hover room, as above."""
+    stops = {}
+    for output in ("attitude", "rates"):
+        ctl = SMCController(AF, load_gains("robust_inner"), 250.0, output=output)
+        ctl.start([0.0] * 12, (2.0, -5.0, 8.0), 0.0)
+        gov = FreezeGovernor(ctl, hold_s=0.6, margin_m=0.5, lag_xy_s=0.32, tilt_max_rad=math.radians(35.0))
+        ctl.shape_z.r, ctl.shape_z.v = 7.995, 0.05
+        gov._az_sent = 0.0
+        gov.apply(ctl)
+        brk = gov.xy_braking(ctl)
+        stops[output] = (brk.a1, brk.t1, brk.a2)
+        hover = ctl._envelope_float(ctl.c.gravity_m_s2)
+        assert brk.a1 > 0.9 * hover and brk.a2 == pytest.approx(hover)
+        assert gov.xy_brake(ctl) == pytest.approx(ctl.budget_worst)      # the reference's curve: unchanged
+        assert ctl.budget_worst < 0.5 * hover
+        if output == "rates":                  # through RotorPy's torque-law inversion (a held torque): the constant
+            gov.lift_force_held = False
+            brk = gov.xy_braking(ctl)
+            assert brk.a1 == brk.a2 == pytest.approx(gov.xy_brake(ctl))
+    assert stops["rates"] == pytest.approx(stops["attitude"])
 
 
 def test_the_speed_cap_counts_the_braking_the_reference_does():

@@ -36,12 +36,16 @@ def test_a_controller_without_an_output_is_refused_with_a_clear_error():
 
 def test_each_output_gets_its_own_bounds():
     """The same state: the attitude output keeps a_max nominal and limits the speed; the rates output limits a_max
-    (its braking too) and counts on the constant worst-case stop."""
+    (its braking too). Both count on the same two-stage stop (the low tilt room only until z is at rest, the hover
+    room after it): the rates output's constant worst case (xy_brake while z moves at all) held a near-level 3.2 m
+    move's cruise to 1.6 m/s until session 18."""
     att, rat = _ctl("attitude"), _ctl("rates")
     ga, gr = FreezeGovernor(att, **KW), FreezeGovernor(rat, **KW)
     ga.apply(att)
     gr.apply(rat)
     assert att.shape_xy.a_max == ga.xy0 and att.shape_xy.v_max < ga.vxy0
     assert rat.shape_xy.a_max < gr.xy0
-    assert ga.xy_braking(att).t1 > 0.0                  # two stages: the low room only until z is at rest
-    assert gr.xy_braking(rat).t1 == 0.0                 # one constant deceleration
+    ba, br = ga.xy_braking(att), gr.xy_braking(rat)
+    assert ba.t1 > 0.0 and ba.a2 > ba.a1                # two stages: the low room only until z is at rest
+    assert (br.a1, br.t1, br.a2) == pytest.approx((ba.a1, ba.t1, ba.a2))   # the rates output's stop: the same
+    assert br.a2 > gr.xy_brake(rat)                     # after z is at rest more than the constant worst case

@@ -233,16 +233,18 @@ class FreezeGovernor(HeldRateBounds):
         the target, it asks for no braking force, and the room is the hover one. Before, xy_brake's worst case
         (a climb braked at accel_z_down: 2.08 against 4.81 m/s^2 with fly's default gains) was counted for the
         whole stop as long as z moved at all: on NED (2, 5, -8) the x/y speed cap and acceleration limit held x/y
-        to 1.64-1.75 x offline (docs/history/flying-real-vehicles-sessions.md 11.7). The attitude output only (the rates output:
-        xy_brake's constant, below). Boosted while recovering. z_stop: (rest [s], (sign, speed after the hold)) in
-        place of the last apply()'s (measuredstop.py: the measured vertical state)."""
+        to 1.64-1.75 x offline (docs/history/flying-real-vehicles-sessions.md 11.7). Both outputs (session 18: the
+        rates output kept xy_brake's constant worst case until then -- a braking rate held through a freeze was once
+        bounded only by tilt_safe, 1.46 m off the path on ArduPilot's rates 10 m step, history 11.7; the held-rate
+        bounds, heldrates.py, bound it now, and the constant held a near-level 3.2 m move's cruise to 1.6 m/s, 1.72-1.75 x
+        offline: docs/flying-real-vehicles.md "Session 18 (lead)"). Not through RotorPy's torque-law inversion
+        (lift_force_held False: the held-rate bounds are off there, and the two-stage stop took its rates turn NED
+        (3, -2, -4) @ -135 frozen 0.6 s at 0.5 from 1.03 to 1.54 m off the path). Boosted while recovering. z_stop:
+        (rest [s], (sign, speed after the hold)) in place of the last apply()'s (measuredstop.py: the measured
+        vertical state)."""
         a0 = self.xy0
         z_rest_s, z_after = z_stop if z_stop is not None else (self._z_rest_s, self._z_after)
-        if ctl.output != "attitude" or not hasattr(ctl, "_envelope_float"):
-            # the rates output keeps the constant worst case: a faster approach starts its braking at larger
-            # tilt rates, and a braking rate held through a freeze is bounded only by tilt_safe -- a 0.6 s freeze
-            # mid-way through ArduPilot's rates 10 m step tilted it 50 deg back, 1.46 m behind the path (was 0.15;
-            # docs/history/flying-real-vehicles-sessions.md 11.7)
+        if (ctl.output != "attitude" and not self.lift_force_held) or not hasattr(ctl, "_envelope_float"):
             return Braking(self.xy_brake(ctl))
         sz, tz = ctl.shape_z, ctl.target[2]
         g = ctl.c.gravity_m_s2
