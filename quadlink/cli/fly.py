@@ -160,7 +160,8 @@ def add_arguments(p) -> None:
     p.add_argument("--freeze-climb-profile", action=argparse.BooleanOptionalAction, default=False,
                    help="attitude/rates: cap a climb's plan near its top to what a freeze may hold -- a braking tail "
                         "whose held fall stays within --freeze-margin and, on the rates output, the speed a held "
-                        "command may coast with (offboard/climbhold.py; default off)")
+                        "command may coast with (offboard/climbhold.py; not through RotorPy's torque-law inversion; "
+                        "default off)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")

@@ -17,9 +17,9 @@ z_dot = alpha7 * 10 m = 30 m/s at t = 0, beyond a T/W = 2 vehicle: the loop satu
 Both shapers are "square-root controllers" (as in ArduPilot): the commanded velocity follows the braking
 curve v = sqrt(2 a (|e| - l/2)) far from the target and v = k |e| within l = a/k^2 of it (the two meet with
 equal value and slope), evaluated at the position predicted one velocity time constant ahead, which
-removes the overshoot the velocity lag would otherwise cause (docs/control.md, "Reference").
-
-`shaped=False` bypasses a shaper (the paper's raw step); floats and arrays (ops). Pre-roll: control/preview.py.
+removes the overshoot the velocity lag would otherwise cause (docs/control.md, "Reference"). `shaped=False`
+bypasses a shaper (the paper's raw step); floats and arrays (ops). Pre-roll: control/preview.py. A climb's speed
+cap that a freeze can hold (StepShaper.climb_cap): offboard/climbhold.py.
 """
 from __future__ import annotations
 
@@ -153,15 +153,13 @@ class StepShaper:
         n = _window_ticks(smooth_s, dt)
         self.smooth = MovingAverage(n, dt) if _on(shaped, smooth_s) else None
         self.tau = max(2.0 * dt, 0.02)        # velocity-tracking time constant [s]
-        # linear-region gain [1/s]: at least the value where the curve meets v_max/2, and k*tau <= 0.25
-        # so the discrete velocity loop stays well damped
+        # linear-region gain [1/s]: at least where the curve meets v_max/2; k*tau <= 0.25 (a well damped velocity loop)
         k0 = SHAPER_GAIN_1_S
         if gain_1_s is not None:
             k0 = (gain_1_s if gain_1_s > 0 else k0) if isinstance(gain_1_s, (int, float)) else \
                 ops.where(gain_1_s > 0, gain_1_s, k0)
         self.k = ops.minimum(ops.maximum(2.0 * ops.maximum(a_max, a_neg) / v_max, k0), 0.25 / self.tau)
-        # a_brake_descent [m/s^2]: the upward deceleration that brakes a descent (None: a_max, the up limit)
-        self.a_brake_descent = a_brake_descent
+        self.a_brake_descent = a_brake_descent  # [m/s^2] the upward deceleration braking a descent (None: a_max)
         # a_brake_climb [m/s^2]: the downward deceleration that brakes a climb (while r_dot > 0, and the braking curve
         # toward a target above); None: a_neg, which then also starts a descent (the one limit as before)
         self.a_brake_climb = a_brake_climb
@@ -174,6 +172,7 @@ class StepShaper:
         self.r = self.v = self.a = 0.0
 
     govern = zgovern.govern          # the plan's lead over the vehicle, bounded (control/zgovern.py)
+    climb_cap = None                 # e [m] -> a climb's largest speed [m/s] e below the target (offboard/climbhold.py)
     preroll = pending = 0            # ticks the plan is advanced at a reset (control/preview.py; 0 = off)
     preroll_out = preview_gate = None   # its outputs; x/y's gate (vertical shaper, g, ops): none on a descent
     preroll_smoothed = False         # set up with the jerk filter on (preview.run skips it while the filter is off)
@@ -218,6 +217,8 @@ class StepShaper:
         lin = ab / (k * k)
         v_sqrt = ops.sqrt(2.0 * ab * ops.maximum(ae - 0.5 * lin, 0.0))
         v_des = ops.where(ae <= lin, k * ae, v_sqrt)
+        if self.climb_cap is not None:                     # (climbhold.py: one vehicle on floats, fly's)
+            raise NotImplementedError("StepShaper.climb_cap is for one vehicle on floats (fly), not a batch")
         v_des = ops.sign(e) * ops.minimum(v_des, self.v_max)
         cap = self.a_brake_up
         if cap is not None:
@@ -252,6 +253,8 @@ class StepShaper:
         v_max = self.v_max
         if v_des > v_max:
             v_des = v_max
+        if self.climb_cap is not None and e > 0.0:         # a climb's approach a freeze can hold (one vehicle)
+            v_des = min(v_des, self.climb_cap(e))
         v_des = v_des if e > 0.0 else -v_des if e < 0.0 else 0.0
         a = (v_des - v) / tau
         cap = self.a_brake_up

@@ -69,7 +69,8 @@ def climb_brake_cut(gov, ctl, st, brake_m_s2: float) -> float | None:
     """The downward deceleration [m/s^2] to send in place of the one this tick's setpoint asks (brake_m_s2; FreezeGovernor
     gov, controller ctl, measured state st), or None when nothing is cut: not a climb toward a target above, a recovery
     (its braking is the guard's own, freeze.py _z_limit), a braking within the plan's (the z shaper's as built, or its
-    climb braking a_brake_climb) or one whose held fall stays within the margin. The cut is to the larger of the plan's
+    climb braking a_brake_climb; on offboard/climbhold.py's profile, gov.climb_profile, its tail's a(v) at the measured
+    speed) or one whose held fall stays within the margin. The cut is to the larger of the plan's
     braking and held_climb_brake_max (at most 0.9 g: controller.py's thrust floor). The bisection runs only on a tick
     that brakes beyond the plan and would fall too far (the hot path: every climbing tick asks this)."""
     if gov.recovering:
@@ -77,8 +78,12 @@ def climb_brake_cut(gov, ctl, st, brake_m_s2: float) -> float | None:
     d, v = ctl.target[2] - st[6], st[7]
     if d <= 0.0 or v <= 0.0:
         return None
-    bc = getattr(ctl.shape_z, "a_brake_climb", None)
-    plan = max(gov.z0[1], bc) if isinstance(bc, float) else gov.z0[1]
+    prof = getattr(gov, "climb_profile", None)
+    if prof is not None:                             # the plan brakes on climbhold.py's profile: at a(v) at this speed
+        plan = prof.brake_m_s2(v)
+    else:
+        bc = getattr(ctl.shape_z, "a_brake_climb", None)
+        plan = max(gov.z0[1], bc) if isinstance(bc, float) else gov.z0[1]
     if brake_m_s2 <= plan:
         return None
     a_hi = 0.9 * ctl.c.gravity_m_s2

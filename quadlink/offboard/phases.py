@@ -275,6 +275,13 @@ def make_freeze_governor(f):
                          tilt_max_rad=math.radians(g.tilt_max_deg), measured_stop=cfg.freeze_measured_stop,
                          speed_bound=cfg.freeze_speed_bound, climb_brake_cap=cfg.freeze_climb_brake_cap)
     gov.lift_force_held = f.rate_inv is None        # heldrates._toward_rate_bound: a held rate, not a held torque
+    # a climb's approach a freeze can hold (offboard/climbhold.py); not through RotorPy's torque-law inversion (a held
+    # torque: its rates turn (3, -2, -4) @ -135 lost its nominal y, 1.92 -> 2.69 x; docs/flying-real-vehicles.md s. 18)
+    if cfg.freeze_climb_profile and f.rate_inv is None:
+        from quadlink.offboard.climbhold import install
+        prof = install(gov, ctl)
+        f.say(f"climb profile: braking {prof.a0:.2f} m/s^2 at rest, {prof.brake_m_s2(2.0):.2f} at 2 m/s, at most "
+              f"{prof.b:.2f}" + (f"; coast bound (b {prof.b:.2f} m/s^2)" if prof.coast else ""))
     f.say(f"freeze guard: setpoints safe to hold for {hold:g} s (stop within {cfg.freeze_margin_m:g} m of the "
           f"target), x/y reaction {lag_xy * 1e3:.0f} ms" + ("; rates bounded to stay under "
           f"{math.degrees(gov.tilt_safe):.0f} deg" if cfg.output == "rates" else ""))
