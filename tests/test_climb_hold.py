@@ -179,19 +179,24 @@ def test_with_the_profile_the_climb_brake_cap_counts_the_profiles_braking():
     assert climb_brake_cut(gov, ctl, st, 0.9 * p.brake_m_s2(2.0)) is None      # within the profile's: not cut
 
 
-@pytest.mark.parametrize("rate_inv, on", [(None, True), (object(), False)])
-def test_the_switch_installs_it_but_not_through_rotorpys_inversion(rate_inv, on):
+@pytest.mark.parametrize("output, switch, rate_inv, on", [
+    ("rates", True, None, True), ("rates", True, object(), False),        # never through RotorPy's inversion
+    ("rates", None, None, True), ("attitude", None, None, False),         # the default: rates on, attitude off
+    ("attitude", True, None, True), ("rates", False, None, False)])       # the switch either way
+def test_the_switch_installs_it_but_not_through_rotorpys_inversion(output, switch, rate_inv, on):
     """freeze_climb_profile installs the profile (phases.make_freeze_governor), except through RotorPy's torque-law
-    inversion (a held torque, not a held rate: its rates turn lost its nominal y with it); off by default."""
+    inversion (a held torque, not a held rate: its rates turn lost its nominal y with it); by default (None) on the
+    rates output only (the attitude output with a 20 % wrong hover throttle settled x/y past 2 x with it)."""
     import types
 
     from quadlink.offboard.config import FlyConfig
     from quadlink.offboard.phases import make_freeze_governor
     g = load_gains("robust_inner")
-    ctl = SMCController(load_airframe(), g, 250.0, output="rates")
+    ctl = SMCController(load_airframe(), g, 250.0, output=output)
     ctl.start([0.0] * 12, (0.0, 0.0, 5.0), 0.0)
-    assert FlyConfig().freeze_climb_profile is False
-    f = types.SimpleNamespace(cfg=FlyConfig(output="rates", freeze_climb_profile=True), ctl=ctl, gains=g, reaction_lag_s=0.2, rate_inv=rate_inv,
+    assert FlyConfig().freeze_climb_profile is None
+    f = types.SimpleNamespace(cfg=FlyConfig(output=output, freeze_climb_profile=switch), ctl=ctl, gains=g,
+                              reaction_lag_s=0.2, rate_inv=rate_inv,
                               say=lambda *a: None)
     gov = make_freeze_governor(f)
     assert (ctl.shape_z.climb_cap is not None) == on

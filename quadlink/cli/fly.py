@@ -157,11 +157,11 @@ def add_arguments(p) -> None:
     p.add_argument("--freeze-climb-brake-cap", action=argparse.BooleanOptionalAction, default=True,
                    help="attitude/rates: cut a climb's braking beyond the plan's to what a freeze may hold without "
                         "falling more than --freeze-margin below the target (offboard/heldbrake.py; default: on)")
-    p.add_argument("--freeze-climb-profile", action=argparse.BooleanOptionalAction, default=False,
+    p.add_argument("--freeze-climb-profile", action=argparse.BooleanOptionalAction, default=None,
                    help="attitude/rates: cap a climb's plan near its top to what a freeze may hold -- a braking tail "
                         "whose held fall stays within --freeze-margin and, on the rates output, the speed a held "
                         "command may coast with (offboard/climbhold.py; not through RotorPy's torque-law inversion; "
-                        "default off)")
+                        "default: on for the rates output, off for attitude)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")

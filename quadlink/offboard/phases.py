@@ -277,7 +277,10 @@ def make_freeze_governor(f):
     gov.lift_force_held = f.rate_inv is None        # heldrates._toward_rate_bound: a held rate, not a held torque
     # a climb's approach a freeze can hold (offboard/climbhold.py); not through RotorPy's torque-law inversion (a held
     # torque: its rates turn (3, -2, -4) @ -135 lost its nominal y, 1.92 -> 2.69 x; docs/flying-real-vehicles.md s. 18)
-    if cfg.freeze_climb_profile and f.rate_inv is None:
+    # the default (None): on for the rates output (real time, stall:0.6@0.7-0.8 of (3,-2,-4) and the 10 m diagonal: paths
+    # <= 1.02 -> <= 0.28 m), off for attitude (a 20 % wrong hover throttle: PX4 (3,-2,-4) x/y 4.8 s, > 2 x offline)
+    on = cfg.freeze_climb_profile if cfg.freeze_climb_profile is not None else cfg.output == "rates"
+    if on and f.rate_inv is None:
         from quadlink.offboard.climbhold import install
         prof = install(gov, ctl)
         f.say(f"climb profile: braking {prof.a0:.2f} m/s^2 at rest, {prof.brake_m_s2(2.0):.2f} at 2 m/s, at most "
