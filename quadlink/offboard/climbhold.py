@@ -42,6 +42,15 @@ CHECK_POINTS = 400          # points of the profile where the held fall is check
 FALL_TOL_M = 2e-3           # the check's tolerance on the fall (the tail's table is linear between its points)
 
 
+
+def _lerp(xs, ys, x: float) -> float:
+    """ys at x, linear between the points of the increasing table xs (x clipped to its range). Pure Python: called
+    every tick on tables of a few dozen points, where numpy.interp's conversions cost more than the search."""
+    x = min(max(x, xs[0]), xs[-1])
+    i = min(max(bisect_left(xs, x), 1), len(xs) - 1)
+    x0, x1 = xs[i - 1], xs[i]
+    return ys[i - 1] + (ys[i] - ys[i - 1]) * (x - x0) / (x1 - x0)
+
 class ClimbHoldProfile:
     """The climb speed cap [m/s] at a distance e [m] below the target (module docstring). hold_s: the hold plus the
     resume's detection (FreezeGovernor.T); lag_s: the reaction after the resume (RESUME_LAG_Z_S); margin_m: the
@@ -99,19 +108,11 @@ class ClimbHoldProfile:
 
     def brake_m_s2(self, v: float) -> float:
         """The tail's deceleration a(v) [m/s^2] at speed v [m/s] (linear between the table's points)."""
-        vs = self._v
-        x = min(max(v, 0.0), vs[-1])
-        i = min(max(bisect_left(vs, x), 1), len(vs) - 1)
-        v0, v1, a0, a1 = vs[i - 1], vs[i], self._a[i - 1], self._a[i]
-        return a0 + (a1 - a0) * (x - v0) / (v1 - v0)
+        return _lerp(self._v, self._a, v)
 
     def stop_distance_m(self, v: float) -> float:
         """D(v) [m]: the tail's stopping distance from v [m/s] (linear between the table's points)."""
-        vs = self._v
-        x = min(max(v, 0.0), vs[-1])
-        i = min(max(bisect_left(vs, x), 1), len(vs) - 1)
-        v0, v1, d0, d1 = vs[i - 1], vs[i], self._d[i - 1], self._d[i]
-        return d0 + (d1 - d0) * (x - v0) / (v1 - v0)
+        return _lerp(self._v, self._d, v)
 
     def tail_speed(self, e_m: float) -> float:
         """D^-1(e) [m/s]: the tail's speed at e [m] short of the target; v_max beyond the table."""
@@ -120,9 +121,7 @@ class ClimbHoldProfile:
             return self.v_max
         if e_m <= 0.0:
             return 0.0
-        i = bisect_left(d, e_m)
-        d0, d1, v0, v1 = d[i - 1], d[i], self._v[i - 1], self._v[i]
-        return v0 + (v1 - v0) * (e_m - d0) / (d1 - d0)
+        return _lerp(d, self._v, e_m)
 
     def coast_speed(self, e_m: float) -> float:
         """The coast bound's speed at e [m] short of the target: v (T + L) + v^2 / (2 b) <= e + m."""
