@@ -15,8 +15,7 @@ import dataclasses
 import math
 import os
 
-from quadlink.core.model import N_STATE
-from quadlink.core.model import Z
+from quadlink.core.model import N_STATE, Z
 from quadlink.link import mavlink
 from quadlink.offboard import clockprobe, inner, lagpredict, ratecmd, vehiclefit, yaw
 from quadlink.offboard.clock import TickSchedule, TickWatchdog, VehicleClock
