@@ -11,6 +11,7 @@ from quadlink.control.controller import SMCController
 from quadlink.control.reference import StepShaper
 from quadlink.core.ops import ARRAY
 from quadlink.core.params import load_airframe, load_gains
+from quadlink.offboard.braking import speed_limit
 from quadlink.offboard.climbhold import ClimbHoldProfile, install
 from quadlink.offboard.freeze import FreezeGovernor
 from quadlink.offboard.heldbrake import climb_brake_fall_m
@@ -201,3 +202,34 @@ def test_the_switch_installs_it_but_not_through_rotorpys_inversion(output, switc
     gov = make_freeze_governor(f)
     assert (ctl.shape_z.climb_cap is not None) == on
     assert (getattr(gov, "climb_profile", None) is not None) == on
+
+
+@pytest.mark.parametrize("e", [0.3, 0.6, 1.11, 2.0, 4.0])
+def test_the_coast_bound_is_the_rates_clamps_own_limit(e):
+    """Why the coast bound may not be loosened alone (session 19, ZSET19): on the rates output the guard's z clamp
+    floors a held climb's acceleration at 0 (freeze.py _z_limit), so what a freeze may hold on the coast curve is a
+    coast -- the curve is exactly where that floor starts to bind (accel_limit = 0), and a held coast from it ends
+    the margin past the target, no less: no slack in T, L or m (a looser coast margin needs a clamp that brakes a
+    held climb; this test then changes with it). b is the plan's braking, not the recovery's boosted min(1.4 b, 0.9 g)
+    = 7.79 m/s^2: that allows 2-8 % more speed, and the one real coast measured (session 18, ArduPilot rates, real
+    time: 2.13 m/s 1.11 m short, held ~0.67 s > T) went exactly L + 7.79's distance after its resume -- b's is the
+    only room the bound has for a hold longer than T."""
+    ctl = SMCController(load_airframe(), load_gains("robust_inner"), 250.0, output="rates")
+    ctl.start([0.0] * 12, (0.0, 0.0, 10.0), 0.0)
+    gov = FreezeGovernor(ctl, hold_s=0.6, margin_m=0.5, lag_xy_s=0.254, tilt_max_rad=math.radians(35.0),
+                         climb_brake_cap=True)
+    p = install(gov, ctl)
+    st = [0.0] * 12
+    st[6] = 10.0 - e
+    d = ctl.target[2] - st[6]
+    v = p.coast_speed(d)
+    assert p.speed(d) == pytest.approx(v, rel=1e-9)       # the coast bound is the cap here (not the tail)
+    st[7] = v
+    assert gov._z_limit(ctl, st)[1] == pytest.approx(0.0, abs=1e-6)     # the clamp's floor: a held coast
+    st[7] = 1.02 * v
+    assert gov._z_limit(ctl, st)[1] == 0.0                               # faster: still a coast (floored at 0)
+    b, b_rec = gov.z0[1], min(gov.boost * gov.z0[1], gov.z_phys[1])
+    past = v * (gov.T + gov.lag_z_s) + v * v / (2.0 * b) - d
+    assert past == pytest.approx(gov.margin_m, abs=1e-9)
+    lo = speed_limit(d, gov.T, gov.lag_z_s, b_rec, gov.margin_m)           # the bound with the recovery's braking
+    assert lo > v and lo * (gov.T + gov.lag_z_s) + lo * lo / (2.0 * b) - d > gov.margin_m
