@@ -182,12 +182,14 @@ def test_with_the_profile_the_climb_brake_cap_counts_the_profiles_braking():
 
 @pytest.mark.parametrize("output, switch, rate_inv, on", [
     ("rates", True, None, True), ("rates", True, object(), False),        # never through RotorPy's inversion
-    ("rates", None, None, True), ("attitude", None, None, False),         # the default: rates on, attitude off
-    ("attitude", True, None, True), ("rates", False, None, False)])       # the switch either way
+    ("rates", None, None, True), ("attitude", None, None, True),          # the default: on for both outputs (ATT19)
+    ("attitude", True, None, True), ("rates", False, None, False),        # the switch either way
+    ("attitude", False, None, False)])
 def test_the_switch_installs_it_but_not_through_rotorpys_inversion(output, switch, rate_inv, on):
     """freeze_climb_profile installs the profile (phases.make_freeze_governor), except through RotorPy's torque-law
-    inversion (a held torque, not a held rate: its rates turn lost its nominal y with it); by default (None) on the
-    rates output only (the attitude output with a 20 % wrong hover throttle settled x/y past 2 x with it)."""
+    inversion (a held torque, not a held rate: its rates turn lost its nominal y with it); by default (None) on both
+    outputs. On the attitude output the climb brake cap counts a(v) only in a fast climb on a trusted thrust map
+    (offboard/climbtrust.py: tests/test_climb_profile_attitude.py)."""
     import types
 
     from quadlink.offboard.config import FlyConfig

@@ -161,7 +161,8 @@ def add_arguments(p) -> None:
                    help="attitude/rates: cap a climb's plan near its top to what a freeze may hold -- a braking tail "
                         "whose held fall stays within --freeze-margin and, on the rates output, the speed a held "
                         "command may coast with (offboard/climbhold.py; not through RotorPy's torque-law inversion; "
-                        "default: on for the rates output, off for attitude)")
+                        "default: on; on the attitude output --freeze-climb-brake-cap counts the tail's braking only "
+                        "in a fast climb on a trusted thrust map, offboard/climbtrust.py)")
     p.add_argument("--rt-priority", type=int, default=0, metavar="N",
                    help="run the real-time control loop at SCHED_FIFO priority N (1-99; needs the privilege; "
                         "default 0 = normal priority)")

@@ -69,7 +69,8 @@ class FlyConfig:
     freeze_speed_bound: bool = False          # rates: a held braking rate bounded by the speed it takes off (heldspeed.py)
     freeze_climb_brake_cap: bool = True       # a climb's braking beyond the plan's cut to what a freeze may hold (heldbrake.py)
     freeze_climb_profile: bool | None = None  # a climb's approach a freeze can hold (climbhold.py; not through RotorPy's
-                                              # inversion); None: the output's default -- on for rates, off for attitude
+                                              # inversion); None: the output's default -- on (attitude: the climb
+                                              # brake cap's floor behind the thrust map, climbtrust.py)
     # paths (issue 13; quadlink.paths: NED relative to the start). Waypoints replace `target`; a trajectory is
     # flown after them (or alone)
     waypoints: tuple = ()                     # quadlink.paths.Waypoint, flown in order

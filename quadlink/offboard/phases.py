@@ -277,14 +277,24 @@ def make_freeze_governor(f):
     gov.lift_force_held = f.rate_inv is None        # heldrates._toward_rate_bound: a held rate, not a held torque
     # a climb's approach a freeze can hold (offboard/climbhold.py); not through RotorPy's torque-law inversion (a held
     # torque: its rates turn (3, -2, -4) @ -135 lost its nominal y, 1.92 -> 2.69 x; docs/flying-real-vehicles.md s. 18)
-    # the default (None): on for the rates output (real time, stall:0.6@0.7-0.8 of (3,-2,-4) and the 10 m diagonal: paths
-    # <= 1.02 -> <= 0.28 m), off for attitude (a 20 % wrong hover throttle: PX4 (3,-2,-4) x/y 4.8 s, > 2 x offline)
-    on = cfg.freeze_climb_profile if cfg.freeze_climb_profile is not None else cfg.output == "rates"
+    # the default (None): on (rates: real time, stall:0.6@0.7-0.8 of (3,-2,-4) and the 10 m diagonal: paths <= 1.02 ->
+    # <= 0.28 m; attitude: lockstep vfreeze 0.6 @ 0.75 / 0.9 of the listed four 0.70 / 0.61 -> 0.36 / 0.39 m)
+    on = cfg.freeze_climb_profile if cfg.freeze_climb_profile is not None else cfg.output in ("rates", "attitude")
     if on and f.rate_inv is None:
         from quadlink.offboard.climbhold import install
         prof = install(gov, ctl)
+        if cfg.output == "attitude":
+            # the climb brake cap's floor: a(v) only in a fast climb on a trusted thrust map, b elsewhere (climbtrust.py;
+            # a(v) everywhere: a 20 % high hover throttle, PX4 (3,-2,-4), x/y 2.01 x offline; a 30 ms late estimate,
+            # x/y circling the target); b on RotorPy (a(v) there: its 10 m z 1.18 -> 1.44 x, the turn's y 1.66 -> 1.78)
+            from quadlink.offboard.climbtrust import MAP_TRUST, SLOW_M_S, MapTrustedBraking
+            rotorpy = getattr(getattr(f, "response", None), "kind", None) == "rotorpy"
+            gov.climb_profile = None if rotorpy else MapTrustedBraking(prof, getattr(f, "tmap", None))
         f.say(f"climb profile: braking {prof.a0:.2f} m/s^2 at rest, {prof.brake_m_s2(2.0):.2f} at 2 m/s, at most "
-              f"{prof.b:.2f}" + (f"; coast bound (b {prof.b:.2f} m/s^2)" if prof.coast else ""))
+              f"{prof.b:.2f}" + (f"; coast bound (b {prof.b:.2f} m/s^2)" if prof.coast else "")
+              + ("" if cfg.output != "attitude" else "; the brake cap keeps b" if gov.climb_profile is None else
+                 f"; the brake cap counts it from {SLOW_M_S[1]:g} m/s (b below {SLOW_M_S[0]:g}) while the "
+                 f"thrust-scale estimate is <= {1.0 + MAP_TRUST:g}"))
     f.say(f"freeze guard: setpoints safe to hold for {hold:g} s (stop within {cfg.freeze_margin_m:g} m of the "
           f"target), x/y reaction {lag_xy * 1e3:.0f} ms" + ("; rates bounded to stay under "
           f"{math.degrees(gov.tilt_safe):.0f} deg" if cfg.output == "rates" else ""))
