@@ -26,8 +26,8 @@ is a held *braking*. Two things are not held:
 `ClimbHoldProfile.speed(e)` is the cap tail(e) [or min(tail(e), coast(e))] at the look-ahead e > 0 [m] below the
 target; StepShaper.climb_cap applies it to climbs only (descents and x/y untouched). With it the climb brake cap
 (heldbrake.climb_brake_cut, which never cuts below the plan's own braking) counts the tail's a(v) as the plan's, not
-the plan's constant b. fly --freeze-climb-profile (default off: docs/flying-real-vehicles.md, "Session 18: a climb's
-approach a freeze can hold").
+the plan's constant b. fly --[no-]freeze-climb-profile (on by default for both outputs since session 19, never through RotorPy's
+inversion: docs/history/flying-real-vehicles-sessions.md §11.33, "Session 18: a climb's approach a freeze can hold").
 """
 from __future__ import annotations
 

@@ -27,8 +27,8 @@ channel whose signal did not move (RMS change over the horizon below MIN_RATE_CH
 left out. The scores are forgotten with time constant FORGET_S; the estimate is their minimum (refined by a parabola
 through its neighbours), taken only while the curve is sharp (a shift of CONTRAST_SHIFT_S costs CONTRAST_MIN more
 than the best): else the last accepted estimate is held (from `initial_s`). It is always within [0, TAU_MAX_S],
-never NaN. Measured in flight (lockstep, docs/flying-real-vehicles.md "Session 18: an estimator delay found in
-flight"): the inner-loop model's own mismatch reads as delay too -- PX4's attitude low, ArduPilot's high.
+never NaN. Measured in flight (lockstep, docs/history/flying-real-vehicles-sessions.md §11.31, "Session 18: an
+estimator delay found in flight"): the inner-loop model's own mismatch reads as delay too -- PX4's attitude low, ArduPilot's high.
 
 The figure is "the shift that makes the Predictor right" (a vehicle whose response lags the model's reads as late),
 which is what the Predictor uses it for (`Predictor.sample_delay_s`).
