@@ -2,7 +2,8 @@
 
 RotorPy's cmd_ctbr is M = I k_w (w_cmd - w): physics checks that the rate quadlink sends, w + a / k_w, makes
 RotorPy's own Multirotor (its allocator, rotors at the commanded speeds) produce the angular acceleration a; that
-the tilt after holding a command for a freeze is the closed form of that first-order loop; and one lockstep flight
+the tilt after holding a command for a freeze is the closed form of that first-order loop, and that the held-tilt
+bound caps how hard a recovery may turn a tilt back (a pinned finding); and one lockstep flight
 over UDP (vehicle time) within the issue's RotorPy criterion, 2 x the offline settling and <= 5 % overshoot, which
 the rate-loop model of before (quadlink's attitude P on a 1 s rate loop) missed by 2.7-3 x.
 """
@@ -99,3 +100,21 @@ def test_rates_output_flies_rotorpys_own_rate_loop_within_2x_offline(tmp_path):
     link = o.metrics["link"]
     assert link["control_clock"] == "frames" and link["inner_response"]["kind"] == "rotorpy"
     assert link["rate_inversion_k_w_1_s"] == 1.0
+
+
+def test_the_held_tilt_bound_caps_a_recoverys_counter_torque_at_half_the_links():
+    """A pinned finding (docs/flying-real-vehicles.md, session 20 ROT20): through the inversion a recovery's command is
+    a torque too, so the held-tilt bound (|phi(T)| <= 45 deg after a 0.6 s hold) limits how hard the tilt a freeze left
+    may be turned back. At the resume of the listed (3, -2, -4) frozen 0.6 s at 0.8 of the step (pitch 18.5 deg toward
+    the target, q 0.57 rad/s) it lets through -9.75 rad/s^2 of the link's -(19.5 - 0.57) = -18.9: the attitude SMC's
+    command sat on it, the tilt took 0.5 s to turn back and x passed the target by 1.3 m."""
+    inv = RateLoopInversion(1.0, (1.0, 1.0, 1.0))
+    inv.set_freeze(0.6, math.radians(45.0))
+    th, q = math.radians(18.5), 0.57
+    st = [0.0, 0.0, th, q, 0.0, 0.0] + [0.0] * 6
+    _, qc, _ = inv.command(st, (0.0, -50.0, 0.0))      # asks -50 rad/s^2 of pitch back
+    assert inv.n_freeze_limited == 1 and inv.n_link_limited == 0
+    a_back = inv.k_w * (qc - q)
+    assert a_back == pytest.approx(-9.7458, abs=1e-3)
+    assert inv.tilt_after_hold(th, q, qc) == pytest.approx(-math.radians(45.0), abs=1e-9)
+    assert -a_back < 0.55 * inv.k_w * (inv.rate_max - q)
