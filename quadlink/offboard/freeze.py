@@ -84,6 +84,7 @@ class FreezeGovernor(HeldRateBounds):
         self.z_phys = (max(f_max - g, self.z0[0]), 0.9 * g)
         self.xy_phys = g * math.tan(tilt_max_rad)
         self.boost = brake_boost
+        self.resumed_leg, self._tan0 = None, getattr(ctl, "tan_tilt", None)   # heldrates.resume_braking / _tilt
         self.recovering = False
         self.n_limited = 0                              # ticks where the hold limit was below the nominal one
         self.n_recover_ticks = 0
@@ -200,6 +201,7 @@ class FreezeGovernor(HeldRateBounds):
             self.sync.grow(PLAN_TICKS_PER_TICK)        # the plan path, ahead of the flight (pathsync.py)
         if limited:
             self.n_limited += 1
+        self.resume_tilt(ctl)                          # after a resume, braking a climb: tilt_safe (heldrates.py)
         if self.recovering:
             self.n_recover_ticks += 1
             # done once the nominal braking curve can stop both axes again
@@ -276,7 +278,7 @@ class FreezeGovernor(HeldRateBounds):
         only that much later. So the raw shaper is rolled forward on the new plan (from the measured state, the
         braking limits of the recovery) by that lead, and the stages' buffers are filled with what they would
         hold had the reference always been on that plan."""
-        self.recovering = True
+        self.recovering, self.resumed_leg = True, ctl.target
         # on along the leg's plan path (pathsync.py; the roll-forward below is capped already). The attitude output
         # only: on the rates output the x/y reference held back by the sync is not followed (the held-rate bounds
         # cut the pitch-back) and the lift-off freezes ended farther off (session 11, d543105: listed rates 0.6 s @
