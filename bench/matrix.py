@@ -16,7 +16,8 @@ airframe (the "ts/OS4" column gives the ratio to the default airframe's offline;
 Conditions: nominal (lockstep), slow (real time, telemetry 50 Hz, +20 ms each way through testkit.impair;
 slow:HZ[+MS] at HZ Hz and MS ms each way, e.g. slow:30 for the issue's lowest telemetry rate),
 stall:S@F (real time, quadlink SIGSTOPped for S s at F x the offline settling time after the step starts),
-vfreeze:S@F (lockstep: the same freeze in vehicle time, testkit/vfreeze.py -- reproducible, independent of the load).
+vfreeze:S@F (lockstep: the same freeze in vehicle time, testkit/vfreeze.py -- reproducible, independent of the load;
+vfreeze:S@F+S2@F2 freezes twice in the same step, e.g. a second freeze inside the first one's recovery).
 Steps: NED N,E,D[@YAW_DEG]. Pass criteria (testkit/flightmatrix.py): overshoot <= 5 % on every moving axis,
 settling <= --max-settling-ratio x offline, exit 0 (landed, disarmed); stalls: within 1 m of the target path
 (the path the same case flies without the freeze: its lockstep flight; "vs offline m" is the distance to the

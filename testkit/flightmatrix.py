@@ -113,9 +113,10 @@ def run_case(case: Case, out_dir: Path, timeout_s: float = 180.0) -> Outcome:
     # vfreeze:S@F: quadlink's controller frozen for S s of vehicle time at F x the offline settling (testkit/vfreeze.py)
     fly_cmd = ["-m", "quadlink", "fly"]
     if cond.startswith("vfreeze:"):
-        s, _, frac = cond[8:].partition("@")
-        fly_cmd = ["-m", "testkit.vfreeze", f"--legs={2 if h > 0 else 1}", f"{float(s):g}@{_freeze_delay_s(case, frac):.4f}",
-                   "fly"]
+        # several freezes in one step: vfreeze:S@F+S2@F2 (testkit/vfreeze.py parse_all)
+        spec = "+".join(f"{float(s):g}@{_freeze_delay_s(case, frac):.4f}"
+                        for s, _, frac in (p.partition("@") for p in cond[8:].split("+")))
+        fly_cmd = ["-m", "testkit.vfreeze", f"--legs={2 if h > 0 else 1}", spec, "fly"]
     fargv = [py, *fly_cmd, "--connect", f"udpin:127.0.0.1:{port}", "--frame", "ned", *where,
              "--output", case.output, "--out", str(out_dir), *stale, *HEARTBEAT_WAIT, *case.fly_args]
     for name, value in outputs.thrust_setup_params(case.output, autopilots.by_name(case.autopilot)):

@@ -2,6 +2,7 @@
 reproducible and independent of the machine's load).
 
     python -m testkit.vfreeze S@T fly --connect ... --output rates ...     # S s frozen, T s after the step starts
+    python -m testkit.vfreeze S@T+S2@T2 fly ...                          # two freezes in the same step (T2 >= T + S)
 
 A SIGSTOP of quadlink (testkit/flightmatrix.py's `stall:` condition, real time) lets the autopilot fly the last
 setpoint it got until quadlink is back; the figure then depends on when the signal lands and how loaded the machine
@@ -31,18 +32,30 @@ def parse(spec: str) -> tuple[float, float]:
     return dur, at
 
 
-def install(dur_s: float, at_s: float, legs: int = 1) -> None:
+def parse_all(spec: str) -> list[tuple[float, float]]:
+    """'S@T[+S2@T2...]' -> [(S, T), ...] in time order; a freeze may not start before the one before it has ended
+    (the second freeze of a step is what a recovery's own setpoints must survive)."""
+    out = sorted((parse(p) for p in spec.split("+")), key=lambda f: f[1])
+    for (d0, t0), (_, t1) in zip(out, out[1:]):
+        if t1 < t0 + d0 - 1e-3:                       # (back to back, rounded to 0.1 ms, passes)
+            raise ValueError(f"freeze {spec!r}: a freeze at {t1:g} s starts before the one at {t0:g} s has ended")
+    return out
+
+def install(dur_s, at_s: float | None = None, legs: int = 1) -> None:
     """Patch EventLoop so that the `legs`-th step's controller freezes for dur_s of vehicle time at at_s after it
-    starts (frames clock only; a wall-clocked flight is not touched)."""
+    starts (frames clock only; a wall-clocked flight is not touched). dur_s may instead be a list of (S, T) freezes
+    (parse_all), flown one after the other in the same step."""
     from quadlink.offboard import loop as lp
 
+    freezes = list(dur_s) if at_s is None else [(float(dur_s), float(at_s))]
     on_sample, start_step = lp.EventLoop._on_sample, lp.EventLoop._start_step
 
     def _start_step(self, st, t):
         start_step(self, st, t)
         self._vf_legs = getattr(self, "_vf_legs", 0) + 1
         if self._vf_legs == legs:
-            self._vf_window = (t + at_s, t + at_s + dur_s)
+            self._vf_windows = [(t + a, t + a + d) for d, a in freezes]
+            self._vf_window = self._vf_windows.pop(0)
 
     def _on_sample(self):
         win = getattr(self, "_vf_window", None)
@@ -55,7 +68,9 @@ def install(dur_s: float, at_s: float, legs: int = 1) -> None:
             self._vf_frozen = True
             return None
         if t >= win[1] and getattr(self, "_vf_frozen", False):
-            self._vf_window = None                       # one freeze; resume as _wall_tick does after a stall
+            rest = getattr(self, "_vf_windows", [])
+            self._vf_window = rest.pop(0) if rest else None   # the next freeze, if any; resume as _wall_tick does
+            self._vf_frozen = False
             if self.phase in ("step", "hold"):
                 self.resume_after_stall(self.tel.state, t - win[0])
                 self.next_tick_t = -1.0                  # tick on this frame
@@ -71,14 +86,14 @@ def main(argv=None) -> int:
     if argv and argv[0].startswith("--legs="):
         legs = int(argv.pop(0).partition("=")[2])
     if len(argv) < 2:
-        print("usage: python -m testkit.vfreeze [--legs=N] S@T fly ARGS...", file=sys.stderr)
+        print("usage: python -m testkit.vfreeze [--legs=N] S@T[+S2@T2...] fly ARGS...", file=sys.stderr)
         return 2
     try:
-        dur, at = parse(argv[0])
+        freezes = parse_all(argv[0])
     except ValueError as e:
         print(f"testkit.vfreeze: {e}", file=sys.stderr)
         return 2
-    install(dur, at, legs)
+    install(freezes, None, legs)
     from quadlink.cli.main import main as quadlink_main
     return quadlink_main(argv[1:])
 
