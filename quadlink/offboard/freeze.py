@@ -84,7 +84,6 @@ class FreezeGovernor(HeldRateBounds):
         self.z_phys = (max(f_max - g, self.z0[0]), 0.9 * g)
         self.xy_phys = g * math.tan(tilt_max_rad)
         self.boost = brake_boost
-        self.resumed_leg, self._tan0 = None, getattr(ctl, "tan_tilt", None)   # heldrates.resume_braking / _tilt
         self.recovering = False
         self.n_limited = 0                              # ticks where the hold limit was below the nominal one
         self.n_recover_ticks = 0
@@ -201,7 +200,6 @@ class FreezeGovernor(HeldRateBounds):
             self.sync.grow(PLAN_TICKS_PER_TICK)        # the plan path, ahead of the flight (pathsync.py)
         if limited:
             self.n_limited += 1
-        self.resume_tilt(ctl)                          # after a resume, braking a climb: tilt_safe (heldrates.py)
         if self.recovering:
             self.n_recover_ticks += 1
             # done once the nominal braking curve can stop both axes again
@@ -239,7 +237,7 @@ class FreezeGovernor(HeldRateBounds):
         rates output kept xy_brake's constant worst case until then -- a braking rate held through a freeze was once
         bounded only by tilt_safe, 1.46 m off the path on ArduPilot's rates 10 m step, history 11.7; the held-rate
         bounds, heldrates.py, bound it now, and the constant held a near-level 3.2 m move's cruise to 1.6 m/s, 1.72-1.75 x
-        offline: docs/flying-real-vehicles.md "Session 18 (lead)"). Not through RotorPy's torque-law inversion
+        offline: docs/history/flying-real-vehicles-sessions.md §11.32, "Session 18 (lead)"). Not through RotorPy's torque-law inversion
         (lift_force_held False: the held-rate bounds are off there, and the two-stage stop took its rates turn NED
         (3, -2, -4) @ -135 frozen 0.6 s at 0.5 from 1.03 to 1.54 m off the path). Boosted while recovering. z_stop:
         (rest [s], (sign, speed after the hold)) in place of the last apply()'s (measuredstop.py: the measured
@@ -278,7 +276,7 @@ class FreezeGovernor(HeldRateBounds):
         only that much later. So the raw shaper is rolled forward on the new plan (from the measured state, the
         braking limits of the recovery) by that lead, and the stages' buffers are filled with what they would
         hold had the reference always been on that plan."""
-        self.recovering, self.resumed_leg = True, ctl.target
+        self.recovering = True
         # on along the leg's plan path (pathsync.py; the roll-forward below is capped already). The attitude output
         # only: on the rates output the x/y reference held back by the sync is not followed (the held-rate bounds
         # cut the pitch-back) and the lift-off freezes ended farther off (session 11, d543105: listed rates 0.6 s @

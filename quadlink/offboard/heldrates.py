@@ -19,8 +19,6 @@ from quadlink.offboard.braking import as_braking, bisect_limit, held_rate_back_m
 from quadlink.offboard.heldspeed import held_rate_lag_m
 
 RATE_FLOOR_RAD_S = 0.05      # a rate bound never goes below this (the loop keeps some authority at the limit)
-RESUME_BRAKE_FORCE = 0.5     # x g: after a resume, a setpoint below this vertical force brakes a climb (resume_braking)
-RESUME_TILT_FORCE = 0.3      # x g: ... and below this the tilt asked may reach tilt_safe (resume_tilt)
 HELD_FORCE_FLOOR = 0.1       # x g: the least vertical force a braking bound counts (controller.py's floor)
 _N_HOLD, _N_BACK = 8, 4      # _excess_rate_bound's integration steps over the hold and over the turn-back
 
@@ -51,8 +49,6 @@ class HeldRateBounds:
     _ctl: Any                    # the SMC cascade (its attitude_ref, position_ref, f_max, c: _excess_rate_bound)
     n_excess_limited: int        # ticks whose rate _excess_rate_bound cut
     speed_bound: bool            # _speed_rate_bound on (fly --freeze-speed-bound)
-    resumed_leg: tuple | None    # the target of the leg a recovery restarted (FreezeGovernor.recover; resume_braking)
-    _tan0: float | None          # the controller's tan(tilt_max) as built (resume_tilt)
     n_speed_limited: int         # ticks whose braking rate _speed_rate_bound cut
 
     def rate_bound_xy(self, p: float, q: float, st, target_xy, b_m_s2):
@@ -265,7 +261,7 @@ class HeldRateBounds:
         room = dist + self.margin_m
         T, L = self.T, self.lag_xy_s
         if w < 0.0:
-            if (self.speed_bound and self.lift_force_held) or self.resume_braking(RESUME_BRAKE_FORCE):
+            if self.speed_bound and self.lift_force_held:
                 # a braking tilt decelerates at the vertical force held, g + az_sent, not at max(g, that): braking a
                 # climb holds ~0.5 g, and counted at g the way back forbade the tilt the braking needed (heldspeed.py)
                 gb = self._held_force(g0)
@@ -306,33 +302,8 @@ class HeldRateBounds:
 
     def rate_bound(self, p: float, q: float, phi: float, theta: float):
         """(p, q) clipped so that p held for hold_s keeps |phi| <= tilt_safe, q likewise for theta."""
-        if self.resume_braking(RESUME_BRAKE_FORCE):
-            return p, q
         T, lim = self.hold_s, self.tilt_safe
         lo_p, hi_p = (-lim - phi) / T, (lim - phi) / T
         lo_q, hi_q = (-lim - theta) / T, (lim - theta) / T
         f = RATE_FLOOR_RAD_S
         return (min(max(p, min(lo_p, -f)), max(hi_p, f)), min(max(q, min(lo_q, -f)), max(hi_q, f)))
-
-    def resume_braking(self, below_g: float) -> bool:
-        """After a resume (FreezeGovernor.recover), on the leg it restarted, while the last setpoint sent a vertical force
-        below below_g x g (clamp_command's _az_sent): a climb the hold sped up, braked at about no thrust. There the held-rate
-        bounds guard against a *second* freeze at the cost of this one: ArduPilot rates (-0.77, 4.27, -12.39) @ 17, 0.6 s
-        at 0.36: 9.3 m/s up at the resume, U1 = 0 for ~1 s, the tilt back toward 35 deg clipped to (tilt_safe - tilt) / T
-        (an approach with a 0.65 s time constant) and the braking rate judged at g (the force held is ~0.1 g), so x/y
-        coasted at ~2.5 m/s 1.6 m past the target (1.71 m off the path; docs/flying-real-vehicles.md "Session 20:
-        the resume's braking tilt (REC20)"). Then: the braking rate's way back at the force held (as _speed_rate_bound's
-        switch counts it), no tilt_safe clip, and (resume_tilt) the tilt asked up to tilt_safe."""
-        leg = self.resumed_leg
-        ctl = self._ctl
-        return (self.lift_force_held and leg is not None and leg == ctl.target   # (not through RotorPy's torque law)
-                and self._az_sent < (below_g - 1.0) * ctl.c.gravity_m_s2)
-
-    def resume_tilt(self, ctl) -> None:
-        """The controller's tilt limit this tick (controller.update_position: tan_tilt): tilt_safe while resume_braking
-        below RESUME_TILT_FORCE g (at no thrust a larger tilt brakes x/y harder and z no less), else the one built
-        (the very float: a flight without a freeze is bit for bit unchanged). The resumed leg ends with its target."""
-        if self.resumed_leg is not None and self.resumed_leg != ctl.target:
-            self.resumed_leg = None
-        if self._tan0 is not None:
-            ctl.tan_tilt = math.tan(self.tilt_safe) if self.resume_braking(RESUME_TILT_FORCE) else self._tan0
