@@ -41,13 +41,14 @@ def parse_all(spec: str) -> list[tuple[float, float]]:
             raise ValueError(f"freeze {spec!r}: a freeze at {t1:g} s starts before the one at {t0:g} s has ended")
     return out
 
-def install(dur_s, at_s: float | None = None, legs: int = 1) -> None:
-    """Patch EventLoop so that the `legs`-th step's controller freezes for dur_s of vehicle time at at_s after it
-    starts (frames clock only; a wall-clocked flight is not touched). dur_s may instead be a list of (S, T) freezes
-    (parse_all), flown one after the other in the same step."""
+
+def install(freezes, legs: int = 1) -> None:
+    """Patch EventLoop so that the `legs`-th step's controller freezes for S s of vehicle time at T s after it starts,
+    for each (S, T) of freezes (parse_all), one after the other (frames clock only; a wall-clocked flight is not
+    touched)."""
     from quadlink.offboard import loop as lp
 
-    freezes = list(dur_s) if at_s is None else [(float(dur_s), float(at_s))]
+    freezes = [(float(d), float(a)) for d, a in freezes]
     on_sample, start_step = lp.EventLoop._on_sample, lp.EventLoop._start_step
 
     def _start_step(self, st, t):
@@ -93,7 +94,7 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"testkit.vfreeze: {e}", file=sys.stderr)
         return 2
-    install(freezes, None, legs)
+    install(freezes, legs)
     from quadlink.cli.main import main as quadlink_main
     return quadlink_main(argv[1:])
 

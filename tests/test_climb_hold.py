@@ -193,14 +193,15 @@ def test_the_switch_installs_it_but_not_through_rotorpys_inversion(output, switc
     import types
 
     from quadlink.offboard.config import FlyConfig
+    from quadlink.offboard.inner import InnerResponse
     from quadlink.offboard.phases import make_freeze_governor
     g = load_gains("robust_inner")
     ctl = SMCController(load_airframe(), g, 250.0, output=output)
     ctl.start([0.0] * 12, (0.0, 0.0, 5.0), 0.0)
     assert FlyConfig().freeze_climb_profile is None
     f = types.SimpleNamespace(cfg=FlyConfig(output=output, freeze_climb_profile=switch), ctl=ctl, gains=g,
-                              reaction_lag_s=0.2, rate_inv=rate_inv,
-                              say=lambda *a: None)
+                              reaction_lag_s=0.2, rate_inv=rate_inv, response=InnerResponse(), tmap=None,
+                              say=lambda *a: None)            # response, tmap: as compensate.configure sets them
     gov = make_freeze_governor(f)
     assert (ctl.shape_z.climb_cap is not None) == on
     assert (getattr(gov, "climb_profile", None) is not None) == on

@@ -186,7 +186,7 @@ def test_a_fast_climb_past_its_tail_on_a_trusted_map_is_cut_as_with_the_profile(
     st[6], st[7] = 9.55, 2.0
     ctl.start(st, (10.0, 10.0, 10.0), 0.0)
     f = types.SimpleNamespace(cfg=FlyConfig(output="attitude"), ctl=ctl, gains=g, reaction_lag_s=0.234, rate_inv=None,
-                              tmap=_map(HOVER), say=lambda *a: None)
+                              tmap=_map(HOVER), say=lambda *a: None, response=types.SimpleNamespace(kind="px4"))
     gov = make_freeze_governor(f)
     gov.apply(ctl)
     held = held_climb_brake_max(0.45, 2.0, gov.T, gov.lag_z_s, gov.z_phys[0], 0.5, 0.9 * ctl.c.gravity_m_s2)

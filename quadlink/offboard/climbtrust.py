@@ -26,6 +26,8 @@ floor raised to b there would let a held braking go further past the bound, not 
 """
 from __future__ import annotations
 
+from quadlink.offboard.climbhold import _lerp
+
 MAP_TRUST = 0.1          # the thrust-scale estimate's excess over 1 up to which the map's braking is trusted
 SLOW_M_S = (0.5, 1.0)    # climb speeds [m/s]: below the first the floor is b, above the second a(v), linear between
 
@@ -49,9 +51,7 @@ class MapTrustedBraking:
         b = self.prof.b
         if not self.trusted():
             return b
-        lo, hi = SLOW_M_S
-        w = 0.0 if v <= lo else 1.0 if v >= hi else (v - lo) / (hi - lo)
-        return b + w * (self.prof.brake_m_s2(v) - b)
+        return _lerp(SLOW_M_S, (b, self.prof.brake_m_s2(v)), v)       # b below SLOW_M_S[0], a(v) above [1]
 
     def __getattr__(self, name):
         return getattr(self.prof, name)

@@ -94,6 +94,7 @@ class FreezeGovernor(HeldRateBounds):
         self._z_after = (1.0, 0.0)                      # apply(): (sign, speed toward the z target after the hold)
         self._az_sent = 0.0                             # clamp_command(): vertical acceleration of the last setpoint
         self.lift_force_held = True                     # heldrates: a held rate (False: a held torque, RotorPy)
+        self.climb_profile = None                       # heldbrake: the climb profile's a(v) (climbhold / climbtrust)
         self._leg_target, self._leg_xy = None, (0.0, 0.0)   # the leg's x/y target and start (_side_rate_bound)
         self._ctl = ctl                                 # heldrates._excess_rate_bound: its attitude_ref, f_max
         self.n_excess_limited = 0                       # rates output: ticks whose tilt beyond the asked one was cut

@@ -280,7 +280,7 @@ def make_freeze_governor(f):
     # the default (None): on (rates: real time, stall:0.6@0.7-0.8 of (3,-2,-4) and the 10 m diagonal: paths <= 1.02 ->
     # <= 0.28 m; attitude: lockstep vfreeze 0.6 @ 0.75 / 0.9 of the listed four 0.70 / 0.61 -> 0.36 / 0.39 m)
     on = cfg.freeze_climb_profile if cfg.freeze_climb_profile is not None else cfg.output in ("rates", "attitude")
-    if on and f.rate_inv is None:
+    if on and gov.lift_force_held:
         from quadlink.offboard.climbhold import install
         prof = install(gov, ctl)
         if cfg.output == "attitude":
@@ -288,8 +288,8 @@ def make_freeze_governor(f):
             # a(v) everywhere: a 20 % high hover throttle, PX4 (3,-2,-4), x/y 2.01 x offline; a 30 ms late estimate,
             # x/y circling the target); b on RotorPy (a(v) there: its 10 m z 1.18 -> 1.44 x, the turn's y 1.66 -> 1.78)
             from quadlink.offboard.climbtrust import MAP_TRUST, SLOW_M_S, MapTrustedBraking
-            rotorpy = getattr(getattr(f, "response", None), "kind", None) == "rotorpy"
-            gov.climb_profile = None if rotorpy else MapTrustedBraking(prof, getattr(f, "tmap", None))
+            rotorpy = f.response.kind == "rotorpy"        # compensate.configure set f.response and f.tmap
+            gov.climb_profile = None if rotorpy else MapTrustedBraking(prof, f.tmap)
         f.say(f"climb profile: braking {prof.a0:.2f} m/s^2 at rest, {prof.brake_m_s2(2.0):.2f} at 2 m/s, at most "
               f"{prof.b:.2f}" + (f"; coast bound (b {prof.b:.2f} m/s^2)" if prof.coast else "")
               + ("" if cfg.output != "attitude" else "; the brake cap keeps b" if gov.climb_profile is None else
